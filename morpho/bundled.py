@@ -1,0 +1,39 @@
+"""Morphologies that ship inside the package, and name-or-path resolution."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+from . import morphology
+from .morphology import Morphology, MorphologyError, Problem
+
+__all__ = ["bundled_morphologies", "load", "resolve"]
+
+
+def _bundled_dir() -> Path:
+    return Path(str(resources.files("morpho") / "morphologies"))
+
+
+def bundled_morphologies() -> dict[str, Path]:
+    """Name -> path of every bundled morphology file."""
+    return {p.stem: p for p in sorted(_bundled_dir().glob("*.json"))}
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """An existing file as given, else the bundled morphology of that name (with or without
+    `.json`, with or without a leading folder such as `morphologies/`)."""
+    path = Path(name_or_path)
+    if path.exists():
+        return path
+    bundled = bundled_morphologies()
+    stem = path.name.removesuffix(".json")
+    if stem in bundled:
+        return bundled[stem]
+    hint = f"no such file, and no bundled morphology named {stem!r} (bundled: {', '.join(bundled)})"
+    raise MorphologyError(str(name_or_path), [Problem(path="", message=hint)])
+
+
+def load(name_or_path: str | Path) -> Morphology:
+    """Load and validate a morphology file or a bundled morphology by name."""
+    return morphology.load(resolve(name_or_path))

@@ -1,0 +1,139 @@
+"""Evaluation of genomes: one trial each, serially or over a local process pool.
+
+An evaluation is a pure function of (morphology, trial settings, fitness terms, genome), so the
+result does not depend on the number of workers or the order in which they finish.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import fitness as fitness_terms
+from .genome import GenomeLayout
+from .morphology import Morphology
+from .scene import build_scene
+from .trial import TrialResult, TrialSettings, run_scene
+
+__all__ = ["Evaluation", "Evaluator", "evaluate_genome"]
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Fitness of one genome, its terms, and the trial summary it came from."""
+
+    fitness: float
+    terms: dict[str, float]
+    trial: TrialResult | None
+    error: str | None = None
+
+    @property
+    def flags(self) -> tuple[str, ...]:
+        if self.error:
+            return ("error",)
+        return self.trial.flags if self.trial else ()
+
+
+def evaluate_genome(
+    morphology: Morphology,
+    layout: GenomeLayout,
+    genome: np.ndarray,
+    settings: TrialSettings,
+    terms: tuple[str, ...],
+) -> Evaluation:
+    """Run one trial of `genome` and score it. Never raises: an engine error scores 0."""
+    try:
+        params = layout.decode(genome)
+        trial_time = settings.trial_time or morphology.environment.trial_time
+        result = run_scene(build_scene(morphology, params), trial_time, settings)
+        values = fitness_terms.terms(result, terms)
+        f = fitness_terms.fitness(values)
+        if not math.isfinite(f):  # defensive: the terms are bounded, so this means a bug
+            return Evaluation(0.0, {t: 0.0 for t in terms}, result, "non-finite fitness")
+        return Evaluation(f, values, result)
+    except Exception as e:  # noqa: BLE001 - nothing may raise out of a trial into the GA
+        return Evaluation(0.0, {t: 0.0 for t in terms}, None, f"{type(e).__name__}: {e}")
+
+
+_WORKER_STATE: tuple | None = None
+
+
+def _init_worker(morphology_json: str, settings: TrialSettings, terms: tuple[str, ...]) -> None:
+    global _WORKER_STATE
+    morphology = Morphology.model_validate_json(morphology_json)
+    _WORKER_STATE = (morphology, GenomeLayout.of(morphology), settings, terms)
+
+
+def _evaluate_chunk(genomes: np.ndarray) -> list[Evaluation]:
+    morphology, layout, settings, terms = _WORKER_STATE
+    return [evaluate_genome(morphology, layout, g, settings, terms) for g in genomes]
+
+
+def default_workers() -> int:
+    """Number of usable cores."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class Evaluator:
+    """Evaluates batches of genomes with `workers` processes (1 = in this process).
+
+    Use as a context manager so the pool is shut down.
+    """
+
+    def __init__(
+        self,
+        morphology: Morphology,
+        settings: TrialSettings,
+        terms: tuple[str, ...],
+        workers: int = 1,
+    ):
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.morphology = morphology
+        self.layout = GenomeLayout.of(morphology)
+        self.settings = settings
+        self.terms = terms
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+        if workers > 1:
+            self._pool = ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=_init_worker,
+                initargs=(morphology.model_dump_json(), settings, terms),
+            )
+
+    def __call__(self, genomes: np.ndarray) -> list[Evaluation]:
+        genomes = np.asarray(genomes, dtype=float)
+        if self._pool is None:
+            return [
+                evaluate_genome(self.morphology, self.layout, g, self.settings, self.terms)
+                for g in genomes
+            ]
+        # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
+        # keeping the per-task overhead small next to a trial.
+        n_chunks = min(len(genomes), 4 * self.workers)
+        chunks = np.array_split(genomes, n_chunks) if n_chunks else []
+        out: list[Evaluation] = []
+        for part in self._pool.map(_evaluate_chunk, chunks):
+            out.extend(part)
+        return out
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,57 @@
+"""The evaluation terms of section 3.3, each a pure function of a trial result, in [0, 1].
+
+With c(t) the centre of mass, c0 = c(0), G the goal region, d(p) the distance from p to G, and
+t_end the trial time:
+
+    distance = 1 - min_t d(c(t)) / d(c0)                       (1 once c enters G)
+    altitude = 1 - clip(max_t c_y(t) - c0_y, 0, c0_y) / c0_y   (1 if c never rises above c0_y)
+    time     = 1 - t_goal / t_end  if G was reached, else 0
+
+The fitness is the product of the chosen terms. A blown-up trial is not a gait: its fitness and
+every term are 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from .trial import TrialResult
+
+__all__ = ["TERMS", "altitude", "distance", "fitness", "terms", "time"]
+
+
+def distance(r: TrialResult) -> float:
+    """How far the centre of mass approached the goal, relative to where it started."""
+    if r.reached_goal:
+        return 1.0
+    return min(max(1.0 - r.min_goal_distance / r.start_goal_distance, 0.0), 1.0)
+
+
+def altitude(r: TrialResult) -> float:
+    """1 when the centre of mass never rose above its start height, 0 when it doubled it."""
+    h0 = r.start_com[1]
+    rise = min(max(r.max_com_height - h0, 0.0), h0)
+    return 1.0 - rise / h0
+
+
+def time(r: TrialResult) -> float:
+    """How early the goal was reached: 1 - t_goal / trial_time, 0 if never."""
+    return 1.0 - r.goal_time / r.trial_time if r.reached_goal else 0.0
+
+
+TERMS = {"distance": distance, "altitude": altitude, "time": time}
+
+
+def terms(r: TrialResult, names: Sequence[str]) -> dict[str, float]:
+    """The named terms of a trial (all 0 for a blow-up)."""
+    if r.blowup:
+        return {name: 0.0 for name in names}
+    return {name: TERMS[name](r) for name in names}
+
+
+def fitness(values: dict[str, float]) -> float:
+    """Product of the terms."""
+    out = 1.0
+    for v in values.values():
+        out *= v
+    return out

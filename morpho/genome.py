@@ -1,0 +1,128 @@
+"""Which parameters are genes, their ranges, and the map between a gene vector and a robot.
+
+The chromosome is laid out as Table 2 of the paper: phi_1..phi_n, R_1..R_n, k, T, A, keeping only
+the parameters the morphology's `genes` section leaves free (a `null` range fixes a parameter at
+the value in the file). For the quadruped with every gene free this is the paper's 19 loci.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .morphology import Morphology, Muscle
+
+__all__ = ["GenomeLayout", "Parameters", "apply"]
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """The behaviour parameters of Table 1 (SI units).
+
+    phase: (n_muscles,) phi [rad]; amplitude: (n_muscles,) R [-]; k [N/m]; T [s]; A [-].
+    """
+
+    phase: np.ndarray
+    amplitude: np.ndarray
+    k: float
+    T: float
+    A: float
+
+    @classmethod
+    def of(cls, morphology: Morphology) -> Parameters:
+        """The parameters written in the morphology file."""
+        return cls(
+            phase=np.array([m.phase for m in morphology.muscles], dtype=float),
+            amplitude=np.array([m.amplitude for m in morphology.muscles], dtype=float),
+            k=morphology.spring_constant,
+            T=morphology.oscillator.period,
+            A=morphology.oscillator.amplitude,
+        )
+
+
+@dataclass(frozen=True)
+class GenomeLayout:
+    """Gene names and search ranges of a morphology, and decoding of gene vectors.
+
+    Invariant: `low <= high` elementwise, all three arrays have one entry per gene.
+    """
+
+    names: tuple[str, ...]
+    low: np.ndarray
+    high: np.ndarray
+    defaults: Parameters
+
+    @classmethod
+    def of(cls, morphology: Morphology) -> GenomeLayout:
+        n = len(morphology.muscles)
+        genes = morphology.genes
+        names: list[str] = []
+        low: list[float] = []
+        high: list[float] = []
+        for key in ("phi", "R"):
+            rng = getattr(genes, key)
+            if rng is not None and n:
+                names += [f"{key}{i + 1}" for i in range(n)]
+                low += [rng.low] * n
+                high += [rng.high] * n
+        for key in ("k", "T", "A"):
+            rng = getattr(genes, key)
+            if rng is not None:
+                names.append(key)
+                low.append(rng.low)
+                high.append(rng.high)
+        return cls(tuple(names), np.array(low), np.array(high), Parameters.of(morphology))
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def decode(self, genome: np.ndarray) -> Parameters:
+        """Parameters of a gene vector (shape `(size,)`); genes absent from the layout keep the
+        file's values."""
+        genome = np.asarray(genome, dtype=float)
+        if genome.shape != (self.size,):
+            raise ValueError(f"genome has shape {genome.shape}, expected ({self.size},)")
+        values = dict(zip(self.names, genome.tolist(), strict=True))
+        d = self.defaults
+        n = len(d.phase)
+        phase = np.array([values.get(f"phi{i + 1}", d.phase[i]) for i in range(n)], dtype=float)
+        amp = np.array([values.get(f"R{i + 1}", d.amplitude[i]) for i in range(n)], dtype=float)
+        return Parameters(
+            phase=phase,
+            amplitude=amp,
+            k=values.get("k", d.k),
+            T=values.get("T", d.T),
+            A=values.get("A", d.A),
+        )
+
+    def encode(self, params: Parameters) -> np.ndarray:
+        """The gene vector holding `params` (inverse of `decode` on the free genes)."""
+        out = []
+        for name in self.names:
+            if name[:3] == "phi":
+                out.append(params.phase[int(name[3:]) - 1])
+            elif name[0] == "R":
+                out.append(params.amplitude[int(name[1:]) - 1])
+            else:
+                out.append(getattr(params, name))
+        return np.array(out, dtype=float)
+
+
+def apply(morphology: Morphology, params: Parameters) -> Morphology:
+    """A new morphology with `params` written into it (muscle phases and amplitudes, k, T, A).
+
+    Phases are wrapped into [0, 2 pi] and the other values clipped to their physical domain so
+    that the result is always a valid file.
+    """
+    two_pi = 2 * np.pi
+    muscles = [
+        Muscle(a=m.a, b=m.b, phase=float(np.mod(p, two_pi)), amplitude=float(np.clip(r, 0, 1)))
+        for m, p, r in zip(morphology.muscles, params.phase, params.amplitude, strict=True)
+    ]
+    data = morphology.model_dump()
+    data["muscles"] = [m.model_dump() for m in muscles]
+    data["spring_constant"] = max(float(params.k), 0.0)
+    data["oscillator"] = {"amplitude": float(np.clip(params.A, 0, 1)), "period": max(float(params.T), 0.0)}
+    return Morphology.model_validate(data)

@@ -1,0 +1,169 @@
+"""Run outputs: history.csv, best.json, fitness.png, run.json. Every file is written atomically
+(to a temporary file in the same folder, then renamed), so a reader never sees half a file.
+
+matplotlib is imported only when a plot is drawn.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .evolution import EvolutionResult
+from .genome import Parameters, apply
+from .morphology import Morphology
+
+__all__ = [
+    "atomic_write",
+    "best_record",
+    "history_csv",
+    "parameters_from_best",
+    "plot_fitness",
+    "versions",
+    "write_run",
+]
+
+
+def atomic_write(path: Path, data: str | bytes) -> None:
+    """Write `data` to `path` so that `path` is either the old file or the complete new one."""
+    path = Path(path)
+    raw = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def versions() -> dict[str, str]:
+    import Box2D
+    import pydantic
+
+    return {
+        "morpho": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pydantic": pydantic.__version__,
+        "Box2D": Box2D.__version__,
+    }
+
+
+def history_csv(result: EvolutionResult) -> str:
+    rows = [r.row() for r in result.history]
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
+    return buf.getvalue()
+
+
+def _parameters_json(p: Parameters) -> dict[str, Any]:
+    return {
+        "phi": p.phase.tolist(),
+        "R": p.amplitude.tolist(),
+        "k": p.k,
+        "T": p.T,
+        "A": p.A,
+    }
+
+
+def parameters_from_best(data: dict[str, Any], morphology: Morphology) -> Parameters:
+    """The parameters stored in a best.json record, checked against `morphology`."""
+    p = data["parameters"]
+    n = len(morphology.muscles)
+    if len(p["phi"]) != n or len(p["R"]) != n:
+        raise ValueError(f"the genome has {len(p['phi'])} muscles, the morphology {n}")
+    return Parameters(
+        phase=np.array(p["phi"], dtype=float),
+        amplitude=np.array(p["R"], dtype=float),
+        k=float(p["k"]),
+        T=float(p["T"]),
+        A=float(p["A"]),
+    )
+
+
+def best_record(result: EvolutionResult) -> dict[str, Any]:
+    params = result.best_parameters
+    trial = result.best.trial
+    return {
+        "fitness": result.best.fitness,
+        "terms": result.best.terms,
+        "generation": result.best_generation,
+        "genome": dict(zip(result.layout.names, result.best_genome.tolist(), strict=True)),
+        "parameters": _parameters_json(params),
+        "trial": trial.summary() if trial else None,
+        "flags": list(result.best.flags),
+        "morphology": apply(result.morphology, params).model_dump(mode="json"),
+    }
+
+
+def plot_fitness(result: EvolutionResult, path: Path) -> None:
+    """Best and mean fitness per generation (with the population's spread), like Figs 5, 6, 8, 10."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    g = [r.generation for r in result.history]
+    best = np.array([r.best for r in result.history])
+    mean = np.array([r.mean for r in result.history])
+    std = np.array([r.std for r in result.history])
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    ax.fill_between(g, mean - std, mean + std, alpha=0.2, color="C0", label="mean ± std")
+    ax.plot(g, mean, color="C0", label="mean")
+    ax.plot(g, best, color="C3", label="best")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness (" + " × ".join(result.morphology.environment.fitness) + ")")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"{result.morphology.name}, seed {result.settings.seed}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    atomic_write(path, buf.getvalue())
+
+
+def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> None:
+    """Write the four run files into `out` (which must exist)."""
+    out = Path(out)
+    atomic_write(out / "history.csv", history_csv(result))
+    atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
+    plot_fitness(result, out / "fitness.png")
+    s = result.settings
+    info = {
+        **run_info,
+        "seed": s.seed,
+        "generations": s.generations,
+        "ga": vars(s.ga),
+        "trial": {
+            "engine": s.trial.engine,
+            "numerics": vars(s.trial.numerics),
+            "trial_time": s.trial.trial_time or result.morphology.environment.trial_time,
+            "sample_interval": s.trial.sample_interval,
+            "stretch_limit": s.trial.stretch_limit,
+        },
+        "workers": s.workers,
+        "genes": list(result.layout.names),
+        "fitness_terms": list(result.morphology.environment.fitness),
+        "wall_time_s": result.wall_time,
+        "versions": versions(),
+        "morphology": result.morphology.model_dump(mode="json"),
+    }
+    atomic_write(out / "run.json", json.dumps(info, indent=2) + "\n")
