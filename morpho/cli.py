@@ -305,5 +305,19 @@ def _root(
         raise typer.Exit()
 
 
+#: Modules that add commands of their own: each defines `register(app: typer.Typer)`.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def _register_commands() -> None:
+    import importlib
+
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(app)
+
+
+_register_commands()
+
+
 def main() -> None:
     app()
