@@ -61,6 +61,9 @@ class Mass(_Frozen):
     position: Vec2 = Field(description="Start position [m], y up.")
     mass: float = Field(gt=0, description="Mass [kg].")
     radius: float = Field(default=0.05, gt=0, description="Contact radius with the floor [m].")
+    fixed: bool = Field(
+        default=False, description="Pinned in place (an anchor): it never moves and takes no force."
+    )
 
 
 class Spring(_Frozen):
@@ -243,6 +246,9 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
         else:
             seen[mass.id] = i
     positions = {mass.id: mass.position for mass in m.masses}
+    fixed = {mass.id: mass.fixed for mass in m.masses}
+    if all(fixed.values()):
+        yield ("masses",), "every mass is fixed: nothing can move"
 
     env = m.environment
     for name, box in (("field", env.field), ("goal", env.goal)):
@@ -292,6 +298,8 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
             (xa, ya), (xb, yb) = positions[link.a], positions[link.b]
             if math.hypot(xb - xa, yb - ya) <= COINCIDENT_DISTANCE:
                 yield (kind, i), "has zero rest length (its masses coincide)"
+            if fixed[link.a] and fixed[link.b]:
+                yield (kind, i), "joins two fixed masses"
 
     for name in Genes.model_fields:
         rng: GeneRange | None = getattr(m.genes, name)

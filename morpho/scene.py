@@ -4,7 +4,7 @@ Every engine builds its world from a `Scene` and nothing else, so the engines sh
 validated model and the oscillator. Rest lengths are the masses' start distances. Each spring
 and muscle carries the shared stiffness k and an axial damping coefficient
 
-    c_e = 2 * zeta * sqrt(k * m_eff),   m_eff = m_a m_b / (m_a + m_b)
+    c_e = 2 * zeta * sqrt(k * m_eff),   m_eff = 1 / (1/m_a + 1/m_b)  (1/m = 0 for a fixed mass)
 
 so that a damping ratio zeta means the same thing for every edge whatever its masses.
 """
@@ -32,6 +32,7 @@ class Scene:
 
     positions: np.ndarray  # (n, 2) start positions [m]
     masses: np.ndarray  # (n,) [kg]
+    fixed: np.ndarray  # (n,) bool: pinned masses (anchors) never move
     radii: np.ndarray  # (n,) contact radii [m]
     edges: np.ndarray  # (e, 2) int mass indices
     rest_lengths: np.ndarray  # (e,) L0 [m]
@@ -61,10 +62,18 @@ class Scene:
         return np.arange(self.n_springs, len(self.edges))
 
     @property
+    def inverse_masses(self) -> np.ndarray:
+        """1/m [1/kg], 0 for fixed masses."""
+        return np.where(self.fixed, 0.0, 1.0 / self.masses)
+
+    @property
     def effective_masses(self) -> np.ndarray:
-        """m_eff = m_a m_b / (m_a + m_b) [kg] of every edge."""
-        ma, mb = self.masses[self.edges[:, 0]], self.masses[self.edges[:, 1]]
-        return ma * mb / (ma + mb)
+        """m_eff = 1 / (1/m_a + 1/m_b) [kg] of every edge (a fixed end contributes 1/m = 0)."""
+        return _effective_masses(self.inverse_masses, self.edges)
+
+
+def _effective_masses(inverse_masses: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    return 1.0 / (inverse_masses[edges[:, 0]] + inverse_masses[edges[:, 1]])
 
 
 def build_scene(morphology: Morphology, params: Parameters | None = None) -> Scene:
@@ -78,8 +87,8 @@ def build_scene(morphology: Morphology, params: Parameters | None = None) -> Sce
     edges = np.array([(index[s.a], index[s.b]) for s in links], dtype=np.int64).reshape(-1, 2)
     rest = np.linalg.norm(positions[edges[:, 1]] - positions[edges[:, 0]], axis=1)
     k = max(float(params.k), 0.0)
-    ma, mb = masses[edges[:, 0]], masses[edges[:, 1]]
-    m_eff = ma * mb / (ma + mb)
+    fixed = np.array([m.fixed for m in morphology.masses], dtype=bool)
+    m_eff = _effective_masses(np.where(fixed, 0.0, 1.0 / masses), edges)
     damping = 2.0 * morphology.damping_ratio * np.sqrt(k * m_eff)
     R = np.clip(np.asarray(params.amplitude, dtype=float), 0.0, 1.0)
     A = float(np.clip(params.A, 0.0, 1.0))
@@ -90,6 +99,7 @@ def build_scene(morphology: Morphology, params: Parameters | None = None) -> Sce
     return Scene(
         positions=positions,
         masses=masses,
+        fixed=fixed,
         radii=np.array([m.radius for m in morphology.masses], dtype=float),
         edges=edges,
         rest_lengths=rest,

@@ -1,7 +1,7 @@
 """Box2D 2.3 (PyPI `Box2D`, pybox2d) engine. The only module that imports Box2D 2.3.
 
 Mapping of the model onto Box2D (derivation in docs/physics.md):
-- each mass is a dynamic body at its position with fixed rotation and one circle fixture of the
+- each mass is a dynamic body (a static one if fixed) at its position with fixed rotation and one circle fixture of the
   mass's contact radius; density = m / (pi r^2) so that the body's mass is exactly m;
 - each spring or muscle with k > 0 is a soft b2DistanceJoint anchored at the two body centres
   with frequency f = sqrt(k / m_eff) / (2 pi) and dampingRatio zeta = c / (2 sqrt(k m_eff)),
@@ -47,8 +47,11 @@ class Box2D23World:
                 maskBits=_MASS_CATEGORY,
             )
         bodies = []
-        for (x, y), m, r in zip(scene.positions, scene.masses, scene.radii, strict=True):
-            body = world.CreateDynamicBody(
+        for (x, y), m, r, fixed in zip(
+            scene.positions, scene.masses, scene.radii, scene.fixed, strict=True
+        ):
+            make = world.CreateStaticBody if fixed else world.CreateDynamicBody
+            body = make(
                 position=(float(x), float(y)),
                 fixedRotation=True,
                 linearDamping=float(scene.drag / m),
