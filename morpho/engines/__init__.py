@@ -67,6 +67,7 @@ class EngineUnavailable(RuntimeError):
 #: Engine name -> module defining `ENGINE`.
 ENGINES: dict[str, str] = {
     "box2d": "morpho.engines.box2d23",
+    "box2d3": "morpho.engines.box2d3",
 }
 
 

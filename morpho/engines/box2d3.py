@@ -1,0 +1,146 @@
+"""Box2D 3.1 (PyPI `pyb2d3`, pinned in pyproject) engine. The only module that imports pyb2d3.
+
+Mapping of the model onto Box2D 3.1 (the same as the Box2D 2.3 engine's where 3.1 allows):
+- each mass is a dynamic body at its position with fixed rotation and one circle shape of the
+  mass's contact radius; density = m / (pi r^2) so that the body's mass is m (float32);
+- each spring or muscle is a b2DistanceJoint anchored at the two body centres with the spring
+  enabled, the length limit and the motor off, hertz f = sqrt(k / m_eff) / (2 pi) and damping
+  ratio zeta = c / (2 sqrt(k m_eff)), m_eff = m_a m_b / (m_a + m_b): the soft constraint then
+  applies -k (l - L) - c dl/dt. k = 0 gives hertz 0, which 3.1 reads as "no spring force" (with
+  the spring disabled the joint would be a rigid rod);
+- a driven muscle's joint length is set before every step (this also zeroes its warm-start
+  impulse, which a soft spring does not need);
+- viscous drag c [N s/m] becomes linear_damping = c / m; 3.1 applies it per substep h as
+  v <- v / (1 + h c / m) + h (F / m + g), where Box2D 2.3 multiplies by clamp(1 - h c / m, 0, 1);
+- masses collide with the floor only (collision filter), sleeping is off (world and bodies);
+- `Numerics.substeps` is the number of substeps per step, the engine's accuracy knob; the
+  solver iteration counts of Box2D 2.3 do not exist in 3.1 and are ignored.
+Positions and velocities are read for all bodies in one call through the batch body API
+(`pyb2d3.Bodies`) and returned as float64 (Box2D computes in float32).
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import metadata
+
+import numpy as np
+import pyb2d3 as b2d
+
+from ..scene import Scene
+from . import Numerics
+
+__all__ = ["ENGINE", "Box2D3World"]
+
+_FLOOR_CATEGORY = 0x0001
+_MASS_CATEGORY = 0x0002
+
+
+def _filter(category: int, mask: int) -> b2d.Filter:
+    f = b2d.Filter()
+    f.category_bits = category
+    f.mask_bits = mask
+    return f
+
+
+def _shape_def(scene: Scene, category: int, mask: int, density: float) -> b2d.ShapeDef:
+    shape_def = b2d.shape_def(density=density)
+    shape_def.material = b2d.surface_material(
+        friction=scene.friction, restitution=scene.restitution
+    )
+    shape_def.filter = _filter(category, mask)
+    return shape_def
+
+
+class Box2D3World:
+    """A scene built into a Box2D 3.1 world.
+
+    `world`, `bodies` (one per mass, scene order) and `joints` (one per edge, scene order) are
+    exposed for tests that read the engine's state back.
+    """
+
+    def __init__(self, scene: Scene, numerics: Numerics):
+        self._dt = numerics.dt
+        self._substeps = numerics.substeps
+        world = b2d.World(gravity=tuple(float(g) for g in scene.gravity))
+        world.sleeping_enabled = False
+        if scene.floor:
+            f = scene.field
+            margin = 1.0 + f.x_max - f.x_min
+            ground = world.create_body_from_def(b2d.body_def(type=b2d.BodyType.STATIC))
+            ground.create_segment_shape(
+                _shape_def(scene, _FLOOR_CATEGORY, _MASS_CATEGORY, density=0.0),
+                b2d.segment((f.x_min - margin, 0.0), (f.x_max + margin, 0.0)),
+            )
+        bodies = []
+        batch = b2d.Bodies()
+        for (x, y), m, r in zip(scene.positions, scene.masses, scene.radii, strict=True):
+            body = world.create_body_from_def(
+                b2d.body_def(
+                    type=b2d.BodyType.DYNAMIC,
+                    position=(float(x), float(y)),
+                    fixed_rotation=True,
+                    linear_damping=float(scene.drag / m),
+                    enable_sleep=False,
+                )
+            )
+            body.create_circle_shape(
+                _shape_def(scene, _MASS_CATEGORY, _FLOOR_CATEGORY, float(m / (math.pi * r * r))),
+                b2d.circle(radius=float(r)),
+            )
+            bodies.append(body)
+            batch.append(body.id)
+        k = scene.stiffness
+        joints = []
+        for (i, j), L0, c, m_eff in zip(
+            scene.edges, scene.rest_lengths, scene.damping, scene.effective_masses, strict=True
+        ):
+            joints.append(
+                world.create_distance_joint(
+                    body_a=bodies[i],
+                    body_b=bodies[j],
+                    local_anchor_a=(0.0, 0.0),
+                    local_anchor_b=(0.0, 0.0),
+                    length=float(L0),
+                    enable_spring=True,
+                    hertz=math.sqrt(k / m_eff) / (2.0 * math.pi),
+                    damping_ratio=float(c / (2.0 * math.sqrt(k * m_eff))) if k > 0 else 0.0,
+                    enable_limit=False,
+                    enable_motor=False,
+                    collide_connected=False,
+                )
+            )
+        self.world = world
+        self.bodies = bodies
+        self.joints = joints
+        self._batch = batch
+        self._driven = [joints[scene.n_springs + a] for a in scene.active] if k > 0 else []
+
+    def advance(self, n_steps: int, rest_lengths: list[list[float]] | None = None) -> None:
+        step, dt, substeps = self.world.step, self._dt, self._substeps
+        if rest_lengths is None or not self._driven:
+            for _ in range(n_steps):
+                step(dt, substeps)
+            return
+        driven = self._driven
+        for row in rest_lengths:
+            for joint, length in zip(driven, row, strict=True):
+                joint.length = length
+            step(dt, substeps)
+
+    def positions(self) -> np.ndarray:
+        return self._batch.get_positions().astype(np.float64)
+
+    def velocities(self) -> np.ndarray:
+        return self._batch.get_linear_velocities().astype(np.float64)
+
+
+class _Box2D3:
+    name = "box2d3"
+    version = metadata.version("pyb2d3")
+
+    def build(self, scene: Scene, numerics: Numerics) -> Box2D3World:
+        return Box2D3World(scene, numerics)
+
+
+ENGINE = _Box2D3()
