@@ -1,13 +1,14 @@
 """Box2D 3.1 (PyPI `pyb2d3`, pinned in pyproject) engine. The only module that imports pyb2d3.
 
 Mapping of the model onto Box2D 3.1 (the same as the Box2D 2.3 engine's where 3.1 allows):
-- each mass is a dynamic body at its position with fixed rotation and one circle shape of the
-  mass's contact radius; density = m / (pi r^2) so that the body's mass is m (float32);
+- each mass is a dynamic body (a static one if fixed) at its position with fixed rotation and
+  one circle shape of the mass's contact radius; density = m / (pi r^2) so that the body's
+  mass is m (in float32);
 - each spring or muscle is a b2DistanceJoint anchored at the two body centres with the spring
   enabled, the length limit and the motor off, hertz f = sqrt(k / m_eff) / (2 pi) and damping
-  ratio zeta = c / (2 sqrt(k m_eff)), m_eff = m_a m_b / (m_a + m_b): the soft constraint then
-  applies -k (l - L) - c dl/dt. k = 0 gives hertz 0, which 3.1 reads as "no spring force" (with
-  the spring disabled the joint would be a rigid rod);
+  ratio zeta = c / (2 sqrt(k m_eff)), m_eff = 1 / (1/m_a + 1/m_b) (1/m = 0 for a fixed mass):
+  the soft constraint then applies -k (l - L) - c dl/dt. k = 0 gives hertz 0, which 3.1 reads
+  as "no spring force" (with the spring disabled the joint would be a rigid rod);
 - a driven muscle's joint length is set before every step (this also zeroes its warm-start
   impulse, which a soft spring does not need);
 - viscous drag c [N s/m] becomes linear_damping = c / m; 3.1 applies it per substep h as
@@ -74,10 +75,12 @@ class Box2D3World:
             )
         bodies = []
         batch = b2d.Bodies()
-        for (x, y), m, r in zip(scene.positions, scene.masses, scene.radii, strict=True):
+        for (x, y), m, r, fixed in zip(
+            scene.positions, scene.masses, scene.radii, scene.fixed, strict=True
+        ):
             body = world.create_body_from_def(
                 b2d.body_def(
-                    type=b2d.BodyType.DYNAMIC,
+                    type=b2d.BodyType.STATIC if fixed else b2d.BodyType.DYNAMIC,
                     position=(float(x), float(y)),
                     fixed_rotation=True,
                     linear_damping=float(scene.drag / m),
