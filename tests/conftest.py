@@ -11,7 +11,7 @@ import morpho
 DATA = Path(__file__).parent / "data"
 
 #: Engines that the engine-level tests are parametrised over.
-ENGINES_UNDER_TEST = ["box2d"]
+ENGINES_UNDER_TEST = ["box2d", "box2d3"]
 
 
 @pytest.fixture(params=ENGINES_UNDER_TEST)
