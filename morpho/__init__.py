@@ -11,13 +11,13 @@ Library API (the CLI is a thin layer over it)::
 
 __version__ = "0.1.0"
 
+from .bundled import bundled_morphologies, load  # noqa: E402
+from .engines import Numerics  # noqa: E402
 from .evolution import EvolutionResult, EvolutionSettings, evolve  # noqa: E402
 from .experiments import EXPERIMENTS, apply_experiment  # noqa: E402
 from .ga import GASettings  # noqa: E402
 from .genome import GenomeLayout, Parameters  # noqa: E402
-from .engines import Numerics  # noqa: E402
 from .morphology import Morphology, MorphologyError  # noqa: E402
-from .bundled import bundled_morphologies, load  # noqa: E402
 from .trial import TrialResult, TrialSettings, run_trial  # noqa: E402
 
 __all__ = [

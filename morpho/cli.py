@@ -18,10 +18,12 @@ import typer
 from . import __version__, bundled
 from .engines import ENGINES, Numerics
 from .evaluate import default_workers
-from .evolution import EvolutionSettings, GenerationRecord, evolve as run_evolution
+from .evolution import EvolutionSettings, GenerationRecord
+from .evolution import evolve as run_evolution
 from .experiments import EXPERIMENTS, apply_experiment
 from .ga import GASettings
-from .morphology import Morphology, MorphologyError, schema as morphology_schema
+from .morphology import Morphology, MorphologyError
+from .morphology import schema as morphology_schema
 from .trial import TrialSettings, run_trial
 
 app = typer.Typer(
@@ -197,9 +199,7 @@ def _run_with_progress(robot: Morphology, settings: EvolutionSettings, quiet: bo
         task = progress.add_task("evolve", total=settings.generations, best="-", mean="-")
 
         def update(record: GenerationRecord) -> None:
-            progress.update(
-                task, advance=1, best=f"{record.best:.3f}", mean=f"{record.mean:.3f}"
-            )
+            progress.update(task, advance=1, best=f"{record.best:.3f}", mean=f"{record.mean:.3f}")
 
         return run_evolution(robot, settings, on_generation=update)
 
@@ -293,7 +293,7 @@ def list_() -> None:
     """
     for name, path in bundled.bundled_morphologies().items():
         robot = bundled.load(path)
-        typer.echo(f"{name:12s} {len(robot.masses):3d} masses  {robot.description.split('.')[0]}")
+        typer.echo(f"{name:12s} {len(robot.masses):3d} masses  {robot.description.split('. ')[0]}")
 
 
 @app.callback(invoke_without_command=True)

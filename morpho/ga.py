@@ -139,7 +139,9 @@ class GeneticAlgorithm:
 
     def tell(self, fitness: np.ndarray) -> None:
         if len(fitness) != len(self.population):
-            raise ValueError(f"got {len(fitness)} fitness values for {len(self.population)} genomes")
+            raise ValueError(
+                f"got {len(fitness)} fitness values for {len(self.population)} genomes"
+            )
         self.generation += 1
         self.population = next_generation(
             generation_rng(self.seed, self.generation),

@@ -124,5 +124,8 @@ def apply(morphology: Morphology, params: Parameters) -> Morphology:
     data = morphology.model_dump()
     data["muscles"] = [m.model_dump() for m in muscles]
     data["spring_constant"] = max(float(params.k), 0.0)
-    data["oscillator"] = {"amplitude": float(np.clip(params.A, 0, 1)), "period": max(float(params.T), 0.0)}
+    data["oscillator"] = {
+        "amplitude": float(np.clip(params.A, 0, 1)),
+        "period": max(float(params.T), 0.0),
+    }
     return Morphology.model_validate(data)

@@ -238,16 +238,22 @@ Loc = tuple[str | int, ...]
 
 
 def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
-    """Cross-field checks that single-field validation cannot express."""
+    """Cross-field checks that single-field validation cannot express.
+
+    List entries may be None (an entry that failed structural validation): they are skipped.
+    """
     seen: dict[int, int] = {}
+    valid_masses = [mass for mass in m.masses if mass is not None]
     for i, mass in enumerate(m.masses):
+        if mass is None:
+            continue
         if mass.id in seen:
             yield ("masses", i, "id"), f"duplicate mass id {mass.id} (also masses[{seen[mass.id]}])"
         else:
             seen[mass.id] = i
-    positions = {mass.id: mass.position for mass in m.masses}
-    fixed = {mass.id: mass.fixed for mass in m.masses}
-    if all(fixed.values()):
+    positions = {mass.id: mass.position for mass in valid_masses}
+    fixed = {mass.id: mass.fixed for mass in valid_masses}
+    if fixed and all(fixed.values()):
         yield ("masses",), "every mass is fixed: nothing can move"
 
     env = m.environment
@@ -256,6 +262,8 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
             if getattr(box, lo) >= getattr(box, hi):
                 yield ("environment", name, lo), f"{lo} must be below {hi}"
     for i, mass in enumerate(m.masses):
+        if mass is None:
+            continue
         x, y = mass.position
         if env.floor.enabled and y - mass.radius < -1e-9:
             yield (
@@ -265,7 +273,8 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
         if not env.field.contains(x, y):
             yield ("masses", i, "position"), f"mass {mass.id} starts outside the field"
     # Coincident masses: sort by x so the check stays near-linear for large files.
-    order = sorted(range(len(m.masses)), key=lambda i: m.masses[i].position[0])
+    present = [i for i, mass in enumerate(m.masses) if mass is not None]
+    order = sorted(present, key=lambda i: m.masses[i].position[0])
     for n, i in enumerate(order):
         xi, yi = m.masses[i].position
         for j in order[n + 1 :]:
@@ -279,6 +288,8 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
     pairs: dict[frozenset[int], str] = {}
     for kind, items in (("springs", m.springs), ("muscles", m.muscles)):
         for i, link in enumerate(items):
+            if link is None:
+                continue
             ok = True
             for end in ("a", "b"):
                 mid = getattr(link, end)
@@ -307,16 +318,23 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
             continue
         if rng.low > rng.high:
             yield ("genes", name), f"low {rng.low} is above high {rng.high}"
-        bounds = {"phi": (0.0, TWO_PI), "R": (0.0, 1.0), "k": (0.0, None), "T": (0.0, None),
-                  "A": (0.0, 1.0)}[name]
+        bounds = {
+            "phi": (0.0, TWO_PI),
+            "R": (0.0, 1.0),
+            "k": (0.0, None),
+            "T": (0.0, None),
+            "A": (0.0, 1.0),
+        }[name]
         if rng.low < bounds[0]:
             yield ("genes", name, "low"), f"must be >= {bounds[0]:g}"
         if bounds[1] is not None and rng.high > bounds[1] + 1e-12:
             yield ("genes", name, "high"), f"must be <= {bounds[1]:.6g}"
 
-    if "altitude" in env.fitness and m.start_com()[1] <= 0:
-        yield ("environment", "fitness"), "the altitude term needs a start centre of mass above y=0"
+    if len(valid_masses) < len(m.masses) or not valid_masses:
+        return  # the centre of mass of a partly broken file means nothing
     cx, cy = m.start_com()
+    if "altitude" in env.fitness and cy <= 0:
+        yield ("environment", "fitness"), "the altitude term needs a start centre of mass above y=0"
     if env.goal.contains(cx, cy):
         yield ("environment", "goal"), "the centre of mass starts inside the goal"
 
@@ -381,7 +399,9 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
         try:
             text = text.decode("utf-8")
         except UnicodeDecodeError as e:
-            raise MorphologyError(source, [Problem(path="", message=f"not UTF-8 text ({e})")]) from None
+            raise MorphologyError(
+                source, [Problem(path="", message=f"not UTF-8 text ({e})")]
+            ) from None
     try:
         data = json.loads(
             text, parse_constant=_reject_constants, object_pairs_hook=_no_duplicate_keys
@@ -395,14 +415,48 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
     return from_data(data, source)
 
 
+def _salvage(data: Any) -> Morphology | None:
+    """A best-effort, unvalidated model of structurally broken data, so that the cross-field
+    checks can still report their problems: entries that fail validation become None and
+    broken sections take their defaults."""
+    if not isinstance(data, dict):
+        return None
+
+    def part(model, value):
+        try:
+            return model.model_validate(value)
+        except ValidationError:
+            return None
+
+    def items(key, model):
+        value = data.get(key, [])
+        return [part(model, v) for v in value] if isinstance(value, list) else []
+
+    fields = {
+        "masses": items("masses", Mass),
+        "springs": items("springs", Spring),
+        "muscles": items("muscles", Muscle),
+    }
+    for key, model in (("environment", Environment), ("genes", Genes)):
+        fields[key] = part(model, data.get(key, {})) or model()
+    return Morphology.model_construct(**fields)
+
+
 def from_data(data: Any, source: str = "<data>") -> Morphology:
     """Validate already-parsed JSON data."""
     try:
         return Morphology.model_validate(data)
     except ValidationError as e:
-        raise MorphologyError(source, _problems_from(e)) from None
+        problems = _problems_from(e)
     except RecursionError:
         raise MorphologyError(source, [Problem(path="", message="nested too deeply")]) from None
+    salvaged = _salvage(data)
+    if salvaged is not None:
+        known = {p.path for p in problems}
+        for loc, message in _semantic_problems(salvaged):
+            if _json_path(loc) not in known:
+                problems.append(Problem(path=_json_path(loc), message=message))
+    raise MorphologyError(source, problems)
 
 
 def load(path: str | Path) -> Morphology:
@@ -416,7 +470,9 @@ def load(path: str | Path) -> Morphology:
     except IsADirectoryError:
         raise MorphologyError(source, [Problem(path="", message="is a directory")]) from None
     except OSError as e:
-        raise MorphologyError(source, [Problem(path="", message=f"cannot read: {e.strerror}")]) from None
+        raise MorphologyError(
+            source, [Problem(path="", message=f"cannot read: {e.strerror}")]
+        ) from None
     return loads(raw, source)
 
 

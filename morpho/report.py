@@ -113,7 +113,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
 
 
 def plot_fitness(result: EvolutionResult, path: Path) -> None:
-    """Best and mean fitness per generation (with the population's spread), like Figs 5, 6, 8, 10."""
+    """Best and mean fitness per generation with the population's spread (Figs 5, 6, 8, 10)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -9,7 +9,8 @@ Blow-up criteria, checked at every sample (a blow-up ends the trial with `blowup
 raises out of a trial):
 - ``non_finite``: a position is NaN or infinite;
 - ``left_field``: a mass left the field box (or fell through the floor by more than 1 m);
-- ``stretch``: an edge with k > 0 grew beyond `stretch_limit` times its largest rest length.
+- ``stretch``: an edge with k > 0 grew beyond `stretch_limit` times its largest rest length;
+- ``engine_error``: the engine raised (e.g. a value beyond its float32 range).
 """
 
 from __future__ import annotations
@@ -118,7 +119,7 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
     dt = settings.numerics.dt
     n_steps = max(1, round(trial_time / dt))
     every = max(1, round(settings.sample_interval / dt))
-    world = get_engine(settings.engine).build(scene, settings.numerics)
+    engine = get_engine(settings.engine)
 
     n_springs = scene.n_springs
     if len(scene.active):
@@ -147,49 +148,51 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
         max_rest[n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
     stretch_sq = (settings.stretch_limit * max_rest) ** 2
 
-    pos = world.positions()
+    pos = scene.positions
     com = masses @ pos
     start_com = (float(com[0]), float(com[1]))
     start_distance = goal.distance(*start_com)
     min_distance = start_distance
     max_height = start_com[1]
+    cx, cy = start_com
     goal_time = blowup = blowup_time = None
     times, frames = ([0.0], [pos]) if settings.record else (None, None)
 
     step = 0
-    while step < n_steps:
-        n = min(every, n_steps - step)
-        world.advance(n, table[step : step + n] if table is not None else None)
-        step += n
-        t = step * dt
-        pos = world.positions()
-        if settings.record:
-            times.append(t)
-            frames.append(pos)
-        if not np.isfinite(pos).all():
-            blowup = "non_finite"
-        elif (pos < lo).any() or (pos > hi).any():
-            blowup = "left_field"
-        elif check_stretch:
-            d = pos[ej] - pos[ei]
-            if ((d * d).sum(axis=1) > stretch_sq).any():
-                blowup = "stretch"
-        if blowup:
-            blowup_time = t
-            break
-        com = masses @ pos
-        cx, cy = float(com[0]), float(com[1])
-        max_height = max(max_height, cy)
-        dist = goal.distance(cx, cy)
-        min_distance = min(min_distance, dist)
-        if dist == 0.0:
-            goal_time = t
-            break
+    try:
+        world = engine.build(scene, settings.numerics)
+        while step < n_steps:
+            n = min(every, n_steps - step)
+            world.advance(n, table[step : step + n] if table is not None else None)
+            step += n
+            t = step * dt
+            pos = world.positions()
+            if settings.record:
+                times.append(t)
+                frames.append(pos)
+            if not np.isfinite(pos).all():
+                blowup = "non_finite"
+            elif (pos < lo).any() or (pos > hi).any():
+                blowup = "left_field"
+            elif check_stretch:
+                d = pos[ej] - pos[ei]
+                if ((d * d).sum(axis=1) > stretch_sq).any():
+                    blowup = "stretch"
+            if blowup:
+                blowup_time = t
+                break
+            com = masses @ pos
+            cx, cy = float(com[0]), float(com[1])
+            max_height = max(max_height, cy)
+            dist = goal.distance(cx, cy)
+            min_distance = min(min_distance, dist)
+            if dist == 0.0:
+                goal_time = t
+                break
+    except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
+        blowup, blowup_time = "engine_error", step * dt
 
-    if blowup:
-        final = (math.nan, math.nan)
-    else:
-        final = (cx, cy) if step > 0 else start_com
+    final = (math.nan, math.nan) if blowup else (cx, cy)
     return TrialResult(
         trial_time=trial_time,
         duration=step * dt,

@@ -24,17 +24,24 @@ class Numerics:
     """Integration settings. Each engine reads the knobs it has and ignores the others.
 
     dt: time step [s]; velocity_iterations, position_iterations: Box2D 2.3 solver iterations;
-    substeps: sub-steps per step (Box2D 3.x).
+    substeps: sub-steps per step (Box2D 3.x); reference_max_step: largest internal RK4 step
+    [s] of the reference engine (it takes ceil(dt / reference_max_step) per step).
     """
 
     dt: float = 1.0 / 60.0
     velocity_iterations: int = 8
     position_iterations: int = 3
     substeps: int = 4
+    reference_max_step: float = 1.0 / 480.0
 
     def __post_init__(self) -> None:
         if not (self.dt > 0 and np.isfinite(self.dt)):
             raise ValueError(f"time step must be a positive number of seconds, got {self.dt}")
+        if not (self.reference_max_step > 0 and np.isfinite(self.reference_max_step)):
+            raise ValueError(
+                f"reference_max_step must be a positive number of seconds, got "
+                f"{self.reference_max_step}"
+            )
         for name in ("velocity_iterations", "position_iterations", "substeps"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -67,6 +74,7 @@ class EngineUnavailable(RuntimeError):
 #: Engine name -> module defining `ENGINE`.
 ENGINES: dict[str, str] = {
     "box2d": "morpho.engines.box2d23",
+    "reference": "morpho.engines.reference",
     "box2d3": "morpho.engines.box2d3",
 }
 

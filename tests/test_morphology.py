@@ -1,0 +1,236 @@
+"""The morphology loader: every bad-input class of the issue is rejected with its JSON path."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+
+import pydantic
+import pytest
+
+import morpho
+from morpho import morphology as mm
+
+QUAD = json.loads(morpho.bundled.resolve("quadruped").read_text())
+
+
+def mutated(fn) -> dict:
+    data = copy.deepcopy(QUAD)
+    fn(data)
+    return data
+
+
+def problems_of(data) -> list[str]:
+    with pytest.raises(mm.MorphologyError) as info:
+        mm.from_data(data, "robot.json")
+    return [str(p) for p in info.value.problems]
+
+
+def _set(path, value):
+    def fn(d):
+        *head, last = path
+        for key in head:
+            d = d[key]
+        d[last] = value
+
+    return fn
+
+
+CASES = {
+    "unknown field": (_set(("masses", 0, "colour"), "red"), "$.masses[0].colour: unknown field"),
+    "unknown top-level field": (_set(("gravity",), [0, -9.81]), "$.gravity: unknown field"),
+    "duplicate id": (_set(("masses", 3, "id"), 1), "$.masses[3].id: duplicate mass id 1"),
+    "spring to missing mass": (_set(("springs", 2, "b"), 99), "$.springs[2].b: no mass with id 99"),
+    "muscle to missing mass": (_set(("muscles", 5, "a"), 42), "$.muscles[5].a: no mass with id 42"),
+    "self-loop": (
+        _set(("springs", 0), {"a": 5, "b": 5}),
+        "$.springs[0]: connects mass 5 to itself",
+    ),
+    "duplicated spring": (
+        _set(("springs", 1), {"a": 6, "b": 5}),
+        "$.springs[1]: duplicates springs[0]",
+    ),
+    "spring duplicating a muscle": (
+        lambda d: d["springs"].append({"a": 6, "b": 1}),
+        "$.muscles[0]: duplicates springs[14]",
+    ),
+    "coincident masses": (
+        _set(("masses", 4, "position"), [0.55, 0.6]),
+        "$.masses[5].position: coincides with masses[4]",
+    ),
+    "zero-length spring": (
+        _set(("masses", 4, "position"), [0.55, 0.6]),
+        "has zero rest length",
+    ),
+    "negative mass": (
+        _set(("masses", 2, "mass"), -1.0),
+        "$.masses[2].mass: Input should be greater than 0",
+    ),
+    "zero radius": (
+        _set(("masses", 2, "radius"), 0),
+        "$.masses[2].radius: Input should be greater",
+    ),
+    "negative k": (
+        _set(("spring_constant",), -3),
+        "$.spring_constant: Input should be greater than or equal to 0",
+    ),
+    "T < 0": (
+        _set(("oscillator", "period"), -1),
+        "$.oscillator.period: Input should be greater than or equal to 0",
+    ),
+    "R above 1": (
+        _set(("muscles", 0, "amplitude"), 1.5),
+        "$.muscles[0].amplitude: Input should be less than or equal to 1",
+    ),
+    "R below 0": (_set(("muscles", 7, "amplitude"), -0.1), "$.muscles[7].amplitude"),
+    "A above 1": (_set(("oscillator", "amplitude"), 2), "$.oscillator.amplitude"),
+    "phase above 2 pi": (_set(("muscles", 0, "phase"), 7.0), "$.muscles[0].phase"),
+    "negative drag": (_set(("environment", "drag"), -0.5), "$.environment.drag"),
+    "restitution above 1": (
+        _set(("environment", "floor", "restitution"), 1.5),
+        "$.environment.floor.restitution",
+    ),
+    "gene range low > high": (
+        _set(("genes",), {"k": {"low": 10, "high": 1}}),
+        "$.genes.k: low 10.0 is above high 1.0",
+    ),
+    "gene range outside domain": (
+        _set(("genes",), {"R": {"low": 0, "high": 2}}),
+        "$.genes.R.high: must be <= 1",
+    ),
+    "mass below the floor": (
+        _set(("masses", 0, "position"), [0.55, 0.01]),
+        "$.masses[0].position: mass 1 is below the floor",
+    ),
+    "mass outside the field": (
+        _set(("masses", 9, "position"), [-20, 0.9]),
+        "$.masses[9].position: mass 10 starts outside the field",
+    ),
+    "field box inverted": (
+        _set(("environment", "field", "x_min"), 9),
+        "$.environment.field.x_min: x_min must be below x_max",
+    ),
+    "wrong type": (
+        _set(("masses", 0, "mass"), "heavy"),
+        "$.masses[0].mass: Input should be a valid number",
+    ),
+    "position of wrong length": (
+        _set(("masses", 0, "position"), [1, 2, 3]),
+        "$.masses[0].position",
+    ),
+    "no masses": (_set(("masses",), []), "$.masses: List should have at least 1 item"),
+    "unknown fitness term": (
+        _set(("environment", "fitness"), ["speed"]),
+        "$.environment.fitness[0]",
+    ),
+    "trial time zero": (_set(("environment", "trial_time"), 0), "$.environment.trial_time"),
+    "start inside goal": (
+        _set(("environment", "goal"), {"x_min": -1, "x_max": 8, "y_min": -1, "y_max": 10}),
+        "$.environment.goal: the centre of mass starts inside the goal",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_bad_input_is_rejected_with_its_path(case):
+    fn, expected = CASES[case]
+    problems = problems_of(mutated(fn))
+    assert any(expected in p for p in problems), problems
+
+
+def test_every_problem_is_reported_at_once():
+    def fn(d):
+        d["masses"][3]["id"] = 1
+        d["springs"][2]["b"] = 99
+        d["muscles"][0]["a"] = d["muscles"][0]["b"]
+
+    problems = problems_of(mutated(fn))
+    assert len(problems) >= 3
+    assert any(p.startswith("$.masses[3].id") for p in problems)
+    assert any(p.startswith("$.springs[2].b") for p in problems)
+    assert any(p.startswith("$.muscles[0]:") for p in problems)
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ('{"masses": [', "invalid JSON"),
+        ('{"masses": [{"id": 1, "position": [0, NaN], "mass": 1}]}', "NaN is not valid JSON"),
+        (
+            '{"masses": [{"id": 1, "position": [0, 1], "mass": Infinity}]}',
+            "Infinity is not valid JSON",
+        ),
+        ('{"masses": [], "masses": []}', "duplicate key 'masses'"),
+        ("[1, 2]", "Input should be a valid dictionary"),
+        ("[" * 100000 + "]" * 100000, "invalid JSON"),
+        ('{"masses": [{"id": 1, "position": [0, 1], "mass": 1e999}]}', "finite number"),
+    ],
+)
+def test_unparseable_text_gives_one_clear_problem(text, expected):
+    with pytest.raises(mm.MorphologyError) as info:
+        mm.loads(text, "x.json")
+    assert expected in str(info.value)
+    assert str(info.value).startswith("x.json: ")
+
+
+def test_non_utf8_bytes():
+    with pytest.raises(mm.MorphologyError, match="not UTF-8"):
+        mm.loads(b'{"name": "\xff"}', "x.json")
+
+
+def test_missing_file_and_directory(tmp_path):
+    with pytest.raises(mm.MorphologyError, match="no such file"):
+        mm.load(tmp_path / "nope.json")
+    with pytest.raises(mm.MorphologyError, match="is a directory"):
+        mm.load(tmp_path)
+
+
+def test_round_trip_and_frozen(quadruped):
+    again = mm.loads(mm.dumps(quadruped))
+    assert again == quadruped
+    with pytest.raises(pydantic.ValidationError, match="frozen"):
+        quadruped.spring_constant = 3.0
+
+
+def test_quadruped_is_the_robot_of_fig_2(quadruped):
+    assert [m.id for m in quadruped.masses] == list(range(1, 11))
+    muscles = {frozenset((m.a, m.b)) for m in quadruped.muscles}
+    assert muscles == {
+        frozenset(p) for p in [(1, 6), (1, 7), (2, 6), (2, 7), (3, 8), (3, 9), (4, 8), (4, 9)]
+    }
+    springs = {frozenset((s.a, s.b)) for s in quadruped.springs}
+    body = range(5, 11)
+    expected = {frozenset((a, b)) for a in body for b in body if a < b} - {frozenset((6, 9))}
+    assert springs == expected and len(springs) == 14
+
+
+def test_schema_is_valid_json_schema():
+    jsonschema = pytest.importorskip("jsonschema")
+    schema = mm.schema()
+    jsonschema.Draft202012Validator.check_schema(schema)
+    jsonschema.validate(QUAD, schema)
+    assert "masses" in schema["required"]
+
+
+def test_default_genes_are_table_2(quadruped):
+    layout = morpho.GenomeLayout.of(quadruped)
+    assert layout.size == 19
+    assert layout.names[:8] == tuple(f"phi{i}" for i in range(1, 9))
+    assert layout.names[-3:] == ("k", "T", "A")
+    assert layout.high[:8] == pytest.approx([2 * math.pi] * 8)
+    assert list(layout.high[-3:]) == [125, 60, 1]
+
+
+def test_experiment_3_fixes_table_4(quadruped):
+    m = morpho.apply_experiment(quadruped, 3)
+    layout = morpho.GenomeLayout.of(m)
+    assert layout.size == 16
+    p = layout.decode(layout.low)
+    assert (p.k, p.T, p.A) == (125.0, 6.0, 0.3)
+    assert m.environment.fitness == ("distance", "altitude")
+    assert morpho.apply_experiment(quadruped, 4).environment.fitness == (
+        "distance",
+        "altitude",
+        "time",
+    )
