@@ -1,0 +1,343 @@
+"""Box2D 2.3 vs Box2D 3.1: speed, accuracy and stability of morpho's two Box2D engines.
+
+A benchmark script, not a test: it prints tables and writes CSV files to benchmarks/results/.
+
+    python benchmarks/engines_box2d3.py speed       # us per 1/60 s step, driven quadruped
+    python benchmarks/engines_box2d3.py accuracy    # error at the default step vs converged runs
+    python benchmarks/engines_box2d3.py stability   # k and mass-ratio sweep at dt = 1/60 s
+    python benchmarks/engines_box2d3.py all
+
+Configurations: Box2D 2.3 with 8/3 and 4/2 velocity/position iterations, Box2D 3.1 with 1, 2, 4
+and 8 substeps. Each measurement is short (well under a minute in all) so that it can run on a
+shared machine; speed figures are the median of `--repeats` runs (one core, no threads).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+import morpho
+from morpho.engines import ENGINES, Numerics, get_engine
+from morpho.genome import Parameters
+from morpho.morphology import Morphology, from_data
+from morpho.oscillator import step_rest_lengths
+from morpho.scene import Scene, build_scene
+from morpho.trial import TrialSettings, run_scene
+
+RESULTS = Path(__file__).parent / "results"
+DT = 1.0 / 60.0
+G = 9.81
+
+#: (label, engine, numerics at the default step)
+CONFIGS: list[tuple[str, str, Numerics]] = [
+    ("box2d 8/3", "box2d", Numerics(velocity_iterations=8, position_iterations=3)),
+    ("box2d 4/2", "box2d", Numerics(velocity_iterations=4, position_iterations=2)),
+    ("box2d3 1 sub", "box2d3", Numerics(substeps=1)),
+    ("box2d3 2 sub", "box2d3", Numerics(substeps=2)),
+    ("box2d3 4 sub", "box2d3", Numerics(substeps=4)),
+    ("box2d3 8 sub", "box2d3", Numerics(substeps=8)),
+]
+#: Converged run of each engine: an effective step of dt/128 (Box2D 2.3 at dt/128; Box2D 3.1 at
+#: dt/32 with 4 substeps), and the reference engine's RK4 at an internal step of dt/32.
+CONVERGED: dict[str, Numerics] = {
+    "box2d": Numerics(dt=DT / 128),
+    "box2d3": Numerics(dt=DT / 32, substeps=4),
+    "reference": Numerics(dt=DT, reference_max_step=DT / 32),
+}
+
+
+# Scenes -----------------------------------------------------------------------------------------
+def _edit(morphology: Morphology, edit: Callable[[dict], None]) -> Morphology:
+    data = morphology.model_dump()
+    edit(data)
+    return from_data(data)
+
+
+def driven_params(robot: Morphology) -> Parameters:
+    """Experiment 3's k, T, A with every muscle driven: R = 0.6, phases spread over 2 pi."""
+    n = len(robot.muscles)
+    return replace(
+        Parameters.of(robot),
+        amplitude=np.full(n, 0.6),
+        phase=np.linspace(0.0, 2 * math.pi, n, endpoint=False),
+    )
+
+
+def quadruped_scene(floor: bool = True, gravity: bool = True) -> Scene:
+    """The driven quadruped of experiment 3 (k = 125 N/m, T = 6 s, A = 0.3)."""
+    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
+
+    def edit(d: dict) -> None:
+        d["environment"]["floor"]["enabled"] = floor
+        if not gravity:
+            d["environment"]["gravity"] = [0.0, 0.0]
+
+    robot = _edit(robot, edit)
+    return build_scene(robot, driven_params(robot))
+
+
+def hanging_morphology(k: float, m: float, zeta: float) -> Morphology:
+    """A mass m [kg] 0.5 m below a fixed anchor on one spring (k [N/m], damping ratio zeta)."""
+    return from_data(
+        {
+            "masses": [
+                {"id": 1, "position": [0, 2.0], "mass": 1.0, "fixed": True},
+                {"id": 2, "position": [0, 1.5], "mass": m},
+            ],
+            "springs": [{"a": 1, "b": 2}],
+            "spring_constant": k,
+            "damping_ratio": zeta,
+            "environment": {
+                "floor": {"enabled": False},
+                "field": {"x_min": -1e3, "x_max": 1e3, "y_min": -1e3, "y_max": 1e3},
+                "fitness": ["distance"],
+            },
+        }
+    )
+
+
+def chain_morphology(k: float, ratio: float) -> Morphology:
+    """Anchor - light mass 1/ratio kg - heavy mass 1 kg, hanging, springs k, damping ratio 0.1."""
+    return from_data(
+        {
+            "masses": [
+                {"id": 1, "position": [0, 2.0], "mass": 1.0, "fixed": True},
+                {"id": 2, "position": [0, 1.5], "mass": 1.0 / ratio},
+                {"id": 3, "position": [0, 1.0], "mass": 1.0},
+            ],
+            "springs": [{"a": 1, "b": 2}, {"a": 2, "b": 3}],
+            "spring_constant": k,
+            "damping_ratio": 0.1,
+            "environment": {
+                "floor": {"enabled": False},
+                "field": {"x_min": -1e3, "x_max": 1e3, "y_min": -1e4, "y_max": 1e3},
+                "fitness": ["distance"],
+            },
+        }
+    )
+
+
+def light_feet_quadruped(k: float, ratio: float) -> Scene:
+    """Experiment 3's quadruped standing still (R = 0) with k [N/m] and feet of 0.15/ratio kg
+    (the body masses are 0.15 kg)."""
+    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
+
+    def edit(d: dict) -> None:
+        for mass in d["masses"][:4]:
+            mass["mass"] = 0.15 / ratio
+        d["spring_constant"] = k
+
+    return build_scene(_edit(robot, edit))
+
+
+def max_omega_h(scene: Scene, dt: float) -> float:
+    """Largest sqrt(k / m_eff) * dt over the scene's edges [-]."""
+    return float(np.sqrt(scene.stiffness / scene.effective_masses).max() * dt)
+
+
+# Speed ------------------------------------------------------------------------------------------
+def speed(repeats: int, steps: int) -> list[dict]:
+    """us per step of the world's own step loop (muscle lengths precomputed, as in a trial), and
+    of a whole `run_scene` trial (sampling, blow-up checks) on the same scene."""
+    scene = quadruped_scene()
+    a = scene.active
+    table = step_rest_lengths(
+        scene.rest_lengths[scene.n_springs :][a],
+        scene.muscle_R[a],
+        scene.muscle_phi[a],
+        scene.A,
+        scene.T,
+        DT,
+        steps,
+    ).tolist()
+    rows = []
+    for label, engine, numerics in CONFIGS:
+        step_us, trial_us = [], []
+        for _ in range(repeats):
+            world = get_engine(engine).build(scene, numerics)
+            t0 = time.perf_counter()
+            world.advance(steps, table)
+            step_us.append((time.perf_counter() - t0) / steps * 1e6)
+            settings = TrialSettings(engine=engine, numerics=numerics)
+            t0 = time.perf_counter()
+            result = run_scene(scene, steps * DT, settings)
+            trial_us.append((time.perf_counter() - t0) / steps * 1e6)
+            assert result.blowup is None, (label, result.blowup)
+        rows.append(
+            {
+                "config": label,
+                "us_per_step_median": round(statistics.median(step_us), 2),
+                "us_per_step_min": round(min(step_us), 2),
+                "trial_us_per_step_median": round(statistics.median(trial_us), 2),
+                "repeats": repeats,
+                "steps": steps,
+            }
+        )
+    return rows
+
+
+# Accuracy ---------------------------------------------------------------------------------------
+def _trajectory(scene: Scene, engine: str, numerics: Numerics, trial_time: float) -> np.ndarray:
+    """Positions sampled every 0.1 s, shape (n_samples, n_masses, 2) [m]."""
+    settings = TrialSettings(
+        engine=engine, numerics=numerics, record=True, sample_interval=0.1, stretch_limit=1e9
+    )
+    result = run_scene(scene, trial_time, settings)
+    assert result.blowup is None, (engine, numerics, result.blowup)
+    return result.trajectory
+
+
+def hanging_exact(t: np.ndarray, k: float, m: float, zeta: float) -> np.ndarray:
+    """y(t) [m] of the hanging mass released at rest at its rest length (underdamped)."""
+    w0 = math.sqrt(k / m)
+    wd = w0 * math.sqrt(1 - zeta * zeta)
+    s = m * G / k
+    decay = np.exp(-zeta * w0 * t) * (np.cos(wd * t) + zeta * w0 / wd * np.sin(wd * t))
+    return 1.5 - s * (1 - decay)
+
+
+def accuracy() -> list[dict]:
+    """Max position error [m] at dt = 1/60 s over the run for
+    - the contact-free driven quadruped (gravity 0, floor off), 6 s = one muscle period, against
+      the same engine's converged run and, if registered, the reference engine (`CONVERGED`);
+    - the hanging spring (m = 0.1 kg, k = 125 N/m, zeta = 0.1: omega h = 0.59), 2 s, against
+      the closed form, as a fraction of the static extension s = m g / k."""
+    rows = []
+
+    def row(scene: str, config: str, metric: str, value: float) -> None:
+        rows.append({"scene": scene, "config": config, "metric": metric, "value": f"{value:.3g}"})
+
+    quad = quadruped_scene(floor=False, gravity=False)
+    engines = ["box2d", "box2d3"] + (["reference"] if "reference" in ENGINES else [])
+    converged = {e: _trajectory(quad, e, CONVERGED[e], 6.0) for e in engines}
+    for label, engine, numerics in CONFIGS:
+        coarse = _trajectory(quad, engine, numerics, 6.0)
+        for against in (engine, "reference"):
+            if against in converged:
+                err = np.linalg.norm(coarse - converged[against], axis=-1).max()
+                row("quadruped, no contact", label, f"max |x - x_converged({against})| [m]", err)
+    for a, b in [("box2d", "box2d3"), ("box2d", "reference"), ("box2d3", "reference")]:
+        if b in converged:
+            err = np.linalg.norm(converged[a] - converged[b], axis=-1).max()
+            row("quadruped, no contact", f"converged {a} vs {b}", "max |x_a - x_b| [m]", err)
+
+    k, m, zeta = 125.0, 0.1, 0.1
+    hanging = build_scene(hanging_morphology(k, m, zeta))
+    exact = hanging_exact(np.arange(21) * 0.1, k, m, zeta)
+    metric = "max |y - y_exact| / (m g / k)"
+    for label, engine, numerics in CONFIGS:
+        y = _trajectory(hanging, engine, numerics, 2.0)[:, 1, 1]
+        row("hanging spring", label, metric, np.abs(y - exact).max() / (m * G / k))
+    for engine in engines:
+        y = _trajectory(hanging, engine, CONVERGED[engine], 2.0)[:, 1, 1]
+        row("hanging spring", f"converged {engine}", metric, np.abs(y - exact).max() / (m * G / k))
+    return rows
+
+
+# Stability --------------------------------------------------------------------------------------
+K_SWEEP = [125.0, 1250.0, 12500.0]
+RATIO_SWEEP = [1.0, 10.0, 100.0, 1000.0]
+
+
+def _run(scene: Scene, engine: str, numerics: Numerics, trial_time: float):
+    settings = TrialSettings(engine=engine, numerics=numerics, record=True, sample_interval=0.1)
+    return run_scene(scene, trial_time, settings)
+
+
+def stability() -> list[dict]:
+    """dt = 1/60 s, 10 s, for k in K_SWEEP and mass ratios in RATIO_SWEEP:
+    - chain: anchor - light mass - heavy mass; stable = no blow-up flag and the heavy mass's
+      final height within 5 % of the static equilibrium's drop (k (y0 - y) = (2 M + m) g);
+    - quadruped with light feet, muscles still, on the floor; stable = no blow-up flag and every
+      mass slower than 0.01 m/s at the end (at rest, no jitter)."""
+    rows = []
+    for label, engine, numerics in CONFIGS:
+        for k in K_SWEEP:
+            for ratio in RATIO_SWEEP:
+                chain = build_scene(chain_morphology(k, ratio))
+                result = _run(chain, engine, numerics, 10.0)
+                m_light = 1.0 / ratio
+                drop = ((1.0 + m_light) * G + 1.0 * G) / k
+                final_y = result.trajectory[-1, 2, 1]
+                err = abs((1.0 - final_y) - drop) / drop if result.blowup is None else math.inf
+                rows.append(
+                    {
+                        "config": label,
+                        "scene": "chain",
+                        "k": k,
+                        "mass_ratio": ratio,
+                        "omega_h": round(max_omega_h(chain, numerics.dt), 3),
+                        "blowup": result.blowup or "",
+                        "error": float(f"{err:.3g}"),
+                        "stable": result.blowup is None and err < 0.05,
+                    }
+                )
+                quad = light_feet_quadruped(k, ratio)
+                result = _run(quad, engine, numerics, 10.0)
+                world_speed = math.inf
+                if result.blowup is None:
+                    last = result.trajectory[-2:]
+                    world_speed = float(np.linalg.norm(last[1] - last[0], axis=-1).max() / 0.1)
+                rows.append(
+                    {
+                        "config": label,
+                        "scene": "quadruped, light feet",
+                        "k": k,
+                        "mass_ratio": ratio,
+                        "omega_h": round(max_omega_h(quad, numerics.dt), 3),
+                        "blowup": result.blowup or "",
+                        "error": float(f"{world_speed:.3g}"),
+                        "stable": result.blowup is None and world_speed < 0.01,
+                    }
+                )
+    return rows
+
+
+# Output -----------------------------------------------------------------------------------------
+def write(name: str, rows: list[dict]) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"engines_box2d3_{name}.csv"
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def show(rows: list[dict]) -> None:
+    keys = list(rows[0])
+    widths = [max(len(str(k)), *(len(str(r[k])) for r in rows)) for k in keys]
+    print("  ".join(str(k).ljust(w) for k, w in zip(keys, widths, strict=True)))
+    for r in rows:
+        print("  ".join(str(r[k]).ljust(w) for k, w in zip(keys, widths, strict=True)))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("what", choices=["speed", "accuracy", "stability", "all"])
+    parser.add_argument("--repeats", type=int, default=7, help="speed: repeats (median)")
+    parser.add_argument("--steps", type=int, default=3000, help="speed: steps per repeat")
+    args = parser.parse_args()
+    jobs = {
+        "speed": lambda: speed(args.repeats, args.steps),
+        "accuracy": accuracy,
+        "stability": stability,
+    }
+    for name, job in jobs.items():
+        if args.what in (name, "all"):
+            rows = job()
+            print(f"\n# {name} -> {write(name, rows)}")
+            show(rows)
+
+
+if __name__ == "__main__":
+    main()
