@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 import morpho
-from morpho.engines import ENGINES, Numerics, get_engine
+from morpho.engines import Numerics, get_engine
 from morpho.genome import Parameters
 from morpho.morphology import Morphology, from_data
 from morpho.oscillator import step_rest_lengths
@@ -205,6 +205,15 @@ def hanging_exact(t: np.ndarray, k: float, m: float, zeta: float) -> np.ndarray:
     return 1.5 - s * (1 - decay)
 
 
+def _available(engine: str) -> bool:
+    """Whether `engine` is registered and importable (the reference engine is optional here)."""
+    try:
+        get_engine(engine)
+    except (ValueError, ImportError):
+        return False
+    return True
+
+
 def accuracy() -> list[dict]:
     """Max position error [m] at dt = 1/60 s over the run for
     - the contact-free driven quadruped (gravity 0, floor off), 6 s = one muscle period, against
@@ -217,7 +226,7 @@ def accuracy() -> list[dict]:
         rows.append({"scene": scene, "config": config, "metric": metric, "value": f"{value:.3g}"})
 
     quad = quadruped_scene(floor=False, gravity=False)
-    engines = ["box2d", "box2d3"] + (["reference"] if "reference" in ENGINES else [])
+    engines = ["box2d", "box2d3"] + (["reference"] if _available("reference") else [])
     converged = {e: _trajectory(quad, e, CONVERGED[e], 6.0) for e in engines}
     for label, engine, numerics in CONFIGS:
         coarse = _trajectory(quad, engine, numerics, 6.0)
