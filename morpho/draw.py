@@ -1,0 +1,267 @@
+"""Static pictures: a morphology drawing (`morpho show`) and a film strip of a trial.
+
+Conventions shared with the animations (`animate`) and the HTML player (`player`):
+- world coordinates in metres, y up, the floor is y = 0;
+- springs are thin dark-grey lines, muscles thick lines coloured by their strain
+  l / L0 - 1 (current length over the muscle's rest length L0): blue = contracted,
+  grey = at rest, red = stretched, saturating at +-`STRAIN_SCALE`;
+- masses are discs of their contact radius (fixed masses ringed in black), the centre of mass
+  a black cross.
+
+matplotlib is imported inside the functions, never at `import morpho`.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .genome import Parameters
+from .morphology import Morphology
+from .report import atomic_write
+from .scene import Scene, build_scene
+from .trial import TrialResult, TrialSettings, run_trial
+
+__all__ = [
+    "MASS_COLOUR",
+    "MUSCLE_COLOURS",
+    "SPRING_COLOUR",
+    "STRAIN_SCALE",
+    "film_strip",
+    "muscle_colours",
+    "muscle_strain",
+    "record_trial",
+    "show",
+    "strip_times",
+]
+
+#: Strain |l / L0 - 1| at which a muscle's colour saturates.
+STRAIN_SCALE = 0.3
+MASS_COLOUR = (31, 90, 200)
+SPRING_COLOUR = (90, 90, 90)
+#: Muscle colour at strain -STRAIN_SCALE, 0, +STRAIN_SCALE (linear in between).
+MUSCLE_COLOURS = ((40, 110, 255), (170, 170, 170), (230, 40, 40))
+GOAL_COLOUR = (120, 200, 120)
+FLOOR_COLOUR = (120, 90, 60)
+#: Sampling period [s] of the trials drawn and animated (30 frames per second).
+SAMPLE_INTERVAL = 1.0 / 30.0
+
+
+def record_trial(
+    morphology: Morphology,
+    params: Parameters | None = None,
+    trial_time: float | None = None,
+    engine: str = "box2d",
+) -> TrialResult:
+    """Run one trial recording the state every `SAMPLE_INTERVAL` seconds."""
+    settings = TrialSettings(
+        engine=engine, record=True, sample_interval=SAMPLE_INTERVAL, trial_time=trial_time
+    )
+    return run_trial(morphology, params, settings)
+
+
+def muscle_strain(scene: Scene, positions: np.ndarray) -> np.ndarray:
+    """Strain l / L0 - 1 of every muscle, shape (n_muscles,), for positions (n_masses, 2)."""
+    e = scene.edges[scene.n_springs :]
+    length = np.linalg.norm(positions[e[:, 1]] - positions[e[:, 0]], axis=1)
+    return length / scene.rest_lengths[scene.n_springs :] - 1.0
+
+
+def muscle_colours(strain: np.ndarray) -> np.ndarray:
+    """RGB colours (n, 3) in 0-255 for muscle strains (see `MUSCLE_COLOURS`)."""
+    s = np.clip(np.asarray(strain, dtype=float) / STRAIN_SCALE, -1.0, 1.0)[:, None]
+    lo, mid, hi = (np.array(c, dtype=float) for c in MUSCLE_COLOURS)
+    return np.where(s < 0, mid + (mid - lo) * s, mid + (hi - mid) * s)
+
+
+def _rgb(c: tuple[int, int, int] | np.ndarray) -> tuple[float, float, float]:
+    return tuple(float(v) / 255.0 for v in c)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    _pyplot().close(fig)
+    atomic_write(Path(path), buf.getvalue())
+
+
+def _draw_floor_goal(ax, scene: Scene, x_lo: float, x_hi: float, y_lo: float, y_hi: float):
+    g = scene.goal
+    if g.x_max > x_lo and g.x_min < x_hi:
+        ax.axvspan(max(g.x_min, x_lo), min(g.x_max, x_hi), color=_rgb(GOAL_COLOUR), alpha=0.25,
+                   lw=0)
+    if scene.floor and y_lo < 0:
+        ax.axhspan(y_lo, 0, color=_rgb(FLOOR_COLOUR), alpha=0.25, lw=0)
+        ax.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
+
+
+def _draw_body(ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: float = 1.0):
+    from matplotlib.collections import LineCollection
+    from matplotlib.patches import Circle
+
+    e = scene.edges
+    segs = np.stack([pos[e[:, 0]], pos[e[:, 1]]], axis=1)
+    ns = scene.n_springs
+    ax.add_collection(LineCollection(segs[:ns], colors=[_rgb(SPRING_COLOUR)], linewidths=lw))
+    colours = [_rgb(c) for c in muscle_colours(muscle_strain(scene, pos))]
+    ax.add_collection(LineCollection(segs[ns:], colors=colours, linewidths=3 * lw, zorder=2))
+    for (x, y), r, fixed in zip(pos, scene.radii, scene.fixed, strict=True):
+        ax.add_patch(Circle((x, y), r, fc=_rgb(MASS_COLOUR), ec="black" if fixed else "none",
+                            lw=2 * lw, zorder=3))
+    com = scene.masses @ pos / scene.masses.sum()
+    ax.plot(*com, marker="x", color="black", ms=6 * lw, mew=1.5 * lw, zorder=4)
+    return segs
+
+
+def show(morphology: Morphology, path: Path, params: Parameters | None = None) -> None:
+    """Draw a morphology to a PNG: the whole field with the goal, and a close-up of the robot
+    with masses numbered by their file ids and muscles by their index (phi_i, R_i)."""
+    plt = _pyplot()
+    from matplotlib.lines import Line2D
+
+    scene = build_scene(morphology, params)
+    pos = scene.positions
+    env = morphology.environment
+    fig, (ax_f, ax_r) = plt.subplots(
+        1, 2, figsize=(11, 5), dpi=110, gridspec_kw={"width_ratios": [1, 1.3]}
+    )
+    f = env.field
+    ax_f.add_patch(
+        plt.Rectangle((f.x_min, f.y_min), f.x_max - f.x_min, f.y_max - f.y_min, fill=False,
+                      ec="black", lw=1, ls="--")
+    )
+    g = env.goal
+    ax_f.add_patch(
+        plt.Rectangle((g.x_min, g.y_min), g.x_max - g.x_min, g.y_max - g.y_min,
+                      color=_rgb(GOAL_COLOUR), alpha=0.35, lw=0)
+    )
+    if scene.floor:
+        ax_f.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
+    _draw_body(ax_f, scene, pos, lw=0.5)
+    ax_f.set_xlim(f.x_min - 0.3, f.x_max + 0.3)
+    ax_f.set_ylim(f.y_min - 0.3, f.y_max + 0.3)
+    ax_f.set_aspect("equal")
+    ax_f.set_title("field (dashed) and goal (green)")
+    ax_f.set_xlabel("x [m]")
+    ax_f.set_ylabel("y [m]")
+
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    pad = 0.15 * max(hi - lo) + scene.radii.max()
+    y_lo = min(lo[1] - pad, -0.1) if scene.floor else lo[1] - pad
+    _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
+    segs = _draw_body(ax_r, scene, pos, lw=1.5)
+    for mass, (x, y), r in zip(morphology.masses, pos, scene.radii, strict=True):
+        ax_r.annotate(str(mass.id), (x, y), xytext=(x + 1.1 * r, y + 1.1 * r), fontsize=11,
+                      weight="bold", color="black", zorder=5)
+    for i, seg in enumerate(segs[scene.n_springs :]):
+        mx, my = seg.mean(axis=0)
+        ax_r.text(mx, my, f"m{i + 1}", fontsize=8, color="darkred", ha="center", va="center",
+                  bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5}, zorder=5)
+    ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax_r.set_ylim(y_lo, hi[1] + pad)
+    ax_r.set_aspect("equal")
+    ax_r.set_xlabel("x [m]")
+    ax_r.grid(alpha=0.2)
+    ax_r.set_title(
+        f"{morphology.name}: {len(morphology.masses)} masses, {len(morphology.springs)} springs, "
+        f"{len(morphology.muscles)} muscles"
+    )
+    ax_r.legend(
+        handles=[
+            Line2D([], [], color=_rgb(SPRING_COLOUR), lw=1.5, label="spring"),
+            Line2D([], [], color=_rgb(MUSCLE_COLOURS[1]), lw=4.5, label="muscle mi"),
+            Line2D([], [], color=_rgb(MASS_COLOUR), marker="o", ls="", label="mass (file id)"),
+            Line2D([], [], color="black", marker="x", ls="", label="centre of mass"),
+        ],
+        loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, fontsize=8,
+    )
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def strip_times(trial: TrialResult, frames: int) -> np.ndarray:
+    """Indices of `frames` samples evenly spread over the recorded trial, first and last
+    included."""
+    n = len(trial.times)
+    return np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
+
+
+@dataclass(frozen=True)
+class _Window:
+    width: float  # [m]
+    y_lo: float
+    y_hi: float
+
+
+def _strip_window(scene: Scene, traj: np.ndarray) -> _Window:
+    span = traj.max(axis=1) - traj.min(axis=1)  # (n, 2) body extent per sample
+    r = scene.radii.max()
+    width = float(span[:, 0].max()) + 4 * r + 0.3
+    y_lo = -0.1 if scene.floor else float(traj[..., 1].min()) - 2 * r
+    y_hi = float(traj[..., 1].max()) + 2 * r + 0.1
+    return _Window(width, y_lo, y_hi)
+
+
+def film_strip(
+    morphology: Morphology,
+    params: Parameters | None,
+    path: Path,
+    *,
+    frames: int = 8,
+    trial: TrialResult | None = None,
+    trial_time: float | None = None,
+    title: str | None = None,
+) -> TrialResult:
+    """Write a film-strip PNG: `frames` stroboscopic snapshots of one trial side by side, each
+    panel centred on the centre of mass, all at the same scale, labelled with time and x.
+
+    Runs the trial (recorded) unless `trial` is given; returns the trial drawn.
+    """
+    if trial is None:
+        trial = record_trial(morphology, params, trial_time)
+    if trial.trajectory is None:
+        raise ValueError("film_strip needs a recorded trial (TrialSettings(record=True))")
+    plt = _pyplot()
+    scene = build_scene(morphology, params)
+    traj = trial.trajectory
+    keep = np.isfinite(traj).all(axis=(1, 2))
+    idx = [i for i in strip_times(trial, frames) if keep[i]]
+    w = _strip_window(scene, traj[keep])
+    height = w.y_hi - w.y_lo
+    panel_w = 1.9
+    fig, axes = plt.subplots(
+        1, len(idx), figsize=(panel_w * len(idx), max(1.2, panel_w * height / w.width) + 0.7),
+        dpi=110, sharey=True, squeeze=False,
+    )
+    weights = scene.masses / scene.masses.sum()
+    for ax, i in zip(axes[0], idx, strict=True):
+        pos = traj[i]
+        cx = float(weights @ pos[:, 0])
+        x_lo, x_hi = cx - w.width / 2, cx + w.width / 2
+        _draw_floor_goal(ax, scene, x_lo, x_hi, w.y_lo, w.y_hi)
+        past = weights @ traj[: i + 1]
+        ax.plot(past[:, 0], past[:, 1], color="black", lw=0.6, alpha=0.5)
+        _draw_body(ax, scene, pos)
+        ax.set_xlim(x_lo, x_hi)
+        ax.set_ylim(w.y_lo, w.y_hi)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_title(f"t={trial.times[i]:.1f} s\nx={cx:.2f} m", fontsize=8)
+    axes[0][0].set_ylabel("y [m]")
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    return trial
