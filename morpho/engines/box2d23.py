@@ -1,11 +1,12 @@
 """Box2D 2.3 (PyPI `Box2D`, pybox2d) engine. The only module that imports Box2D 2.3.
 
 Mapping of the model onto Box2D (derivation in docs/physics.md):
-- each mass is a dynamic body (a static one if fixed) at its position with fixed rotation and one circle fixture of the
+- each mass is a dynamic body (static if fixed) with fixed rotation and one circle fixture of the
   mass's contact radius; density = m / (pi r^2) so that the body's mass is exactly m;
 - each spring or muscle with k > 0 is a soft b2DistanceJoint anchored at the two body centres
-  with frequency f = sqrt(k / m_eff) / (2 pi) and dampingRatio zeta = c / (2 sqrt(k m_eff)),
-  m_eff = m_a m_b / (m_a + m_b): Box2D's soft constraint then applies -k (l - L) - c dl/dt;
+  with frequency f = sqrt(k / m_eff) / (2 pi), m_eff = m_a m_b / (m_a + m_b), and a damping
+  ratio c' / (2 sqrt(k m_eff)) where c' <= c removes the numerical damping of Box2D's implicit
+  soft step (`_soft_joint`, docs/reference.md): the joint then applies -k (l - L) - c dl/dt;
 - k = 0 creates no joint at all (Box2D reads frequency 0 as a rigid rod);
 - viscous drag c [N s/m] becomes linearDamping = c / m;
 - masses collide with the floor only (collision filter), sleeping is off.
@@ -25,6 +26,23 @@ __all__ = ["ENGINE", "Box2D23World"]
 
 _MASS_CATEGORY = 0x0002
 _FLOOR_CATEGORY = 0x0001
+
+
+def _soft_joint(k: float, c: float, m_eff: float, dt: float) -> dict[str, float]:
+    """Box2D soft-joint parameters for a spring k [N/m] with axial damping c [N s/m] on its
+    effective mass m_eff [kg], at time step dt [s] (derivation in docs/reference.md).
+
+    Box2D 2.3 steps the joint's mode m x'' + c' x' + k x = 0 by linearly implicit Euler; the
+    determinant of that step is 1 / (1 + h c'/m + h^2 k/m), of the exact flow e^(-c h/m). The
+    stiffness is kept (statics stay exact) and c' is chosen to make the two equal, i.e. to cancel
+    the numerical damping (about omega h / 2 in damping ratio); when that exceeds the physical
+    damping, c' = 0 is the closest stable choice.
+    """
+    c_box = max(0.0, m_eff * math.expm1(c * dt / m_eff) / dt - dt * k)
+    return {
+        "frequencyHz": math.sqrt(k / m_eff) / (2.0 * math.pi),
+        "dampingRatio": c_box / (2.0 * math.sqrt(k * m_eff)),
+    }
 
 
 class Box2D23World:
@@ -77,8 +95,7 @@ class Box2D23World:
                     localAnchorA=(0.0, 0.0),
                     localAnchorB=(0.0, 0.0),
                     length=float(L0),
-                    frequencyHz=math.sqrt(scene.stiffness / m_eff) / (2.0 * math.pi),
-                    dampingRatio=float(c / (2.0 * math.sqrt(scene.stiffness * m_eff))),
+                    **_soft_joint(scene.stiffness, float(c), float(m_eff), self._dt),
                     collideConnected=False,
                 )
                 joints.append(joint)
