@@ -2,14 +2,16 @@
 
 A benchmark script, not a test: it prints tables and writes CSV files to benchmarks/results/.
 
-    python benchmarks/engines_box2d3.py speed       # us per 1/60 s step, driven quadruped
+    python benchmarks/engines_box2d3.py speed       # us per simulated 1/60 s, driven quadruped
     python benchmarks/engines_box2d3.py accuracy    # error at the default step vs converged runs
     python benchmarks/engines_box2d3.py stability   # k and mass-ratio sweep at dt = 1/60 s
     python benchmarks/engines_box2d3.py all
 
-Configurations: Box2D 2.3 with 8/3 and 4/2 velocity/position iterations, Box2D 3.1 with 1, 2, 4
-and 8 substeps. Each measurement is short (well under a minute in all) so that it can run on a
-shared machine; speed figures are the median of `--repeats` runs (one core, no threads).
+Configurations: Box2D 2.3 with 8/3 and 4/2 velocity/position iterations (and 8/3 at dt/2, dt/4
+for cost at equal error), Box2D 3.1 with 1, 2, 4 and 8 substeps. Speed is given in us per
+simulated 1/60 s ("frame"), so a smaller step costs proportionally more. Each measurement is
+short (well under a minute in all) so that it can run on a shared machine; speed figures are
+the median of `--repeats` runs (one core, no threads).
 """
 
 from __future__ import annotations
@@ -37,10 +39,12 @@ RESULTS = Path(__file__).parent / "results"
 DT = 1.0 / 60.0
 G = 9.81
 
-#: (label, engine, numerics at the default step)
+#: (label, engine, numerics): the default step dt = 1/60 s unless the label says otherwise
 CONFIGS: list[tuple[str, str, Numerics]] = [
     ("box2d 8/3", "box2d", Numerics(velocity_iterations=8, position_iterations=3)),
     ("box2d 4/2", "box2d", Numerics(velocity_iterations=4, position_iterations=2)),
+    ("box2d 8/3 dt/2", "box2d", Numerics(dt=DT / 2)),
+    ("box2d 8/3 dt/4", "box2d", Numerics(dt=DT / 4)),
     ("box2d3 1 sub", "box2d3", Numerics(substeps=1)),
     ("box2d3 2 sub", "box2d3", Numerics(substeps=2)),
     ("box2d3 4 sub", "box2d3", Numerics(substeps=4)),
@@ -145,41 +149,44 @@ def max_omega_h(scene: Scene, dt: float) -> float:
 
 
 # Speed ------------------------------------------------------------------------------------------
-def speed(repeats: int, steps: int) -> list[dict]:
-    """us per step of the world's own step loop (muscle lengths precomputed, as in a trial), and
-    of a whole `run_scene` trial (sampling, blow-up checks) on the same scene."""
+def speed(repeats: int, sim_time: float) -> list[dict]:
+    """us per simulated 1/60 s of the world's own step loop (muscle lengths precomputed, as in a
+    trial), and of a whole `run_scene` trial (sampling every 0.1 s, blow-up checks, world
+    building) on the same scene: the driven quadruped on the floor."""
     scene = quadruped_scene()
     a = scene.active
-    table = step_rest_lengths(
-        scene.rest_lengths[scene.n_springs :][a],
-        scene.muscle_R[a],
-        scene.muscle_phi[a],
-        scene.A,
-        scene.T,
-        DT,
-        steps,
-    ).tolist()
     rows = []
     for label, engine, numerics in CONFIGS:
+        steps = round(sim_time / numerics.dt)
+        table = step_rest_lengths(
+            scene.rest_lengths[scene.n_springs :][a],
+            scene.muscle_R[a],
+            scene.muscle_phi[a],
+            scene.A,
+            scene.T,
+            numerics.dt,
+            steps,
+        ).tolist()
+        per_frame = 1e6 * DT / sim_time  # seconds per run -> us per simulated 1/60 s
         step_us, trial_us = [], []
         for _ in range(repeats):
             world = get_engine(engine).build(scene, numerics)
             t0 = time.perf_counter()
             world.advance(steps, table)
-            step_us.append((time.perf_counter() - t0) / steps * 1e6)
+            step_us.append((time.perf_counter() - t0) * per_frame)
             settings = TrialSettings(engine=engine, numerics=numerics)
             t0 = time.perf_counter()
-            result = run_scene(scene, steps * DT, settings)
-            trial_us.append((time.perf_counter() - t0) / steps * 1e6)
+            result = run_scene(scene, sim_time, settings)
+            trial_us.append((time.perf_counter() - t0) * per_frame)
             assert result.blowup is None, (label, result.blowup)
         rows.append(
             {
                 "config": label,
-                "us_per_step_median": round(statistics.median(step_us), 2),
-                "us_per_step_min": round(min(step_us), 2),
-                "trial_us_per_step_median": round(statistics.median(trial_us), 2),
+                "us_per_frame_median": round(statistics.median(step_us), 2),
+                "us_per_frame_min": round(min(step_us), 2),
+                "trial_us_per_frame_median": round(statistics.median(trial_us), 2),
                 "repeats": repeats,
-                "steps": steps,
+                "sim_time_s": sim_time,
             }
         )
     return rows
@@ -264,20 +271,28 @@ def _run(scene: Scene, engine: str, numerics: Numerics, trial_time: float):
 
 def stability() -> list[dict]:
     """dt = 1/60 s, 10 s, for k in K_SWEEP and mass ratios in RATIO_SWEEP:
-    - chain: anchor - light mass - heavy mass; stable = no blow-up flag and the heavy mass's
-      final height within 5 % of the static equilibrium's drop (k (y0 - y) = (2 M + m) g);
-    - quadruped with light feet, muscles still, on the floor; stable = no blow-up flag and every
-      mass slower than 0.01 m/s at the end (at rest, no jitter)."""
+    - chain: anchor - light mass - heavy mass. Its slow mode is barely damped physically
+      (zeta ~ 0.007 at ratio 100), so "error" is the mean of the heavy mass's drop over the
+      last 2 s against the static drop (2 M + m) g / k; stable = no blow-up flag, error < 5 %
+      and the oscillation about the equilibrium not larger in the last 2 s than in the first 2 s;
+    - quadruped with light feet, muscles still, on the floor: "error" is the largest speed
+      [m/s] at the end; stable = no blow-up flag and every mass slower than 0.01 m/s (at rest,
+      no jitter)."""
     rows = []
     for label, engine, numerics in CONFIGS:
+        if numerics.dt != DT:
+            continue
         for k in K_SWEEP:
             for ratio in RATIO_SWEEP:
                 chain = build_scene(chain_morphology(k, ratio))
                 result = _run(chain, engine, numerics, 10.0)
-                m_light = 1.0 / ratio
-                drop = ((1.0 + m_light) * G + 1.0 * G) / k
-                final_y = result.trajectory[-1, 2, 1]
-                err = abs((1.0 - final_y) - drop) / drop if result.blowup is None else math.inf
+                drop = (2.0 + 1.0 / ratio) * G / k
+                err, stable = math.inf, False
+                if result.blowup is None:
+                    deviation = (1.0 - result.trajectory[:, 2, 1]) - drop  # 101 samples
+                    err = abs(deviation[-20:].mean()) / drop
+                    growing = np.abs(deviation[-20:]).max() > np.abs(deviation[:20]).max()
+                    stable = err < 0.05 and not growing
                 rows.append(
                     {
                         "config": label,
@@ -287,15 +302,15 @@ def stability() -> list[dict]:
                         "omega_h": round(max_omega_h(chain, numerics.dt), 3),
                         "blowup": result.blowup or "",
                         "error": float(f"{err:.3g}"),
-                        "stable": result.blowup is None and err < 0.05,
+                        "stable": stable,
                     }
                 )
                 quad = light_feet_quadruped(k, ratio)
                 result = _run(quad, engine, numerics, 10.0)
-                world_speed = math.inf
+                top_speed = math.inf
                 if result.blowup is None:
                     last = result.trajectory[-2:]
-                    world_speed = float(np.linalg.norm(last[1] - last[0], axis=-1).max() / 0.1)
+                    top_speed = float(np.linalg.norm(last[1] - last[0], axis=-1).max() / 0.1)
                 rows.append(
                     {
                         "config": label,
@@ -304,11 +319,37 @@ def stability() -> list[dict]:
                         "mass_ratio": ratio,
                         "omega_h": round(max_omega_h(quad, numerics.dt), 3),
                         "blowup": result.blowup or "",
-                        "error": float(f"{world_speed:.3g}"),
-                        "stable": result.blowup is None and world_speed < 0.01,
+                        "error": float(f"{top_speed:.3g}"),
+                        "stable": result.blowup is None and top_speed < 0.01,
                     }
                 )
     return rows
+
+
+def stability_summary(rows: list[dict]) -> list[dict]:
+    """Per configuration and scene: the largest omega h below which every case was stable, the
+    largest stable omega h, and the count of stable cases."""
+    out = []
+    for label in dict.fromkeys(r["config"] for r in rows):
+        for scene in ("chain", "quadruped, light feet"):
+            cases = sorted(
+                (r["omega_h"], r["stable"])
+                for r in rows
+                if r["config"] == label and r["scene"] == scene
+            )
+            first_bad = next((w for w, ok in cases if not ok), math.inf)
+            below = [w for w, ok in cases if ok and w < first_bad]
+            out.append(
+                {
+                    "config": label,
+                    "scene": scene,
+                    "all_stable_up_to_omega_h": max(below, default=0.0),
+                    "first_unstable_omega_h": first_bad,
+                    "largest_stable_omega_h": max((w for w, ok in cases if ok), default=0.0),
+                    "stable_cases": f"{sum(ok for _, ok in cases)}/{len(cases)}",
+                }
+            )
+    return out
 
 
 # Output -----------------------------------------------------------------------------------------
@@ -334,10 +375,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=["speed", "accuracy", "stability", "all"])
     parser.add_argument("--repeats", type=int, default=7, help="speed: repeats (median)")
-    parser.add_argument("--steps", type=int, default=3000, help="speed: steps per repeat")
+    parser.add_argument(
+        "--sim-time", type=float, default=50.0, help="speed: simulated seconds per repeat"
+    )
     args = parser.parse_args()
     jobs = {
-        "speed": lambda: speed(args.repeats, args.steps),
+        "speed": lambda: speed(args.repeats, args.sim_time),
         "accuracy": accuracy,
         "stability": stability,
     }
@@ -346,6 +389,10 @@ def main() -> None:
             rows = job()
             print(f"\n# {name} -> {write(name, rows)}")
             show(rows)
+            if name == "stability":
+                summary = stability_summary(rows)
+                print(f"\n# stability summary -> {write('stability_summary', summary)}")
+                show(summary)
 
 
 if __name__ == "__main__":
