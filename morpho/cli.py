@@ -7,8 +7,9 @@ stderr and exits with status 2; no command shows a traceback for it.
 from __future__ import annotations
 
 import json
+import signal
 import sys
-import time
+from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
 from typing import Annotated
@@ -18,7 +19,7 @@ import typer
 from . import __version__, bundled
 from .engines import ENGINES, Numerics
 from .evaluate import default_workers
-from .evolution import EvolutionSettings, GenerationRecord
+from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .evolution import evolve as run_evolution
 from .experiments import EXPERIMENTS, apply_experiment
 from .ga import GASettings
@@ -109,10 +110,76 @@ def _prepare_out(out: Path) -> None:
         raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
 
 
+class _StopRequest:
+    """SIGINT/SIGTERM handler: the first signal asks the run to stop after the current
+    generation; a second one abandons the generation at once."""
+
+    EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum, frame) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+        typer.echo(
+            "\nstopping after this generation (signal again to abandon it at once)", err=True
+        )
+
+    def __enter__(self) -> _StopRequest:
+        for sig in self.EXIT:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    @property
+    def exit_code(self) -> int:
+        return self.EXIT.get(self.signum, 130)
+
+
+def _resolve_resume(
+    resume: Path, morphology: str | None, experiment: int | None, given: dict, generations
+):
+    """State, morphology and settings of the run folder `resume`, checked against what the
+    user typed (every explicitly given option must agree with the checkpoint)."""
+    from .report import read_checkpoint
+
+    state, robot, settings = read_checkpoint(resume)
+    if morphology is not None and _load(morphology, experiment) != robot:
+        raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
+    stored = {
+        "population": settings.ga.population,
+        "elite": settings.ga.elite,
+        "seed": settings.seed,
+        "trial_time": settings.trial.trial_time,
+        "engine": settings.trial.engine,
+        "dt": settings.trial.numerics.dt,
+    }
+    for name, value in given.items():
+        if value is not None and value != stored[name]:
+            raise UserError(
+                f"--resume {resume}: the run was made with --{name.replace('_', '-')} "
+                f"{stored[name]}, not {value}"
+            )
+    if generations is not None:
+        settings = replace(settings, generations=generations)
+    return state, robot, settings
+
+
 @app.command()
 @_guard
 def evolve(
-    morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
+    morphology: Annotated[
+        str | None, typer.Argument(help="Morphology file, or a bundled name.")
+    ] = None,
     experiment: ExperimentOpt = None,
     generations: Annotated[
         int | None, typer.Option(min=1, help="Generations (default 100, Table 3).")
@@ -121,62 +188,114 @@ def evolve(
         int | None, typer.Option(min=2, help="Population size (default 100, Table 3).")
     ] = None,
     trial_time: TrialTimeOpt = None,
-    seed: Annotated[int, typer.Option(min=0, help="Random seed.")] = 0,
+    seed: Annotated[int | None, typer.Option(min=0, help="Random seed (default 0).")] = None,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Worker processes (default: all cores).")
     ] = None,
-    elite: Annotated[int, typer.Option(min=0, help="Elites copied unchanged.")] = 2,
-    engine: EngineOpt = "box2d",
-    dt: DtOpt = 1.0 / 60.0,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
+    ] = None,
+    elite: Annotated[int | None, typer.Option(min=0, help="Elites copied unchanged (2).")] = None,
+    engine: Annotated[str | None, typer.Option(help=f"Engine: {', '.join(ENGINES)}.")] = None,
+    dt: Annotated[float | None, typer.Option(min=1e-9, help="Time step [s] (1/60).")] = None,
     out: Annotated[
         Path | None, typer.Option(help="Run folder (default: runs/NAME-YYYYmmdd-HHMMSS).")
+    ] = None,
+    resume: Annotated[
+        Path | None,
+        typer.Option(help="Continue the run in this folder from its checkpoint."),
     ] = None,
     quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
-    Writes OUT/history.csv, OUT/best.json, OUT/fitness.png and OUT/run.json.
+    Writes OUT/history.csv, OUT/best.json, OUT/fitness.png, OUT/run.json and, after every
+    generation, OUT/checkpoint.json. Ctrl-C (or SIGTERM) stops after the current generation
+    with a valid checkpoint; --resume OUT continues to exactly the history of an uninterrupted
+    run (--generations may extend it).
 
     Example: morpho evolve quadruped.json --experiment 3 --generations 5 --population 20
     --seed 1 --out runs/try
     """
-    robot = _load(morphology, experiment)
-    preset = EXPERIMENTS[experiment] if experiment else None
-    settings = EvolutionSettings(
-        generations=generations or (preset.generations if preset else 100),
-        ga=GASettings(population=population or (preset.population if preset else 100), elite=elite),
-        trial=_trial_settings(engine, dt, trial_time),
-        seed=seed,
-        workers=workers or default_workers(),
-    )
-    out = out or Path("runs") / f"{robot.name}-{datetime.now():%Y%m%d-%H%M%S}"
-    _prepare_out(out)
-    started = datetime.now().isoformat(timespec="seconds")
-    t0 = time.perf_counter()
-    result = _run_with_progress(robot, settings, quiet)
-    from .report import write_run
+    from .report import write_checkpoint, write_run
 
-    write_run(
-        result,
-        out,
-        {
-            "command": sys.argv,
-            "morphology_source": str(bundled.resolve(morphology)),
-            "experiment": experiment,
-            "started": started,
-            "total_wall_time_s": time.perf_counter() - t0,
-        },
-    )
+    given = {
+        "population": population,
+        "elite": elite,
+        "seed": seed,
+        "trial_time": trial_time,
+        "engine": engine,
+        "dt": dt,
+    }
+    state = None
+    if resume is not None:
+        if out is not None and out != resume:
+            raise UserError("--out and --resume name different folders; give only --resume")
+        state, robot, settings = _resolve_resume(resume, morphology, experiment, given, generations)
+        out = resume
+        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
+        source = json.loads((resume / "run.json").read_text()).get("morphology_source", "")
+    else:
+        if morphology is None:
+            raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
+        robot = _load(morphology, experiment)
+        source = str(bundled.resolve(morphology))
+        preset = EXPERIMENTS[experiment] if experiment else None
+        settings = EvolutionSettings(
+            generations=generations or (preset.generations if preset else 100),
+            ga=GASettings(
+                population=population or (preset.population if preset else 100),
+                elite=2 if elite is None else elite,
+            ),
+            trial=_trial_settings(engine or "box2d", dt or 1.0 / 60.0, trial_time),
+            seed=seed or 0,
+            workers=workers or default_workers(),
+            scheduler=scheduler,
+        )
+        out = out or Path("runs") / f"{robot.name}-{datetime.now():%Y%m%d-%H%M%S}"
+        _prepare_out(out)
+    started = datetime.now().isoformat(timespec="seconds")
+    info = {
+        "command": sys.argv,
+        "morphology_source": source,
+        "experiment": experiment,
+        "started": started,
+    }
+
+    def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
+        write_checkpoint(out, st, robot, settings)
+
+    stop = _StopRequest()
+    with stop:
+        try:
+            result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+        except KeyboardInterrupt:
+            typer.echo(
+                f"abandoned the current generation; the checkpoint in {out}/ is valid. "
+                f"Resume with: morpho evolve --resume {out}",
+                err=True,
+            )
+            raise typer.Exit(stop.exit_code) from None
+    write_run(result, out, info)
     last = result.history[-1]
     typer.echo(
         f"best fitness {result.best.fitness:.4f} (generation {result.best_generation}); "
-        f"final mean {last.mean:.4f}; {result.wall_time:.1f} s; wrote {out}/"
+        f"generation {last.generation} mean {last.mean:.4f}; {result.wall_time:.1f} s; "
+        f"wrote {out}/"
     )
+    if not result.complete:
+        typer.echo(
+            f"interrupted after generation {last.generation}. "
+            f"Resume with: morpho evolve --resume {out}",
+            err=True,
+        )
+        raise typer.Exit(stop.exit_code)
 
 
-def _run_with_progress(robot: Morphology, settings: EvolutionSettings, quiet: bool):
+def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
     if quiet:
-        return run_evolution(robot, settings)
+        return run_evolution(robot, settings, checkpoint, state, stop)
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -195,13 +314,17 @@ def _run_with_progress(robot: Morphology, settings: EvolutionSettings, quiet: bo
         TextColumn("left"),
         TimeRemainingColumn(),
     )
+    done = state.generations_done if state else 0
     with Progress(*columns, transient=False) as progress:
-        task = progress.add_task("evolve", total=settings.generations, best="-", mean="-")
+        task = progress.add_task(
+            "evolve", total=settings.generations, completed=done, best="-", mean="-"
+        )
 
-        def update(record: GenerationRecord) -> None:
+        def update(record: GenerationRecord, st: EvolutionState) -> None:
+            checkpoint(record, st)
             progress.update(task, advance=1, best=f"{record.best:.3f}", mean=f"{record.mean:.3f}")
 
-        return run_evolution(robot, settings, on_generation=update)
+        return run_evolution(robot, settings, update, state, stop)
 
 
 @app.command()
@@ -306,7 +429,7 @@ def _root(
 
 
 #: Modules that add commands of their own: each defines `register(app: typer.Typer)`.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("morpho.cli_render",)
 
 
 def _register_commands() -> None:

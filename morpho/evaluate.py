@@ -1,14 +1,19 @@
-"""Evaluation of genomes: one trial each, serially or over a local process pool.
+"""Evaluation of genomes: one trial each, serially, over a local process pool, or on a Dask
+distributed cluster.
 
 An evaluation is a pure function of (morphology, trial settings, fitness terms, genome), so the
-result does not depend on the number of workers or the order in which they finish.
+result does not depend on the number of workers, on the cluster, or on the order in which
+tasks finish. Genomes are sent in a few batches per worker, so that the per-task overhead
+(~1 ms for Dask, far less for the local pool) is small next to a trial (tens of ms).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import multiprocessing
 import os
+import signal
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -65,12 +70,25 @@ _WORKER_STATE: tuple | None = None
 
 def _init_worker(morphology_json: str, settings: TrialSettings, terms: tuple[str, ...]) -> None:
     global _WORKER_STATE
+    # Ctrl-C reaches the whole process group; the parent decides how to stop, workers carry on.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _WORKER_STATE = (*_parsed(morphology_json), settings, terms)
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed(morphology_json: str) -> tuple[Morphology, GenomeLayout]:
     morphology = Morphology.model_validate_json(morphology_json)
-    _WORKER_STATE = (morphology, GenomeLayout.of(morphology), settings, terms)
+    return morphology, GenomeLayout.of(morphology)
 
 
 def _evaluate_chunk(genomes: np.ndarray) -> list[Evaluation]:
     morphology, layout, settings, terms = _WORKER_STATE
+    return [evaluate_genome(morphology, layout, g, settings, terms) for g in genomes]
+
+
+def _evaluate_chunk_dask(genomes: np.ndarray, job: tuple) -> list[Evaluation]:
+    morphology_json, settings, terms = job
+    morphology, layout = _parsed(morphology_json)
     return [evaluate_genome(morphology, layout, g, settings, terms) for g in genomes]
 
 
@@ -83,9 +101,10 @@ def default_workers() -> int:
 
 
 class Evaluator:
-    """Evaluates batches of genomes with `workers` processes (1 = in this process).
+    """Evaluates batches of genomes with `workers` local processes (1 = in this process), or on
+    the Dask cluster at `scheduler` (e.g. "tcp://10.0.0.5:8786"; needs the `dask` extra).
 
-    Use as a context manager so the pool is shut down.
+    Use as a context manager so the pool or client is shut down.
     """
 
     def __init__(
@@ -94,6 +113,7 @@ class Evaluator:
         settings: TrialSettings,
         terms: tuple[str, ...],
         workers: int = 1,
+        scheduler: str | None = None,
     ):
         if workers < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
@@ -103,7 +123,10 @@ class Evaluator:
         self.terms = terms
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
-        if workers > 1:
+        self._client = None
+        if scheduler is not None:
+            self._connect(scheduler)
+        elif workers > 1:
             self._pool = ProcessPoolExecutor(
                 max_workers=workers,
                 mp_context=multiprocessing.get_context("spawn"),
@@ -111,8 +134,33 @@ class Evaluator:
                 initargs=(morphology.model_dump_json(), settings, terms),
             )
 
+    def _connect(self, scheduler: str) -> None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ValueError("--scheduler needs Dask: pip install 'morpho[dask]'") from None
+        try:
+            self._client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as e:
+            raise ValueError(f"cannot reach the Dask scheduler at {scheduler} ({e})") from None
+        job = (self.morphology.model_dump_json(), self.settings, self.terms)
+        self._job = self._client.scatter(job, broadcast=True, hash=False)
+
+    def _call_dask(self, genomes: np.ndarray) -> list[Evaluation]:
+        workers = max(1, sum(self._client.nthreads().values()))
+        chunks = np.array_split(genomes, min(len(genomes), 4 * workers))
+        # retries: a task whose worker died is run again elsewhere (same input, same result).
+        futures = self._client.map(
+            _evaluate_chunk_dask, chunks, job=self._job, retries=3, pure=False
+        )
+        return [e for part in self._client.gather(futures) for e in part]
+
     def __call__(self, genomes: np.ndarray) -> list[Evaluation]:
         genomes = np.asarray(genomes, dtype=float)
+        if len(genomes) == 0:
+            return []
+        if self._client is not None:
+            return self._call_dask(genomes)
         if self._pool is None:
             return [
                 evaluate_genome(self.morphology, self.layout, g, self.settings, self.terms)
@@ -120,8 +168,7 @@ class Evaluator:
             ]
         # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
         # keeping the per-task overhead small next to a trial.
-        n_chunks = min(len(genomes), 4 * self.workers)
-        chunks = np.array_split(genomes, n_chunks) if n_chunks else []
+        chunks = np.array_split(genomes, min(len(genomes), 4 * self.workers))
         out: list[Evaluation] = []
         for part in self._pool.map(_evaluate_chunk, chunks):
             out.extend(part)
@@ -131,6 +178,9 @@ class Evaluator:
         if self._pool is not None:
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
+        if self._client is not None:
+            self._client.close()
+            self._client = None
 
     def __enter__(self) -> Evaluator:
         return self

@@ -1,43 +1,77 @@
-"""An evolution run: the GA of `ga` asking, the `Evaluator` scoring, a history recorded.
+"""An evolution run: the GA of `ga` asking, an `Evaluator` scoring, a history recorded.
 
-`evolve` is the library entry point behind `morpho evolve`; it writes nothing (see `report`).
+`evolve` is the library entry point behind `morpho evolve`; it writes nothing itself (see
+`report`), but hands its `EvolutionState` to an `on_generation` callback after every generation,
+which is what checkpoints are made of. A run resumed from a state gives exactly the history of an
+uninterrupted run: the GA's random stream of generation g is `default_rng([seed, g])` and every
+evaluation is a pure function of its genome.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
 
 import numpy as np
 
+from .engines import Numerics
 from .evaluate import Evaluation, Evaluator
 from .ga import GASettings, GeneticAlgorithm
 from .genome import GenomeLayout, Parameters
 from .morphology import Morphology
-from .trial import TrialSettings
+from .trial import TrialResult, TrialSettings
 
-__all__ = ["EvolutionResult", "EvolutionSettings", "GenerationRecord", "evolve"]
+__all__ = [
+    "CheckpointError",
+    "EvolutionResult",
+    "EvolutionSettings",
+    "EvolutionState",
+    "GenerationRecord",
+    "evolve",
+]
 
 
 @dataclass(frozen=True)
 class EvolutionSettings:
-    """Everything that determines a run besides the morphology (defaults: Table 3)."""
+    """Everything that determines a run besides the morphology (defaults: Table 3).
+
+    `workers` and `scheduler` (a Dask scheduler address) choose where evaluations run; they do
+    not change the result.
+    """
 
     generations: int = 100
     ga: GASettings = field(default_factory=GASettings)
     trial: TrialSettings = field(default_factory=TrialSettings)
     seed: int = 0
     workers: int = 1
+    scheduler: str | None = None
 
     def __post_init__(self) -> None:
         if self.generations < 1:
             raise ValueError(f"generations must be >= 1, got {self.generations}")
 
+    def determining(self) -> dict[str, Any]:
+        """The settings that determine the history (not generations, workers or scheduler)."""
+        trial = asdict(self.trial)
+        trial.pop("record")
+        return {"seed": self.seed, "ga": asdict(self.ga), "trial": trial}
+
+    @classmethod
+    def from_determining(cls, data: dict[str, Any], **kw) -> EvolutionSettings:
+        trial = dict(data["trial"])
+        trial["numerics"] = Numerics(**trial["numerics"])
+        return cls(
+            seed=data["seed"], ga=GASettings(**data["ga"]), trial=TrialSettings(**trial), **kw
+        )
+
 
 @dataclass(frozen=True)
 class GenerationRecord:
-    """Statistics of one evaluated generation."""
+    """Statistics of one evaluated generation. `elapsed` is wall time since the run began [s]."""
 
     generation: int
     best: float
@@ -50,10 +84,10 @@ class GenerationRecord:
     aliased: int
     best_terms: dict[str, float]
     best_genome: np.ndarray
-    elapsed: float  # wall time since the run started [s]
+    elapsed: float
 
     def row(self) -> dict[str, float | int]:
-        """The history.csv row."""
+        """The history.csv row (everything but the wall time, so that reruns compare equal)."""
         out: dict[str, float | int] = {
             "generation": self.generation,
             "best": self.best,
@@ -68,6 +102,113 @@ class GenerationRecord:
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
         return out
 
+    def to_json(self) -> dict[str, Any]:
+        return {**asdict(self), "best_genome": self.best_genome.tolist()}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> GenerationRecord:
+        return cls(**{**data, "best_genome": np.array(data["best_genome"], dtype=float)})
+
+
+def _evaluation_to_json(e: Evaluation) -> dict[str, Any]:
+    return {
+        "fitness": e.fitness,
+        "terms": e.terms,
+        "trial": e.trial.summary() if e.trial else None,
+        "error": e.error,
+    }
+
+
+def _evaluation_from_json(data: dict[str, Any]) -> Evaluation:
+    trial = None
+    if data["trial"] is not None:
+        names = {f.name for f in fields(TrialResult)} - {"times", "trajectory"}
+        values = {k: v for k, v in data["trial"].items() if k in names}
+        values["start_com"] = tuple(values["start_com"])
+        values["final_com"] = tuple(values["final_com"])
+        trial = TrialResult(**values)
+    return Evaluation(data["fitness"], data["terms"], trial, data["error"])
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be used: corrupt, or from another morphology or settings."""
+
+
+def fingerprint(morphology: Morphology, settings: EvolutionSettings) -> str:
+    """SHA-256 of the morphology and the history-determining settings."""
+    blob = json.dumps(
+        {"morphology": morphology.model_dump(mode="json"), "settings": settings.determining()},
+        sort_keys=True,
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class EvolutionState:
+    """Where a run stands after evaluating generation `history[-1].generation`.
+
+    `population` is the next generation to evaluate (number `len(history)`), already bred;
+    `evaluated` and `fitness` are the last evaluated generation and its fitness.
+    """
+
+    history: tuple[GenerationRecord, ...]
+    population: np.ndarray
+    evaluated: np.ndarray
+    fitness: np.ndarray
+    best_genome: np.ndarray
+    best: Evaluation
+    best_generation: int
+
+    @property
+    def generations_done(self) -> int:
+        return len(self.history)
+
+    def to_json(self, morphology: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
+        return {
+            "format": "morpho-checkpoint-1",
+            "fingerprint": fingerprint(morphology, settings),
+            "morphology": morphology.model_dump(mode="json"),
+            "settings": settings.determining(),
+            "generations": settings.generations,
+            "history": [r.to_json() for r in self.history],
+            "population": self.population.tolist(),
+            "evaluated": self.evaluated.tolist(),
+            "fitness": self.fitness.tolist(),
+            "best_genome": self.best_genome.tolist(),
+            "best": _evaluation_to_json(self.best),
+            "best_generation": self.best_generation,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> tuple[EvolutionState, Morphology, dict[str, Any]]:
+        """The state, its morphology and its determining settings; `CheckpointError` if the data
+        is not a consistent checkpoint."""
+        try:
+            if data.get("format") != "morpho-checkpoint-1":
+                raise CheckpointError("not a morpho checkpoint")
+            morphology = Morphology.model_validate(data["morphology"])
+            settings = EvolutionSettings.from_determining(data["settings"])
+            if fingerprint(morphology, settings) != data["fingerprint"]:
+                raise CheckpointError("its content does not match its fingerprint")
+            state = cls(
+                history=tuple(GenerationRecord.from_json(r) for r in data["history"]),
+                population=np.array(data["population"], dtype=float),
+                evaluated=np.array(data["evaluated"], dtype=float),
+                fitness=np.array(data["fitness"], dtype=float),
+                best_genome=np.array(data["best_genome"], dtype=float),
+                best=_evaluation_from_json(data["best"]),
+                best_generation=int(data["best_generation"]),
+            )
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"corrupt checkpoint ({type(e).__name__}: {e})") from None
+        layout = GenomeLayout.of(morphology)
+        shape = (settings.ga.population, layout.size)
+        if state.population.shape != shape or state.evaluated.shape != shape or not state.history:
+            raise CheckpointError("corrupt checkpoint (population shape or history)")
+        return state, morphology, data["settings"]
+
 
 @dataclass(frozen=True)
 class EvolutionResult:
@@ -81,13 +222,14 @@ class EvolutionResult:
     final_population: np.ndarray
     final_fitness: np.ndarray
     wall_time: float
+    complete: bool  # False when stopped early (interrupt); resume to finish
 
     @property
     def best_parameters(self) -> Parameters:
         return self.layout.decode(self.best_genome)
 
 
-def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, t0: float) -> GenerationRecord:
+def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, elapsed: float):
     f = np.array([e.fitness for e in evaluations])
     i = int(np.argmax(f))
     return GenerationRecord(
@@ -102,18 +244,22 @@ def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, t0: float) -
         aliased=sum(1 for e in evaluations if e.trial and e.trial.aliased),
         best_terms=dict(evaluations[i].terms),
         best_genome=pop[i].copy(),
-        elapsed=time.perf_counter() - t0,
-    )
+        elapsed=elapsed,
+    ), i
 
 
 def evolve(
     morphology: Morphology,
     settings: EvolutionSettings | None = None,
-    on_generation: Callable[[GenerationRecord], None] | None = None,
+    on_generation: Callable[[GenerationRecord, EvolutionState], None] | None = None,
+    resume: EvolutionState | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> EvolutionResult:
     """Evolve the behaviour parameters of `morphology` (its genes, fitness and trial time).
 
-    `on_generation` is called after each generation is evaluated (for progress display).
+    on_generation(record, state): called after each generation (progress, checkpoints).
+    resume: continue from a state (see `EvolutionState.from_json`).
+    should_stop(): polled after each generation; True ends the run early (`complete=False`).
     """
     settings = settings or EvolutionSettings()
     layout = GenomeLayout.of(morphology)
@@ -121,40 +267,48 @@ def evolve(
         raise ValueError("the morphology's genes section leaves nothing to evolve")
     terms = tuple(morphology.environment.fitness)
     ga = GeneticAlgorithm(layout.low, layout.high, settings.ga, settings.seed)
-    history: list[GenerationRecord] = []
-    best: tuple[float, int, np.ndarray, Evaluation] | None = None
+    state = resume
+    offset = 0.0
+    if state is not None:
+        ga.generation, ga.population = state.generations_done, state.population.copy()
+        offset = state.history[-1].elapsed
     t0 = time.perf_counter()
     cache: dict[bytes, Evaluation] = {}
-    with Evaluator(morphology, settings.trial, terms, settings.workers) as evaluator:
-        for g in range(settings.generations):
-            pop = ga.ask()
+    with Evaluator(
+        morphology, settings.trial, terms, settings.workers, settings.scheduler
+    ) as evaluator:
+        while ga.generation < settings.generations:
+            if state is not None and should_stop is not None and should_stop():
+                break
+            g, pop = ga.generation, ga.ask()
             # Elites and copied parents reappear unchanged; evaluation is deterministic, so the
             # previous generation's results are reused rather than re-simulated.
             keys = [row.tobytes() for row in pop]
             todo = [i for i, k in enumerate(keys) if k not in cache]
-            fresh = evaluator(pop[todo]) if todo else []
-            new_cache = dict(zip((keys[i] for i in todo), fresh, strict=True))
-            evaluations = [new_cache.get(k) or cache[k] for k in keys]
-            cache = {**{k: cache[k] for k in keys if k in cache}, **new_cache}
-            record = _record(g, evaluations, pop, t0)
-            history.append(record)
-            if best is None or record.best > best[0]:
-                i = int(np.argmax([e.fitness for e in evaluations]))
-                best = (record.best, g, pop[i].copy(), evaluations[i])
-            if on_generation:
-                on_generation(record)
+            fresh = dict(zip((keys[i] for i in todo), evaluator(pop[todo]), strict=True))
+            cache = {k: cache[k] if k in cache else fresh[k] for k in keys}
+            evaluations = [cache[k] for k in keys]
             fit = np.array([e.fitness for e in evaluations])
-            if g + 1 < settings.generations:
-                ga.tell(fit)
+            record, i = _record(g, evaluations, pop, offset + time.perf_counter() - t0)
+            history = (*(state.history if state else ()), record)
+            if state is None or record.best > state.best.fitness:
+                best = (pop[i].copy(), evaluations[i], g)
+            else:
+                best = (state.best_genome, state.best, state.best_generation)
+            ga.tell(fit)  # breed the next generation even after the last: a resume may extend
+            state = EvolutionState(history, ga.population, pop, fit, *best)
+            if on_generation:
+                on_generation(record, state)
     return EvolutionResult(
         morphology=morphology,
         layout=layout,
         settings=settings,
-        history=history,
-        best_genome=best[2],
-        best=best[3],
-        best_generation=best[1],
-        final_population=pop,
-        final_fitness=fit,
-        wall_time=time.perf_counter() - t0,
+        history=list(state.history),
+        best_genome=state.best_genome,
+        best=state.best,
+        best_generation=state.best_generation,
+        final_population=state.evaluated,
+        final_fitness=state.fitness,
+        wall_time=offset + time.perf_counter() - t0,
+        complete=len(state.history) >= settings.generations,
     )

@@ -18,12 +18,15 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .evolution import EvolutionResult
+from .evolution import CheckpointError, EvolutionResult, EvolutionSettings, EvolutionState
 from .genome import Parameters, apply
 from .morphology import Morphology
 
 __all__ = [
+    "CHECKPOINT",
     "atomic_write",
+    "read_checkpoint",
+    "write_checkpoint",
     "best_record",
     "history_csv",
     "parameters_from_best",
@@ -140,6 +143,38 @@ def plot_fitness(result: EvolutionResult, path: Path) -> None:
     atomic_write(path, buf.getvalue())
 
 
+CHECKPOINT = "checkpoint.json"
+
+
+def write_checkpoint(
+    out: Path, state: EvolutionState, morphology: Morphology, settings: EvolutionSettings
+) -> None:
+    """Write the run's state after a generation (atomically: a crash leaves the previous one)."""
+    atomic_write(Path(out) / CHECKPOINT, json.dumps(state.to_json(morphology, settings)))
+
+
+def read_checkpoint(out: Path) -> tuple[EvolutionState, Morphology, EvolutionSettings]:
+    """The state, morphology and settings saved in run folder `out`; `CheckpointError` (a
+    ValueError with a one-line message) if it is missing, corrupt or inconsistent."""
+    path = Path(out) / CHECKPOINT
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no checkpoint (not a morpho run folder?)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise CheckpointError(f"{path}: unreadable checkpoint ({e})") from None
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path}: not a morpho checkpoint")
+    try:
+        state, morphology, determining = EvolutionState.from_json(data)
+        settings = EvolutionSettings.from_determining(
+            determining, generations=int(data["generations"])
+        )
+    except (CheckpointError, KeyError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{path}: {e}") from None
+    return state, morphology, settings
+
+
 def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> None:
     """Write the four run files into `out` (which must exist)."""
     out = Path(out)
@@ -149,6 +184,8 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
     s = result.settings
     info = {
         **run_info,
+        "complete": result.complete,
+        "generations_done": len(result.history),
         "seed": s.seed,
         "generations": s.generations,
         "ga": vars(s.ga),
@@ -160,6 +197,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
             "stretch_limit": s.trial.stretch_limit,
         },
         "workers": s.workers,
+        "scheduler": s.scheduler,
         "genes": list(result.layout.names),
         "fitness_terms": list(result.morphology.environment.fitness),
         "wall_time_s": result.wall_time,

@@ -1,0 +1,45 @@
+"""Distributed evaluation on a real Dask LocalCluster gives the serial history exactly."""
+
+from __future__ import annotations
+
+import hashlib
+
+import pytest
+
+import morpho
+
+distributed = pytest.importorskip("distributed")
+
+
+def history_hash(result) -> str:
+    rows = [r.row() | {"genome": r.best_genome.tobytes().hex()} for r in result.history]
+    return hashlib.sha256(repr(rows).encode()).hexdigest()
+
+
+def test_history_is_identical_serial_pool_and_dask(quadruped):
+    robot = morpho.apply_experiment(quadruped, 3)
+
+    def run(**kw):
+        settings = morpho.EvolutionSettings(
+            generations=3,
+            ga=morpho.GASettings(population=12),
+            trial=morpho.TrialSettings(trial_time=10.0),
+            seed=11,
+            **kw,
+        )
+        return morpho.evolve(robot, settings)
+
+    serial = history_hash(run(workers=1))
+    assert history_hash(run(workers=2)) == serial
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        assert history_hash(run(scheduler=cluster.scheduler_address)) == serial
+
+
+def test_unreachable_scheduler_is_a_clear_error(quadruped):
+    settings = morpho.EvolutionSettings(
+        generations=1, ga=morpho.GASettings(population=4), scheduler="tcp://127.0.0.1:1"
+    )
+    with pytest.raises(ValueError, match="cannot reach the Dask scheduler"):
+        morpho.evolve(morpho.apply_experiment(quadruped, 3), settings)

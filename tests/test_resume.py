@@ -1,0 +1,117 @@
+"""Checkpoints: resume gives the uninterrupted history byte for byte; signals stop cleanly."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ARGS = [
+    "quadruped",
+    "--experiment",
+    "3",
+    "--population",
+    "10",
+    "--trial-time",
+    "10",
+    "--seed",
+    "5",
+    "--workers",
+    "2",
+    "--quiet",
+]
+
+
+def cli(*args, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "morpho", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("whole")
+    proc = cli("evolve", *ARGS, "--generations", "12", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def generations_done(out: Path) -> int:
+    try:
+        return len(json.loads((out / "checkpoint.json").read_text())["history"])
+    except (FileNotFoundError, json.JSONDecodeError):
+        return 0
+
+
+def test_stop_after_k_then_resume_equals_uninterrupted(uninterrupted, tmp_path):
+    assert cli("evolve", *ARGS, "--generations", "5", "--out", tmp_path).returncode == 0
+    proc = cli("evolve", "--resume", tmp_path, "--generations", "12", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "history.csv").read_bytes() == (uninterrupted / "history.csv").read_bytes()
+    a, b = (json.loads((d / "checkpoint.json").read_text()) for d in (tmp_path, uninterrupted))
+    for key in ("population", "evaluated", "fitness", "best_genome", "fingerprint"):
+        assert a[key] == b[key], key  # the next generation too, so that a resume can extend
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best == json.loads((uninterrupted / "best.json").read_text())
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_signal_leaves_a_checkpoint_that_resumes_identically(uninterrupted, tmp_path, sig, code):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "morpho",
+            "evolve",
+            *ARGS,
+            "--generations",
+            "12",
+            "--out",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while generations_done(tmp_path) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == code, stderr
+    assert f"Resume with: morpho evolve --resume {tmp_path}" in stderr
+    assert "Traceback" not in stderr
+    done = generations_done(tmp_path)
+    assert 2 <= done < 12
+    assert len((tmp_path / "history.csv").read_text().splitlines()) == done + 1
+    assert json.loads((tmp_path / "run.json").read_text())["complete"] is False
+    resumed = cli("evolve", "--resume", tmp_path, "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert (tmp_path / "history.csv").read_bytes() == (uninterrupted / "history.csv").read_bytes()
+
+
+def test_mismatched_or_corrupt_checkpoint_is_refused(uninterrupted, tmp_path):
+    for option, value in [("--seed", "6"), ("--population", "12"), ("--engine", "reference")]:
+        proc = cli("evolve", "--resume", uninterrupted, option, value)
+        assert proc.returncode == 2 and "the run was made with" in proc.stderr, proc.stderr
+    proc = cli("evolve", "caterpillar", "--resume", uninterrupted)
+    assert proc.returncode == 2 and "another morphology" in proc.stderr
+    # Tampered content: the fingerprint no longer matches.
+    data = json.loads((uninterrupted / "checkpoint.json").read_text())
+    data["settings"]["seed"] = 99
+    (tmp_path / "checkpoint.json").write_text(json.dumps(data))
+    proc = cli("evolve", "--resume", tmp_path)
+    assert proc.returncode == 2 and "fingerprint" in proc.stderr
+    (tmp_path / "checkpoint.json").write_text(json.dumps(data)[:500])
+    proc = cli("evolve", "--resume", tmp_path)
+    assert proc.returncode == 2 and "unreadable checkpoint" in proc.stderr
+    assert "Traceback" not in proc.stderr
