@@ -17,7 +17,7 @@ from typing import Annotated
 import typer
 
 from . import __version__, bundled
-from .engines import ENGINES, Numerics
+from .engines import DEFAULT_ENGINE, ENGINES, Numerics
 from .evaluate import default_workers
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .evolution import evolve as run_evolution
@@ -36,6 +36,7 @@ app = typer.Typer(
 )
 
 EXIT_BAD_INPUT = 2
+DEFAULT_DT = Numerics().dt
 
 
 class UserError(Exception):
@@ -197,7 +198,9 @@ def evolve(
         typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
     ] = None,
     elite: Annotated[int | None, typer.Option(min=0, help="Elites copied unchanged (2).")] = None,
-    engine: Annotated[str | None, typer.Option(help=f"Engine: {', '.join(ENGINES)}.")] = None,
+    engine: Annotated[
+        str | None, typer.Option(help=f"Engine: {', '.join(ENGINES)} (default {DEFAULT_ENGINE}).")
+    ] = None,
     dt: Annotated[float | None, typer.Option(min=1e-9, help="Time step [s] (1/60).")] = None,
     out: Annotated[
         Path | None, typer.Option(help="Run folder (default: runs/NAME-YYYYmmdd-HHMMSS).")
@@ -248,7 +251,7 @@ def evolve(
                 population=population or (preset.population if preset else 100),
                 elite=2 if elite is None else elite,
             ),
-            trial=_trial_settings(engine or "box2d", dt or 1.0 / 60.0, trial_time),
+            trial=_trial_settings(engine or DEFAULT_ENGINE, dt or DEFAULT_DT, trial_time),
             seed=seed or 0,
             workers=workers or default_workers(),
             scheduler=scheduler,
@@ -336,8 +339,8 @@ def simulate(
     ] = None,
     experiment: ExperimentOpt = None,
     trial_time: TrialTimeOpt = None,
-    engine: EngineOpt = "box2d",
-    dt: DtOpt = 1.0 / 60.0,
+    engine: EngineOpt = DEFAULT_ENGINE,
+    dt: DtOpt = DEFAULT_DT,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Run one trial and print its fitness terms.
@@ -429,7 +432,7 @@ def _root(
 
 
 #: Modules that add commands of their own: each defines `register(app: typer.Typer)`.
-COMMAND_MODULES: tuple[str, ...] = ("morpho.cli_render",)
+COMMAND_MODULES: tuple[str, ...] = ("morpho.cli_render", "morpho.cli_crosscheck")
 
 
 def _register_commands() -> None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .engines import Numerics, get_engine
+from .engines import DEFAULT_ENGINE, Numerics, get_engine
 from .genome import Parameters
 from .morphology import Morphology
 from .oscillator import is_aliased, step_rest_lengths
@@ -41,7 +41,7 @@ class TrialSettings:
     record: keep the sampled trajectory.
     """
 
-    engine: str = "box2d"
+    engine: str = DEFAULT_ENGINE
     numerics: Numerics = field(default_factory=Numerics)
     trial_time: float | None = None
     sample_interval: float = 0.1

@@ -16,7 +16,15 @@ import numpy as np
 
 from ..scene import Scene
 
-__all__ = ["ENGINES", "Engine", "EngineUnavailable", "Numerics", "World", "get_engine"]
+__all__ = [
+    "DEFAULT_ENGINE",
+    "ENGINES",
+    "Engine",
+    "EngineUnavailable",
+    "Numerics",
+    "World",
+    "get_engine",
+]
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,9 @@ class Engine(Protocol):
 class EngineUnavailable(RuntimeError):
     """An engine's optional dependency is not installed."""
 
+
+#: The engine used when none is named (chosen from the benchmarks: see the README).
+DEFAULT_ENGINE = "box2d"
 
 #: Engine name -> module defining `ENGINE`.
 ENGINES: dict[str, str] = {
