@@ -45,6 +45,8 @@ COINCIDENT_DISTANCE = 1e-6
 #: from allocating gigabytes; far above any hand-made robot).
 MAX_MASSES = 2000
 MAX_CONNECTIONS = 20000
+#: Largest morphology file read [bytes].
+MAX_FILE_BYTES = 16 * 1024 * 1024
 
 FitnessTerm = Literal["distance", "altitude", "time"]
 Vec2 = tuple[float, float]
@@ -397,7 +399,7 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
     """Parse and validate a morphology from JSON text; raise `MorphologyError` on any problem."""
     if isinstance(text, bytes):
         try:
-            text = text.decode("utf-8")
+            text = text.decode("utf-8-sig")  # a byte-order mark is tolerated
         except UnicodeDecodeError as e:
             raise MorphologyError(
                 source, [Problem(path="", message=f"not UTF-8 text ({e})")]
@@ -464,6 +466,9 @@ def load(path: str | Path) -> Morphology:
     path = Path(path)
     source = str(path)
     try:
+        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
+            message = f"file is larger than {MAX_FILE_BYTES // 2**20} MiB"
+            raise MorphologyError(source, [Problem(path="", message=message)])
         raw = path.read_bytes()
     except FileNotFoundError:
         raise MorphologyError(source, [Problem(path="", message="no such file")]) from None
