@@ -1,0 +1,96 @@
+"""The cross-check record and the `morpho crosscheck` command (real engines, real files)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import morpho
+from morpho.analytic import CASES
+from morpho.cli import app
+from morpho.crosscheck import crosscheck, trajectory_gap
+from morpho.genome import GenomeLayout
+from morpho.trial import TrialSettings
+
+runner = CliRunner()
+
+
+def exp3() -> morpho.Morphology:
+    return morpho.apply_experiment(morpho.load("quadruped"), 3)
+
+
+def artefact_genome():
+    """Seed-0 random experiment-3 genome: Box2D at 1/60 s walks 1.9 m in 10 s, the reference
+    0.23 m (tests/test_box2d_vs_reference.py)."""
+    layout = GenomeLayout.of(exp3())
+    return layout.decode(np.random.default_rng(0).uniform(layout.low, layout.high))
+
+
+@pytest.fixture(scope="module")
+def artefact():
+    return crosscheck(exp3(), artefact_genome(), TrialSettings(trial_time=10.0), tolerance=0.05)
+
+
+def test_record_holds_both_engines(artefact):
+    c = artefact
+    assert (c.engine, c.reference) == ("box2d", "reference")
+    assert c.fitness_gap == abs(c.reference_fitness - c.fitness)
+    assert set(c.terms) == set(c.reference_terms) == {"distance", "altitude"}
+    assert c.horizon == pytest.approx(10.0)
+    # Measured: Box2D fitness 0.623 (distance 0.695) vs reference 0.172 (distance 0.204);
+    # RMS trajectory gap 1.53 m.
+    assert c.fitness > 0.5 and c.reference_fitness < 0.25
+    assert c.rms_gap > 1.0
+    assert "fitness_gap" in c.flags and not c.ok
+    json.dumps(c.summary())
+
+
+def test_same_engine_twice_has_no_gap():
+    settings = TrialSettings(engine="reference", trial_time=2.0)
+    c = crosscheck(exp3(), artefact_genome(), settings, reference_max_step=1 / 480)
+    assert c.fitness_gap == 0.0 and c.rms_gap == 0.0 and c.ok
+
+
+def test_trajectory_gap_needs_recorded_trials():
+    plain = morpho.run_trial(exp3(), None, TrialSettings(trial_time=0.5))
+    with pytest.raises(ValueError, match="recorded"):
+        trajectory_gap(plain, plain)
+
+
+def test_cli_side_by_side_and_exit_status(tmp_path):
+    best = tmp_path / "best.json"
+    p = artefact_genome()
+    best.write_text(json.dumps({"parameters": {
+        "phi": p.phase.tolist(), "R": p.amplitude.tolist(), "k": p.k, "T": p.T, "A": p.A}}))
+    args = ["crosscheck", "quadruped", "-e", "3", "--genome", str(best), "--trial-time", "10"]
+    gap = runner.invoke(app, args)
+    assert gap.exit_code == 1, gap.output  # fitness gap 0.45 > default tolerance 0.1
+    assert "fitness gap" in gap.stdout and "flags: fitness_gap" in gap.stdout
+    loose = runner.invoke(app, [*args, "--tolerance", "0.9", "--json"])
+    assert loose.exit_code == 0, loose.output
+    assert json.loads(loose.stdout)["flags"] == []
+
+
+def test_cli_analytic_prints_every_case():
+    result = runner.invoke(app, ["crosscheck", "quadruped", "--analytic"])
+    assert result.exit_code == 0, result.output
+    for name in CASES:
+        assert name in result.stdout
+    assert "FAIL" not in result.stdout
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["nosuch.json"], "no such file"),
+        (["quadruped", "--engine", "nope"], "unknown engine"),
+        (["quadruped", "--genome", "missing.json"], "cannot read"),
+    ],
+)
+def test_cli_bad_input_is_one_line_exit_2(args, needle):
+    result = runner.invoke(app, ["crosscheck", *args])
+    assert result.exit_code == 2
+    assert needle in result.stderr and "Traceback" not in result.output
