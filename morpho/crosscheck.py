@@ -9,18 +9,30 @@ model (docs/reference.md).
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import fitness as fitness_terms
+from .engines.reference import ReferenceBatch
 from .genome import Parameters
 from .morphology import Morphology
-from .scene import build_scene
-from .trial import TrialResult, TrialSettings, run_scene
+from .oscillator import is_aliased
+from .scene import Scene, build_scene
+from .trial import FLOOR_TUNNEL_DEPTH, TrialResult, TrialSettings, run_scene
 
-__all__ = ["DEFAULT_TOLERANCE", "REFERENCE_MAX_STEP", "CrossCheck", "crosscheck", "trajectory_gap"]
+__all__ = [
+    "DEFAULT_TOLERANCE",
+    "REFERENCE_MAX_STEP",
+    "CrossCheck",
+    "crosscheck",
+    "crosscheck_many",
+    "reference_trials",
+    "trajectory_gap",
+]
 
 #: Default largest fitness gap |f_reference - f_engine| accepted (fitness is in [0, 1]);
 #: chosen from random experiment-3 genomes (docs/reference.md, "Fitness gap").
@@ -90,6 +102,37 @@ def trajectory_gap(a: TrialResult, b: TrialResult) -> tuple[float, float]:
     return rms, float(a.times[n - 1])
 
 
+def _record(
+    a: TrialResult,
+    b: TrialResult,
+    engines: tuple[str, str],
+    names: tuple[str, ...],
+    tolerance: float,
+    wall_time: tuple[float, float],
+) -> CrossCheck:
+    terms_a, terms_b = fitness_terms.terms(a, names), fitness_terms.terms(b, names)
+    f_a, f_b = fitness_terms.fitness(terms_a), fitness_terms.fitness(terms_b)
+    rms, horizon = trajectory_gap(a, b)
+    gap = abs(f_b - f_a)
+    flags = [f"{engines[0]}:{f}" for f in a.flags] + [f"{engines[1]}:{f}" for f in b.flags]
+    if not gap <= tolerance:
+        flags.insert(0, "fitness_gap")
+    return CrossCheck(
+        engine=engines[0],
+        reference=engines[1],
+        fitness=f_a,
+        reference_fitness=f_b,
+        terms=terms_a,
+        reference_terms=terms_b,
+        fitness_gap=gap,
+        rms_gap=rms,
+        horizon=horizon,
+        tolerance=tolerance,
+        wall_time=dict(zip(engines, wall_time, strict=True)),
+        flags=tuple(flags),
+    )
+
+
 def crosscheck(
     morphology: Morphology,
     params: Parameters | None = None,
@@ -103,36 +146,133 @@ def crosscheck(
     settings = replace(settings or TrialSettings(), record=True)
     trial_time = settings.trial_time or morphology.environment.trial_time
     scene = build_scene(morphology, params)
-    names = morphology.environment.fitness
     ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
-    runs: dict[str, tuple[TrialResult, float]] = {}
-    for label, engine, numerics in (
-        ("engine", settings.engine, settings.numerics),
-        ("reference", reference, ref_numerics),
-    ):
+    runs = []
+    for engine, numerics in ((settings.engine, settings.numerics), (reference, ref_numerics)):
         t0 = time.perf_counter()
         result = run_scene(scene, trial_time, replace(settings, engine=engine, numerics=numerics))
-        runs[label] = result, time.perf_counter() - t0
-    (a, ta), (b, tb) = runs["engine"], runs["reference"]
-    terms_a, terms_b = fitness_terms.terms(a, names), fitness_terms.terms(b, names)
-    f_a, f_b = fitness_terms.fitness(terms_a), fitness_terms.fitness(terms_b)
-    rms, horizon = trajectory_gap(a, b)
-    gap = abs(f_b - f_a)
-    flags = [f"{settings.engine}:{f}" for f in a.flags] + [f"{reference}:{f}" for f in b.flags]
-    if not gap <= tolerance:
-        flags.insert(0, "fitness_gap")
-    return CrossCheck(
-        engine=settings.engine,
-        reference=reference,
-        fitness=f_a,
-        reference_fitness=f_b,
-        terms=terms_a,
-        reference_terms=terms_b,
-        fitness_gap=gap,
-        rms_gap=rms,
-        horizon=horizon,
-        tolerance=tolerance,
-        wall_time={settings.engine: ta, reference: tb},
-        flags=tuple(flags),
-    )
+        runs.append((result, time.perf_counter() - t0))
+    (a, ta), (b, tb) = runs
+    names = morphology.environment.fitness
+    return _record(a, b, (settings.engine, reference), names, tolerance, (ta, tb))
 
+
+def crosscheck_many(
+    morphology: Morphology,
+    params: Sequence[Parameters],
+    settings: TrialSettings | None = None,
+    reference_max_step: float = REFERENCE_MAX_STEP,
+    tolerance: float = DEFAULT_TOLERANCE,
+) -> list[CrossCheck]:
+    """`crosscheck` of many parameter sets of one morphology, the reference trials integrated
+    as one batch (about 35x cheaper per trial than one at a time for 100 genomes). Same
+    records as `crosscheck`; wall_time holds each one's share of the batch."""
+    settings = replace(settings or TrialSettings(), record=True)
+    trial_time = settings.trial_time or morphology.environment.trial_time
+    scenes = [build_scene(morphology, p) for p in params]
+    t0 = time.perf_counter()
+    engine_runs = [run_scene(s, trial_time, settings) for s in scenes]
+    t_engine = (time.perf_counter() - t0) / max(len(scenes), 1)
+    t0 = time.perf_counter()
+    ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
+    ref_runs = reference_trials(scenes, trial_time, replace(settings, numerics=ref_numerics))
+    t_ref = (time.perf_counter() - t0) / max(len(scenes), 1)
+    names = morphology.environment.fitness
+    return [
+        _record(a, b, (settings.engine, "reference"), names, tolerance, (t_engine, t_ref))
+        for a, b in zip(engine_runs, ref_runs, strict=True)
+    ]
+
+
+def reference_trials(
+    scenes: Sequence[Scene], trial_time: float, settings: TrialSettings
+) -> list[TrialResult]:
+    """`run_scene(scene, trial_time, settings)` on the reference engine for scenes of one
+    morphology, integrated as one `ReferenceBatch`: the same step, sampling, early stops and
+    blow-up rules, the same records (tests/test_crosscheck.py checks equality). The batch
+    stops when every trial has ended."""
+    dt = settings.numerics.dt
+    n_steps = max(1, round(trial_time / dt))
+    every = max(1, round(settings.sample_interval / dt))
+    world = ReferenceBatch(scenes, settings.numerics)
+    watches = [_Watch(s, settings) for s in scenes]
+    step = 0
+    with np.errstate(invalid="ignore", over="ignore"):
+        while step < n_steps and any(w.running for w in watches):
+            n = min(every, n_steps - step)
+            world.advance(n)
+            step += n
+            positions = world.positions()
+            for w, pos in zip(watches, positions, strict=True):
+                if w.running:
+                    w.sample(step, step * dt, pos)
+    return [w.result(trial_time, dt) for w in watches]
+
+
+class _Watch:
+    """The per-sample bookkeeping of `trial.run_scene` for one trial of a batch."""
+
+    def __init__(self, scene: Scene, settings: TrialSettings):
+        self.scene, self.record = scene, settings.record
+        self.masses = scene.masses / scene.masses.sum()
+        f = scene.field
+        self.lo = np.array([f.x_min, -FLOOR_TUNNEL_DEPTH if scene.floor else f.y_min])
+        self.hi = np.array([f.x_max, f.y_max])
+        self.check_stretch = scene.stiffness > 0 and len(scene.edges) > 0
+        max_rest = scene.rest_lengths.copy()
+        if len(scene.active):
+            max_rest[scene.n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
+        self.stretch_sq = (settings.stretch_limit * max_rest) ** 2
+        com = self.masses @ scene.positions
+        self.start_com = (float(com[0]), float(com[1]))
+        self.com = self.start_com
+        self.start_distance = self.min_distance = scene.goal.distance(*self.start_com)
+        self.max_height = self.start_com[1]
+        self.goal_time = self.blowup = self.blowup_time = None
+        self.steps = 0
+        self.times, self.frames = [0.0], [scene.positions]
+        self.running = True
+
+    def sample(self, step: int, t: float, pos: np.ndarray) -> None:
+        self.steps = step
+        if self.record:
+            self.times.append(t)
+            self.frames.append(pos)
+        ei, ej = self.scene.edges[:, 0], self.scene.edges[:, 1]
+        if not np.isfinite(pos).all():
+            self.blowup = "non_finite"
+        elif (pos < self.lo).any() or (pos > self.hi).any():
+            self.blowup = "left_field"
+        elif self.check_stretch:
+            d = pos[ej] - pos[ei]
+            if ((d * d).sum(axis=1) > self.stretch_sq).any():
+                self.blowup = "stretch"
+        if self.blowup:
+            self.blowup_time, self.running = t, False
+            return
+        com = self.masses @ pos
+        self.com = (float(com[0]), float(com[1]))
+        self.max_height = max(self.max_height, self.com[1])
+        dist = self.scene.goal.distance(*self.com)
+        self.min_distance = min(self.min_distance, dist)
+        if dist == 0.0:
+            self.goal_time, self.running = t, False
+
+    def result(self, trial_time: float, dt: float) -> TrialResult:
+        scene = self.scene
+        return TrialResult(
+            trial_time=trial_time,
+            duration=self.steps * dt,
+            steps=self.steps,
+            start_com=self.start_com,
+            final_com=(math.nan, math.nan) if self.blowup else self.com,
+            max_com_height=self.max_height,
+            start_goal_distance=self.start_distance,
+            min_goal_distance=self.min_distance,
+            goal_time=self.goal_time,
+            blowup=self.blowup,
+            blowup_time=self.blowup_time,
+            aliased=is_aliased(scene.T, dt) and len(scene.active) > 0,
+            times=np.array(self.times) if self.record else None,
+            trajectory=np.stack(self.frames) if self.record else None,
+        )

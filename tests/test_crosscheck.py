@@ -11,9 +11,12 @@ from typer.testing import CliRunner
 import morpho
 from morpho.analytic import CASES
 from morpho.cli import app
-from morpho.crosscheck import crosscheck, trajectory_gap
+from morpho.crosscheck import crosscheck, crosscheck_many, reference_trials, trajectory_gap
+from morpho.engines import Numerics
 from morpho.genome import GenomeLayout
-from morpho.trial import TrialSettings
+from morpho.morphology import from_data
+from morpho.scene import build_scene
+from morpho.trial import TrialSettings, run_scene
 
 runner = CliRunner()
 
@@ -52,6 +55,35 @@ def test_same_engine_twice_has_no_gap():
     settings = TrialSettings(engine="reference", trial_time=2.0)
     c = crosscheck(exp3(), artefact_genome(), settings, reference_max_step=1 / 480)
     assert c.fitness_gap == 0.0 and c.rms_gap == 0.0 and c.ok
+
+
+def test_batched_reference_trials_equal_single_trials():
+    """Goal 0.15 m ahead and the field's left edge 5 cm behind the rear foot: of these six
+    seed-5 genomes two reach the goal (0.3 s, 0.4 s) and four leave the field, so early stops
+    of both kinds happen inside one batch. Records and trajectories are identical."""
+    data = exp3().model_dump()
+    data["environment"]["goal"]["x_min"] = 0.15
+    data["environment"]["field"]["x_min"] = -0.6
+    robot = from_data(data)
+    layout = GenomeLayout.of(robot)
+    genomes = np.random.default_rng(5).uniform(layout.low, layout.high, (6, layout.size))
+    scenes = [build_scene(robot, layout.decode(g)) for g in genomes]
+    settings = TrialSettings(
+        engine="reference", record=True, numerics=Numerics(reference_max_step=1 / 120)
+    )
+    batch = reference_trials(scenes, 10.0, settings)
+    assert {r.blowup for r in batch} == {None, "left_field"}
+    assert sum(r.reached_goal for r in batch) == 2
+    for scene, b in zip(scenes, batch, strict=True):
+        a = run_scene(scene, 10.0, settings)
+        assert a.summary() == b.summary()
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+
+
+def test_crosscheck_many_matches_crosscheck(artefact):
+    settings = TrialSettings(trial_time=10.0)
+    many = crosscheck_many(exp3(), [artefact_genome()], settings, tolerance=0.05)
+    assert many[0].summary() | {"wall_time": None} == artefact.summary() | {"wall_time": None}
 
 
 def test_trajectory_gap_needs_recorded_trials():
