@@ -216,8 +216,14 @@ def _resting_mass() -> Case:
         return np.broadcast_to([[0.3, r]], (len(t), 1, 2)).copy()
 
     return Case(
-        "resting_mass", "a mass resting on the floor (no drift)", morph, np.zeros((1, 2)),
-        5.0, r, True, exact,
+        "resting_mass",
+        "a mass resting on the floor (no drift)",
+        morph,
+        np.zeros((1, 2)),
+        5.0,
+        r,
+        True,
+        exact,
     )
 
 
@@ -225,16 +231,42 @@ def cases() -> list[Case]:
     """Every closed-form case, in a fixed order."""
     k = 5.0  # [N/m]: omega = sqrt(k / m_eff) = 3.16 rad/s for two 1 kg masses
     return [
-        _pair("spring", "undamped mass on a spring (two 1 kg masses)", 1.0, 1.0, k, 0.0,
-              (0.0, 0.0), 0.6),
-        _pair("damped_spring", "damped mass on a spring, zeta 0.2", 1.0, 1.0, k, 0.2,
-              (0.0, 0.0), 0.6),
-        _pair("muscle", "mass on a muscle driven by eq. 3 (R 1, A 0.3, T 3 s), zeta 0.1",
-              1.0, 1.0, k, 0.1, (0.0, 0.0), 0.0,
-              muscle={"phase": 0.5, "amplitude": 1.0},
-              oscillator={"amplitude": 0.3, "period": 3.0}, duration=6.0),
-        _pair("two_masses", "1 kg and 3 kg joined by a spring, centre of mass drifting",
-              1.0, 3.0, k, 0.05, (0.3, 0.1), 0.4),
+        _pair(
+            "spring",
+            "undamped mass on a spring (two 1 kg masses)",
+            1.0,
+            1.0,
+            k,
+            0.0,
+            (0.0, 0.0),
+            0.6,
+        ),
+        _pair(
+            "damped_spring", "damped mass on a spring, zeta 0.2", 1.0, 1.0, k, 0.2, (0.0, 0.0), 0.6
+        ),
+        _pair(
+            "muscle",
+            "mass on a muscle driven by eq. 3 (R 1, A 0.3, T 3 s), zeta 0.1",
+            1.0,
+            1.0,
+            k,
+            0.1,
+            (0.0, 0.0),
+            0.0,
+            muscle={"phase": 0.5, "amplitude": 1.0},
+            oscillator={"amplitude": 0.3, "period": 3.0},
+            duration=6.0,
+        ),
+        _pair(
+            "two_masses",
+            "1 kg and 3 kg joined by a spring, centre of mass drifting",
+            1.0,
+            3.0,
+            k,
+            0.05,
+            (0.3, 0.1),
+            0.4,
+        ),
         _free_fall(0.0),
         _free_fall(0.5),
         _sliding_block(),
@@ -272,8 +304,13 @@ def run_case(case: Case, engine: str, numerics: Numerics | None = None) -> CaseR
     if len(scene.active):  # the zero-order-hold rows a stepping engine holds per step
         muscle = scene.n_springs + scene.active
         table = step_rest_lengths(
-            scene.rest_lengths[muscle], scene.muscle_R[scene.active],
-            scene.muscle_phi[scene.active], scene.A, scene.T, numerics.dt, n_samples * every,
+            scene.rest_lengths[muscle],
+            scene.muscle_R[scene.active],
+            scene.muscle_phi[scene.active],
+            scene.A,
+            scene.T,
+            numerics.dt,
+            n_samples * every,
         ).tolist()
     frames = [world.positions()]
     for i in range(n_samples):

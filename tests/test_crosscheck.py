@@ -95,8 +95,19 @@ def test_trajectory_gap_needs_recorded_trials():
 def test_cli_side_by_side_and_exit_status(tmp_path):
     best = tmp_path / "best.json"
     p = artefact_genome()
-    best.write_text(json.dumps({"parameters": {
-        "phi": p.phase.tolist(), "R": p.amplitude.tolist(), "k": p.k, "T": p.T, "A": p.A}}))
+    best.write_text(
+        json.dumps(
+            {
+                "parameters": {
+                    "phi": p.phase.tolist(),
+                    "R": p.amplitude.tolist(),
+                    "k": p.k,
+                    "T": p.T,
+                    "A": p.A,
+                }
+            }
+        )
+    )
     args = ["crosscheck", "quadruped", "-e", "3", "--genome", str(best), "--trial-time", "10"]
     gap = runner.invoke(app, args)
     assert gap.exit_code == 1, gap.output  # fitness gap 0.45 > default tolerance 0.1
