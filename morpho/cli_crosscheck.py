@@ -11,12 +11,28 @@ import typer
 
 from .cli import DtOpt, ExperimentOpt, TrialTimeOpt, UserError, _guard, _load
 from .engines import ENGINES, Numerics
+from .genome import Parameters
+from .morphology import Morphology
 
 __all__ = ["ANALYTIC_TOLERANCE", "register"]
 
 #: Largest relative error of the reference on a closed-form case (issue 3).
 ANALYTIC_TOLERANCE = 1e-9
 EXIT_GAP = 1
+
+
+def _genome(path: Path | None, robot: Morphology) -> Parameters | None:
+    """The parameters of a best.json, or None for the file's own."""
+    from .report import parameters_from_best
+
+    if path is None:
+        return None
+    try:
+        return parameters_from_best(json.loads(path.read_text()), robot)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read ({e.strerror})") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise UserError(f"{path}: not a morpho best.json ({e})") from None
 
 
 def _analytic(engine: str, dt: float, as_json: bool) -> bool:
@@ -58,15 +74,15 @@ def crosscheck(
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
-    """Re-run a result on the reference engine and print both engines' fitness side by side.
+    """Re-run a result on the reference engine and print both engines' fitness side by side,
+    the trajectory gap, and the engine's fitness with dt, k and friction nudged.
 
     Exits 1 when the fitness gap exceeds the tolerance (or, with --analytic, when the
     reference misses a closed-form solution by more than 1e-9).
 
     Example: morpho crosscheck quadruped --experiment 3 --genome runs/try/best.json
     """
-    from .cli_render import _genome
-    from .crosscheck import DEFAULT_TOLERANCE
+    from .crosscheck import DEFAULT_TOLERANCE, perturbation_spread
     from .crosscheck import crosscheck as run_crosscheck
     from .trial import TrialSettings
 
@@ -81,8 +97,9 @@ def crosscheck(
     settings = TrialSettings(engine=engine, numerics=Numerics(dt=dt), trial_time=trial_time)
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
     check = run_crosscheck(robot, params, settings, tolerance=tol)
+    spread = perturbation_spread(robot, params, settings)
     if as_json:
-        typer.echo(json.dumps(check.summary()))
+        typer.echo(json.dumps(check.summary() | {"perturbed": spread.fitness}))
     else:
         typer.echo(f"{'':10s} {engine:>12s} {check.reference:>12s}")
         typer.echo(f"{'fitness':10s} {check.fitness:12.6f} {check.reference_fitness:12.6f}")
@@ -93,6 +110,10 @@ def crosscheck(
         typer.echo(
             f"fitness gap {check.fitness_gap:.6f} (tolerance {tol:g}); RMS trajectory gap "
             f"{check.rms_gap:.4f} m over {check.horizon:.1f} s"
+        )
+        typer.echo(
+            f"{engine} fitness under perturbations (spread {spread.spread:.4f}): "
+            + ", ".join(f"{k} {v:.4f}" for k, v in spread.fitness.items())
         )
         typer.echo("flags: " + (", ".join(check.flags) if check.flags else "none"))
     if "fitness_gap" in check.flags:

@@ -26,10 +26,13 @@ from .trial import FLOOR_TUNNEL_DEPTH, TrialResult, TrialSettings, run_scene
 
 __all__ = [
     "DEFAULT_TOLERANCE",
+    "PERTURBATIONS",
     "REFERENCE_MAX_STEP",
     "CrossCheck",
+    "Spread",
     "crosscheck",
     "crosscheck_many",
+    "perturbation_spread",
     "reference_trials",
     "trajectory_gap",
 ]
@@ -276,3 +279,54 @@ class _Watch:
             times=np.array(self.times) if self.record else None,
             trajectory=np.stack(self.frames) if self.record else None,
         )
+
+
+#: Perturbations of `perturbation_spread`: (name, what is scaled, factor).
+PERTURBATIONS: tuple[tuple[str, str, float], ...] = (
+    ("dt x0.8", "dt", 0.8),
+    ("dt x1.25", "dt", 1.25),
+    ("k -5%", "k", 0.95),
+    ("k +5%", "k", 1.05),
+    ("friction -10%", "friction", 0.9),
+    ("friction +10%", "friction", 1.1),
+)
+
+
+@dataclass(frozen=True)
+class Spread:
+    """Fitness of one result under small perturbations: `fitness[name]` for each of
+    PERTURBATIONS, `base` unperturbed, spread = max |fitness - base|."""
+
+    base: float
+    fitness: dict[str, float]
+    spread: float
+
+
+def perturbation_spread(
+    morphology: Morphology, params: Parameters | None = None, settings: TrialSettings | None = None
+) -> Spread:
+    """Re-score `params` on `settings.engine` with the time step, k and floor friction each
+    nudged (PERTURBATIONS): a robust gait barely moves, a numerical artefact collapses."""
+    settings = replace(settings or TrialSettings(), record=False)
+    params = params or Parameters.of(morphology)
+    names = morphology.environment.fitness
+
+    def score(robot: Morphology, p: Parameters, s: TrialSettings) -> float:
+        trial_time = s.trial_time or robot.environment.trial_time
+        result = run_scene(build_scene(robot, p), trial_time, s)
+        return fitness_terms.fitness(fitness_terms.terms(result, names))
+
+    out = {}
+    for name, what, factor in PERTURBATIONS:
+        robot, p, s = morphology, params, settings
+        if what == "dt":
+            s = replace(s, numerics=replace(s.numerics, dt=s.numerics.dt * factor))
+        elif what == "k":
+            p = replace(p, k=p.k * factor)
+        else:
+            data = morphology.model_dump()
+            data["environment"]["floor"]["friction"] *= factor
+            robot = Morphology.model_validate(data)
+        out[name] = score(robot, p, s)
+    base = score(morphology, params, settings)
+    return Spread(base, out, max(abs(f - base) for f in out.values()))

@@ -11,7 +11,14 @@ from typer.testing import CliRunner
 import morpho
 from morpho.analytic import CASES
 from morpho.cli import app
-from morpho.crosscheck import crosscheck, crosscheck_many, reference_trials, trajectory_gap
+from morpho.crosscheck import (
+    PERTURBATIONS,
+    crosscheck,
+    crosscheck_many,
+    perturbation_spread,
+    reference_trials,
+    trajectory_gap,
+)
 from morpho.engines import Numerics
 from morpho.genome import GenomeLayout
 from morpho.morphology import from_data
@@ -86,6 +93,17 @@ def test_crosscheck_many_matches_crosscheck(artefact):
     assert many[0].summary() | {"wall_time": None} == artefact.summary() | {"wall_time": None}
 
 
+@pytest.mark.parametrize("seed, robust", [(3, True), (4, False)])
+def test_perturbation_spread_separates_robust_from_fragile(seed, robust):
+    """Random experiment-3 genomes over 10 s on Box2D. Measured spread: seed 3 0.011 (fitness
+    0.329 moves by <= 0.012), seed 4 0.42 (0.263 jumps to 0.683 with k +5 %)."""
+    layout = GenomeLayout.of(exp3())
+    params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
+    spread = perturbation_spread(exp3(), params, TrialSettings(trial_time=10.0))
+    assert set(spread.fitness) == {name for name, _, _ in PERTURBATIONS}
+    assert (spread.spread < 0.03) if robust else (spread.spread > 0.3)
+
+
 def test_trajectory_gap_needs_recorded_trials():
     plain = morpho.run_trial(exp3(), None, TrialSettings(trial_time=0.5))
     with pytest.raises(ValueError, match="recorded"):
@@ -114,7 +132,8 @@ def test_cli_side_by_side_and_exit_status(tmp_path):
     assert "fitness gap" in gap.stdout and "flags: fitness_gap" in gap.stdout
     loose = runner.invoke(app, [*args, "--tolerance", "0.9", "--json"])
     assert loose.exit_code == 0, loose.output
-    assert json.loads(loose.stdout)["flags"] == []
+    record = json.loads(loose.stdout)
+    assert record["flags"] == [] and len(record["perturbed"]) == len(PERTURBATIONS)
 
 
 def test_cli_analytic_prints_every_case():
