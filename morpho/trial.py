@@ -124,6 +124,8 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
     n_springs = scene.n_springs
     if len(scene.active):
         muscle_L0 = scene.rest_lengths[n_springs:][scene.active]
+        # Kept as an array and turned into lists one sample at a time: 10^4 live row lists
+        # would be promoted to the GC's oldest generation and trigger full collections.
         table = step_rest_lengths(
             muscle_L0,
             scene.muscle_R[scene.active],
@@ -132,7 +134,7 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
             scene.T,
             dt,
             n_steps,
-        ).tolist()
+        )
     else:
         table = None
 
@@ -147,6 +149,10 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
     if len(scene.active):
         max_rest[n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
     stretch_sq = (settings.stretch_limit * max_rest) ** 2
+    # While the masses' bounding box has a diagonal within the tightest stretch limit, no edge
+    # can be over-stretched, so the per-edge test is skipped.
+    box_limit_sq = float(stretch_sq.min()) if check_stretch else math.inf
+    (lo_x, lo_y), (hi_x, hi_y) = lo.tolist(), hi.tolist()
 
     pos = scene.positions
     com = masses @ pos
@@ -163,26 +169,26 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
         world = engine.build(scene, settings.numerics)
         while step < n_steps:
             n = min(every, n_steps - step)
-            world.advance(n, table[step : step + n] if table is not None else None)
+            world.advance(n, table[step : step + n].tolist() if table is not None else None)
             step += n
             t = step * dt
             pos = world.positions()
             if settings.record:
                 times.append(t)
                 frames.append(pos)
-            if not np.isfinite(pos).all():
-                blowup = "non_finite"
-            elif (pos < lo).any() or (pos > hi).any():
-                blowup = "left_field"
-            elif check_stretch:
+            # The bounding box decides the field test; NaN fails every comparison.
+            x0, y0 = pos.min(axis=0).tolist()
+            x1, y1 = pos.max(axis=0).tolist()
+            if not (x0 >= lo_x and y0 >= lo_y and x1 <= hi_x and y1 <= hi_y):
+                blowup = "left_field" if np.isfinite(pos).all() else "non_finite"
+            elif (x1 - x0) ** 2 + (y1 - y0) ** 2 > box_limit_sq:
                 d = pos[ej] - pos[ei]
-                if ((d * d).sum(axis=1) > stretch_sq).any():
+                if (np.einsum("ij,ij->i", d, d) > stretch_sq).any():
                     blowup = "stretch"
             if blowup:
                 blowup_time = t
                 break
-            com = masses @ pos
-            cx, cy = float(com[0]), float(com[1])
+            cx, cy = (masses @ pos).tolist()
             max_height = max(max_height, cy)
             dist = goal.distance(cx, cy)
             min_distance = min(min_distance, dist)

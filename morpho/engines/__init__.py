@@ -87,6 +87,7 @@ ENGINES: dict[str, str] = {
     "box2d": "morpho.engines.box2d23",
     "reference": "morpho.engines.reference",
     "box2d3": "morpho.engines.box2d3",
+    "pymunk": "morpho.engines.pymunk_engine",  # benchmark-only peer (the `bench` extra)
 }
 
 

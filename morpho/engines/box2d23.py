@@ -112,7 +112,7 @@ class Box2D23World:
             return
         driven = self._driven
         for row in rest_lengths:
-            for joint, length in zip(driven, row):
+            for joint, length in zip(driven, row, strict=False):
                 joint.length = length
             step(dt, vi, pi)
 

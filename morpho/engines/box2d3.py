@@ -127,7 +127,7 @@ class Box2D3World:
             return
         driven = self._driven
         for row in rest_lengths:
-            for joint, length in zip(driven, row, strict=True):
+            for joint, length in zip(driven, row, strict=False):  # strict costs 0.4 us/step
                 joint.length = length
             step(dt, substeps)
 

@@ -1,0 +1,369 @@
+"""`morpho bench speed`: microseconds per step, Python overhead, trials per second, GA
+generation and paper-experiment wall time, and what skipping unneeded work saves.
+
+Figures (one CSV each, `speed_*.csv`):
+- steps: per engine setting, on the walking quadruped: the bare engine step (only the `Step`
+  calls, timed one by one with the timer's own cost subtracted), `World.advance` (step loop
+  with the muscle lengths set), and a whole `run_scene` trial; us per simulated step, median of
+  `repeats` with min and max; overhead = trial / bare step (goal <= 1.2);
+- parallel: trials/s of experiment-3 genomes (100 s trials) with 1 worker and all cores, and
+  the parallel efficiency rate_all / (cores * rate_1);
+- generation: one GA generation of population 100 (a cold one, process pool start-up
+  included, and a warm one), and experiment 3 for `exp3_generations` generations with the
+  time of all 100 extrapolated from the per-generation mean when fewer were run;
+- ablation: each "skip what a scene does not need" case against the same scene without the
+  skip; seconds per trial and whether the fitness is the same.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .. import fitness as fitness_terms
+from ..engines import Numerics, get_engine
+from ..evaluate import Evaluator, default_workers
+from ..evolution import EvolutionSettings, evolve
+from ..ga import GASettings
+from ..genome import GenomeLayout
+from ..oscillator import step_rest_lengths
+from ..scene import Scene, build_scene
+from ..trial import TrialSettings, run_scene
+from .common import Progress, load_average, median_spread, pyplot, save_figure, timed, write_csv
+from .scenes import Config, available, experiment3, quadruped_scene, walking_scene
+
+__all__ = ["CONFIGS", "run"]
+
+DT = 1.0 / 60.0
+CONFIGS: tuple[Config, ...] = (
+    Config("box2d 8/3", "box2d", Numerics(velocity_iterations=8, position_iterations=3)),
+    Config("box2d 4/2", "box2d", Numerics(velocity_iterations=4, position_iterations=2)),
+    Config("box2d3 1 sub", "box2d3", Numerics(substeps=1)),
+    Config("box2d3 2 sub", "box2d3", Numerics(substeps=2)),
+    Config("box2d3 4 sub", "box2d3", Numerics(substeps=4)),
+    Config("box2d3 8 sub", "box2d3", Numerics(substeps=8)),
+    Config("pymunk 10 it", "pymunk", Numerics(velocity_iterations=10)),
+    Config("reference rk4 h=dt/8", "reference", Numerics(reference_max_step=DT / 8)),
+)
+
+
+def _table(scene: Scene, dt: float, n_steps: int) -> list[list[float]] | None:
+    a = scene.active
+    if not len(a):
+        return None
+    return step_rest_lengths(
+        scene.rest_lengths[scene.n_springs :][a], scene.muscle_R[a], scene.muscle_phi[a],
+        scene.A, scene.T, dt, n_steps,
+    ).tolist()
+
+
+def _step_call(world, config: Config):
+    """The engine's bare step as a zero-argument callable (None for the Python reference)."""
+    n = config.numerics
+    if config.engine == "box2d":
+        return lambda: world.world.Step(n.dt, n.velocity_iterations, n.position_iterations)
+    if config.engine == "box2d3":
+        return lambda: world.world.step(n.dt, n.substeps)
+    if config.engine == "pymunk":
+        return lambda: world.space.step(n.dt)
+    return None
+
+
+def _timer_cost() -> float:
+    """Median cost [s] of one `perf_counter` pair around nothing."""
+    pc = time.perf_counter
+    samples = []
+    for _ in range(2000):
+        t0 = pc()
+        samples.append(pc() - t0)
+    return float(np.median(samples))
+
+
+def _bare_step_time(scene: Scene, config: Config, table, n_steps: int, timer: float) -> float:
+    """Seconds spent inside the engine's step calls over n_steps (lengths set outside)."""
+    world = get_engine(config.engine).build(scene, config.numerics)
+    step = _step_call(world, config)
+    driven = world._driven
+    if config.engine == "pymunk":
+        set_length = world._set_rest_length
+    else:
+        def set_length(joint, length: float) -> None:
+            joint.length = length
+    pc, total = time.perf_counter, 0.0
+    for i in range(n_steps):
+        if table is not None:
+            for joint, length in zip(driven, table[i], strict=False):
+                set_length(joint, length)
+        t0 = pc()
+        step()
+        total += pc() - t0 - timer
+    return total
+
+
+def step_costs(sim_time: float, repeats: int, progress: Progress = None) -> list[dict]:
+    """us per simulated step of the walking quadruped for every available CONFIGS entry."""
+    scene = walking_scene()
+    configs = [c for c in CONFIGS if available(c.engine)]
+    timer = _timer_cost()
+    rows = []
+    for done, config in enumerate(configs):
+        if progress:
+            progress(done, len(configs), f"steps: {config.label}")
+        # The reference engine is ~100x slower: a shorter run keeps it to seconds.
+        t_sim = sim_time / 20 if config.engine == "reference" else sim_time
+        n = round(t_sim / config.numerics.dt)
+        table = _table(scene, config.numerics.dt, n)
+        settings = TrialSettings(engine=config.engine, numerics=config.numerics, stretch_limit=1e9)
+        bare, advance, trial = [], [], []
+        for _ in range(repeats):
+            if _step_call(get_engine(config.engine).build(scene, config.numerics), config):
+                bare.append(_bare_step_time(scene, config, table, n, timer))
+            world = get_engine(config.engine).build(scene, config.numerics)
+            t0 = time.perf_counter()
+            world.advance(n, table)
+            t1 = time.perf_counter()
+            result = run_scene(scene, t_sim, settings)
+            advance.append(t1 - t0)
+            trial.append((time.perf_counter() - t1) * n / result.steps)  # it may stop early
+        row = {"config": config.label, "engine": config.engine, "dt": config.numerics.dt}
+        for name, values in (("bare_step", bare), ("advance", advance), ("trial", trial)):
+            med, lo, hi = median_spread(values) if values else (math.nan,) * 3
+            row[f"{name}_us"] = round(1e6 * med / n, 3)
+            row[f"{name}_us_min"] = round(1e6 * lo / n, 3)
+            row[f"{name}_us_max"] = round(1e6 * hi / n, 3)
+        row["overhead_ratio"] = round(row["trial_us"] / row["bare_step_us"], 3) if bare else ""
+        row["repeats"] = repeats
+        row["sim_time_s"] = t_sim
+        row["load_1min"] = round(load_average(), 2)
+        rows.append(row)
+    return rows
+
+
+def _genomes(n: int, seed: int = 0) -> tuple[np.ndarray, GenomeLayout]:
+    robot = experiment3()
+    layout = GenomeLayout.of(robot)
+    rng = np.random.default_rng(seed)
+    return rng.uniform(layout.low, layout.high, size=(n, layout.size)), layout
+
+
+def parallel(trials_per_worker: int, trial_time: float, engine: str) -> list[dict]:
+    """Trials per second with 1 worker and with all cores (pool start-up excluded)."""
+    robot = experiment3()
+    terms = tuple(robot.environment.fitness)
+    settings = TrialSettings(engine=engine, trial_time=trial_time)
+    rows, rate_1 = [], None
+    for workers in sorted({1, default_workers()}):
+        genomes, _ = _genomes(trials_per_worker * workers, seed=workers)
+        with Evaluator(robot, settings, terms, workers) as evaluator:
+            evaluator(genomes[:workers])  # start the pool and import everything
+            (seconds,), _ = timed(lambda ev=evaluator, g=genomes: ev(g), 1)
+        rate = len(genomes) / seconds
+        rate_1 = rate_1 or rate
+        rows.append(
+            {
+                "engine": engine,
+                "workers": workers,
+                "trials": len(genomes),
+                "trial_time_s": trial_time,
+                "seconds": round(seconds, 3),
+                "trials_per_s": round(rate, 3),
+                "trials_per_s_per_core": round(rate / workers, 3),
+                "parallel_efficiency": round(rate / (workers * rate_1), 3),
+                "load_1min": round(load_average(), 2),
+            }
+        )
+    return rows
+
+
+def generations(
+    population: int, trial_time: float, exp3_generations: int, engine: str, workers: int
+) -> list[dict]:
+    """Wall time of one GA generation (cold: pool start-up included; warm: the second
+    generation) and of experiment 3 for `exp3_generations` generations (0: skipped)."""
+    robot = experiment3()
+    trial = TrialSettings(engine=engine, trial_time=trial_time)
+
+    def run(n: int):
+        settings = EvolutionSettings(
+            generations=n, ga=GASettings(population=population), trial=trial, workers=workers
+        )
+        t0 = time.perf_counter()
+        result = evolve(robot, settings)
+        return time.perf_counter() - t0, result
+
+    rows = []
+    cold, result = run(2)
+    warm = result.history[1].elapsed - result.history[0].elapsed
+    common = {"engine": engine, "population": population, "trial_time_s": trial_time,
+              "workers": workers}
+    rows.append({"what": "generation, cold (pool start-up)", **common, "generations": 1,
+                 "seconds": round(cold - warm, 3), "seconds_per_100_generations": ""})
+    rows.append({"what": "generation, warm", **common, "generations": 1,
+                 "seconds": round(warm, 3), "seconds_per_100_generations": ""})
+    if exp3_generations > 0:
+        # Fewer than 100 generations: the first one (pool start-up) plus 99 at the mean of the
+        # others; an overestimate, as later generations reach the goal sooner.
+        seconds, result = run(exp3_generations)
+        elapsed = [r.elapsed for r in result.history]
+        if exp3_generations >= 100:
+            estimate = seconds
+        else:
+            per = (elapsed[-1] - elapsed[0]) / max(1, exp3_generations - 1)
+            estimate = seconds - elapsed[-1] + elapsed[0] + 99 * per
+        rows.append({"what": "experiment 3", **common, "generations": exp3_generations,
+                     "seconds": round(seconds, 2),
+                     "seconds_per_100_generations": round(estimate, 1)})
+    for row in rows:
+        row["load_1min"] = round(load_average(), 2)
+    return rows
+
+
+def _fitness(scene: Scene, trial_time: float, settings: TrialSettings) -> float:
+    result = run_scene(scene, trial_time, settings)
+    return fitness_terms.fitness(fitness_terms.terms(result, ("distance", "altitude")))
+
+
+def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
+    """Seconds per trial with each skip against the same scene without it."""
+    plain = TrialSettings(engine=engine, stretch_limit=1e9)
+    floating = quadruped_scene(floor=False, gravity=False, lift=1.0)
+    still = replace(walking_scene(), muscle_R=np.zeros(8), active=np.array([], dtype=np.int64))
+    # Not skipping: every muscle updated every step with its constant rest length L0.
+    still_updated = replace(still, active=np.arange(8))
+    cases = [
+        ("no floor -> no ground body", floating, plain,
+         replace(floating, floor=True), plain, True),
+        ("no gravity -> no gravity work", floating, plain,
+         replace(floating, gravity=np.array([0.0, -1e-12])), plain, True),
+        ("R*A = 0 -> no per-step muscle update", still, plain, still_updated, plain,
+         engine == "box2d"),
+        ("no trajectory recording", walking_scene(), plain,
+         walking_scene(), replace(plain, record=True), True),
+    ]
+    if engine == "box2d3":  # 3.1 keeps hertz-0 joints for k = 0; 2.3 and pymunk make none
+        free = replace(floating, stiffness=0.0, damping=np.zeros(22))
+        no_edges = replace(free, edges=np.zeros((0, 2), dtype=np.int64), rest_lengths=np.zeros(0),
+                           damping=np.zeros(0), n_springs=0, muscle_R=np.zeros(0),
+                           muscle_phi=np.zeros(0), active=np.array([], dtype=np.int64))
+        cases.append(("k = 0 -> no joints (proposed for box2d3)", no_edges, plain, free, plain,
+                      True))
+    rows = []
+    for name, skip_scene, skip_settings, full_scene, full_settings, same_expected in cases:
+        t_skip, f_skip = timed(lambda s=skip_scene, st=skip_settings:
+                               _fitness(s, trial_time, st), repeats)
+        t_full, f_full = timed(lambda s=full_scene, st=full_settings:
+                               _fitness(s, trial_time, st), repeats)
+        rows.append(
+            {
+                "engine": engine,
+                "skip": name,
+                "trial_time_s": trial_time,
+                "skipped_s": round(float(np.median(t_skip)), 5),
+                "not_skipped_s": round(float(np.median(t_full)), 5),
+                "saving_percent": round(100 * (1 - np.median(t_skip) / np.median(t_full)), 1),
+                "fitness_skipped": f_skip,
+                "fitness_not_skipped": f_full,
+                "same_fitness": f_skip == f_full,
+                "same_expected": same_expected,
+                "load_1min": round(load_average(), 2),
+            }
+        )
+    return rows
+
+
+def experiment_savings(engine: str, generations_run: int, population: int,
+                       trial_time: float, workers: int) -> list[dict]:
+    """In an experiment-3 run: the share of genomes not simulated again (elites, copies) and
+    the share of simulated time saved by stopping at the goal or a blow-up."""
+    robot = experiment3()
+    seen: list[set[bytes]] = []
+
+    def count(record, state) -> None:
+        seen.append({row.tobytes() for row in state.evaluated})
+
+    settings = EvolutionSettings(
+        generations=generations_run, ga=GASettings(population=population),
+        trial=TrialSettings(engine=engine, trial_time=trial_time), workers=workers,
+    )
+    result = evolve(robot, settings, count)
+    reused = sum(len(now & before) for before, now in zip(seen, seen[1:], strict=False))
+    total = population * (generations_run - 1)
+    layout = GenomeLayout.of(robot)
+    durations = []
+    for genome in result.final_population:
+        trial = run_scene(build_scene(robot, layout.decode(genome)), trial_time, settings.trial)
+        durations.append(trial.duration)
+    return [
+        {"engine": engine, "skip": "elites and duplicates not simulated again",
+         "measured_on": f"experiment 3, {generations_run} generations x {population}",
+         "share_of_trials_saved_percent": round(100 * reused / max(total, 1), 1)},
+        {"engine": engine, "skip": "trial stops at the goal or a blow-up",
+         "measured_on": f"experiment 3, final population of {population}",
+         "share_of_trials_saved_percent": round(
+             100 * (1 - sum(durations) / (len(durations) * trial_time)), 1)},
+    ]
+
+
+def plot(rows: list[dict], path: Path) -> Path:
+    """Bar chart of us per step (bare step, advance, trial) per engine setting."""
+    plt = pyplot()
+    rows = [r for r in rows if r["engine"] != "reference"]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    x = np.arange(len(rows))
+    for i, key in enumerate(("bare_step_us", "advance_us", "trial_us")):
+        values = [r[key] for r in rows]
+        err = [[r[key] - r[f"{key}_min"] for r in rows], [r[f"{key}_max"] - r[key] for r in rows]]
+        ax.bar(x + (i - 1) * 0.27, values, 0.27, yerr=err, label=key.removesuffix("_us"))
+    ax.set_xticks(x, [r["config"] for r in rows], rotation=30, ha="right")
+    ax.set_ylabel("µs per simulated 1/60 s step")
+    ax.set_title(f"walking quadruped, one core (load {rows[0]['load_1min']})")
+    ax.legend()
+    return save_figure(fig, path)
+
+
+def run(
+    out: Path,
+    quick: bool = False,
+    exp3_generations: int = 10,
+    engine: str | None = None,
+    progress: Progress = None,
+) -> list[Path]:
+    """Run every speed benchmark, write the CSVs and the PNG into `out`; returns the paths."""
+    from ..engines import DEFAULT_ENGINE
+
+    engine = engine or DEFAULT_ENGINE
+    workers = default_workers()
+    if quick:
+        sim_time, repeats, per_worker, trial_time, population = 2.0, 1, 2, 5.0, 8
+        exp3_generations = min(exp3_generations, 0)
+    else:
+        sim_time, repeats, per_worker, trial_time, population = 30.0, 5, 8, 100.0, 100
+    total = 6
+    if progress:
+        progress(0, total, "steps")
+    steps = step_costs(sim_time, repeats)
+    paths = [write_csv(out / "speed_steps.csv", steps), plot(steps, out / "speed_steps.png")]
+    if progress:
+        progress(1, total, "parallel")
+    paths.append(write_csv(out / "speed_parallel.csv", parallel(per_worker, trial_time, engine)))
+    if progress:
+        progress(2, total, "generation")
+    paths.append(write_csv(
+        out / "speed_generation.csv",
+        generations(population, trial_time, exp3_generations, engine, workers),
+    ))
+    if progress:
+        progress(3, total, "ablation")
+    ablations = [row for e in ("box2d", "box2d3") for row in ablation(e, trial_time / 5, repeats)]
+    paths.append(write_csv(out / "speed_ablation.csv", ablations))
+    if progress:
+        progress(4, total, "experiment savings")
+    savings = experiment_savings(engine, 3 if quick else 10, population, trial_time, workers)
+    paths.append(write_csv(out / "speed_experiment_savings.csv", savings))
+    if progress:
+        progress(total, total, "done")
+    return paths

@@ -1,0 +1,166 @@
+"""pymunk (Chipmunk2D, float64) engine: a benchmark-only peer of the Box2D engines.
+
+Installed with the `bench` extra (`pip install 'morpho[bench]'`); pymunk is imported when the
+engine is first used, and its absence raises `EngineUnavailable` with that hint.
+
+Mapping of the model onto Chipmunk 7 (pymunk 7):
+- each mass is a dynamic body of mass m with an infinite moment (no rotation, so a foot slides
+  rather than rolls), or a static body if fixed, with one circle shape of the contact radius;
+- each spring or muscle with k > 0 is a `DampedSpring` between the body centres with stiffness
+  k [N/m] and damping c [N s/m]: Chipmunk applies the spring force -k (l - L) explicitly and
+  damps the relative axial velocity by exactly exp(-c h / m_eff) per step, so there is no
+  numerical damping (but the explicit spring goes unstable beyond omega h ~ 2); k = 0 creates
+  no spring;
+- a driven muscle's rest length is set before every step (zero-order hold, like Box2D), through
+  Chipmunk's own setter (pymunk's private cffi `lib`: a third of the property's cost);
+- the floor is a static segment on y = 0; Chipmunk multiplies the two shapes' friction and
+  elasticity, so the floor has 1 and each mass the scene's mu and e (Chipmunk has no restitution
+  velocity threshold); collision slop 0.005 m (Box2D 2.3's linear slop) instead of Chipmunk's
+  0.1;
+- viscous drag c [N s/m] multiplies each velocity by exp(-h c / m) per step (a per-body velocity
+  function, installed only when c > 0);
+- masses collide with the floor only (shape filter); Chipmunk does not sleep by default;
+- `Numerics.velocity_iterations` is Chipmunk's solver iteration count (contacts only: springs
+  are force elements); substeps and position iterations do not exist and are ignored.
+Positions and velocities are read for all bodies in one call (`pymunk.batch`).
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import import_module, metadata
+
+import numpy as np
+
+from ..scene import Scene
+from . import EngineUnavailable, Numerics
+
+__all__ = ["ENGINE", "PymunkWorld"]
+
+_FLOOR_CATEGORY = 0x0001
+_MASS_CATEGORY = 0x0002
+#: Allowed floor overlap [m] before Chipmunk pushes a shape out (Box2D's b2_linearSlop).
+COLLISION_SLOP = 0.005
+
+
+def _pymunk():
+    try:
+        return import_module("pymunk"), import_module("pymunk.batch")
+    except ImportError:
+        raise EngineUnavailable(
+            "the 'pymunk' engine needs pymunk: pip install 'morpho[bench]'"
+        ) from None
+
+
+class PymunkWorld:
+    """A scene built into a `pymunk.Space`. `space`, `bodies` (scene order) and `springs` (one
+    per edge when k > 0) are exposed for tests."""
+
+    def __init__(self, scene: Scene, numerics: Numerics):
+        pymunk, batch = _pymunk()
+        self._dt = numerics.dt
+        space = pymunk.Space()
+        space.gravity = (float(scene.gravity[0]), float(scene.gravity[1]))
+        space.iterations = numerics.velocity_iterations
+        space.collision_slop = COLLISION_SLOP
+        floor_filter = pymunk.ShapeFilter(categories=_FLOOR_CATEGORY, mask=_MASS_CATEGORY)
+        mass_filter = pymunk.ShapeFilter(categories=_MASS_CATEGORY, mask=_FLOOR_CATEGORY)
+        if scene.floor:
+            f = scene.field
+            margin = 1.0 + f.x_max - f.x_min
+            floor = pymunk.Segment(
+                space.static_body, (f.x_min - margin, 0.0), (f.x_max + margin, 0.0), 0.0
+            )
+            floor.friction, floor.elasticity, floor.filter = 1.0, 1.0, floor_filter
+            space.add(floor)
+        bodies = []
+        for (x, y), m, r, fixed in zip(
+            scene.positions, scene.masses, scene.radii, scene.fixed, strict=True
+        ):
+            if fixed:
+                body = pymunk.Body(body_type=pymunk.Body.STATIC)
+            else:
+                body = pymunk.Body(float(m), math.inf)
+                if scene.drag > 0:
+                    body.velocity_func = _drag(pymunk, math.exp(-numerics.dt * scene.drag / m))
+            body.position = (float(x), float(y))
+            shape = pymunk.Circle(body, float(r))
+            shape.friction, shape.elasticity = float(scene.friction), float(scene.restitution)
+            shape.filter = mass_filter
+            space.add(body, shape)
+            bodies.append(body)
+        springs = []
+        if scene.stiffness > 0:
+            for (i, j), L0, c in zip(scene.edges, scene.rest_lengths, scene.damping, strict=True):
+                spring = pymunk.DampedSpring(
+                    bodies[i], bodies[j], (0.0, 0.0), (0.0, 0.0),
+                    float(L0), float(scene.stiffness), float(c),
+                )
+                space.add(spring)
+                springs.append(spring)
+        self.space = space
+        self.bodies = bodies
+        self.springs = springs
+        driven = [springs[scene.n_springs + a] for a in scene.active] if springs else []
+        self._driven = [spring._constraint for spring in driven]
+        chipmunk = import_module("pymunk._chipmunk_cffi").lib
+        self._set_rest_length = chipmunk.cpDampedSpringSetRestLength
+        # Batch reads cover the dynamic bodies, in the order they were added.
+        self._moving = np.flatnonzero(~scene.fixed)
+        self._start = scene.positions.astype(np.float64)
+        self._batch, self._buffer = batch, batch.Buffer()
+
+    def advance(self, n_steps: int, rest_lengths: list[list[float]] | None = None) -> None:
+        step, dt = self.space.step, self._dt
+        if rest_lengths is None or not self._driven:
+            for _ in range(n_steps):
+                step(dt)
+            return
+        # Chipmunk's setter, bypassing pymunk's property (0.14 instead of 0.48 us a call).
+        set_rest_length = self._set_rest_length
+        driven = self._driven
+        for row in rest_lengths:
+            for spring, length in zip(driven, row, strict=False):
+                set_rest_length(spring, length)
+            step(dt)
+
+    def _read(self, field) -> np.ndarray:
+        self._buffer.clear()
+        self._batch.get_space_bodies(self.space, field, self._buffer)
+        return np.frombuffer(self._buffer.float_buf(), dtype=np.float64).reshape(-1, 2)
+
+    def positions(self) -> np.ndarray:
+        out = self._start.copy()
+        out[self._moving] = self._read(self._batch.BodyFields.POSITION)[: len(self._moving)]
+        return out
+
+    def velocities(self) -> np.ndarray:
+        out = np.zeros_like(self._start)
+        out[self._moving] = self._read(self._batch.BodyFields.VELOCITY)[: len(self._moving)]
+        return out
+
+
+def _drag(pymunk, factor: float):
+    """A velocity function multiplying v by `factor` each step (exact exponential drag)."""
+
+    def velocity_func(body, gravity, damping, dt) -> None:
+        pymunk.Body.update_velocity(body, gravity, damping * factor, dt)
+
+    return velocity_func
+
+
+class _Pymunk:
+    name = "pymunk"
+
+    @property
+    def version(self) -> str:
+        try:
+            return metadata.version("pymunk")
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    def build(self, scene: Scene, numerics: Numerics) -> PymunkWorld:
+        return PymunkWorld(scene, numerics)
+
+
+ENGINE = _Pymunk()
