@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .engines import Numerics
 from .genome import Parameters
 from .morphology import Morphology
 from .report import atomic_write
@@ -55,10 +56,12 @@ def record_trial(
     params: Parameters | None = None,
     trial_time: float | None = None,
     engine: str = "box2d",
+    numerics: Numerics | None = None,
 ) -> TrialResult:
     """Run one trial recording the state every `SAMPLE_INTERVAL` seconds."""
     settings = TrialSettings(
-        engine=engine, record=True, sample_interval=SAMPLE_INTERVAL, trial_time=trial_time
+        engine=engine, numerics=numerics or Numerics(), record=True,
+        sample_interval=SAMPLE_INTERVAL, trial_time=trial_time,
     )
     return run_trial(morphology, params, settings)
 

@@ -1,0 +1,132 @@
+"""Commands that show what evolved: `show`, `render` and `reproduce` (added to `morpho.cli`)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .cli import ExperimentOpt, TrialTimeOpt, UserError, _guard, _load
+from .genome import Parameters
+from .morphology import Morphology
+
+__all__ = ["register"]
+
+OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
+GenomeOpt = Annotated[
+    Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
+]
+
+
+def _genome(path: Path | None, robot: Morphology) -> Parameters | None:
+    from .report import parameters_from_best
+
+    if path is None:
+        return None
+    try:
+        return parameters_from_best(json.loads(path.read_text()), robot)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read ({e.strerror})") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise UserError(f"{path}: not a morpho best.json ({e})") from None
+
+
+def _check_out(out: Path, suffixes: tuple[str, ...]) -> None:
+    if out.suffix.lower() not in suffixes:
+        raise UserError(f"--out {out}: expected a file ending in {' or '.join(suffixes)}")
+    if out.is_dir():
+        raise UserError(f"--out {out}: is a folder")
+    if not out.parent.is_dir():
+        raise UserError(f"--out {out}: folder {out.parent} does not exist")
+
+
+def show(
+    morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
+    out: OutOpt = None,
+    genome: GenomeOpt = None,
+    experiment: ExperimentOpt = None,
+) -> None:
+    """Draw a morphology: masses numbered as in the file, springs and muscles, floor, field
+    and goal. Writes NAME.png (or --out).
+
+    Example: morpho show morphologies/quadruped.json -o quadruped.png
+    """
+    from .draw import show as draw_show
+
+    robot = _load(morphology, experiment)
+    params = _genome(genome, robot)
+    out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
+    _check_out(out, (".png",))
+    draw_show(robot, out, params)
+    typer.echo(f"wrote {out}")
+
+
+def render(
+    target: Annotated[
+        str, typer.Argument(help="A run folder, or a morphology file (or bundled name).")
+    ],
+    genome: GenomeOpt = None,
+    experiment: ExperimentOpt = None,
+    trial_time: TrialTimeOpt = None,
+    out: OutOpt = None,
+    fmt: Annotated[
+        str | None,
+        typer.Option(
+            "--format", "-f",
+            help="gif, mp4 (needs ffmpeg), html (player) or strip (film-strip PNG); "
+            "default: from --out's suffix, or every format when --out is not given.",
+        ),
+    ] = None,
+    speed: Annotated[float, typer.Option(min=0.01, help="Playback speed of GIF/MP4.")] = 1.0,
+) -> None:
+    """Render a trial: animated GIF (MP4 with ffmpeg), film strip, HTML player.
+
+    A run folder renders its champion into the folder (champion.gif, champion_strip.png,
+    champion.html, champion.mp4 when ffmpeg is present).
+
+    Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
+    """
+    from . import animate
+
+    by_suffix = {v: k for k, v in animate.FORMATS.items()}
+    if fmt is not None and fmt not in animate.FORMATS:
+        raise UserError(f"--format: unknown format {fmt!r}; choose one of "
+                        f"{', '.join(animate.FORMATS)}")
+    if out is not None:
+        fmt = fmt or by_suffix.get(out.suffix.lower())
+        if fmt is None:
+            raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
+        _check_out(out, (animate.FORMATS[fmt],))
+    formats = (fmt,) if fmt else ("gif", "strip", "html") + (
+        ("mp4",) if shutil.which("ffmpeg") else ()
+    )
+    if fmt == "mp4" and not shutil.which("ffmpeg"):
+        raise UserError("--format mp4 needs the ffmpeg program, which is not installed")
+
+    run_dir = Path(target)
+    if run_dir.is_dir():
+        if genome or experiment or trial_time:
+            raise UserError("--genome, --experiment and --trial-time apply to a morphology, "
+                            "not a run folder")
+        if out is None:
+            for f, path in animate.render_run(run_dir, formats, speed=speed).items():
+                typer.echo(f"wrote {path} ({f})")
+            return
+        replay = animate.load_run(run_dir)
+    else:
+        robot = _load(target, experiment)
+        replay = animate.Replay.run(robot, _genome(genome, robot), trial_time=trial_time)
+    stem = Path(target).name.removesuffix(".json")
+    for f in formats:
+        path = out or Path(f"{stem}{'_strip' if f == 'strip' else ''}{animate.FORMATS[f]}")
+        animate.render(replay, path, f, speed=speed)
+        typer.echo(f"wrote {path} ({f})")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the commands to the `morpho` app."""
+    app.command()(_guard(show))
+    app.command()(_guard(render))
