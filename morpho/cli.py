@@ -17,6 +17,7 @@ from typing import Annotated
 import typer
 
 from . import __version__, bundled
+from .crosscheck import DEFAULT_TOLERANCE
 from .engines import DEFAULT_ENGINE, ENGINES, Numerics
 from .evaluate import default_workers
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
@@ -157,6 +158,8 @@ def _resolve_resume(
     if morphology is not None and _load(morphology, experiment) != robot:
         raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
     stored = {
+        "crosscheck_every": settings.crosscheck_every,
+        "gap_tolerance": settings.gap_tolerance,
         "population": settings.ga.population,
         "elite": settings.ga.elite,
         "seed": settings.seed,
@@ -209,6 +212,18 @@ def evolve(
         Path | None,
         typer.Option(help="Continue the run in this folder from its checkpoint."),
     ] = None,
+    crosscheck_every: Annotated[
+        int | None,
+        typer.Option(
+            min=0,
+            help="Re-run new champions on the reference engine every N generations and at the "
+            "end (default 10; 0 = never).",
+        ),
+    ] = None,
+    gap_tolerance: Annotated[
+        float | None,
+        typer.Option(min=0.0, help="Fitness gap to the reference that flags a champion (0.1)."),
+    ] = None,
     quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
@@ -255,6 +270,8 @@ def evolve(
             seed=seed or 0,
             workers=workers or default_workers(),
             scheduler=scheduler,
+            crosscheck_every=10 if crosscheck_every is None else crosscheck_every,
+            gap_tolerance=DEFAULT_TOLERANCE if gap_tolerance is None else gap_tolerance,
         )
         out = out or Path("runs") / f"{robot.name}-{datetime.now():%Y%m%d-%H%M%S}"
         _prepare_out(out)
@@ -287,6 +304,7 @@ def evolve(
         f"generation {last.generation} mean {last.mean:.4f}; {result.wall_time:.1f} s; "
         f"wrote {out}/"
     )
+    _report_crosscheck(result, out)
     if not result.complete:
         typer.echo(
             f"interrupted after generation {last.generation}. "
@@ -294,6 +312,43 @@ def evolve(
             err=True,
         )
         raise typer.Exit(stop.exit_code)
+
+
+def _check_text(state: EvolutionState, tolerance: float) -> str:
+    """'ref 0.91 (gap 0.02)' for the latest cross-checked champion, with a count of flagged."""
+    checked = [state.check_of(r) for r in state.history if state.check_of(r)]
+    if not checked:
+        return ""
+    flagged = sum(
+        1 for r in state.history if "fitness_gap" in (state.check_of(r) or {"flags": ()})["flags"]
+    )
+    last = checked[-1]
+    text = f"ref {last['reference_fitness']:.3f} (gap {last['fitness_gap']:.3f})"
+    return text + (f" [red]{flagged} champions flagged > {tolerance}[/red]" if flagged else "")
+
+
+def _report_crosscheck(result, out: Path) -> None:
+    """One line on the reference cross-check of the champions, and each flagged one."""
+    if not result.checks:
+        return
+    check = result.check_of(result.best_genome)
+    if check:
+        typer.echo(
+            f"cross-check: champion fitness {check['fitness']:.4f} on "
+            f"{result.settings.trial.engine}, {check['reference_fitness']:.4f} on the reference "
+            f"(gap {check['fitness_gap']:.4f}, RMS trajectory gap {check['rms_gap']:.3g} m)"
+        )
+    flagged = result.flagged()
+    if flagged:
+        distinct = sum(1 for c in result.checks.values() if "fitness_gap" in c["flags"])
+        gens = ", ".join(str(r.generation) for r in flagged)
+        typer.echo(
+            f"warning: {distinct} of {len(result.checks)} distinct champions differ from the "
+            f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
+            f"generations {gens}): their gait may be a numerical artefact of the engine; see "
+            f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",
+            err=True,
+        )
 
 
 def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
@@ -312,7 +367,7 @@ def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
         TextColumn("generation"),
         MofNCompleteColumn(),
         BarColumn(),
-        TextColumn("best {task.fields[best]}  mean {task.fields[mean]}"),
+        TextColumn("best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"),
         TimeElapsedColumn(),
         TextColumn("left"),
         TimeRemainingColumn(),
@@ -320,12 +375,18 @@ def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
     done = state.generations_done if state else 0
     with Progress(*columns, transient=False) as progress:
         task = progress.add_task(
-            "evolve", total=settings.generations, completed=done, best="-", mean="-"
+            "evolve", total=settings.generations, completed=done, best="-", mean="-", check=""
         )
 
         def update(record: GenerationRecord, st: EvolutionState) -> None:
             checkpoint(record, st)
-            progress.update(task, advance=1, best=f"{record.best:.3f}", mean=f"{record.mean:.3f}")
+            progress.update(
+                task,
+                advance=1,
+                best=f"{record.best:.3f}",
+                mean=f"{record.mean:.3f}",
+                check=_check_text(st, settings.gap_tolerance),
+            )
 
         return run_evolution(robot, settings, update, state, stop)
 

@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
+from .crosscheck import DEFAULT_TOLERANCE, CrossCheck, crosscheck_many
 from .engines import Numerics
 from .evaluate import Evaluation, Evaluator
 from .ga import GASettings, GeneticAlgorithm
@@ -40,7 +42,9 @@ class EvolutionSettings:
     """Everything that determines a run besides the morphology (defaults: Table 3).
 
     `workers` and `scheduler` (a Dask scheduler address) choose where evaluations run; they do
-    not change the result.
+    not change the result. Every `crosscheck_every` generations (and at the end) the champions
+    not yet checked are re-run on the reference engine as one batch (0 = never); a fitness gap
+    above `gap_tolerance` flags the champion (see `morpho.crosscheck`).
     """
 
     generations: int = 100
@@ -49,23 +53,44 @@ class EvolutionSettings:
     seed: int = 0
     workers: int = 1
     scheduler: str | None = None
+    crosscheck_every: int = 10
+    gap_tolerance: float = DEFAULT_TOLERANCE
 
     def __post_init__(self) -> None:
         if self.generations < 1:
             raise ValueError(f"generations must be >= 1, got {self.generations}")
+        if self.crosscheck_every < 0:
+            raise ValueError(f"crosscheck_every must be >= 0, got {self.crosscheck_every}")
+        if not self.gap_tolerance >= 0:
+            raise ValueError(f"gap tolerance must be >= 0, got {self.gap_tolerance}")
+
+    @property
+    def crosschecking(self) -> bool:
+        return self.crosscheck_every > 0 and self.trial.engine != "reference"
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the history (not generations, workers or scheduler)."""
         trial = asdict(self.trial)
         trial.pop("record")
-        return {"seed": self.seed, "ga": asdict(self.ga), "trial": trial}
+        return {
+            "seed": self.seed,
+            "ga": asdict(self.ga),
+            "trial": trial,
+            "crosscheck_every": self.crosscheck_every,
+            "gap_tolerance": self.gap_tolerance,
+        }
 
     @classmethod
     def from_determining(cls, data: dict[str, Any], **kw) -> EvolutionSettings:
         trial = dict(data["trial"])
         trial["numerics"] = Numerics(**trial["numerics"])
         return cls(
-            seed=data["seed"], ga=GASettings(**data["ga"]), trial=TrialSettings(**trial), **kw
+            seed=data["seed"],
+            ga=GASettings(**data["ga"]),
+            trial=TrialSettings(**trial),
+            crosscheck_every=data["crosscheck_every"],
+            gap_tolerance=data["gap_tolerance"],
+            **kw,
         )
 
 
@@ -86,8 +111,10 @@ class GenerationRecord:
     best_genome: np.ndarray
     elapsed: float
 
-    def row(self) -> dict[str, float | int]:
-        """The history.csv row (everything but the wall time, so that reruns compare equal)."""
+    def row(self, check: dict[str, Any] | None = None) -> dict[str, float | int]:
+        """The history.csv row (everything but the wall time, so that reruns compare equal),
+        with the champion's cross-check `check` (a `champion_check` record) if there is one."""
+        nan = math.nan
         out: dict[str, float | int] = {
             "generation": self.generation,
             "best": self.best,
@@ -100,6 +127,12 @@ class GenerationRecord:
             "aliased": self.aliased,
         }
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
+        out.update(
+            reference_fitness=check["reference_fitness"] if check else nan,
+            fitness_gap=check["fitness_gap"] if check else nan,
+            rms_gap=check["rms_gap"] if check else nan,
+            gap_flagged=int("fitness_gap" in check["flags"]) if check else 0,
+        )
         return out
 
     def to_json(self) -> dict[str, Any]:
@@ -130,6 +163,26 @@ def _evaluation_from_json(data: dict[str, Any]) -> Evaluation:
     return Evaluation(data["fitness"], data["terms"], trial, data["error"])
 
 
+def champion_check(c: CrossCheck) -> dict[str, Any]:
+    """The deterministic part of a cross-check (no wall times), as stored in history."""
+    return {
+        "fitness": c.fitness,
+        "reference_fitness": c.reference_fitness,
+        "terms": dict(c.terms),
+        "reference_terms": dict(c.reference_terms),
+        "fitness_gap": c.fitness_gap,
+        "rms_gap": c.rms_gap,
+        "horizon": c.horizon,
+        "tolerance": c.tolerance,
+        "flags": list(c.flags),
+    }
+
+
+def genome_key(genome: np.ndarray) -> str:
+    """A genome's exact identity (hex of its float64 bytes)."""
+    return np.asarray(genome, dtype=float).tobytes().hex()
+
+
 class CheckpointError(ValueError):
     """A checkpoint that cannot be used: corrupt, or from another morphology or settings."""
 
@@ -148,7 +201,8 @@ class EvolutionState:
     """Where a run stands after evaluating generation `history[-1].generation`.
 
     `population` is the next generation to evaluate (number `len(history)`), already bred;
-    `evaluated` and `fitness` are the last evaluated generation and its fitness.
+    `evaluated` and `fitness` are the last evaluated generation and its fitness; `checks` maps
+    `genome_key(champion)` to its `champion_check` record (champions not yet checked are absent).
     """
 
     history: tuple[GenerationRecord, ...]
@@ -158,10 +212,23 @@ class EvolutionState:
     best_genome: np.ndarray
     best: Evaluation
     best_generation: int
+    checks: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def generations_done(self) -> int:
         return len(self.history)
+
+    def check_of(self, record: GenerationRecord) -> dict[str, Any] | None:
+        return self.checks.get(genome_key(record.best_genome))
+
+    def unchecked(self) -> list[np.ndarray]:
+        """Distinct champion genomes without a cross-check, in order of first appearance."""
+        out: dict[str, np.ndarray] = {}
+        for r in self.history:
+            key = genome_key(r.best_genome)
+            if key not in self.checks:
+                out.setdefault(key, r.best_genome)
+        return list(out.values())
 
     def to_json(self, morphology: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
         return {
@@ -177,6 +244,7 @@ class EvolutionState:
             "best_genome": self.best_genome.tolist(),
             "best": _evaluation_to_json(self.best),
             "best_generation": self.best_generation,
+            "checks": self.checks,
         }
 
     @classmethod
@@ -198,6 +266,7 @@ class EvolutionState:
                 best_genome=np.array(data["best_genome"], dtype=float),
                 best=_evaluation_from_json(data["best"]),
                 best_generation=int(data["best_generation"]),
+                checks=dict(data["checks"]),
             )
         except CheckpointError:
             raise
@@ -223,10 +292,23 @@ class EvolutionResult:
     final_fitness: np.ndarray
     wall_time: float
     complete: bool  # False when stopped early (interrupt); resume to finish
+    checks: dict[str, dict[str, Any]]
 
     @property
     def best_parameters(self) -> Parameters:
         return self.layout.decode(self.best_genome)
+
+    def check_of(self, genome: np.ndarray) -> dict[str, Any] | None:
+        """The cross-check of a champion genome, if it was checked."""
+        return self.checks.get(genome_key(genome))
+
+    def flagged(self) -> list[GenerationRecord]:
+        """Generations whose champion's fitness gap exceeded the tolerance."""
+        return [
+            r
+            for r in self.history
+            if "fitness_gap" in (self.check_of(r.best_genome) or {"flags": ()})["flags"]
+        ]
 
 
 def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, elapsed: float):
@@ -296,7 +378,12 @@ def evolve(
             else:
                 best = (state.best_genome, state.best, state.best_generation)
             ga.tell(fit)  # breed the next generation even after the last: a resume may extend
-            state = EvolutionState(history, ga.population, pop, fit, *best)
+            checks = state.checks if state else {}
+            state = EvolutionState(history, ga.population, pop, fit, *best, checks)
+            last = ga.generation >= settings.generations
+            due = last or ga.generation % max(settings.crosscheck_every, 1) == 0
+            if settings.crosschecking and (due or (should_stop is not None and should_stop())):
+                state = _crosscheck_champions(morphology, layout, settings, state)
             if on_generation:
                 on_generation(record, state)
     return EvolutionResult(
@@ -311,4 +398,22 @@ def evolve(
         final_fitness=state.fitness,
         wall_time=offset + time.perf_counter() - t0,
         complete=len(state.history) >= settings.generations,
+        checks=state.checks,
     )
+
+
+def _crosscheck_champions(
+    morphology: Morphology, layout: GenomeLayout, settings: EvolutionSettings, state: EvolutionState
+) -> EvolutionState:
+    """Cross-check every champion of `state` not yet checked, as one reference batch."""
+    genomes = state.unchecked()
+    if not genomes:
+        return state
+    checks = crosscheck_many(
+        morphology,
+        [layout.decode(g) for g in genomes],
+        replace(settings.trial, record=True),
+        tolerance=settings.gap_tolerance,
+    )
+    new = {genome_key(g): champion_check(c) for g, c in zip(genomes, checks, strict=True)}
+    return replace(state, checks={**state.checks, **new})

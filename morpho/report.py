@@ -66,7 +66,7 @@ def versions() -> dict[str, str]:
 
 
 def history_csv(result: EvolutionResult) -> str:
-    rows = [r.row() for r in result.history]
+    rows = [r.row(result.check_of(r.best_genome)) for r in result.history]
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     writer.writeheader()
@@ -111,6 +111,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "parameters": _parameters_json(params),
         "trial": trial.summary() if trial else None,
         "flags": list(result.best.flags),
+        "crosscheck": result.check_of(result.best_genome),
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
 
@@ -198,6 +199,12 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         },
         "workers": s.workers,
         "scheduler": s.scheduler,
+        "crosscheck": {
+            "every": s.crosscheck_every if s.crosschecking else 0,
+            "gap_tolerance": s.gap_tolerance,
+            "champions_checked": len(result.checks),
+            "flagged_generations": [r.generation for r in result.flagged()],
+        },
         "genes": list(result.layout.names),
         "fitness_terms": list(result.morphology.environment.fitness),
         "wall_time_s": result.wall_time,

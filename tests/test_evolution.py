@@ -82,3 +82,28 @@ def test_engine_error_is_a_flagged_blowup():
     result = morpho.run_trial(robot, None, morpho.TrialSettings(trial_time=1.0))
     assert result.blowup == "engine_error"
     assert morpho.fitness.terms(result, ["distance"]) == {"distance": 0.0}
+
+
+def test_every_champion_is_crosschecked_against_the_reference(exp3):
+    from morpho.crosscheck import crosscheck
+    from morpho.report import history_csv
+
+    result = morpho.evolve(exp3, settings(workers=1, seed=4, generations=3, population=8))
+    champions = {r.best_genome.tobytes() for r in result.history}
+    assert len(result.checks) == len(champions)  # each distinct champion once, none missing
+    record = result.history[-1]
+    check = result.check_of(record.best_genome)
+    assert check["fitness"] == record.best  # the engine side re-ran the same trial
+    # The batch gives the same record as a single cross-check of that champion.
+    single = crosscheck(exp3, result.layout.decode(record.best_genome), SHORT)
+    assert check["reference_fitness"] == single.reference_fitness
+    assert check["fitness_gap"] == pytest.approx(abs(single.reference_fitness - record.best))
+    header = history_csv(result).splitlines()[0].split(",")
+    assert {"reference_fitness", "fitness_gap", "rms_gap", "gap_flagged"} <= set(header)
+
+
+def test_crosscheck_can_be_switched_off(exp3):
+    s = dataclasses.replace(settings(workers=1, generations=2, population=6), crosscheck_every=0)
+    result = morpho.evolve(exp3, s)
+    assert result.checks == {}
+    assert np.isnan(result.history[0].row()["reference_fitness"])
