@@ -328,7 +328,10 @@ def _check_text(state: EvolutionState, tolerance: float) -> str:
 
 
 def _report_crosscheck(result, out: Path) -> None:
-    """One line on the reference cross-check of the champions, and each flagged one."""
+    """The champion's perturbation spread and reference cross-check, and flagged champions."""
+    if result.spread:
+        moves = ", ".join(f"{k} {v:.4f}" for k, v in result.spread.fitness.items())
+        typer.echo(f"champion under perturbations (spread {result.spread.spread:.4f}): {moves}")
     if not result.checks:
         return
     check = result.check_of(result.best_genome)

@@ -9,8 +9,8 @@ from typing import Annotated
 
 import typer
 
-from .cli import DtOpt, ExperimentOpt, TrialTimeOpt, UserError, _guard, _load
-from .engines import ENGINES, Numerics
+from .cli import DEFAULT_DT, DtOpt, ExperimentOpt, UserError, _guard, _load
+from .engines import DEFAULT_ENGINE, ENGINES, Numerics
 from .genome import Parameters
 from .morphology import Morphology
 
@@ -63,9 +63,16 @@ def crosscheck(
         Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
     ] = None,
     experiment: ExperimentOpt = None,
-    engine: Annotated[str, typer.Option(help="Engine checked against the reference.")] = "box2d",
-    trial_time: TrialTimeOpt = None,
-    dt: DtOpt = 1.0 / 60.0,
+    engine: Annotated[
+        str, typer.Option(help="Engine checked against the reference.")
+    ] = DEFAULT_ENGINE,
+    trial_time: Annotated[
+        float | None,
+        typer.Option(
+            "--trial-time", "--time", min=1e-9, help="Trial time [s]; default: the file's."
+        ),
+    ] = None,
+    dt: DtOpt = DEFAULT_DT,
     tolerance: Annotated[
         float | None, typer.Option(min=0.0, help="Largest fitness gap accepted (default 0.1).")
     ] = None,

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .crosscheck import DEFAULT_TOLERANCE, CrossCheck, crosscheck_many
+from .crosscheck import DEFAULT_TOLERANCE, CrossCheck, Spread, crosscheck_many, perturbation_spread
 from .engines import Numerics
 from .evaluate import Evaluation, Evaluator
 from .ga import GASettings, GeneticAlgorithm
@@ -293,6 +293,7 @@ class EvolutionResult:
     wall_time: float
     complete: bool  # False when stopped early (interrupt); resume to finish
     checks: dict[str, dict[str, Any]]
+    spread: Spread | None  # the champion re-scored with dt, k and friction nudged
 
     @property
     def best_parameters(self) -> Parameters:
@@ -386,6 +387,7 @@ def evolve(
                 state = _crosscheck_champions(morphology, layout, settings, state)
             if on_generation:
                 on_generation(record, state)
+    spread = perturbation_spread(morphology, layout.decode(state.best_genome), settings.trial)
     return EvolutionResult(
         morphology=morphology,
         layout=layout,
@@ -399,6 +401,7 @@ def evolve(
         wall_time=offset + time.perf_counter() - t0,
         complete=len(state.history) >= settings.generations,
         checks=state.checks,
+        spread=spread,
     )
 
 

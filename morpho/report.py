@@ -112,6 +112,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "trial": trial.summary() if trial else None,
         "flags": list(result.best.flags),
         "crosscheck": result.check_of(result.best_genome),
+        "perturbation": vars(result.spread) if result.spread else None,
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
 

@@ -68,6 +68,10 @@ def test_evolve_writes_the_four_files(run_dir):
     assert len(lines) == 4
     best = json.loads((run_dir / "best.json").read_text())
     assert set(best["terms"]) == {"distance", "altitude"}
+    # Both engines' terms of the champion, and its fitness under dt, k, friction nudges.
+    assert set(best["crosscheck"]["reference_terms"]) == {"distance", "altitude"}
+    assert best["crosscheck"]["fitness"] == best["fitness"]
+    assert len(best["perturbation"]["fitness"]) == 6
     assert len(best["genome"]) == 16
     morpho.morphology.from_data(best["morphology"])  # the applied morphology is a valid file
     info = json.loads((run_dir / "run.json").read_text())
