@@ -49,7 +49,7 @@ __all__ = [
 #: Largest gap y - r [m] at which a mass counts as touching the floor.
 CONTACT_GAP = 0.02
 #: Behaviour classes, in the order `classify` tests them (after "stand").
-CLASSES = ("stand", "crawl", "jump", "run", "walk")
+CLASSES = ("stand", "tumble", "jump", "crawl", "run", "walk")
 
 
 @dataclass(frozen=True)
@@ -195,9 +195,10 @@ class Thresholds:
     stand_distance: float = 0.25  # [m] travelled less than this: "stand"
     crawl_body_contact: float = 0.5  # body on the floor at least this share of the time
     crawl_height_ratio: float = 0.6  # or the COM's mean height below this share of its start
-    jump_airborne: float = 0.15  # airborne at least this share of the time
-    jump_rise: float = 0.5  # or the COM rose by at least this share of its start height
+    jump_rise: float = 0.5  # the COM rose by at least this share of its start height
+    tumble_pitch: float = math.pi / 2  # the body turned by more than this at some time [rad]
     run_airborne: float = 0.02  # flight phases in at least this share of the samples
+    run_duty: float = 0.5  # or each foot on the floor less than half the time (mean)
     skip_lag: float = math.pi / 4  # |phase lag| below this: a skip (in phase), else a gallop
 
 
@@ -207,20 +208,25 @@ THRESHOLDS = Thresholds()
 def classify(d: Descriptors, t: Thresholds = THRESHOLDS) -> str:
     """Name the behaviour, testing in this order:
 
-    stand - the centre of mass moved less than `stand_distance` (in any direction);
-    crawl - the body lies on the floor or the centre of mass sank (collapsed);
-    jump  - long flight phases or a large rise of the centre of mass;
-    run   - short, repeated flight phases (no mass on the floor);
-    walk  - always some foot on the floor, body up.
+    stand  - the centre of mass moved less than `stand_distance` and never flew;
+    tumble - the body turned over (rolls or flips: |pitch| beyond `tumble_pitch`);
+    jump   - the centre of mass rose by `jump_rise` of its start height, or the robot hops
+             (flight phases) without getting anywhere;
+    crawl  - the body lies on the floor, or the centre of mass sank (collapsed);
+    run    - short, repeated flight phases, or feet mostly off the floor (duty factor < 0.5);
+    walk   - otherwise: always some foot on the floor, body up.
     """
     if abs(d.forward_distance) < t.stand_distance and d.airborne_fraction < t.run_airborne:
         return "stand"
+    if d.pitch_max > t.tumble_pitch:
+        return "tumble"
+    h0 = d.com_height_mean / d.com_height_ratio if d.com_height_ratio > 0 else math.inf
+    flies = d.airborne_fraction >= t.run_airborne
+    if d.com_rise >= t.jump_rise * h0 or (flies and abs(d.forward_distance) < t.stand_distance):
+        return "jump"
     if d.body_contact_fraction >= t.crawl_body_contact or d.com_height_ratio < t.crawl_height_ratio:
         return "crawl"
-    h0 = d.com_height_mean / d.com_height_ratio if d.com_height_ratio > 0 else math.inf
-    if d.airborne_fraction >= t.jump_airborne or d.com_rise >= t.jump_rise * h0:
-        return "jump"
-    if d.airborne_fraction >= t.run_airborne:
+    if flies or d.mean_duty_factor < t.run_duty:
         return "run"
     return "walk"
 

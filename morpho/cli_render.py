@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from .cli import ExperimentOpt, TrialTimeOpt, UserError, _guard, _load
+from .experiments import EXPERIMENTS
 from .genome import Parameters
 from .morphology import Morphology
 
@@ -126,7 +127,58 @@ def render(
         typer.echo(f"wrote {path} ({f})")
 
 
+def _experiments(text: str) -> tuple[int, ...]:
+    try:
+        out = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise UserError(f"--experiments {text!r}: expected numbers like 1,2,3,4") from None
+    if not out or any(e not in EXPERIMENTS for e in out):
+        raise UserError(f"--experiments {text!r}: choose among {', '.join(map(str, EXPERIMENTS))}")
+    return out
+
+
+def reproduce(
+    experiments: Annotated[str, typer.Option(help="Comma-separated experiments.")] = "1,2,3,4",
+    seeds: Annotated[int, typer.Option(min=1, help="Runs (seeds 0..N-1) per experiment.")] = 5,
+    generations: Annotated[
+        int | None, typer.Option(min=1, help="Generations (default 100, Table 3).")
+    ] = None,
+    population: Annotated[
+        int | None, typer.Option(min=2, help="Population size (default 100, Table 3).")
+    ] = None,
+    trial_time: TrialTimeOpt = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Runs in parallel (default: all cores).")
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Folder (default: runs/reproduce-DATE).")
+    ] = None,
+) -> None:
+    """Run the paper's experiments with several seeds and write a report beside the paper's
+    results (OUT/report.md with figures, OUT/expN/seedS/ run folders).
+
+    Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
+    --population 20 --trial-time 30 --out runs/repro
+    """
+    from datetime import datetime
+
+    from .evaluate import default_workers
+    from .reproduce import ReproduceSettings, reproduce as run_reproduce
+
+    settings = ReproduceSettings(
+        experiments=_experiments(experiments), seeds=seeds, generations=generations,
+        population=population, trial_time=trial_time, workers=workers or default_workers(),
+    )
+    out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "summary.json").exists():
+        raise UserError(f"--out {out}: folder is not empty and holds no reproduction")
+    typer.echo(f"wrote {run_reproduce(settings, out)}")
+
+
 def register(app: typer.Typer) -> None:
     """Add the commands to the `morpho` app."""
     app.command()(_guard(show))
     app.command()(_guard(render))
+    app.command()(_guard(reproduce))

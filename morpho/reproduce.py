@@ -1,0 +1,264 @@
+"""Reproduce the paper's four experiments: repeated seeded runs, set beside the reported results.
+
+`reproduce` runs every (experiment, seed) pair with `morpho.evolve` (one process per run, runs in
+parallel), writes each run folder (`report.write_run`), classifies every individual of each final
+population (`behaviour`), and writes OUT/report.md with figures:
+
+- fitness_expN.png: the population's mean fitness per generation, mean over seeds with the
+  min-max band across seeds (Figs 5, 6, 8, 10);
+- behaviours.png: the behaviour classes of the final populations, pooled over seeds;
+- typical_expN.png: a film strip of a typical individual: the fittest individual of the class
+  most common among the top quarter (by fitness) of the pooled final populations.
+
+The paper's claims checked (section 3.4): exp. 2 ends above exp. 1; exp. 3 ends near 0.97
+(within `TOLERANCE_3`); exp. 4 stalls near 0.6 (within `TOLERANCE_4`); the typical behaviours
+are jump, crawl, walk, run.
+"""
+
+from __future__ import annotations
+
+import collections
+import io
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import behaviour, bundled, draw
+from .evolution import EvolutionSettings, evolve
+from .experiments import EXPERIMENTS, apply_experiment
+from .ga import GASettings
+from .genome import GenomeLayout
+from .report import atomic_write, write_run
+from .trial import TrialSettings
+
+__all__ = ["PAPER", "ReproduceSettings", "reproduce"]
+
+#: What the paper reports for each experiment (section 3.4).
+PAPER = {
+    1: {"final_mean": "low, rising slowly (Fig. 5)", "behaviour": "jump"},
+    2: {"final_mean": "above exp. 1 (Fig. 6)", "behaviour": "crawl"},
+    3: {"final_mean": "about 0.97 (Fig. 8)", "behaviour": "walk"},
+    4: {"final_mean": "stalls near 0.6 (Fig. 10)", "behaviour": "run"},
+}
+TOLERANCE_3 = 0.05  # |final mean - 0.97| allowed for "about 0.97"
+TOLERANCE_4 = 0.10  # |final mean - 0.6| allowed for "near 0.6"
+
+
+@dataclass(frozen=True)
+class ReproduceSettings:
+    """Which runs to make; None means the paper's value (Table 3)."""
+
+    experiments: tuple[int, ...] = (1, 2, 3, 4)
+    seeds: int = 5
+    generations: int | None = None
+    population: int | None = None
+    trial_time: float | None = None
+    workers: int = 1
+    morphology: str = "quadruped"
+
+    def __post_init__(self) -> None:
+        bad = [e for e in self.experiments if e not in EXPERIMENTS]
+        if bad or not self.experiments:
+            raise ValueError(f"experiments must be among {sorted(EXPERIMENTS)}, got {bad or '[]'}")
+        if self.seeds < 1 or self.workers < 1:
+            raise ValueError("seeds and workers must be >= 1")
+
+
+def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
+    """One evolution run, its run folder, and the behaviour of its final population."""
+    preset = EXPERIMENTS[exp]
+    robot = apply_experiment(bundled.load(s.morphology), exp)
+    settings = EvolutionSettings(
+        generations=s.generations or preset.generations,
+        ga=GASettings(population=s.population or preset.population),
+        trial=TrialSettings(trial_time=s.trial_time),
+        seed=seed,
+    )
+    result = evolve(robot, settings)
+    folder = Path(out) / f"exp{exp}" / f"seed{seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+    write_run(result, folder, {"experiment": exp, "morphology_source": s.morphology})
+    layout = GenomeLayout.of(robot)
+    classes, descriptors = [], []
+    for genome in result.final_population:
+        trial = draw.record_trial(robot, layout.decode(genome), s.trial_time)
+        d = behaviour.describe(robot, trial)
+        classes.append(behaviour.classify(d))
+        descriptors.append(d.as_dict())
+    population = {
+        "fitness": result.final_fitness.tolist(),
+        "classes": classes,
+        "genomes": result.final_population.tolist(),
+        "descriptors": descriptors,
+    }
+    atomic_write(folder / "population.json", json.dumps(population) + "\n")
+    return {
+        "experiment": exp,
+        "seed": seed,
+        "mean": [r.mean for r in result.history],
+        "best": [r.best for r in result.history],
+        **population,
+    }
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    _pyplot().close(fig)
+    atomic_write(path, buf.getvalue())
+
+
+def _plot_fitness(exp: int, runs: list[dict], path: Path) -> None:
+    plt = _pyplot()
+    mean = np.array([r["mean"] for r in runs])
+    best = np.array([r["best"] for r in runs])
+    g = np.arange(mean.shape[1])
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
+    ax.fill_between(g, mean.min(0), mean.max(0), color="C0", alpha=0.2, label="min-max over seeds")
+    ax.plot(g, mean.mean(0), color="C0", lw=2, label="average fitness (mean over seeds)")
+    ax.plot(g, best.mean(0), color="C3", lw=1, ls="--", label="best fitness (mean over seeds)")
+    ax.set_xlabel("generation")
+    ax.set_ylabel(" × ".join(EXPERIMENTS[exp].fitness))
+    ax.set_ylim(0, 1.02)
+    ax.set_title(f"experiment {exp}: {len(runs)} seeds")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _plot_behaviours(dist: dict[int, collections.Counter], path: Path) -> None:
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.5, 3.2), dpi=110)
+    exps = sorted(dist)
+    bottom = np.zeros(len(exps))
+    for k, name in enumerate(behaviour.CLASSES):
+        share = np.array([dist[e][name] / max(sum(dist[e].values()), 1) for e in exps])
+        ax.bar([f"exp {e}" for e in exps], share, bottom=bottom, color=f"C{k}", label=name)
+        bottom += share
+    ax.set_ylabel("share of final population")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _typical(runs: list[dict]) -> tuple[str, int, int]:
+    """(class, run index, individual index) of the typical individual (module docstring)."""
+    pool = [(f, c, i, j) for i, r in enumerate(runs)
+            for j, (f, c) in enumerate(zip(r["fitness"], r["classes"], strict=True))]
+    pool.sort(key=lambda p: -p[0])
+    top = pool[: max(1, len(pool) // 4)]
+    label = collections.Counter(p[1] for p in top).most_common(1)[0][0]
+    f, c, i, j = next(p for p in pool if p[1] == label)
+    return label, i, j
+
+
+def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
+    """(claim, paper, morpho, agrees) for each final-fitness claim that can be checked."""
+    out = []
+    m = {e: float(v.mean()) for e, v in final.items()}
+    if 1 in m and 2 in m:
+        out.append(("exp. 2 ends above exp. 1", "yes", f"{m[2]:.3f} vs {m[1]:.3f}", m[2] > m[1]))
+    if 3 in m:
+        out.append(("exp. 3 final average", "about 0.97", f"{m[3]:.3f}",
+                    abs(m[3] - 0.97) <= TOLERANCE_3))
+    if 4 in m:
+        out.append(("exp. 4 final average", "near 0.6", f"{m[4]:.3f}",
+                    abs(m[4] - 0.6) <= TOLERANCE_4))
+    return out
+
+
+def reproduce(settings: ReproduceSettings, out: Path) -> Path:
+    """Run the experiments, write run folders and OUT/report.md; return the report's path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = [(e, seed) for e in settings.experiments for seed in range(settings.seeds)]
+    if settings.workers > 1:
+        with ProcessPoolExecutor(settings.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
+            results = [f.result() for f in futures]
+    else:
+        results = [_run_one(e, s, settings, str(out)) for e, s in tasks]
+    by_exp = {e: [r for r in results if r["experiment"] == e] for e in settings.experiments}
+
+    final = {e: np.array([r["mean"][-1] for r in runs]) for e, runs in by_exp.items()}
+    dist = {e: collections.Counter(c for r in runs for c in r["classes"])
+            for e, runs in by_exp.items()}
+    robot = bundled.load(settings.morphology)
+    lines = [
+        "# morpho reproduction of Uehara, Yokoi & Kakazu, section 3.4",
+        "",
+        f"Morphology `{settings.morphology}`; {settings.seeds} seeds per experiment; "
+        f"generations {settings.generations or 'Table 3 (100)'}, population "
+        f"{settings.population or 'Table 3 (100)'}, trial time "
+        f"{settings.trial_time or 'Table 3 (100 s)'}. Run folders: `expN/seedS/`.",
+        "",
+        "## Average fitness (Figs 5, 6, 8, 10)",
+        "",
+    ]
+    for e in settings.experiments:
+        _plot_fitness(e, by_exp[e], out / f"fitness_exp{e}.png")
+        lines.append(f"![experiment {e}](fitness_exp{e}.png)")
+    lines += ["", "| exp | final average fitness, mean ± sd over seeds | paper |", "|---|---|---|"]
+    for e in settings.experiments:
+        v = final[e]
+        lines.append(f"| {e} | {v.mean():.3f} ± {v.std():.3f} | {PAPER[e]['final_mean']} |")
+    checks = _verdicts(final)
+    lines += ["", "| claim | paper | morpho | agrees |", "|---|---|---|---|"]
+    lines += [f"| {c} | {p} | {m} | {'yes' if ok else '**no**'} |" for c, p, m, ok in checks]
+
+    _plot_behaviours(dist, out / "behaviours.png")
+    lines += ["", "## Behaviour of the final populations (Figs 4, 7, 9, 11)", "",
+              "Classes from `morpho.behaviour.classify` (docs/behaviour.md).", "",
+              "![behaviour classes](behaviours.png)", "",
+              "| exp | classes (share of all final individuals) | typical (top quarter) "
+              "| paper's typical | agrees |", "|---|---|---|---|---|"]
+    typical_ok = {}
+    for e in settings.experiments:
+        total = sum(dist[e].values())
+        shares = ", ".join(f"{c} {n / total:.0%}" for c, n in dist[e].most_common())
+        label, i, j = _typical(by_exp[e])
+        typical_ok[e] = label == PAPER[e]["behaviour"]
+        run = by_exp[e][i]
+        robot_e = apply_experiment(robot, e)
+        params = GenomeLayout.of(robot_e).decode(np.array(run["genomes"][j]))
+        draw.film_strip(robot_e, params, out / f"typical_exp{e}.png", trial_time=settings.trial_time,
+                        title=f"experiment {e}, seed {run['seed']}: {label}, fitness "
+                        f"{run['fitness'][j]:.3f}")
+        lines.append(f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "
+                     f"{'yes' if typical_ok[e] else '**no**'} |")
+    lines.append("")
+    lines += [f"![typical individual, experiment {e}](typical_exp{e}.png)"
+              for e in settings.experiments]
+
+    disagree = [f"- {c}: the paper says {p}, morpho gets {m}." for c, p, m, ok in checks if not ok]
+    disagree += [f"- experiment {e}: the paper's typical behaviour is {PAPER[e]['behaviour']}, "
+                 f"morpho's is {_typical(by_exp[e])[0]}." for e, ok in typical_ok.items() if not ok]
+    lines += ["", "## Where morpho disagrees with the paper", ""]
+    lines += disagree or ["- nowhere, on the claims checked above."]
+    lines.append("")
+    summary = {
+        "settings": asdict(settings),
+        "final_mean": {e: v.tolist() for e, v in final.items()},
+        "classes": {e: dict(c) for e, c in dist.items()},
+        "checks": [{"claim": c, "paper": p, "morpho": m, "agrees": ok} for c, p, m, ok in checks],
+        "typical_agrees": typical_ok,
+    }
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write(out / "report.md", "\n".join(lines))
+    return out / "report.md"
