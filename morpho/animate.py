@@ -26,7 +26,7 @@ from .genome import Parameters
 from .morphology import Morphology, from_data
 from .report import atomic_write, parameters_from_best
 from .scene import Scene, build_scene
-from .trial import TrialResult
+from .trial import TrialResult, TrialSettings, run_trial
 
 __all__ = ["FORMATS", "Replay", "View", "gif", "load_run", "mp4", "render", "render_run"]
 
@@ -60,14 +60,22 @@ class Replay:
         params: Parameters | None = None,
         *,
         trial_time: float | None = None,
-        numerics: Numerics | None = None,
+        scoring: TrialSettings | None = None,
         title: str | None = None,
         recorded_fitness: float | None = None,
     ) -> Replay:
-        """Simulate `morphology` with `params` (default: the file's) and record it."""
+        """Simulate `morphology` with `params` (default: the file's) and record it.
+
+        The fitness terms come from a second, unrecorded trial with `scoring` (default: the
+        settings `morpho evolve` uses), because the terms are computed from the sampled state
+        and so depend on the sampling interval; the recording samples at 30 Hz.
+        """
         params = params or Parameters.of(morphology)
-        trial = draw.record_trial(morphology, params, trial_time, numerics=numerics)
-        terms = fitness.terms(trial, morphology.environment.fitness)
+        scoring = scoring or TrialSettings(trial_time=trial_time)
+        trial = draw.record_trial(morphology, params, scoring.trial_time, scoring.engine,
+                                  scoring.numerics)
+        scored = run_trial(morphology, params, scoring)
+        terms = fitness.terms(scored, morphology.environment.fitness)
         return cls(morphology, params, trial, terms, title or morphology.name, recorded_fitness)
 
     def caption(self) -> str:
@@ -81,26 +89,32 @@ class Replay:
 
 def load_run(run_dir: Path) -> Replay:
     """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
-    time and time step."""
+    settings (engine, numerics, trial time, sampling)."""
     run_dir = Path(run_dir)
     try:
         run = json.loads((run_dir / "run.json").read_text())
         best = json.loads((run_dir / "best.json").read_text())
     except FileNotFoundError as e:
-        raise ValueError(f"{run_dir}: not a morpho run folder (no {Path(e.filename).name})") from None
+        missing = Path(e.filename).name
+        raise ValueError(f"{run_dir}: not a morpho run folder (no {missing})") from None
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"{run_dir}: cannot read the run ({e})") from None
     morphology = from_data(run["morphology"], str(run_dir / "run.json"))
     try:
         params = parameters_from_best(best, morphology)
         trial = run["trial"]
-        numerics = Numerics(dt=float(trial["numerics"]["dt"]))
-        trial_time = float(trial["trial_time"])
+        scoring = TrialSettings(
+            engine=trial["engine"],
+            numerics=Numerics(**trial["numerics"]),
+            trial_time=float(trial["trial_time"]),
+            sample_interval=float(trial["sample_interval"]),
+            stretch_limit=float(trial["stretch_limit"]),
+        )
     except (KeyError, TypeError, ValueError) as e:
         raise ValueError(f"{run_dir}: not a morpho run folder ({e!r})") from None
     title = f"{morphology.name}, run {run_dir.name}, generation {best.get('generation')}"
     recorded = best.get("fitness")
-    return Replay.run(morphology, params, trial_time=trial_time, numerics=numerics, title=title,
+    return Replay.run(morphology, params, scoring=scoring, title=title,
                       recorded_fitness=float(recorded) if recorded is not None else None)
 
 
@@ -140,10 +154,9 @@ class View:
     def px(self, xy: np.ndarray) -> np.ndarray:
         """Pixel coordinates of world points (..., 2)."""
         xy = np.asarray(xy, dtype=float)
-        return np.stack(
-            [(xy[..., 0] - self.x0) * self.scale, self.height - (xy[..., 1] - self.y0) * self.scale],
-            axis=-1,
-        )
+        px = (xy[..., 0] - self.x0) * self.scale
+        py = self.height - (xy[..., 1] - self.y0) * self.scale
+        return np.stack([px, py], axis=-1)
 
     def as_dict(self) -> dict[str, float]:
         return {"x0": self.x0, "y0": self.y0, "scale": self.scale, "width": self.width,

@@ -163,7 +163,8 @@ def reproduce(
     from datetime import datetime
 
     from .evaluate import default_workers
-    from .reproduce import ReproduceSettings, reproduce as run_reproduce
+    from .reproduce import ReproduceSettings
+    from .reproduce import reproduce as run_reproduce
 
     settings = ReproduceSettings(
         experiments=_experiments(experiments), seeds=seeds, generations=generations,

@@ -189,7 +189,8 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     tasks = [(e, seed) for e in settings.experiments for seed in range(settings.seeds)]
     if settings.workers > 1:
-        with ProcessPoolExecutor(settings.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(settings.workers, mp_context=spawn) as pool:
             futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
             results = [f.result() for f in futures]
     else:
@@ -237,7 +238,8 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
         run = by_exp[e][i]
         robot_e = apply_experiment(robot, e)
         params = GenomeLayout.of(robot_e).decode(np.array(run["genomes"][j]))
-        draw.film_strip(robot_e, params, out / f"typical_exp{e}.png", trial_time=settings.trial_time,
+        draw.film_strip(robot_e, params, out / f"typical_exp{e}.png",
+                        trial_time=settings.trial_time,
                         title=f"experiment {e}, seed {run['seed']}: {label}, fitness "
                         f"{run['fitness'][j]:.3f}")
         lines.append(f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "

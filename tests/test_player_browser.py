@@ -143,7 +143,9 @@ def expected_centres(data: dict, frame: int) -> np.ndarray:
     """Canvas pixel (column, row) of every mass at `frame`, by the documented transform."""
     v = data["view"]
     xy = np.array(data["frames"][frame]).reshape(-1, 2)
-    return np.stack([(xy[:, 0] - v["x0"]) * v["scale"], v["height"] - (xy[:, 1] - v["y0"]) * v["scale"]], 1)
+    px = (xy[:, 0] - v["x0"]) * v["scale"]
+    py = v["height"] - (xy[:, 1] - v["y0"]) * v["scale"]
+    return np.stack([px, py], axis=1)
 
 
 def is_colour(pixels: np.ndarray, colour) -> np.ndarray:

@@ -1,0 +1,60 @@
+"""`morpho reproduce` on a tiny configuration (seconds): every file of the report is written and
+the report sets each checked claim beside the paper's."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from typer.testing import CliRunner
+
+from morpho.cli import app
+from morpho.reproduce import ReproduceSettings, reproduce
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("repro")
+    settings = ReproduceSettings(experiments=(1, 2, 3, 4), seeds=2, generations=2, population=4,
+                                 trial_time=1.0, workers=2)
+    return reproduce(settings, out)
+
+
+def test_report_files(report):
+    out = report.parent
+    names = {p.name for p in out.iterdir()}
+    assert {"report.md", "summary.json", "behaviours.png"} <= names
+    for e in (1, 2, 3, 4):
+        assert {f"fitness_exp{e}.png", f"typical_exp{e}.png"} <= names
+        for seed in (0, 1):
+            run = out / f"exp{e}" / f"seed{seed}"
+            assert {"history.csv", "best.json", "run.json", "population.json"} <= {
+                p.name for p in run.iterdir()
+            }
+
+
+def test_report_states_each_claim(report):
+    text = report.read_text()
+    summary = json.loads((report.parent / "summary.json").read_text())
+    assert [c["claim"] for c in summary["checks"]] == [
+        "exp. 2 ends above exp. 1", "exp. 3 final average", "exp. 4 final average"
+    ]
+    for c in summary["checks"]:
+        assert f"| {c['claim']} | {c['paper']} | {c['morpho']} |" in text
+    assert "## Where morpho disagrees with the paper" in text
+    # Every final individual is classified: 2 seeds x population 4 per experiment.
+    assert all(sum(c.values()) == 8 for c in summary["classes"].values())
+
+
+def test_reproduce_command_bad_experiments(tmp_path):
+    result = runner.invoke(app, ["reproduce", "--experiments", "1,7", "--out", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "--experiments" in result.output
+    assert not (tmp_path / "r").exists()
+
+
+def test_reproduce_command_refuses_a_foreign_folder(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    result = runner.invoke(app, ["reproduce", "--seeds", "1", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "not empty" in result.output
