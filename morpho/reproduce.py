@@ -173,7 +173,11 @@ def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
     out = []
     m = {e: float(v.mean()) for e, v in final.items()}
     if 1 in m and 2 in m:
-        out.append(("exp. 2 ends above exp. 1", "yes", f"{m[2]:.3f} vs {m[1]:.3f}", m[2] > m[1]))
+        gap = m[2] - m[1]
+        spread = float(np.hypot(final[1].std(), final[2].std()))
+        note = " (smaller than the spread across seeds)" if abs(gap) < spread else ""
+        out.append(("exp. 2 ends above exp. 1", "yes",
+                    f"{m[2]:.3f} vs {m[1]:.3f}{note}", gap > 0))
     if 3 in m:
         out.append(("exp. 3 final average", "about 0.97", f"{m[3]:.3f}",
                     abs(m[3] - 0.97) <= TOLERANCE_3))
@@ -225,7 +229,8 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
 
     _plot_behaviours(dist, out / "behaviours.png")
     lines += ["", "## Behaviour of the final populations (Figs 4, 7, 9, 11)", "",
-              "Classes from `morpho.behaviour.classify` (docs/behaviour.md).", "",
+              "Classes from `morpho.behaviour.classify` (docs/behaviour.md); *stand* and "
+              "*tumble* are morpho's additions to the paper's jump, crawl, walk and run.", "",
               "![behaviour classes](behaviours.png)", "",
               "| exp | classes (share of all final individuals) | typical (top quarter) "
               "| paper's typical | agrees |", "|---|---|---|---|---|"]
