@@ -50,8 +50,10 @@ def show(
     genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
 ) -> None:
-    """Draw a morphology: masses numbered as in the file, springs and muscles, floor, field
-    and goal. Writes NAME.png (or --out).
+    """Draw a morphology: numbered masses, springs, muscles, floor, field and goal.
+
+    Masses carry their ids from the file, muscles m1..mN in the order of phi_i, R_i.
+    Writes NAME.png (or --out).
 
     Example: morpho show morphologies/quadruped.json -o quadruped.png
     """
@@ -154,8 +156,9 @@ def reproduce(
         Path | None, typer.Option("--out", "-o", help="Folder (default: runs/reproduce-DATE).")
     ] = None,
 ) -> None:
-    """Run the paper's experiments with several seeds and write a report beside the paper's
-    results (OUT/report.md with figures, OUT/expN/seedS/ run folders).
+    """Run the paper's experiments over several seeds; report them beside the paper's results.
+
+    Writes OUT/report.md with figures, and the run folders OUT/expN/seedS/.
 
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
