@@ -169,7 +169,8 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
         ax_r.annotate(str(mass.id), (x, y), xytext=(x + 1.1 * r, y + 1.1 * r), fontsize=11,
                       weight="bold", color="black", zorder=5)
     for i, seg in enumerate(segs[scene.n_springs :]):
-        mx, my = seg.mean(axis=0)
+        # A third of the way from end a: crossing muscles share their midpoint.
+        mx, my = seg[0] + (seg[1] - seg[0]) / 3
         ax_r.text(mx, my, f"m{i + 1}", fontsize=8, color="darkred", ha="center", va="center",
                   bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5}, zorder=5)
     ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
