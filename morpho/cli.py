@@ -224,14 +224,18 @@ def evolve(
         float | None,
         typer.Option(min=0.0, help="Fitness gap to the reference that flags a champion (0.1)."),
     ] = None,
+    render: Annotated[
+        bool,
+        typer.Option(help="Also render the champion: champion.gif, champion.html (and .mp4)."),
+    ] = False,
     quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
-    Writes OUT/history.csv, OUT/best.json, OUT/fitness.png, OUT/run.json and, after every
-    generation, OUT/checkpoint.json. Ctrl-C (or SIGTERM) stops after the current generation
-    with a valid checkpoint; --resume OUT continues to exactly the history of an uninterrupted
-    run (--generations may extend it).
+    Writes OUT/history.csv, OUT/best.json, OUT/fitness.png, OUT/run.json, the champion's film
+    strip OUT/champion_strip.png and, after every generation, OUT/checkpoint.json. Ctrl-C (or
+    SIGTERM) stops after the current generation with a valid checkpoint; --resume OUT continues
+    to exactly the history of an uninterrupted run (--generations may extend it).
 
     Example: morpho evolve quadruped.json --experiment 3 --generations 5 --population 20
     --seed 1 --out runs/try
@@ -298,6 +302,7 @@ def evolve(
             )
             raise typer.Exit(stop.exit_code) from None
     write_run(result, out, info)
+    _render_champion(out, render)
     last = result.history[-1]
     typer.echo(
         f"best fitness {result.best.fitness:.4f} (generation {result.best_generation}); "
@@ -312,6 +317,18 @@ def evolve(
             err=True,
         )
         raise typer.Exit(stop.exit_code)
+
+
+def _render_champion(out: Path, everything: bool) -> None:
+    """The champion's film strip, and with `everything` its GIF, HTML player (and MP4)."""
+    import shutil
+
+    from .animate import render_run
+
+    formats: tuple[str, ...] = ("strip",)
+    if everything:
+        formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
+    render_run(out, formats)
 
 
 def _check_text(state: EvolutionState, tolerance: float) -> str:

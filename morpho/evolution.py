@@ -19,13 +19,14 @@ from typing import Any
 
 import numpy as np
 
+from .behaviour import classify, describe
 from .crosscheck import DEFAULT_TOLERANCE, CrossCheck, Spread, crosscheck_many, perturbation_spread
 from .engines import Numerics
 from .evaluate import Evaluation, Evaluator
 from .ga import GASettings, GeneticAlgorithm
 from .genome import GenomeLayout, Parameters
 from .morphology import Morphology
-from .trial import TrialResult, TrialSettings
+from .trial import TrialResult, TrialSettings, run_trial
 
 __all__ = [
     "CheckpointError",
@@ -110,6 +111,7 @@ class GenerationRecord:
     best_terms: dict[str, float]
     best_genome: np.ndarray
     elapsed: float
+    best_class: str = ""  # behaviour class of the champion (morpho.behaviour.classify)
 
     def row(self, check: dict[str, Any] | None = None) -> dict[str, float | int]:
         """The history.csv row (everything but the wall time, so that reruns compare equal),
@@ -128,6 +130,7 @@ class GenerationRecord:
         }
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
         out.update(
+            best_class=self.best_class,
             reference_fitness=check["reference_fitness"] if check else nan,
             fitness_gap=check["fitness_gap"] if check else nan,
             rms_gap=check["rms_gap"] if check else nan,
@@ -213,6 +216,7 @@ class EvolutionState:
     best: Evaluation
     best_generation: int
     checks: dict[str, dict[str, Any]] = field(default_factory=dict)
+    behaviours: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def generations_done(self) -> int:
@@ -245,6 +249,7 @@ class EvolutionState:
             "best": _evaluation_to_json(self.best),
             "best_generation": self.best_generation,
             "checks": self.checks,
+            "behaviours": self.behaviours,
         }
 
     @classmethod
@@ -267,6 +272,7 @@ class EvolutionState:
                 best=_evaluation_from_json(data["best"]),
                 best_generation=int(data["best_generation"]),
                 checks=dict(data["checks"]),
+                behaviours=dict(data["behaviours"]),
             )
         except CheckpointError:
             raise
@@ -293,6 +299,7 @@ class EvolutionResult:
     wall_time: float
     complete: bool  # False when stopped early (interrupt); resume to finish
     checks: dict[str, dict[str, Any]]
+    behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
     spread: Spread | None  # the champion re-scored with dt, k and friction nudged
 
     @property
@@ -302,6 +309,10 @@ class EvolutionResult:
     def check_of(self, genome: np.ndarray) -> dict[str, Any] | None:
         """The cross-check of a champion genome, if it was checked."""
         return self.checks.get(genome_key(genome))
+
+    def behaviour_of(self, genome: np.ndarray) -> dict[str, Any]:
+        """Behaviour class and descriptors of a champion genome."""
+        return self.behaviours[genome_key(genome)]
 
     def flagged(self) -> list[GenerationRecord]:
         """Generations whose champion's fitness gap exceeded the tolerance."""
@@ -373,6 +384,12 @@ def evolve(
             evaluations = [cache[k] for k in keys]
             fit = np.array([e.fitness for e in evaluations])
             record, i = _record(g, evaluations, pop, offset + time.perf_counter() - t0)
+            behaviours = state.behaviours if state else {}
+            key = genome_key(record.best_genome)
+            if key not in behaviours:
+                params = layout.decode(record.best_genome)
+                behaviours = {**behaviours, key: describe_champion(morphology, params, settings)}
+            record = replace(record, best_class=behaviours[key]["class"])
             history = (*(state.history if state else ()), record)
             if state is None or record.best > state.best.fitness:
                 best = (pop[i].copy(), evaluations[i], g)
@@ -380,7 +397,7 @@ def evolve(
                 best = (state.best_genome, state.best, state.best_generation)
             ga.tell(fit)  # breed the next generation even after the last: a resume may extend
             checks = state.checks if state else {}
-            state = EvolutionState(history, ga.population, pop, fit, *best, checks)
+            state = EvolutionState(history, ga.population, pop, fit, *best, checks, behaviours)
             last = ga.generation >= settings.generations
             due = last or ga.generation % max(settings.crosscheck_every, 1) == 0
             if settings.crosschecking and (due or (should_stop is not None and should_stop())):
@@ -401,8 +418,20 @@ def evolve(
         wall_time=offset + time.perf_counter() - t0,
         complete=len(state.history) >= settings.generations,
         checks=state.checks,
+        behaviours=state.behaviours,
         spread=spread,
     )
+
+
+def describe_champion(
+    morphology: Morphology, params: Parameters, settings: EvolutionSettings
+) -> dict[str, Any]:
+    """Behaviour class and descriptors of one champion, from a trial recorded at 30 Hz."""
+    trial = run_trial(
+        morphology, params, replace(settings.trial, record=True, sample_interval=1.0 / 30.0)
+    )
+    d = describe(morphology, trial)
+    return {"class": classify(d), "descriptors": d.as_dict()}
 
 
 def _crosscheck_champions(

@@ -42,6 +42,7 @@ def atomic_write(path: Path, data: str | bytes) -> None:
     raw = data.encode() if isinstance(data, str) else data
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual file mode
         with os.fdopen(fd, "wb") as f:
             f.write(raw)
             f.flush()
@@ -50,6 +51,12 @@ def atomic_write(path: Path, data: str | bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def versions() -> dict[str, str]:
@@ -113,6 +120,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "flags": list(result.best.flags),
         "crosscheck": result.check_of(result.best_genome),
         "perturbation": vars(result.spread) if result.spread else None,
+        "behaviour": result.behaviour_of(result.best_genome),
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
 

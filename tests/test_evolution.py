@@ -79,7 +79,7 @@ def test_engine_error_is_a_flagged_blowup():
             "environment": {"gravity": [0, -1e39], "fitness": ["distance"]},
         }
     )
-    result = morpho.run_trial(robot, None, morpho.TrialSettings(trial_time=1.0))
+    result = morpho.run_trial(robot, None, morpho.TrialSettings(engine="box2d", trial_time=1.0))
     assert result.blowup == "engine_error"
     assert morpho.fitness.terms(result, ["distance"]) == {"distance": 0.0}
 
