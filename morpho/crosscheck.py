@@ -9,7 +9,6 @@ model (docs/reference.md).
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -20,9 +19,8 @@ from . import fitness as fitness_terms
 from .engines.reference import ReferenceBatch
 from .genome import Parameters
 from .morphology import Morphology
-from .oscillator import is_aliased
 from .scene import Scene, build_scene
-from .trial import FLOOR_TUNNEL_DEPTH, TrialResult, TrialSettings, run_scene
+from .trial import TrialMonitor, TrialResult, TrialSettings, run_scene
 
 __all__ = [
     "DEFAULT_TOLERANCE",
@@ -198,87 +196,18 @@ def reference_trials(
     n_steps = max(1, round(trial_time / dt))
     every = max(1, round(settings.sample_interval / dt))
     world = ReferenceBatch(scenes, settings.numerics)
-    watches = [_Watch(s, settings) for s in scenes]
+    monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
     step = 0
     with np.errstate(invalid="ignore", over="ignore"):
-        while step < n_steps and any(w.running for w in watches):
+        while step < n_steps and any(m.running for m in monitors):
             n = min(every, n_steps - step)
             world.advance(n)
             step += n
             positions = world.positions()
-            for w, pos in zip(watches, positions, strict=True):
-                if w.running:
-                    w.sample(step, step * dt, pos)
-    return [w.result(trial_time, dt) for w in watches]
-
-
-class _Watch:
-    """The per-sample bookkeeping of `trial.run_scene` for one trial of a batch."""
-
-    def __init__(self, scene: Scene, settings: TrialSettings):
-        self.scene, self.record = scene, settings.record
-        self.masses = scene.masses / scene.masses.sum()
-        f = scene.field
-        self.lo = np.array([f.x_min, -FLOOR_TUNNEL_DEPTH if scene.floor else f.y_min])
-        self.hi = np.array([f.x_max, f.y_max])
-        self.check_stretch = scene.stiffness > 0 and len(scene.edges) > 0
-        max_rest = scene.rest_lengths.copy()
-        if len(scene.active):
-            max_rest[scene.n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
-        self.stretch_sq = (settings.stretch_limit * max_rest) ** 2
-        com = self.masses @ scene.positions
-        self.start_com = (float(com[0]), float(com[1]))
-        self.com = self.start_com
-        self.start_distance = self.min_distance = scene.goal.distance(*self.start_com)
-        self.max_height = self.start_com[1]
-        self.goal_time = self.blowup = self.blowup_time = None
-        self.steps = 0
-        self.times, self.frames = [0.0], [scene.positions]
-        self.running = True
-
-    def sample(self, step: int, t: float, pos: np.ndarray) -> None:
-        self.steps = step
-        if self.record:
-            self.times.append(t)
-            self.frames.append(pos)
-        ei, ej = self.scene.edges[:, 0], self.scene.edges[:, 1]
-        if not np.isfinite(pos).all():
-            self.blowup = "non_finite"
-        elif (pos < self.lo).any() or (pos > self.hi).any():
-            self.blowup = "left_field"
-        elif self.check_stretch:
-            d = pos[ej] - pos[ei]
-            if ((d * d).sum(axis=1) > self.stretch_sq).any():
-                self.blowup = "stretch"
-        if self.blowup:
-            self.blowup_time, self.running = t, False
-            return
-        com = self.masses @ pos
-        self.com = (float(com[0]), float(com[1]))
-        self.max_height = max(self.max_height, self.com[1])
-        dist = self.scene.goal.distance(*self.com)
-        self.min_distance = min(self.min_distance, dist)
-        if dist == 0.0:
-            self.goal_time, self.running = t, False
-
-    def result(self, trial_time: float, dt: float) -> TrialResult:
-        scene = self.scene
-        return TrialResult(
-            trial_time=trial_time,
-            duration=self.steps * dt,
-            steps=self.steps,
-            start_com=self.start_com,
-            final_com=(math.nan, math.nan) if self.blowup else self.com,
-            max_com_height=self.max_height,
-            start_goal_distance=self.start_distance,
-            min_goal_distance=self.min_distance,
-            goal_time=self.goal_time,
-            blowup=self.blowup,
-            blowup_time=self.blowup_time,
-            aliased=is_aliased(scene.T, dt) and len(scene.active) > 0,
-            times=np.array(self.times) if self.record else None,
-            trajectory=np.stack(self.frames) if self.record else None,
-        )
+            for m, pos in zip(monitors, positions, strict=True):
+                if m.running:
+                    m.sample(step, pos)
+    return [m.result() for m in monitors]
 
 
 #: Perturbations of `perturbation_spread`: (name, what is scaled, factor).

@@ -26,7 +26,7 @@ from .morphology import Morphology
 from .oscillator import is_aliased, step_rest_lengths
 from .scene import Scene, build_scene
 
-__all__ = ["TrialResult", "TrialSettings", "run_trial", "run_scene"]
+__all__ = ["TrialMonitor", "TrialResult", "TrialSettings", "run_scene", "run_trial", "step_table"]
 
 #: How far below the floor [m] a mass may be before it counts as having tunnelled through.
 FLOOR_TUNNEL_DEPTH = 1.0
@@ -114,104 +114,128 @@ def run_trial(
     return run_scene(build_scene(morphology, params), trial_time, settings)
 
 
+class TrialMonitor:
+    """The per-sample bookkeeping of one trial: recording, blow-up criteria, centre of mass,
+    goal. Engines step; the monitor looks at each sample and says when the trial is over.
+
+    Usage: `sample(step, positions)` after every `every` steps while `running`; `fail()` when
+    the engine raised; `result()` at the end.
+    """
+
+    def __init__(self, scene: Scene, trial_time: float, settings: TrialSettings):
+        self.scene, self.trial_time, self.dt = scene, trial_time, settings.numerics.dt
+        self.record = settings.record
+        self.masses = scene.masses / scene.masses.sum()
+        f = scene.field
+        self.lo_x, self.lo_y = f.x_min, (-FLOOR_TUNNEL_DEPTH if scene.floor else f.y_min)
+        self.hi_x, self.hi_y = f.x_max, f.y_max
+        # Runaway-stretch check on edges that carry a force; bound from the largest rest length.
+        self.ei, self.ej = scene.edges[:, 0], scene.edges[:, 1]
+        max_rest = scene.rest_lengths.copy()
+        if len(scene.active):
+            max_rest[scene.n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
+        self.stretch_sq = (settings.stretch_limit * max_rest) ** 2
+        # While the masses' bounding box has a diagonal within the tightest stretch limit, no
+        # edge can be over-stretched, so the per-edge test is skipped.
+        check_stretch = scene.stiffness > 0 and len(scene.edges) > 0
+        self.box_limit_sq = float(self.stretch_sq.min()) if check_stretch else math.inf
+        cx, cy = (self.masses @ scene.positions).tolist()
+        self.start_com = self.com = (cx, cy)
+        self.start_distance = self.min_distance = scene.goal.distance(cx, cy)
+        self.max_height = cy
+        self.goal_time: float | None = None
+        self.blowup: str | None = None
+        self.blowup_time: float | None = None
+        self.steps = 0
+        self.running = True
+        self.times, self.frames = ([0.0], [scene.positions]) if self.record else (None, None)
+
+    def sample(self, step: int, pos: np.ndarray) -> None:
+        """Look at the positions (n_masses, 2) [m] after `step` steps."""
+        self.steps = step
+        t = step * self.dt
+        if self.record:
+            self.times.append(t)
+            self.frames.append(pos)
+        # The bounding box decides the field test; NaN fails every comparison.
+        x0, y0 = pos.min(axis=0).tolist()
+        x1, y1 = pos.max(axis=0).tolist()
+        if not (x0 >= self.lo_x and y0 >= self.lo_y and x1 <= self.hi_x and y1 <= self.hi_y):
+            self._stop_blown_up("left_field" if np.isfinite(pos).all() else "non_finite")
+            return
+        if (x1 - x0) ** 2 + (y1 - y0) ** 2 > self.box_limit_sq:
+            d = pos[self.ej] - pos[self.ei]
+            if (np.einsum("ij,ij->i", d, d) > self.stretch_sq).any():
+                self._stop_blown_up("stretch")
+                return
+        cx, cy = self.com = tuple((self.masses @ pos).tolist())
+        self.max_height = max(self.max_height, cy)
+        dist = self.scene.goal.distance(cx, cy)
+        self.min_distance = min(self.min_distance, dist)
+        if dist == 0.0:
+            self.goal_time, self.running = t, False
+
+    def fail(self) -> None:
+        """The engine raised: a blow-up, never an exception."""
+        self._stop_blown_up("engine_error")
+
+    def _stop_blown_up(self, reason: str) -> None:
+        self.blowup, self.blowup_time, self.running = reason, self.steps * self.dt, False
+
+    def result(self) -> TrialResult:
+        scene = self.scene
+        return TrialResult(
+            trial_time=self.trial_time,
+            duration=self.steps * self.dt,
+            steps=self.steps,
+            start_com=self.start_com,
+            final_com=(math.nan, math.nan) if self.blowup else self.com,
+            max_com_height=self.max_height,
+            start_goal_distance=self.start_distance,
+            min_goal_distance=self.min_distance,
+            goal_time=self.goal_time,
+            blowup=self.blowup,
+            blowup_time=self.blowup_time,
+            aliased=is_aliased(scene.T, self.dt) and len(scene.active) > 0,
+            times=np.array(self.times) if self.record else None,
+            trajectory=np.stack(self.frames) if self.record else None,
+        )
+
+
+def step_table(scene: Scene, dt: float, n_steps: int) -> np.ndarray | None:
+    """Rest lengths of the active muscles for every step, (n_steps, n_active), or None."""
+    if not len(scene.active):
+        return None
+    a = scene.active
+    return step_rest_lengths(
+        scene.rest_lengths[scene.n_springs :][a],
+        scene.muscle_R[a],
+        scene.muscle_phi[a],
+        scene.A,
+        scene.T,
+        dt,
+        n_steps,
+    )
+
+
 def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> TrialResult:
     """Simulate a compiled scene for `trial_time` seconds."""
     dt = settings.numerics.dt
     n_steps = max(1, round(trial_time / dt))
     every = max(1, round(settings.sample_interval / dt))
     engine = get_engine(settings.engine)
-
-    n_springs = scene.n_springs
-    if len(scene.active):
-        muscle_L0 = scene.rest_lengths[n_springs:][scene.active]
-        # Kept as an array and turned into lists one sample at a time: 10^4 live row lists
-        # would be promoted to the GC's oldest generation and trigger full collections.
-        table = step_rest_lengths(
-            muscle_L0,
-            scene.muscle_R[scene.active],
-            scene.muscle_phi[scene.active],
-            scene.A,
-            scene.T,
-            dt,
-            n_steps,
-        )
-    else:
-        table = None
-
-    masses = scene.masses / scene.masses.sum()
-    field_box, goal = scene.field, scene.goal
-    lo = np.array([field_box.x_min, -FLOOR_TUNNEL_DEPTH if scene.floor else field_box.y_min])
-    hi = np.array([field_box.x_max, field_box.y_max])
-    # Runaway-stretch check on edges that carry a force; bound from the largest rest length.
-    check_stretch = scene.stiffness > 0 and len(scene.edges) > 0
-    ei, ej = scene.edges[:, 0], scene.edges[:, 1]
-    max_rest = scene.rest_lengths.copy()
-    if len(scene.active):
-        max_rest[n_springs + scene.active] *= 1.0 + scene.muscle_R[scene.active] * scene.A
-    stretch_sq = (settings.stretch_limit * max_rest) ** 2
-    # While the masses' bounding box has a diagonal within the tightest stretch limit, no edge
-    # can be over-stretched, so the per-edge test is skipped.
-    box_limit_sq = float(stretch_sq.min()) if check_stretch else math.inf
-    (lo_x, lo_y), (hi_x, hi_y) = lo.tolist(), hi.tolist()
-
-    pos = scene.positions
-    com = masses @ pos
-    start_com = (float(com[0]), float(com[1]))
-    start_distance = goal.distance(*start_com)
-    min_distance = start_distance
-    max_height = start_com[1]
-    cx, cy = start_com
-    goal_time = blowup = blowup_time = None
-    times, frames = ([0.0], [pos]) if settings.record else (None, None)
-
+    # Kept as an array and turned into lists one sample at a time: 10^4 live row lists
+    # would be promoted to the GC's oldest generation and trigger full collections.
+    table = step_table(scene, dt, n_steps)
+    monitor = TrialMonitor(scene, trial_time, settings)
     step = 0
     try:
         world = engine.build(scene, settings.numerics)
-        while step < n_steps:
+        while monitor.running and step < n_steps:
             n = min(every, n_steps - step)
             world.advance(n, table[step : step + n].tolist() if table is not None else None)
             step += n
-            t = step * dt
-            pos = world.positions()
-            if settings.record:
-                times.append(t)
-                frames.append(pos)
-            # The bounding box decides the field test; NaN fails every comparison.
-            x0, y0 = pos.min(axis=0).tolist()
-            x1, y1 = pos.max(axis=0).tolist()
-            if not (x0 >= lo_x and y0 >= lo_y and x1 <= hi_x and y1 <= hi_y):
-                blowup = "left_field" if np.isfinite(pos).all() else "non_finite"
-            elif (x1 - x0) ** 2 + (y1 - y0) ** 2 > box_limit_sq:
-                d = pos[ej] - pos[ei]
-                if (np.einsum("ij,ij->i", d, d) > stretch_sq).any():
-                    blowup = "stretch"
-            if blowup:
-                blowup_time = t
-                break
-            cx, cy = (masses @ pos).tolist()
-            max_height = max(max_height, cy)
-            dist = goal.distance(cx, cy)
-            min_distance = min(min_distance, dist)
-            if dist == 0.0:
-                goal_time = t
-                break
+            monitor.sample(step, world.positions())
     except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
-        blowup, blowup_time = "engine_error", step * dt
-
-    final = (math.nan, math.nan) if blowup else (cx, cy)
-    return TrialResult(
-        trial_time=trial_time,
-        duration=step * dt,
-        steps=step,
-        start_com=start_com,
-        final_com=final,
-        max_com_height=max_height,
-        start_goal_distance=start_distance,
-        min_goal_distance=min_distance,
-        goal_time=goal_time,
-        blowup=blowup,
-        blowup_time=blowup_time,
-        aliased=is_aliased(scene.T, dt) and len(scene.active) > 0,
-        times=np.array(times) if settings.record else None,
-        trajectory=np.stack(frames) if settings.record else None,
-    )
+        monitor.fail()
+    return monitor.result()

@@ -25,6 +25,9 @@ from morpho.morphology import from_data
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_scene
 
+#: The measurements below were made on Box2D 2.3 at 1/60 s; pin them whatever the defaults.
+BOX2D_60 = {"engine": "box2d", "numerics": Numerics(dt=1 / 60)}
+
 runner = CliRunner()
 
 
@@ -41,7 +44,9 @@ def artefact_genome():
 
 @pytest.fixture(scope="module")
 def artefact():
-    return crosscheck(exp3(), artefact_genome(), TrialSettings(trial_time=10.0), tolerance=0.05)
+    return crosscheck(
+        exp3(), artefact_genome(), TrialSettings(trial_time=10.0, **BOX2D_60), tolerance=0.05
+    )
 
 
 def test_record_holds_both_engines(artefact):
@@ -59,7 +64,7 @@ def test_record_holds_both_engines(artefact):
 
 
 def test_same_engine_twice_has_no_gap():
-    settings = TrialSettings(engine="reference", trial_time=2.0)
+    settings = TrialSettings(engine="reference", trial_time=2.0, numerics=Numerics(dt=1 / 60))
     c = crosscheck(exp3(), artefact_genome(), settings, reference_max_step=1 / 480)
     assert c.fitness_gap == 0.0 and c.rms_gap == 0.0 and c.ok
 
@@ -76,7 +81,7 @@ def test_batched_reference_trials_equal_single_trials():
     genomes = np.random.default_rng(5).uniform(layout.low, layout.high, (6, layout.size))
     scenes = [build_scene(robot, layout.decode(g)) for g in genomes]
     settings = TrialSettings(
-        engine="reference", record=True, numerics=Numerics(reference_max_step=1 / 120)
+        engine="reference", record=True, numerics=Numerics(dt=1 / 60, reference_max_step=1 / 120)
     )
     batch = reference_trials(scenes, 10.0, settings)
     assert {r.blowup for r in batch} == {None, "left_field"}
@@ -88,7 +93,7 @@ def test_batched_reference_trials_equal_single_trials():
 
 
 def test_crosscheck_many_matches_crosscheck(artefact):
-    settings = TrialSettings(trial_time=10.0)
+    settings = TrialSettings(trial_time=10.0, **BOX2D_60)
     many = crosscheck_many(exp3(), [artefact_genome()], settings, tolerance=0.05)
     assert many[0].summary() | {"wall_time": None} == artefact.summary() | {"wall_time": None}
 
@@ -99,7 +104,7 @@ def test_perturbation_spread_separates_robust_from_fragile(seed, robust):
     0.329 moves by <= 0.012), seed 4 0.42 (0.263 jumps to 0.683 with k +5 %)."""
     layout = GenomeLayout.of(exp3())
     params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
-    spread = perturbation_spread(exp3(), params, TrialSettings(trial_time=10.0))
+    spread = perturbation_spread(exp3(), params, TrialSettings(trial_time=10.0, **BOX2D_60))
     assert set(spread.fitness) == {name for name, _, _ in PERTURBATIONS}
     assert (spread.spread < 0.03) if robust else (spread.spread > 0.3)
 
