@@ -101,7 +101,8 @@ def quadruped_scene(floor: bool = True, gravity: bool = True, lift: float = 0.0)
         if not gravity:
             d["environment"]["gravity"] = [0.0, 0.0]
         for mass in d["masses"]:
-            mass["position"][1] += lift
+            x, y = mass["position"]
+            mass["position"] = [x, y + lift]
 
     robot = edit(experiment3(), change)
     return build_scene(robot, driven_params(robot))

@@ -40,14 +40,15 @@ __all__ = ["CONFIGS", "run"]
 
 DT = 1.0 / 60.0
 CONFIGS: tuple[Config, ...] = (
-    Config("box2d 8/3", "box2d", Numerics(velocity_iterations=8, position_iterations=3)),
-    Config("box2d 4/2", "box2d", Numerics(velocity_iterations=4, position_iterations=2)),
-    Config("box2d3 1 sub", "box2d3", Numerics(substeps=1)),
-    Config("box2d3 2 sub", "box2d3", Numerics(substeps=2)),
-    Config("box2d3 4 sub", "box2d3", Numerics(substeps=4)),
-    Config("box2d3 8 sub", "box2d3", Numerics(substeps=8)),
-    Config("pymunk 10 it", "pymunk", Numerics(velocity_iterations=10)),
-    Config("reference rk4 h=dt/8", "reference", Numerics(reference_max_step=DT / 8)),
+    Config("box2d 8/3", "box2d", Numerics(dt=DT, velocity_iterations=8, position_iterations=3)),
+    Config("box2d 4/2", "box2d", Numerics(dt=DT, velocity_iterations=4, position_iterations=2)),
+    Config("box2d3 1 sub", "box2d3", Numerics(dt=DT, substeps=1)),
+    Config("box2d3 2 sub", "box2d3", Numerics(dt=DT, substeps=2)),
+    Config("box2d3 4 sub", "box2d3", Numerics(dt=DT, substeps=4)),
+    Config("box2d3 8 sub", "box2d3", Numerics(dt=DT, substeps=8)),
+    Config("box2d3 2 sub @ 1/120 (default)", "box2d3", Numerics(dt=1 / 120, substeps=2)),
+    Config("pymunk 10 it", "pymunk", Numerics(dt=DT, velocity_iterations=10)),
+    Config("reference rk4 h=dt/8", "reference", Numerics(dt=DT, reference_max_step=DT / 8)),
 )
 
 
@@ -150,11 +151,12 @@ def _genomes(n: int, seed: int = 0) -> tuple[np.ndarray, GenomeLayout]:
     return rng.uniform(layout.low, layout.high, size=(n, layout.size)), layout
 
 
-def parallel(trials_per_worker: int, trial_time: float, engine: str) -> list[dict]:
+def parallel(trials_per_worker: int, trial_time: float, config: Config) -> list[dict]:
     """Trials per second with 1 worker and with all cores (pool start-up excluded)."""
     robot = experiment3()
     terms = tuple(robot.environment.fitness)
-    settings = TrialSettings(engine=engine, trial_time=trial_time)
+    settings = TrialSettings(engine=config.engine, numerics=config.numerics,
+                             trial_time=trial_time)
     rows, rate_1 = [], None
     for workers in sorted({1, default_workers()}):
         genomes, _ = _genomes(trials_per_worker * workers, seed=workers)
@@ -165,7 +167,7 @@ def parallel(trials_per_worker: int, trial_time: float, engine: str) -> list[dic
         rate_1 = rate_1 or rate
         rows.append(
             {
-                "engine": engine,
+                "config": config.label,
                 "workers": workers,
                 "trials": len(genomes),
                 "trial_time_s": trial_time,
@@ -180,12 +182,12 @@ def parallel(trials_per_worker: int, trial_time: float, engine: str) -> list[dic
 
 
 def generations(
-    population: int, trial_time: float, exp3_generations: int, engine: str, workers: int
+    population: int, trial_time: float, exp3_generations: int, config: Config, workers: int
 ) -> list[dict]:
     """Wall time of one GA generation (cold: pool start-up included; warm: the second
     generation) and of experiment 3 for `exp3_generations` generations (0: skipped)."""
     robot = experiment3()
-    trial = TrialSettings(engine=engine, trial_time=trial_time)
+    trial = TrialSettings(engine=config.engine, numerics=config.numerics, trial_time=trial_time)
 
     def run(n: int):
         settings = EvolutionSettings(
@@ -198,7 +200,7 @@ def generations(
     rows = []
     cold, result = run(2)
     warm = result.history[1].elapsed - result.history[0].elapsed
-    common = {"engine": engine, "population": population, "trial_time_s": trial_time,
+    common = {"config": config.label, "population": population, "trial_time_s": trial_time,
               "workers": workers}
     rows.append({"what": "generation, cold (pool start-up)", **common, "generations": 1,
                  "seconds": round(cold - warm, 3), "seconds_per_100_generations": ""})
@@ -275,7 +277,7 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
     return rows
 
 
-def experiment_savings(engine: str, generations_run: int, population: int,
+def experiment_savings(config: Config, generations_run: int, population: int,
                        trial_time: float, workers: int) -> list[dict]:
     """In an experiment-3 run: the share of genomes not simulated again (elites, copies) and
     the share of simulated time saved by stopping at the goal or a blow-up."""
@@ -287,7 +289,8 @@ def experiment_savings(engine: str, generations_run: int, population: int,
 
     settings = EvolutionSettings(
         generations=generations_run, ga=GASettings(population=population),
-        trial=TrialSettings(engine=engine, trial_time=trial_time), workers=workers,
+        trial=TrialSettings(engine=config.engine, numerics=config.numerics,
+                            trial_time=trial_time), workers=workers,
     )
     result = evolve(robot, settings, count)
     reused = sum(len(now & before) for before, now in zip(seen, seen[1:], strict=False))
@@ -298,10 +301,10 @@ def experiment_savings(engine: str, generations_run: int, population: int,
         trial = run_scene(build_scene(robot, layout.decode(genome)), trial_time, settings.trial)
         durations.append(trial.duration)
     return [
-        {"engine": engine, "skip": "elites and duplicates not simulated again",
+        {"config": config.label, "skip": "elites and duplicates not simulated again",
          "measured_on": f"experiment 3, {generations_run} generations x {population}",
          "share_of_trials_saved_percent": round(100 * reused / max(total, 1), 1)},
-        {"engine": engine, "skip": "trial stops at the goal or a blow-up",
+        {"config": config.label, "skip": "trial stops at the goal or a blow-up",
          "measured_on": f"experiment 3, final population of {population}",
          "share_of_trials_saved_percent": round(
              100 * (1 - sum(durations) / (len(durations) * trial_time)), 1)},
@@ -325,6 +328,11 @@ def plot(rows: list[dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
+#: The GA figures are measured for morpho's default settings and for the setting that
+#: `morpho bench accuracy` selects (`accuracy.choose_default`).
+CHOSEN = Config("chosen: box2d3 2 sub @ 1/120", "box2d3", Numerics(dt=1 / 120, substeps=2))
+
+
 def run(
     out: Path,
     quick: bool = False,
@@ -332,38 +340,49 @@ def run(
     engine: str | None = None,
     progress: Progress = None,
 ) -> list[Path]:
-    """Run every speed benchmark, write the CSVs and the PNG into `out`; returns the paths."""
+    """Run every speed benchmark, write the CSVs and the PNG into `out`; returns the paths.
+
+    engine: the GA figures' engine (default: morpho's default engine and settings, and the
+    setting chosen by the accuracy study, `CHOSEN`)."""
     from ..engines import DEFAULT_ENGINE
 
-    engine = engine or DEFAULT_ENGINE
+    if engine is None:
+        ga_configs = [Config(f"default: {DEFAULT_ENGINE}", DEFAULT_ENGINE, Numerics()), CHOSEN]
+    else:
+        ga_configs = [Config(engine, engine, Numerics())]
     workers = default_workers()
     if quick:
         sim_time, repeats, per_worker, trial_time, population = 2.0, 1, 2, 5.0, 8
         exp3_generations = min(exp3_generations, 0)
+        ga_configs = ga_configs[:1]
     else:
-        sim_time, repeats, per_worker, trial_time, population = 30.0, 5, 8, 100.0, 100
-    total = 6
-    if progress:
-        progress(0, total, "steps")
+        sim_time, repeats, per_worker, trial_time, population = 100.0, 5, 8, 100.0, 100
+    total = 2 + 3 * len(ga_configs)
+    done = 0
+
+    def tick(what: str) -> None:
+        nonlocal done
+        if progress:
+            progress(done, total, what)
+        done += 1
+
+    tick("µs per step")
     steps = step_costs(sim_time, repeats)
     paths = [write_csv(out / "speed_steps.csv", steps), plot(steps, out / "speed_steps.png")]
-    if progress:
-        progress(1, total, "parallel")
-    paths.append(write_csv(out / "speed_parallel.csv", parallel(per_worker, trial_time, engine)))
-    if progress:
-        progress(2, total, "generation")
-    paths.append(write_csv(
-        out / "speed_generation.csv",
-        generations(population, trial_time, exp3_generations, engine, workers),
-    ))
-    if progress:
-        progress(3, total, "ablation")
+    par, gen, savings = [], [], []
+    for config in ga_configs:
+        tick(f"parallel: {config.label}")
+        par += parallel(per_worker, trial_time, config)
+        tick(f"generation: {config.label}")
+        gen += generations(population, trial_time, exp3_generations, config, workers)
+        tick(f"experiment savings: {config.label}")
+        savings += experiment_savings(config, 3 if quick else 10, population, trial_time, workers)
+    paths.append(write_csv(out / "speed_parallel.csv", par))
+    paths.append(write_csv(out / "speed_generation.csv", gen))
+    paths.append(write_csv(out / "speed_experiment_savings.csv", savings))
+    tick("ablation")
     ablations = [row for e in ("box2d", "box2d3") for row in ablation(e, trial_time / 5, repeats)]
     paths.append(write_csv(out / "speed_ablation.csv", ablations))
-    if progress:
-        progress(4, total, "experiment savings")
-    savings = experiment_savings(engine, 3 if quick else 10, population, trial_time, workers)
-    paths.append(write_csv(out / "speed_experiment_savings.csv", savings))
     if progress:
         progress(total, total, "done")
     return paths

@@ -131,6 +131,11 @@ class Box2D3World:
                 joint.length = length
             step(dt, substeps)
 
+    def set_velocities(self, velocities: np.ndarray) -> None:
+        """Set every body's linear velocity [m/s], shape (n_masses, 2) (start conditions)."""
+        for body, (vx, vy) in zip(self.bodies, velocities, strict=True):
+            body.linear_velocity = (float(vx), float(vy))
+
     def positions(self) -> np.ndarray:
         return self._batch.get_positions().astype(np.float64)
 

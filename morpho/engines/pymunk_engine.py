@@ -13,7 +13,8 @@ Mapping of the model onto Chipmunk 7 (pymunk 7):
   no spring;
 - a driven muscle's rest length is set before every step (zero-order hold, like Box2D), through
   Chipmunk's own setter (pymunk's private cffi `lib`: a third of the property's cost);
-- the floor is a static segment on y = 0; Chipmunk multiplies the two shapes' friction and
+- the floor is a static segment 1 m thick with its top on y = 0 (a thin one lets fast
+  circles tunnel); Chipmunk multiplies the two shapes' friction and
   elasticity, so the floor has 1 and each mass the scene's mu and e (Chipmunk has no restitution
   velocity threshold); collision slop 0.005 m (Box2D 2.3's linear slop) instead of Chipmunk's
   0.1;
@@ -41,6 +42,8 @@ _FLOOR_CATEGORY = 0x0001
 _MASS_CATEGORY = 0x0002
 #: Allowed floor overlap [m] before Chipmunk pushes a shape out (Box2D's b2_linearSlop).
 COLLISION_SLOP = 0.005
+#: Half-thickness [m] of the floor segment (its top surface is y = 0).
+FLOOR_RADIUS = 0.5
 
 
 def _pymunk():
@@ -68,8 +71,13 @@ class PymunkWorld:
         if scene.floor:
             f = scene.field
             margin = 1.0 + f.x_max - f.x_min
+            # A thick segment whose top is y = 0: a zero-radius one lets a circle whose centre
+            # crosses y = 0 within a step tunnel through (measured: dropped from 0.95 m).
             floor = pymunk.Segment(
-                space.static_body, (f.x_min - margin, 0.0), (f.x_max + margin, 0.0), 0.0
+                space.static_body,
+                (f.x_min - margin, -FLOOR_RADIUS),
+                (f.x_max + margin, -FLOOR_RADIUS),
+                FLOOR_RADIUS,
             )
             floor.friction, floor.elasticity, floor.filter = 1.0, 1.0, floor_filter
             space.add(floor)
@@ -123,6 +131,11 @@ class PymunkWorld:
             for spring, length in zip(driven, row, strict=False):
                 set_rest_length(spring, length)
             step(dt)
+
+    def set_velocities(self, velocities: np.ndarray) -> None:
+        """Set every body's velocity [m/s], shape (n_masses, 2) (start conditions)."""
+        for body, (vx, vy) in zip(self.bodies, velocities, strict=True):
+            body.velocity = (float(vx), float(vy))
 
     def _read(self, field) -> np.ndarray:
         self._buffer.clear()

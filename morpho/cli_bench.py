@@ -1,0 +1,134 @@
+"""`morpho bench accuracy|speed|stability`: the benchmarks of `morpho.bench` as commands.
+
+Each writes its CSV files and PNG plots into `--out` (default benchmarks/results/); `--quick`
+runs a small smoke version in seconds. Figures depend on the machine and its load: each CSV
+row carries the 1-minute load average at the time it was measured.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .cli import UserError, _guard
+
+__all__ = ["register"]
+
+bench_app = typer.Typer(
+    help="Benchmarks: run time against error, speed, numerical stability (CSV + PNG).",
+    no_args_is_help=True,
+)
+
+OutOpt = Annotated[Path, typer.Option(help="Folder for the CSV and PNG files.")]
+QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
+QuietOpt = Annotated[bool, typer.Option(help="No progress display.")]
+DEFAULT_OUT = Path("benchmarks/results")
+
+
+def _prepare(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot create it ({e.strerror})") from None
+
+
+def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw) -> None:
+    """Run a benchmark with a progress bar and list the files it wrote."""
+    _prepare(out)
+    if quiet:
+        paths = job(out, progress=None, **kw)
+    else:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        with Progress(
+            TextColumn("{task.description:<48}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn(), transient=True,
+        ) as bar:
+            task = bar.add_task("starting", total=None)
+
+            def progress(done: int, total: int, what: str) -> None:
+                bar.update(task, completed=done, total=total, description=what[:48])
+
+            paths = job(out, progress=progress, **kw)
+    for path in paths:
+        typer.echo(f"wrote {path}")
+
+
+@bench_app.command()
+@_guard
+def accuracy(
+    out: OutOpt = DEFAULT_OUT,
+    quick: QuickOpt = False,
+    repeats: Annotated[int, typer.Option(min=1, help="Timing repeats (median).")] = 5,
+    quiet: QuietOpt = False,
+) -> None:
+    """Work-precision study: error against cost for every engine, knob and step.
+
+    Writes accuracy.csv, accuracy.png (RMS position error) and accuracy_fitness.png.
+
+    Example: morpho bench accuracy --quick --out /tmp/bench
+    """
+    from .bench import accuracy as job
+
+    _run(job.run, out, quiet, quick=quick, repeats=repeats)
+
+
+@bench_app.command()
+@_guard
+def speed(
+    out: OutOpt = DEFAULT_OUT,
+    quick: QuickOpt = False,
+    exp3_generations: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Generations of paper experiment 3 to time (0 = skip, 100 = the full run, "
+            "minutes); fewer are extrapolated to 100.",
+        ),
+    ] = 10,
+    engine: Annotated[str | None, typer.Option(help="Engine for the GA figures.")] = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
+
+    Writes speed_steps.csv/.png, speed_parallel.csv, speed_generation.csv,
+    speed_ablation.csv and speed_experiment_savings.csv.
+
+    Example: morpho bench speed --exp3-generations 0
+    """
+    from .bench import speed as job
+    from .engines import ENGINES
+
+    if engine is not None and engine not in ENGINES:
+        raise UserError(f"--engine: unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
+    _run(job.run, out, quiet, quick=quick, exp3_generations=exp3_generations, engine=engine)
+
+
+@bench_app.command()
+@_guard
+def stability(out: OutOpt = DEFAULT_OUT, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
+    """Stability sweeps (k, step, R*A, T, mass ratio, Table 2 samples) per engine.
+
+    Writes stability.csv, stability_summary.csv, stability_maps.png, stability_sweeps.png.
+
+    Example: morpho bench stability --out /tmp/bench
+    """
+    from .bench import stability as job
+
+    _run(job.run, out, quiet, quick=quick)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the `bench` command group to the morpho CLI."""
+    app.add_typer(bench_app, name="bench")

@@ -1,0 +1,101 @@
+"""Smoke tests of `morpho bench` (each command with --quick into a temporary folder: CSV
+columns and PNGs, no timing assertions) and the skipping that the speed benchmark measures."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+from typer.testing import CliRunner
+
+from morpho.bench import speed
+from morpho.bench.scenes import available
+from morpho.cli import app
+from morpho.engines import Numerics, get_engine
+from morpho.scene import build_scene
+from morpho.trial import TrialSettings, run_scene
+
+runner = CliRunner()
+
+EXPECTED = {
+    "accuracy": {
+        "accuracy.csv": {"scene", "config", "engine", "dt", "cost_ms_per_s", "cost_min",
+                         "cost_max", "rms_position_error", "final_com_error",
+                         "fitness_rel_error", "reference_self_error", "pareto"},
+        "accuracy_default.csv": {"rule", "config"},
+    },
+    "speed": {
+        "speed_steps.csv": {"config", "bare_step_us", "advance_us", "trial_us",
+                            "overhead_ratio"},
+        "speed_parallel.csv": {"workers", "trials_per_s", "parallel_efficiency"},
+        "speed_generation.csv": {"what", "population", "seconds"},
+        "speed_ablation.csv": {"skip", "skipped_s", "not_skipped_s", "same_fitness"},
+        "speed_experiment_savings.csv": {"skip", "share_of_trials_saved_percent"},
+    },
+    "stability": {
+        "stability.csv": {"sweep", "config", "k", "dt", "omega_h", "trial_blowup", "class"},
+        "stability_summary.csv": {"config", "sweep", "stable", "flagged", "blown_up"},
+    },
+}
+PNGS = {
+    "accuracy": ["accuracy.png", "accuracy_fitness.png"],
+    "speed": ["speed_steps.png"],
+    "stability": ["stability_maps.png", "stability_sweeps.png"],
+}
+
+
+@pytest.mark.parametrize("command", ["accuracy", "speed", "stability"])
+def test_bench_quick_writes_csv_and_png(command, tmp_path) -> None:
+    result = runner.invoke(app, ["bench", command, "--quick", "--quiet", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    for name, columns in EXPECTED[command].items():
+        with (tmp_path / name).open() as f:
+            rows = list(csv.DictReader(f))
+        assert rows, name
+        assert columns <= set(rows[0]), (name, columns - set(rows[0]))
+    for name in PNGS[command]:
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bench_refuses_a_file_as_out(tmp_path) -> None:
+    target = tmp_path / "file"
+    target.write_text("x")
+    result = runner.invoke(app, ["bench", "stability", "--quick", "--out", str(target)])
+    assert result.exit_code == 2 and "not a folder" in result.output
+
+
+@pytest.mark.parametrize("engine", ["box2d", "box2d3"])
+def test_skipping_gives_the_same_fitness(engine) -> None:
+    """Every skip expected to be exact (no floor, no gravity, still muscles on box2d, no
+    recording) gives bit-identical fitness to the same scene without it."""
+    rows = speed.ablation(engine, trial_time=2.0, repeats=1)
+    exact = [r for r in rows if r["same_expected"]]
+    assert len(exact) >= 3
+    for row in exact:
+        assert row["same_fitness"], row
+
+
+@pytest.mark.skipif(not available("pymunk"), reason="pymunk (the bench extra) not installed")
+def test_pymunk_hanging_spring_settles_at_m_g_over_k() -> None:
+    """A 0.1 kg mass on a k = 125 N/m spring, zeta 1 (overdamped): after 3 s it hangs m g / k
+    = 7.85 mm below its rest length; Chipmunk is float64, so to 1e-6 m."""
+    from morpho.bench.scenes import hanging_morphology
+
+    scene = build_scene(hanging_morphology(125.0, 0.1, 1.0))
+    world = get_engine("pymunk").build(scene, Numerics(dt=1 / 240))
+    assert [s.stiffness for s in world.springs] == [125.0]
+    assert world.springs[0].damping == pytest.approx(float(scene.damping[0]))
+    world.advance(720)
+    assert world.positions()[1, 1] == pytest.approx(1.5 - 0.1 * 9.81 / 125.0, abs=1e-6)
+    assert world.positions()[0].tolist() == [0.0, 2.0]  # the anchor
+
+
+@pytest.mark.skipif(not available("pymunk"), reason="pymunk (the bench extra) not installed")
+def test_pymunk_trial_is_finite_and_deterministic() -> None:
+    from morpho.bench.scenes import walking_scene
+
+    settings = TrialSettings(engine="pymunk", numerics=Numerics(dt=1 / 120), record=True)
+    a, b = (run_scene(walking_scene(), 3.0, settings) for _ in range(2))
+    assert a.blowup is None and math.isfinite(a.final_com[0])
+    assert (a.trajectory == b.trajectory).all()
