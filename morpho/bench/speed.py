@@ -328,9 +328,11 @@ def plot(rows: list[dict], path: Path) -> Path:
     return save_figure(fig, path)
 
 
-#: The GA figures are measured for morpho's default settings and for the setting that
-#: `morpho bench accuracy` selects (`accuracy.choose_default`).
+#: The GA figures are measured for morpho's default settings, for the setting that
+#: `morpho bench accuracy` selects (`accuracy.choose_default`) and for the default before it.
 CHOSEN = Config("chosen: box2d3 2 sub @ 1/120", "box2d3", Numerics(dt=1 / 120, substeps=2))
+PREVIOUS = Config("previous default: box2d 8/3 @ 1/60", "box2d",
+                  Numerics(dt=DT, velocity_iterations=8, position_iterations=3))
 
 
 def run(
@@ -343,11 +345,13 @@ def run(
     """Run every speed benchmark, write the CSVs and the PNG into `out`; returns the paths.
 
     engine: the GA figures' engine (default: morpho's default engine and settings, and the
-    setting chosen by the accuracy study, `CHOSEN`)."""
+    setting chosen by the accuracy study, `CHOSEN`, and the previous default `PREVIOUS`)."""
     from ..engines import DEFAULT_ENGINE
 
     if engine is None:
-        ga_configs = [Config(f"default: {DEFAULT_ENGINE}", DEFAULT_ENGINE, Numerics()), CHOSEN]
+        ga_configs = [
+            Config(f"default: {DEFAULT_ENGINE}", DEFAULT_ENGINE, Numerics()), CHOSEN, PREVIOUS
+        ]
     else:
         ga_configs = [Config(engine, engine, Numerics())]
     workers = default_workers()

@@ -79,8 +79,8 @@ class EngineUnavailable(RuntimeError):
     """An engine's optional dependency is not installed."""
 
 
-#: The engine used when none is named (chosen from the benchmarks: see the README).
-DEFAULT_ENGINE = "box2d"
+#: The engine used when none is named (chosen from `morpho bench`: see benchmarks/README.md).
+DEFAULT_ENGINE = "box2d3"
 
 #: Engine name -> module defining `ENGINE`.
 ENGINES: dict[str, str] = {
