@@ -70,7 +70,18 @@ class ReproduceSettings:
 
 
 def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
-    """One evolution run, its run folder, and the behaviour of its final population."""
+    """One evolution run, its run folder, and the behaviour of its final population. A run
+    whose folder already holds the result of the same settings is not run again, so an
+    interrupted reproduction continues where it stopped."""
+    folder = Path(out) / f"exp{exp}" / f"seed{seed}"
+    key = {"experiment": exp, "seed": seed, "morphology": s.morphology,
+           "generations": s.generations, "population": s.population, "trial_time": s.trial_time}
+    try:
+        saved = json.loads((folder / "result.json").read_text())
+        if saved["key"] == key:
+            return saved["result"]
+    except (OSError, ValueError, KeyError):
+        pass
     preset = EXPERIMENTS[exp]
     robot = apply_experiment(bundled.load(s.morphology), exp)
     settings = EvolutionSettings(
@@ -80,7 +91,6 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
         seed=seed,
     )
     result = evolve(robot, settings)
-    folder = Path(out) / f"exp{exp}" / f"seed{seed}"
     folder.mkdir(parents=True, exist_ok=True)
     write_run(result, folder, {"experiment": exp, "morphology_source": s.morphology})
     layout = GenomeLayout.of(robot)
@@ -97,13 +107,15 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
         "descriptors": descriptors,
     }
     atomic_write(folder / "population.json", json.dumps(population) + "\n")
-    return {
+    summary = {
         "experiment": exp,
         "seed": seed,
         "mean": [r.mean for r in result.history],
         "best": [r.best for r in result.history],
         **population,
     }
+    atomic_write(folder / "result.json", json.dumps({"key": key, "result": summary}) + "\n")
+    return summary
 
 
 def _pyplot():
