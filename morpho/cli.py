@@ -513,7 +513,11 @@ def _root(
 
 
 #: Modules that add commands of their own: each defines `register(app: typer.Typer)`.
-COMMAND_MODULES: tuple[str, ...] = ("morpho.cli_render", "morpho.cli_crosscheck")
+COMMAND_MODULES: tuple[str, ...] = (
+    "morpho.cli_render",
+    "morpho.cli_crosscheck",
+    "morpho.cli_bench",
+)
 
 
 def _register_commands() -> None:
