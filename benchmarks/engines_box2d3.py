@@ -21,16 +21,19 @@ import csv
 import math
 import statistics
 import time
-from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-import morpho
+from morpho.bench.scenes import available as _available
+from morpho.bench.scenes import (
+    chain_morphology,
+    hanging_morphology,
+    light_feet_quadruped,
+    max_omega_h,
+    quadruped_scene,
+)
 from morpho.engines import Numerics, get_engine
-from morpho.genome import Parameters
-from morpho.morphology import Morphology, from_data
 from morpho.oscillator import step_rest_lengths
 from morpho.scene import Scene, build_scene
 from morpho.trial import TrialSettings, run_scene
@@ -59,95 +62,7 @@ CONVERGED: dict[str, Numerics] = {
 }
 
 
-# Scenes -----------------------------------------------------------------------------------------
-def _edit(morphology: Morphology, edit: Callable[[dict], None]) -> Morphology:
-    data = morphology.model_dump()
-    edit(data)
-    return from_data(data)
-
-
-def driven_params(robot: Morphology) -> Parameters:
-    """Experiment 3's k, T, A with every muscle driven: R = 0.6, phases spread over 2 pi."""
-    n = len(robot.muscles)
-    return replace(
-        Parameters.of(robot),
-        amplitude=np.full(n, 0.6),
-        phase=np.linspace(0.0, 2 * math.pi, n, endpoint=False),
-    )
-
-
-def quadruped_scene(floor: bool = True, gravity: bool = True) -> Scene:
-    """The driven quadruped of experiment 3 (k = 125 N/m, T = 6 s, A = 0.3)."""
-    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
-
-    def edit(d: dict) -> None:
-        d["environment"]["floor"]["enabled"] = floor
-        if not gravity:
-            d["environment"]["gravity"] = [0.0, 0.0]
-
-    robot = _edit(robot, edit)
-    return build_scene(robot, driven_params(robot))
-
-
-def hanging_morphology(k: float, m: float, zeta: float) -> Morphology:
-    """A mass m [kg] 0.5 m below a fixed anchor on one spring (k [N/m], damping ratio zeta)."""
-    return from_data(
-        {
-            "masses": [
-                {"id": 1, "position": [0, 2.0], "mass": 1.0, "fixed": True},
-                {"id": 2, "position": [0, 1.5], "mass": m},
-            ],
-            "springs": [{"a": 1, "b": 2}],
-            "spring_constant": k,
-            "damping_ratio": zeta,
-            "environment": {
-                "floor": {"enabled": False},
-                "field": {"x_min": -1e3, "x_max": 1e3, "y_min": -1e3, "y_max": 1e3},
-                "fitness": ["distance"],
-            },
-        }
-    )
-
-
-def chain_morphology(k: float, ratio: float) -> Morphology:
-    """Anchor - light mass 1/ratio kg - heavy mass 1 kg, hanging, springs k, damping ratio 0.1."""
-    return from_data(
-        {
-            "masses": [
-                {"id": 1, "position": [0, 2.0], "mass": 1.0, "fixed": True},
-                {"id": 2, "position": [0, 1.5], "mass": 1.0 / ratio},
-                {"id": 3, "position": [0, 1.0], "mass": 1.0},
-            ],
-            "springs": [{"a": 1, "b": 2}, {"a": 2, "b": 3}],
-            "spring_constant": k,
-            "damping_ratio": 0.1,
-            "environment": {
-                "floor": {"enabled": False},
-                "field": {"x_min": -1e3, "x_max": 1e3, "y_min": -1e4, "y_max": 1e3},
-                "fitness": ["distance"],
-            },
-        }
-    )
-
-
-def light_feet_quadruped(k: float, ratio: float) -> Scene:
-    """Experiment 3's quadruped standing still (R = 0) with k [N/m] and feet of 0.15/ratio kg
-    (the body masses are 0.15 kg)."""
-    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
-
-    def edit(d: dict) -> None:
-        for mass in d["masses"][:4]:
-            mass["mass"] = 0.15 / ratio
-        d["spring_constant"] = k
-
-    return build_scene(_edit(robot, edit))
-
-
-def max_omega_h(scene: Scene, dt: float) -> float:
-    """Largest sqrt(k / m_eff) * dt over the scene's edges [-]."""
-    return float(np.sqrt(scene.stiffness / scene.effective_masses).max() * dt)
-
-
+# Scenes (shared with `morpho bench`: morpho/bench/scenes.py) ----------------------------------
 # Speed ------------------------------------------------------------------------------------------
 def speed(repeats: int, sim_time: float) -> list[dict]:
     """us per simulated 1/60 s of the world's own step loop (muscle lengths precomputed, as in a
@@ -210,15 +125,6 @@ def hanging_exact(t: np.ndarray, k: float, m: float, zeta: float) -> np.ndarray:
     s = m * G / k
     decay = np.exp(-zeta * w0 * t) * (np.cos(wd * t) + zeta * w0 / wd * np.sin(wd * t))
     return 1.5 - s * (1 - decay)
-
-
-def _available(engine: str) -> bool:
-    """Whether `engine` is registered and importable (the reference engine is optional here)."""
-    try:
-        get_engine(engine)
-    except (ValueError, ImportError):
-        return False
-    return True
 
 
 def accuracy() -> list[dict]:

@@ -46,7 +46,7 @@ CONFIGS: tuple[Config, ...] = (
     Config("box2d3 2 sub", "box2d3", Numerics(dt=DT, substeps=2)),
     Config("box2d3 4 sub", "box2d3", Numerics(dt=DT, substeps=4)),
     Config("box2d3 8 sub", "box2d3", Numerics(dt=DT, substeps=8)),
-    Config("box2d3 2 sub @ 1/120 (default)", "box2d3", Numerics(dt=1 / 120, substeps=2)),
+    Config("box2d3 2 sub @ 1/120 (chosen)", "box2d3", Numerics(dt=1 / 120, substeps=2)),
     Config("pymunk 10 it", "pymunk", Numerics(dt=DT, velocity_iterations=10)),
     Config("reference rk4 h=dt/8", "reference", Numerics(dt=DT, reference_max_step=DT / 8)),
 )

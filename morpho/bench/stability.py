@@ -279,13 +279,17 @@ def plot_maps(rows: list[dict], path: Path) -> Path:
             for cls, colour in _COLOURS.items():
                 pts = [(float(r[key]), max(float(r["k"]), 0.1)) for r in mine if r["class"] == cls]
                 if pts:
-                    ax.scatter(*zip(*pts, strict=True), c=colour, s=60, marker="s", label=cls)
+                    ax.scatter(*zip(*pts, strict=True), c=colour, s=60, marker="s")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            if key == "dt":
+                ax.set_xticks(DT_VALUES, [f"1/{round(1 / d)}" for d in DT_VALUES])
+                ax.minorticks_off()
             ax.set_xlabel(label)
             ax.set_ylabel("k [N/m] (0 drawn at 0.1)")
             ax.set_title(f"{config}: {name}", fontsize=9)
-    axes[0][0].legend(fontsize=7)
+    handles = [plt.Line2D([], [], color=c, marker="s", ls="", label=k) for k, c in _COLOURS.items()]
+    axes[0][0].legend(handles=handles, fontsize=7)
     fig.suptitle(f"stability (1-minute load {rows[0]['load_1min']})")
     return save_figure(fig, path)
 
