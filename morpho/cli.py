@@ -57,6 +57,21 @@ def _load(name: str, experiment: int | None = None) -> Morphology:
     return morphology
 
 
+def read_genome(path: Path | None, robot: Morphology):
+    """The parameters stored in a run's best.json (None: the file's own); UserError if the
+    file is unreadable or not a best.json of this morphology."""
+    from .report import parameters_from_best
+
+    if path is None:
+        return None
+    try:
+        return parameters_from_best(json.loads(path.read_text()), robot)
+    except OSError as e:
+        raise UserError(f"{path}: cannot read ({e.strerror})") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise UserError(f"{path}: not a morpho best.json ({e})") from None
+
+
 def _guard(fn):
     """Turn MorphologyError / UserError / bad settings into one-line errors, exit 2."""
     import functools
@@ -86,6 +101,15 @@ ExperimentOpt = Annotated[
 ]
 TrialTimeOpt = Annotated[
     float | None, typer.Option(min=1e-9, help="Trial time [s]; default: the file's.")
+]
+GenomeOpt = Annotated[
+    Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
+]
+GenerationsOpt = Annotated[
+    int | None, typer.Option(min=1, help="Generations (default 100, Table 3).")
+]
+PopulationOpt = Annotated[
+    int | None, typer.Option(min=2, help="Population size (default 100, Table 3).")
 ]
 EngineOpt = Annotated[str, typer.Option(help=f"Physics engine: {', '.join(ENGINES)}.")]
 DtOpt = Annotated[float, typer.Option(min=1e-9, help="Time step [s].")]
@@ -185,12 +209,8 @@ def evolve(
         str | None, typer.Argument(help="Morphology file, or a bundled name.")
     ] = None,
     experiment: ExperimentOpt = None,
-    generations: Annotated[
-        int | None, typer.Option(min=1, help="Generations (default 100, Table 3).")
-    ] = None,
-    population: Annotated[
-        int | None, typer.Option(min=2, help="Population size (default 100, Table 3).")
-    ] = None,
+    generations: GenerationsOpt = None,
+    population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     seed: Annotated[int | None, typer.Option(min=0, help="Random seed (default 0).")] = None,
     workers: Annotated[
@@ -415,9 +435,7 @@ def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
 @_guard
 def simulate(
     morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
-    genome: Annotated[
-        Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
-    ] = None,
+    genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
     trial_time: TrialTimeOpt = None,
     engine: EngineOpt = DEFAULT_ENGINE,
@@ -429,18 +447,9 @@ def simulate(
     Example: morpho simulate quadruped.json --genome runs/try/best.json
     """
     from . import fitness
-    from .report import parameters_from_best
 
     robot = _load(morphology, experiment)
-    params = None
-    if genome is not None:
-        try:
-            data = json.loads(genome.read_text())
-            params = parameters_from_best(data, robot)
-        except OSError as e:
-            raise UserError(f"{genome}: cannot read ({e.strerror})") from None
-        except (ValueError, KeyError, TypeError) as e:
-            raise UserError(f"{genome}: not a morpho best.json ({e})") from None
+    params = read_genome(genome, robot)
     result = run_trial(robot, params, _trial_settings(engine, dt, trial_time))
     values = fitness.terms(result, robot.environment.fitness)
     total = fitness.fitness(values)

@@ -4,35 +4,18 @@ closed-form cases. Exit status 1 when a gap exceeds its tolerance, 2 for bad inp
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from .cli import DEFAULT_DT, DtOpt, ExperimentOpt, UserError, _guard, _load
+from .cli import DEFAULT_DT, DtOpt, ExperimentOpt, GenomeOpt, UserError, _guard, _load, read_genome
 from .engines import DEFAULT_ENGINE, ENGINES, Numerics
-from .genome import Parameters
-from .morphology import Morphology
 
 __all__ = ["ANALYTIC_TOLERANCE", "register"]
 
 #: Largest relative error of the reference on a closed-form case (issue 3).
 ANALYTIC_TOLERANCE = 1e-9
 EXIT_GAP = 1
-
-
-def _genome(path: Path | None, robot: Morphology) -> Parameters | None:
-    """The parameters of a best.json, or None for the file's own."""
-    from .report import parameters_from_best
-
-    if path is None:
-        return None
-    try:
-        return parameters_from_best(json.loads(path.read_text()), robot)
-    except OSError as e:
-        raise UserError(f"{path}: cannot read ({e.strerror})") from None
-    except (ValueError, KeyError, TypeError) as e:
-        raise UserError(f"{path}: not a morpho best.json ({e})") from None
 
 
 def _analytic(engine: str, dt: float, as_json: bool) -> bool:
@@ -59,9 +42,7 @@ def _analytic(engine: str, dt: float, as_json: bool) -> bool:
 
 def crosscheck(
     morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
-    genome: Annotated[
-        Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
-    ] = None,
+    genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
     engine: Annotated[
         str, typer.Option(help="Engine checked against the reference.")
@@ -100,7 +81,7 @@ def crosscheck(
         if not _analytic(engine, dt, as_json):
             raise typer.Exit(EXIT_GAP)
         return
-    params = _genome(genome, robot)
+    params = read_genome(genome, robot)
     settings = TrialSettings(engine=engine, numerics=Numerics(dt=dt), trial_time=trial_time)
     tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
     check = run_crosscheck(robot, params, settings, tolerance=tol)

@@ -2,37 +2,28 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from .cli import ExperimentOpt, TrialTimeOpt, UserError, _guard, _load
+from .cli import (
+    ExperimentOpt,
+    GenerationsOpt,
+    GenomeOpt,
+    PopulationOpt,
+    TrialTimeOpt,
+    UserError,
+    _guard,
+    _load,
+    read_genome,
+)
 from .experiments import EXPERIMENTS
-from .genome import Parameters
-from .morphology import Morphology
 
 __all__ = ["register"]
 
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
-GenomeOpt = Annotated[
-    Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
-]
-
-
-def _genome(path: Path | None, robot: Morphology) -> Parameters | None:
-    from .report import parameters_from_best
-
-    if path is None:
-        return None
-    try:
-        return parameters_from_best(json.loads(path.read_text()), robot)
-    except OSError as e:
-        raise UserError(f"{path}: cannot read ({e.strerror})") from None
-    except (ValueError, KeyError, TypeError) as e:
-        raise UserError(f"{path}: not a morpho best.json ({e})") from None
 
 
 def _check_out(out: Path, suffixes: tuple[str, ...]) -> None:
@@ -60,7 +51,7 @@ def show(
     from .draw import show as draw_show
 
     robot = _load(morphology, experiment)
-    params = _genome(genome, robot)
+    params = read_genome(genome, robot)
     out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
     _check_out(out, (".png",))
     draw_show(robot, out, params)
@@ -78,7 +69,8 @@ def render(
     fmt: Annotated[
         str | None,
         typer.Option(
-            "--format", "-f",
+            "--format",
+            "-f",
             help="gif, mp4 (needs ffmpeg), html (player) or strip (film-strip PNG); "
             "default: from --out's suffix, or every format when --out is not given.",
         ),
@@ -96,15 +88,16 @@ def render(
 
     by_suffix = {v: k for k, v in animate.FORMATS.items()}
     if fmt is not None and fmt not in animate.FORMATS:
-        raise UserError(f"--format: unknown format {fmt!r}; choose one of "
-                        f"{', '.join(animate.FORMATS)}")
+        raise UserError(
+            f"--format: unknown format {fmt!r}; choose one of {', '.join(animate.FORMATS)}"
+        )
     if out is not None:
         fmt = fmt or by_suffix.get(out.suffix.lower())
         if fmt is None:
             raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
         _check_out(out, (animate.FORMATS[fmt],))
-    formats = (fmt,) if fmt else ("gif", "strip", "html") + (
-        ("mp4",) if shutil.which("ffmpeg") else ()
+    formats = (
+        (fmt,) if fmt else ("gif", "strip", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
     )
     if fmt == "mp4" and not shutil.which("ffmpeg"):
         raise UserError("--format mp4 needs the ffmpeg program, which is not installed")
@@ -112,8 +105,9 @@ def render(
     run_dir = Path(target)
     if run_dir.is_dir():
         if genome or experiment or trial_time:
-            raise UserError("--genome, --experiment and --trial-time apply to a morphology, "
-                            "not a run folder")
+            raise UserError(
+                "--genome, --experiment and --trial-time apply to a morphology, not a run folder"
+            )
         if out is None:
             for f, path in animate.render_run(run_dir, formats, speed=speed).items():
                 typer.echo(f"wrote {path} ({f})")
@@ -121,7 +115,7 @@ def render(
         replay = animate.load_run(run_dir)
     else:
         robot = _load(target, experiment)
-        replay = animate.Replay.run(robot, _genome(genome, robot), trial_time=trial_time)
+        replay = animate.Replay.run(robot, read_genome(genome, robot), trial_time=trial_time)
     stem = Path(target).name.removesuffix(".json")
     for f in formats:
         path = out or Path(f"{stem}{'_strip' if f == 'strip' else ''}{animate.FORMATS[f]}")
@@ -142,12 +136,8 @@ def _experiments(text: str) -> tuple[int, ...]:
 def reproduce(
     experiments: Annotated[str, typer.Option(help="Comma-separated experiments.")] = "1,2,3,4",
     seeds: Annotated[int, typer.Option(min=1, help="Runs (seeds 0..N-1) per experiment.")] = 5,
-    generations: Annotated[
-        int | None, typer.Option(min=1, help="Generations (default 100, Table 3).")
-    ] = None,
-    population: Annotated[
-        int | None, typer.Option(min=2, help="Population size (default 100, Table 3).")
-    ] = None,
+    generations: GenerationsOpt = None,
+    population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Runs in parallel (default: all cores).")
@@ -170,8 +160,12 @@ def reproduce(
     from .reproduce import reproduce as run_reproduce
 
     settings = ReproduceSettings(
-        experiments=_experiments(experiments), seeds=seeds, generations=generations,
-        population=population, trial_time=trial_time, workers=workers or default_workers(),
+        experiments=_experiments(experiments),
+        seeds=seeds,
+        generations=generations,
+        population=population,
+        trial_time=trial_time,
+        workers=workers or default_workers(),
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
     if out.exists() and not out.is_dir():

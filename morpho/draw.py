@@ -13,7 +13,6 @@ matplotlib is imported inside the functions, never at `import morpho`.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,7 +21,7 @@ import numpy as np
 from .engines import Numerics
 from .genome import Parameters
 from .morphology import Morphology
-from .report import atomic_write
+from .report import pyplot, save_figure
 from .scene import Scene, build_scene
 from .trial import TrialResult, TrialSettings, run_trial
 
@@ -60,8 +59,11 @@ def record_trial(
 ) -> TrialResult:
     """Run one trial recording the state every `SAMPLE_INTERVAL` seconds."""
     settings = TrialSettings(
-        engine=engine, numerics=numerics or Numerics(), record=True,
-        sample_interval=SAMPLE_INTERVAL, trial_time=trial_time,
+        engine=engine,
+        numerics=numerics or Numerics(),
+        record=True,
+        sample_interval=SAMPLE_INTERVAL,
+        trial_time=trial_time,
     )
     return run_trial(morphology, params, settings)
 
@@ -84,27 +86,12 @@ def _rgb(c: tuple[int, int, int] | np.ndarray) -> tuple[float, float, float]:
     return tuple(float(v) / 255.0 for v in c)
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    _pyplot().close(fig)
-    atomic_write(Path(path), buf.getvalue())
-
-
 def _draw_floor_goal(ax, scene: Scene, x_lo: float, x_hi: float, y_lo: float, y_hi: float):
     g = scene.goal
     if g.x_max > x_lo and g.x_min < x_hi:
-        ax.axvspan(max(g.x_min, x_lo), min(g.x_max, x_hi), color=_rgb(GOAL_COLOUR), alpha=0.25,
-                   lw=0)
+        ax.axvspan(
+            max(g.x_min, x_lo), min(g.x_max, x_hi), color=_rgb(GOAL_COLOUR), alpha=0.25, lw=0
+        )
     if scene.floor and y_lo < 0:
         ax.axhspan(y_lo, 0, color=_rgb(FLOOR_COLOUR), alpha=0.25, lw=0)
         ax.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
@@ -121,8 +108,16 @@ def _draw_body(ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: f
     colours = [_rgb(c) for c in muscle_colours(muscle_strain(scene, pos))]
     ax.add_collection(LineCollection(segs[ns:], colors=colours, linewidths=3 * lw, zorder=2))
     for (x, y), r, fixed in zip(pos, scene.radii, scene.fixed, strict=True):
-        ax.add_patch(Circle((x, y), r, fc=_rgb(MASS_COLOUR), ec="black" if fixed else "none",
-                            lw=2 * lw, zorder=3))
+        ax.add_patch(
+            Circle(
+                (x, y),
+                r,
+                fc=_rgb(MASS_COLOUR),
+                ec="black" if fixed else "none",
+                lw=2 * lw,
+                zorder=3,
+            )
+        )
     com = scene.masses @ pos / scene.masses.sum()
     ax.plot(*com, marker="x", color="black", ms=6 * lw, mew=1.5 * lw, zorder=4)
     return segs
@@ -131,7 +126,7 @@ def _draw_body(ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: f
 def show(morphology: Morphology, path: Path, params: Parameters | None = None) -> None:
     """Draw a morphology to a PNG: the whole field with the goal, and a close-up of the robot
     with masses numbered by their file ids and muscles by their index (phi_i, R_i)."""
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.lines import Line2D
 
     scene = build_scene(morphology, params)
@@ -142,13 +137,26 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
     )
     f = env.field
     ax_f.add_patch(
-        plt.Rectangle((f.x_min, f.y_min), f.x_max - f.x_min, f.y_max - f.y_min, fill=False,
-                      ec="black", lw=1, ls="--")
+        plt.Rectangle(
+            (f.x_min, f.y_min),
+            f.x_max - f.x_min,
+            f.y_max - f.y_min,
+            fill=False,
+            ec="black",
+            lw=1,
+            ls="--",
+        )
     )
     g = env.goal
     ax_f.add_patch(
-        plt.Rectangle((g.x_min, g.y_min), g.x_max - g.x_min, g.y_max - g.y_min,
-                      color=_rgb(GOAL_COLOUR), alpha=0.35, lw=0)
+        plt.Rectangle(
+            (g.x_min, g.y_min),
+            g.x_max - g.x_min,
+            g.y_max - g.y_min,
+            color=_rgb(GOAL_COLOUR),
+            alpha=0.35,
+            lw=0,
+        )
     )
     if scene.floor:
         ax_f.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
@@ -166,13 +174,29 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
     _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
     segs = _draw_body(ax_r, scene, pos, lw=1.5)
     for mass, (x, y), r in zip(morphology.masses, pos, scene.radii, strict=True):
-        ax_r.annotate(str(mass.id), (x, y), xytext=(x + 1.1 * r, y + 1.1 * r), fontsize=11,
-                      weight="bold", color="black", zorder=5)
+        ax_r.annotate(
+            str(mass.id),
+            (x, y),
+            xytext=(x + 1.1 * r, y + 1.1 * r),
+            fontsize=11,
+            weight="bold",
+            color="black",
+            zorder=5,
+        )
     for i, seg in enumerate(segs[scene.n_springs :]):
         # A third of the way from end a: crossing muscles share their midpoint.
         mx, my = seg[0] + (seg[1] - seg[0]) / 3
-        ax_r.text(mx, my, f"m{i + 1}", fontsize=8, color="darkred", ha="center", va="center",
-                  bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5}, zorder=5)
+        ax_r.text(
+            mx,
+            my,
+            f"m{i + 1}",
+            fontsize=8,
+            color="darkred",
+            ha="center",
+            va="center",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
+            zorder=5,
+        )
     ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
     ax_r.set_ylim(y_lo, hi[1] + pad)
     ax_r.set_aspect("equal")
@@ -189,10 +213,13 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
             Line2D([], [], color=_rgb(MASS_COLOUR), marker="o", ls="", label="mass (file id)"),
             Line2D([], [], color="black", marker="x", ls="", label="centre of mass"),
         ],
-        loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=4,
+        fontsize=8,
     )
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def strip_times(trial: TrialResult, frames: int) -> np.ndarray:
@@ -237,7 +264,7 @@ def film_strip(
         trial = record_trial(morphology, params, trial_time)
     if trial.trajectory is None:
         raise ValueError("film_strip needs a recorded trial (TrialSettings(record=True))")
-    plt = _pyplot()
+    plt = pyplot()
     scene = build_scene(morphology, params)
     traj = trial.trajectory
     keep = np.isfinite(traj).all(axis=(1, 2))
@@ -246,8 +273,12 @@ def film_strip(
     height = w.y_hi - w.y_lo
     panel_w = 1.9
     fig, axes = plt.subplots(
-        1, len(idx), figsize=(panel_w * len(idx), max(1.2, panel_w * height / w.width) + 0.7),
-        dpi=110, sharey=True, squeeze=False,
+        1,
+        len(idx),
+        figsize=(panel_w * len(idx), max(1.2, panel_w * height / w.width) + 0.7),
+        dpi=110,
+        sharey=True,
+        squeeze=False,
     )
     weights = scene.masses / scene.masses.sum()
     for ax, i in zip(axes[0], idx, strict=True):
@@ -267,5 +298,5 @@ def film_strip(
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return trial

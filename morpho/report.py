@@ -24,6 +24,8 @@ from .morphology import Morphology
 
 __all__ = [
     "CHECKPOINT",
+    "pyplot",
+    "save_figure",
     "atomic_write",
     "read_checkpoint",
     "write_checkpoint",
@@ -125,13 +127,27 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
     }
 
 
-def plot_fitness(result: EvolutionResult, path: Path) -> None:
-    """Best and mean fitness per generation with the population's spread (Figs 5, 6, 8, 10)."""
+def pyplot():
+    """matplotlib.pyplot with the file-only Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def save_figure(fig, path: Path) -> None:
+    """Save a figure as PNG atomically and close it."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    pyplot().close(fig)
+    atomic_write(Path(path), buf.getvalue())
+
+
+def plot_fitness(result: EvolutionResult, path: Path) -> None:
+    """Best and mean fitness per generation with the population's spread (Figs 5, 6, 8, 10)."""
+    plt = pyplot()
     g = [r.generation for r in result.history]
     best = np.array([r.best for r in result.history])
     mean = np.array([r.mean for r in result.history])
@@ -147,10 +163,7 @@ def plot_fitness(result: EvolutionResult, path: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    plt.close(fig)
-    atomic_write(path, buf.getvalue())
+    save_figure(fig, path)
 
 
 CHECKPOINT = "checkpoint.json"

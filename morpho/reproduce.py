@@ -18,7 +18,6 @@ are jump, crawl, walk, run.
 from __future__ import annotations
 
 import collections
-import io
 import json
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
@@ -33,7 +32,7 @@ from .evolution import EvolutionSettings, evolve
 from .experiments import EXPERIMENTS, apply_experiment
 from .ga import GASettings
 from .genome import GenomeLayout
-from .report import atomic_write, write_run
+from .report import atomic_write, pyplot, save_figure, write_run
 from .trial import TrialSettings
 
 __all__ = ["PAPER", "ReproduceSettings", "reproduce"]
@@ -74,8 +73,14 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     whose folder already holds the result of the same settings is not run again, so an
     interrupted reproduction continues where it stopped."""
     folder = Path(out) / f"exp{exp}" / f"seed{seed}"
-    key = {"experiment": exp, "seed": seed, "morphology": s.morphology,
-           "generations": s.generations, "population": s.population, "trial_time": s.trial_time}
+    key = {
+        "experiment": exp,
+        "seed": seed,
+        "morphology": s.morphology,
+        "generations": s.generations,
+        "population": s.population,
+        "trial_time": s.trial_time,
+    }
     try:
         saved = json.loads((folder / "result.json").read_text())
         if saved["key"] == key:
@@ -118,24 +123,8 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     return summary
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> None:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png")
-    _pyplot().close(fig)
-    atomic_write(path, buf.getvalue())
-
-
 def _plot_fitness(exp: int, runs: list[dict], path: Path) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     mean = np.array([r["mean"] for r in runs])
     best = np.array([r["best"] for r in runs])
     g = np.arange(mean.shape[1])
@@ -150,11 +139,11 @@ def _plot_fitness(exp: int, runs: list[dict], path: Path) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _plot_behaviours(dist: dict[int, collections.Counter], path: Path) -> None:
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.2), dpi=110)
     exps = sorted(dist)
     bottom = np.zeros(len(exps))
@@ -166,13 +155,16 @@ def _plot_behaviours(dist: dict[int, collections.Counter], path: Path) -> None:
     ax.set_ylim(0, 1)
     ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _typical(runs: list[dict]) -> tuple[str, int, int]:
     """(class, run index, individual index) of the typical individual (module docstring)."""
-    pool = [(f, c, i, j) for i, r in enumerate(runs)
-            for j, (f, c) in enumerate(zip(r["fitness"], r["classes"], strict=True))]
+    pool = [
+        (f, c, i, j)
+        for i, r in enumerate(runs)
+        for j, (f, c) in enumerate(zip(r["fitness"], r["classes"], strict=True))
+    ]
     pool.sort(key=lambda p: -p[0])
     top = pool[: max(1, len(pool) // 4)]
     label = collections.Counter(p[1] for p in top).most_common(1)[0][0]
@@ -188,14 +180,15 @@ def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
         gap = m[2] - m[1]
         spread = float(np.hypot(final[1].std(), final[2].std()))
         note = " (smaller than the spread across seeds)" if abs(gap) < spread else ""
-        out.append(("exp. 2 ends above exp. 1", "yes",
-                    f"{m[2]:.3f} vs {m[1]:.3f}{note}", gap > 0))
+        out.append(("exp. 2 ends above exp. 1", "yes", f"{m[2]:.3f} vs {m[1]:.3f}{note}", gap > 0))
     if 3 in m:
-        out.append(("exp. 3 final average", "about 0.97", f"{m[3]:.3f}",
-                    abs(m[3] - 0.97) <= TOLERANCE_3))
+        out.append(
+            ("exp. 3 final average", "about 0.97", f"{m[3]:.3f}", abs(m[3] - 0.97) <= TOLERANCE_3)
+        )
     if 4 in m:
-        out.append(("exp. 4 final average", "near 0.6", f"{m[4]:.3f}",
-                    abs(m[4] - 0.6) <= TOLERANCE_4))
+        out.append(
+            ("exp. 4 final average", "near 0.6", f"{m[4]:.3f}", abs(m[4] - 0.6) <= TOLERANCE_4)
+        )
     return out
 
 
@@ -214,8 +207,9 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
     by_exp = {e: [r for r in results if r["experiment"] == e] for e in settings.experiments}
 
     final = {e: np.array([r["mean"][-1] for r in runs]) for e, runs in by_exp.items()}
-    dist = {e: collections.Counter(c for r in runs for c in r["classes"])
-            for e, runs in by_exp.items()}
+    dist = {
+        e: collections.Counter(c for r in runs for c in r["classes"]) for e, runs in by_exp.items()
+    }
     robot = bundled.load(settings.morphology)
     lines = [
         "# morpho reproduction of Uehara, Yokoi & Kakazu, section 3.4",
@@ -240,12 +234,19 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
     lines += [f"| {c} | {p} | {m} | {'yes' if ok else '**no**'} |" for c, p, m, ok in checks]
 
     _plot_behaviours(dist, out / "behaviours.png")
-    lines += ["", "## Behaviour of the final populations (Figs 4, 7, 9, 11)", "",
-              "Classes from `morpho.behaviour.classify` (docs/behaviour.md); *stand* and "
-              "*tumble* are morpho's additions to the paper's jump, crawl, walk and run.", "",
-              "![behaviour classes](behaviours.png)", "",
-              "| exp | classes (share of all final individuals) | typical (top quarter) "
-              "| paper's typical | agrees |", "|---|---|---|---|---|"]
+    lines += [
+        "",
+        "## Behaviour of the final populations (Figs 4, 7, 9, 11)",
+        "",
+        "Classes from `morpho.behaviour.classify` (docs/behaviour.md); *stand* and "
+        "*tumble* are morpho's additions to the paper's jump, crawl, walk and run.",
+        "",
+        "![behaviour classes](behaviours.png)",
+        "",
+        "| exp | classes (share of all final individuals) | typical (top quarter) "
+        "| paper's typical | agrees |",
+        "|---|---|---|---|---|",
+    ]
     typical_ok = {}
     for e in settings.experiments:
         total = sum(dist[e].values())
@@ -255,19 +256,29 @@ def reproduce(settings: ReproduceSettings, out: Path) -> Path:
         run = by_exp[e][i]
         robot_e = apply_experiment(robot, e)
         params = GenomeLayout.of(robot_e).decode(np.array(run["genomes"][j]))
-        draw.film_strip(robot_e, params, out / f"typical_exp{e}.png",
-                        trial_time=settings.trial_time,
-                        title=f"experiment {e}, seed {run['seed']}: {label}, fitness "
-                        f"{run['fitness'][j]:.3f}")
-        lines.append(f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "
-                     f"{'yes' if typical_ok[e] else '**no**'} |")
+        draw.film_strip(
+            robot_e,
+            params,
+            out / f"typical_exp{e}.png",
+            trial_time=settings.trial_time,
+            title=f"experiment {e}, seed {run['seed']}: {label}, fitness {run['fitness'][j]:.3f}",
+        )
+        lines.append(
+            f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "
+            f"{'yes' if typical_ok[e] else '**no**'} |"
+        )
     lines.append("")
-    lines += [f"![typical individual, experiment {e}](typical_exp{e}.png)"
-              for e in settings.experiments]
+    lines += [
+        f"![typical individual, experiment {e}](typical_exp{e}.png)" for e in settings.experiments
+    ]
 
     disagree = [f"- {c}: the paper says {p}, morpho gets {m}." for c, p, m, ok in checks if not ok]
-    disagree += [f"- experiment {e}: the paper's typical behaviour is {PAPER[e]['behaviour']}, "
-                 f"morpho's is {_typical(by_exp[e])[0]}." for e, ok in typical_ok.items() if not ok]
+    disagree += [
+        f"- experiment {e}: the paper's typical behaviour is {PAPER[e]['behaviour']}, "
+        f"morpho's is {_typical(by_exp[e])[0]}."
+        for e, ok in typical_ok.items()
+        if not ok
+    ]
     lines += ["", "## Where morpho disagrees with the paper", ""]
     lines += disagree or ["- nowhere, on the claims checked above."]
     lines.append("")
