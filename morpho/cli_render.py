@@ -142,13 +142,18 @@ def reproduce(
     workers: Annotated[
         int | None, typer.Option(min=1, help="Runs in parallel (default: all cores).")
     ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
+    ] = None,
     out: Annotated[
         Path | None, typer.Option("--out", "-o", help="Folder (default: runs/reproduce-DATE).")
     ] = None,
 ) -> None:
     """Run the paper's experiments over several seeds; report them beside the paper's results.
 
-    Writes OUT/report.md with figures, and the run folders OUT/expN/seedS/.
+    Writes OUT/report.md with figures, and the run folders OUT/expN/seedS/. Run again with
+    the same --out and settings to continue an interrupted reproduction: finished runs are kept.
 
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
@@ -166,13 +171,37 @@ def reproduce(
         population=population,
         trial_time=trial_time,
         workers=workers or default_workers(),
+        scheduler=scheduler,
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / "summary.json").exists():
+    ours = (out / "summary.json").exists() or any(out.glob("exp*/seed*/result.json"))
+    if out.is_dir() and any(out.iterdir()) and not ours:
         raise UserError(f"--out {out}: folder is not empty and holds no reproduction")
-    typer.echo(f"wrote {run_reproduce(settings, out)}")
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    columns = (
+        TextColumn("runs"),
+        MofNCompleteColumn(),
+        BarColumn(),
+        TimeElapsedColumn(),
+        TextColumn("left"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns) as progress:
+        task = progress.add_task("reproduce", total=len(settings.experiments) * seeds)
+        report = run_reproduce(
+            settings, out, lambda done, total: progress.update(task, completed=done)
+        )
+    typer.echo(f"wrote {report}")
 
 
 def register(app: typer.Typer) -> None:

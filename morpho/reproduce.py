@@ -20,7 +20,8 @@ from __future__ import annotations
 import collections
 import json
 import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -59,6 +60,7 @@ class ReproduceSettings:
     trial_time: float | None = None
     workers: int = 1
     morphology: str = "quadruped"
+    scheduler: str | None = None  # evaluate on this Dask cluster (runs go one after another)
 
     def __post_init__(self) -> None:
         bad = [e for e in self.experiments if e not in EXPERIMENTS]
@@ -94,6 +96,7 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
         ga=GASettings(population=s.population or preset.population),
         trial=TrialSettings(trial_time=s.trial_time),
         seed=seed,
+        scheduler=s.scheduler,
     )
     result = evolve(robot, settings)
     folder.mkdir(parents=True, exist_ok=True)
@@ -192,18 +195,35 @@ def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
     return out
 
 
-def reproduce(settings: ReproduceSettings, out: Path) -> Path:
-    """Run the experiments, write run folders and OUT/report.md; return the report's path."""
+def reproduce(
+    settings: ReproduceSettings,
+    out: Path,
+    on_run_done: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Run the experiments, write run folders and OUT/report.md; return the report's path.
+
+    on_run_done(done, total) is called as each (experiment, seed) run finishes.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tasks = [(e, seed) for e in settings.experiments for seed in range(settings.seeds)]
-    if settings.workers > 1:
+    results: dict[tuple[int, int], dict[str, Any]] = {}
+
+    def done(task: tuple[int, int], result: dict[str, Any]) -> None:
+        results[task] = result
+        if on_run_done:
+            on_run_done(len(results), len(tasks))
+
+    if settings.workers > 1 and settings.scheduler is None:
         spawn = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(settings.workers, mp_context=spawn) as pool:
-            futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
-            results = [f.result() for f in futures]
+            futures = {pool.submit(_run_one, e, s, settings, str(out)): (e, s) for e, s in tasks}
+            for future in as_completed(futures):
+                done(futures[future], future.result())
     else:
-        results = [_run_one(e, s, settings, str(out)) for e, s in tasks]
+        for task in tasks:
+            done(task, _run_one(*task, settings, str(out)))
+    results = [results[task] for task in tasks]
     by_exp = {e: [r for r in results if r["experiment"] == e] for e in settings.experiments}
 
     final = {e: np.array([r["mean"][-1] for r in runs]) for e, runs in by_exp.items()}

@@ -58,3 +58,16 @@ def test_reproduce_command_refuses_a_foreign_folder(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     result = runner.invoke(app, ["reproduce", "--seeds", "1", "--out", str(tmp_path)])
     assert result.exit_code == 2 and "not empty" in result.output
+
+
+def test_a_restarted_reproduction_reuses_finished_runs(report):
+    """Same folder, same settings: every run is read back, none simulated again."""
+    out = report.parent
+    result = out / "exp1" / "seed0" / "result.json"
+    before = result.stat().st_mtime_ns
+    settings = ReproduceSettings(experiments=(1, 2, 3, 4), seeds=2, generations=2, population=4,
+                                 trial_time=1.0, workers=1)
+    calls = []
+    reproduce(settings, out, lambda done, total: calls.append((done, total)))
+    assert result.stat().st_mtime_ns == before  # read back, not rewritten
+    assert calls == [(i, 8) for i in range(1, 9)]
