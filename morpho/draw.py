@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .engines import Numerics
+from .engines import DEFAULT_ENGINE, Numerics
 from .genome import Parameters
 from .morphology import Morphology
 from .report import pyplot, save_figure
@@ -54,7 +54,7 @@ def record_trial(
     morphology: Morphology,
     params: Parameters | None = None,
     trial_time: float | None = None,
-    engine: str = "box2d",
+    engine: str = DEFAULT_ENGINE,
     numerics: Numerics | None = None,
 ) -> TrialResult:
     """Run one trial recording the state every `SAMPLE_INTERVAL` seconds."""

@@ -33,6 +33,7 @@ from .evolution import EvolutionSettings, evolve
 from .experiments import EXPERIMENTS, apply_experiment
 from .ga import GASettings
 from .genome import GenomeLayout
+from .morphology import Morphology
 from .report import atomic_write, pyplot, save_figure, write_run
 from .trial import TrialSettings
 
@@ -70,6 +71,21 @@ class ReproduceSettings:
             raise ValueError("seeds and workers must be >= 1")
 
 
+def population_behaviour(
+    robot: Morphology, genomes: np.ndarray, trial_time: float | None
+) -> tuple[list[str], list[dict[str, Any]]]:
+    """Behaviour class and descriptors of each genome, from trials recorded at 30 Hz on the
+    default engine (the one the runs evolve on)."""
+    layout = GenomeLayout.of(robot)
+    classes, descriptors = [], []
+    for genome in genomes:
+        trial = draw.record_trial(robot, layout.decode(genome), trial_time)
+        d = behaviour.describe(robot, trial)
+        classes.append(behaviour.classify(d))
+        descriptors.append(d.as_dict())
+    return classes, descriptors
+
+
 def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
     """One evolution run, its run folder, and the behaviour of its final population. A run
     whose folder already holds the result of the same settings is not run again, so an
@@ -101,13 +117,7 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     result = evolve(robot, settings)
     folder.mkdir(parents=True, exist_ok=True)
     write_run(result, folder, {"experiment": exp, "morphology_source": s.morphology})
-    layout = GenomeLayout.of(robot)
-    classes, descriptors = [], []
-    for genome in result.final_population:
-        trial = draw.record_trial(robot, layout.decode(genome), s.trial_time)
-        d = behaviour.describe(robot, trial)
-        classes.append(behaviour.classify(d))
-        descriptors.append(d.as_dict())
+    classes, descriptors = population_behaviour(robot, result.final_population, s.trial_time)
     population = {
         "fitness": result.final_fitness.tolist(),
         "classes": classes,
