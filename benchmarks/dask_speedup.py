@@ -31,19 +31,18 @@ def main() -> None:
     for n in (1, 2):
         with LocalCluster(
             n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None
-        ) as cluster:
-            with Evaluator(
-                robot,
-                morpho.TrialSettings(),
-                robot.environment.fitness,
-                scheduler=cluster.scheduler_address,
-            ) as evaluate:
-                evaluate(genomes[:4])  # warm the workers
-                times = []
-                for _ in range(3):
-                    t0 = time.perf_counter()
-                    out = [e.fitness for e in evaluate(genomes)]
-                    times.append(time.perf_counter() - t0)
+        ) as cluster, Evaluator(
+            robot,
+            morpho.TrialSettings(),
+            robot.environment.fitness,
+            scheduler=cluster.scheduler_address,
+        ) as evaluate:
+            evaluate(genomes[:4])  # warm the workers
+            times = []
+            for _ in range(3):
+                t0 = time.perf_counter()
+                out = [e.fitness for e in evaluate(genomes)]
+                times.append(time.perf_counter() - t0)
         reference = reference or out
         assert out == reference, "results differ between cluster sizes"
         rows.append(
