@@ -10,7 +10,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from ..report import atomic_write
+from ..report import atomic_write, pyplot
+from ..report import save_figure as report_save_figure
 
 __all__ = [
     "Progress",
@@ -60,23 +61,9 @@ def write_csv(path: Path, rows: list[dict]) -> Path:
     return path
 
 
-def pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend (imported on first use)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def save_figure(fig, path: Path) -> Path:
-    """Save a matplotlib figure as PNG atomically and close it."""
-    plt = pyplot()
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    """Save a matplotlib figure as PNG atomically (`morpho.report.save_figure`), creating the
+    folder; returns the path."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, buf.getvalue())
+    report_save_figure(fig, path)
     return path
