@@ -224,7 +224,7 @@ def evolve(
     engine: Annotated[
         str | None, typer.Option(help=f"Engine: {', '.join(ENGINES)} (default {DEFAULT_ENGINE}).")
     ] = None,
-    dt: Annotated[float | None, typer.Option(min=1e-9, help="Time step [s] (1/60).")] = None,
+    dt: Annotated[float | None, typer.Option(min=1e-9, help="Time step [s] (1/120).")] = None,
     out: Annotated[
         Path | None, typer.Option(help="Run folder (default: runs/NAME-YYYYmmdd-HHMMSS).")
     ] = None,

@@ -25,7 +25,8 @@ def rest_lengths(
     if T <= 0:
         return np.broadcast_to(L0, np.shape(t) + L0.shape).copy()
     t = np.asarray(t, dtype=float)
-    phase = 2.0 * np.pi * t[..., None] / T - np.asarray(phi, dtype=float)
+    # fmod is exact and keeps t/T from overflowing for absurdly small (aliased) periods.
+    phase = 2.0 * np.pi * (np.fmod(t, T) / T)[..., None] - np.asarray(phi, dtype=float)
     return L0 * (1.0 + np.asarray(R, dtype=float) * A * np.sin(phase))
 
 

@@ -30,7 +30,7 @@ _FIELD = {"x_min": -1e4, "x_max": 1e4, "y_min": -1e4, "y_max": 1e4}
 
 
 def _world(scene: Scene, substeps: int = 4):
-    return get_engine("box2d3").build(scene, Numerics(substeps=substeps))
+    return get_engine("box2d3").build(scene, Numerics(dt=1 / 60, substeps=substeps))
 
 
 def _hanging(k: float = 100.0, m: float = 1.0, drag: float = 0.0) -> Scene:

@@ -104,6 +104,22 @@ def test_k_zero_means_no_spring_force(engine):
     assert drop == pytest.approx(0.5 * G * 0.25, rel=0.05)
 
 
+@pytest.mark.parametrize("k", [1e-300, 1e-40])
+def test_vanishing_k_means_no_force_not_a_rod(engine, k):
+    """A k too small for float32 must not turn into Box2D's rigid rod (found by hypothesis)."""
+    result = run_trial(anchored(k=k), None, settings(engine, 0.5))
+    assert 1.5 - result.trajectory[-1, 1, 1] == pytest.approx(0.5 * G * 0.25, rel=0.05)
+
+
+def test_tiny_period_is_aliased_and_finite(engine, quadruped):
+    robot = morpho.apply_experiment(quadruped, 3)
+    base = Parameters.of(robot)
+    p = Parameters(base.phase, np.full(8, 0.5), 125.0, 1e-300, 0.3)
+    with np.errstate(all="raise"):  # no overflow in eq. 3 either
+        result = run_trial(robot, p, settings(engine, 1.0))
+    assert result.aliased and result.blowup is None
+
+
 def test_T_zero_and_zero_amplitude_are_plain_springs(engine, quadruped):
     robot = morpho.apply_experiment(quadruped, 3)
     base = Parameters.of(robot)

@@ -36,10 +36,10 @@ class Numerics:
     [s] of the reference engine (it takes ceil(dt / reference_max_step) per step).
     """
 
-    dt: float = 1.0 / 60.0
+    dt: float = 1.0 / 120.0
     velocity_iterations: int = 8
     position_iterations: int = 3
-    substeps: int = 4
+    substeps: int = 2
     reference_max_step: float = 1.0 / 480.0
 
     def __post_init__(self) -> None:

@@ -7,7 +7,8 @@ Mapping of the model onto Box2D (derivation in docs/physics.md):
   with frequency f = sqrt(k / m_eff) / (2 pi), m_eff = m_a m_b / (m_a + m_b), and a damping
   ratio c' / (2 sqrt(k m_eff)) where c' <= c removes the numerical damping of Box2D's implicit
   soft step (`_soft_joint`, docs/reference.md): the joint then applies -k (l - L) - c dl/dt;
-- k = 0 creates no joint at all (Box2D reads frequency 0 as a rigid rod);
+- k = 0 (and k < MIN_STIFFNESS, 1e-12 N/m) creates no joint at all (Box2D reads frequency 0
+  as a rigid rod);
 - viscous drag c [N s/m] becomes linearDamping = c / m;
 - masses collide with the floor only (collision filter), sleeping is off.
 """
@@ -26,6 +27,12 @@ __all__ = ["ENGINE", "Box2D23World"]
 
 _MASS_CATEGORY = 0x0002
 _FLOOR_CATEGORY = 0x0001
+
+
+#: Below this k [N/m] no joint is made: Box2D's float32 soft-joint terms (m omega^2, h^2 k)
+#: underflow and a positive k would act as a rigid rod (or give NaN). Such a spring exerts
+#: less than 1e-12 N per metre of stretch, so "no force" is what the model means anyway.
+MIN_STIFFNESS = 1e-12
 
 
 def _soft_joint(k: float, c: float, m_eff: float, dt: float) -> dict[str, float]:
@@ -85,7 +92,7 @@ class Box2D23World:
             )
             bodies.append(body)
         joints = []
-        if scene.stiffness > 0:
+        if scene.stiffness >= MIN_STIFFNESS:
             for (i, j), L0, c, m_eff in zip(
                 scene.edges, scene.rest_lengths, scene.damping, scene.effective_masses, strict=True
             ):
