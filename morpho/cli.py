@@ -391,9 +391,9 @@ def _report_crosscheck(result, out: Path) -> None:
         )
 
 
-def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
-    if quiet:
-        return run_evolution(robot, settings, checkpoint, state, stop)
+def progress_bar(label: str, fields: str = "", transient: bool = False):
+    """A rich progress bar: label, n/total, bar, `fields` (a format of task fields), elapsed
+    time and time left."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -403,17 +403,19 @@ def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
         TimeRemainingColumn,
     )
 
-    columns = (
-        TextColumn("generation"),
-        MofNCompleteColumn(),
-        BarColumn(),
-        TextColumn("best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"),
-        TimeElapsedColumn(),
-        TextColumn("left"),
-        TimeRemainingColumn(),
-    )
+    columns = [TextColumn(label), MofNCompleteColumn(), BarColumn()]
+    if fields:
+        columns.append(TextColumn(fields))
+    columns += [TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
+    return Progress(*columns, transient=transient)
+
+
+def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
+    if quiet:
+        return run_evolution(robot, settings, checkpoint, state, stop)
     done = state.generations_done if state else 0
-    with Progress(*columns, transient=False) as progress:
+    fields = "best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"
+    with progress_bar("generation", fields) as progress:
         task = progress.add_task(
             "evolve", total=settings.generations, completed=done, best="-", mean="-", check=""
         )

@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from .cli import UserError, _guard
+from .cli import UserError, _guard, progress_bar
 
 __all__ = ["register"]
 
@@ -43,18 +43,7 @@ def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw) -> None:
     if quiet:
         paths = job(out, progress=None, **kw)
     else:
-        from rich.progress import (
-            BarColumn,
-            MofNCompleteColumn,
-            Progress,
-            TextColumn,
-            TimeElapsedColumn,
-        )
-
-        with Progress(
-            TextColumn("{task.description:<48}"), BarColumn(), MofNCompleteColumn(),
-            TimeElapsedColumn(), transient=True,
-        ) as bar:
+        with progress_bar("{task.description:<48}", transient=True) as bar:
             task = bar.add_task("starting", total=None)
 
             def progress(done: int, total: int, what: str) -> None:

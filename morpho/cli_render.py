@@ -17,6 +17,7 @@ from .cli import (
     UserError,
     _guard,
     _load,
+    progress_bar,
     read_genome,
 )
 from .experiments import EXPERIMENTS
@@ -179,24 +180,7 @@ def reproduce(
     ours = (out / "summary.json").exists() or any(out.glob("exp*/seed*/result.json"))
     if out.is_dir() and any(out.iterdir()) and not ours:
         raise UserError(f"--out {out}: folder is not empty and holds no reproduction")
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    columns = (
-        TextColumn("runs"),
-        MofNCompleteColumn(),
-        BarColumn(),
-        TimeElapsedColumn(),
-        TextColumn("left"),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns) as progress:
+    with progress_bar("runs") as progress:
         task = progress.add_task("reproduce", total=len(settings.experiments) * seeds)
         report = run_reproduce(
             settings, out, lambda done, total: progress.update(task, completed=done)
