@@ -135,13 +135,18 @@ def test_muscle_lengths_set_every_step(driven_scene: Scene) -> None:
     assert [joint.length for joint in springs] == pytest.approx(s.rest_lengths[: s.n_springs])
 
 
-def test_k0_is_hertz_0_and_exerts_no_force() -> None:
-    """k = 0: hertz 0 with the spring enabled. 3.1 then applies no spring force (a disabled
-    spring would be a rigid rod and hold the mass), so the mass falls freely: with n substeps of
+@pytest.mark.parametrize("k", [0.0, 1e-300])
+def test_k0_exerts_no_force(k: float) -> None:
+    """k = 0 makes no joint at all; a k whose hertz rounds to 0 in float32 makes a joint with
+    the spring enabled at hertz 0, which 3.1 reads as no force (a disabled spring would be a
+    rigid rod and hold the mass). Either way the mass falls freely: with n substeps of
     h = dt/n, semi-implicit Euler gives y_N = y_0 - g h^2 N (N + 1) / 2 after N substeps."""
-    world = _world(_hanging(k=0.0), substeps=4)
-    assert world.joints[0].spring_enabled is True
-    assert world.joints[0].spring_hertz == 0.0
+    world = _world(_hanging(k=k), substeps=4)
+    if k == 0:
+        assert world.joints == []
+    else:
+        assert world.joints[0].spring_enabled is True
+        assert world.joints[0].spring_hertz == 0.0
     world.advance(60)
     n, h = 240, DT / 4
     assert world.positions()[1, 1] == pytest.approx(-1.0 - G * h * h * n * (n + 1) / 2, rel=F32)

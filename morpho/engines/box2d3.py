@@ -56,7 +56,8 @@ def _shape_def(scene: Scene, category: int, mask: int, density: float) -> b2d.Sh
 class Box2D3World:
     """A scene built into a Box2D 3.1 world.
 
-    `world`, `bodies` (one per mass, scene order) and `joints` (one per edge, scene order) are
+    `world`, `bodies` (one per mass, scene order) and `joints` (one per edge, scene order; none
+    when k = 0) are
     exposed for tests that read the engine's state back.
     """
 
@@ -95,9 +96,12 @@ class Box2D3World:
             batch.append(body.id)
         k = scene.stiffness
         joints = []
-        for (i, j), L0, c, m_eff in zip(
+        # k = 0: no joints at all (nothing to solve); a k too small for float32 still gets
+        # hertz 0 with the spring enabled, which 3.1 reads as no force.
+        edges = zip(
             scene.edges, scene.rest_lengths, scene.damping, scene.effective_masses, strict=True
-        ):
+        )
+        for (i, j), L0, c, m_eff in edges if k > 0 else ():
             joints.append(
                 world.create_distance_joint(
                     body_a=bodies[i],
@@ -107,7 +111,7 @@ class Box2D3World:
                     length=float(L0),
                     enable_spring=True,
                     hertz=math.sqrt(k / m_eff) / (2.0 * math.pi),
-                    damping_ratio=float(c / (2.0 * math.sqrt(k * m_eff))) if k > 0 else 0.0,
+                    damping_ratio=float(c / (2.0 * math.sqrt(k * m_eff))),
                     enable_limit=False,
                     enable_motor=False,
                     collide_connected=False,
@@ -117,7 +121,7 @@ class Box2D3World:
         self.bodies = bodies
         self.joints = joints
         self._batch = batch
-        self._driven = [joints[scene.n_springs + a] for a in scene.active] if k > 0 else []
+        self._driven = [joints[scene.n_springs + a] for a in scene.active] if joints else []
 
     def advance(self, n_steps: int, rest_lengths: list[list[float]] | None = None) -> None:
         step, dt, substeps = self.world.step, self._dt, self._substeps
