@@ -57,8 +57,7 @@ class Box2D3World:
     """A scene built into a Box2D 3.1 world.
 
     `world`, `bodies` (one per mass, scene order) and `joints` (one per edge, scene order; none
-    when k = 0) are
-    exposed for tests that read the engine's state back.
+    when k = 0) are exposed for tests that read the engine's state back.
     """
 
     def __init__(self, scene: Scene, numerics: Numerics):
