@@ -72,8 +72,9 @@ class Replay:
         """
         params = params or Parameters.of(morphology)
         scoring = scoring or TrialSettings(trial_time=trial_time)
-        trial = draw.record_trial(morphology, params, scoring.trial_time, scoring.engine,
-                                  scoring.numerics)
+        trial = draw.record_trial(
+            morphology, params, scoring.trial_time, scoring.engine, scoring.numerics
+        )
         scored = run_trial(morphology, params, scoring)
         terms = fitness.terms(scored, morphology.environment.fitness)
         return cls(morphology, params, trial, terms, title or morphology.name, recorded_fitness)
@@ -99,8 +100,8 @@ def load_run(run_dir: Path) -> Replay:
         raise ValueError(f"{run_dir}: not a morpho run folder (no {missing})") from None
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"{run_dir}: cannot read the run ({e})") from None
-    morphology = from_data(run["morphology"], str(run_dir / "run.json"))
     try:
+        morphology = from_data(run["morphology"], str(run_dir / "run.json"))
         params = parameters_from_best(best, morphology)
         trial = run["trial"]
         scoring = TrialSettings(
@@ -114,8 +115,13 @@ def load_run(run_dir: Path) -> Replay:
         raise ValueError(f"{run_dir}: not a morpho run folder ({e!r})") from None
     title = f"{morphology.name}, run {run_dir.name}, generation {best.get('generation')}"
     recorded = best.get("fitness")
-    return Replay.run(morphology, params, scoring=scoring, title=title,
-                      recorded_fitness=float(recorded) if recorded is not None else None)
+    return Replay.run(
+        morphology,
+        params,
+        scoring=scoring,
+        title=title,
+        recorded_fitness=float(recorded) if recorded is not None else None,
+    )
 
 
 @dataclass(frozen=True)
@@ -159,8 +165,13 @@ class View:
         return np.stack([px, py], axis=-1)
 
     def as_dict(self) -> dict[str, float]:
-        return {"x0": self.x0, "y0": self.y0, "scale": self.scale, "width": self.width,
-                "height": self.height}
+        return {
+            "x0": self.x0,
+            "y0": self.y0,
+            "scale": self.scale,
+            "width": self.width,
+            "height": self.height,
+        }
 
 
 def _frames(replay: Replay, width: int, height: int, fps: float, speed: float):
@@ -180,8 +191,9 @@ def _frames(replay: Replay, width: int, height: int, fps: float, speed: float):
     sample_times = trial.times[:n]
     e = scene.edges
     ns = scene.n_springs
-    goal_px = view.px(np.array([[scene.goal.x_min, scene.goal.y_max], [scene.goal.x_max,
-                                                                        scene.goal.y_min]]))
+    goal_px = view.px(
+        np.array([[scene.goal.x_min, scene.goal.y_max], [scene.goal.x_max, scene.goal.y_min]])
+    )
     floor_y = view.px(np.array([0.0, 0.0]))[1]
     caption = replay.caption().replace("×", "x")  # pillow's default font has no "×"
     for f in range(n_frames):
@@ -216,18 +228,39 @@ def _frames(replay: Replay, width: int, height: int, fps: float, speed: float):
         yield img
 
 
-def gif(replay: Replay, path: Path, *, width: int = 640, height: int = 320, fps: float = 15.0,
-        speed: float = 1.0) -> None:
+def gif(
+    replay: Replay,
+    path: Path,
+    *,
+    width: int = 640,
+    height: int = 320,
+    fps: float = 15.0,
+    speed: float = 1.0,
+) -> None:
     """Write an animated GIF of the trial (`speed` x real time)."""
     frames = list(_frames(replay, width, height, fps, speed))
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:],
-                   duration=round(1000 / fps), loop=0, optimize=False)
+    frames[0].save(
+        buf,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=round(1000 / fps),
+        loop=0,
+        optimize=False,
+    )
     atomic_write(Path(path), buf.getvalue())
 
 
-def mp4(replay: Replay, path: Path, *, width: int = 960, height: int = 480, fps: float = 30.0,
-        speed: float = 1.0) -> None:
+def mp4(
+    replay: Replay,
+    path: Path,
+    *,
+    width: int = 960,
+    height: int = 480,
+    fps: float = 30.0,
+    speed: float = 1.0,
+) -> None:
     """Write an H.264 MP4 of the trial; needs the `ffmpeg` program."""
     ffmpeg = shutil.which("ffmpeg")
     if ffmpeg is None:
@@ -236,9 +269,27 @@ def mp4(replay: Replay, path: Path, *, width: int = 960, height: int = 480, fps:
     width, height = width // 2 * 2, height // 2 * 2
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".mp4")
     os.close(fd)
-    cmd = [ffmpeg, "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24",
-           "-s", f"{width}x{height}", "-r", str(fps), "-i", "-", "-pix_fmt", "yuv420p",
-           "-vcodec", "libx264", tmp]
+    cmd = [
+        ffmpeg,
+        "-loglevel",
+        "error",
+        "-y",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{width}x{height}",
+        "-r",
+        str(fps),
+        "-i",
+        "-",
+        "-pix_fmt",
+        "yuv420p",
+        "-vcodec",
+        "libx264",
+        tmp,
+    ]
     try:
         with subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
             for img in _frames(replay, width, height, fps, speed):
@@ -252,8 +303,9 @@ def mp4(replay: Replay, path: Path, *, width: int = 960, height: int = 480, fps:
         Path(tmp).unlink(missing_ok=True)
 
 
-def render(replay: Replay, path: Path, fmt: str, *, speed: float = 1.0,
-           reference: bool = True) -> Path:
+def render(
+    replay: Replay, path: Path, fmt: str, *, speed: float = 1.0, reference: bool = True
+) -> Path:
     """Write `replay` in format `fmt` (a key of `FORMATS`) to `path`; return the path."""
     path = Path(path)
     if fmt == "gif":
@@ -264,8 +316,13 @@ def render(replay: Replay, path: Path, fmt: str, *, speed: float = 1.0,
         from . import behaviour
 
         label = behaviour.classify(behaviour.describe(replay.morphology, replay.trial))
-        draw.film_strip(replay.morphology, replay.params, path, trial=replay.trial,
-                        title=f"{replay.title} — {replay.caption()} — {label}")
+        draw.film_strip(
+            replay.morphology,
+            replay.params,
+            path,
+            trial=replay.trial,
+            title=f"{replay.title} — {replay.caption()} — {label}",
+        )
     elif fmt == "html":
         from . import player
 
@@ -275,12 +332,17 @@ def render(replay: Replay, path: Path, fmt: str, *, speed: float = 1.0,
     return path
 
 
-def render_run(run_dir: Path, formats: tuple[str, ...] = ("gif", "strip", "html"), *,
-               speed: float = 1.0) -> dict[str, Path]:
+def render_run(
+    run_dir: Path, formats: tuple[str, ...] = ("gif", "strip", "html"), *, speed: float = 1.0
+) -> dict[str, Path]:
     """Render a run folder's champion into the folder as champion.gif / champion.mp4 /
     champion.html / champion_strip.png; return format -> path."""
     run_dir = Path(run_dir)
     replay = load_run(run_dir)
-    names = {"gif": "champion.gif", "mp4": "champion.mp4", "html": "champion.html",
-             "strip": "champion_strip.png"}
+    names = {
+        "gif": "champion.gif",
+        "mp4": "champion.mp4",
+        "html": "champion.html",
+        "strip": "champion_strip.png",
+    }
     return {f: render(replay, run_dir / names[f], f, speed=speed) for f in formats}

@@ -81,8 +81,7 @@ class Descriptors:
     def as_dict(self) -> dict[str, float | str]:
         """Flat JSON/CSV-ready scalars: duty factors as `duty_<id>`, feet as "1 2 3 4"."""
         out: dict[str, float | str] = {
-            k: v for k, v in asdict(self).items()
-            if k not in ("feet", "duty_factors", "front_feet")
+            k: v for k, v in asdict(self).items() if k not in ("feet", "duty_factors", "front_feet")
         }
         out["mean_duty_factor"] = self.mean_duty_factor
         out.update({f"duty_{i}": d for i, d in zip(self.feet, self.duty_factors, strict=True)})
@@ -130,8 +129,10 @@ def describe(robot: Scene | Morphology, trial: TrialResult) -> Descriptors:
     goal = scene.goal
     heading = 1.0 if (goal.x_min + goal.x_max) / 2 >= com[0, 0] else -1.0
 
-    touching = (traj[..., 1] - scene.radii) <= CONTACT_GAP if scene.floor else np.zeros(
-        traj.shape[:2], dtype=bool
+    touching = (
+        (traj[..., 1] - scene.radii) <= CONTACT_GAP
+        if scene.floor
+        else np.zeros(traj.shape[:2], dtype=bool)
     )
     foot = feet(scene)
     body = np.setdiff1d(np.arange(scene.n_masses), foot)
@@ -139,8 +140,11 @@ def describe(robot: Scene | Morphology, trial: TrialResult) -> Descriptors:
     front = foot[foot_x >= foot_x.mean() - 1e-9]
     rear = np.setdiff1d(foot, front)
 
-    pitch = _pitch(scene.positions[body], traj[:, body], w[body] / w[body].sum()) * heading \
-        if len(body) >= 2 else np.zeros(n)
+    pitch = (
+        _pitch(scene.positions[body], traj[:, body], w[body] / w[body].sum()) * heading
+        if len(body) >= 2
+        else np.zeros(n)
+    )
 
     dt = float(np.median(np.diff(times)))
     heights = traj[:, foot, 1].T
@@ -232,6 +236,6 @@ def classify(d: Descriptors, t: Thresholds = THRESHOLDS) -> str:
 
 
 def run_gait(d: Descriptors, t: Thresholds = THRESHOLDS) -> str:
-    """"skip" when front and rear legs move in phase (|phase lag| < `skip_lag`), else
+    """ "skip" when front and rear legs move in phase (|phase lag| < `skip_lag`), else
     "gallop"; meaningful for runs."""
     return "skip" if abs(d.phase_lag) < t.skip_lag else "gallop"

@@ -24,7 +24,7 @@ from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .evolution import evolve as run_evolution
 from .experiments import EXPERIMENTS, apply_experiment
 from .ga import GASettings
-from .morphology import Morphology, MorphologyError
+from .morphology import MAX_TRIAL_TIME, Morphology, MorphologyError
 from .morphology import schema as morphology_schema
 from .trial import TrialSettings, run_trial
 
@@ -100,7 +100,8 @@ ExperimentOpt = Annotated[
     ),
 ]
 TrialTimeOpt = Annotated[
-    float | None, typer.Option(min=1e-9, help="Trial time [s]; default: the file's.")
+    float | None,
+    typer.Option(min=1e-9, max=MAX_TRIAL_TIME, help="Trial time [s]; default: the file's."),
 ]
 GenomeOpt = Annotated[
     Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
@@ -187,7 +188,7 @@ def _resolve_resume(
         "population": settings.ga.population,
         "elite": settings.ga.elite,
         "seed": settings.seed,
-        "trial_time": settings.trial.trial_time,
+        "trial_time": settings.trial.trial_time or robot.environment.trial_time,
         "engine": settings.trial.engine,
         "dt": settings.trial.numerics.dt,
     }
@@ -260,7 +261,7 @@ def evolve(
     Example: morpho evolve quadruped.json --experiment 3 --generations 5 --population 20
     --seed 1 --out runs/try
     """
-    from .report import write_checkpoint, write_run
+    from .report import atomic_write, write_checkpoint, write_run
 
     given = {
         "population": population,
@@ -269,15 +270,24 @@ def evolve(
         "trial_time": trial_time,
         "engine": engine,
         "dt": dt,
+        "crosscheck_every": crosscheck_every,
+        "gap_tolerance": gap_tolerance,
     }
     state = None
     if resume is not None:
         if out is not None and out != resume:
             raise UserError("--out and --resume name different folders; give only --resume")
+        if experiment is not None and morphology is None:
+            raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         state, robot, settings = _resolve_resume(resume, morphology, experiment, given, generations)
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        source = json.loads((resume / "run.json").read_text()).get("morphology_source", "")
+        try:
+            previous = json.loads((resume / "run.json").read_text())
+        except (OSError, ValueError):
+            previous = {}  # the first session never reached its end (e.g. it was killed)
+        source = previous.get("morphology_source", "")
+        experiment = previous.get("experiment", experiment)
     else:
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
@@ -306,6 +316,8 @@ def evolve(
         "experiment": experiment,
         "started": started,
     }
+    if resume is None:  # so that a run killed before its end can still be resumed with its info
+        atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
 
     def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
         write_checkpoint(out, st, robot, settings)

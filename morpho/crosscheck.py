@@ -198,15 +198,20 @@ def reference_trials(
     world = ReferenceBatch(scenes, settings.numerics)
     monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
     step = 0
-    with np.errstate(invalid="ignore", over="ignore"):
-        while step < n_steps and any(m.running for m in monitors):
-            n = min(every, n_steps - step)
-            world.advance(n)
-            step += n
-            positions = world.positions()
-            for m, pos in zip(monitors, positions, strict=True):
-                if m.running:
-                    m.sample(step, pos)
+    try:
+        with np.errstate(invalid="ignore", over="ignore"):
+            while step < n_steps and any(m.running for m in monitors):
+                n = min(every, n_steps - step)
+                world.advance(n)
+                step += n
+                positions = world.positions()
+                for m, pos in zip(monitors, positions, strict=True):
+                    if m.running:
+                        m.sample(step, pos)
+    except Exception:  # noqa: BLE001 - as in run_scene: an engine failure is a blow-up
+        for m in monitors:
+            if m.running:
+                m.fail(step)
     return [m.result() for m in monitors]
 
 

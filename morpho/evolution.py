@@ -430,7 +430,10 @@ def describe_champion(
     trial = run_trial(
         morphology, params, replace(settings.trial, record=True, sample_interval=1.0 / 30.0)
     )
-    d = describe(morphology, trial)
+    try:
+        d = describe(morphology, trial)
+    except ValueError:  # fewer than two finite samples: the champion blew up at once
+        return {"class": "blowup", "descriptors": {}}
     return {"class": classify(d), "descriptors": d.as_dict()}
 
 

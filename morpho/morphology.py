@@ -45,6 +45,8 @@ COINCIDENT_DISTANCE = 1e-6
 #: from allocating gigabytes; far above any hand-made robot).
 MAX_MASSES = 2000
 MAX_CONNECTIONS = 20000
+#: Longest trial accepted [s] (11.6 days of simulated time; guards against typos).
+MAX_TRIAL_TIME = 1e6
 #: Largest morphology file read [bytes].
 MAX_FILE_BYTES = 16 * 1024 * 1024
 
@@ -149,7 +151,9 @@ class Environment(_Frozen):
         default_factory=_default_goal,
         description="Goal region [m]; the trial ends when the centre of mass enters it.",
     )
-    trial_time: float = Field(default=100.0, gt=0, description="Trial duration [s] (Table 3).")
+    trial_time: float = Field(
+        default=100.0, gt=0, le=MAX_TRIAL_TIME, description="Trial duration [s] (Table 3)."
+    )
     fitness: tuple[FitnessTerm, ...] = Field(
         default=("distance", "altitude"),
         min_length=1,

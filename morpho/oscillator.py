@@ -31,15 +31,23 @@ def rest_lengths(
 
 
 def step_rest_lengths(
-    L0: np.ndarray, R: np.ndarray, phi: np.ndarray, A: float, T: float, dt: float, n_steps: int
+    L0: np.ndarray,
+    R: np.ndarray,
+    phi: np.ndarray,
+    A: float,
+    T: float,
+    dt: float,
+    n_steps: int,
+    start: int = 0,
 ) -> np.ndarray:
-    """Rest lengths to hold during each of `n_steps` steps of size `dt`, shape (n_steps, n).
+    """Rest lengths to hold during steps start .. start + n_steps - 1 of size `dt`, shape
+    (n_steps, n).
 
     An engine that holds the rest length constant over a step (zero-order hold) gets the value
     at the step's midpoint t_i + dt/2, which makes the hold error second order in dt instead of
     first order.
     """
-    return rest_lengths(L0, R, phi, A, T, (np.arange(n_steps) + 0.5) * dt)
+    return rest_lengths(L0, R, phi, A, T, (np.arange(start, start + n_steps) + 0.5) * dt)
 
 
 def is_aliased(T: float, dt: float) -> bool:

@@ -61,9 +61,12 @@ def _umask() -> int:
     return mask
 
 
-def versions() -> dict[str, str]:
+def versions(engine: str) -> dict[str, str]:
+    """Versions of what a run depends on, including the engine it ran on."""
     import Box2D
     import pydantic
+
+    from .engines import get_engine
 
     return {
         "morpho": __version__,
@@ -71,6 +74,7 @@ def versions() -> dict[str, str]:
         "numpy": np.__version__,
         "pydantic": pydantic.__version__,
         "Box2D": Box2D.__version__,
+        "engine": f"{engine} {get_engine(engine).version}",
     }
 
 
@@ -230,7 +234,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "genes": list(result.layout.names),
         "fitness_terms": list(result.morphology.environment.fitness),
         "wall_time_s": result.wall_time,
-        "versions": versions(),
+        "versions": versions(s.trial.engine),
         "morphology": result.morphology.model_dump(mode="json"),
     }
     atomic_write(out / "run.json", json.dumps(info, indent=2) + "\n")

@@ -57,11 +57,6 @@ class Scene:
         return len(self.masses)
 
     @property
-    def muscle_edges(self) -> np.ndarray:
-        """Edge indices of all muscles."""
-        return np.arange(self.n_springs, len(self.edges))
-
-    @property
     def inverse_masses(self) -> np.ndarray:
         """1/m [1/kg], 0 for fixed masses."""
         return np.where(self.fixed, 0.0, 1.0 / self.masses)

@@ -175,8 +175,10 @@ class TrialMonitor:
         if dist == 0.0:
             self.goal_time, self.running = t, False
 
-    def fail(self) -> None:
-        """The engine raised: a blow-up, never an exception."""
+    def fail(self, step: int | None = None) -> None:
+        """The engine raised (after `step` steps, if known): a blow-up, never an exception."""
+        if step is not None:
+            self.steps = step
         self._stop_blown_up("engine_error")
 
     def _stop_blown_up(self, reason: str) -> None:
@@ -202,8 +204,13 @@ class TrialMonitor:
         )
 
 
-def step_table(scene: Scene, dt: float, n_steps: int) -> np.ndarray | None:
-    """Rest lengths of the active muscles for every step, (n_steps, n_active), or None."""
+#: Steps of muscle rest lengths computed at once: bounds the memory of long trials.
+TABLE_BLOCK = 8192
+
+
+def step_table(scene: Scene, dt: float, n_steps: int, start: int = 0) -> np.ndarray | None:
+    """Rest lengths of the active muscles for steps start .. start + n_steps - 1,
+    shape (n_steps, n_active), or None when no muscle is driven."""
     if not len(scene.active):
         return None
     a = scene.active
@@ -215,6 +222,7 @@ def step_table(scene: Scene, dt: float, n_steps: int) -> np.ndarray | None:
         scene.T,
         dt,
         n_steps,
+        start,
     )
 
 
@@ -224,18 +232,26 @@ def run_scene(scene: Scene, trial_time: float, settings: TrialSettings) -> Trial
     n_steps = max(1, round(trial_time / dt))
     every = max(1, round(settings.sample_interval / dt))
     engine = get_engine(settings.engine)
-    # Kept as an array and turned into lists one sample at a time: 10^4 live row lists
-    # would be promoted to the GC's oldest generation and trigger full collections.
-    table = step_table(scene, dt, n_steps)
+    driven = len(scene.active) > 0
     monitor = TrialMonitor(scene, trial_time, settings)
     step = 0
+    # The muscle table is computed in blocks and turned into lists one sample at a time: 10^4
+    # live row lists would be promoted to the GC's oldest generation and set off full
+    # collections, and a whole long trial's table would not fit in memory.
+    table, table_start = None, 0
     try:
         world = engine.build(scene, settings.numerics)
         while monitor.running and step < n_steps:
             n = min(every, n_steps - step)
-            world.advance(n, table[step : step + n].tolist() if table is not None else None)
+            rows = None
+            if driven:
+                if table is None or step + n > table_start + len(table):
+                    table_start = step
+                    table = step_table(scene, dt, min(max(TABLE_BLOCK, n), n_steps - step), step)
+                rows = table[step - table_start : step - table_start + n].tolist()
+            world.advance(n, rows)
             step += n
             monitor.sample(step, world.positions())
     except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
-        monitor.fail()
+        monitor.fail(step)
     return monitor.result()

@@ -100,14 +100,27 @@ def _cost(run, sim_time: float, repeats: int) -> tuple[float, float, float, obje
     return (*median_spread(times), out)
 
 
-def _robot_rows(horizon: float, cfgs: list[Config], repeats: int, converged_step: float,
-                progress: Progress, done: int, total: int) -> tuple[list[dict], int]:
+def _robot_rows(
+    horizon: float,
+    cfgs: list[Config],
+    repeats: int,
+    converged_step: float,
+    progress: Progress,
+    done: int,
+    total: int,
+) -> tuple[list[dict], int]:
     rows = []
     for scene_name, (scene, t_end) in _robot_scenes(horizon).items():
-        ref_cfg = Config("reference converged", "reference",
-                         Numerics(dt=1 / 60, reference_max_step=converged_step))
-        check_cfg = Config("reference converged x2", "reference",
-                           Numerics(dt=1 / 60, reference_max_step=2 * converged_step))
+        ref_cfg = Config(
+            "reference converged",
+            "reference",
+            Numerics(dt=1 / 60, reference_max_step=converged_step),
+        )
+        check_cfg = Config(
+            "reference converged x2",
+            "reference",
+            Numerics(dt=1 / 60, reference_max_step=2 * converged_step),
+        )
         ref = _trial(scene, t_end, ref_cfg)
         check = _trial(scene, t_end, check_cfg)
         # First-order convergence (contacts): the gap to the run at twice the step bounds the
@@ -119,16 +132,30 @@ def _robot_rows(horizon: float, cfgs: list[Config], repeats: int, converged_step
             if progress:
                 progress(done, total, f"{scene_name}: {config.label}")
             done += 1
-            med, lo, hi, result = _cost(lambda c=config, s=scene, t=t_end: _trial(s, t, c),
-                                        t_end, repeats)
-            row = {"scene": scene_name, "kind": "robot", "config": config.label,
-                   "knob": config.knob, "engine": config.engine, "dt": config.numerics.dt,
-                   "horizon_s": t_end, "cost_ms_per_s": round(med, 4),
-                   "cost_min": round(lo, 4), "cost_max": round(hi, 4), "repeats": repeats,
-                   "blowup": result.blowup or ""}
+            med, lo, hi, result = _cost(
+                lambda c=config, s=scene, t=t_end: _trial(s, t, c), t_end, repeats
+            )
+            row = {
+                "scene": scene_name,
+                "kind": "robot",
+                "config": config.label,
+                "knob": config.knob,
+                "engine": config.engine,
+                "dt": config.numerics.dt,
+                "horizon_s": t_end,
+                "cost_ms_per_s": round(med, 4),
+                "cost_min": round(lo, 4),
+                "cost_max": round(hi, 4),
+                "repeats": repeats,
+                "blowup": result.blowup or "",
+            }
             if result.blowup or result.trajectory.shape != ref.trajectory.shape:
-                row.update(rms_position_error=math.nan, final_com_error=math.nan,
-                           fitness_error=math.nan, fitness_rel_error=math.nan)
+                row.update(
+                    rms_position_error=math.nan,
+                    final_com_error=math.nan,
+                    fitness_error=math.nan,
+                    fitness_rel_error=math.nan,
+                )
             else:
                 gap = result.trajectory - ref.trajectory
                 f = _fitness(result)
@@ -139,14 +166,18 @@ def _robot_rows(horizon: float, cfgs: list[Config], repeats: int, converged_step
                     # No fitness to speak of (the floating robot stays put): no relative error.
                     fitness_rel_error=abs(f - f_ref) / f_ref if f_ref > 1e-6 else math.nan,
                 )
-            row.update(reference_fitness=f_ref, reference_self_error=self_error,
-                       load_1min=round(load_average(), 2))
+            row.update(
+                reference_fitness=f_ref,
+                reference_self_error=self_error,
+                load_1min=round(load_average(), 2),
+            )
             rows.append(row)
     return rows, done
 
 
-def _case_rows(cfgs: list[Config], repeats: int, progress: Progress, done: int,
-               total: int) -> tuple[list[dict], int]:
+def _case_rows(
+    cfgs: list[Config], repeats: int, progress: Progress, done: int, total: int
+) -> tuple[list[dict], int]:
     rows = []
     for case in analytic.cases():
         weights = case.scene.masses / case.scene.masses.sum()
@@ -156,21 +187,34 @@ def _case_rows(cfgs: list[Config], repeats: int, progress: Progress, done: int,
             done += 1
             med, lo, hi, result = _cost(
                 lambda c=config, k=case: analytic.run_case(k, c.engine, c.numerics),
-                case.duration, repeats)
+                case.duration,
+                repeats,
+            )
             gap = result.positions - case.exact(result.times)
             rms = float(np.sqrt(np.mean(np.sum(gap**2, -1)))) / case.scale
-            rows.append({
-                "scene": case.name, "kind": "closed form", "config": config.label,
-                "knob": config.knob, "engine": config.engine, "dt": config.numerics.dt,
-                "horizon_s": case.duration, "cost_ms_per_s": round(med, 4),
-                "cost_min": round(lo, 4), "cost_max": round(hi, 4), "repeats": repeats,
-                "blowup": "" if np.isfinite(gap).all() else "non_finite",
-                "rms_position_error": rms if np.isfinite(rms) else math.nan,
-                "final_com_error": float(np.linalg.norm(weights @ gap[-1])) / case.scale,
-                "fitness_error": math.nan, "fitness_rel_error": math.nan,
-                "reference_fitness": math.nan, "reference_self_error": 0.0,
-                "load_1min": round(load_average(), 2),
-            })
+            rows.append(
+                {
+                    "scene": case.name,
+                    "kind": "closed form",
+                    "config": config.label,
+                    "knob": config.knob,
+                    "engine": config.engine,
+                    "dt": config.numerics.dt,
+                    "horizon_s": case.duration,
+                    "cost_ms_per_s": round(med, 4),
+                    "cost_min": round(lo, 4),
+                    "cost_max": round(hi, 4),
+                    "repeats": repeats,
+                    "blowup": "" if np.isfinite(gap).all() else "non_finite",
+                    "rms_position_error": rms if np.isfinite(rms) else math.nan,
+                    "final_com_error": float(np.linalg.norm(weights @ gap[-1])) / case.scale,
+                    "fitness_error": math.nan,
+                    "fitness_rel_error": math.nan,
+                    "reference_fitness": math.nan,
+                    "reference_self_error": 0.0,
+                    "load_1min": round(load_average(), 2),
+                }
+            )
     return rows, done
 
 
@@ -179,8 +223,11 @@ def mark_pareto(rows: list[dict]) -> None:
     for row in rows:
         e, c = row["rms_position_error"], row["cost_ms_per_s"]
         row["pareto"] = bool(np.isfinite(e)) and not any(
-            o["scene"] == row["scene"] and np.isfinite(o["rms_position_error"])
-            and o["cost_ms_per_s"] <= c and o["rms_position_error"] <= e and o is not row
+            o["scene"] == row["scene"]
+            and np.isfinite(o["rms_position_error"])
+            and o["cost_ms_per_s"] <= c
+            and o["rms_position_error"] <= e
+            and o is not row
             and (o["cost_ms_per_s"] < c or o["rms_position_error"] < e)
             for o in rows
         )
@@ -194,8 +241,14 @@ def choose_default(rows: list[dict], tolerance: float = FITNESS_TOLERANCE) -> di
     the step); the walking quadruped's gait bifurcates within 10 s, so its fitness error is
     large and erratic for every Box2D setting under 10 ms per simulated second.
     """
-    ok = [r for r in rows if r["scene"] == "caterpillar" and r["engine"] in ("box2d", "box2d3")
-          and np.isfinite(r["fitness_rel_error"]) and r["fitness_rel_error"] < tolerance]
+    ok = [
+        r
+        for r in rows
+        if r["scene"] == "caterpillar"
+        and r["engine"] in ("box2d", "box2d3")
+        and np.isfinite(r["fitness_rel_error"])
+        and r["fitness_rel_error"] < tolerance
+    ]
     return min(ok, key=lambda r: r["cost_ms_per_s"], default=None)
 
 
@@ -205,17 +258,16 @@ def plot(rows: list[dict], path: Path, metric: str = "rms_position_error") -> Pa
     plt = pyplot()
     scenes = list(dict.fromkeys(r["scene"] for r in rows))
     if metric != "rms_position_error":
-        scenes = [s for s in scenes if any(np.isfinite(r[metric]) for r in rows
-                                           if r["scene"] == s)]
+        scenes = [s for s in scenes if any(np.isfinite(r[metric]) for r in rows if r["scene"] == s)]
     cols = min(3, len(scenes))
     nrows = math.ceil(len(scenes) / cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(5 * cols, 4 * nrows), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        nrows, cols, figsize=(5 * cols, 4 * nrows), squeeze=False, layout="constrained"
+    )
     knobs = list(dict.fromkeys(r["knob"] for r in rows))
     colours = {k: plt.cm.tab10(i % 10) for i, k in enumerate(knobs)}
     for ax, scene in zip(axes.flat, scenes, strict=False):
-        mine = [r for r in rows if r["scene"] == scene and np.isfinite(r[metric])
-                and r[metric] > 0]
+        mine = [r for r in rows if r["scene"] == scene and np.isfinite(r[metric]) and r[metric] > 0]
         for knob in knobs:
             pts = sorted((r["cost_ms_per_s"], r[metric]) for r in mine if r["knob"] == knob)
             if pts:
@@ -234,7 +286,7 @@ def plot(rows: list[dict], path: Path, metric: str = "rms_position_error") -> Pa
         unit = "relative" if mine and mine[0]["kind"] == "closed form" else "m"
         ax.set_ylabel(f"{metric.replace('_', ' ')} [{unit if 'position' in metric else '-'}]")
         ax.grid(True, which="both", alpha=0.2)
-    for ax in list(axes.flat)[len(scenes):]:
+    for ax in list(axes.flat)[len(scenes) :]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
     load = rows[0]["load_1min"] if rows else ""
@@ -257,11 +309,24 @@ def run(out: Path, quick: bool = False, repeats: int = 5, progress: Progress = N
     if progress:
         progress(total, total, "plots")
     best = choose_default(rows)
-    choice = {"rule": f"cheapest box2d/box2d3 setting with caterpillar fitness error < "
-                      f"{FITNESS_TOLERANCE:.0%}", "config": best["config"] if best else "none"}
+    choice = {
+        "rule": f"cheapest box2d/box2d3 setting with caterpillar fitness error < "
+        f"{FITNESS_TOLERANCE:.0%}",
+        "config": best["config"] if best else "none",
+    }
     if best:
-        choice.update({k: best[k] for k in ("engine", "dt", "cost_ms_per_s", "fitness_rel_error",
-                                            "rms_position_error")})
+        choice.update(
+            {
+                k: best[k]
+                for k in (
+                    "engine",
+                    "dt",
+                    "cost_ms_per_s",
+                    "fitness_rel_error",
+                    "rms_position_error",
+                )
+            }
+        )
     return [
         write_csv(out / "accuracy.csv", rows),
         write_csv(out / "accuracy_default.csv", [choice]),

@@ -111,9 +111,7 @@ def quadruped_scene(floor: bool = True, gravity: bool = True, lift: float = 0.0)
 def walking_scene() -> Scene:
     """The quadruped on the floor with the fixed walking genome `WALK_PHASE`, `WALK_R`."""
     robot = experiment3()
-    params = replace(
-        Parameters.of(robot), phase=np.array(WALK_PHASE), amplitude=np.array(WALK_R)
-    )
+    params = replace(Parameters.of(robot), phase=np.array(WALK_PHASE), amplitude=np.array(WALK_R))
     return build_scene(robot, params)
 
 

@@ -57,8 +57,13 @@ def _table(scene: Scene, dt: float, n_steps: int) -> list[list[float]] | None:
     if not len(a):
         return None
     return step_rest_lengths(
-        scene.rest_lengths[scene.n_springs :][a], scene.muscle_R[a], scene.muscle_phi[a],
-        scene.A, scene.T, dt, n_steps,
+        scene.rest_lengths[scene.n_springs :][a],
+        scene.muscle_R[a],
+        scene.muscle_phi[a],
+        scene.A,
+        scene.T,
+        dt,
+        n_steps,
     ).tolist()
 
 
@@ -92,8 +97,10 @@ def _bare_step_time(scene: Scene, config: Config, table, n_steps: int, timer: fl
     if config.engine == "pymunk":
         set_length = world._set_rest_length
     else:
+
         def set_length(joint, length: float) -> None:
             joint.length = length
+
     pc, total = time.perf_counter, 0.0
     for i in range(n_steps):
         if table is not None:
@@ -155,8 +162,7 @@ def parallel(trials_per_worker: int, trial_time: float, config: Config) -> list[
     """Trials per second with 1 worker and with all cores (pool start-up excluded)."""
     robot = experiment3()
     terms = tuple(robot.environment.fitness)
-    settings = TrialSettings(engine=config.engine, numerics=config.numerics,
-                             trial_time=trial_time)
+    settings = TrialSettings(engine=config.engine, numerics=config.numerics, trial_time=trial_time)
     rows, rate_1 = [], None
     for workers in sorted({1, default_workers()}):
         genomes, _ = _genomes(trials_per_worker * workers, seed=workers)
@@ -200,12 +206,30 @@ def generations(
     rows = []
     cold, result = run(2)
     warm = result.history[1].elapsed - result.history[0].elapsed
-    common = {"config": config.label, "population": population, "trial_time_s": trial_time,
-              "workers": workers}
-    rows.append({"what": "generation, cold (pool start-up)", **common, "generations": 1,
-                 "seconds": round(cold - warm, 3), "seconds_per_100_generations": ""})
-    rows.append({"what": "generation, warm", **common, "generations": 1,
-                 "seconds": round(warm, 3), "seconds_per_100_generations": ""})
+    common = {
+        "config": config.label,
+        "population": population,
+        "trial_time_s": trial_time,
+        "workers": workers,
+    }
+    rows.append(
+        {
+            "what": "generation, cold (pool start-up)",
+            **common,
+            "generations": 1,
+            "seconds": round(cold - warm, 3),
+            "seconds_per_100_generations": "",
+        }
+    )
+    rows.append(
+        {
+            "what": "generation, warm",
+            **common,
+            "generations": 1,
+            "seconds": round(warm, 3),
+            "seconds_per_100_generations": "",
+        }
+    )
     if exp3_generations > 0:
         # Fewer than 100 generations: the first one (pool start-up) plus 99 at the mean of the
         # others; an overestimate, as later generations reach the goal sooner.
@@ -216,9 +240,15 @@ def generations(
         else:
             per = (elapsed[-1] - elapsed[0]) / max(1, exp3_generations - 1)
             estimate = seconds - elapsed[-1] + elapsed[0] + 99 * per
-        rows.append({"what": "experiment 3", **common, "generations": exp3_generations,
-                     "seconds": round(seconds, 2),
-                     "seconds_per_100_generations": round(estimate, 1)})
+        rows.append(
+            {
+                "what": "experiment 3",
+                **common,
+                "generations": exp3_generations,
+                "seconds": round(seconds, 2),
+                "seconds_per_100_generations": round(estimate, 1),
+            }
+        )
     for row in rows:
         row["load_1min"] = round(load_average(), 2)
     return rows
@@ -237,28 +267,55 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
     # Not skipping: every muscle updated every step with its constant rest length L0.
     still_updated = replace(still, active=np.arange(8))
     cases = [
-        ("no floor -> no ground body", floating, plain,
-         replace(floating, floor=True), plain, True),
-        ("no gravity -> no gravity work", floating, plain,
-         replace(floating, gravity=np.array([0.0, -1e-12])), plain, True),
-        ("R*A = 0 -> no per-step muscle update", still, plain, still_updated, plain,
-         engine == "box2d"),
-        ("no trajectory recording", walking_scene(), plain,
-         walking_scene(), replace(plain, record=True), True),
+        ("no floor -> no ground body", floating, plain, replace(floating, floor=True), plain, True),
+        (
+            "no gravity -> no gravity work",
+            floating,
+            plain,
+            replace(floating, gravity=np.array([0.0, -1e-12])),
+            plain,
+            True,
+        ),
+        (
+            "R*A = 0 -> no per-step muscle update",
+            still,
+            plain,
+            still_updated,
+            plain,
+            engine == "box2d",
+        ),
+        (
+            "no trajectory recording",
+            walking_scene(),
+            plain,
+            walking_scene(),
+            replace(plain, record=True),
+            True,
+        ),
     ]
     if engine == "box2d3":  # 3.1 keeps hertz-0 joints for k = 0; 2.3 and pymunk make none
         free = replace(floating, stiffness=0.0, damping=np.zeros(22))
-        no_edges = replace(free, edges=np.zeros((0, 2), dtype=np.int64), rest_lengths=np.zeros(0),
-                           damping=np.zeros(0), n_springs=0, muscle_R=np.zeros(0),
-                           muscle_phi=np.zeros(0), active=np.array([], dtype=np.int64))
-        cases.append(("k = 0 -> no joints (proposed for box2d3)", no_edges, plain, free, plain,
-                      True))
+        no_edges = replace(
+            free,
+            edges=np.zeros((0, 2), dtype=np.int64),
+            rest_lengths=np.zeros(0),
+            damping=np.zeros(0),
+            n_springs=0,
+            muscle_R=np.zeros(0),
+            muscle_phi=np.zeros(0),
+            active=np.array([], dtype=np.int64),
+        )
+        cases.append(
+            ("k = 0 -> no joints (proposed for box2d3)", no_edges, plain, free, plain, True)
+        )
     rows = []
     for name, skip_scene, skip_settings, full_scene, full_settings, same_expected in cases:
-        t_skip, f_skip = timed(lambda s=skip_scene, st=skip_settings:
-                               _fitness(s, trial_time, st), repeats)
-        t_full, f_full = timed(lambda s=full_scene, st=full_settings:
-                               _fitness(s, trial_time, st), repeats)
+        t_skip, f_skip = timed(
+            lambda s=skip_scene, st=skip_settings: _fitness(s, trial_time, st), repeats
+        )
+        t_full, f_full = timed(
+            lambda s=full_scene, st=full_settings: _fitness(s, trial_time, st), repeats
+        )
         rows.append(
             {
                 "engine": engine,
@@ -277,8 +334,9 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
     return rows
 
 
-def experiment_savings(config: Config, generations_run: int, population: int,
-                       trial_time: float, workers: int) -> list[dict]:
+def experiment_savings(
+    config: Config, generations_run: int, population: int, trial_time: float, workers: int
+) -> list[dict]:
     """In an experiment-3 run: the share of genomes not simulated again (elites, copies) and
     the share of simulated time saved by stopping at the goal or a blow-up."""
     robot = experiment3()
@@ -288,9 +346,10 @@ def experiment_savings(config: Config, generations_run: int, population: int,
         seen.append({row.tobytes() for row in state.evaluated})
 
     settings = EvolutionSettings(
-        generations=generations_run, ga=GASettings(population=population),
-        trial=TrialSettings(engine=config.engine, numerics=config.numerics,
-                            trial_time=trial_time), workers=workers,
+        generations=generations_run,
+        ga=GASettings(population=population),
+        trial=TrialSettings(engine=config.engine, numerics=config.numerics, trial_time=trial_time),
+        workers=workers,
     )
     result = evolve(robot, settings, count)
     reused = sum(len(now & before) for before, now in zip(seen, seen[1:], strict=False))
@@ -301,13 +360,20 @@ def experiment_savings(config: Config, generations_run: int, population: int,
         trial = run_scene(build_scene(robot, layout.decode(genome)), trial_time, settings.trial)
         durations.append(trial.duration)
     return [
-        {"config": config.label, "skip": "elites and duplicates not simulated again",
-         "measured_on": f"experiment 3, {generations_run} generations x {population}",
-         "share_of_trials_saved_percent": round(100 * reused / max(total, 1), 1)},
-        {"config": config.label, "skip": "trial stops at the goal or a blow-up",
-         "measured_on": f"experiment 3, final population of {population}",
-         "share_of_trials_saved_percent": round(
-             100 * (1 - sum(durations) / (len(durations) * trial_time)), 1)},
+        {
+            "config": config.label,
+            "skip": "elites and duplicates not simulated again",
+            "measured_on": f"experiment 3, {generations_run} generations x {population}",
+            "share_of_trials_saved_percent": round(100 * reused / max(total, 1), 1),
+        },
+        {
+            "config": config.label,
+            "skip": "trial stops at the goal or a blow-up",
+            "measured_on": f"experiment 3, final population of {population}",
+            "share_of_trials_saved_percent": round(
+                100 * (1 - sum(durations) / (len(durations) * trial_time)), 1
+            ),
+        },
     ]
 
 
@@ -331,8 +397,11 @@ def plot(rows: list[dict], path: Path) -> Path:
 #: The GA figures are measured for morpho's default settings, for the setting that
 #: `morpho bench accuracy` selects (`accuracy.choose_default`) and for the default before it.
 CHOSEN = Config("chosen: box2d3 2 sub @ 1/120", "box2d3", Numerics(dt=1 / 120, substeps=2))
-PREVIOUS = Config("previous default: box2d 8/3 @ 1/60", "box2d",
-                  Numerics(dt=DT, velocity_iterations=8, position_iterations=3))
+PREVIOUS = Config(
+    "previous default: box2d 8/3 @ 1/60",
+    "box2d",
+    Numerics(dt=DT, velocity_iterations=8, position_iterations=3),
+)
 
 
 def run(
@@ -350,7 +419,9 @@ def run(
 
     if engine is None:
         ga_configs = [
-            Config(f"default: {DEFAULT_ENGINE}", DEFAULT_ENGINE, Numerics()), CHOSEN, PREVIOUS
+            Config(f"default: {DEFAULT_ENGINE}", DEFAULT_ENGINE, Numerics()),
+            CHOSEN,
+            PREVIOUS,
         ]
     else:
         ga_configs = [Config(engine, engine, Numerics())]

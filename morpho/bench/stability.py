@@ -104,14 +104,22 @@ def monitor(scene: Scene, config: Config, trial_time: float) -> Verdict:
     max_rest[ns + a] *= 1.0 + R * scene.A
     work_rate = (
         float(np.sum(scene.stiffness * STRETCH * max_rest[ns + a] * 4 * L0 * R * scene.A))
-        if len(a) else 0.0
+        if len(a)
+        else 0.0
     )  # W_max per period [J]
     f = scene.field
     lo = np.array([f.x_min, -FLOOR_TUNNEL_DEPTH if scene.floor else f.y_min])
     hi = np.array([f.x_max, f.y_max])
     y_low = 0.0 if scene.floor else f.y_min
-    out = Verdict(non_finite=False, left_field=False, stretch=False, energy=False,
-                  max_stretch_ratio=0.0, max_energy_excess=0.0, max_speed=0.0)
+    out = Verdict(
+        non_finite=False,
+        left_field=False,
+        stretch=False,
+        energy=False,
+        max_stretch_ratio=0.0,
+        max_energy_excess=0.0,
+        max_speed=0.0,
+    )
 
     def rest_at(t: float) -> np.ndarray:
         rest = scene.rest_lengths.copy()
@@ -175,11 +183,11 @@ def classify(verdict: Verdict, trial_blowup: str | None) -> str:
 
 def evaluate(scene: Scene, config: Config, trial_time: float) -> dict:
     """One run: the trial's flag, the monitor's findings and the class."""
-    trial = run_scene(scene, trial_time, TrialSettings(engine=config.engine,
-                                                      numerics=config.numerics))
+    trial = run_scene(
+        scene, trial_time, TrialSettings(engine=config.engine, numerics=config.numerics)
+    )
     verdict = monitor(scene, config, trial_time)
-    return {"trial_blowup": trial.blowup or "", **verdict,
-            "class": classify(verdict, trial.blowup)}
+    return {"trial_blowup": trial.blowup or "", **verdict, "class": classify(verdict, trial.blowup)}
 
 
 def _with(config: Config, dt: float) -> Config:
@@ -198,23 +206,41 @@ def cases(quick: bool, n_random: int) -> list[tuple[str, dict, Scene, float | No
     for k in ks:
         for dt in dts:
             out.append(("k x dt", {"k": k}, _driven(k=k), dt))
-    for R in ((1.0,) if quick else (0.25, 0.5, 0.75, 1.0)):
+    for R in (1.0,) if quick else (0.25, 0.5, 0.75, 1.0):
         out.append(("R*A", {"R*A": R}, _driven(R=R, A=1.0), None))
-    for periods in ((6.0 / DT, 1.5) if quick else (6.0 / DT, 60.0, 12.0, 4.0, 2.0, 1.5, 1.0, 0.5)):
+    for periods in (6.0 / DT, 1.5) if quick else (6.0 / DT, 60.0, 12.0, 4.0, 2.0, 1.5, 1.0, 0.5):
         out.append(("T", {"T": periods * DT, "T/dt": periods}, _driven(T=periods * DT), None))
-    for k in ((12500.0,) if quick else (125.0, 1250.0, 12500.0)):
-        for ratio in ((1000.0,) if quick else RATIOS):
-            out.append(("mass ratio chain", {"k": k, "mass_ratio": ratio},
-                        build_scene(chain_morphology(k, ratio)), None))
-            out.append(("mass ratio quadruped", {"k": k, "mass_ratio": ratio},
-                        light_feet_quadruped(k, ratio), None))
+    for k in (12500.0,) if quick else (125.0, 1250.0, 12500.0):
+        for ratio in (1000.0,) if quick else RATIOS:
+            out.append(
+                (
+                    "mass ratio chain",
+                    {"k": k, "mass_ratio": ratio},
+                    build_scene(chain_morphology(k, ratio)),
+                    None,
+                )
+            )
+            out.append(
+                (
+                    "mass ratio quadruped",
+                    {"k": k, "mass_ratio": ratio},
+                    light_feet_quadruped(k, ratio),
+                    None,
+                )
+            )
     robot = apply_experiment(bundled.load("quadruped"), 2)  # all 19 genes: Table 2's box
     layout = GenomeLayout.of(robot)
     rng = np.random.default_rng(2)
     for i in range(n_random):
         params: Parameters = layout.decode(rng.uniform(layout.low, layout.high))
-        out.append(("table 2", {"sample": i, "k": params.k, "T": params.T, "A": params.A},
-                    build_scene(robot, params), None))
+        out.append(
+            (
+                "table 2",
+                {"sample": i, "k": params.k, "T": params.T, "A": params.A},
+                build_scene(robot, params),
+                None,
+            )
+        )
     return out
 
 
@@ -230,9 +256,19 @@ def sweep(trial_time: float, quick: bool, n_random: int, progress: Progress = No
             if progress:
                 progress(ci * len(runs) + ri, total, f"{config.label}: {name}")
             cfg = _with(config, dt) if dt else config
-            row = {"sweep": name, "config": config.label, "engine": config.engine,
-                   "dt": cfg.numerics.dt, "k": scene.stiffness, "mass_ratio": "", "R*A": "",
-                   "T": scene.T, "A": scene.A, "T/dt": "", "sample": ""}
+            row = {
+                "sweep": name,
+                "config": config.label,
+                "engine": config.engine,
+                "dt": cfg.numerics.dt,
+                "k": scene.stiffness,
+                "mass_ratio": "",
+                "R*A": "",
+                "T": scene.T,
+                "A": scene.A,
+                "T/dt": "",
+                "sample": "",
+            }
             row.update(params)
             row["omega_h"] = round(max_omega_h(scene, cfg.numerics.dt), 4)
             row.update(evaluate(scene, cfg, trial_time))
@@ -249,14 +285,20 @@ def summary(rows: list[dict]) -> list[dict]:
             mine = [r for r in rows if r["config"] == config and r["sweep"] == name]
             bad = [r["omega_h"] for r in mine if r["class"] != "stable"]
             first_bad = min(bad, default=math.inf)
-            good = [r["omega_h"] for r in mine
-                    if r["class"] == "stable" and r["omega_h"] < first_bad]
+            good = [
+                r["omega_h"] for r in mine if r["class"] == "stable" and r["omega_h"] < first_bad
+            ]
             counts = {c: sum(r["class"] == c for r in mine) for c in _COLOURS}
-            out.append({
-                "config": config, "sweep": name, "runs": len(mine), **counts,
-                "all_stable_up_to_omega_h": max(good, default=0.0),
-                "first_unstable_omega_h": first_bad,
-            })
+            out.append(
+                {
+                    "config": config,
+                    "sweep": name,
+                    "runs": len(mine),
+                    **counts,
+                    "all_stable_up_to_omega_h": max(good, default=0.0),
+                    "first_unstable_omega_h": first_bad,
+                }
+            )
     return out
 
 
@@ -268,10 +310,18 @@ def plot_maps(rows: list[dict], path: Path) -> Path:
     light-footed quadruped), one column per engine setting, coloured by class."""
     plt = pyplot()
     configs = list(dict.fromkeys(r["config"] for r in rows))
-    panels = (("k x dt", "dt", "step dt [s]"), ("mass ratio chain", "mass_ratio", "mass ratio"),
-              ("mass ratio quadruped", "mass_ratio", "mass ratio (feet lighter)"))
-    fig, axes = plt.subplots(len(panels), len(configs), figsize=(3.4 * len(configs), 9),
-                             squeeze=False, layout="constrained")
+    panels = (
+        ("k x dt", "dt", "step dt [s]"),
+        ("mass ratio chain", "mass_ratio", "mass ratio"),
+        ("mass ratio quadruped", "mass_ratio", "mass ratio (feet lighter)"),
+    )
+    fig, axes = plt.subplots(
+        len(panels),
+        len(configs),
+        figsize=(3.4 * len(configs), 9),
+        squeeze=False,
+        layout="constrained",
+    )
     for j, config in enumerate(configs):
         for i, (name, key, label) in enumerate(panels):
             ax = axes[i][j]
@@ -299,8 +349,13 @@ def plot_sweeps(rows: list[dict], path: Path) -> Path:
     plt = pyplot()
     configs = list(dict.fromkeys(r["config"] for r in rows))
     fig, axes = plt.subplots(1, 3, figsize=(14, 3.5), layout="constrained")
-    for panel, (name, key, label) in enumerate((("R*A", "R*A", "R·A"), ("T", "T/dt", "T / dt"),
-                                                ("table 2", "k", "k [N/m] (Table 2 sample)"))):
+    for panel, (name, key, label) in enumerate(
+        (
+            ("R*A", "R*A", "R·A"),
+            ("T", "T/dt", "T / dt"),
+            ("table 2", "k", "k [N/m] (Table 2 sample)"),
+        )
+    ):
         ax = axes[panel]
         for j, config in enumerate(configs):
             for r in rows:

@@ -101,8 +101,13 @@ class PymunkWorld:
         if scene.stiffness > 0:
             for (i, j), L0, c in zip(scene.edges, scene.rest_lengths, scene.damping, strict=True):
                 spring = pymunk.DampedSpring(
-                    bodies[i], bodies[j], (0.0, 0.0), (0.0, 0.0),
-                    float(L0), float(scene.stiffness), float(c),
+                    bodies[i],
+                    bodies[j],
+                    (0.0, 0.0),
+                    (0.0, 0.0),
+                    float(L0),
+                    float(scene.stiffness),
+                    float(c),
                 )
                 space.add(spring)
                 springs.append(spring)
