@@ -188,7 +188,7 @@ def _resolve_resume(
         "population": settings.ga.population,
         "elite": settings.ga.elite,
         "seed": settings.seed,
-        "trial_time": settings.trial.trial_time or robot.environment.trial_time,
+        "trial_time": settings.trial.time_for(robot),
         "engine": settings.trial.engine,
         "dt": settings.trial.numerics.dt,
     }

@@ -145,7 +145,7 @@ def crosscheck(
     """Run `morphology` with `params` on `settings.engine` and on `reference` (same step,
     trial time and sampling; the reference with internal step `reference_max_step` [s])."""
     settings = replace(settings or TrialSettings(), record=True)
-    trial_time = settings.trial_time or morphology.environment.trial_time
+    trial_time = settings.time_for(morphology)
     scene = build_scene(morphology, params)
     ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
     runs = []
@@ -169,7 +169,7 @@ def crosscheck_many(
     as one batch (about 35x cheaper per trial than one at a time for 100 genomes). Same
     records as `crosscheck`; wall_time holds each one's share of the batch."""
     settings = replace(settings or TrialSettings(), record=True)
-    trial_time = settings.trial_time or morphology.environment.trial_time
+    trial_time = settings.time_for(morphology)
     scenes = [build_scene(morphology, p) for p in params]
     t0 = time.perf_counter()
     engine_runs = [run_scene(s, trial_time, settings) for s in scenes]
@@ -246,7 +246,7 @@ def perturbation_spread(
     names = morphology.environment.fitness
 
     def score(robot: Morphology, p: Parameters, s: TrialSettings) -> float:
-        trial_time = s.trial_time or robot.environment.trial_time
+        trial_time = s.time_for(robot)
         result = run_scene(build_scene(robot, p), trial_time, s)
         return fitness_terms.fitness(fitness_terms.terms(result, names))
 

@@ -54,7 +54,7 @@ def evaluate_genome(
     """Run one trial of `genome` and score it. Never raises: an engine error scores 0."""
     try:
         params = layout.decode(genome)
-        trial_time = settings.trial_time or morphology.environment.trial_time
+        trial_time = settings.time_for(morphology)
         result = run_scene(build_scene(morphology, params), trial_time, settings)
         values = fitness_terms.terms(result, terms)
         f = fitness_terms.fitness(values)

@@ -219,7 +219,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "trial": {
             "engine": s.trial.engine,
             "numerics": vars(s.trial.numerics),
-            "trial_time": s.trial.trial_time or result.morphology.environment.trial_time,
+            "trial_time": s.trial.time_for(result.morphology),
             "sample_interval": s.trial.sample_interval,
             "stretch_limit": s.trial.stretch_limit,
         },

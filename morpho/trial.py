@@ -48,6 +48,10 @@ class TrialSettings:
     stretch_limit: float = 10.0
     record: bool = False
 
+    def time_for(self, morphology: Morphology) -> float:
+        """The trial time [s] for `morphology`: this setting's, else the file's."""
+        return self.trial_time or morphology.environment.trial_time
+
 
 @dataclass(frozen=True)
 class TrialResult:
@@ -110,7 +114,7 @@ def run_trial(
 ) -> TrialResult:
     """Simulate `morphology` with `params` (default: the file's own values)."""
     settings = settings or TrialSettings()
-    trial_time = settings.trial_time or morphology.environment.trial_time
+    trial_time = settings.time_for(morphology)
     return run_scene(build_scene(morphology, params), trial_time, settings)
 
 
