@@ -363,17 +363,15 @@ def _render_champion(out: Path, everything: bool) -> None:
     render_run(out, formats)
 
 
-def _check_text(state: EvolutionState, tolerance: float) -> str:
-    """'ref 0.91 (gap 0.02)' for the latest cross-checked champion, with a count of flagged."""
-    checked = [state.check_of(r) for r in state.history if state.check_of(r)]
+def _check_text(state: EvolutionState) -> str:
+    """'ref 0.91': the latest cross-checked champion's reference fitness, and how many distinct
+    champions the cross-check flagged so far."""
+    checked = [c for c in map(state.check_of, state.history) if c]
     if not checked:
         return ""
-    flagged = sum(
-        1 for r in state.history if "fitness_gap" in (state.check_of(r) or {"flags": ()})["flags"]
-    )
-    last = checked[-1]
-    text = f"ref {last['reference_fitness']:.3f} (gap {last['fitness_gap']:.3f})"
-    return text + (f" [red]{flagged} champions flagged > {tolerance}[/red]" if flagged else "")
+    flagged = sum(1 for c in state.checks.values() if "fitness_gap" in c["flags"])
+    text = f"ref {checked[-1]['reference_fitness']:.3f}"
+    return text + (f" [red]{flagged} flagged[/red]" if flagged else "")
 
 
 def _report_crosscheck(result, out: Path) -> None:
@@ -415,7 +413,8 @@ def progress_bar(label: str, fields: str = "", transient: bool = False):
         TimeRemainingColumn,
     )
 
-    columns = [TextColumn(label), MofNCompleteColumn(), BarColumn()]
+    # A short bar when there are fields, so that everything fits an 80-column terminal.
+    columns = [TextColumn(label), MofNCompleteColumn(), BarColumn(bar_width=12 if fields else 40)]
     if fields:
         columns.append(TextColumn(fields))
     columns += [TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
@@ -439,7 +438,7 @@ def _run_with_progress(robot, settings, quiet, state, checkpoint, stop):
                 advance=1,
                 best=f"{record.best:.3f}",
                 mean=f"{record.mean:.3f}",
-                check=_check_text(st, settings.gap_tolerance),
+                check=_check_text(st),
             )
 
         return run_evolution(robot, settings, update, state, stop)
