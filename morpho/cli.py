@@ -402,8 +402,8 @@ def _report_crosscheck(result, out: Path) -> None:
 
 
 def progress_bar(label: str, fields: str = "", transient: bool = False):
-    """A rich progress bar: label, n/total, bar, `fields` (a format of task fields), elapsed
-    time and time left."""
+    """A rich progress bar: label, n/total, bar, `fields` (a format of task fields) or the
+    elapsed time, and the time left."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -417,7 +417,8 @@ def progress_bar(label: str, fields: str = "", transient: bool = False):
     columns = [TextColumn(label), MofNCompleteColumn(), BarColumn(bar_width=12 if fields else 40)]
     if fields:
         columns.append(TextColumn(fields))
-    columns += [TimeElapsedColumn(), TextColumn("left"), TimeRemainingColumn()]
+    columns += [] if fields else [TimeElapsedColumn()]
+    columns += [TextColumn("left"), TimeRemainingColumn()]
     return Progress(*columns, transient=transient)
 
 
