@@ -375,10 +375,12 @@ def evolve(
             if state is not None and should_stop is not None and should_stop():
                 break
             g, pop = ga.generation, ga.ask()
-            # Elites and copied parents reappear unchanged; evaluation is deterministic, so the
-            # previous generation's results are reused rather than re-simulated.
+            # Elites and copied parents reappear unchanged, and copies can repeat within a
+            # generation; evaluation is deterministic, so each distinct genome is simulated once
+            # and the previous generation's results are reused.
             keys = [row.tobytes() for row in pop]
-            todo = [i for i, k in enumerate(keys) if k not in cache]
+            first = {k: i for i, k in reversed(list(enumerate(keys)))}  # first index of each
+            todo = sorted(i for k, i in first.items() if k not in cache)
             fresh = dict(zip((keys[i] for i in todo), evaluator(pop[todo]), strict=True))
             cache = {k: cache[k] if k in cache else fresh[k] for k in keys}
             evaluations = [cache[k] for k in keys]
