@@ -30,9 +30,8 @@ from ..evaluate import Evaluator, default_workers
 from ..evolution import EvolutionSettings, evolve
 from ..ga import GASettings
 from ..genome import GenomeLayout
-from ..oscillator import step_rest_lengths
 from ..scene import Scene, build_scene
-from ..trial import TrialSettings, run_scene
+from ..trial import TrialSettings, run_scene, step_table
 from .common import Progress, load_average, median_spread, pyplot, save_figure, timed, write_csv
 from .scenes import Config, available, experiment3, quadruped_scene, walking_scene
 
@@ -50,21 +49,6 @@ CONFIGS: tuple[Config, ...] = (
     Config("pymunk 10 it", "pymunk", Numerics(dt=DT, velocity_iterations=10)),
     Config("reference rk4 h=dt/8", "reference", Numerics(dt=DT, reference_max_step=DT / 8)),
 )
-
-
-def _table(scene: Scene, dt: float, n_steps: int) -> list[list[float]] | None:
-    a = scene.active
-    if not len(a):
-        return None
-    return step_rest_lengths(
-        scene.rest_lengths[scene.n_springs :][a],
-        scene.muscle_R[a],
-        scene.muscle_phi[a],
-        scene.A,
-        scene.T,
-        dt,
-        n_steps,
-    ).tolist()
 
 
 def _step_call(world, config: Config):
@@ -124,7 +108,8 @@ def step_costs(sim_time: float, repeats: int, progress: Progress = None) -> list
         # The reference engine is ~100x slower: a shorter run keeps it to seconds.
         t_sim = sim_time / 20 if config.engine == "reference" else sim_time
         n = round(t_sim / config.numerics.dt)
-        table = _table(scene, config.numerics.dt, n)
+        rows = step_table(scene, config.numerics.dt, n)
+        table = rows.tolist() if rows is not None else None
         settings = TrialSettings(engine=config.engine, numerics=config.numerics, stretch_limit=1e9)
         bare, advance, trial = [], [], []
         for _ in range(repeats):
