@@ -108,8 +108,8 @@ def step_costs(sim_time: float, repeats: int, progress: Progress = None) -> list
         # The reference engine is ~100x slower: a shorter run keeps it to seconds.
         t_sim = sim_time / 20 if config.engine == "reference" else sim_time
         n = round(t_sim / config.numerics.dt)
-        rows = step_table(scene, config.numerics.dt, n)
-        table = rows.tolist() if rows is not None else None
+        lengths = step_table(scene, config.numerics.dt, n)
+        table = lengths.tolist() if lengths is not None else None
         settings = TrialSettings(engine=config.engine, numerics=config.numerics, stretch_limit=1e9)
         bare, advance, trial = [], [], []
         for _ in range(repeats):
