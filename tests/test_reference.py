@@ -17,6 +17,9 @@ from morpho.trial import TrialSettings, run_trial
 
 G = 9.81
 
+#: The step these tests were measured at (the engines' default was 1/60 s then).
+N60 = Numerics(dt=1 / 60)
+
 
 def one_mass(y: float, gravity=(0.0, -G), mu: float = 0.5, e: float = 0.0) -> morpho.Morphology:
     return from_data(
@@ -48,7 +51,7 @@ def test_is_registered_and_runs_a_trial():
     result = run_trial(
         exp3(),
         None,
-        TrialSettings(engine="reference", trial_time=1.0, numerics=Numerics(dt=1 / 60)),
+        TrialSettings(engine="reference", trial_time=1.0, numerics=N60),
     )
     assert result.blowup is None and result.steps == 60
 
@@ -57,22 +60,10 @@ def test_batch_equals_single_runs():
     """The batch path and one-scene worlds compute the same thing (to float64 rounding:
     batched matrix products may sum in another order; measured max difference 0)."""
     scenes = random_scenes(3)
-    batch = ReferenceBatch(
-        scenes,
-        Numerics(
-            dt=1 / 60,
-            substeps=4,
-        ),
-    )
+    batch = ReferenceBatch(scenes, N60)
     batch.advance(60)
     for b, scene in enumerate(scenes):
-        single = ReferenceWorld(
-            scene,
-            Numerics(
-                dt=1 / 60,
-                substeps=4,
-            ),
-        )
+        single = ReferenceWorld(scene, N60)
         single.advance(60)
         np.testing.assert_allclose(batch.positions()[b], single.positions(), rtol=0, atol=1e-12)
 
@@ -80,20 +71,8 @@ def test_batch_equals_single_runs():
 def test_same_input_same_trajectory():
     scene = random_scenes(1, seed=4)[0]
     a, b = (
-        ReferenceWorld(
-            scene,
-            Numerics(
-                dt=1 / 60,
-                substeps=4,
-            ),
-        ),
-        ReferenceWorld(
-            scene,
-            Numerics(
-                dt=1 / 60,
-                substeps=4,
-            ),
-        ),
+        ReferenceWorld(scene, N60),
+        ReferenceWorld(scene, N60),
     )
     a.advance(120)
     b.advance(120)
@@ -104,20 +83,8 @@ def test_zero_order_hold_rows_are_ignored():
     """eq. 3 is evaluated at the stage times; the rows a stepping engine needs change nothing."""
     scene = random_scenes(1, seed=2)[0]
     a, b = (
-        ReferenceWorld(
-            scene,
-            Numerics(
-                dt=1 / 60,
-                substeps=4,
-            ),
-        ),
-        ReferenceWorld(
-            scene,
-            Numerics(
-                dt=1 / 60,
-                substeps=4,
-            ),
-        ),
+        ReferenceWorld(scene, N60),
+        ReferenceWorld(scene, N60),
     )
     a.advance(30)
     b.advance(30, [[9.0] * len(scene.active)] * 30)
@@ -150,7 +117,7 @@ def test_undamped_free_quadruped_conserves_momentum_and_energy():
     drifts = []
     for h in (1 / 480, 1 / 960):
         world = ReferenceWorld(
-            scene, Numerics(dt=1 / 60, substeps=4, reference_max_step=h), np.full((10, 2), 0.1)
+            scene, Numerics(dt=1 / 60, reference_max_step=h), np.full((10, 2), 0.1)
         )
         e0, p0 = energy(world), m @ world.velocities()
         world.advance(600)
@@ -163,13 +130,7 @@ def test_fixed_masses_never_move():
     data = exp3().model_dump()
     data["masses"][4]["fixed"] = True
     scene = build_scene(from_data(data), GenomeLayout.of(exp3()).decode(np.full(16, 0.5)))
-    world = ReferenceWorld(
-        scene,
-        Numerics(
-            dt=1 / 60,
-            substeps=4,
-        ),
-    )
+    world = ReferenceWorld(scene, N60)
     world.advance(120)
     np.testing.assert_array_equal(world.positions()[4], scene.positions[4])
     np.testing.assert_array_equal(world.velocities()[4], 0.0)
@@ -181,10 +142,7 @@ def test_static_friction_holds_until_the_cone_is_exceeded(gx, slides):
     with a = gx - mu g from rest: x = a t^2 / 2 (exact to rounding, measured 1e-16 m)."""
     world = ReferenceWorld(
         build_scene(one_mass(0.05, gravity=(gx, -G))),
-        Numerics(
-            dt=1 / 60,
-            substeps=4,
-        ),
+        N60,
     )
     world.advance(60)
     x = world.positions()[0]
@@ -197,13 +155,7 @@ def test_restitution_applies_above_the_threshold_only():
     """Dropped from 1 m above contact (impact 4.43 m/s > 1 m/s) with e = 0.5: bounces to
     e^2 x 1 m = 0.25 m. The impact time is interpolated within a 1/480 s step: measured apex
     0.2497 m; tolerance 2 mm. Dropped from 0.03 m (0.77 m/s): no bounce at all."""
-    world = ReferenceWorld(
-        build_scene(one_mass(1.05, e=0.5)),
-        Numerics(
-            dt=1 / 60,
-            substeps=4,
-        ),
-    )
+    world = ReferenceWorld(build_scene(one_mass(1.05, e=0.5)), N60)
     apex, t_hit = 0.0, np.sqrt(2.0 / G)
     world.advance(round(t_hit * 60) + 3)  # just after the impact
     for _ in range(60):
@@ -211,19 +163,13 @@ def test_restitution_applies_above_the_threshold_only():
         apex = max(apex, world.positions()[0, 1] - 0.05)
     assert apex == pytest.approx(0.25, abs=2e-3)
     assert np.sqrt(2 * G * 0.03) < RESTITUTION_THRESHOLD
-    low = ReferenceWorld(
-        build_scene(one_mass(0.08, e=0.5)),
-        Numerics(
-            dt=1 / 60,
-            substeps=4,
-        ),
-    )
+    low = ReferenceWorld(build_scene(one_mass(0.08, e=0.5)), N60)
     low.advance(60)
     assert low.positions()[0, 1] == 0.05 and low.velocities()[0, 1] == 0.0
 
 
 def test_internal_step_setting_is_checked():
     with pytest.raises(ValueError, match="reference_max_step"):
-        Numerics(dt=1 / 60, substeps=4, reference_max_step=0.0)
+        Numerics(dt=1 / 60, reference_max_step=0.0)
     world = ReferenceWorld(random_scenes(1)[0], Numerics(dt=1 / 60, reference_max_step=1 / 200))
     assert world.n_sub == 4 and world.h == pytest.approx(1 / 240)
