@@ -18,8 +18,8 @@ import morpho
 from morpho.engines import Numerics, get_engine
 from morpho.genome import Parameters
 from morpho.morphology import from_data
-from morpho.oscillator import step_rest_lengths
 from morpho.scene import Scene, build_scene
+from morpho.trial import step_table
 
 G = 9.81  # [m/s^2], the morphologies' default gravity
 DT = 1.0 / 60.0
@@ -124,9 +124,7 @@ def test_muscle_lengths_set_every_step(driven_scene: Scene) -> None:
     world = _world(driven_scene)
     s = driven_scene
     a = s.active
-    rows = step_rest_lengths(
-        s.rest_lengths[s.n_springs :][a], s.muscle_R[a], s.muscle_phi[a], s.A, s.T, DT, 7
-    )
+    rows = step_table(s, DT, 7)
     muscles = [world.joints[s.n_springs + i] for i in a]
     for row in rows:
         world.advance(1, [row.tolist()])
@@ -155,10 +153,7 @@ def test_k0_exerts_no_force(k: float) -> None:
 def test_batch_positions_equal_per_body_positions(driven_scene: Scene) -> None:
     world = _world(driven_scene)
     s = driven_scene
-    a = s.active
-    rows = step_rest_lengths(
-        s.rest_lengths[s.n_springs :][a], s.muscle_R[a], s.muscle_phi[a], s.A, s.T, DT, 120
-    )
+    rows = step_table(s, DT, 120)
     world.advance(120, rows.tolist())
     pos, vel = world.positions(), world.velocities()
     assert pos.dtype == vel.dtype == np.float64
