@@ -112,3 +112,56 @@ def test_pymunk_trial_is_finite_and_deterministic() -> None:
     a, b = (run_scene(walking_scene(), 3.0, settings) for _ in range(2))
     assert a.blowup is None and math.isfinite(a.final_com[0])
     assert (a.trajectory == b.trajectory).all()
+
+
+def test_fitness_truth_is_the_finest_agreeing_pair() -> None:
+    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify
+
+    assert classify([0.5, 0.6, 0.6 + AGREE / 2]) == (0.6 + AGREE / 2, TRUTH_STEPS[2])
+    assert classify([0.5, 0.5 + AGREE / 2, 0.7]) == (0.5 + AGREE / 2, TRUTH_STEPS[1])
+    value, step = classify([0.5, 0.6, 0.7])
+    assert math.isnan(value) and math.isnan(step)  # chaotic
+
+
+@pytest.mark.slow
+def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
+    """The quick run (4 genomes each of the exp-3 and caterpillar random sets, 10 s trials):
+    the reference at the truth step is the truth, chaotic genomes are counted and left out of
+    the statistics, and a finer Box2D 3.1 step shrinks the median gap (measured: 0.0073 at
+    1/60 s, 0.0031 at 1/240 s)."""
+    result = runner.invoke(app, ["bench", "fitness", "--quick", "--quiet", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "fitness.csv").open() as f:
+        table = {(r["set"], r["setting"]): r for r in csv.DictReader(f)}
+    with (tmp_path / "fitness_genomes.csv").open() as f:
+        genomes = list(csv.DictReader(f))
+    assert (tmp_path / "fitness.png").stat().st_size > 0
+    finest = [g for g in genomes if g["setting"] == "reference h=1/7680"]
+    at_truth_step = [g for g in finest if g["truth_step"] and float(g["truth_step"]) == 1 / 7680]
+    assert at_truth_step and all(float(g["gap"]) == 0.0 for g in at_truth_step)
+    chaotic = {(g["set"], g["index"]) for g in finest if g["chaotic"] == "True"}
+    for name in ("quadruped-exp3-random", "caterpillar-random", "all"):
+        row = table[(name, "box2d3 2 sub @ 1/120")]
+        mine = {k for k in chaotic if name in ("all", k[0])}
+        assert int(row["n_chaotic"]) == len(mine)
+        assert int(row["n_scored"]) + int(row["n_chaotic"]) == int(row["n_genomes"])
+    assert len(chaotic) >= 1  # measured: one of the 8 genomes
+    assert table[("all", "box2d3 2 sub @ 1/120")]["is_default"] == "True"
+    coarse = float(table[("all", "box2d3 2 sub @ 1/60")]["median_abs_gap"])
+    fine = float(table[("all", "box2d3 2 sub @ 1/240")]["median_abs_gap"])
+    assert fine < coarse
+
+
+def test_bench_fitness_bad_set_is_one_line(tmp_path) -> None:
+    sets = tmp_path / "data" / "sets"
+    sets.mkdir(parents=True)
+    (sets / "bad.json").write_text(
+        '{"name": "bad", "morphology": "quadruped", "experiment": 3, "kind": "random",'
+        ' "gene_names": ["phi1"], "genomes": [[0.0]]}'
+    )
+    args = ["bench", "fitness", "--quiet", "--data", str(tmp_path / "data")]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert "bad.json: $.gene_names" in result.output
+    result = runner.invoke(app, [*args, "--set", "nosuch", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and "nosuch" in result.output

@@ -1,4 +1,4 @@
-"""`morpho bench accuracy|speed|stability`: the benchmarks of `morpho.bench` as commands.
+"""`morpho bench accuracy|speed|stability|fitness`: the benchmarks of `morpho.bench` as commands.
 
 Each writes its CSV files and PNG plots into `--out` (default benchmarks/results/); `--quick`
 runs a small smoke version in seconds. Figures depend on the machine and its load: each CSV
@@ -8,6 +8,7 @@ benchmarks' own keyword defaults (read from their signatures).
 
 from __future__ import annotations
 
+import datetime
 import inspect
 from collections.abc import Callable
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Annotated, Any
 import typer
 
 from ..bench import accuracy as accuracy_bench
+from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
 from ._common import engine_name, given, guard, prepare_out_folder, progress_bar
@@ -116,6 +118,75 @@ def stability(out: OutOpt = DEFAULT_OUT, quick: QuickOpt = False, quiet: QuietOp
     Example: morpho bench stability --out /tmp/bench
     """
     _run(stability_bench.run, out, quiet, quick=quick)
+
+
+@bench_app.command()
+@guard
+def fitness(
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder for the CSV and PNG files (default runs/bench-fitness-YYYYmmdd; "
+            "benchmarks/results to regenerate the committed results)."
+        ),
+    ] = None,
+    quick: QuickOpt = False,
+    sets: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="A genome set by name (repeatable; default: all)."),
+    ] = None,
+    limit: Annotated[
+        int | None, typer.Option(min=1, help="Only the first N genomes of each set.")
+    ] = None,
+    recompute_truth: Annotated[
+        bool,
+        typer.Option(help="Recompute the reference truth even where it is cached."),
+    ] = False,
+    workers: Annotated[int, typer.Option(min=1, max=2, help="Worker processes (1-2).")] = 2,
+    label: Annotated[
+        str, typer.Option(help="Suffix of the file names: fitness_LABEL.csv (e.g. before).")
+    ] = "",
+    data: Annotated[
+        Path, typer.Option(help="Folder of the genome sets (sets/) and cached truth (truth/).")
+    ] = fitness_bench.DATA,
+    make_sets: Annotated[
+        bool,
+        typer.Option(
+            help="(Re)write the random genome sets, and the evolved ones of every --run, then stop."
+        ),
+    ] = False,
+    run: Annotated[
+        list[Path] | None,
+        typer.Option(help="A finished `morpho evolve` run folder for --make-sets (repeatable)."),
+    ] = None,
+    quiet: QuietOpt = False,
+) -> None:
+    """Fitness work-precision on the real task: every engine setting against the converged
+    reference, over random and evolved genomes (chaotic genomes counted apart).
+
+    Writes fitness.csv (the table), fitness_genomes.csv (every genome and setting) and
+    fitness.png; truth is read from DATA/truth/ (computed and cached there when missing).
+
+    Example: morpho bench fitness --quick --out /tmp/bench
+    """
+    if make_sets:
+        for path in fitness_bench.make_sets(data, run or []):
+            typer.echo(f"wrote {path}")
+        return
+    if out is None:
+        out = Path("runs") / f"bench-fitness-{datetime.date.today():%Y%m%d}"
+    options = given(sets=sets or None, limit=limit)
+    _run(
+        fitness_bench.run,
+        out,
+        quiet,
+        data=data,
+        quick=quick,
+        recompute_truth=recompute_truth,
+        workers=workers,
+        label=label,
+        **options,
+    )
 
 
 def register(app: typer.Typer) -> None:
