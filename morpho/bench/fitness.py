@@ -662,7 +662,7 @@ def table(
     return summary, per_genome
 
 
-def plot(summary: list[dict], path: Path, pool: str = "all") -> Path:
+def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") -> Path:
     """Log-log |gap| (median and p90 of `pool`'s non-chaotic genomes) against CPU seconds per
     trial: a marker series per engine, the goal as dashed lines, today's default circled."""
     plt = pyplot()
@@ -687,6 +687,13 @@ def plot(summary: list[dict], path: Path, pool: str = "all") -> Path:
                 label=engine,
                 s=28,
             )
+            for knob in dict.fromkeys(r["knob"] for r in mine):
+                line = sorted(
+                    (r["cpu_s_per_trial"], y)
+                    for r, y in zip(mine, ys, strict=True)
+                    if r["knob"] == knob
+                )
+                ax.plot(*zip(*line, strict=True), "-", color=plt.cm.tab10(i), lw=0.6, alpha=0.5)
             for r, y in zip(mine, ys, strict=True):
                 ax.annotate(
                     r["setting"].split(" ", 1)[1],
@@ -708,13 +715,15 @@ def plot(summary: list[dict], path: Path, pool: str = "all") -> Path:
         ax.axhline(goal, color="grey", ls="--", lw=1, label=f"goal {goal:g}")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel("CPU seconds per trial (process time)")
+        ax.xaxis.set_minor_formatter(plt.NullFormatter())
+        ax.set_xlabel("CPU seconds per trial (process time; lines: one knob, the step varied)")
         ax.set_ylabel(f"{title} |fitness - truth| (non-chaotic)")
         ax.grid(True, which="both", alpha=0.2)
     axes[0].legend(fontsize=7)
     n = next((r for r in rows), {"n_genomes": 0, "n_chaotic": 0})
     fig.suptitle(
-        f"fitness work-precision, set {pool!r}: {n['n_genomes']} genomes, "
+        f"fitness work-precision{' (' + label + ')' if label else ''}, set {pool!r}: "
+        f"{n['n_genomes']} genomes, "
         f"{n['n_chaotic']} chaotic (left out); load {rows[0]['load_1min'] if rows else ''}"
     )
     return save_figure(fig, path)
@@ -829,5 +838,5 @@ def run(
     return [
         write_csv(out / f"{stem}.csv", summary),
         write_csv(out / f"{stem}_genomes.csv", per_genome),
-        plot(summary, out / f"{stem}.png"),
+        plot(summary, out / f"{stem}.png", label=label),
     ]
