@@ -172,7 +172,8 @@ def evolved_sets(run_folder: Path) -> list[GenomeSet]:
         "numerics": settings["trial"]["numerics"],
         "command": " ".join(["morpho", *run.get("command", [])[1:]]),
     }
-    base = f"{_set_name(morphology, experiment)}-s{seed}"
+    size = f"g{source['generations']}p{source['population']}"
+    base = f"{_set_name(morphology, experiment)}-s{seed}-{size}"
     return [
         GenomeSet(
             f"{base}-champions",
