@@ -135,7 +135,10 @@ def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
         table = {(r["set"], r["setting"]): r for r in csv.DictReader(f)}
     with (tmp_path / "fitness_genomes.csv").open() as f:
         genomes = list(csv.DictReader(f))
-    assert (tmp_path / "fitness.png").stat().st_size > 0
+    assert (tmp_path / "fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with (tmp_path / "fitness_default.csv").open() as f:
+        choice = {r["set"]: r for r in csv.DictReader(f)}
+    assert set(choice) == {"all"} and choice["all"]["rule"]
     finest = [g for g in genomes if g["setting"] == "reference h=1/7680"]
     at_truth_step = [g for g in finest if g["truth_step"] and float(g["truth_step"]) == 1 / 7680]
     assert at_truth_step and all(float(g["gap"]) == 0.0 for g in at_truth_step)

@@ -55,6 +55,7 @@ __all__ = [
     "GOAL",
     "TRUTH_STEPS",
     "GenomeSet",
+    "choose_default",
     "classify",
     "evolved_sets",
     "load_set",
@@ -663,6 +664,42 @@ def table(
     return summary, per_genome
 
 
+#: Engines to evolve with (issue 11, item 6 chooses the default among them).
+BOX2D_ENGINES = ("box2d", "box2d3")
+
+
+def choose_default(summary: list[dict], pool: str = "all") -> dict[str, Any]:
+    """Issue 11 item 6's rule on `pool`'s rows: the cheapest Box2D setting meeting `GOAL`
+    within 4x today's default CPU cost; if none, the one with the smallest p90 |gap| (then
+    median) within 2x. Returns the rule applied, the setting and its figures (setting "none"
+    when no Box2D row is there), with the cheapest reference setting meeting the goal beside."""
+    rows = [r for r in summary if r["set"] == pool and np.isfinite(r["median_abs_gap"])]
+    box2d = [r for r in rows if r["engine"] in BOX2D_ENGINES]
+    meeting = [r for r in box2d if r["meets_goal"] and r["cost_vs_default"] <= 4]
+    best: dict | None
+    if meeting:
+        best, rule = min(meeting, key=lambda r: r["cpu_s_per_trial"]), "cheapest meeting the goal"
+    else:
+        within = [r for r in box2d if r["cost_vs_default"] <= 2]
+        best = min(within, key=lambda r: (r["p90_abs_gap"], r["median_abs_gap"]), default=None)
+        rule = "none meets the goal within 4x: smallest p90 within 2x"
+    reference = min(
+        (r for r in rows if r["engine"] == "reference" and r["meets_goal"]),
+        key=lambda r: r["cpu_s_per_trial"],
+        default=None,
+    )
+    out: dict[str, Any] = {
+        "set": pool,
+        "rule": rule,
+        "setting": best["setting"] if best else "none",
+    }
+    keys = ("median_abs_gap", "p90_abs_gap", "share_gt_0.1", "cpu_s_per_trial", "cost_vs_default")
+    out.update({k: best[k] if best else math.nan for k in keys})
+    out["reference_meeting_goal"] = reference["setting"] if reference else "none"
+    out["reference_cost_vs_default"] = reference["cost_vs_default"] if reference else math.nan
+    return out
+
+
 def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") -> Path:
     """Log-log |gap| (median and p90 of `pool`'s non-chaotic genomes) against CPU seconds per
     trial: a marker series per engine, the goal as dashed lines, today's default circled."""
@@ -807,6 +844,7 @@ def run(
     progress: Progress = None,
 ) -> list[Path]:
     """Run the benchmark on the sets of data/sets; write fitness<label>.csv (the table),
+    fitness<label>_default.csv (`choose_default` on the pools "all", "random", "evolved"),
     fitness<label>_genomes.csv (every genome x setting) and fitness<label>.png into `out`.
 
     `quick`: the first `QUICK_GENOMES` genomes of `QUICK_SETS`, `QUICK_TRIAL_TIME` s trials,
@@ -836,8 +874,10 @@ def run(
             _scores_of_set(gset, configs, trial_time, workers, progress, out / f"{stem}_scores")
         )
     summary, per_genome = table(chosen, truths, scored, configs)
+    pools = [p for p in ("all", "random", "evolved") if any(r["set"] == p for r in summary)]
     return [
         write_csv(out / f"{stem}.csv", summary),
+        write_csv(out / f"{stem}_default.csv", [choose_default(summary, p) for p in pools]),
         write_csv(out / f"{stem}_genomes.csv", per_genome),
         plot(summary, out / f"{stem}.png", label=label),
     ]
