@@ -114,13 +114,15 @@ def test_pymunk_trial_is_finite_and_deterministic() -> None:
     assert (a.trajectory == b.trajectory).all()
 
 
-def test_fitness_truth_is_the_finest_agreeing_pair() -> None:
-    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify
+def test_fitness_truth_needs_the_finest_pair_to_agree() -> None:
+    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify, coarse_only
 
     assert classify([0.5, 0.6, 0.6 + AGREE / 2]) == (0.6 + AGREE / 2, TRUTH_STEPS[2])
-    assert classify([0.5, 0.5 + AGREE / 2, 0.7]) == (0.5 + AGREE / 2, TRUTH_STEPS[1])
-    value, step = classify([0.5, 0.6, 0.7])
-    assert math.isnan(value) and math.isnan(step)  # chaotic
+    for values in ([0.5, 0.5 + AGREE / 2, 0.7], [0.5, 0.6, 0.7]):
+        value, step = classify(values)
+        assert math.isnan(value) and math.isnan(step)  # chaotic
+    assert coarse_only([0.5, 0.5 + AGREE / 2, 0.7])
+    assert not coarse_only([0.5, 0.6, 0.7]) and not coarse_only([0.5, 0.6, 0.6])
 
 
 @pytest.mark.slow
@@ -140,8 +142,8 @@ def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
         choice = {r["set"]: r for r in csv.DictReader(f)}
     assert set(choice) == {"all"} and choice["all"]["rule"]
     finest = [g for g in genomes if g["setting"] == "reference h=1/7680"]
-    at_truth_step = [g for g in finest if g["truth_step"] and float(g["truth_step"]) == 1 / 7680]
-    assert at_truth_step and all(float(g["gap"]) == 0.0 for g in at_truth_step)
+    converged = [g for g in finest if g["chaotic"] == "False"]
+    assert converged and all(float(g["gap"]) == 0.0 for g in converged)
     chaotic = {(g["set"], g["index"]) for g in finest if g["chaotic"] == "True"}
     for name in ("quadruped-exp3-random", "caterpillar-random", "all"):
         row = table[(name, "box2d3 2 sub @ 1/120")]

@@ -7,9 +7,10 @@ scored as `morpho evolve` scores it (one trial of the morphology's trial time, f
 the experiment, state sampled every 0.1 s).
 
 Ground truth: the reference engine (RK4, float64) at internal steps h = `TRUTH_STEPS` (1/480,
-1/1920, 1/7680 s; outer step 1/120 s). A genome's truth is the fitness at h/4 for the finest h
-whose fitness at h and at h/4 agree within `AGREE` (1e-3); a genome for which no such pair
-agrees is *chaotic*: it is counted and reported apart, never silently dropped. Truth is cached
+1/1920, 1/7680 s; outer step 1/120 s). A genome's truth is its fitness at 1/7680 s when that
+agrees with the fitness at 1/1920 s within `AGREE` (1e-3); otherwise the genome is *chaotic*:
+counted and reported apart, never silently dropped (those whose 1/480 and 1/1920 s values
+agree while the finest pair does not are counted too, `n_chaotic_coarse_only`). Truth is cached
 as CSV (`truth/<set>.csv`, with a `chaotic` column and the set's fingerprint) and recomputed
 only on request.
 
@@ -57,6 +58,7 @@ __all__ = [
     "GenomeSet",
     "choose_default",
     "classify",
+    "coarse_only",
     "evolved_sets",
     "load_set",
     "load_sets",
@@ -374,6 +376,8 @@ def _score_all(
         out[key]["cpu"][start : start + n] = cpu
         out[key]["blowup"][start : start + n] = blowups
 
+    if not tasks:
+        return out
     if workers <= 1:
         for done, (name, label, t) in enumerate(tasks):
             if progress:
@@ -411,12 +415,19 @@ def reference_config(h: float) -> Config:
 
 def classify(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -> tuple[float, float]:
     """(truth, its step [s]) from the fitness at `steps` (coarse to fine, each a quarter of the
-    last): the value at h/4 for the finest h whose values at h and h/4 agree within `AGREE`;
-    (NaN, NaN) when no pair agrees (chaotic)."""
-    for i in range(len(steps) - 2, -1, -1):
-        if abs(values[i] - values[i + 1]) <= AGREE:
-            return float(values[i + 1]), float(steps[i + 1])
+    last): the value at the finest step when it agrees with the value at 4x that step within
+    `AGREE`; (NaN, NaN) otherwise (chaotic). A coarser pair that agrees does not make a truth
+    when the finest pair disagrees: measured, such genomes differ by up to 1.0 between 1/1920
+    and 1/7680 s (`coarse_only` counts them)."""
+    if abs(values[-2] - values[-1]) <= AGREE:
+        return float(values[-1]), float(steps[-1])
     return math.nan, math.nan
+
+
+def coarse_only(values: Sequence[float]) -> bool:
+    """Whether some coarser pair of `values` agrees within `AGREE` while the finest does not."""
+    pairs = [abs(a - b) <= AGREE for a, b in zip(values[:-1], values[1:], strict=False)]
+    return not pairs[-1] and any(pairs[:-1])
 
 
 def _truth_columns(h: float) -> tuple[str, str]:
@@ -437,7 +448,20 @@ def _read_truth(path: Path, gset: GenomeSet) -> list[dict] | None:
         rows = list(csv.DictReader(f))
     if len(rows) < len(gset.genomes) or any(r["set_fingerprint"] != gset.fingerprint for r in rows):
         return None
-    return [_typed(r) for r in rows[: len(gset.genomes)]]
+    out = [_typed(r) for r in rows[: len(gset.genomes)]]
+    for row in out:  # the rule lives here, not in the cache
+        row.update(_classified([row[_truth_columns(h)[0]] for h in TRUTH_STEPS]))
+    return out
+
+
+def _classified(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -> dict[str, Any]:
+    value, step = classify(values, steps)
+    return {
+        "truth": value,
+        "truth_step": step,
+        "chaotic": not math.isfinite(value),
+        "coarse_only": coarse_only(values),
+    }
 
 
 def _typed(row: dict[str, str]) -> dict[str, Any]:
@@ -447,7 +471,7 @@ def _typed(row: dict[str, str]) -> dict[str, Any]:
             out[k] = v
         elif k in ("index",):
             out[k] = int(v)
-        elif k == "chaotic":
+        elif k in ("chaotic", "coarse_only"):
             out[k] = v == "True"
         else:
             out[k] = float(v) if v != "" else math.nan
@@ -482,16 +506,13 @@ def truth(
         rows = []
         for i in range(len(gset.genomes)):
             values = [float(scored[(gset.name, c.label)]["fitness"][i]) for c in configs]
-            value, step = classify(values, steps)
             row: dict[str, Any] = {"set": gset.name, "index": i}
             for h, c, v in zip(steps, configs, values, strict=True):
                 f_col, cpu_col = _truth_columns(h)
                 row[f_col] = v
                 row[cpu_col] = float(scored[(gset.name, c.label)]["cpu"][i])
             row.update(
-                truth=value,
-                truth_step=step,
-                chaotic=not math.isfinite(value),
+                **_classified(values, steps),
                 blowup=scored[(gset.name, configs[-1].label)]["blowup"][i],
                 set_fingerprint=gset.fingerprint,
             )
@@ -620,6 +641,7 @@ def table(
                         "truth_step": rows[i]["truth_step"],
                         "gap": float(fitness[i] - truth_values[i]),
                         "chaotic": bool(rows[i]["chaotic"]),
+                        "coarse_only": bool(rows[i].get("coarse_only", False)),
                         "cpu_s": float(cpu[i]),
                         "blowup": blowup[i],
                     }
@@ -647,6 +669,7 @@ def table(
                 "dt": numerics.dt,
                 "knob": label.split(" @ ")[0],
                 **summarise(gaps, cpu, sum(r["chaotic"] for r in mine)),
+                "n_chaotic_coarse_only": sum(r["coarse_only"] for r in mine),
                 "blowups": sum(1 for r in mine if r["blowup"]),
             }
             row["is_default"] = label == default
