@@ -4,6 +4,7 @@ columns and PNGs, no timing assertions) and the skipping that the speed benchmar
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 
 import pytest
@@ -131,11 +132,12 @@ def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
     the reference at the truth step is the truth, chaotic genomes are counted and left out of
     the statistics, and a finer Box2D 3.1 step shrinks the median gap (measured: 0.0073 at
     1/60 s, 0.0031 at 1/240 s)."""
-    result = runner.invoke(app, ["bench", "fitness", "--quick", "--quiet", "--out", str(tmp_path)])
+    args = ["--quick", "--quiet", "--out", str(tmp_path), "--cache", str(tmp_path / "cache")]
+    result = runner.invoke(app, ["bench", "fitness", *args])
     assert result.exit_code == 0, result.output
     with (tmp_path / "fitness.csv").open() as f:
         table = {(r["set"], r["setting"]): r for r in csv.DictReader(f)}
-    with (tmp_path / "fitness_genomes.csv").open() as f:
+    with gzip.open(tmp_path / "fitness_genomes.csv.gz", "rt") as f:
         genomes = list(csv.DictReader(f))
     assert (tmp_path / "fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with (tmp_path / "fitness_default.csv").open() as f:

@@ -81,6 +81,8 @@ AGREE = 1e-3
 REFERENCE_DT = 1 / 120
 #: Issue 11's goal for the default, on non-chaotic genomes: median |gap|, p90 |gap|, share > 0.1.
 GOAL = {"median": 0.005, "p90": 0.02, "share_gt_0.1": 0.01}
+#: Where the per-set scores of the sweep are kept (by code fingerprint), from the working folder.
+CACHE = Path("runs/bench-fitness-cache")
 #: Genomes per task of the worker pool (a batch for the reference, one by one for the others).
 CHUNK = 10
 
@@ -790,6 +792,17 @@ def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") ->
     return save_figure(fig, path)
 
 
+def _write_gzip_csv(path: Path, rows: list[dict]) -> Path:
+    """`write_csv`, gzip-compressed (no time stamp, so the same rows give the same bytes)."""
+    import gzip
+
+    from .._files import atomic_write, csv_text
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, gzip.compress(csv_text(rows).encode(), mtime=0))
+    return path
+
+
 def code_fingerprint() -> str:
     """12 hex digits of SHA-256 over the sources that determine a trial's fitness (engines,
     scene, oscillator, trial, fitness, evaluation) and the engines' binding versions."""
@@ -819,8 +832,8 @@ def _scores_of_set(
     cache_folder: Path,
 ) -> dict[tuple[str, str], dict[str, np.ndarray]]:
     """Scores of one set on every setting. Kept in cache_folder/<set>.json, so that a run
-    that was stopped continues where it stopped when re-run with the same --out; a cache of
-    other genomes, trial time or code (`code_fingerprint`) is ignored."""
+    that was stopped continues where it stopped when re-run; a cache of other genomes, trial
+    time or code (`code_fingerprint`) is ignored."""
     from .._files import atomic_write
 
     key = {"set": gset.fingerprint, "trial_time": trial_time, "code": code_fingerprint()}
@@ -864,11 +877,13 @@ def run(
     recompute_truth: bool = False,
     workers: int = 2,
     label: str = "",
+    cache: Path = CACHE,
     progress: Progress = None,
 ) -> list[Path]:
     """Run the benchmark on the sets of data/sets; write fitness<label>.csv (the table),
     fitness<label>_default.csv (`choose_default` on the pools "all", "random", "evolved"),
-    fitness<label>_genomes.csv (every genome x setting) and fitness<label>.png into `out`.
+    fitness<label>_genomes.csv.gz (every genome x setting) and fitness<label>.png into `out`;
+    per-set scores are kept in cache/<code fingerprint>/ (a stopped run continues from them).
 
     `quick`: the first `QUICK_GENOMES` genomes of `QUICK_SETS`, `QUICK_TRIAL_TIME` s trials,
     four settings, truth computed afresh (never cached). `limit`: genomes per set."""
@@ -894,13 +909,13 @@ def run(
     scored: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     for gset in chosen:
         scored.update(
-            _scores_of_set(gset, configs, trial_time, workers, progress, out / f"{stem}_scores")
+            _scores_of_set(gset, configs, trial_time, workers, progress, cache / code_fingerprint())
         )
     summary, per_genome = table(chosen, truths, scored, configs)
     pools = [p for p in ("all", "random", "evolved") if any(r["set"] == p for r in summary)]
     return [
         write_csv(out / f"{stem}.csv", summary),
         write_csv(out / f"{stem}_default.csv", [choose_default(summary, p) for p in pools]),
-        write_csv(out / f"{stem}_genomes.csv", per_genome),
+        _write_gzip_csv(out / f"{stem}_genomes.csv.gz", per_genome),
         plot(summary, out / f"{stem}.png", label=label),
     ]

@@ -149,6 +149,10 @@ def fitness(
     data: Annotated[
         Path, typer.Option(help="Folder of the genome sets (sets/) and cached truth (truth/).")
     ] = fitness_bench.DATA,
+    cache: Annotated[
+        Path,
+        typer.Option(help="Folder of per-set scores: a stopped run continues from them."),
+    ] = fitness_bench.CACHE,
     make_sets: Annotated[
         bool,
         typer.Option(
@@ -164,8 +168,9 @@ def fitness(
     """Fitness work-precision on the real task: every engine setting against the converged
     reference, over random and evolved genomes (chaotic genomes counted apart).
 
-    Writes fitness.csv (the table), fitness_genomes.csv (every genome and setting) and
-    fitness.png; truth is read from DATA/truth/ (computed and cached there when missing).
+    Writes fitness.csv (the table), fitness_default.csv (issue 11's rule for the default),
+    fitness_genomes.csv.gz (every genome and setting) and fitness.png; truth is read from
+    DATA/truth/ (computed and cached there when missing), per-set scores kept in --cache.
 
     Example: morpho bench fitness --quick --out /tmp/bench
     """
@@ -185,6 +190,7 @@ def fitness(
         recompute_truth=recompute_truth,
         workers=workers,
         label=label,
+        cache=cache,
         **options,
     )
 
