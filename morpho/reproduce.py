@@ -39,7 +39,14 @@ from .render.pictures import film_strip
 from .report import write_run
 from .trial import TrialSettings, record_trial
 
-__all__ = ["PAPER", "ReproduceSettings", "reproduce"]
+__all__ = [
+    "PAPER",
+    "PAPER_SIZE",
+    "ReproduceSettings",
+    "fitness_figure",
+    "reproduce",
+    "size_warning",
+]
 
 #: What the paper reports for each experiment (section 3.4).
 PAPER = {
@@ -50,6 +57,8 @@ PAPER = {
 }
 TOLERANCE_3 = 0.05  # |final mean - 0.97| allowed for "about 0.97"
 TOLERANCE_4 = 0.10  # |final mean - 0.6| allowed for "near 0.6"
+#: The paper's run size (Table 3): generations, population, trial time [s].
+PAPER_SIZE = {"generations": 100, "population": 100, "trial_time": 100.0}
 
 
 @dataclass(frozen=True)
@@ -140,7 +149,8 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     return summary
 
 
-def _plot_fitness(exp: int, runs: list[dict], path: Path) -> None:
+def fitness_figure(exp: int, runs: list[dict]) -> Any:
+    """The population's mean fitness per generation, mean over seeds with the min-max band."""
     plt = pyplot()
     mean = np.array([r["mean"] for r in runs])
     best = np.array([r["best"] for r in runs])
@@ -150,13 +160,14 @@ def _plot_fitness(exp: int, runs: list[dict], path: Path) -> None:
     ax.plot(g, mean.mean(0), color="C0", lw=2, label="average fitness (mean over seeds)")
     ax.plot(g, best.mean(0), color="C3", lw=1, ls="--", label="best fitness (mean over seeds)")
     ax.set_xlabel("generation")
+    ax.xaxis.get_major_locator().set_params(integer=True)  # no generation 0.5
     ax.set_ylabel(" × ".join(EXPERIMENTS[exp].fitness))
     ax.set_ylim(0, 1.02)
     ax.set_title(f"experiment {exp}: {len(runs)} seeds")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
-    save_figure(fig, path)
+    return fig
 
 
 def _plot_behaviours(dist: dict[int, collections.Counter], path: Path) -> None:
@@ -187,6 +198,25 @@ def _typical(runs: list[dict]) -> tuple[str, int, int]:
     label = collections.Counter(p[1] for p in top).most_common(1)[0][0]
     f, c, i, j = next(p for p in pool if p[1] == label)
     return label, i, j
+
+
+def size_warning(settings: ReproduceSettings) -> str | None:
+    """A warning when the runs are smaller than the paper's (Table 3) or there is one seed,
+    naming what is smaller; None at the paper's size with several seeds."""
+    small = [
+        f"{name.replace('_', ' ')} {value:g} (paper {PAPER_SIZE[name]:g})"
+        for name in PAPER_SIZE
+        if (value := getattr(settings, name)) is not None and value < PAPER_SIZE[name]
+    ]
+    if settings.seeds < 2:
+        small.append("1 seed (no spread across seeds)")
+    if not small:
+        return None
+    return (
+        "**Warning: far below the paper's size** — " + ", ".join(small) + ". The fitness "
+        "figures and the agreement verdicts below show that the pipeline runs; they are no "
+        "evidence for or against the paper."
+    )
 
 
 def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
@@ -253,19 +283,26 @@ def reproduce(
         f"{settings.population or 'Table 3 (100)'}, trial time "
         f"{settings.trial_time or 'Table 3 (100 s)'}. Run folders: `expN/seedS/`.",
         "",
+    ]
+    warning = size_warning(settings)
+    if warning:
+        lines += [warning, ""]
+    lines += [
         "## Average fitness (Figs 5, 6, 8, 10)",
         "",
     ]
     for e in settings.experiments:
-        _plot_fitness(e, by_exp[e], out / f"fitness_exp{e}.png")
+        save_figure(fitness_figure(e, by_exp[e]), out / f"fitness_exp{e}.png")
         lines.append(f"![experiment {e}](fitness_exp{e}.png)")
     lines += ["", "| exp | final average fitness, mean ± sd over seeds | paper |", "|---|---|---|"]
     for e in settings.experiments:
         v = final[e]
-        lines.append(f"| {e} | {v.mean():.3f} ± {v.std():.3f} | {PAPER[e]['final_mean']} |")
+        spread = f" ± {v.std():.3f}" if len(v) > 1 else " (one seed)"
+        lines.append(f"| {e} | {v.mean():.3f}{spread} | {PAPER[e]['final_mean']} |")
     checks = _verdicts(final)
     lines += ["", "| claim | paper | morpho | agrees |", "|---|---|---|---|"]
-    lines += [f"| {c} | {p} | {m} | {'yes' if ok else '**no**'} |" for c, p, m, ok in checks]
+    small = " (too small a run to tell)" if warning else ""
+    lines += [f"| {c} | {p} | {m} | {'yes' if ok else '**no**'}{small} |" for c, p, m, ok in checks]
 
     _plot_behaviours(dist, out / "behaviours.png")
     lines += [
@@ -299,7 +336,7 @@ def reproduce(
         )
         lines.append(
             f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "
-            f"{'yes' if typical_ok[e] else '**no**'} |"
+            f"{'yes' if typical_ok[e] else '**no**'}{small} |"
         )
     lines.append("")
     lines += [

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 from PIL import Image
 from typer.testing import CliRunner
 
@@ -59,3 +60,13 @@ def test_muscle_colours_follow_strain():
     lo, mid, hi = (tuple(c) for c in pictures.MUSCLE_COLOURS)
     c = pictures.muscle_colours([-1.0, 0.0, 1.0]).round().astype(int)
     assert [tuple(r) for r in c] == [lo, mid, hi]
+
+
+def test_film_strip_has_a_muscle_colour_legend(quadruped, tmp_path):
+    out = tmp_path / "strip.png"
+    pictures.film_strip(quadruped, None, out, frames=4, trial_time=0.5)
+    with Image.open(out) as img:
+        pixels = np.asarray(img.convert("RGB")).astype(int)
+    legend = pixels[-int(0.12 * len(pixels)) :]  # the band under the panels
+    for colour in (pictures.MUSCLE_COLOURS[0], pictures.MUSCLE_COLOURS[2]):
+        assert (np.abs(legend - np.array(colour)).max(axis=-1) <= 10).sum() > 20, colour

@@ -206,3 +206,52 @@ def test_reference_toggle(page, browser):
         assert (plain == with_ref).all(), ref["note"]
         pytest.skip(f"reference overlay not available: {ref['note']}")
     assert is_colour(with_ref, player.REFERENCE_COLOUR).sum() > 20
+
+
+def press(browser: Browser, session: str, key: str, code: str, key_code: int) -> None:
+    """A real key press (keyDown + keyUp) through the DevTools input domain."""
+    text = key if len(key) == 1 else ""
+    for kind in ("keyDown", "keyUp"):
+        browser.call(
+            "Input.dispatchKeyEvent",
+            session,
+            type=kind,
+            key=key,
+            code=code,
+            windowsVirtualKeyCode=key_code,
+            **({"text": text} if kind == "keyDown" and text else {}),
+        )
+
+
+def test_keyboard_steps_plays_and_changes_speed(page, browser):
+    path, _ = page
+    session = browser.open(f"{path.as_uri()}#frame=10")
+    browser.wait_for(session, shown(10))
+    press(browser, session, "ArrowRight", "ArrowRight", 39)
+    browser.wait_for(session, shown(11))
+    press(browser, session, "ArrowLeft", "ArrowLeft", 37)
+    press(browser, session, "ArrowLeft", "ArrowLeft", 37)
+    browser.wait_for(session, shown(9))
+    press(browser, session, "+", "Equal", 187)
+    assert browser.wait_for(session, "window.morpho.state.speed === 2 && 'ok'") == "ok"
+    press(browser, session, "-", "Minus", 189)
+    press(browser, session, "-", "Minus", 189)
+    assert browser.wait_for(session, "window.morpho.state.speed === 0.5 && 'ok'") == "ok"
+    press(browser, session, " ", "Space", 32)
+    assert browser.wait_for(session, "window.morpho.state.playing && 'ok'") == "ok"
+    press(browser, session, " ", "Space", 32)
+    assert browser.wait_for(session, "!window.morpho.state.playing && 'ok'") == "ok"
+
+
+def test_legend_and_metre_scale_are_drawn(page, browser):
+    path, data = page
+    img = browser.screenshot(f"{path.as_uri()}#frame=0", shown(0))
+    width = data["view"]["width"]
+    bar = img[13, width - 10 - 120 : width - 10]  # the muscle-colour bar, top right
+    lo, hi = (np.array(c) for c in (pictures.MUSCLE_COLOURS[0], pictures.MUSCLE_COLOURS[2]))
+    assert np.abs(bar[1] - lo).max() <= COLOUR_TOLERANCE
+    assert np.abs(bar[-2] - hi).max() <= COLOUR_TOLERANCE
+    metres = next(m for m in (10, 5, 2, 1, 0.5, 0.2, 0.1) if m * data["view"]["scale"] <= width / 4)
+    length = round(metres * data["view"]["scale"])
+    scale_row = img[48, width - 10 - length + 3 : width - 10 - 3]
+    assert (scale_row.max(axis=-1) < 80).all(), "no metre scale under the legend"

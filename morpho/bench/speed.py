@@ -322,20 +322,30 @@ def experiment_savings(
     ]
 
 
-def plot(rows: list[dict], path: Path) -> Path:
+def figure(rows: list[dict]) -> Any:
     """Bar chart of us per step (bare step, advance, trial) per engine setting."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8, 4.4), layout="constrained")
     x = np.arange(len(rows))
     for i, key in enumerate(("bare_step_us", "advance_us", "trial_us")):
         values = [r[key] for r in rows]
         err = [[r[key] - r[f"{key}_min"] for r in rows], [r[f"{key}_max"] - r[key] for r in rows]]
         ax.bar(x + (i - 1) * 0.27, values, 0.27, yerr=err, label=key.removesuffix("_us"))
     ax.set_xticks(x, [r["config"] for r in rows], rotation=30, ha="right")
-    ax.set_ylabel("µs per simulated step (1/60 s unless labelled)")
-    ax.set_title(f"walking quadruped, one core (load {rows[0]['load_1min']})")
+    ax.set_yscale("log")  # the reference engine costs ~100x a Box2D step
+    ax.set_ylabel("µs per simulated step")  # short: a longer label ran off the figure
+    ax.set_title(
+        f"walking quadruped, one core (load {rows[0]['load_1min']}); "
+        "steps of 1/60 s unless labelled",
+        fontsize=10,
+    )
     ax.legend()
-    return save_figure(fig, path)
+    return fig
+
+
+def plot(rows: list[dict], path: Path) -> Path:
+    """`figure(rows)` saved as PNG."""
+    return save_figure(figure(rows), path)
 
 
 #: The GA figures are measured for morpho's default settings (the setting `morpho bench

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import signal
 import sys
 from dataclasses import replace
@@ -160,7 +159,7 @@ def evolve(
     ] = None,
     render: Annotated[
         bool,
-        typer.Option(help="Also render the champion: champion.gif, champion.html (and .mp4)."),
+        typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4."),
     ] = False,
     quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
 ) -> None:
@@ -251,7 +250,7 @@ def evolve(
     write_run(result, out, info)
     formats: tuple[str, ...] = ("strip",)
     if render:
-        formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
+        formats += ("gif", "html", "mp4")
     render_run(out, formats)
     last = result.history[-1]
     typer.echo(

@@ -2,26 +2,31 @@
 
 from __future__ import annotations
 
-import inspect
-import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from .. import render as rendering
-from ..errors import DependencyMissing
+from ..render import video
+from ..trial import TrialSettings
 from ._common import (
+    DtOpt,
+    EngineOpt,
     ExperimentOpt,
     GenomeOpt,
     MorphologyArg,
     TrialTimeOpt,
     UserError,
     check_out_file,
-    given,
     guard,
     load,
+    progress_bar,
     read_genome,
+    trial_settings,
 )
 
 __all__ = ["register"]
@@ -50,6 +55,43 @@ def show(
     typer.echo(f"wrote {out}")
 
 
+def _shown(value: object) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def _settings_for(
+    base: TrialSettings,
+    origin: str,
+    engine: str | None,
+    dt: float | None,
+    trial_time: float | None,
+    file_time: float,
+) -> TrialSettings:
+    """`base` (the settings a run evolved with, or the defaults) with the options given; a
+    warning on stderr for each that differs from the run's (`origin` names the run, "" when
+    there is none). `file_time` [s] is the morphology file's trial time."""
+    wanted = trial_settings(engine, dt, trial_time)
+    run_time = base.trial_time or file_time
+    settings = replace(
+        base,
+        engine=wanted.engine if engine is not None else base.engine,
+        numerics=replace(base.numerics, dt=wanted.numerics.dt) if dt is not None else base.numerics,
+        trial_time=trial_time if trial_time is not None else run_time,
+    )
+    for name, mine, theirs in (
+        ("engine", settings.engine, base.engine),
+        ("dt", settings.numerics.dt, base.numerics.dt),
+        ("trial-time", settings.trial_time, run_time),
+    ):
+        if origin and mine != theirs:
+            typer.echo(
+                f"warning: rendering with --{name} {_shown(mine)}; {origin} evolved with "
+                f"{_shown(theirs)}: the champion may move differently from the run's",
+                err=True,
+            )
+    return settings
+
+
 def render(
     target: Annotated[
         str, typer.Argument(help="A run folder, or a morphology file (or bundled name).")
@@ -57,13 +99,15 @@ def render(
     genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
     trial_time: TrialTimeOpt = None,
+    engine: EngineOpt = None,
+    dt: DtOpt = None,
     out: OutOpt = None,
     fmt: Annotated[
         str | None,
         typer.Option(
             "--format",
             "-f",
-            help="gif, mp4 (needs ffmpeg), html (player) or strip (film-strip PNG); "
+            help="gif, mp4, html (player) or strip (film-strip PNG); "
             "default: from --out's suffix, or every format when --out is not given.",
         ),
     ] = None,
@@ -71,15 +115,19 @@ def render(
         float | None,
         typer.Option(
             min=0.01,
-            help="Playback speed of GIF/MP4 (default "
-            f"{inspect.signature(rendering.render_run).parameters['speed'].default:g}).",
+            help="Playback speed of GIF/MP4 (default: real time up to "
+            f"{video.TARGET_DURATION:g} s, else the smallest whole speed-up that fits the "
+            f"trial into {video.TARGET_DURATION:g} s).",
         ),
     ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
-    """Render a trial: animated GIF (MP4 with ffmpeg), film strip, HTML player.
+    """Render a trial: animated GIF and MP4, film strip, HTML player.
 
     A run folder renders its champion into the folder (champion.gif, champion_strip.png,
-    champion.html, champion.mp4 when ffmpeg is present).
+    champion.html, champion.mp4), with the run's engine, time step and trial time. A genome
+    from a run (--genome RUN/best.json) is replayed with that run's settings too; --engine,
+    --dt and --trial-time change them, with a warning.
 
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
@@ -91,30 +139,51 @@ def render(
         if fmt is None:
             raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
         check_out_file(out, (formats[fmt],))
-    ffmpeg = shutil.which("ffmpeg") is not None
-    chosen = (fmt,) if fmt else ("gif", "strip", "html") + (("mp4",) if ffmpeg else ())
-    if fmt == "mp4" and not ffmpeg:
-        raise DependencyMissing("--format mp4 needs the ffmpeg program, which is not installed")
-    playback = given(speed=speed)
+    chosen = (fmt,) if fmt else tuple(rendering.RUN_FILES)
     run_dir = Path(target)
     if run_dir.is_dir():
-        if genome or experiment or trial_time:
-            raise UserError(
-                "--genome, --experiment and --trial-time apply to a morphology, not a run folder"
-            )
-        if out is None:
-            for f, path in rendering.render_run(run_dir, chosen, **playback).items():
-                typer.echo(f"wrote {path} ({f})")
-            return
-        replay = rendering.load_run(run_dir)
+        if genome or experiment:
+            raise UserError("--genome and --experiment apply to a morphology, not a run folder")
+        base = rendering.run_trial_settings(run_dir)
+        scoring = _settings_for(base, f"run {run_dir}", engine, dt, trial_time, 0.0)
+        replay = rendering.load_run(run_dir, scoring)
+        paths = {f: out or run_dir / rendering.RUN_FILES[f] for f in chosen}
     else:
         robot = load(target, experiment)
-        replay = rendering.Replay.run(robot, read_genome(genome, robot), trial_time=trial_time)
-    stem = Path(target).name.removesuffix(".json")
-    for f in chosen:
-        path = out or Path(f"{stem}{'_strip' if f == 'strip' else ''}{formats[f]}")
-        rendering.render(replay, path, f, **playback)
+        params = read_genome(genome, robot)
+        genome_run = genome.parent if genome and (genome.parent / "run.json").is_file() else None
+        base = rendering.run_trial_settings(genome_run) if genome_run else TrialSettings()
+        origin = f"run {genome_run}" if genome_run else ""
+        file_time = robot.environment.trial_time
+        scoring = _settings_for(base, origin, engine, dt, trial_time, file_time)
+        replay = rendering.Replay.run(robot, params, scoring=scoring)
+        stem = Path(target).name.removesuffix(".json")
+        paths = {
+            f: out or Path(f"{stem}{'_strip' if f == 'strip' else ''}{formats[f]}") for f in chosen
+        }
+    with _progress(quiet) as progress:
+        for f, path in paths.items():
+            task = progress.add_task(path.name, total=None) if progress else None
+
+            def report(done: int, total: int, task=task) -> None:
+                if progress:
+                    progress.update(task, completed=done, total=total)
+
+            rendering.render(replay, path, f, speed=speed, progress=report)
+            if progress and progress.tasks[-1].total is None:  # no frames: strip or player
+                progress.update(task, total=1, completed=1)
+    for f, path in paths.items():
         typer.echo(f"wrote {path} ({f})")
+
+
+@contextmanager
+def _progress(quiet: bool) -> Iterator[Any]:
+    """A progress bar of frames per output file (None when quiet)."""
+    if quiet:
+        yield None
+        return
+    with progress_bar("{task.description}") as progress:
+        yield progress
 
 
 def register(app: typer.Typer) -> None:

@@ -9,28 +9,54 @@ imported only when something is drawn.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from .. import behaviour
 from ..errors import SettingsError
 from . import pictures, player, video
-from .replay import Replay, View, load_run
+from .replay import Replay, View, load_run, run_trial_settings
 
-__all__ = ["FORMATS", "Replay", "View", "load_run", "render", "render_run"]
+__all__ = [
+    "FORMATS",
+    "RUN_FILES",
+    "Replay",
+    "View",
+    "load_run",
+    "render",
+    "render_run",
+    "run_trial_settings",
+]
 
 #: Output formats of `render`, with their file suffix.
 FORMATS = {"gif": ".gif", "mp4": ".mp4", "html": ".html", "strip": ".png"}
+#: The file `render_run` writes for each format.
+RUN_FILES = {
+    "gif": "champion.gif",
+    "mp4": "champion.mp4",
+    "html": "champion.html",
+    "strip": "champion_strip.png",
+}
 
 
 def render(
-    replay: Replay, path: Path, fmt: str, *, speed: float = 1.0, reference: bool = True
+    replay: Replay,
+    path: Path,
+    fmt: str,
+    *,
+    speed: float | None = None,
+    reference: bool = True,
+    progress: video.Progress | None = None,
 ) -> Path:
-    """Write `replay` in format `fmt` (a key of `FORMATS`) to `path`; return the path."""
+    """Write `replay` in format `fmt` (a key of `FORMATS`) to `path`; return the path.
+
+    GIF and MP4 play at `speed` x real time (None: `video.playback_speed`, about
+    `video.TARGET_DURATION` seconds long) and report each frame to `progress(done, total)`."""
     path = Path(path)
     if fmt == "gif":
-        video.gif(replay, path, speed=speed)
+        video.gif(replay, path, speed=speed, progress=progress)
     elif fmt == "mp4":
-        video.mp4(replay, path, speed=speed)
+        video.mp4(replay, path, speed=speed, progress=progress)
     elif fmt == "strip":
         label = behaviour.classify(behaviour.describe(replay.morphology, replay.trial))
         pictures.film_strip(
@@ -48,16 +74,19 @@ def render(
 
 
 def render_run(
-    run_dir: Path, formats: tuple[str, ...] = ("gif", "strip", "html"), *, speed: float = 1.0
+    run_dir: Path,
+    formats: tuple[str, ...] = ("gif", "strip", "html", "mp4"),
+    *,
+    speed: float | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
 ) -> dict[str, Path]:
-    """Render a run folder's champion into the folder as champion.gif / champion.mp4 /
-    champion.html / champion_strip.png; return format -> path."""
+    """Render a run folder's champion into the folder (`RUN_FILES`), re-simulated with the
+    run's trial settings; return format -> path. `progress(format, done, total)` is called
+    per frame of an animation."""
     run_dir = Path(run_dir)
     replay = load_run(run_dir)
-    names = {
-        "gif": "champion.gif",
-        "mp4": "champion.mp4",
-        "html": "champion.html",
-        "strip": "champion_strip.png",
-    }
-    return {f: render(replay, run_dir / names[f], f, speed=speed) for f in formats}
+    out = {}
+    for f in formats:
+        report = (lambda done, total, f=f: progress(f, done, total)) if progress else None
+        out[f] = render(replay, run_dir / RUN_FILES[f], f, speed=speed, progress=report)
+    return out

@@ -256,8 +256,50 @@ def film_strip(
         ax.set_xticks([])
         ax.set_title(f"t={times[i]:.1f} s\nx={cx:.2f} m", fontsize=8)
     axes[0][0].set_ylabel("y [m]")
+    _scale_bar(axes[0][0], w.width)
+    fig.legend(
+        handles=_legend_handles(),
+        loc="lower center",
+        ncol=5,
+        fontsize=7,
+        frameon=False,
+        bbox_to_anchor=(0.5, 0.0),
+    )
     if title:
         fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.09, 1, 1))
     save_figure(fig, path)
     return trial
+
+
+def _legend_handles() -> list:
+    """Legend entries of the drawing conventions: springs, the muscle colours, the COM."""
+    from matplotlib.lines import Line2D
+
+    lo, mid, hi = (_rgb(c) for c in MUSCLE_COLOURS)
+    return [
+        Line2D([], [], color=_rgb(SPRING_COLOUR), lw=1, label="spring"),
+        Line2D([], [], color=lo, lw=3, label=f"muscle shorter ({-STRAIN_SCALE:.0%})"),
+        Line2D([], [], color=mid, lw=3, label="at rest"),
+        Line2D([], [], color=hi, lw=3, label=f"longer (+{STRAIN_SCALE:.0%})"),
+        Line2D([], [], color="black", marker="x", ls="", label="centre of mass"),
+    ]
+
+
+def _scale_bar(ax, window_width: float) -> None:
+    """A metre scale in the lower left of `ax` (the longest round length within a third of the
+    panel's `window_width` [m])."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    metres = next((m for m in (2.0, 1.0, 0.5, 0.2, 0.1) if m <= window_width / 3), 0.05)
+    ax.add_artist(
+        AnchoredSizeBar(
+            ax.transData,
+            metres,
+            f"{metres:g} m",
+            "upper left",
+            frameon=False,
+            size_vertical=0,
+            fontproperties={"size": 7},
+        )
+    )

@@ -18,7 +18,7 @@ from ..morphology import Morphology, from_data
 from ..scene import Scene, build_scene
 from ..trial import TrialResult, TrialSettings, record_trial, run_trial
 
-__all__ = ["Replay", "View", "load_run"]
+__all__ = ["Replay", "View", "load_run", "run_trial_settings"]
 
 
 @dataclass(frozen=True)
@@ -72,9 +72,23 @@ class Replay:
         return out
 
 
-def load_run(run_dir: Path) -> Replay:
+def run_trial_settings(run_dir: Path) -> TrialSettings:
+    """The trial settings a run evolved with (engine, numerics, trial time, sampling), from its
+    run.json; InputError naming the file if it has none or they do not read."""
+    path = Path(run_dir) / "run.json"
+    try:
+        return TrialSettings.from_json(json.loads(path.read_text())["trial"])
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file (not a morpho run folder)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"{path}: cannot read it ({e})") from None
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{path}: $.trial: not the trial settings of a run ({e})") from None
+
+
+def load_run(run_dir: Path, scoring: TrialSettings | None = None) -> Replay:
     """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
-    settings (engine, numerics, trial time, sampling)."""
+    settings (engine, numerics, trial time, sampling), or with `scoring` when given."""
     run_dir = Path(run_dir)
     try:
         run = json.loads((run_dir / "run.json").read_text())
@@ -87,7 +101,7 @@ def load_run(run_dir: Path) -> Replay:
     try:
         morphology = from_data(run["morphology"], str(run_dir / "run.json"))
         params = Parameters.from_json(best["parameters"]).check(morphology)
-        scoring = TrialSettings.from_json(run["trial"])
+        scoring = scoring or TrialSettings.from_json(run["trial"])
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{run_dir}: not a morpho run folder ({e})") from None
     title = f"{morphology.name}, run {run_dir.name}, generation {best.get('generation')}"
