@@ -22,12 +22,16 @@ def bundled_morphologies() -> dict[str, Path]:
 
 def resolve(name_or_path: str | Path) -> Path:
     """An existing file as given, else the bundled morphology of that name (with or without
-    `.json`, with or without a leading folder such as `morphologies/`)."""
+    `.json`). A path with a folder part (`robot/quadruped.json`) is only ever that file: a typo
+    in the folder is "no such file", never silently the bundled robot."""
     path = Path(name_or_path)
     if path.exists():
         return path
     bundled = bundled_morphologies()
     stem = path.name.removesuffix(".json")
+    if len(path.parts) > 1:
+        hint = f" (the bundled one is plain {stem!r})" if stem in bundled else ""
+        raise MorphologyError(str(name_or_path), [Problem(path="", message="no such file" + hint)])
     if stem in bundled:
         return bundled[stem]
     hint = f"no such file, and no bundled morphology named {stem!r} (bundled: {', '.join(bundled)})"

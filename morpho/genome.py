@@ -3,10 +3,14 @@
 The chromosome is laid out as Table 2 of the paper: phi_1..phi_n, R_1..R_n, k, T, A, keeping only
 the parameters the morphology's `genes` section leaves free (a `null` range fixes a parameter at
 the value in the file). For the quadruped with every gene free this is the paper's 19 loci.
+
+A genome belongs to one robot: the parameters record of a best.json carries the `body_fingerprint`
+of the robot it was evolved on, and `load_parameters` refuses it for another body.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -19,7 +23,14 @@ from ._settings import is_number
 from .errors import InputError, SettingsError
 from .morphology import Morphology, Muscle
 
-__all__ = ["GenomeLayout", "Parameters", "apply", "load_parameters"]
+__all__ = [
+    "GenomeLayout",
+    "Parameters",
+    "apply",
+    "body_fingerprint",
+    "load_parameters",
+    "parameters_record",
+]
 
 
 @dataclass(frozen=True)
@@ -211,6 +222,53 @@ def load_parameters(path: Path, morphology: Morphology) -> Parameters:
     try:
         if not isinstance(data, dict) or "parameters" not in data:
             raise SettingsError("no parameters record")
+        _check_robot(path, data, morphology)
         return Parameters.from_json(data["parameters"]).check(morphology)
     except SettingsError as e:
         raise InputError(f"{path}: not a morpho best.json of this morphology ({e})") from None
+
+
+def body_fingerprint(morphology: Morphology) -> str:
+    """SHA-256 (hex) of a robot's body: its masses (id, position, mass, radius, fixed) and the
+    mass pairs of its springs and muscles, in file order: what a genome's phases and amplitudes
+    refer to. Gene ranges, oscillator, spring constant and environment are left out: the paper's
+    experiments change them on the same body."""
+    body = {
+        "masses": [m.model_dump(mode="json") for m in morphology.masses],
+        "springs": [[s.a, s.b] for s in morphology.springs],
+        "muscles": [[m.a, m.b] for m in morphology.muscles],
+    }
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def parameters_record(params: Parameters, morphology: Morphology) -> dict[str, Any]:
+    """The best.json "parameters" record: `Parameters.to_json` and the robot's fingerprint."""
+    return {**params.to_json(), "robot": body_fingerprint(morphology)}
+
+
+def _describe(morphology: Morphology) -> str:
+    return (
+        f"{morphology.name!r} ({len(morphology.masses)} masses, {len(morphology.springs)} springs, "
+        f"{len(morphology.muscles)} muscles)"
+    )
+
+
+def _check_robot(path: Path, data: dict[str, Any], morphology: Morphology) -> None:
+    """InputError unless the genome in best.json `data` was evolved on `morphology`'s body: its
+    record's "robot" fingerprint, or (a best.json older than the fingerprint) the fingerprint of
+    the morphology stored beside it. A record with neither is only checked for its shape."""
+    stored = data["parameters"].get("robot") if isinstance(data["parameters"], dict) else None
+    origin = None
+    if isinstance(data.get("morphology"), dict):
+        try:
+            origin = Morphology.model_validate(data["morphology"])
+        except ValueError:
+            origin = None
+    if stored is None and origin is not None:
+        stored = body_fingerprint(origin)
+    if stored is not None and stored != body_fingerprint(morphology):
+        other = f"robot {_describe(origin)}" if origin is not None else "another robot"
+        raise InputError(
+            f"{path}: a genome of {other}, not of {_describe(morphology)}; give the robot it "
+            "was evolved on"
+        )

@@ -4,19 +4,27 @@ A morphology is a JSON file validated into frozen pydantic models. Units are SI 
 (m, kg, s, N, N/m, rad); the y axis points up and the floor, when enabled, is the line y = 0.
 
 `loads`/`load` parse and validate; every problem, structural (types, ranges, non-finite numbers)
-or semantic (ids, connectivity, geometry), is reported with its JSON path in a single
-`MorphologyError`.
+or semantic (ids, connectivity, geometry), is reported with its JSON path (and, when parsed from
+text, the line and column of the offending value) in a single `MorphologyError`. Types are
+strict, as the JSON Schema declares them: no string, boolean or float is coerced into a number,
+an id or a flag. A top-level `"$schema"` (an editor's hook) is accepted and ignored; `dumps`
+writes one in a compact layout (one mass, spring or muscle per line).
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
+import re
+import typing
+import unicodedata
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic.fields import FieldInfo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from .errors import MorphologyError
@@ -35,10 +43,12 @@ __all__ = [
     "Muscle",
     "Oscillator",
     "Problem",
+    "SCHEMA_ID",
     "Spring",
     "dumps",
     "load",
     "loads",
+    "name_problem",
     "schema",
 ]
 
@@ -53,10 +63,20 @@ MAX_CONNECTIONS = 20000
 MAX_TRIAL_TIME = 1e6
 #: Largest morphology file read [bytes].
 MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Longest robot name and description [characters] (the name becomes file and folder names
+#: and plot titles).
+MAX_NAME_LENGTH = 100
+MAX_DESCRIPTION_LENGTH = 10000
+#: The `$id` of the morphology JSON Schema, and the `"$schema"` value `dumps` writes.
+SCHEMA_ID = "urn:morpho:morphology-1"
 
 #: A fitness term's name: a key of `morpho.fitness.TERMS`, the only list of them.
 FitnessTerm = Literal[*TERMS]  # type: ignore[valid-type]
-Vec2 = tuple[float, float]
+#: Strict JSON types (no coercion: "0.1", true, "3", "yes" are refused, as the schema says).
+Number = Annotated[float, Field(strict=True)]
+Integer = Annotated[int, Field(strict=True)]
+Flag = Annotated[bool, Field(strict=True)]
+Vec2 = tuple[Number, Number]
 
 
 class _Frozen(BaseModel):
@@ -66,11 +86,13 @@ class _Frozen(BaseModel):
 class Mass(_Frozen):
     """A point mass with a circular contact shape."""
 
-    id: int = Field(description="Identifier used by springs and muscles (the paper numbers 1-10).")
+    id: Integer = Field(
+        description="Identifier used by springs and muscles (the paper numbers 1-10)."
+    )
     position: Vec2 = Field(description="Start position [m], y up.")
-    mass: float = Field(gt=0, description="Mass [kg].")
-    radius: float = Field(default=0.05, gt=0, description="Contact radius with the floor [m].")
-    fixed: bool = Field(
+    mass: Number = Field(gt=0, description="Mass [kg].")
+    radius: Number = Field(default=0.05, gt=0, description="Contact radius with the floor [m].")
+    fixed: Flag = Field(
         default=False, description="Pinned in place (an anchor): it never moves and takes no force."
     )
 
@@ -78,8 +100,8 @@ class Mass(_Frozen):
 class Link(_Frozen):
     """What springs and muscles share: the two masses they join."""
 
-    a: int = Field(description="Id of the first mass.")
-    b: int = Field(description="Id of the second mass.")
+    a: Integer = Field(description="Id of the first mass.")
+    b: Integer = Field(description="Id of the second mass.")
 
 
 class Spring(Link):
@@ -89,8 +111,10 @@ class Spring(Link):
 class Muscle(Link):
     """A spring whose rest length follows eq. 3: L(t) = L0 (1 + R A sin(2 pi t / T - phi))."""
 
-    phase: float = Field(default=0.0, ge=0, le=TWO_PI, description="Phase phi [rad], in [0, 2 pi].")
-    amplitude: float = Field(
+    phase: Number = Field(
+        default=0.0, ge=0, le=TWO_PI, description="Phase phi [rad], in [0, 2 pi]."
+    )
+    amplitude: Number = Field(
         default=0.0, ge=0, le=1, description="Relative amplitude R [-], in [0, 1]."
     )
 
@@ -98,8 +122,8 @@ class Muscle(Link):
 class Oscillator(_Frozen):
     """The body-wide oscillator driving every muscle."""
 
-    amplitude: float = Field(default=0.3, ge=0, le=1, description="Amplitude A [-], in [0, 1].")
-    period: float = Field(
+    amplitude: Number = Field(default=0.3, ge=0, le=1, description="Amplitude A [-], in [0, 1].")
+    period: Number = Field(
         default=6.0, ge=0, description="Period T [s]; 0 switches the oscillator off."
     )
 
@@ -107,9 +131,9 @@ class Oscillator(_Frozen):
 class Floor(_Frozen):
     """The floor, the line y = 0."""
 
-    enabled: bool = Field(default=True, description="Whether the floor exists.")
-    friction: float = Field(default=1.0, ge=0, description="Coulomb friction coefficient [-].")
-    restitution: float = Field(
+    enabled: Flag = Field(default=True, description="Whether the floor exists.")
+    friction: Number = Field(default=1.0, ge=0, description="Coulomb friction coefficient [-].")
+    restitution: Number = Field(
         default=0.0, ge=0, le=1, description="Coefficient of restitution [-], in [0, 1]."
     )
 
@@ -117,10 +141,10 @@ class Floor(_Frozen):
 class Box(_Frozen):
     """An axis-aligned rectangle [x_min, x_max] x [y_min, y_max] in metres."""
 
-    x_min: float
-    x_max: float
-    y_min: float
-    y_max: float
+    x_min: Number
+    x_max: Number
+    y_min: Number
+    y_max: Number
 
     def contains(self, x: float, y: float) -> bool:
         return self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max
@@ -144,7 +168,7 @@ class Environment(_Frozen):
     """World and task: gravity, drag, floor, field, goal, trial time and fitness terms."""
 
     gravity: Vec2 = Field(default=(0.0, -9.81), description="Gravitational acceleration [m/s^2].")
-    drag: float = Field(
+    drag: Number = Field(
         default=0.0,
         ge=0,
         description="Viscous drag coefficient c [N s/m] on each mass: F = -c v.",
@@ -158,7 +182,7 @@ class Environment(_Frozen):
         default_factory=_default_goal,
         description="Goal region [m]; the trial ends when the centre of mass enters it.",
     )
-    trial_time: float = Field(
+    trial_time: Number = Field(
         default=100.0, gt=0, le=MAX_TRIAL_TIME, description="Trial duration [s] (Table 3)."
     )
     fitness: tuple[FitnessTerm, ...] = Field(
@@ -171,8 +195,8 @@ class Environment(_Frozen):
 class GeneRange(_Frozen):
     """Search range [low, high] of one gene."""
 
-    low: float
-    high: float
+    low: Number
+    high: Number
 
 
 class Genes(_Frozen):
@@ -201,16 +225,23 @@ class Genes(_Frozen):
 class Morphology(_Frozen):
     """A spring-mass robot and its world. Rest lengths are the start distances of the masses."""
 
-    name: str = Field(default="robot", description="Short name of the robot.")
-    description: str = Field(default="", description="Free text.")
+    name: str = Field(
+        default="robot",
+        min_length=1,
+        max_length=MAX_NAME_LENGTH,
+        description="Short name of the robot (printable characters).",
+    )
+    description: str = Field(
+        default="", max_length=MAX_DESCRIPTION_LENGTH, description="Free text."
+    )
     masses: Annotated[list[Mass], Field(min_length=1, max_length=MAX_MASSES)]
     springs: Annotated[list[Spring], Field(default_factory=list, max_length=MAX_CONNECTIONS)]
     muscles: Annotated[list[Muscle], Field(default_factory=list, max_length=MAX_CONNECTIONS)]
     oscillator: Oscillator = Field(default_factory=Oscillator)
-    spring_constant: float = Field(
+    spring_constant: Number = Field(
         default=125.0, ge=0, description="k [N/m], shared by every spring and muscle (eq. 1)."
     )
-    damping_ratio: float = Field(
+    damping_ratio: Number = Field(
         default=0.0,
         ge=0,
         description="Axial damping of every spring and muscle as a fraction of critical [-]: "
@@ -218,6 +249,15 @@ class Morphology(_Frozen):
     )
     environment: Environment = Field(default_factory=Environment)
     genes: Genes = Field(default_factory=Genes)
+
+    @field_validator("name", "description")
+    @classmethod
+    def _printable(cls, text: str, info: Any) -> str:
+        allowed = "" if info.field_name == "name" else "\n\t"
+        bad = _unprintable(text, allowed)
+        if bad is not None:
+            raise PydanticCustomError("text", f"contains {bad}: only printable characters")
+        return text
 
     @model_validator(mode="after")
     def _check(self) -> Morphology:
@@ -247,14 +287,42 @@ class Morphology(_Frozen):
         return (x, y)
 
 
+def name_problem(name: str) -> str | None:
+    """What is wrong with `name` as a robot name (None: nothing)."""
+    if not 1 <= len(name) <= MAX_NAME_LENGTH:
+        return f"must be 1 to {MAX_NAME_LENGTH} characters long"
+    bad = _unprintable(name)
+    return None if bad is None else f"contains {bad}: only printable characters"
+
+
+def _unprintable(text: str, allowed: str = "") -> str | None:
+    """A description of the first control or surrogate character of `text` (None if none)."""
+    for ch in text:
+        if ch not in allowed and unicodedata.category(ch) in ("Cc", "Cs"):
+            kind = "a surrogate" if unicodedata.category(ch) == "Cs" else "a control character"
+            return f"{kind} (U+{ord(ch):04X})"
+    return None
+
+
 Loc = tuple[str | int, ...]
 
 
-def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
+def _semantic_problems(
+    m: Morphology, unvalidated_ids: frozenset[int] = frozenset()
+) -> Iterator[tuple[Loc, str]]:
     """Cross-field checks that single-field validation cannot express.
 
-    List entries may be None (an entry that failed structural validation): they are skipped.
+    List entries may be None (an entry that failed structural validation): they are skipped,
+    and links to the ids in `unvalidated_ids` (of such entries) are not reported as dangling.
     """
+    links = len(m.springs) + len(m.muscles)
+    if links > MAX_CONNECTIONS:
+        yield (
+            ("muscles",),
+            f"{len(m.springs)} springs + {len(m.muscles)} muscles = {links} links: at most "
+            f"{MAX_CONNECTIONS} together",
+        )
+        return
     seen: dict[int, int] = {}
     valid_masses = [mass for mass in m.masses if mass is not None]
     for i, mass in enumerate(m.masses):
@@ -312,7 +380,8 @@ def _semantic_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
                 mid = getattr(link, end)
                 if mid not in positions:
                     ok = False
-                    yield (kind, i, end), f"no mass with id {mid}"
+                    if mid not in unvalidated_ids:
+                        yield (kind, i, end), f"no mass with id {mid}"
             if link.a == link.b:
                 yield (kind, i), f"connects mass {link.a} to itself"
                 continue
@@ -363,9 +432,12 @@ class Problem(BaseModel):
     model_config = ConfigDict(frozen=True)
     path: str
     message: str
+    line: int | None = None  # 1-based line and column of the offending value in the file
+    column: int | None = None
 
     def __str__(self) -> str:
-        return f"{self.path}: {self.message}" if self.path else self.message
+        text = f"{self.path}: {self.message}" if self.path else self.message
+        return text if self.line is None else f"{text} (line {self.line}, column {self.column})"
 
 
 def _json_path(loc: Loc) -> str:
@@ -375,16 +447,118 @@ def _json_path(loc: Loc) -> str:
     return path
 
 
-def _problems_from(error: ValidationError) -> list[Problem]:
-    out = []
+#: Words for the units written in the fields' descriptions, for range errors.
+_UNIT_WORDS = {
+    "rad": "radians",
+    "m": "metres",
+    "kg": "kilograms",
+    "s": "seconds",
+    "N/m": "N/m",
+    "-": "dimensionless",
+}
+
+
+def _inner_model(annotation: Any) -> type[BaseModel] | None:
+    """The pydantic model inside an annotation such as `list[Mass]` or `GeneRange | None`."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in typing.get_args(annotation):
+        model = _inner_model(arg)
+        if model is not None:
+            return model
+    return None
+
+
+def _field_at(loc: Loc) -> tuple[type[BaseModel] | None, FieldInfo | None]:
+    """The model holding the value at `loc` (for its sibling keys) and that value's field."""
+    model: type[BaseModel] | None = Morphology
+    info: FieldInfo | None = None
+    for n, part in enumerate(loc):
+        if isinstance(part, int):
+            continue
+        if model is None or part not in model.model_fields:
+            return (model if n == len(loc) - 1 else None), None
+        info = model.model_fields[part]
+        if n < len(loc) - 1:
+            model = _inner_model(info.annotation)
+    return model, info
+
+
+def _number(value: float) -> str:
+    return "2π" if math.isclose(value, TWO_PI) else f"{value:g}"
+
+
+def _range_hint(info: FieldInfo | None) -> str:
+    """'(radians, 0 … 2π)': a field's unit and range, from its description and constraints."""
+    if info is None:
+        return ""
+    bounds = {}
+    for m in info.metadata:  # annotated_types.Ge(ge=0), Lt(lt=1), ...
+        kind = type(m).__name__.lower()
+        if kind in ("ge", "gt", "le", "lt"):
+            bounds[kind] = getattr(m, kind)
+    low = (bounds["ge"], "") if "ge" in bounds else (bounds["gt"], "> ") if "gt" in bounds else None
+    high = (
+        (bounds["le"], "") if "le" in bounds else (bounds["lt"], "< ") if "lt" in bounds else None
+    )
+    if low and high:
+        span = f"{_number(low[0])} … {_number(high[0])}"
+    elif low:
+        span = f"{low[1] or '≥ '}{_number(low[0])}"
+    elif high:
+        span = f"{high[1] or '≤ '}{_number(high[0])}"
+    else:
+        return ""
+    unit = re.search(r"\[([^\]]+)\]", info.description or "")
+    words = _UNIT_WORDS.get(unit.group(1), unit.group(1)) if unit else ""
+    return f" ({words}, {span})" if words else f" ({span})"
+
+
+def _json_kind(value: Any) -> str:
+    """How a JSON value looks, for type errors: 'the string "0.1"', 'true', 'null'."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        return f"the string {json.dumps(value[:40], ensure_ascii=False)}"
+    if isinstance(value, float):
+        return f"the fraction {value!r}"
+    if isinstance(value, dict | list):
+        return "an object" if isinstance(value, dict) else "a list"
+    return repr(value)
+
+
+_RANGE_ERRORS = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+
+
+def _problems_from(error: ValidationError) -> list[tuple[Loc, str]]:
+    """(location, message) of each pydantic error: an unknown key with its likely intended name
+    ("did you mean"), a range error with the field's unit and range."""
+    found: list[tuple[Loc, str, str]] = []
     for e in error.errors(include_url=False):
         # pydantic puts the tagged-union / function-wrapper names into loc; keep only data keys.
         loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
         message = e["msg"]
-        if e["type"] == "extra_forbidden":
+        if e["type"] in ("float_type", "int_type", "bool_type", "string_type"):
+            message += f", not {_json_kind(e['input'])}"
+        found.append((loc, e["type"], message))
+    missing = {loc for loc, kind, _ in found if kind == "missing"}
+    out: list[tuple[Loc, str]] = []
+    dropped: set[Loc] = set()
+    for loc, kind, message in found:
+        if kind == "extra_forbidden":
             message = "unknown field"
-        out.append(Problem(path=_json_path(loc), message=message))
-    return out
+            parent, _ = _field_at(loc)
+            if parent is not None and isinstance(loc[-1], str):
+                near = difflib.get_close_matches(loc[-1], list(parent.model_fields), n=1)
+                if near:
+                    message += f"; did you mean {near[0]!r}?"
+                    dropped.add((*loc[:-1], near[0]))  # its "Field required" says nothing new
+        elif kind in _RANGE_ERRORS:
+            message += _range_hint(_field_at(loc)[1])
+        out.append((loc, message))
+    return [(loc, m) for loc, m in out if not (loc in dropped and loc in missing)]
 
 
 def _reject_constants(token: str) -> float:
@@ -398,6 +572,74 @@ def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
             raise ValueError(f"duplicate key {key!r}")
         out[key] = value
     return out
+
+
+def _line_column(text: str, offset: int) -> tuple[int, int]:
+    """1-based line and column of character `offset` of `text`."""
+    line = text.count("\n", 0, offset) + 1
+    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
+
+
+_WHITESPACE = re.compile(r"[ \t\n\r]*")
+
+
+def _offset_of(text: str, loc: Loc) -> int | None:
+    """Offset in JSON `text` of the value at `loc` (or of the deepest existing part of it)."""
+    decoder = json.JSONDecoder()
+    i = _WHITESPACE.match(text, 0).end()  # type: ignore[union-attr]
+    try:
+        for key in loc:
+            start = i
+            if isinstance(key, str) and text.startswith("{", i):
+                i = _WHITESPACE.match(text, i + 1).end()  # type: ignore[union-attr]
+                while text.startswith('"', i):
+                    name, i = json.decoder.scanstring(text, i + 1)  # type: ignore[attr-defined]
+                    i = _WHITESPACE.match(text, i).end() + 1  # type: ignore[union-attr]
+                    i = _WHITESPACE.match(text, i).end()  # type: ignore[union-attr]
+                    if name == key:
+                        break
+                    i = _WHITESPACE.match(text, decoder.raw_decode(text, i)[1]).end()  # type: ignore[union-attr]
+                    i = _WHITESPACE.match(text, i + 1).end()  # type: ignore[union-attr]
+                else:
+                    return start
+            elif isinstance(key, int) and text.startswith("[", i):
+                i = _WHITESPACE.match(text, i + 1).end()  # type: ignore[union-attr]
+                for _ in range(key):
+                    i = _WHITESPACE.match(text, decoder.raw_decode(text, i)[1]).end()  # type: ignore[union-attr]
+                    if not text.startswith(",", i):
+                        return start
+                    i = _WHITESPACE.match(text, i + 1).end()  # type: ignore[union-attr]
+            else:
+                return start
+    except (ValueError, RecursionError):
+        return None
+    return i
+
+
+#: Problems located in the text at most (each is a scan of the file).
+_MAX_LOCATED = 100
+
+
+def _problems(found: list[tuple[Loc, str]], text: str | None) -> list[Problem]:
+    out = []
+    for n, (loc, message) in enumerate(found):
+        where: dict[str, int] = {}
+        if text is not None and loc and n < _MAX_LOCATED:
+            offset = _offset_of(text, loc)
+            if offset is not None:
+                where["line"], where["column"] = _line_column(text, offset)
+        out.append(Problem(path=_json_path(loc), message=message, **where))
+    return out
+
+
+def _json_error(text: str, e: json.JSONDecodeError) -> str:
+    """A JSONDecodeError as a message, naming a trailing comma (which JSON does not allow)."""
+    before = text[: e.pos].rstrip()
+    if before.endswith(",") and text[e.pos : e.pos + 1] in ("}", "]"):
+        line, column = _line_column(text, len(before) - 1)
+        where = f"(line {line}, column {column})"
+        return f"invalid JSON: a trailing comma before '{text[e.pos]}' {where}"
+    return f"invalid JSON: {e.msg} (line {e.lineno}, column {e.colno})"
 
 
 def loads(text: str | bytes, source: str = "<string>") -> Morphology:
@@ -414,18 +656,17 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
             text, parse_constant=_reject_constants, object_pairs_hook=_no_duplicate_keys
         )
     except json.JSONDecodeError as e:
-        msg = f"invalid JSON: {e.msg} (line {e.lineno}, column {e.colno})"
-        raise MorphologyError(source, [Problem(path="", message=msg)]) from None
+        raise MorphologyError(source, [Problem(path="", message=_json_error(text, e))]) from None
     except (ValueError, RecursionError) as e:
         msg = "invalid JSON: nested too deeply" if isinstance(e, RecursionError) else str(e)
         raise MorphologyError(source, [Problem(path="", message=f"invalid JSON: {msg}")]) from None
-    return from_data(data, source)
+    return _validate(data, source, text)
 
 
-def _salvage(data: Any) -> Morphology | None:
+def _salvage(data: Any) -> tuple[Morphology, frozenset[int]] | None:
     """A best-effort, unvalidated model of structurally broken data, so that the cross-field
     checks can still report their problems: entries that fail validation become None and
-    broken sections take their defaults."""
+    broken sections take their defaults. Also the integer ids of the masses that failed."""
     if not isinstance(data, dict):
         return None
 
@@ -446,24 +687,40 @@ def _salvage(data: Any) -> Morphology | None:
     }
     for key, model in (("environment", Environment), ("genes", Genes)):
         fields[key] = part(model, data.get(key, {})) or model()
-    return Morphology.model_construct(**fields)
+    raw: list[Any] = data["masses"] if isinstance(data.get("masses"), list) else []
+    broken = frozenset(
+        m["id"]
+        for m, ok in zip(raw, fields["masses"], strict=True)
+        if ok is None and isinstance(m, dict) and type(m.get("id")) is int
+    )
+    return Morphology.model_construct(**fields), broken
 
 
 def from_data(data: Any, source: str = "<data>") -> Morphology:
     """Validate already-parsed JSON data."""
+    return _validate(data, source, None)
+
+
+def _validate(data: Any, source: str, text: str | None) -> Morphology:
+    """Validate parsed JSON `data` (from `text`, if given, for line numbers)."""
+    if isinstance(data, dict) and "$schema" in data:
+        if not isinstance(data["$schema"], str):
+            problem = Problem(path="$.$schema", message="must be a string (the schema's URI)")
+            raise MorphologyError(source, _problems([(("$schema",), problem.message)], text))
+        data = {k: v for k, v in data.items() if k != "$schema"}
     try:
         return Morphology.model_validate(data)
     except ValidationError as e:
-        problems = _problems_from(e)
+        found = _problems_from(e)
     except RecursionError:
         raise MorphologyError(source, [Problem(path="", message="nested too deeply")]) from None
     salvaged = _salvage(data)
     if salvaged is not None:
-        known = {p.path for p in problems}
-        for loc, message in _semantic_problems(salvaged):
-            if _json_path(loc) not in known:
-                problems.append(Problem(path=_json_path(loc), message=message))
-    raise MorphologyError(source, problems)
+        known = {loc for loc, _ in found}
+        for loc, message in _semantic_problems(*salvaged):
+            if loc not in known:
+                found.append((loc, message))
+    raise MorphologyError(source, _problems(found, text))
 
 
 def load(path: str | Path) -> Morphology:
@@ -486,14 +743,45 @@ def load(path: str | Path) -> Morphology:
     return loads(raw, source)
 
 
+def compact_json(value: Any, width: int = 100) -> str:
+    """JSON of `value` for hand-editing: a list or object on one line when it fits in `width`
+    columns, else one item per line (so one mass, spring or muscle per line)."""
+
+    def form(value: Any, indent: int, column: int) -> str:
+        flat = json.dumps(value, ensure_ascii=False)
+        if column + len(flat) <= width or not isinstance(value, dict | list) or not value:
+            return flat
+        pad = " " * (indent + 2)
+        if isinstance(value, dict):
+            lines = []
+            for key, item in value.items():
+                head = f"{pad}{json.dumps(key, ensure_ascii=False)}: "
+                lines.append(head + form(item, indent + 2, len(head) + 1))
+        else:
+            lines = [pad + form(item, indent + 2, len(pad) + 1) for item in value]
+        brackets = "{}" if isinstance(value, dict) else "[]"
+        return brackets[0] + "\n" + ",\n".join(lines) + "\n" + " " * indent + brackets[1]
+
+    return form(value, 0, 0) + "\n"
+
+
 def dumps(morphology: Morphology) -> str:
-    """Serialise a morphology to JSON that `loads` reads back to an equal model."""
-    return json.dumps(morphology.model_dump(mode="json"), indent=2) + "\n"
+    """Serialise a morphology to JSON that `loads` reads back to an equal model: every field,
+    with a `"$schema"` for editors, in the `compact_json` layout."""
+    return compact_json({"$schema": SCHEMA_ID, **morphology.model_dump(mode="json")})
 
 
 def schema() -> dict[str, Any]:
-    """The JSON Schema of the morphology format."""
+    """The JSON Schema of the morphology format (shipped as morpho/morphology.schema.json)."""
     s = Morphology.model_json_schema()
-    s["$schema"] = "https://json-schema.org/draft/2020-12/schema"
-    s["title"] = "morpho morphology"
+    s = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": SCHEMA_ID,
+        "title": "morpho morphology",
+        **{k: v for k, v in s.items() if k != "title"},
+    }
+    s["properties"] = {
+        "$schema": {"type": "string", "description": "The schema of this file (for editors)."},
+        **s["properties"],
+    }
     return s

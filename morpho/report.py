@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from ._files import atomic_write, csv_text, pyplot, save_figure
 from .evolution import EvolutionResult
-from .genome import apply
+from .genome import apply, parameters_record
 
 __all__ = [
     "best_record",
@@ -58,7 +58,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "terms": result.best.terms,
         "generation": result.best_generation,
         "genome": dict(zip(result.layout.names, result.best_genome.tolist(), strict=True)),
-        "parameters": params.to_json(),
+        "parameters": parameters_record(params, result.morphology),
         "trial": trial.summary() if trial else None,
         "flags": list(result.best.flags),
         "crosscheck": result.check_of(result.best_genome),

@@ -157,7 +157,9 @@ def test_bad_genome_file(tmp_path):
 
 
 def test_bad_engine_name():
-    assert_clean_error(morpho_cli("simulate", "quadruped", "--engine", "bullet"), "unknown engine")
+    assert_clean_error(
+        morpho_cli("simulate", "quadruped", "--engine", "bullet"), "'bullet' is not one of"
+    )
 
 
 @pytest.mark.slow
@@ -169,3 +171,262 @@ def test_schema_list_help():
     for command in ("evolve", "simulate", "validate", "schema", "list"):
         out = morpho_cli(command, "--help", check=True).stdout
         assert "Example:" in out, command
+
+
+# The first hour (issue 14): evolve talks, CLI conventions, hand-editing. ----------------------
+SHORT = ["--experiment", "3", "--population", "4", "--trial-time", "3", "--seed", "2"]
+SHORT += ["--workers", "1", "--crosscheck-every", "0"]
+
+
+def test_evolve_talks_when_piped(tmp_path):
+    out = tmp_path / "run"
+    proc = morpho_cli(
+        "evolve",
+        "quadruped",
+        *SHORT,
+        "--generations",
+        "3",
+        "--log-every",
+        "2",
+        "-o",
+        out,
+        check=True,
+    )
+    lines = proc.stdout.splitlines()
+    start = lines[0]
+    for needle in (
+        "quadruped",
+        "experiment 3",
+        "16 genes",
+        "population 4 x 3 generations",
+        "trial 3 s on box2d",
+        "1 workers",
+        f"writing {out}/",
+        "about ",
+    ):
+        assert needle in start, start
+    generations = [line for line in lines if line.startswith("generation ")]
+    assert [g.split()[1:3] for g in generations] == [["1", "(2/3)"], ["2", "(3/3)"]]
+    assert lines[-1].startswith(f"next: morpho render {out}")
+
+
+def test_evolve_refreshes_its_outputs_after_every_generation(tmp_path):
+    import signal
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "morpho",
+            "evolve",
+            "quadruped",
+            *map(str, SHORT),
+            "--generations",
+            "60",
+            "-o",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert proc.stdout.readline().startswith("evolving quadruped")
+        assert proc.stdout.readline().startswith("generation 0 (1/60)")  # one line each
+        proc.send_signal(signal.SIGSTOP)  # frozen mid-run: its files so far
+        rows = (out / "history.csv").read_text().splitlines()
+        assert 2 <= len(rows) < 61
+        best = json.loads((out / "best.json").read_text())
+        assert best["generation"] < len(rows) - 1 and len(best["genome"]) == 16
+        assert (out / "fitness.png").read_bytes()[:4] == b"\x89PNG"
+        assert not (out / "champion_strip.png").exists()
+        proc.send_signal(signal.SIGCONT)
+        stdout, stderr = proc.communicate(timeout=600)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr
+    assert len((out / "history.csv").read_text().splitlines()) == 61
+
+
+def test_help_keeps_units_and_shows_defaults_one_way():
+    from typer.testing import CliRunner
+
+    from morpho.cli import app
+
+    runner = CliRunner()
+    helps = {}
+    for command in (
+        "evolve",
+        "simulate",
+        "crosscheck",
+        "render",
+        "show",
+        "reproduce",
+        "new",
+        "bench accuracy",
+        "bench speed",
+        "bench stability",
+    ):
+        result = runner.invoke(app, [*command.split(), "--help"])
+        assert result.exit_code == 0, result.output
+        helps[command] = " ".join(result.output.split())  # click wraps at 80 columns
+        assert "(default" not in result.output, command  # every default as [default: ...]
+    evolve = helps["evolve"]
+    for needle in (
+        "Trial time [s].",
+        "Time step [s].",
+        "morpho[dask]",
+        "-o, --out",
+        "-q, --quiet",
+        "--gap-tolerance",
+        "[default: 0.00833333]",
+        "[default: the experiment's, else 100 (Table 3)]",
+        "<box2d|reference|box2d3|pymunk>",
+        "-e, --experiment <1|2|3|4>",
+        "--log-every",
+    ):
+        assert needle in evolve, needle
+    assert "--gap-tolerance" in helps["crosscheck"] and "--tolerance " not in helps["crosscheck"]
+    assert "-f, --format <gif|mp4|html|strip>" in helps["render"]
+    for command in ("bench accuracy", "reproduce"):
+        assert "-o, --out" in helps[command] and "-q, --quiet" in helps[command], command
+    top = " ".join(runner.invoke(app, ["--help"]).output.split())
+    assert "--install-completion" in top and "-V, --version" in top
+    assert runner.invoke(app, ["-V"]).output == f"morpho {morpho.__version__}\n"
+
+
+def test_old_tolerance_name_still_works_with_a_warning():
+    proc = morpho_cli("crosscheck", "quadruped", "--analytic", "--tolerance", "0.2", "--json")
+    assert "warning: --tolerance is deprecated; use --gap-tolerance" in proc.stderr
+    assert proc.returncode in (0, 1) and json.loads(proc.stdout)
+
+
+def test_engine_and_format_are_choices():
+    assert_clean_error(morpho_cli("render", "quadruped", "--format", "avi"), "'avi' is not one of")
+    assert_clean_error(morpho_cli("simulate", "quadruped", "-e", "5"), "'5' is not one of")
+
+
+def _quadruped_text() -> str:
+    return morpho.bundled.resolve("quadruped").read_text()
+
+
+@pytest.mark.parametrize(
+    "old, new, needle",
+    [
+        (
+            '"id": 3,',
+            '"id": "3",',
+            "$.masses[2].id: Input should be a valid integer, not the string",
+        ),
+        ('"id": 3,', '"id": true,', "$.masses[2].id: Input should be a valid integer, not true"),
+        (
+            '"mass": 0.15',
+            '"mass": true',
+            "$.masses[4].mass: Input should be a valid number, not true",
+        ),
+        ('"mass": 0.15', '"mass": "0.15"', "$.masses[4].mass: Input should be a valid number"),
+        (
+            '"radius": 0.05}',
+            '"radius": 0.05, "fixed": "yes"}',
+            "$.masses[0].fixed: Input should be a valid boolean",
+        ),
+        (
+            "[0.55, 0.05]",
+            '["0.55", 0.05]',
+            "$.masses[0].position[0]: Input should be a valid number",
+        ),
+    ],
+)
+def test_validate_refuses_coerced_types_where_the_schema_does(tmp_path, old, new, needle):
+    jsonschema = pytest.importorskip("jsonschema")
+    text = _quadruped_text().replace(old, new, 1)
+    assert text != _quadruped_text()
+    f = tmp_path / "robot.json"
+    f.write_text(text)
+    proc = morpho_cli("validate", f)
+    assert_clean_error(proc, f"{f}: {needle}")
+    schema = json.loads(morpho_cli("schema", check=True).stdout)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(json.loads(text), schema)
+
+
+def test_validate_points_at_the_line_and_suggests_the_key(tmp_path):
+    text = _quadruped_text().replace('"position": [0.25, 0.05]', '"positon": [0.25, 0.05]')
+    text = text.replace('{"a": 1, "b": 6, "phase": 0.0', '{"a": 1, "b": 6, "phase": 90.0')
+    f = tmp_path / "robot.json"
+    f.write_text(text)
+    proc = morpho_cli("validate", f)
+    assert_clean_error(proc)
+    lines = proc.stderr.splitlines()
+    typo_line = next(n for n, t in enumerate(text.splitlines(), 1) if "positon" in t)
+    assert lines[0] == (
+        f"error: {f}: $.masses[1].positon: unknown field; did you mean 'position'? "
+        f"(line {typo_line}, column {text.splitlines()[typo_line - 1].index('[') + 1})"
+    )
+    assert "radians, 0 … 2π" in lines[1] and "$.muscles[0].phase" in lines[1]
+    assert len(lines) == 2  # no "Field required", no "no mass with id 2"
+
+
+def test_trailing_comma_is_named(tmp_path):
+    f = tmp_path / "robot.json"
+    f.write_text(_quadruped_text().replace('"radius": 0.05}\n  ],', '"radius": 0.05},\n  ],', 1))
+    proc = morpho_cli("validate", f)
+    assert_clean_error(proc, "invalid JSON: a trailing comma before ']' (line 15, column")
+
+
+def test_new_writes_an_editable_compact_copy(tmp_path):
+    f = tmp_path / "mine.json"
+    proc = morpho_cli("new", "quadruped", f, check=True)
+    assert str(f) in proc.stdout
+    text = f.read_text()
+    data = json.loads(text)
+    assert data["$schema"] == morpho.morphology.SCHEMA_ID and data["name"] == "mine"
+    assert len(text.splitlines()) < 80  # one mass, spring or muscle per line
+    assert '{"id": 1, "position": [0.55, 0.05], "mass": 0.1, "radius": 0.05}' in text
+    assert morpho_cli("validate", f).returncode == 0
+    assert_clean_error(morpho_cli("new", "quadruped", f), "exists; add --force")
+    assert morpho_cli("new", "quadruped", f, "--force").returncode == 0
+    assert_clean_error(morpho_cli("new", "hexapod", tmp_path / "h.json"), "not a bundled robot")
+
+
+def test_a_path_with_a_folder_is_never_the_bundled_robot(tmp_path):
+    proc = morpho_cli("validate", "robot/quadruped.json", cwd=tmp_path)
+    assert_clean_error(proc, "robot/quadruped.json: no such file (the bundled one is plain")
+    assert morpho_cli("validate", "quadruped.json", cwd=tmp_path).returncode == 0
+
+
+def test_schema_is_shipped_with_an_id():
+    shipped = morpho.bundled.resolve("quadruped").parents[1] / "morphology.schema.json"
+    assert json.loads(shipped.read_text()) == morpho.morphology.schema()
+    assert json.loads(morpho_cli("schema", check=True).stdout)["$id"] == "urn:morpho:morphology-1"
+
+
+def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
+    eleven = json.loads(_quadruped_text())
+    eleven["name"] = "eleven"
+    eleven["masses"].append({"id": 11, "position": [0.0, 1.2], "mass": 0.1, "radius": 0.05})
+    eleven["springs"].append({"a": 5, "b": 11})
+    robot = tmp_path / "eleven.json"
+    robot.write_text(json.dumps(eleven))
+    best = json.loads((run_dir / "best.json").read_text())
+    assert best["parameters"]["robot"] == morpho.genome.body_fingerprint(morpho.load("quadruped"))
+    proc = morpho_cli("simulate", robot, "-e", "3", "--genome", run_dir / "best.json")
+    assert_clean_error(
+        proc,
+        "a genome of robot 'quadruped' (10 masses, 14 springs, 8 muscles), not of 'eleven' "
+        "(11 masses, 15 springs, 8 muscles)",
+    )
+    # A best.json from before the fingerprint: the morphology stored beside it tells.
+    del best["parameters"]["robot"]
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps(best))
+    assert_clean_error(morpho_cli("simulate", robot, "--genome", old), "a genome of robot")
+    out = tmp_path / "g.png"
+    morpho_cli("show", "quadruped", "-e", "3", "--genome", old, "-o", out, check=True)
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_list_keeps_whole_words():
+    listing = morpho_cli("list", check=True).stdout
+    assert "The quadruped of Fig. 2" in listing

@@ -152,7 +152,7 @@ def test_cli_analytic_prints_every_case():
     "args, needle",
     [
         (["nosuch.json"], "no such file"),
-        (["quadruped", "--engine", "nope"], "unknown engine"),
+        (["quadruped", "--engine", "nope"], "is not one of"),
         (["quadruped", "--genome", "missing.json"], "cannot read"),
     ],
 )

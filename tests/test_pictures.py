@@ -23,7 +23,7 @@ def test_show_writes_a_png(quadruped, tmp_path):
 
 def test_show_command_default_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    result = runner.invoke(app, ["show", "morphologies/quadruped.json"])
+    result = runner.invoke(app, ["show", "quadruped"])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "quadruped.png").stat().st_size > 0
 

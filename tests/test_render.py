@@ -104,7 +104,7 @@ def test_render_command_on_a_morphology_with_a_genome(run_dir, tmp_path):
     [
         (["render", "nowhere"], "no such file"),
         (["render", "quadruped", "-o", "x.txt"], "cannot tell the format"),
-        (["render", "quadruped", "--format", "avi"], "unknown format"),
+        (["render", "quadruped", "--format", "avi"], "is not one of"),
         (["render", "quadruped", "--genome", "missing.json"], "cannot read"),
     ],
 )

@@ -2,7 +2,10 @@
 and the progress bar.
 
 Options default to None and only what the user gave is passed on (`given`), so that every
-default is the library's; the help texts quote the library's values.
+default is the library's; the help texts quote the library's values, always as click shows a
+real default: `[default: ...]` at the end (`default_text`). Help is plain text (no rich markup),
+so units such as `[s]` and extras such as `morpho[dask]` print as written. Engines, experiments
+and formats are choices (`Enum`s), so that the help lists them and the shell completes them.
 """
 
 from __future__ import annotations
@@ -10,16 +13,18 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable, Iterable
 from dataclasses import MISSING, fields
+from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
 
 from .. import bundled
+from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
 from ..errors import MorphoError, SettingsError
 from ..evolution import EvolutionSettings
-from ..experiments import apply_experiment
+from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
 from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
@@ -30,7 +35,10 @@ __all__ = [
     "UserError",
     "check_out_file",
     "default_of",
+    "default_text",
     "engine_name",
+    "experiment_number",
+    "gap_tolerance",
     "fail",
     "given",
     "guard",
@@ -88,10 +96,20 @@ def default_of(cls: type, name: str) -> Any:
     raise KeyError(name)
 
 
-def load(name: str, experiment: int | None = None) -> Morphology:
+def default_text(value: Any) -> str:
+    """A default as click prints a real one, for the help of options that default to None."""
+    return f"[default: {value}]"
+
+
+def load(name: str, experiment: int | str | None = None) -> Morphology:
     """A morphology file or bundled name, with a paper experiment's preset applied."""
     morphology = bundled.load(name)
-    return morphology if experiment is None else apply_experiment(morphology, experiment)
+    return morphology if experiment is None else apply_experiment(morphology, int(experiment))
+
+
+def experiment_number(choice: Any) -> int | None:
+    """The number of an --experiment choice (None stays None)."""
+    return None if choice is None else int(choice.value)
 
 
 def read_genome(path: Path | None, robot: Morphology) -> Parameters | None:
@@ -99,18 +117,19 @@ def read_genome(path: Path | None, robot: Morphology) -> Parameters | None:
     return None if path is None else load_parameters(path, robot)
 
 
-def engine_name(name: str | None) -> str | None:
-    """`name` if it is a registered engine (or None); an --engine error otherwise."""
+def engine_name(name: Any) -> str | None:
+    """`name` (a string or an --engine choice) if it is a registered engine (or None); an
+    --engine error otherwise."""
     if name is None:
         return None
     try:
-        return check_engine_name(name, "--engine")
+        return check_engine_name(getattr(name, "value", name), "--engine")
     except SettingsError as e:
         raise UserError(str(e)) from None
 
 
 def trial_settings(
-    engine: str | None, dt: float | None, trial_time: float | None, **kw: Any
+    engine: Any, dt: float | None, trial_time: float | None, **kw: Any
 ) -> TrialSettings:
     """TrialSettings from the options given (the library's defaults for the others)."""
     numerics = Numerics(**given(dt=dt))
@@ -172,53 +191,91 @@ def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
 
 
 # Options shared by several commands -----------------------------------------------------------
+#: The choices of --engine (the registry's names) and --experiment (the paper's numbers).
+EngineChoice = Enum("EngineChoice", {name: name for name in ENGINES}, type=str)  # type: ignore[misc]
+ExperimentChoice = Enum(  # type: ignore[misc]
+    "ExperimentChoice", {f"e{n}": str(n) for n in EXPERIMENTS}, type=str
+)
+
 MorphologyArg = Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")]
 ExperimentOpt = Annotated[
-    int | None,
+    ExperimentChoice | None,
     typer.Option(
         "--experiment",
         "-e",
-        min=1,
-        max=4,
-        help="Paper experiment preset 1-4 (genes and fitness of Tables 2-4); "
-        "default: the morphology file's own genes and fitness.",
+        help="Paper experiment preset (genes and fitness of Tables 2-4).  "
+        + default_text("the morphology file's own genes and fitness"),
     ),
 ]
 TrialTimeOpt = Annotated[
     float | None,
-    typer.Option(min=1e-9, max=MAX_TRIAL_TIME, help="Trial time [s]; default: the file's."),
+    typer.Option(
+        min=1e-9,
+        max=MAX_TRIAL_TIME,
+        help="Trial time [s].  " + default_text("the file's environment.trial_time"),
+    ),
 ]
 GenomeOpt = Annotated[
-    Path | None, typer.Option(help="A best.json from a run; default: the file's parameters.")
+    Path | None,
+    typer.Option(
+        "--genome", "-g", help="A best.json from a run.  " + default_text("the file's parameters")
+    ),
 ]
 GenerationsOpt = Annotated[
     int | None,
     typer.Option(
         min=1,
-        help="Generations (default: the experiment's, else "
-        f"{default_of(EvolutionSettings, 'generations')}, Table 3).",
+        help="Generations.  "
+        + default_text(
+            f"the experiment's, else {default_of(EvolutionSettings, 'generations')} (Table 3)"
+        ),
     ),
 ]
 PopulationOpt = Annotated[
     int | None,
     typer.Option(
         min=2,
-        help="Population size (default: the experiment's, else "
-        f"{default_of(GASettings, 'population')}, Table 3).",
+        help="Population size.  "
+        + default_text(f"the experiment's, else {default_of(GASettings, 'population')} (Table 3)"),
     ),
 ]
 EngineOpt = Annotated[
-    str | None,
-    typer.Option(help=f"Physics engine: {', '.join(ENGINES)} (default {DEFAULT_ENGINE})."),
+    EngineChoice | None,
+    typer.Option(help="Physics engine.  " + default_text(DEFAULT_ENGINE)),
 ]
 DtOpt = Annotated[
     float | None,
-    typer.Option(min=1e-9, help=f"Time step [s] (default {default_of(Numerics, 'dt'):.6g})."),
+    typer.Option(
+        min=1e-9, help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}")
+    ),
 ]
 WorkersOpt = Annotated[
-    int | None, typer.Option(min=1, help="Worker processes (default: all cores).")
+    int | None, typer.Option(min=1, help="Worker processes.  " + default_text("all cores"))
 ]
 SchedulerOpt = Annotated[
     str | None,
     typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
 ]
+QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")]
+#: The fitness-gap tolerance of the reference cross-check, under one name everywhere.
+GapToleranceOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--gap-tolerance",
+        min=0.0,
+        help="Largest fitness gap to the reference engine accepted; a larger one flags the "
+        "result.  " + default_text(DEFAULT_TOLERANCE),
+    ),
+]
+#: The old name of --gap-tolerance on `crosscheck` (hidden; warns).
+OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
+
+
+def gap_tolerance(value: float | None, old: float | None) -> float | None:
+    """--gap-tolerance, or the deprecated --tolerance (with a warning on stderr)."""
+    if old is None:
+        return value
+    typer.echo("warning: --tolerance is deprecated; use --gap-tolerance", err=True)
+    if value is not None and value != old:
+        raise UserError("--tolerance and --gap-tolerance disagree; give only --gap-tolerance")
+    return old

@@ -18,20 +18,33 @@ __all__ = ["app", "main"]
 
 app = typer.Typer(
     help="Evolve the behaviour of 2-D spring-mass robots in Box2D.\n\n"
-    "Example: morpho evolve morphologies/quadruped.json --experiment 3",
+    "Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20",
     no_args_is_help=True,
-    add_completion=False,
+    rich_markup_mode=None,  # help is plain text: "[s]" and "morpho[dask]" print as written
     pretty_exceptions_enable=False,
 )
 
 
-@app.callback(invoke_without_command=True)
-def _root(
-    version: Annotated[bool, typer.Option("--version", help="Print the version.")] = False,
-) -> None:
-    if version:
+def _print_version(value: bool) -> None:
+    if value:
         typer.echo(f"morpho {__version__}")
         raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            "-V",
+            is_eager=True,
+            callback=_print_version,
+            help="Print the version and exit.",
+        ),
+    ] = False,
+) -> None:
+    """Evolve the behaviour of 2-D spring-mass robots in Box2D."""
 
 
 #: The command groups, in the order `morpho --help` lists them.

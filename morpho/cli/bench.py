@@ -1,15 +1,18 @@
 """`morpho bench accuracy|speed|stability`: the benchmarks of `morpho.bench` as commands.
 
-Each writes its CSV files and PNG plots into `--out` (default benchmarks/results/); `--quick`
-runs a small smoke version in seconds. Figures depend on the machine and its load: each CSV
-row carries the 1-minute load average at the time it was measured. The help texts quote the
-benchmarks' own keyword defaults (read from their signatures).
+Each writes its CSV files and PNG plots into `--out` (default: a new runs/bench-NAME-DATE/, so
+that a run never overwrites the committed results; regenerate those on purpose with
+`--out benchmarks/results`); `--quick` runs a small smoke version in seconds. Figures depend
+on the machine and its load: each CSV row carries the 1-minute load average at the time it was
+measured. The help texts quote the benchmarks' own keyword defaults (read from their
+signatures).
 """
 
 from __future__ import annotations
 
 import inspect
 from collections.abc import Callable
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -18,7 +21,16 @@ import typer
 from ..bench import accuracy as accuracy_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
-from ._common import engine_name, given, guard, prepare_out_folder, progress_bar
+from ._common import (
+    EngineOpt,
+    QuietOpt,
+    default_text,
+    engine_name,
+    given,
+    guard,
+    prepare_out_folder,
+    progress_bar,
+)
 
 __all__ = ["register"]
 
@@ -27,10 +39,21 @@ bench_app = typer.Typer(
     no_args_is_help=True,
 )
 
-OutOpt = Annotated[Path, typer.Option(help="Folder for the CSV and PNG files.")]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        "-o",
+        help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
+        + default_text("runs/bench-NAME-YYYYmmdd-HHMMSS"),
+    ),
+]
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
-QuietOpt = Annotated[bool, typer.Option(help="No progress display.")]
-DEFAULT_OUT = Path("benchmarks/results")
+
+
+def default_out(name: str) -> Path:
+    """A new folder for a benchmark's results: runs/bench-NAME-DATE."""
+    return Path("runs") / f"bench-{name}-{datetime.now():%Y%m%d-%H%M%S}"
 
 
 def _default(job: Callable[..., Any], name: str) -> Any:
@@ -38,8 +61,9 @@ def _default(job: Callable[..., Any], name: str) -> Any:
     return inspect.signature(job).parameters[name].default
 
 
-def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw: Any) -> None:
+def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
     """Run a benchmark with a progress bar and list the files it wrote."""
+    out = out or default_out(job.__module__.rsplit(".", 1)[-1])
     prepare_out_folder(out)
     if quiet:
         paths = job(out, progress=None, **kw)
@@ -58,13 +82,14 @@ def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw: Any) -> N
 @bench_app.command()
 @guard
 def accuracy(
-    out: OutOpt = DEFAULT_OUT,
+    out: OutOpt = None,
     quick: QuickOpt = False,
     repeats: Annotated[
         int | None,
         typer.Option(
             min=1,
-            help=f"Timing repeats (median; default {_default(accuracy_bench.run, 'repeats')}).",
+            help="Timing repeats (median).  "
+            + default_text(_default(accuracy_bench.run, "repeats")),
         ),
     ] = None,
     quiet: QuietOpt = False,
@@ -73,7 +98,7 @@ def accuracy(
 
     Writes accuracy.csv, accuracy.png (RMS position error) and accuracy_fitness.png.
 
-    Example: morpho bench accuracy --quick --out /tmp/bench
+    Example: morpho bench accuracy --quick
     """
     _run(accuracy_bench.run, out, quiet, quick=quick, **given(repeats=repeats))
 
@@ -81,18 +106,18 @@ def accuracy(
 @bench_app.command()
 @guard
 def speed(
-    out: OutOpt = DEFAULT_OUT,
+    out: OutOpt = None,
     quick: QuickOpt = False,
     exp3_generations: Annotated[
         int | None,
         typer.Option(
             min=0,
             help="Generations of paper experiment 3 to time (0 = skip, 100 = the full run, "
-            "minutes); fewer are extrapolated to 100 (default "
-            f"{_default(speed_bench.run, 'exp3_generations')}).",
+            "minutes); fewer are extrapolated to 100.  "
+            + default_text(_default(speed_bench.run, "exp3_generations")),
         ),
     ] = None,
-    engine: Annotated[str | None, typer.Option(help="Engine for the GA figures.")] = None,
+    engine: EngineOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
@@ -108,12 +133,12 @@ def speed(
 
 @bench_app.command()
 @guard
-def stability(out: OutOpt = DEFAULT_OUT, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
+def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
     """Stability sweeps (k, step, R*A, T, mass ratio, Table 2 samples) per engine.
 
     Writes stability.csv, stability_summary.csv, stability_maps.png, stability_sweeps.png.
 
-    Example: morpho bench stability --out /tmp/bench
+    Example: morpho bench stability --quick
     """
     _run(stability_bench.run, out, quiet, quick=quick)
 

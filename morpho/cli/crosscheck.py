@@ -8,16 +8,21 @@ from typing import Annotated
 
 import typer
 
-from ..crosscheck import DEFAULT_TOLERANCE, perturbation_spread
 from ..crosscheck import crosscheck as run_crosscheck
+from ..crosscheck import perturbation_spread
 from ..engines import Numerics
 from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
+    GapToleranceOpt,
     GenomeOpt,
     MorphologyArg,
+    OldToleranceOpt,
+    TrialTimeOpt,
     engine_name,
+    experiment_number,
+    gap_tolerance,
     given,
     guard,
     load,
@@ -57,17 +62,10 @@ def crosscheck(
     genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
     engine: EngineOpt = None,
-    trial_time: Annotated[
-        float | None,
-        typer.Option(
-            "--trial-time", "--time", min=1e-9, help="Trial time [s]; default: the file's."
-        ),
-    ] = None,
+    trial_time: TrialTimeOpt = None,
     dt: DtOpt = None,
-    tolerance: Annotated[
-        float | None,
-        typer.Option(min=0.0, help=f"Largest fitness gap accepted (default {DEFAULT_TOLERANCE})."),
-    ] = None,
+    tolerance: GapToleranceOpt = None,
+    old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
         bool, typer.Option("--analytic", help="Run the closed-form cases instead.")
     ] = False,
@@ -81,32 +79,33 @@ def crosscheck(
 
     Example: morpho crosscheck quadruped --experiment 3 --genome runs/try/best.json
     """
-    engine_name(engine)
-    robot = load(morphology, experiment)
+    engine_id = engine_name(engine)
+    tolerance = gap_tolerance(tolerance, old_tolerance)
+    robot = load(morphology, experiment_number(experiment))
     if analytic:
-        if not _analytic(engine, dt, as_json):
+        if not _analytic(engine_id, dt, as_json):
             raise typer.Exit(EXIT_GAP)
         return
     params = read_genome(genome, robot)
-    settings = trial_settings(engine, dt, trial_time)
+    settings = trial_settings(engine_id, dt, trial_time)
     check = run_crosscheck(robot, params, settings, **given(tolerance=tolerance))
     spread = perturbation_spread(robot, params, settings)
-    engine = settings.engine
+    engine_used = settings.engine
     if as_json:
         typer.echo(json.dumps(check.summary() | {"perturbed": spread.fitness}))
     else:
-        typer.echo(f"{'':10s} {engine:>12s} {check.reference:>12s}")
+        typer.echo(f"{'':10s} {engine_used:>12s} {check.reference:>12s}")
         typer.echo(f"{'fitness':10s} {check.fitness:12.6f} {check.reference_fitness:12.6f}")
         for name, value in check.terms.items():
             typer.echo(f"{name:10s} {value:12.6f} {check.reference_terms[name]:12.6f}")
         wall = check.wall_time
-        typer.echo(f"{'wall [s]':10s} {wall[engine]:12.3f} {wall[check.reference]:12.3f}")
+        typer.echo(f"{'wall [s]':10s} {wall[engine_used]:12.3f} {wall[check.reference]:12.3f}")
         typer.echo(
             f"fitness gap {check.fitness_gap:.6f} (tolerance {check.tolerance:g}); RMS "
             f"trajectory gap {check.rms_gap:.4f} m over {check.horizon:.1f} s"
         )
         typer.echo(
-            f"{engine} fitness under perturbations (spread {spread.spread:.4f}): "
+            f"{engine_used} fitness under perturbations (spread {spread.spread:.4f}): "
             + ", ".join(f"{k} {v:.4f}" for k, v in spread.fitness.items())
         )
         typer.echo("flags: " + (", ".join(check.flags) if check.flags else "none"))

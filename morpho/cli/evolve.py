@@ -1,4 +1,11 @@
-"""`morpho evolve`: a run with progress, checkpoints, clean interruption and resume."""
+"""`morpho evolve`: a run with progress, checkpoints, clean interruption and resume.
+
+It talks: a start line (robot, experiment, genes, engine, workers, folder, estimated time), then
+a progress bar on a terminal or one plain line per generation (every `--log-every`) when stdout
+is a pipe or a log file, and a closing line with the next command. history.csv and best.json are
+rewritten (atomically) after every generation, fitness.png too unless drawing it would cost more
+than a fifth of the run (`_PlotPacer`), so a running evolution can be watched in its folder.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import json
 import shutil
 import signal
 import sys
+import time
 from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
@@ -15,25 +23,31 @@ import typer
 
 from .. import bundled
 from ..checkpoint import read_checkpoint, write_checkpoint
-from ..crosscheck import DEFAULT_TOLERANCE
+from ..errors import MorphoError
 from ..evaluate import default_workers
 from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
+from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render import render_run
-from ..report import write_run
+from ..report import best_record, history_csv, plot_fitness, write_run
 from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
+    GapToleranceOpt,
     GenerationsOpt,
     PopulationOpt,
+    QuietOpt,
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
     default_of,
+    default_text,
+    engine_name,
+    experiment_number,
     given,
     guard,
     load,
@@ -117,26 +131,31 @@ def evolve(
     morphology: Annotated[
         str | None, typer.Argument(help="Morphology file, or a bundled name.")
     ] = None,
-    experiment: ExperimentOpt = None,
+    experiment_choice: ExperimentOpt = None,
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     seed: Annotated[
         int | None,
-        typer.Option(min=0, help=f"Random seed (default {default_of(EvolutionSettings, 'seed')})."),
+        typer.Option(
+            min=0, help="Random seed.  " + default_text(default_of(EvolutionSettings, "seed"))
+        ),
     ] = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     elite: Annotated[
         int | None,
         typer.Option(
-            min=0, help=f"Elites copied unchanged (default {default_of(GASettings, 'elite')})."
+            min=0, help="Elites copied unchanged.  " + default_text(default_of(GASettings, "elite"))
         ),
     ] = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
     out: Annotated[
-        Path | None, typer.Option(help="Run folder (default: runs/NAME-YYYYmmdd-HHMMSS).")
+        Path | None,
+        typer.Option(
+            "--out", "-o", help="Run folder.  " + default_text("runs/NAME-YYYYmmdd-HHMMSS")
+        ),
     ] = None,
     resume: Annotated[
         Path | None,
@@ -147,41 +166,45 @@ def evolve(
         typer.Option(
             min=0,
             help="Re-run new champions on the reference engine every N generations and at the "
-            f"end (default {default_of(EvolutionSettings, 'crosscheck_every')}; 0 = never).",
+            "end (0 = never).  " + default_text(default_of(EvolutionSettings, "crosscheck_every")),
         ),
     ] = None,
-    gap_tolerance: Annotated[
-        float | None,
-        typer.Option(
-            min=0.0,
-            help=f"Fitness gap to the reference that flags a champion (default "
-            f"{DEFAULT_TOLERANCE}).",
-        ),
-    ] = None,
+    gap_tolerance: GapToleranceOpt = None,
     render: Annotated[
         bool,
         typer.Option(help="Also render the champion: champion.gif, champion.html (and .mp4)."),
     ] = False,
-    quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
+    quiet: QuietOpt = False,
+    log_every: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Print a plain line every N generations (instead of the progress bar).  "
+            + default_text("1 when stdout is not a terminal; the bar on a terminal"),
+        ),
+    ] = None,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
-    Writes OUT/history.csv, OUT/best.json, OUT/fitness.png, OUT/run.json, the champion's film
-    strip OUT/champion_strip.png and, after every generation, OUT/checkpoint.json. Ctrl-C (or
+    Writes OUT/history.csv, OUT/best.json and OUT/fitness.png (refreshed as generations
+    finish), OUT/run.json, the champion's film strip OUT/champion_strip.png and, after every
+    generation, OUT/checkpoint.json. Ctrl-C (or
     SIGTERM) stops after the current generation with a valid checkpoint; --resume OUT continues
     to exactly the history of an uninterrupted run (--generations may extend it).
 
-    Example: morpho evolve quadruped.json --experiment 3 --generations 5 --population 20
-    --seed 1 --out runs/try
+    Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20 --seed 1
+    -o runs/try
     """
     from .._files import atomic_write
 
+    experiment = experiment_number(experiment_choice)
+    engine_id = engine_name(engine)
     options = {
         "population": population,
         "elite": elite,
         "seed": seed,
         "trial_time": trial_time,
-        "engine": engine,
+        "engine": engine_id,
         "dt": dt,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
@@ -213,7 +236,7 @@ def evolve(
             generations=generations,
             population=population,
             elite=elite,
-            trial=trial_settings(engine, dt, trial_time),
+            trial=trial_settings(engine_id, dt, trial_time),
             workers=workers or default_workers(),
             **given(
                 seed=seed,
@@ -234,13 +257,21 @@ def evolve(
     if resume is None:  # so that a run killed before its end can still be resumed with its info
         atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
 
+    pacer = _PlotPacer()
+
     def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
         write_checkpoint(out, st, robot, settings)
+        _refresh_outputs(robot, settings, st, out, pacer)
 
+    mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
+    if not quiet:
+        typer.echo(_start_line(robot, settings, experiment, out, state))
     stop = _StopRequest()
     with stop:
         try:
-            result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+            result = _run_with_progress(
+                robot, settings, mode, log_every or 1, state, checkpoint, stop
+            )
         except KeyboardInterrupt:
             typer.echo(
                 f"abandoned the current generation; the checkpoint in {out}/ is valid. "
@@ -260,6 +291,11 @@ def evolve(
         f"wrote {out}/"
     )
     _report_crosscheck(result, out)
+    if result.complete:
+        if render:
+            typer.echo(f"next: open {out}/champion.html (the champion in a browser player)")
+        else:
+            typer.echo(f"next: morpho render {out}   (the champion as GIF, film strip and player)")
     if not result.complete:
         typer.echo(
             f"interrupted after generation {last.generation}. "
@@ -307,16 +343,157 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
         )
 
 
+def _duration(seconds: float) -> str:
+    """'40 s', '8 min', '2.5 h'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+#: Simulated seconds of the probe trial that times one trial for the start line's estimate.
+_PROBE_TIME = 2.0
+
+
+def _estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionState | None):
+    """Seconds the run should take: from the generations already run (a resume), else from a
+    short probe trial scaled to the trial time, the population and the workers. A rough guide:
+    trials that reach the goal or blow up end early, and engines batch trials faster."""
+    from ..trial import run_trial
+
+    left = settings.generations - (state.generations_done if state else 0)
+    if state is not None and state.history:
+        return state.history[-1].elapsed / state.generations_done * left
+    trial_time = settings.trial.time_for(robot)
+    probe = replace(settings.trial, trial_time=min(trial_time, _PROBE_TIME))
+    run_trial(robot, None, probe)  # the first trial pays the engine's start-up
+    t0 = time.perf_counter()
+    run_trial(robot, None, probe)
+    per_trial = (time.perf_counter() - t0) * trial_time / probe.time_for(robot)
+    parallel = min(settings.workers, default_workers()) if settings.scheduler is None else 1
+    trials = max(settings.ga.population - settings.ga.elite, 1)
+    # Each generation: its new genomes on the workers, then its champion's behaviour here.
+    return left * (trials / max(parallel, 1) + 1) * per_trial
+
+
+def _start_line(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    experiment: int | None,
+    out: Path,
+    state: EvolutionState | None,
+) -> str:
+    """What the run is, where it writes and about how long it takes."""
+    layout = GenomeLayout.of(robot)
+    what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
+    done = f", from generation {state.generations_done + 1}" if state else ""
+    where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
+    try:
+        about = f"about {_duration(_estimate(robot, settings, state))}"
+    except MorphoError:
+        about = "time unknown"
+    return (
+        f"evolving {robot.name} ({what}): {layout.size} genes, population "
+        f"{settings.ga.population} x {settings.generations} generations{done}, trial "
+        f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
+        f"{settings.trial.numerics.dt:.3g} s), {where}; writing {out}/; {about}"
+    )
+
+
+class _PlotPacer:
+    """When to redraw fitness.png during a run: after the first generation, then only when the
+    time since the last drawing is at least `RATIO` times the drawing's own time, so drawing
+    costs at most 1/(RATIO+1) of the run (a drawing took 2-3 s on a loaded 2-core machine,
+    against generations of about 2 s). The final drawing is `write_run`'s."""
+
+    RATIO = 4.0
+
+    def __init__(self) -> None:
+        self._last_end: float | None = None
+        self._cost = 0.0
+
+    def due(self) -> bool:
+        return (
+            self._last_end is None
+            or time.perf_counter() - self._last_end >= self.RATIO * self._cost
+        )
+
+    def drew(self, started: float) -> None:
+        self._last_end = time.perf_counter()
+        self._cost = self._last_end - started
+
+
+def _refresh_outputs(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    state: EvolutionState,
+    out: Path,
+    pacer: _PlotPacer,
+) -> None:
+    """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
+    from .._files import atomic_write
+
+    result = EvolutionResult(
+        morphology=robot,
+        layout=GenomeLayout.of(robot),
+        settings=settings,
+        history=list(state.history),
+        best_genome=state.best_genome,
+        best=state.best,
+        best_generation=state.best_generation,
+        final_population=state.evaluated,
+        final_fitness=state.fitness,
+        wall_time=state.history[-1].elapsed,
+        complete=False,
+        checks=state.checks,
+        behaviours=state.behaviours,
+        spread=None,
+    )
+    atomic_write(out / "history.csv", history_csv(result))
+    atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
+    if pacer.due():
+        started = time.perf_counter()
+        plot_fitness(result, out / "fitness.png")
+        pacer.drew(started)
+
+
+def _generation_line(record: GenerationRecord, st: EvolutionState, total: int) -> str:
+    """One plain line for a log: generation, best so far, mean, cross-check, time."""
+    done = st.generations_done
+    left = record.elapsed / done * (total - done)
+    check = _check_text(st).replace("[red]", "").replace("[/red]", "")
+    return (
+        f"generation {record.generation} ({done}/{total})  best {st.best.fitness:.4f} (of "
+        f"generation {st.best_generation})  mean {record.mean:.4f}"
+        + (f"  {check}" if check else "")
+        + f"  {record.elapsed:.1f} s"
+        + (f", about {_duration(left)} left" if done < total else "")
+    )
+
+
 def _run_with_progress(
     robot: Morphology,
     settings: EvolutionSettings,
-    quiet: bool,
+    mode: str,
+    log_every: int,
     state: EvolutionState | None,
     checkpoint: Any,
     stop: _StopRequest,
 ) -> EvolutionResult:
-    if quiet:
+    """Run the evolution with `mode` "quiet" (no output), "lines" (a plain line every
+    `log_every` generations and at the last) or "bar" (a rich progress bar)."""
+    if mode == "quiet":
         return run_evolution(robot, settings, checkpoint, state, stop)
+    if mode == "lines":
+
+        def log(record: GenerationRecord, st: EvolutionState) -> None:
+            checkpoint(record, st)
+            done = st.generations_done
+            if done % log_every == 0 or done == settings.generations:
+                typer.echo(_generation_line(record, st, settings.generations))
+
+        return run_evolution(robot, settings, log, state, stop)
     done = state.generations_done if state else 0
     fields = "best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"
     with progress_bar("generation", fields) as progress:

@@ -1,8 +1,12 @@
-"""Commands on morphology files: `simulate` (one trial), `validate`, `schema` and `list`."""
+"""Commands on morphology files: `simulate` (one trial), `validate`, `schema`, `list` and `new`
+(an editable copy of a bundled robot)."""
 
 from __future__ import annotations
 
 import json
+import textwrap
+from importlib import resources
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -10,7 +14,7 @@ import typer
 from .. import bundled
 from ..errors import MorphologyError
 from ..fitness import score
-from ..morphology import schema as morphology_schema
+from ..morphology import SCHEMA_ID, compact_json, from_data, name_problem
 from ..trial import run_trial
 from ._common import (
     EXIT_BAD_INPUT,
@@ -20,6 +24,8 @@ from ._common import (
     GenomeOpt,
     MorphologyArg,
     TrialTimeOpt,
+    UserError,
+    experiment_number,
     guard,
     load,
     read_genome,
@@ -42,7 +48,7 @@ def simulate(
 
     Example: morpho simulate quadruped.json --genome runs/try/best.json
     """
-    robot = load(morphology, experiment)
+    robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
     result = run_trial(robot, params, trial_settings(engine, dt, trial_time))
     total, values = score(result, robot.environment.fitness)
@@ -87,9 +93,17 @@ def validate(
 def schema() -> None:
     """Print the JSON Schema of morphology files (for editor validation and completion).
 
+    The same file ships in the package as morpho/morphology.schema.json; its $id is the
+    "$schema" that `morpho new` writes.
+
     Example: morpho schema > morphology.schema.json
     """
-    typer.echo(json.dumps(morphology_schema(), indent=2))
+    typer.echo(schema_text(), nl=False)
+
+
+def schema_text() -> str:
+    """The shipped JSON Schema file (morpho/morphology.schema.json)."""
+    return (resources.files("morpho") / "morphology.schema.json").read_text()
 
 
 def list_() -> None:
@@ -99,7 +113,49 @@ def list_() -> None:
     """
     for name, path in bundled.bundled_morphologies().items():
         robot = bundled.load(path)
-        typer.echo(f"{name:12s} {len(robot.masses):3d} masses  {robot.description.split('. ')[0]}")
+        about = textwrap.shorten(robot.description, 58, placeholder=" …")
+        typer.echo(f"{name:12s} {len(robot.masses):3d} masses  {about}")
+
+
+def new(
+    robot: Annotated[str, typer.Argument(help="A bundled robot (see `morpho list`).")],
+    file: Annotated[Path, typer.Argument(help="The file to write, e.g. robots/mine.json.")],
+    force: Annotated[bool, typer.Option("--force", help="Replace FILE if it exists.")] = False,
+) -> None:
+    """Write an editable copy of a bundled robot, named after FILE, in a compact layout (one
+    mass, spring or muscle per line) with a "$schema" for editors.
+
+    Example: morpho new quadruped robots/mine.json
+    """
+    bundled_files = bundled.bundled_morphologies()
+    if robot not in bundled_files:
+        raise UserError(
+            f"{robot!r} is not a bundled robot; choose one of {', '.join(bundled_files)}"
+        )
+    if file.suffix.lower() != ".json":
+        raise UserError(f"{file}: expected a file ending in .json")
+    if file.is_dir() or (file.exists() and not force):
+        raise UserError(
+            f"{file}: {'is a folder' if file.is_dir() else 'exists; add --force to replace it'}"
+        )
+    if not file.parent.is_dir():
+        raise UserError(f"{file}: folder {file.parent} does not exist")
+    data = json.loads(bundled_files[robot].read_text())
+    data.pop("$schema", None)
+    copy = {"$schema": SCHEMA_ID, **data, "name": _name_of(file, robot)}
+    from_data(copy, str(file))  # the copy is a valid file (a name from FILE could be too long)
+    from .._files import atomic_write
+
+    try:
+        atomic_write(file, compact_json(copy))
+    except OSError as e:
+        raise UserError(f"{file}: cannot write there ({e.strerror})") from None
+    typer.echo(f"wrote {file} (a copy of {robot}); check it with: morpho validate {file}")
+
+
+def _name_of(file: Path, fallback: str) -> str:
+    """The robot name for FILE: its stem when that is a valid name, else `fallback`."""
+    return fallback if name_problem(file.stem) else file.stem
 
 
 def register(app: typer.Typer) -> None:
@@ -108,3 +164,4 @@ def register(app: typer.Typer) -> None:
     app.command()(validate)
     app.command()(schema)
     app.command(name="list")(list_)
+    app.command()(guard(new))

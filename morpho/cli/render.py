@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import shutil
+from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
@@ -18,6 +19,8 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     check_out_file,
+    default_text,
+    experiment_number,
     given,
     guard,
     load,
@@ -27,6 +30,8 @@ from ._common import (
 __all__ = ["register"]
 
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
+#: The choices of --format.
+FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)  # type: ignore[misc]
 
 
 def show(
@@ -37,16 +42,20 @@ def show(
 ) -> None:
     """Draw a morphology: numbered masses, springs, muscles, floor, field and goal.
 
-    Masses carry their ids from the file, muscles m1..mN in the order of phi_i, R_i.
-    Writes NAME.png (or --out).
+    Masses carry their ids from the file, muscles m1..mN in the order of phi_i, R_i. With
+    --genome, draws the genome instead: each muscle's phase and amplitude on the robot and
+    on a polar chart, k, T and A in the title. Writes NAME.png (or --out).
 
     Example: morpho show morphologies/quadruped.json -o quadruped.png
     """
-    robot = load(morphology, experiment)
+    robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
     out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
     check_out_file(out, (".png",))
-    rendering.pictures.show(robot, out, params)
+    if params is None:
+        rendering.pictures.show(robot, out, params)
+    else:
+        rendering.pictures.show_genome(robot, params, out)
     typer.echo(f"wrote {out}")
 
 
@@ -58,21 +67,23 @@ def render(
     experiment: ExperimentOpt = None,
     trial_time: TrialTimeOpt = None,
     out: OutOpt = None,
-    fmt: Annotated[
-        str | None,
+    fmt_choice: Annotated[
+        FormatChoice | None,
         typer.Option(
             "--format",
             "-f",
-            help="gif, mp4 (needs ffmpeg), html (player) or strip (film-strip PNG); "
-            "default: from --out's suffix, or every format when --out is not given.",
+            help="gif, mp4 (needs ffmpeg), html (player) or strip (film-strip PNG).  "
+            + default_text("from --out's suffix, or every format when --out is not given"),
         ),
     ] = None,
     speed: Annotated[
         float | None,
         typer.Option(
             min=0.01,
-            help="Playback speed of GIF/MP4 (default "
-            f"{inspect.signature(rendering.render_run).parameters['speed'].default:g}).",
+            help="Playback speed of GIF/MP4.  "
+            + default_text(
+                f"{inspect.signature(rendering.render_run).parameters['speed'].default:g}"
+            ),
         ),
     ] = None,
 ) -> None:
@@ -84,8 +95,7 @@ def render(
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
     formats = rendering.FORMATS
-    if fmt is not None and fmt not in formats:
-        raise UserError(f"--format: unknown format {fmt!r}; choose one of {', '.join(formats)}")
+    fmt = None if fmt_choice is None else fmt_choice.value
     if out is not None:
         fmt = fmt or {v: k for k, v in formats.items()}.get(out.suffix.lower())
         if fmt is None:
@@ -108,7 +118,7 @@ def render(
             return
         replay = rendering.load_run(run_dir)
     else:
-        robot = load(target, experiment)
+        robot = load(target, experiment_number(experiment))
         replay = rendering.Replay.run(robot, read_genome(genome, robot), trial_time=trial_time)
     stem = Path(target).name.removesuffix(".json")
     for f in chosen:

@@ -15,10 +15,12 @@ from ..reproduce import reproduce as run_reproduce
 from ._common import (
     GenerationsOpt,
     PopulationOpt,
+    QuietOpt,
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
     default_of,
+    default_text,
     given,
     guard,
     prepare_out_folder,
@@ -46,28 +48,30 @@ def reproduce(
     experiments: Annotated[
         str | None,
         typer.Option(
-            help="Comma-separated experiments (default "
-            f"{','.join(map(str, default_of(ReproduceSettings, 'experiments')))})."
+            help="Comma-separated experiments.  "
+            + default_text(",".join(map(str, default_of(ReproduceSettings, "experiments"))))
         ),
     ] = None,
     seeds: Annotated[
         int | None,
         typer.Option(
             min=1,
-            help="Runs (seeds 0..N-1) per experiment (default "
-            f"{default_of(ReproduceSettings, 'seeds')}).",
+            help="Runs (seeds 0..N-1) per experiment.  "
+            + default_text(default_of(ReproduceSettings, "seeds")),
         ),
     ] = None,
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     workers: Annotated[
-        int | None, typer.Option(min=1, help="Runs in parallel (default: all cores).")
+        int | None, typer.Option(min=1, help="Runs in parallel.  " + default_text("all cores"))
     ] = None,
     scheduler: SchedulerOpt = None,
     out: Annotated[
-        Path | None, typer.Option("--out", "-o", help="Folder (default: runs/reproduce-DATE).")
+        Path | None,
+        typer.Option("--out", "-o", help="Folder.  " + default_text("runs/reproduce-DATE")),
     ] = None,
+    quiet: QuietOpt = False,
 ) -> None:
     """Run the paper's experiments over several seeds; report them beside the paper's results.
 
@@ -89,11 +93,14 @@ def reproduce(
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
     prepare_out_folder(out, "reproduction", _holds_a_reproduction)
-    with progress_bar("runs") as progress:
-        task = progress.add_task("reproduce", total=len(settings.experiments) * settings.seeds)
-        report = run_reproduce(
-            settings, out, lambda done, total: progress.update(task, completed=done)
-        )
+    if quiet:
+        report = run_reproduce(settings, out, None)
+    else:
+        with progress_bar("runs") as progress:
+            task = progress.add_task("reproduce", total=len(settings.experiments) * settings.seeds)
+            report = run_reproduce(
+                settings, out, lambda done, total: progress.update(task, completed=done)
+            )
     typer.echo(f"wrote {report}")
 
 

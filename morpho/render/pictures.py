@@ -33,6 +33,7 @@ __all__ = [
     "muscle_colours",
     "muscle_strain",
     "show",
+    "show_genome",
     "strip_times",
 ]
 
@@ -261,3 +262,52 @@ def film_strip(
     fig.tight_layout()
     save_figure(fig, path)
     return trial
+
+
+def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
+    """Draw a genome on its robot to a PNG: the robot with each muscle mi labelled with its
+    phase phi_i [rad] and relative amplitude R_i, and a polar chart of the muscles at angle
+    phi_i and radius R_i (muscles in phase sit on one ray); k, T and A in the title."""
+    plt = pyplot()
+    scene = build_scene(morphology, params)
+    pos = scene.positions
+    fig = plt.figure(figsize=(11, 5), dpi=110)
+    ax_r = fig.add_subplot(1, 2, 1)
+    ax_p = fig.add_subplot(1, 2, 2, projection="polar")
+    lo, hi = pos.min(axis=0), pos.max(axis=0)
+    pad = 0.2 * max(hi - lo) + scene.radii.max()
+    y_lo = min(lo[1] - pad, -0.1) if scene.floor else lo[1] - pad
+    _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
+    segs = _draw_body(ax_r, scene, pos, lw=1.5)
+    for i, seg in enumerate(segs[scene.n_springs :]):
+        mx, my = seg[0] + (seg[1] - seg[0]) / 3
+        ax_r.text(
+            mx,
+            my,
+            f"m{i + 1}\nφ {params.phase[i]:.2f}\nR {params.amplitude[i]:.2f}",
+            fontsize=7,
+            color="darkred",
+            ha="center",
+            va="center",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
+            zorder=5,
+        )
+    ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax_r.set_ylim(y_lo, hi[1] + pad)
+    ax_r.set_aspect("equal")
+    ax_r.set_xlabel("x [m]")
+    ax_r.set_ylabel("y [m]")
+    ax_r.set_title("muscles: phase φ [rad], relative amplitude R", fontsize=10)
+    phase = np.mod(params.phase, 2 * np.pi)
+    ax_p.scatter(phase, params.amplitude, color="darkred", zorder=3)
+    for i, (p, r) in enumerate(zip(phase, params.amplitude, strict=True)):
+        ax_p.annotate(f"m{i + 1}", (p, r), xytext=(4, 4), textcoords="offset points", fontsize=8)
+    ax_p.set_ylim(0, 1)
+    ax_p.set_xticks(np.arange(4) * np.pi / 2, ["0", "π/2", "π", "3π/2"])
+    ax_p.set_title("φ (angle) and R (radius) of each muscle", fontsize=10)
+    fig.suptitle(
+        f"{morphology.name}: k {params.k:.4g} N/m, T {params.T:.4g} s, A {params.A:.3g}",
+        fontsize=11,
+    )
+    fig.tight_layout()
+    save_figure(fig, path)
