@@ -10,7 +10,6 @@ signatures).
 
 from __future__ import annotations
 
-import datetime
 import inspect
 from collections.abc import Callable
 from datetime import datetime
@@ -151,14 +150,16 @@ def fitness(
     out: Annotated[
         Path | None,
         typer.Option(
-            help="Folder for the CSV and PNG files (default runs/bench-fitness-YYYYmmdd; "
-            "benchmarks/results to regenerate the committed results)."
+            "--out",
+            "-o",
+            help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
+            + default_text("runs/bench-fitness-YYYYmmdd"),
         ),
     ] = None,
     quick: QuickOpt = False,
     sets: Annotated[
         list[str] | None,
-        typer.Option("--set", help="A genome set by name (repeatable; default: all)."),
+        typer.Option("--set", help="A genome set by name (repeatable).  " + default_text("all")),
     ] = None,
     limit: Annotated[
         int | None, typer.Option(min=1, help="Only the first N genomes of each set.")
@@ -199,7 +200,7 @@ def fitness(
             typer.echo(f"wrote {path}")
         return
     if out is None:
-        out = Path("runs") / f"bench-fitness-{datetime.date.today():%Y%m%d}"
+        out = Path("runs") / f"bench-fitness-{datetime.now():%Y%m%d}"
     options = given(sets=sets or None, limit=limit)
     _run(
         fitness_bench.run,
