@@ -234,3 +234,142 @@ def test_experiment_3_fixes_table_4(quadruped):
         "altitude",
         "time",
     )
+
+
+# Strict types, names, limits and editing aids (issues 13 and 14). ----------------------------
+@pytest.mark.parametrize(
+    "path, value",
+    [
+        (("masses", 2, "id"), "3"),
+        (("masses", 2, "id"), True),
+        (("masses", 2, "id"), 3.0),
+        (("masses", 2, "mass"), True),
+        (("masses", 2, "mass"), "0.1"),
+        (("masses", 2, "fixed"), "yes"),
+        (("masses", 2, "fixed"), 1),
+        (("masses", 2, "position"), ["0.1", 0.5]),
+        (("environment", "floor", "enabled"), "false"),
+        (("springs", 0, "a"), "5"),
+        (("genes",), {"k": {"low": "0", "high": 125}}),
+    ],
+)
+def test_no_type_is_coerced(path, value):
+    problems = problems_of(mutated(_set(path, value)))
+    assert any(p.startswith(mm._json_path(path)) for p in problems), problems
+
+
+def test_integers_are_numbers():
+    robot = mm.from_data(mutated(_set(("masses", 2, "mass"), 1)))
+    assert robot.masses[2].mass == 1.0 and isinstance(robot.masses[2].mass, float)
+
+
+@pytest.mark.parametrize(
+    "name, needle",
+    [
+        ("a" * 101, "at most 100 characters"),
+        ("", "at least 1 character"),
+        ("bad\x00name", "a control character (U+0000)"),
+        ("line\nbreak", "a control character (U+000A)"),
+        ("\ud800", "unicode string"),  # pydantic refuses a lone surrogate itself
+    ],
+)
+def test_names_are_bounded_and_printable(name, needle):
+    problems = problems_of(mutated(_set(("name",), name)))
+    assert any(p.startswith("$.name: ") and needle in p for p in problems), problems
+    assert mm.name_problem(name) is not None
+    assert mm.name_problem("quadruped-2 (copy)") is None
+
+
+def test_a_description_keeps_its_line_breaks_but_not_nul():
+    assert mm.from_data(mutated(_set(("description",), "two\nlines"))).description == "two\nlines"
+    assert any("$.description" in p for p in problems_of(mutated(_set(("description",), "\x00"))))
+
+
+def test_the_link_limit_counts_springs_and_muscles_together():
+    n = 2000
+    masses = [
+        {"id": i, "position": [i * 0.004 - 4, 1.0], "mass": 0.1, "radius": 0.001} for i in range(n)
+    ]
+    pairs = [(i, i + d) for d in range(1, 12) for i in range(n - d)]
+    half = mm.MAX_CONNECTIONS // 2 + 1
+    data = {
+        "masses": masses,
+        "springs": [{"a": a, "b": b} for a, b in pairs[:half]],
+        "muscles": [{"a": a, "b": b} for a, b in pairs[half : 2 * half]],
+        "environment": {"fitness": ["distance"]},
+    }
+    problems = problems_of(data)
+    assert problems == [
+        f"$.muscles: {half} springs + {half} muscles = {2 * half} links: at most 20000 together"
+    ]
+    data["muscles"] = data["muscles"][:-2]
+    assert len(mm.from_data(data).springs) == half
+
+
+def test_schema_key_is_accepted_and_written(quadruped):
+    data = json.loads(mm.dumps(quadruped))
+    assert next(iter(data)) == "$schema" and data["$schema"] == mm.SCHEMA_ID
+    assert mm.from_data(data) == quadruped
+    assert any("$.$schema" in p for p in problems_of({**QUAD, "$schema": 3}))
+    schema = mm.schema()
+    assert schema["$id"] == mm.SCHEMA_ID and "$schema" in schema["properties"]
+    jsonschema = pytest.importorskip("jsonschema")
+    jsonschema.validate(data, schema)
+
+
+def test_dumps_is_compact_and_round_trips(quadruped):
+    for robot in (quadruped, morpho.load("caterpillar")):
+        text = mm.dumps(robot)
+        assert mm.loads(text) == robot
+        assert max(map(len, text.splitlines())) <= 100 or "description" in text
+        assert len(text.splitlines()) < 90
+    for path in morpho.bundled.bundled_morphologies().values():
+        text = path.read_text()
+        assert len(text.splitlines()) < 70 and text.startswith('{\n  "$schema"')
+
+
+def test_range_errors_give_unit_and_range():
+    cases = {
+        ("muscles", 0, "phase"): (7.0, "(radians, 0 … 2π)"),
+        ("masses", 0, "mass"): (0, "(kilograms, > 0)"),
+        ("muscles", 0, "amplitude"): (2, "(dimensionless, 0 … 1)"),
+        ("oscillator", "period"): (-1, "(seconds, ≥ 0)"),
+        ("environment", "drag"): (-1, "(N s/m, ≥ 0)"),
+    }
+    for path, (value, hint) in cases.items():
+        problems = problems_of(mutated(_set(path, value)))
+        assert any(p.startswith(mm._json_path(path)) and p.endswith(hint) for p in problems), (
+            path,
+            problems,
+        )
+
+
+def test_unknown_key_suggests_the_known_one_and_says_nothing_more():
+    data = mutated(lambda d: d["masses"][0].update(positon=d["masses"][0].pop("position")))
+    assert problems_of(data) == ["$.masses[0].positon: unknown field; did you mean 'position'?"]
+    data = mutated(_set(("environment", "trial_tme"), 10))
+    assert problems_of(data) == [
+        "$.environment.trial_tme: unknown field; did you mean 'trial_time'?"
+    ]
+    assert problems_of(mutated(_set(("colour",), 1))) == ["$.colour: unknown field"]
+
+
+def test_problems_carry_line_and_column_of_the_value():
+    text = json.dumps(mutated(_set(("muscles", 3, "amplitude"), 5)), indent=2)
+    with pytest.raises(mm.MorphologyError) as info:
+        mm.loads(text, "x.json")
+    (problem,) = info.value.problems
+    line = text.splitlines()[problem.line - 1]
+    assert line[problem.column - 1 :].startswith("5") and '"amplitude"' in line
+    # The same problem from already-parsed data has no position.
+    assert problems_of(json.loads(text))[0] == str(problem).split(" (line")[0]
+
+
+def test_genome_fingerprint_is_the_body(quadruped):
+    from morpho.genome import body_fingerprint
+
+    caterpillar = morpho.load("caterpillar")
+    assert body_fingerprint(quadruped) == body_fingerprint(morpho.apply_experiment(quadruped, 3))
+    assert body_fingerprint(quadruped) != body_fingerprint(caterpillar)
+    moved = mm.from_data(mutated(_set(("masses", 4, "position"), [0.36, 0.95])))
+    assert body_fingerprint(moved) != body_fingerprint(quadruped)
