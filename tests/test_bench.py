@@ -56,8 +56,14 @@ PNGS = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["accuracy", "speed", "stability"])
-def test_bench_quick_writes_csv_and_png(command, tmp_path) -> None:
-    result = runner.invoke(app, ["bench", command, "--quick", "--quiet", "--out", str(tmp_path)])
+def test_bench_quick_writes_csv_and_png(command, tmp_path, monkeypatch) -> None:
+    if command == "stability":  # without --out: a new runs/bench-... folder, never the committed
+        monkeypatch.chdir(tmp_path)
+        result = runner.invoke(app, ["bench", command, "--quick", "-q"])
+        assert result.exit_code == 0, result.output
+        (tmp_path,) = (tmp_path / "runs").glob("bench-stability-*")
+    else:
+        result = runner.invoke(app, ["bench", command, "--quick", "-q", "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
     for name, columns in EXPECTED[command].items():
         with (tmp_path / name).open() as f:

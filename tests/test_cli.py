@@ -430,3 +430,32 @@ def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
 def test_list_keeps_whole_words():
     listing = morpho_cli("list", check=True).stdout
     assert "The quadruped of Fig. 2" in listing
+
+
+def test_show_genome_draws_the_genome(tmp_path):
+    from PIL import Image, ImageChops
+    from typer.testing import CliRunner
+
+    from morpho.cli import app
+    from morpho.genome import GenomeLayout, parameters_record
+
+    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
+    layout = GenomeLayout.of(robot)
+    pictures = {}
+    for name, genes in (("low", layout.low), ("mid", (layout.low + layout.high) / 2)):
+        record = {"parameters": parameters_record(layout.decode(genes), robot)}
+        (tmp_path / f"{name}.json").write_text(json.dumps(record))
+    runner = CliRunner()
+    for name in ("low", "mid", "none"):
+        args = ["show", "quadruped", "-e", "3", "-o", str(tmp_path / f"{name}.png")]
+        args += [] if name == "none" else ["--genome", str(tmp_path / f"{name}.json")]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+        pictures[name] = Image.open(tmp_path / f"{name}.png").convert("RGB")
+    # Two genomes on one robot give two pictures, and neither is the plain robot's.
+    assert ImageChops.difference(pictures["low"], pictures["mid"]).getbbox() is not None
+    assert pictures["low"].size == pictures["mid"].size
+    assert (
+        pictures["none"].size != pictures["low"].size
+        or ImageChops.difference(pictures["none"], pictures["low"]).getbbox() is not None
+    )
