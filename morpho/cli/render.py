@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
+from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,6 +23,9 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     check_out_file,
+    default_text,
+    engine_name,
+    experiment_number,
     guard,
     load,
     progress_bar,
@@ -32,6 +36,8 @@ from ._common import (
 __all__ = ["register"]
 
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
+#: The choices of --format.
+FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)  # type: ignore[misc]
 
 
 def show(
@@ -42,16 +48,20 @@ def show(
 ) -> None:
     """Draw a morphology: numbered masses, springs, muscles, floor, field and goal.
 
-    Masses carry their ids from the file, muscles m1..mN in the order of phi_i, R_i.
-    Writes NAME.png (or --out).
+    Masses carry their ids from the file, muscles m1..mN in the order of phi_i, R_i. With
+    --genome, draws the genome instead: each muscle's phase and amplitude on the robot and
+    on a polar chart, k, T and A in the title. Writes NAME.png (or --out).
 
     Example: morpho show morphologies/quadruped.json -o quadruped.png
     """
-    robot = load(morphology, experiment)
+    robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
     out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
     check_out_file(out, (".png",))
-    rendering.pictures.show(robot, out, params)
+    if params is None:
+        rendering.pictures.show(robot, out, params)
+    else:
+        rendering.pictures.show_genome(robot, params, out)
     typer.echo(f"wrote {out}")
 
 
@@ -102,22 +112,24 @@ def render(
     engine: EngineOpt = None,
     dt: DtOpt = None,
     out: OutOpt = None,
-    fmt: Annotated[
-        str | None,
+    fmt_choice: Annotated[
+        FormatChoice | None,
         typer.Option(
             "--format",
             "-f",
-            help="gif, mp4, html (player) or strip (film-strip PNG); "
-            "default: from --out's suffix, or every format when --out is not given.",
+            help="gif, mp4, html (player) or strip (film-strip PNG).  "
+            + default_text("from --out's suffix, or every format when --out is not given"),
         ),
     ] = None,
     speed: Annotated[
         float | None,
         typer.Option(
             min=0.01,
-            help="Playback speed of GIF/MP4 (default: real time up to "
-            f"{video.TARGET_DURATION:g} s, else the smallest whole speed-up that fits the "
-            f"trial into {video.TARGET_DURATION:g} s).",
+            help="Playback speed of GIF/MP4.  "
+            + default_text(
+                f"real time up to {video.TARGET_DURATION:g} s, else the smallest whole "
+                f"speed-up that fits the trial into {video.TARGET_DURATION:g} s"
+            ),
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
@@ -132,8 +144,7 @@ def render(
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
     formats = rendering.FORMATS
-    if fmt is not None and fmt not in formats:
-        raise UserError(f"--format: unknown format {fmt!r}; choose one of {', '.join(formats)}")
+    fmt = None if fmt_choice is None else fmt_choice.value
     if out is not None:
         fmt = fmt or {v: k for k, v in formats.items()}.get(out.suffix.lower())
         if fmt is None:
@@ -145,17 +156,17 @@ def render(
         if genome or experiment:
             raise UserError("--genome and --experiment apply to a morphology, not a run folder")
         base = rendering.run_trial_settings(run_dir)
-        scoring = _settings_for(base, f"run {run_dir}", engine, dt, trial_time, 0.0)
+        scoring = _settings_for(base, f"run {run_dir}", engine_name(engine), dt, trial_time, 0.0)
         replay = rendering.load_run(run_dir, scoring)
         paths = {f: out or run_dir / rendering.RUN_FILES[f] for f in chosen}
     else:
-        robot = load(target, experiment)
+        robot = load(target, experiment_number(experiment))
         params = read_genome(genome, robot)
         genome_run = genome.parent if genome and (genome.parent / "run.json").is_file() else None
         base = rendering.run_trial_settings(genome_run) if genome_run else TrialSettings()
         origin = f"run {genome_run}" if genome_run else ""
         file_time = robot.environment.trial_time
-        scoring = _settings_for(base, origin, engine, dt, trial_time, file_time)
+        scoring = _settings_for(base, origin, engine_name(engine), dt, trial_time, file_time)
         replay = rendering.Replay.run(robot, params, scoring=scoring)
         stem = Path(target).name.removesuffix(".json")
         paths = {
