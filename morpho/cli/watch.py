@@ -1,0 +1,54 @@
+"""`morpho watch`: a live web page of a run folder while `morpho evolve` writes it."""
+
+from __future__ import annotations
+
+import webbrowser
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .. import watch as live
+from ._common import UserError, guard
+
+__all__ = ["register"]
+
+
+def watch(
+    run: Annotated[Path, typer.Argument(help="The run folder (`morpho evolve --out RUN`).")],
+    port: Annotated[
+        int, typer.Option(min=0, max=65535, help="Port on 127.0.0.1 (default 0: a free one).")
+    ] = 0,
+    open_browser: Annotated[
+        bool, typer.Option("--open", help="Open the page in the default web browser.")
+    ] = False,
+) -> None:
+    """Serve a page that follows a run as its generations finish: fitness curves, the
+    current champion playing, the behaviour classes of the population.
+
+    Start it beside (before or after) `morpho evolve ... --out RUN`; it only reads RUN's
+    checkpoint.json. The page is served on 127.0.0.1 only; Ctrl-C stops it.
+
+    Example: morpho evolve quadruped.json --experiment 3 --out runs/try & morpho watch runs/try
+    """
+    if run.exists() and not run.is_dir():
+        raise UserError(f"{run}: is not a folder (give the run folder, e.g. runs/try)")
+    try:
+        server = live.serve(run, port)
+    except OSError as e:
+        raise UserError(f"--port {port}: cannot listen on 127.0.0.1 ({e.strerror})") from None
+    typer.echo(f"watching {run} at {server.url} (Ctrl-C to stop)", err=False)
+    if open_browser:
+        webbrowser.open(server.url)
+    try:
+        server.serve_forever(poll_interval=0.2)
+    except KeyboardInterrupt:
+        typer.echo("stopped")
+    finally:
+        server.stopped.set()
+        server.server_close()
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to the `morpho` app."""
+    app.command()(guard(watch))
