@@ -1,32 +1,39 @@
-"""The checkpoint format: a run's `EvolutionState` as JSON, its fingerprint, read and write.
+"""The checkpoint format: a run's `EvolutionState` as JSON, its digest, read and write.
 
-A checkpoint (`checkpoint.json` in a run folder, format "morpho-checkpoint-1") stores the
+A checkpoint (`checkpoint.json` in a run folder, format "morpho-checkpoint-2") stores the
 morphology, the history-determining settings (`EvolutionSettings.determining`), the history, the
 population to evaluate next, the best so far and the champions' cross-checks and behaviours.
-Its fingerprint is the SHA-256 of the stored morphology and settings objects exactly as stored
-(canonical JSON: sorted keys), so that
 
-- tampering with either is detected (the fingerprint no longer matches), and
-- a checkpoint written before a settings field was added still matches: the fingerprint covers
-  what is in the file, never a re-serialisation by the reading version; the missing field takes
-  its default when the settings are rebuilt.
+- Its `digest` is the SHA-256 of everything else in the file (canonical JSON: sorted keys), so
+  any accidental edit or corruption of any part (a history value, a gene, a fitness) is
+  refused. A digest stops accidents, not a determined editor: anyone can recompute it.
+- Its `fingerprint` is the SHA-256 of the stored morphology and settings objects exactly as
+  stored: the identity of the run (what `--resume` and the run folder's marker compare). It
+  covers what is in the file, never a re-serialisation by the reading version, so a checkpoint
+  written before a settings field was added still matches; the field takes its default.
+- Its content is validated by a strict pydantic model (no coercion: a string fitness, a float
+  generation count, a NaN gene are refused) and against the morphology and settings it names
+  (population shape, genes in their ranges, one fitness per individual, consecutive
+  generations), every problem one line `checkpoint.json: $.path: message`.
 
-tests/data/checkpoint_v0.1/ holds a checkpoint written by morpho 0.1 that must keep loading and
-resuming (tests/test_checkpoint.py).
+Format "morpho-checkpoint-1" (morpho 0.1, tests/data/checkpoint_v0.1/) has no digest: it is read
+with its fingerprint checked and its content validated as above (a plausible edited value cannot
+be detected), and resuming rewrites it in format 2 after the next generation.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, fields
+from dataclasses import MISSING, asdict, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, get_type_hints
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
-from ._files import atomic_write
-from .errors import CheckpointError, SettingsError
+from ._files import atomic_write, json_path, model_lines, read_json
+from .errors import CheckpointError, SettingsError, UnreadableFile
 from .evaluate import Evaluation
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .genome import GenomeLayout
@@ -36,6 +43,7 @@ from .trial import TrialResult
 __all__ = [
     "CHECKPOINT",
     "FORMAT",
+    "digest",
     "fingerprint",
     "from_json",
     "read_checkpoint",
@@ -45,8 +53,11 @@ __all__ = [
 
 #: File name of the checkpoint in a run folder.
 CHECKPOINT = "checkpoint.json"
-#: The format tag this module reads and writes.
-FORMAT = "morpho-checkpoint-1"
+#: The format tag this module writes; it also reads morpho 0.1's "morpho-checkpoint-1".
+FORMAT = "morpho-checkpoint-2"
+FORMATS = ("morpho-checkpoint-1", FORMAT)
+#: Most generations a checkpoint may ask for (the CLI's bound too).
+MAX_GENERATIONS = 1_000_000
 
 
 def fingerprint(morphology: Any, settings: Any) -> str:
@@ -59,7 +70,7 @@ def to_json(state: EvolutionState, morphology: Morphology, settings: EvolutionSe
     """The checkpoint of `state` as a JSON object."""
     stored_morphology = morphology.model_dump(mode="json")
     stored_settings = settings.determining()
-    return {
+    content = {
         "format": FORMAT,
         "fingerprint": fingerprint(stored_morphology, stored_settings),
         "morphology": stored_morphology,
@@ -75,41 +86,90 @@ def to_json(state: EvolutionState, morphology: Morphology, settings: EvolutionSe
         "checks": state.checks,
         "behaviours": state.behaviours,
     }
+    return {**content, "digest": digest(content)}
 
 
-def from_json(data: Any) -> tuple[EvolutionState, Morphology, EvolutionSettings]:
-    """The state, morphology and settings of a checkpoint object; CheckpointError if it is not
-    a consistent checkpoint."""
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError("not a morpho checkpoint")
+def digest(content: dict[str, Any]) -> str:
+    """SHA-256 (hex) of a checkpoint object's every field but `digest` (canonical JSON)."""
+    blob = json.dumps({k: v for k, v in content.items() if k != "digest"}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def from_json(data: Any, source: str = "") -> tuple[EvolutionState, Morphology, EvolutionSettings]:
+    """The state, morphology and settings of a checkpoint object; CheckpointError (one line
+    per problem, `source: $.path: message`) if it is not a consistent checkpoint."""
+    where = f"{source}: " if source else ""
+    if not isinstance(data, dict) or data.get("format") not in FORMATS:
+        raise CheckpointError(f"{where}not a morpho checkpoint (no format {FORMAT!r})")
+    if data["format"] == FORMAT and data.get("digest") != digest(data):
+        raise CheckpointError(
+            f"{where}$.digest: the content does not match its digest (edited or corrupt)"
+        )
     try:
-        if fingerprint(data["morphology"], data["settings"]) != data["fingerprint"]:
-            raise CheckpointError("its content does not match its fingerprint")
-        morphology = Morphology.model_validate(data["morphology"])
+        stored = _Checkpoint.model_validate(data)
+    except ValidationError as e:
+        raise CheckpointError("\n".join(model_lines(source or "checkpoint", e))) from None
+    if fingerprint(data["morphology"], data["settings"]) != stored.fingerprint:
+        raise CheckpointError(
+            f"{where}$.fingerprint: the morphology and settings do not match the fingerprint"
+        )
+    try:
+        morphology = Morphology.model_validate(stored.morphology)
+    except ValidationError as e:
+        lines = model_lines(source or "checkpoint", e, at=("morphology",))
+        raise CheckpointError("\n".join(lines)) from None
+    try:
         settings = EvolutionSettings.from_determining(
-            data["settings"], generations=int(data["generations"])
+            stored.settings, generations=stored.generations
         )
-        state = EvolutionState(
-            history=tuple(_record_from_json(r) for r in data["history"]),
-            population=np.array(data["population"], dtype=float),
-            evaluated=np.array(data["evaluated"], dtype=float),
-            fitness=np.array(data["fitness"], dtype=float),
-            best_genome=np.array(data["best_genome"], dtype=float),
-            best=_evaluation_from_json(data["best"]),
-            best_generation=int(data["best_generation"]),
-            checks=dict(data["checks"]),
-            behaviours=dict(data["behaviours"]),
-        )
-    except CheckpointError:
-        raise
     except SettingsError as e:
-        raise CheckpointError(f"settings not readable by this morpho ({e})") from None
-    except (KeyError, TypeError, ValueError) as e:
-        raise CheckpointError(f"corrupt checkpoint ({type(e).__name__}: {e})") from None
-    shape = (settings.ga.population, GenomeLayout.of(morphology).size)
-    if state.population.shape != shape or state.evaluated.shape != shape or not state.history:
-        raise CheckpointError("corrupt checkpoint (population shape or history)")
+        raise CheckpointError(f"{where}$.settings: {e}") from None
+    try:
+        state = _state(stored, data, GenomeLayout.of(morphology), settings)
+    except (SettingsError, TypeError, ValueError) as e:
+        raise CheckpointError(f"{where}{e}") from None
     return state, morphology, settings
+
+
+def _state(
+    stored: _Checkpoint, data: dict, layout: GenomeLayout, settings: EvolutionSettings
+) -> EvolutionState:
+    """The state of a validated checkpoint, checked against its morphology's genes and its
+    settings; ValueError `$.path: message` otherwise."""
+    n, size = settings.ga.population, layout.size
+
+    def genomes(name: str, value: list, rows: int | None) -> np.ndarray:
+        array = np.array(value, dtype=float)
+        shape = (rows, size) if rows is not None else (size,)
+        if array.shape != shape:
+            raise ValueError(f"{json_path((name,))}: shape {array.shape}, expected {shape}")
+        outside = (array < layout.low) | (array > layout.high)
+        if outside.any():
+            raise ValueError(f"{json_path((name,))}: genes outside their ranges")
+        return array
+
+    history = []
+    for i, record in enumerate(data["history"]):
+        if record["generation"] != i:
+            raise ValueError(f"$.history[{i}].generation: {record['generation']}, expected {i}")
+        history.append(_record_from_json(record))
+        genomes(f"history[{i}].best_genome", record["best_genome"], None)
+    fitness = np.array(stored.fitness, dtype=float)
+    if fitness.shape != (n,):
+        raise ValueError(f"$.fitness: {len(fitness)} values, expected {n} (the population)")
+    if stored.best_generation >= len(history):
+        raise ValueError(f"$.best_generation: {stored.best_generation} not in the history")
+    return EvolutionState(
+        history=tuple(history),
+        population=genomes("population", stored.population, n),
+        evaluated=genomes("evaluated", stored.evaluated, n),
+        fitness=fitness,
+        best_genome=genomes("best_genome", stored.best_genome, None),
+        best=_evaluation_from_json(data["best"]),
+        best_generation=stored.best_generation,
+        checks=dict(data["checks"]),
+        behaviours=dict(data["behaviours"]),
+    )
 
 
 def write_checkpoint(
@@ -120,19 +180,16 @@ def write_checkpoint(
 
 
 def read_checkpoint(out: Path) -> tuple[EvolutionState, Morphology, EvolutionSettings]:
-    """The state, morphology and settings saved in run folder `out`; CheckpointError (a
-    one-line message naming the file) if it is missing, corrupt or inconsistent."""
+    """The state, morphology and settings saved in run folder `out`; CheckpointError (one-line
+    messages naming the file) if it is missing, unreadable, corrupt or inconsistent."""
     path = Path(out) / CHECKPOINT
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no checkpoint (not a morpho run folder?)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{path}: unreadable checkpoint ({e})") from None
-    try:
-        return from_json(data)
-    except CheckpointError as e:
-        raise CheckpointError(f"{path}: {e}") from None
+        data = read_json(path)
+    except UnreadableFile as e:
+        if e.reason == "no such file":
+            raise CheckpointError(f"{path}: no checkpoint (not a morpho run folder?)") from None
+        raise CheckpointError(f"{path}: unreadable checkpoint: {e.reason}") from None
+    return from_json(data, str(path))
 
 
 def _record_to_json(r: GenerationRecord) -> dict[str, Any]:
@@ -161,3 +218,99 @@ def _evaluation_from_json(data: dict[str, Any]) -> Evaluation:
         values["final_com"] = tuple(values["final_com"])
         trial = TrialResult(**values)
     return Evaluation(data["fitness"], data["terms"], trial, data["error"])
+
+
+# The strict model of a checkpoint's content (no coercion: JSON types as written by to_json).
+_STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
+_OPEN = ConfigDict(strict=True, extra="allow", frozen=True)  # later fields welcome
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Fitness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+Count = Annotated[int, Field(ge=0)]
+Key = Annotated[str, Field(pattern=r"^[0-9a-f]*$", max_length=16 * 20000)]
+Real = float | None  # a trial's or a descriptor's value: NaN/inf when the physics blew up
+
+
+class TrialRecord(BaseModel):
+    model_config = _OPEN
+    trial_time: Finite
+    duration: float
+    steps: Count
+    start_com: Annotated[list[float], Field(min_length=2, max_length=2)]
+    final_com: Annotated[list[float], Field(min_length=2, max_length=2)]
+    max_com_height: float
+    start_goal_distance: float
+    min_goal_distance: float
+    goal_time: Real
+    blowup: str | None
+    blowup_time: Real
+    aliased: bool
+
+
+class EvaluationRecord(BaseModel):
+    model_config = _STRICT
+    fitness: Fitness
+    terms: dict[str, Fitness]
+    trial: TrialRecord | None
+    error: str | None
+
+
+class CheckRecord(BaseModel):
+    model_config = _OPEN
+    fitness: Fitness
+    reference_fitness: Fitness
+    terms: dict[str, Fitness]
+    reference_terms: dict[str, Fitness]
+    fitness_gap: float
+    rms_gap: float
+    horizon: float
+    tolerance: float
+    flags: list[str]
+
+
+class BehaviourRecord(BaseModel):
+    model_config = _OPEN
+    class_: Annotated[str, Field(alias="class")]
+    descriptors: dict[str, float | int | str | None]
+
+
+def _record_model() -> type[BaseModel]:
+    """The strict model of a history record, from `GenerationRecord`'s fields (so that a field
+    added there is read without a change here)."""
+    as_json = {
+        int: Count,
+        float: float,
+        str: str,
+        np.ndarray: list[Finite],
+        dict[str, float]: dict[str, float],
+    }
+    hints = get_type_hints(GenerationRecord)
+    own: dict[str, Any] = {
+        f.name: (
+            as_json.get(hints[f.name], hints[f.name]),
+            ... if f.default is MISSING else f.default,
+        )
+        for f in fields(GenerationRecord)
+    }
+    own |= {name: (Fitness, ...) for name in ("best", "mean", "median", "worst")}
+    own |= {"std": (Annotated[float, Field(ge=0, allow_inf_nan=False)], ...)}
+    own |= {"elapsed": (Annotated[float, Field(ge=0, allow_inf_nan=False)], ...)}
+    return create_model("HistoryRecord", __config__=_STRICT, **own)
+
+
+class _Checkpoint(BaseModel):
+    model_config = _STRICT
+    format: Literal[FORMATS]  # type: ignore[valid-type]
+    fingerprint: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    digest: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] | None = None
+    morphology: dict[str, Any]
+    settings: dict[str, Any]
+    generations: Annotated[int, Field(ge=1, le=MAX_GENERATIONS)]
+    history: Annotated[list[_record_model()], Field(min_length=1, max_length=MAX_GENERATIONS)]  # type: ignore[valid-type]
+    population: list[list[Finite]]
+    evaluated: list[list[Finite]]
+    fitness: list[Fitness]
+    best_genome: list[Finite]
+    best: EvaluationRecord
+    best_generation: Count
+    checks: dict[Key, CheckRecord]
+    behaviours: dict[Key, BehaviourRecord]

@@ -23,6 +23,7 @@ __all__ = [
     "MorphoError",
     "MorphologyError",
     "SettingsError",
+    "UnreadableFile",
 ]
 
 
@@ -58,3 +59,13 @@ class DependencyMissing(MorphoError, RuntimeError):
 
 class EngineUnavailable(DependencyMissing):
     """An engine's optional binding is not installed; the message gives the install command."""
+
+
+class UnreadableFile(InputError):
+    """A file morpho cannot read as it must (missing, not a regular file, too large, nested too
+    deeply, not UTF-8, not JSON): `source` names it, `reason` says why (one line)."""
+
+    def __init__(self, source: str, reason: str):
+        self.source = source
+        self.reason = reason
+        super().__init__(f"{source}: {reason}")

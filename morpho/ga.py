@@ -35,6 +35,11 @@ __all__ = [
 ]
 
 
+#: Largest population accepted (about a gigabyte of evaluation records; the CLI also checks
+#: the machine's memory).
+MAX_POPULATION = 1_000_000
+
+
 @dataclass(frozen=True)
 class GASettings(JsonSettings):
     """Table 3: population size, crossover rate, tournament win probability, BLX alpha, elites."""
@@ -56,8 +61,10 @@ class GASettings(JsonSettings):
             value = getattr(self, name)
             if not is_number(value):
                 raise SettingsError(f"GASettings.{name}: must be a number, got {value!r}")
-        if self.population < 2:
-            raise SettingsError(f"GASettings.population: must be at least 2, got {self.population}")
+        if not 2 <= self.population <= MAX_POPULATION:
+            raise SettingsError(
+                f"GASettings.population: must be in [2, {MAX_POPULATION:,}], got {self.population}"
+            )
         if not 0 <= self.elite < self.population:
             raise SettingsError(f"GASettings.elite: must be in [0, population), got {self.elite}")
         for name in ("crossover_rate", "p_win"):

@@ -7,17 +7,18 @@ the value in the file). For the quadruped with every gene free this is the paper
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ._files import model_lines, read_json
 from ._settings import is_number
 from .errors import InputError, SettingsError
-from .morphology import Morphology, Muscle
+from .morphology import MAX_CONNECTIONS, Morphology, Muscle
 
 __all__ = ["GenomeLayout", "Parameters", "apply", "load_parameters"]
 
@@ -198,19 +199,33 @@ def apply(morphology: Morphology, params: Parameters) -> Morphology:
     return Morphology.model_validate(data)
 
 
+class _ParametersRecord(BaseModel):
+    """best.json's "parameters" record, strictly typed (no coercion, finite numbers)."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True, allow_inf_nan=False)
+    phi: Annotated[list[float], Field(max_length=MAX_CONNECTIONS)]
+    R: Annotated[list[float], Field(max_length=MAX_CONNECTIONS)]
+    k: Annotated[float, Field(gt=0)]
+    T: Annotated[float, Field(gt=0)]
+    A: float
+
+
+class _BestRecord(BaseModel):
+    """What a genome file (a run's best.json) must hold; its other fields are not read."""
+
+    model_config = ConfigDict(strict=True, extra="allow", frozen=True)
+    parameters: _ParametersRecord
+
+
 def load_parameters(path: Path, morphology: Morphology) -> Parameters:
     """The parameters stored in a run's best.json (its "parameters" record), checked against
-    `morphology`; InputError naming the file otherwise."""
-    path = Path(path)
+    `morphology`; InputError (`best.json: $.path: message` lines) otherwise."""
+    data = read_json(path)
     try:
-        data = json.loads(path.read_text())
-    except OSError as e:
-        raise InputError(f"{path}: cannot read ({e.strerror})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{path}: not a morpho best.json ({e})") from None
+        record = _BestRecord.model_validate(data).parameters
+    except ValidationError as e:
+        raise InputError("\n".join(model_lines(str(path), e))) from None
     try:
-        if not isinstance(data, dict) or "parameters" not in data:
-            raise SettingsError("no parameters record")
-        return Parameters.from_json(data["parameters"]).check(morphology)
+        return Parameters.from_json(record.model_dump()).check(morphology)
     except SettingsError as e:
-        raise InputError(f"{path}: not a morpho best.json of this morphology ({e})") from None
+        raise InputError(f"{path}: $.parameters: not of this morphology ({e})") from None

@@ -19,7 +19,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from .errors import MorphologyError
+from ._files import MAX_FILE_BYTES, parse_json, read_bytes
+from .errors import MorphologyError, UnreadableFile
 from .fitness import TERMS
 
 __all__ = [
@@ -51,8 +52,6 @@ MAX_MASSES = 2000
 MAX_CONNECTIONS = 20000
 #: Longest trial accepted [s] (11.6 days of simulated time; guards against typos).
 MAX_TRIAL_TIME = 1e6
-#: Largest morphology file read [bytes].
-MAX_FILE_BYTES = 16 * 1024 * 1024
 
 #: A fitness term's name: a key of `morpho.fitness.TERMS`, the only list of them.
 FitnessTerm = Literal[*TERMS]  # type: ignore[valid-type]
@@ -387,38 +386,14 @@ def _problems_from(error: ValidationError) -> list[Problem]:
     return out
 
 
-def _reject_constants(token: str) -> float:
-    raise ValueError(f"{token} is not valid JSON")
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
 def loads(text: str | bytes, source: str = "<string>") -> Morphology:
-    """Parse and validate a morphology from JSON text; raise `MorphologyError` on any problem."""
-    if isinstance(text, bytes):
-        try:
-            text = text.decode("utf-8-sig")  # a byte-order mark is tolerated
-        except UnicodeDecodeError as e:
-            raise MorphologyError(
-                source, [Problem(path="", message=f"not UTF-8 text ({e})")]
-            ) from None
+    """Parse and validate a morphology from JSON text; raise `MorphologyError` on any problem
+    (NaN/Infinity, duplicate keys and nesting deeper than `MAX_JSON_DEPTH` are refused)."""
+    raw = text if isinstance(text, bytes) else text.encode("utf-8", "surrogatepass")
     try:
-        data = json.loads(
-            text, parse_constant=_reject_constants, object_pairs_hook=_no_duplicate_keys
-        )
-    except json.JSONDecodeError as e:
-        msg = f"invalid JSON: {e.msg} (line {e.lineno}, column {e.colno})"
-        raise MorphologyError(source, [Problem(path="", message=msg)]) from None
-    except (ValueError, RecursionError) as e:
-        msg = "invalid JSON: nested too deeply" if isinstance(e, RecursionError) else str(e)
-        raise MorphologyError(source, [Problem(path="", message=f"invalid JSON: {msg}")]) from None
+        data = parse_json(raw, source, constants=False)
+    except UnreadableFile as e:
+        raise MorphologyError(source, [Problem(path="", message=e.reason)]) from None
     return from_data(data, source)
 
 
@@ -468,22 +443,11 @@ def from_data(data: Any, source: str = "<data>") -> Morphology:
 
 def load(path: str | Path) -> Morphology:
     """Read and validate a morphology file; raise `MorphologyError` naming the file."""
-    path = Path(path)
-    source = str(path)
     try:
-        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
-            message = f"file is larger than {MAX_FILE_BYTES // 2**20} MiB"
-            raise MorphologyError(source, [Problem(path="", message=message)])
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise MorphologyError(source, [Problem(path="", message="no such file")]) from None
-    except IsADirectoryError:
-        raise MorphologyError(source, [Problem(path="", message="is a directory")]) from None
-    except OSError as e:
-        raise MorphologyError(
-            source, [Problem(path="", message=f"cannot read: {e.strerror}")]
-        ) from None
-    return loads(raw, source)
+        raw = read_bytes(path, MAX_FILE_BYTES)
+    except UnreadableFile as e:
+        raise MorphologyError(str(path), [Problem(path="", message=e.reason)]) from None
+    return loads(raw, str(path))
 
 
 def dumps(morphology: Morphology) -> str:

@@ -43,14 +43,20 @@ __all__ = [
     "run_scene",
     "run_trial",
     "sampled_steps",
+    "trial_steps",
 ]
 
 #: How far below the floor [m] a mass may be before it counts as having tunnelled through.
 FLOOR_TUNNEL_DEPTH = 1.0
 #: Sampling period [s] of recorded trials that are drawn, animated or described (30 per second).
 RECORD_INTERVAL = 1.0 / 30.0
-#: Steps of muscle rest lengths computed at once: bounds the memory of long trials.
+#: Steps of muscle rest lengths computed at once: bounds the memory of long trials, whatever
+#: dt and the sampling interval.
 TABLE_BLOCK = 8192
+#: Smallest time step [s] accepted (1200 times the default's cost): guards against typos.
+MIN_DT = 1e-5
+#: Most steps one trial may take (trial_time / dt): 10^8 steps of the quadruped take hours.
+MAX_TRIAL_STEPS = 10**8
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,13 @@ class TrialSettings:
                 )
         if not isinstance(self.record, bool):
             raise SettingsError(f"TrialSettings.record: must be True or False, got {self.record!r}")
+        if self.numerics.dt < MIN_DT:
+            raise SettingsError(
+                f"TrialSettings.numerics.dt: must be >= {MIN_DT:g} s (at most "
+                f"{1 / MIN_DT:,.0f} steps per simulated second), got {self.numerics.dt!r}"
+            )
+        if self.trial_time is not None:
+            trial_steps(self.trial_time, self.numerics.dt)
 
     def time_for(self, morphology: Morphology) -> float:
         """The trial time [s] for `morphology`: this setting's, else the file's."""
@@ -308,7 +321,7 @@ def run_batch(
             f"got {trial_time!r}"
         )
     dt = settings.numerics.dt
-    n_steps = max(1, round(trial_time / dt))
+    n_steps = trial_steps(trial_time, dt)
     every = max(1, round(settings.sample_interval / dt))
     engine = get_engine(settings.engine)
     velocities = check_batch(scenes, velocities)  # a caller's mistake is not a blow-up
@@ -324,6 +337,19 @@ def run_batch(
             if monitor.running:
                 monitor.fail(step)
     return [monitor.result() for monitor in monitors]
+
+
+def trial_steps(trial_time: float, dt: float) -> int:
+    """The number of steps of a trial of `trial_time` [s] at step `dt` [s]; SettingsError if it
+    is more than `MAX_TRIAL_STEPS`."""
+    n_steps = max(1, round(trial_time / dt))
+    if n_steps > MAX_TRIAL_STEPS:
+        raise SettingsError(
+            f"trial_time / dt: a trial of {trial_time:g} s at dt {dt:g} s takes {n_steps:.3g} "
+            f"steps, more than the {MAX_TRIAL_STEPS:.0e} allowed (hours per trial); shorten "
+            "the trial or enlarge dt"
+        )
+    return n_steps
 
 
 def _sample(monitors: list[TrialMonitor], step: int, positions: np.ndarray) -> bool:
@@ -352,15 +378,16 @@ def sampled_steps(
     # live row lists would be promoted to the GC's oldest generation and set off full
     # collections, and a whole long trial's table would not fit in memory.
     while step < n_steps:
-        n = min(every, n_steps - step)
-        rows = None
-        if driven:
-            if table is None or step + n > table_start + len(table):
-                table_start = step
-                block = min(max(TABLE_BLOCK, n), n_steps - step)
-                table = muscle_table(scenes, dt, block, step)
-                assert table is not None  # some muscle is driven
-            rows = table[step - table_start : step - table_start + n]
-        world.advance(n, rows)
-        step += n
+        end = min(step + every, n_steps)
+        while step < end:  # a chunk longer than a table block advances block by block
+            n = min(end - step, TABLE_BLOCK)
+            rows = None
+            if driven:
+                if table is None or step + n > table_start + len(table):
+                    table_start = step
+                    table = muscle_table(scenes, dt, min(TABLE_BLOCK, n_steps - step), step)
+                    assert table is not None  # some muscle is driven
+                rows = table[step - table_start : step - table_start + n]
+            world.advance(n, rows)
+            step += n
         yield step

@@ -99,7 +99,7 @@ def test_a_field_this_morpho_does_not_know_is_refused():
         (lambda d: d["settings"].update(seed=4), "fingerprint"),
         (lambda d: d["morphology"].update(damping_ratio=0.2), "fingerprint"),
         (lambda d: d.update(format="morpho-checkpoint-0"), "not a morpho checkpoint"),
-        (lambda d: d.pop("population"), "corrupt"),
+        (lambda d: d.pop("population"), r"\$.population: Field required"),
     ],
 )
 def test_tampered_or_corrupt_checkpoints_are_refused(change, message):

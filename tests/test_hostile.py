@@ -57,7 +57,7 @@ def test_a_byte_order_mark_is_tolerated():
 def test_deeply_nested_junk(tmp_path):
     f = tmp_path / "deep.json"
     f.write_text('{"masses": ' + "[" * 200000 + "]" * 200000 + "}")
-    with pytest.raises(mm.MorphologyError, match="invalid JSON"):
+    with pytest.raises(mm.MorphologyError, match="nested 200001 levels deep; morpho reads at most 64"):
         mm.load(f)
     proc = cli("validate", f)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

@@ -163,7 +163,7 @@ def test_every_problem_is_reported_at_once():
         ),
         ('{"masses": [], "masses": []}', "duplicate key 'masses'"),
         ("[1, 2]", "Input should be a valid dictionary"),
-        ("[" * 100000 + "]" * 100000, "invalid JSON"),
+        ("[" * 100000 + "]" * 100000, "nested 100000 levels deep"),
         ('{"masses": [{"id": 1, "position": [0, 1], "mass": 1e999}]}', "finite number"),
     ],
 )
