@@ -1,3 +1,31 @@
-from .cli import main
+"""`python -m morpho` and the `morpho` command.
 
-main()
+The commands are imported only once `main` runs, so that Ctrl-C at any moment, even while the
+modules load, exits with status 130 and one line, never a traceback.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import warnings
+
+
+def main() -> None:
+    """The `morpho` command."""
+    # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
+    try:
+        from .cli import main as run
+
+        status = run()
+    except KeyboardInterrupt:
+        print("\ninterrupted", file=sys.stderr)
+        status = 130
+    if status == 130:  # a second Ctrl-C while the interpreter shuts down is no traceback either
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(status)
+
+
+if __name__ == "__main__":
+    main()

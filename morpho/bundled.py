@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -21,10 +22,11 @@ def bundled_morphologies() -> dict[str, Path]:
 
 
 def resolve(name_or_path: str | Path) -> Path:
-    """An existing file as given, else the bundled morphology of that name (with or without
-    `.json`, with or without a leading folder such as `morphologies/`)."""
+    """An existing file as given (even a broken symlink or a loop, for the reader to name),
+    else the bundled morphology of that name (with or without `.json`, with or without a leading
+    folder such as `morphologies/`)."""
     path = Path(name_or_path)
-    if path.exists():
+    if os.path.lexists(path):  # False, never an error, for a name too long or with a NUL
         return path
     bundled = bundled_morphologies()
     stem = path.name.removesuffix(".json")

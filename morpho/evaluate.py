@@ -9,11 +9,17 @@ tasks finish. Genomes are sent in a few batches per worker, so that the per-task
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import functools
 import math
 import multiprocessing
 import os
 import signal
+import threading
+import time
+import warnings
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -76,11 +82,54 @@ def evaluate_genome(
 _WORKER_STATE: tuple[Morphology, GenomeLayout, TrialSettings, tuple[str, ...]] | None = None
 
 
-def _init_worker(morphology_json: str, settings: TrialSettings, terms: tuple[str, ...]) -> None:
+def _init_worker(
+    parent: int, morphology_json: str, settings: TrialSettings, terms: tuple[str, ...]
+) -> None:
     global _WORKER_STATE
     # Ctrl-C reaches the whole process group; the parent decides how to stop, workers carry on.
+    # SIGINT was blocked from the worker's first instruction (it inherits the mask the parent
+    # held while starting it, `_sigint_blocked`); ignoring it discards one already pending.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _die_with_parent(parent)
+    # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
     _WORKER_STATE = (*_parsed(morphology_json), settings, terms)
+
+
+#: prctl option: the signal this process gets when its parent dies (Linux).
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int) -> None:
+    """Make this worker end when process `parent` does, even if it is killed (kill -9): Linux's
+    PR_SET_PDEATHSIG, else a thread that watches the parent id."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):  # not Linux
+        armed = False
+    if not armed:
+        threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(1)
+
+
+@contextlib.contextmanager
+def _sigint_blocked() -> Iterator[None]:
+    """SIGINT held back in this thread (and in every process it starts: the mask is inherited)
+    while the pool starts workers; a Ctrl-C meanwhile is delivered when the block ends."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 @functools.lru_cache(maxsize=4)
@@ -140,12 +189,13 @@ class Evaluator:
         if scheduler is not None:
             self._connect(scheduler)
         elif workers > 1:
-            self._pool = ProcessPoolExecutor(
-                max_workers=workers,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=_init_worker,
-                initargs=(morphology.model_dump_json(), settings, terms),
-            )
+            with _sigint_blocked():
+                self._pool = ProcessPoolExecutor(
+                    max_workers=workers,
+                    mp_context=multiprocessing.get_context("spawn"),
+                    initializer=_init_worker,
+                    initargs=(os.getpid(), morphology.model_dump_json(), settings, terms),
+                )
 
     def _connect(self, scheduler: str) -> None:
         try:
@@ -186,13 +236,21 @@ class Evaluator:
         # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
         # keeping the per-task overhead small next to a trial.
         chunks = np.array_split(genomes, min(len(genomes), 4 * self.workers))
+        with _sigint_blocked():  # workers are started (lazily) while the tasks are submitted
+            parts = self._pool.map(_evaluate_chunk, chunks)
         out: list[Evaluation] = []
-        for part in self._pool.map(_evaluate_chunk, chunks):
+        for part in parts:
             out.extend(part)
         return out
 
-    def close(self) -> None:
+    def close(self, abandon: bool = False) -> None:
+        """Shut the pool or client down; with `abandon`, the workers are killed first instead
+        of finishing their tasks (Ctrl-C twice: stop at once)."""
         if self._pool is not None:
+            if abandon:
+                # ProcessPoolExecutor has no public way to stop running tasks.
+                for process in list(getattr(self._pool, "_processes", {}).values()):
+                    process.kill()
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
         if self._client is not None:
@@ -202,5 +260,5 @@ class Evaluator:
     def __enter__(self) -> Evaluator:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
+        self.close(abandon=kind is not None and not issubclass(kind, Exception))

@@ -9,12 +9,14 @@ from __future__ import annotations
 import json
 import platform
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import __version__
-from ._files import atomic_write, csv_text, pyplot, save_figure
+from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
+from .errors import InputError
 from .evolution import EvolutionResult
 from .genome import apply
 
@@ -22,6 +24,7 @@ __all__ = [
     "best_record",
     "history_csv",
     "plot_fitness",
+    "read_run_info",
     "versions",
     "write_run",
 ]
@@ -84,7 +87,8 @@ def plot_fitness(result: EvolutionResult, path: Path) -> None:
     ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel("fitness (" + " × ".join(result.morphology.environment.fitness) + ")")
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"{result.morphology.name}, seed {result.settings.seed}")
+    # A name is plain text: `$...$` in it is not mathtext.
+    ax.set_title(f"{result.morphology.name}, seed {result.settings.seed}", parse_math=False)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
@@ -121,3 +125,28 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "morphology": result.morphology.model_dump(mode="json"),
     }
     atomic_write(out / "run.json", json.dumps(info, indent=2) + "\n")
+
+
+class RunInfo(BaseModel):
+    """What is read back from a run.json (strictly typed; its other fields are not read)."""
+
+    model_config = ConfigDict(strict=True, extra="allow", frozen=True)
+    morphology_source: Annotated[str, Field(max_length=4096)] = ""
+    experiment: Annotated[int, Field(ge=1, le=4)] | None = None
+    complete: bool = False
+    morphology: dict[str, Any] | None = None
+    trial: dict[str, Any] | None = None
+
+
+def read_run_info(out: Path, required: bool = False) -> dict[str, Any]:
+    """The run.json of run folder `out` as validated by `RunInfo` ({} if there is none and it
+    is not `required`); InputError (`run.json: $.path: message` lines) if it is malformed."""
+    path = Path(out) / "run.json"
+    if not required and not path.exists():
+        return {}  # the first session never saved a generation (e.g. it was killed)
+    data = read_json(path)
+    try:
+        RunInfo.model_validate(data)
+    except ValidationError as e:
+        raise InputError("\n".join(model_lines(str(path), e))) from None
+    return data

@@ -153,7 +153,9 @@ def test_unwritable_out_is_refused_before_any_work(tmp_path):
 def test_bad_genome_file(tmp_path):
     g = tmp_path / "g.json"
     g.write_text('{"parameters": {"phi": [1]}}')
-    assert_clean_error(morpho_cli("simulate", "quadruped", "--genome", g), "not a morpho best.json")
+    assert_clean_error(
+        morpho_cli("simulate", "quadruped", "--genome", g), "g.json: $.parameters.R: Field required"
+    )
 
 
 def test_bad_engine_name():

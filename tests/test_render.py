@@ -105,7 +105,7 @@ def test_render_command_on_a_morphology_with_a_genome(run_dir, tmp_path):
         (["render", "nowhere"], "no such file"),
         (["render", "quadruped", "-o", "x.txt"], "cannot tell the format"),
         (["render", "quadruped", "--format", "avi"], "unknown format"),
-        (["render", "quadruped", "--genome", "missing.json"], "cannot read"),
+        (["render", "quadruped", "--genome", "missing.json"], "missing.json: no such file"),
     ],
 )
 def test_render_bad_input_is_one_line_and_exit_2(args, message, tmp_path, monkeypatch):

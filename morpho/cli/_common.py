@@ -8,27 +8,37 @@ default is the library's; the help texts quote the library's values.
 from __future__ import annotations
 
 import functools
+import json
+import os
+import re
+import sys
+import tempfile
 from collections.abc import Callable, Iterable
-from dataclasses import MISSING, fields
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
+from pydantic import ValidationError
 
 from .. import bundled
+from .._files import atomic_write, lock_folder, model_lines, read_json, remove_stale_temps
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
-from ..errors import MorphoError, SettingsError
+from ..errors import MorphoError, SettingsError, UnreadableFile
 from ..evolution import EvolutionSettings
 from ..experiments import apply_experiment
 from ..ga import GASettings
-from ..genome import Parameters, load_parameters
+from ..genome import GenomeLayout, Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
-from ..trial import TrialSettings
+from ..trial import MIN_DT, TrialSettings, trial_steps
 
 __all__ = [
     "EXIT_BAD_INPUT",
+    "RUN_MARKER",
+    "RunFolder",
     "UserError",
     "check_out_file",
+    "check_work",
     "default_of",
     "engine_name",
     "fail",
@@ -38,6 +48,8 @@ __all__ = [
     "prepare_out_folder",
     "progress_bar",
     "read_genome",
+    "run_app",
+    "slug",
     "trial_settings",
 ]
 
@@ -59,8 +71,9 @@ def fail(lines: Iterable[str]) -> None:
 
 def guard(fn: F) -> F:
     """Turn every `MorphoError` (bad input: a file, a setting, a missing optional dependency)
-    into its one-line messages and exit status 2. Anything else is a bug and keeps its
-    traceback."""
+    into its one-line messages and exit status 2, and every OSError (a read-only folder, a full
+    disk, a name too long) into one line naming the file, exit status 2; Ctrl-C is one line and
+    exit status 130. Anything else is a bug and keeps its traceback."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -68,8 +81,79 @@ def guard(fn: F) -> F:
             return fn(*args, **kwargs)
         except MorphoError as e:
             fail(str(e).splitlines())
+        except OSError as e:
+            fail([os_message(e)])
+        except KeyboardInterrupt:
+            typer.echo("\ninterrupted", err=True)
+            raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def os_message(e: OSError) -> str:
+    """An OSError as one line: `file: what failed`."""
+    where = f"{e.filename}: " if e.filename else ""
+    return f"{where}{e.strerror or e}"
+
+
+def _click_exceptions() -> Any:
+    """The module of the click exceptions typer raises (click's, or the copy of click that
+    recent typers carry)."""
+    return sys.modules[typer.BadParameter.__module__]
+
+
+def run_app(app: Any) -> int:
+    """Run the typer `app` on the command line; its exit status. A usage error (an unknown
+    option, a value out of range) is one line `error: --workers: must be >= 1, got 0`, exit
+    status 2; Ctrl-C is exit status 130 (one line from `guard`); never a traceback."""
+    click = _click_exceptions()
+    try:
+        status = app(standalone_mode=False)
+    except click.UsageError as e:
+        message = usage_message(e)
+        if message:  # empty: `morpho` alone, which printed its help
+            typer.echo(f"error: {message}", err=True)
+        return EXIT_BAD_INPUT
+    except click.ClickException as e:
+        typer.echo(f"error: {e.format_message()}", err=True)
+        return int(e.exit_code)
+    except typer.Abort:
+        return 130
+    return status if isinstance(status, int) else 0
+
+
+_BOUNDS = {
+    "greater than or equal to": ">=",
+    "less than or equal to": "<=",
+    "greater than": ">",
+    "less than": "<",
+}
+_BOUND = re.compile(r"Input should be (" + "|".join(_BOUNDS) + r") (\S+)")
+_CLICK_RANGE = re.compile(r"(?P<value>.+) is not in the range (?P<range>.+)\.")
+
+
+def usage_message(e: Any) -> str:
+    """A usage error as one line, the parameter first: "--workers: must be >= 1, got 0"."""
+    click = _click_exceptions()
+    if not isinstance(e, click.BadParameter) or e.param is None:
+        return str(e.format_message())
+    name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
+    message = str(e.message)
+    bound, click_range = _BOUND.match(message), _CLICK_RANGE.fullmatch(message)
+    if bound:
+        value = _rejected_value(e)
+        message = f"must be {_BOUNDS[bound[1]]} {bound[2]}" + (f", got {value}" if value else "")
+    elif click_range:
+        message = f"must be in the range {click_range['range']}, got {click_range['value']}"
+    return f"{name}: {message}"
+
+
+def _rejected_value(e: BaseException) -> str:
+    """The value typer's pydantic check refused (the error's cause), or ""."""
+    try:
+        return str(e.__cause__.errors()[0]["input"])  # type: ignore[union-attr]
+    except (AttributeError, IndexError, KeyError, TypeError):
+        return ""
 
 
 def given(**options: Any) -> dict[str, Any]:
@@ -91,7 +175,12 @@ def default_of(cls: type, name: str) -> Any:
 def load(name: str, experiment: int | None = None) -> Morphology:
     """A morphology file or bundled name, with a paper experiment's preset applied."""
     morphology = bundled.load(name)
-    return morphology if experiment is None else apply_experiment(morphology, experiment)
+    if experiment is None:
+        return morphology
+    try:
+        return apply_experiment(morphology, experiment)
+    except ValidationError as e:  # a file valid alone, invalid with the experiment's values
+        raise UserError("\n".join(model_lines(f"{name} (--experiment {experiment})", e))) from None
 
 
 def read_genome(path: Path | None, robot: Morphology) -> Parameters | None:
@@ -124,17 +213,203 @@ def prepare_out_folder(
 ) -> None:
     """Create the output folder `out` and check it is writable. With `holds_ours`, a non-empty
     folder is accepted only if `holds_ours(out)` says it holds morpho's own `kind` of output."""
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out}: exists and is not a folder")
-    if holds_ours and out.is_dir() and any(out.iterdir()) and not holds_ours(out):
-        raise UserError(f"--out {out}: folder is not empty and holds no {kind}; choose another")
     try:
+        if out.exists() and not out.is_dir():
+            raise UserError(f"--out {out}: exists and is not a folder")
+        if holds_ours and out.is_dir() and any(out.iterdir()) and not holds_ours(out):
+            raise UserError(f"--out {out}: folder is not empty and holds no {kind}; choose another")
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".morpho-write-test"
-        probe.write_bytes(b"")
-        probe.unlink()
+        # The probe is created with O_EXCL | O_NOFOLLOW: a planted symlink is never followed.
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".morpho-write-test.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
     except OSError as e:
         raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
+
+
+#: The marker of a run folder: a JSON object {"morpho": "run", "fingerprint": <checkpoint
+#: fingerprint of the robot and settings>} written before anything else of the run.
+RUN_MARKER = ".morpho-run"
+#: What `evolve` writes into a run folder (and `--force` replaces).
+RUN_FILES = (
+    "checkpoint.json",
+    "history.csv",
+    "best.json",
+    "fitness.png",
+    "run.json",
+    "champion_strip.png",
+    "champion.gif",
+    "champion.html",
+    "champion.mp4",
+)
+
+
+def slug(name: str, limit: int = 64) -> str:
+    """A folder name from a morphology name: letters, digits, `-` and `_` only (every other run
+    of characters one `-`), at most `limit` characters, "robot" when nothing is left."""
+    text = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", name)).strip("-")
+    text = text[:limit].strip("-")
+    return text or "robot"
+
+
+@dataclass
+class RunFolder:
+    """A run folder claimed by this process: it exists, holds morpho's marker and is locked
+    (flock, until the process ends) so that a second writer is refused.
+
+    `created`: the folders this process made, the run folder last (`abandon` removes them
+    again while no generation was saved).
+    """
+
+    path: Path
+    created: list[Path]
+    lock: int = field(repr=False)
+
+    @classmethod
+    def claim(cls, out: Path, fingerprint: str, force: bool = False) -> RunFolder:
+        """The folder for a new run of the robot and settings `fingerprint` identifies. An
+        existing folder is accepted if empty; with `force`, whatever it holds (morpho's own
+        files in it are replaced). UserError (one line) otherwise."""
+        try:
+            if out.exists() and not out.is_dir():
+                raise UserError(f"--out {out}: exists and is not a folder")
+            created = _make_folders(out)
+            lock = _lock(out)
+            if not created and any(out.iterdir()) and not force:
+                os.close(lock)
+                raise UserError(f"--out {out}: {_refusal(out, fingerprint)}")
+            if force:
+                for name in (*RUN_FILES, RUN_MARKER):
+                    (out / name).unlink(missing_ok=True)
+            remove_stale_temps(out)
+            folder = cls(out, created, lock)
+            folder.mark(fingerprint)
+        except OSError as e:
+            raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
+        return folder
+
+    @classmethod
+    def reopen(cls, out: Path) -> RunFolder:
+        """A run folder to resume: locked, and cleaned of what a killed writer left."""
+        if not out.is_dir():
+            raise UserError(f"--resume {out}: no such folder")
+        try:
+            folder = cls(out, [], _lock(out))
+            remove_stale_temps(out)
+        except OSError as e:
+            raise UserError(f"--resume {out}: cannot write there ({e.strerror})") from None
+        return folder
+
+    def mark(self, fingerprint: str) -> None:
+        """Write the marker of a run of `fingerprint` (refused if it marks another run)."""
+        theirs = marked_fingerprint(self.path)
+        if theirs not in (None, fingerprint):
+            raise UserError(f"{self.path / RUN_MARKER}: marks a run of another robot or settings")
+        if theirs is None:
+            record = {"morpho": "run", "fingerprint": fingerprint}
+            atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
+
+    def abandon(self) -> None:
+        """Remove the folder again if this process created it and it holds only the marker
+        (nothing of the run was saved)."""
+        if not self.created:
+            return
+        try:
+            (self.path / RUN_MARKER).unlink(missing_ok=True)
+            remove_stale_temps(self.path)
+            for made in reversed(self.created):
+                made.rmdir()
+        except OSError:
+            pass  # something else is in it now: leave it
+
+
+def _make_folders(out: Path) -> list[Path]:
+    """Create folder `out` and its missing parents; the folders made, outermost first. If one
+    cannot be made (a name too long, a read-only parent), those made are removed again."""
+    missing = [p for p in (out, *out.parents) if not p.exists()][::-1]
+    made: list[Path] = []
+    try:
+        for folder in missing:
+            folder.mkdir()
+            made.append(folder)
+    except OSError:
+        for folder in reversed(made):
+            folder.rmdir()
+        raise
+    return made
+
+
+def _lock(out: Path) -> int:
+    try:
+        return lock_folder(out)
+    except BlockingIOError:
+        raise UserError(
+            f"{out}: another morpho process is writing to this run folder; wait for it to end"
+        ) from None
+
+
+def marked_fingerprint(out: Path) -> str | None:
+    """The fingerprint in run folder `out`'s marker (or, for a folder written before markers,
+    in its checkpoint); None when there is neither."""
+    for name, key in ((RUN_MARKER, "fingerprint"), ("checkpoint.json", "fingerprint")):
+        if not (out / name).exists():
+            continue
+        try:
+            data = read_json(out / name)
+        except UnreadableFile:
+            return "?"  # a marker or checkpoint we cannot read: not a folder to reuse
+        value = data.get(key) if isinstance(data, dict) else None
+        return value if isinstance(value, str) else "?"
+    return None
+
+
+def _refusal(out: Path, fingerprint: str) -> str:
+    theirs = marked_fingerprint(out)
+    if theirs == fingerprint:
+        return (
+            f"holds a morpho run of this robot and settings; continue it with "
+            f"--resume {out}, or start it over with --force"
+        )
+    if theirs is not None:
+        return "holds a morpho run of another robot or settings; choose another --out (or --force)"
+    return "folder is not empty and is not a morpho run folder; choose another --out (or --force)"
+
+
+def check_work(
+    robot: Morphology, settings: EvolutionSettings, available: int | None = None
+) -> None:
+    """Refuse, before anything is written, a run that cannot work: no genes to evolve, a trial
+    of too many steps, a population needing more than half the `available` memory [bytes]
+    (default: what the system says is available). UserError/SettingsError."""
+    layout = GenomeLayout.of(robot)
+    if layout.size == 0:
+        raise SettingsError("genes: the morphology's genes section leaves nothing to evolve")
+    trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
+    need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
+    have = _available_memory() if available is None else available
+    if have is not None and need > have / 2:
+        raise UserError(
+            f"--population {settings.ga.population}: a generation needs about "
+            f"{need / 1e9:.3g} GB of memory ({BYTES_PER_INDIVIDUAL // 1024} KiB per individual), "
+            f"more than half of the {have / 1e9:.3g} GB available"
+        )
+
+
+#: Memory a generation holds per individual [bytes], besides 64 bytes per gene (its genome's
+#: copies): its evaluation record and trial summary, measured at 1.4 KiB retained and 1.7 KiB
+#: at the peak for the quadruped (CPython 3.11, tracemalloc), with room to spare.
+BYTES_PER_INDIVIDUAL = 4 * 1024
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory available (Linux's MemAvailable), None if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def check_out_file(out: Path, suffixes: tuple[str, ...]) -> None:
@@ -213,7 +488,7 @@ EngineOpt = Annotated[
 ]
 DtOpt = Annotated[
     float | None,
-    typer.Option(min=1e-9, help=f"Time step [s] (default {default_of(Numerics, 'dt'):.6g})."),
+    typer.Option(min=MIN_DT, help=f"Time step [s] (default {default_of(Numerics, 'dt'):.6g})."),
 ]
 WorkersOpt = Annotated[
     int | None, typer.Option(min=1, help="Worker processes (default: all cores).")

@@ -13,6 +13,7 @@ import typer
 
 from .. import __version__
 from . import bench, crosscheck, evolve, files, render, reproduce, soda
+from ._common import run_app
 
 __all__ = ["app", "main"]
 
@@ -39,5 +40,6 @@ for module in (evolve, files, render, reproduce, crosscheck, soda, bench):
     module.register(app)
 
 
-def main() -> None:
-    app()
+def main() -> int:
+    """Run the command line; its exit status (usage errors one line: `_common.run_app`)."""
+    return run_app(app)

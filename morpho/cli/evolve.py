@@ -14,7 +14,8 @@ from typing import Annotated, Any
 import typer
 
 from .. import bundled
-from ..checkpoint import read_checkpoint, write_checkpoint
+from .._files import atomic_write
+from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..evaluate import default_workers
 from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
@@ -22,23 +23,26 @@ from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..morphology import Morphology
 from ..render import render_run
-from ..report import write_run
+from ..report import read_run_info, write_run
 from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
     GenerationsOpt,
     PopulationOpt,
+    RunFolder,
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
+    check_work,
     default_of,
     given,
     guard,
     load,
-    prepare_out_folder,
+    os_message,
     progress_bar,
+    slug,
     trial_settings,
 )
 
@@ -46,13 +50,15 @@ __all__ = ["register"]
 
 
 class _StopRequest:
-    """SIGINT/SIGTERM handler: the first signal asks the run to stop after the current
-    generation; a second one abandons the generation at once."""
+    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
+    the first signal asks the run to stop after the current generation (or, once the final
+    files are being written, to exit when they are); a second one abandons at once."""
 
     EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.writing = False  # the final files are being written
         self._previous: dict[int, Any] = {}
 
     def __call__(self) -> bool:
@@ -62,9 +68,8 @@ class _StopRequest:
         if self.signum is not None:
             raise KeyboardInterrupt
         self.signum = signum
-        typer.echo(
-            "\nstopping after this generation (signal again to abandon it at once)", err=True
-        )
+        what = "the run's files are written" if self.writing else "this generation"
+        typer.echo(f"\nstopping after {what} (signal again to abandon at once)", err=True)
 
     def __enter__(self) -> _StopRequest:
         for sig in self.EXIT:
@@ -163,6 +168,13 @@ def evolve(
         typer.Option(help="Also render the champion: champion.gif, champion.html (and .mp4)."),
     ] = False,
     quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
+    force: Annotated[
+        bool,
+        typer.Option(
+            help="Start the run in --out even if the folder is not empty (morpho's "
+            "files there are replaced)."
+        ),
+    ] = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
@@ -174,8 +186,6 @@ def evolve(
     Example: morpho evolve quadruped.json --experiment 3 --generations 5 --population 20
     --seed 1 --out runs/try
     """
-    from .._files import atomic_write
-
     options = {
         "population": population,
         "elite": elite,
@@ -192,15 +202,17 @@ def evolve(
             raise UserError("--out and --resume name different folders; give only --resume")
         if experiment is not None and morphology is None:
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+        if force:
+            raise UserError("--force starts a run over; it does not go with --resume")
+        folder = RunFolder.reopen(resume)
         state, robot, settings = _resolve_resume(
             resume, morphology, experiment, options, generations
         )
+        folder.mark(fingerprint(robot.model_dump(mode="json"), settings.determining()))
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        try:
-            previous = json.loads((resume / "run.json").read_text())
-        except (OSError, ValueError):
-            previous = {}  # the first session never reached its end (e.g. it was killed)
+        check_work(robot, settings)
+        previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
     else:
@@ -222,8 +234,10 @@ def evolve(
                 gap_tolerance=gap_tolerance,
             ),
         )
-        out = out or Path("runs") / f"{robot.name}-{datetime.now():%Y%m%d-%H%M%S}"
-        prepare_out_folder(out, "morpho run", lambda folder: (folder / "run.json").exists())
+        check_work(robot, settings)  # every check before anything is written
+        out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
+        stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+        folder = RunFolder.claim(out, stored, force)
     started = datetime.now().isoformat(timespec="seconds")
     info = {
         "command": sys.argv,
@@ -231,28 +245,46 @@ def evolve(
         "experiment": experiment,
         "started": started,
     }
-    if resume is None:  # so that a run killed before its end can still be resumed with its info
-        atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+    saved = [state is not None]
 
     def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
         write_checkpoint(out, st, robot, settings)
+        if not saved[0]:  # so that a run killed before its end can be resumed with its info
+            atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+            saved[0] = True
 
     stop = _StopRequest()
     with stop:
         try:
             result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+            stop.writing = True
+            _write_outputs(result, out, info, render)
         except KeyboardInterrupt:
-            typer.echo(
-                f"abandoned the current generation; the checkpoint in {out}/ is valid. "
-                f"Resume with: morpho evolve --resume {out}",
-                err=True,
-            )
+            if not saved[0]:
+                folder.abandon()
+                typer.echo("abandoned before the first generation was saved", err=True)
+            elif stop.writing:
+                typer.echo(
+                    f"abandoned writing the run's files; the checkpoint in {out}/ is valid: "
+                    f"morpho evolve --resume {out} writes them",
+                    err=True,
+                )
+            else:
+                typer.echo(
+                    f"abandoned the current generation; the checkpoint in {out}/ is valid. "
+                    f"Resume with: morpho evolve --resume {out}",
+                    err=True,
+                )
             raise typer.Exit(stop.exit_code) from None
-    write_run(result, out, info)
-    formats: tuple[str, ...] = ("strip",)
-    if render:
-        formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
-    render_run(out, formats)
+        except OSError as e:
+            if not saved[0]:
+                folder.abandon()
+            hint = f"; the last checkpoint in {out}/ is valid" if saved[0] else ""
+            raise UserError(f"{os_message(e)}{hint}") from None
+        except BaseException:
+            if not saved[0]:
+                folder.abandon()  # a check that failed at the start: no stub folder
+            raise
     last = result.history[-1]
     typer.echo(
         f"best fitness {result.best.fitness:.4f} (generation {result.best_generation}); "
@@ -267,6 +299,19 @@ def evolve(
             err=True,
         )
         raise typer.Exit(stop.exit_code)
+    if stop.signum is not None:
+        typer.echo("interrupted while writing the run's files; they are complete", err=True)
+        raise typer.Exit(stop.exit_code)
+
+
+def _write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], render: bool) -> None:
+    """history.csv, best.json, fitness.png, run.json, the film strip (and with `render` the
+    GIF, HTML player and, with ffmpeg, MP4)."""
+    write_run(result, out, info)
+    formats: tuple[str, ...] = ("strip",)
+    if render:
+        formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
+    render_run(out, formats)
 
 
 def _check_text(state: EvolutionState) -> str:

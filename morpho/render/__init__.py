@@ -32,7 +32,13 @@ def render(
     elif fmt == "mp4":
         video.mp4(replay, path, speed=speed)
     elif fmt == "strip":
-        label = behaviour.classify(behaviour.describe(replay.morphology, replay.trial))
+        trial = replay.trial
+        try:
+            label = behaviour.classify(behaviour.describe(replay.morphology, trial))
+        except ValueError:  # fewer than two finite samples: it blew up at once
+            label = "blowup"
+        if trial.blowup:
+            label += f" (blew up at t={trial.blowup_time or 0:.2f} s: {trial.blowup})"
         pictures.film_strip(
             replay.morphology,
             replay.params,

@@ -167,7 +167,8 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
     ax_r.grid(alpha=0.2)
     ax_r.set_title(
         f"{morphology.name}: {len(morphology.masses)} masses, {len(morphology.springs)} springs, "
-        f"{len(morphology.muscles)} muscles"
+        f"{len(morphology.muscles)} muscles",
+        parse_math=False,  # a name is plain text, never TeX
     )
     ax_r.legend(
         handles=[
@@ -257,7 +258,7 @@ def film_strip(
         ax.set_title(f"t={times[i]:.1f} s\nx={cx:.2f} m", fontsize=8)
     axes[0][0].set_ylabel("y [m]")
     if title:
-        fig.suptitle(title, fontsize=9)
+        fig.suptitle(title, fontsize=9, parse_math=False)  # a name is plain text, never TeX
     fig.tight_layout()
     save_figure(fig, path)
     return trial

@@ -96,7 +96,13 @@ def html(replay: Replay, *, reference: bool = True) -> str:
     """The player page with the data inlined."""
     template = (resources.files("morpho.render") / "player.html").read_text(encoding="utf-8")
     payload = json.dumps(data(replay, reference=reference), separators=(",", ":"))
-    return template.replace(_PLACEHOLDER, payload.replace("</", "<\\/"))
+    return template.replace(_PLACEHOLDER, script_safe(payload))
+
+
+def script_safe(payload: str) -> str:
+    """JSON text safe inside a <script> element: `<`, `>` and `&` (which only occur inside
+    strings) as \\u escapes, so that no name can close the script or open a comment."""
+    return payload.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
 def write(replay: Replay, path: Path, *, reference: bool = True) -> None:

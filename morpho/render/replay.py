@@ -5,16 +5,17 @@ HTML player.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from .._files import read_json
 from ..errors import InputError
 from ..fitness import fitness, score
-from ..genome import Parameters
+from ..genome import Parameters, load_parameters
 from ..morphology import Morphology, from_data
+from ..report import read_run_info
 from ..scene import Scene, build_scene
 from ..trial import TrialResult, TrialSettings, record_trial, run_trial
 
@@ -76,17 +77,14 @@ def load_run(run_dir: Path) -> Replay:
     """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
     settings (engine, numerics, trial time, sampling)."""
     run_dir = Path(run_dir)
-    try:
-        run = json.loads((run_dir / "run.json").read_text())
-        best = json.loads((run_dir / "best.json").read_text())
-    except FileNotFoundError as e:
-        missing = Path(e.filename).name
-        raise InputError(f"{run_dir}: not a morpho run folder (no {missing})") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{run_dir}: cannot read the run ({e})") from None
+    for name in ("run.json", "best.json"):
+        if not (run_dir / name).exists():
+            raise InputError(f"{run_dir}: not a morpho run folder (no {name})")
+    run = read_run_info(run_dir, required=True)
+    best = read_json(run_dir / "best.json")
     try:
         morphology = from_data(run["morphology"], str(run_dir / "run.json"))
-        params = Parameters.from_json(best["parameters"]).check(morphology)
+        params = load_parameters(run_dir / "best.json", morphology)
         scoring = TrialSettings.from_json(run["trial"])
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{run_dir}: not a morpho run folder ({e})") from None
