@@ -3,10 +3,15 @@
 The chromosome is laid out as Table 2 of the paper: phi_1..phi_n, R_1..R_n, k, T, A, keeping only
 the parameters the morphology's `genes` section leaves free (a `null` range fixes a parameter at
 the value in the file). For the quadruped with every gene free this is the paper's 19 loci.
+
+A genome belongs to one robot: the parameters record of a best.json carries the `body_fingerprint`
+of the robot it was evolved on, and `load_parameters` refuses it for another body.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +25,14 @@ from ._settings import is_number
 from .errors import InputError, SettingsError
 from .morphology import MAX_CONNECTIONS, Morphology, Muscle
 
-__all__ = ["GenomeLayout", "Parameters", "apply", "load_parameters"]
+__all__ = [
+    "GenomeLayout",
+    "Parameters",
+    "apply",
+    "body_fingerprint",
+    "load_parameters",
+    "parameters_record",
+]
 
 
 @dataclass(frozen=True)
@@ -208,10 +220,12 @@ class _ParametersRecord(BaseModel):
     k: Annotated[float, Field(gt=0)]
     T: Annotated[float, Field(gt=0)]
     A: float
+    robot: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] | None = None
 
 
 class _BestRecord(BaseModel):
-    """What a genome file (a run's best.json) must hold; its other fields are not read."""
+    """What a genome file (a run's best.json) must hold; its other fields are read by
+    `_check_robot` or not at all."""
 
     model_config = ConfigDict(strict=True, extra="allow", frozen=True)
     parameters: _ParametersRecord
@@ -220,12 +234,60 @@ class _BestRecord(BaseModel):
 def load_parameters(path: Path, morphology: Morphology) -> Parameters:
     """The parameters stored in a run's best.json (its "parameters" record), checked against
     `morphology`; InputError (`best.json: $.path: message` lines) otherwise."""
-    data = read_json(path)
+    path = Path(path)
+    data = read_json(path)  # a regular file, bounded in size and depth
     try:
         record = _BestRecord.model_validate(data).parameters
     except ValidationError as e:
         raise InputError("\n".join(model_lines(str(path), e))) from None
+    _check_robot(path, data, morphology)
     try:
         return Parameters.from_json(record.model_dump()).check(morphology)
     except SettingsError as e:
         raise InputError(f"{path}: $.parameters: not of this morphology ({e})") from None
+
+
+def body_fingerprint(morphology: Morphology) -> str:
+    """SHA-256 (hex) of a robot's body: its masses (id, position, mass, radius, fixed) and the
+    mass pairs of its springs and muscles, in file order: what a genome's phases and amplitudes
+    refer to. Gene ranges, oscillator, spring constant and environment are left out: the paper's
+    experiments change them on the same body."""
+    body = {
+        "masses": [m.model_dump(mode="json") for m in morphology.masses],
+        "springs": [[s.a, s.b] for s in morphology.springs],
+        "muscles": [[m.a, m.b] for m in morphology.muscles],
+    }
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def parameters_record(params: Parameters, morphology: Morphology) -> dict[str, Any]:
+    """The best.json "parameters" record: `Parameters.to_json` and the robot's fingerprint."""
+    return {**params.to_json(), "robot": body_fingerprint(morphology)}
+
+
+def _describe(morphology: Morphology) -> str:
+    return (
+        f"{morphology.name!r} ({len(morphology.masses)} masses, {len(morphology.springs)} springs, "
+        f"{len(morphology.muscles)} muscles)"
+    )
+
+
+def _check_robot(path: Path, data: dict[str, Any], morphology: Morphology) -> None:
+    """InputError unless the genome in best.json `data` was evolved on `morphology`'s body: its
+    record's "robot" fingerprint, or (a best.json older than the fingerprint) the fingerprint of
+    the morphology stored beside it. A record with neither is only checked for its shape."""
+    stored = data["parameters"].get("robot") if isinstance(data["parameters"], dict) else None
+    origin = None
+    if isinstance(data.get("morphology"), dict):
+        try:
+            origin = Morphology.model_validate(data["morphology"])
+        except ValueError:
+            origin = None
+    if stored is None and origin is not None:
+        stored = body_fingerprint(origin)
+    if stored is not None and stored != body_fingerprint(morphology):
+        other = f"robot {_describe(origin)}" if origin is not None else "another robot"
+        raise InputError(
+            f"{path}: a genome of {other}, not of {_describe(morphology)}; give the robot it "
+            "was evolved on"
+        )

@@ -4,6 +4,7 @@ columns and PNGs, no timing assertions) and the skipping that the speed benchmar
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 
 import pytest
@@ -56,8 +57,14 @@ PNGS = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["accuracy", "speed", "stability"])
-def test_bench_quick_writes_csv_and_png(command, tmp_path) -> None:
-    result = runner.invoke(app, ["bench", command, "--quick", "--quiet", "--out", str(tmp_path)])
+def test_bench_quick_writes_csv_and_png(command, tmp_path, monkeypatch) -> None:
+    if command == "stability":  # without --out: a new runs/bench-... folder, never the committed
+        monkeypatch.chdir(tmp_path)
+        result = runner.invoke(app, ["bench", command, "--quick", "-q"])
+        assert result.exit_code == 0, result.output
+        (tmp_path,) = (tmp_path / "runs").glob("bench-stability-*")
+    else:
+        result = runner.invoke(app, ["bench", command, "--quick", "-q", "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
     for name, columns in EXPECTED[command].items():
         with (tmp_path / name).open() as f:
@@ -112,3 +119,62 @@ def test_pymunk_trial_is_finite_and_deterministic() -> None:
     a, b = (run_scene(walking_scene(), 3.0, settings) for _ in range(2))
     assert a.blowup is None and math.isfinite(a.final_com[0])
     assert (a.trajectory == b.trajectory).all()
+
+
+def test_fitness_truth_needs_the_finest_pair_to_agree() -> None:
+    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify, coarse_only
+
+    assert classify([0.5, 0.6, 0.6 + AGREE / 2]) == (0.6 + AGREE / 2, TRUTH_STEPS[2])
+    for values in ([0.5, 0.5 + AGREE / 2, 0.7], [0.5, 0.6, 0.7]):
+        value, step = classify(values)
+        assert math.isnan(value) and math.isnan(step)  # chaotic
+    assert coarse_only([0.5, 0.5 + AGREE / 2, 0.7])
+    assert not coarse_only([0.5, 0.6, 0.7]) and not coarse_only([0.5, 0.6, 0.6])
+
+
+@pytest.mark.slow
+def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
+    """The quick run (4 genomes each of the exp-3 and caterpillar random sets, 10 s trials):
+    the reference at the truth step is the truth, chaotic genomes are counted and left out of
+    the statistics, and a finer Box2D 3.1 step shrinks the median gap (measured: 0.0073 at
+    1/60 s, 0.0031 at 1/240 s)."""
+    args = ["--quick", "--quiet", "--out", str(tmp_path), "--cache", str(tmp_path / "cache")]
+    result = runner.invoke(app, ["bench", "fitness", *args])
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "fitness.csv").open() as f:
+        table = {(r["set"], r["setting"]): r for r in csv.DictReader(f)}
+    with gzip.open(tmp_path / "fitness_genomes.csv.gz", "rt") as f:
+        genomes = list(csv.DictReader(f))
+    assert (tmp_path / "fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with (tmp_path / "fitness_default.csv").open() as f:
+        choice = {r["set"]: r for r in csv.DictReader(f)}
+    assert set(choice) == {"all"} and choice["all"]["rule"]
+    finest = [g for g in genomes if g["setting"] == "reference h=1/7680"]
+    converged = [g for g in finest if g["chaotic"] == "False"]
+    assert converged and all(float(g["gap"]) == 0.0 for g in converged)
+    chaotic = {(g["set"], g["index"]) for g in finest if g["chaotic"] == "True"}
+    for name in ("quadruped-exp3-random", "caterpillar-random", "all"):
+        row = table[(name, "box2d3 2 sub @ 1/120")]
+        mine = {k for k in chaotic if name in ("all", k[0])}
+        assert int(row["n_chaotic"]) == len(mine)
+        assert int(row["n_scored"]) + int(row["n_chaotic"]) == int(row["n_genomes"])
+    assert len(chaotic) >= 1  # measured: one of the 8 genomes
+    assert table[("all", "box2d3 2 sub @ 1/120")]["is_default"] == "True"
+    coarse = float(table[("all", "box2d3 2 sub @ 1/60")]["median_abs_gap"])
+    fine = float(table[("all", "box2d3 2 sub @ 1/240")]["median_abs_gap"])
+    assert fine < coarse
+
+
+def test_bench_fitness_bad_set_is_one_line(tmp_path) -> None:
+    sets = tmp_path / "data" / "sets"
+    sets.mkdir(parents=True)
+    (sets / "bad.json").write_text(
+        '{"name": "bad", "morphology": "quadruped", "experiment": 3, "kind": "random",'
+        ' "gene_names": ["phi1"], "genomes": [[0.0]]}'
+    )
+    args = ["bench", "fitness", "--quiet", "--data", str(tmp_path / "data")]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert "bad.json: $.gene_names" in result.output
+    result = runner.invoke(app, [*args, "--set", "nosuch", "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and "nosuch" in result.output

@@ -19,7 +19,7 @@ from ..report import read_run_info
 from ..scene import Scene, build_scene
 from ..trial import TrialResult, TrialSettings, record_trial, run_trial
 
-__all__ = ["Replay", "View", "load_run"]
+__all__ = ["Replay", "View", "load_run", "run_trial_settings"]
 
 
 @dataclass(frozen=True)
@@ -73,9 +73,21 @@ class Replay:
         return out
 
 
-def load_run(run_dir: Path) -> Replay:
+def run_trial_settings(run_dir: Path) -> TrialSettings:
+    """The trial settings a run evolved with (engine, numerics, trial time, sampling), from its
+    run.json; InputError naming the file if it has none or they do not read."""
+    path = Path(run_dir) / "run.json"
+    if not path.exists():
+        raise InputError(f"{path}: no such file (not a morpho run folder)")
+    try:
+        return TrialSettings.from_json(read_run_info(run_dir, required=True)["trial"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise InputError(f"{path}: $.trial: not the trial settings of a run ({e})") from None
+
+
+def load_run(run_dir: Path, scoring: TrialSettings | None = None) -> Replay:
     """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
-    settings (engine, numerics, trial time, sampling)."""
+    settings (engine, numerics, trial time, sampling), or with `scoring` when given."""
     run_dir = Path(run_dir)
     for name in ("run.json", "best.json"):
         if not (run_dir / name).exists():
@@ -85,7 +97,7 @@ def load_run(run_dir: Path) -> Replay:
     try:
         morphology = from_data(run["morphology"], str(run_dir / "run.json"))
         params = load_parameters(run_dir / "best.json", morphology)
-        scoring = TrialSettings.from_json(run["trial"])
+        scoring = scoring or TrialSettings.from_json(run["trial"])
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{run_dir}: not a morpho run folder ({e})") from None
     title = f"{morphology.name}, run {run_dir.name}, generation {best.get('generation')}"
