@@ -210,6 +210,8 @@ class Evaluator:
             raise SettingsError(
                 f"scheduler: cannot reach the Dask scheduler at {scheduler} ({e})"
             ) from None
+        except ValueError as e:  # a malformed address
+            raise SettingsError(f"scheduler: not a Dask scheduler address ({e})") from None
         job = (self.morphology.model_dump_json(), self.settings, self.terms)
         self._job = self._client.scatter(job, broadcast=True, hash=False)
 

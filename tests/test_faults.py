@@ -1,0 +1,267 @@
+"""The output and process boundaries under faults, with real processes (issue 13): a parent
+killed with SIGKILL leaves no worker; Ctrl-C at any moment is exit 130 without a traceback; two
+writers on one run folder; folders that are not a new run's; nothing written before every check
+passed; stale temporary files; a champion that blew up.
+
+Every run is tiny (population 4, trials of 1 s) so that the file stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from morpho.cli._common import RUN_MARKER, prepare_out_folder
+
+QUADRUPED = Path(__file__).parent.parent / "morpho" / "morphologies" / "quadruped.json"
+TINY = ["--generations", "2", "--population", "4", "--trial-time", "1", "--quiet"]
+#: Enough generations that a run is still going when the test acts on it.
+LONG = ["--generations", "200", "--population", "4", "--trial-time", "1", "--quiet"]
+
+
+def cli(*args, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "morpho", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        **kw,
+    )
+
+
+def start(*args) -> subprocess.Popen:
+    """`morpho ARGS` in its own session (so that a signal can go to its whole group)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "morpho", *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def wait_for(condition, timeout: float = 120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out waiting"
+        time.sleep(0.02)
+
+
+def alive_in_session(sid: int) -> list[str]:
+    """The processes of session `sid` that still run (zombies, already dead, are left out)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        state, session = fields[0], int(fields[3])
+        if session == sid and state != "Z":
+            out.append(f"{entry.name} {(entry / 'cmdline').read_bytes()[:80]!r}")
+    return out
+
+
+def assert_no_traceback(stderr: str) -> None:
+    assert "Traceback" not in stderr and "Warning" not in stderr, stderr
+
+
+# Processes ---------------------------------------------------------------------------------------
+def test_no_worker_survives_its_parent_killed_with_sigkill(tmp_path):
+    out = tmp_path / "run"
+    proc = start("evolve", "quadruped", *LONG, "--workers", "2", "--out", out)
+    wait_for(lambda: (out / "checkpoint.json").exists())  # the workers are running trials
+    assert len(alive_in_session(proc.pid)) >= 3  # the parent and its two workers
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    wait_for(lambda: not alive_in_session(proc.pid), timeout=30)  # PR_SET_PDEATHSIG
+
+
+def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path):
+    proc = start("evolve", "quadruped", *TINY, "--workers", "2", "--out", tmp_path / "run")
+    maps = Path(f"/proc/{proc.pid}/maps")
+    # numpy's compiled core is mapped while morpho's modules are being imported.
+    wait_for(lambda: not maps.exists() or "_multiarray_umath" in maps.read_text())
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert_no_traceback(stderr)
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
+def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, delay):
+    """SIGINT to the whole process group (what Ctrl-C sends) once the run folder is claimed, so
+    while the start line's probe trial runs and the two workers start: the parent stops; the
+    workers, which ignore SIGINT from their first instruction, never print a traceback."""
+    out = tmp_path / "run"
+    proc = start("evolve", "quadruped", *TINY, "--workers", "2", "--out", out)
+    wait_for(lambda: (out / RUN_MARKER).exists() or proc.poll() is not None)
+    time.sleep(delay)
+    os.killpg(proc.pid, signal.SIGINT)
+    time.sleep(0.3)
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)  # the second one abandons at once
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode in (0, 130), stderr
+    assert_no_traceback(stderr)
+    wait_for(lambda: not alive_in_session(proc.pid), timeout=30)
+    if not (out / "checkpoint.json").exists():
+        assert not out.exists()  # abandoned before a generation was saved: no stub folder
+
+
+def test_a_signal_while_the_final_files_are_written_lets_them_finish(tmp_path):
+    out = tmp_path / "run"
+    proc = start("evolve", "quadruped", *TINY, "--workers", "1", "--render", "--out", out)
+    wait_for(lambda: (out / "run.json").exists() and "generations_done" in _text(out / "run.json"))
+    proc.send_signal(signal.SIGTERM)  # run.json is complete: the film strip and GIF are next
+    _, stderr = proc.communicate(timeout=300)
+    assert_no_traceback(stderr)
+    assert proc.returncode in (0, 143), stderr
+    for name in ("history.csv", "best.json", "fitness.png", "run.json", "champion_strip.png"):
+        assert (out / name).stat().st_size > 0, name
+
+
+def _text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError:
+        return ""
+
+
+# The output boundary ------------------------------------------------------------------------------
+def test_a_second_writer_on_one_run_folder_is_refused(tmp_path):
+    out = tmp_path / "run"
+    first = start("evolve", "quadruped", *LONG, "--workers", "1", "--out", out)
+    wait_for(lambda: (out / "checkpoint.json").exists())
+    for args in (
+        ("evolve", "quadruped", *TINY, "--out", out, "--force"),
+        ("evolve", "--resume", out, "--quiet"),
+    ):
+        second = cli(*args)
+        assert second.returncode == 2, second.stderr
+        assert "another morpho process is writing to this run folder" in second.stderr
+    first.send_signal(signal.SIGINT)
+    _, stderr = first.communicate(timeout=120)
+    assert first.returncode == 130, stderr
+    done = len(json.loads((out / "checkpoint.json").read_text())["history"])
+    assert len((out / "history.csv").read_text().splitlines()) == done + 1  # not interleaved
+    resumed = cli("evolve", "--resume", out, "--generations", str(done + 1), "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("finished") / "run"
+    proc = cli("evolve", "quadruped", *TINY, "--workers", "1", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_a_finished_run_is_never_overwritten_without_force(finished, tmp_path):
+    before = {p.name: p.read_bytes() for p in finished.iterdir()}
+    same = cli("evolve", "quadruped", *TINY, "--out", finished)
+    assert same.returncode == 2 and f"continue it with --resume {finished}" in same.stderr
+    other = cli("evolve", "caterpillar", *TINY, "--out", finished)
+    assert other.returncode == 2 and "a morpho run of another robot or settings" in other.stderr
+    assert {p.name: p.read_bytes() for p in finished.iterdir()} == before
+    forced = tmp_path / "forced"
+    forced.mkdir()
+    for name, data in before.items():
+        (forced / name).write_bytes(data)
+    proc = cli("evolve", "caterpillar", *TINY, "--workers", "1", "--out", forced, "--force")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((forced / "best.json").read_text())["morphology"]["name"] == "caterpillar"
+
+
+def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "run.json").write_text("my own notes\n")
+    proc = cli("evolve", "quadruped", *TINY, "--out", out)
+    assert proc.returncode == 2 and "is not a morpho run folder" in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["run.json"]
+    assert (out / "run.json").read_text() == "my own notes\n"
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scheduler", "not-an-address"], "scheduler"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "scheduler"),
+        (["--population", "1000000000"], "GASettings.population"),
+    ],
+)
+def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message):
+    out = tmp_path / "run"
+    proc = cli("evolve", "quadruped", *TINY, "--out", out, *args)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert not out.exists()
+
+
+def test_a_robot_without_genes_leaves_no_stub_folder(tmp_path):
+    robot = json.loads(
+        (Path(__file__).parent.parent / "morpho/morphologies/quadruped.json").read_text()
+    )
+    robot["genes"] = {"phi": None, "R": None, "k": None, "T": None, "A": None}
+    path = tmp_path / "nogenes.json"
+    path.write_text(json.dumps(robot))
+    proc = cli("evolve", path, *TINY, "--out", tmp_path / "run")
+    assert proc.returncode == 2 and "leaves nothing to evolve" in proc.stderr, proc.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_stale_temporary_files_are_cleaned_and_the_marker_kept(finished, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    for p in finished.iterdir():
+        (run / p.name).write_bytes(p.read_bytes())
+    stale = run / ".checkpoint.json.a1b2c3d4.tmp"  # what a kill -9 during a write leaves
+    stale.write_text("{")
+    proc = cli("evolve", "--resume", run, "--generations", "3", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert not stale.exists()
+    assert json.loads((run / RUN_MARKER).read_text())["morpho"] == "run"
+
+
+def test_the_write_probe_never_follows_a_planted_symlink(tmp_path):
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / ".morpho-write-test").symlink_to(target)
+    prepare_out_folder(out)
+    assert target.read_text() == "keep me"
+
+
+def test_an_unwritable_folder_is_one_line_and_exit_2(tmp_path):
+    proc = cli("evolve", "quadruped", *TINY, "--out", "/proc/morpho-run")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("error: --out /proc/morpho-run: cannot write there")
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_champion_that_blew_up_ends_with_exit_0_and_a_strip_that_says_so(tmp_path):
+    robot = json.loads(
+        (Path(__file__).parent.parent / "morpho/morphologies/quadruped.json").read_text()
+    )
+    robot["environment"]["gravity"] = [0, -1e300]
+    robot["masses"][0]["mass"] = 5e-324
+    path = tmp_path / "doomed.json"
+    path.write_text(json.dumps(robot))
+    out = tmp_path / "run"
+    proc = cli("evolve", path, *TINY, "--workers", "2", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert_no_traceback(proc.stderr)  # no numpy RuntimeWarning either
+    assert (out / "champion_strip.png").stat().st_size > 0
+    best = json.loads((out / "best.json").read_text())
+    assert best["fitness"] == 0.0 and best["behaviour"]["class"] == "blowup"
