@@ -265,3 +265,28 @@ def test_a_champion_that_blew_up_ends_with_exit_0_and_a_strip_that_says_so(tmp_p
     assert (out / "champion_strip.png").stat().st_size > 0
     best = json.loads((out / "best.json").read_text())
     assert best["fitness"] == 0.0 and best["behaviour"]["class"] == "blowup"
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 32 KiB file system (tmpfs; needs root): a disk that fills during a run."""
+    mount = tmp_path / "disk"
+    mount.mkdir()
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=32k", "tmpfs", str(mount)])
+    if made.returncode != 0:
+        pytest.skip("mounting a small tmpfs needs root")
+    yield mount
+    subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_full_disk_is_one_line_and_the_checkpoint_stays_valid(small_disk):
+    out = small_disk / "run"
+    proc = cli("evolve", "quadruped", *TINY, "--workers", "1", "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "cannot write: No space left on device" in lines[0], proc.stderr
+    if (out / "checkpoint.json").exists():  # it failed after a saved generation
+        assert "the last checkpoint in" in lines[0]
+        assert json.loads((out / "checkpoint.json").read_text())["format"] == "morpho-checkpoint-2"
+    else:
+        assert not out.exists()  # nothing saved: no empty folder left behind

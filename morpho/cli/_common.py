@@ -293,17 +293,22 @@ class RunFolder:
             if out.exists() and not out.is_dir():
                 raise UserError(f"--out {out}: exists and is not a folder")
             created = _make_folders(out)
-            lock = _lock(out)
+        except OSError as e:
+            raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
+        folder = cls(out, created, _lock(out))
+        try:
             if not created and any(out.iterdir()) and not force:
-                os.close(lock)
                 raise UserError(f"--out {out}: {_refusal(out, fingerprint)}")
             if force:
                 for name in (*RUN_FILES, RUN_MARKER):
                     (out / name).unlink(missing_ok=True)
             remove_stale_temps(out)
-            folder = cls(out, created, lock)
             folder.mark(fingerprint)
-        except OSError as e:
+        except (OSError, UserError) as e:
+            folder.abandon()  # a disk full at the start: no empty folder left behind
+            os.close(folder.lock)
+            if isinstance(e, UserError):
+                raise
             raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
         return folder
 
