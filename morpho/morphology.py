@@ -27,7 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from pydantic.fields import FieldInfo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from .errors import MorphologyError
+from ._files import json_depth, read_bytes
+from .errors import MorphologyError, UnreadableFile
 from .fitness import TERMS
 
 __all__ = [
@@ -61,8 +62,10 @@ MAX_MASSES = 2000
 MAX_CONNECTIONS = 20000
 #: Longest trial accepted [s] (11.6 days of simulated time; guards against typos).
 MAX_TRIAL_TIME = 1e6
-#: Largest morphology file read [bytes].
+#: Largest morphology file read [bytes] (the reader's bound: `_files.MAX_FILE_BYTES`).
 MAX_FILE_BYTES = 16 * 1024 * 1024
+#: Deepest nesting of a morphology file (the reader's bound: `_files.MAX_JSON_DEPTH`).
+MAX_DEPTH = 64
 #: Longest robot name and description [characters] (the name becomes file and folder names
 #: and plot titles).
 MAX_NAME_LENGTH = 100
@@ -651,15 +654,18 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
             raise MorphologyError(
                 source, [Problem(path="", message=f"not UTF-8 text ({e})")]
             ) from None
+    depth = json_depth(text.encode("utf-8", "surrogatepass"))  # bounded before parsing
+    if depth > MAX_DEPTH:
+        message = f"JSON nested {depth} levels deep; morpho reads at most {MAX_DEPTH}"
+        raise MorphologyError(source, [Problem(path="", message=message)])
     try:
         data = json.loads(
             text, parse_constant=_reject_constants, object_pairs_hook=_no_duplicate_keys
         )
     except json.JSONDecodeError as e:
         raise MorphologyError(source, [Problem(path="", message=_json_error(text, e))]) from None
-    except (ValueError, RecursionError) as e:
-        msg = "invalid JSON: nested too deeply" if isinstance(e, RecursionError) else str(e)
-        raise MorphologyError(source, [Problem(path="", message=f"invalid JSON: {msg}")]) from None
+    except ValueError as e:  # a refused constant or a duplicate key
+        raise MorphologyError(source, [Problem(path="", message=f"invalid JSON: {e}")]) from None
     return _validate(data, source, text)
 
 
@@ -725,22 +731,11 @@ def _validate(data: Any, source: str, text: str | None) -> Morphology:
 
 def load(path: str | Path) -> Morphology:
     """Read and validate a morphology file; raise `MorphologyError` naming the file."""
-    path = Path(path)
-    source = str(path)
-    try:
-        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
-            message = f"file is larger than {MAX_FILE_BYTES // 2**20} MiB"
-            raise MorphologyError(source, [Problem(path="", message=message)])
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise MorphologyError(source, [Problem(path="", message="no such file")]) from None
-    except IsADirectoryError:
-        raise MorphologyError(source, [Problem(path="", message="is a directory")]) from None
-    except OSError as e:
-        raise MorphologyError(
-            source, [Problem(path="", message=f"cannot read: {e.strerror}")]
-        ) from None
-    return loads(raw, source)
+    try:  # a regular file only (a FIFO or a device is refused without blocking), size bounded
+        raw = read_bytes(path, MAX_FILE_BYTES)
+    except UnreadableFile as e:
+        raise MorphologyError(str(path), [Problem(path="", message=e.reason)]) from None
+    return loads(raw, str(path))
 
 
 def compact_json(value: Any, width: int = 100) -> str:

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from . import behaviour, bundled
-from ._files import atomic_write, pyplot, save_figure
-from .errors import SettingsError
+from ._files import atomic_write, pyplot, read_json, save_figure
+from .errors import SettingsError, UnreadableFile
 from .evolution import EvolutionSettings, evolve
 from .experiments import EXPERIMENTS, apply_experiment
 from .genome import GenomeLayout
@@ -112,11 +112,11 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
         "population": s.population,
         "trial_time": s.trial_time,
     }
-    try:
-        saved = json.loads((folder / "result.json").read_text())
+    try:  # a cached result of this very run, read through the bounded reader
+        saved = read_json(folder / "result.json")
         if saved["key"] == key:
             return saved["result"]
-    except (OSError, ValueError, KeyError):
+    except (UnreadableFile, TypeError, KeyError):
         pass
     robot = apply_experiment(bundled.load(s.morphology), exp)
     settings = EvolutionSettings.of(

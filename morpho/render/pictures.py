@@ -168,7 +168,8 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
     ax_r.grid(alpha=0.2)
     ax_r.set_title(
         f"{morphology.name}: {len(morphology.masses)} masses, {len(morphology.springs)} springs, "
-        f"{len(morphology.muscles)} muscles"
+        f"{len(morphology.muscles)} muscles",
+        parse_math=False,  # a name is plain text, never TeX
     )
     ax_r.legend(
         handles=[
@@ -267,7 +268,7 @@ def film_strip(
         bbox_to_anchor=(0.5, 0.0),
     )
     if title:
-        fig.suptitle(title, fontsize=9)
+        fig.suptitle(title, fontsize=9, parse_math=False)  # a name is plain text, never TeX
     fig.tight_layout(rect=(0, 0.09, 1, 1))
     save_figure(fig, path)
     return trial
