@@ -9,6 +9,7 @@ model (docs/reference.md).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -22,23 +23,37 @@ from .scene import build_scene
 from .trial import TrialResult, TrialSettings, run_batch, run_scene
 
 __all__ = [
+    "CHAOS_SHIFT",
+    "CHAOS_TOLERANCE",
+    "CROSSCHECK_STEP",
     "DEFAULT_TOLERANCE",
     "PERTURBATIONS",
     "REFERENCE_MAX_STEP",
     "CrossCheck",
     "Spread",
+    "average_ranks",
+    "chaos_test",
     "crosscheck",
     "crosscheck_many",
     "perturbation_spread",
+    "population_gaps",
     "trajectory_gap",
 ]
 
 #: Default largest fitness gap |f_reference - f_engine| accepted (fitness is in [0, 1]);
 #: chosen from random experiment-3 genomes (docs/reference.md, "Fitness gap").
 DEFAULT_TOLERANCE = 0.1
-#: Internal step [s] of the reference in a cross-check: converged far below the gaps measured
-#: between the engines at 1/60 s, at a quarter of the cost of the engine default.
+#: Internal step [s] of the reference in a cross-check (`crosscheck`, `crosscheck_many`; an
+#: evolution run's is `EvolutionSettings.crosscheck_step`).
 REFERENCE_MAX_STEP = 1.0 / 120.0
+#: Default internal step [s] of the reference when an evolution run cross-checks its individuals
+#: and champions (`EvolutionSettings.crosscheck_step`): the cost/convergence trade-off of
+#: docs/reference.md, "Cross-check of every individual".
+CROSSCHECK_STEP = 1.0 / 120.0
+#: Start-position shift [m] of the chaos test: every mass moved horizontally by +-CHAOS_SHIFT.
+CHAOS_SHIFT = 1e-6
+#: Fitness change beyond which the chaos test calls a result chaotic.
+CHAOS_TOLERANCE = 0.05
 
 
 @dataclass(frozen=True)
@@ -231,3 +246,68 @@ def perturbation_spread(
         out[name] = fitness(robot, p, s)
     base = fitness(morphology, params, settings)
     return Spread(base, out, max(abs(f - base) for f in out.values()))
+
+
+def average_ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of the values `x` (shape (n,)), tied values sharing the mean of their ranks."""
+    x = np.asarray(x, dtype=float)
+    order = np.argsort(x, kind="stable")
+    ranks = np.empty(len(x))
+    ranks[order] = np.arange(1, len(x) + 1)
+    _, group, count = np.unique(x, return_inverse=True, return_counts=True)
+    return (np.bincount(group, weights=ranks) / count)[group]
+
+
+def population_gaps(
+    fitness: np.ndarray, reference_fitness: np.ndarray, tolerance: float
+) -> dict[str, float]:
+    """Population-level cross-check of one generation (fitness on the engine and on the
+    reference, shape (n,) each): median and 90th percentile (linear interpolation) of
+    |gap| = |f_ref - f|, the share of individuals with |gap| > `tolerance`, and Spearman's rank
+    correlation between the two (Pearson's of the average ranks; NaN when either side is
+    constant). Formulas: docs/reference.md, "Cross-check of every individual"."""
+    f, ref = np.asarray(fitness, dtype=float), np.asarray(reference_fitness, dtype=float)
+    gap = np.abs(ref - f)
+    ra, rb = average_ranks(f) - (len(f) + 1) / 2, average_ranks(ref) - (len(f) + 1) / 2
+    norm = math.sqrt(float(ra @ ra) * float(rb @ rb))
+    return {
+        "gap_median": float(np.median(gap)),
+        "gap_p90": float(np.percentile(gap, 90)),
+        "gap_over": float(np.mean(gap > tolerance)),
+        "spearman": float(ra @ rb) / norm if norm > 0 else math.nan,
+    }
+
+
+def chaos_test(
+    morphology: Morphology,
+    params: Parameters | None,
+    settings: TrialSettings,
+    fitness: float | None = None,
+) -> dict[str, float | bool]:
+    """Re-score `params` (None: the file's) on `settings.engine` with every mass's start
+    position moved horizontally by +-CHAOS_SHIFT (signs from a fixed seeded stream), and at half
+    the step (and half the reference's internal step):
+    `chaotic` when either fitness moves from the unperturbed one (`fitness`, if already known)
+    by more than CHAOS_TOLERANCE (such a gait's fitness is not a property of the model to three
+    digits)."""
+    settings = replace(settings, record=False)
+    names = morphology.environment.fitness
+    trial_time = settings.time_for(morphology)
+    scene = build_scene(morphology, params)
+    signs = np.random.default_rng(0).choice([-1.0, 1.0], size=scene.n_masses)
+    shifted = replace(scene, positions=scene.positions + np.outer(signs, [CHAOS_SHIFT, 0.0]))
+    n = settings.numerics  # half the step, and the reference's internal step with it
+    half = replace(
+        settings, numerics=replace(n, dt=n.dt / 2, reference_max_step=n.reference_max_step / 2)
+    )
+    f = score(run_scene(scene, trial_time, settings), names)[0] if fitness is None else fitness
+    f_shift = score(run_scene(shifted, trial_time, settings), names)[0]
+    f_half = score(run_scene(scene, trial_time, half), names)[0]
+    change = max(abs(f_shift - f), abs(f_half - f))
+    return {
+        "fitness": f,
+        "shifted_fitness": f_shift,
+        "half_step_fitness": f_half,
+        "change": change,
+        "chaotic": bool(change > CHAOS_TOLERANCE),
+    }

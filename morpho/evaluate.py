@@ -4,7 +4,12 @@ distributed cluster.
 An evaluation is a pure function of (morphology, trial settings, fitness terms, genome), so the
 result does not depend on the number of workers, on the cluster, or on the order in which
 tasks finish. Genomes are sent in a few batches per worker, so that the per-task overhead
-(~1 ms for Dask, far less for the local pool) is small next to a trial (tens of ms).
+(~1 ms for Dask, far less for the local pool) is small next to a trial (tens of ms), and each
+batch is simulated in one world of the engine (`trial.run_batch`): a robot in a batch follows
+bit for bit its trajectory alone (tests/test_contract.py), so batching changes the cost, never
+a fitness. With a cross-check step, the same batch is also integrated on the reference engine and
+each evaluation carries its reference fitness (docs/reference.md, "Cross-check of every
+individual").
 """
 
 from __future__ import annotations
@@ -25,10 +30,10 @@ from .errors import DependencyMissing, MorphoError, SettingsError
 from .fitness import score
 from .genome import GenomeLayout
 from .morphology import Morphology
-from .scene import build_scene
-from .trial import TrialResult, TrialSettings, run_scene
+from .scene import Scene, build_scene
+from .trial import TrialResult, TrialSettings, run_batch
 
-__all__ = ["DASK_CONNECT_TIMEOUT", "Evaluation", "Evaluator", "evaluate_genome"]
+__all__ = ["DASK_CONNECT_TIMEOUT", "Evaluation", "Evaluator", "evaluate_batch", "evaluate_genome"]
 
 #: Seconds to wait for a Dask scheduler before giving up.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -36,12 +41,14 @@ DASK_CONNECT_TIMEOUT = 10.0
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Fitness of one genome, its terms, and the trial summary it came from."""
+    """Fitness of one genome, its terms, and the trial summary it came from; `reference_fitness`
+    is its fitness on the reference engine when the evaluation was cross-checked (else NaN)."""
 
     fitness: float
     terms: dict[str, float]
     trial: TrialResult | None
     error: str | None = None
+    reference_fitness: float = math.nan
 
     @property
     def flags(self) -> tuple[str, ...]:
@@ -57,30 +64,79 @@ def evaluate_genome(
     settings: TrialSettings,
     terms: tuple[str, ...],
 ) -> Evaluation:
-    """Run one trial of `genome` and score it. What the simulation does never raises (an engine
-    failure scores 0); what the caller asked for does (a missing engine, bad settings)."""
-    try:
-        params = layout.decode(genome)
-        trial_time = settings.time_for(morphology)
-        result = run_scene(build_scene(morphology, params), trial_time, settings)
+    """Run one trial of `genome` and score it (`evaluate_batch` of one genome)."""
+    return evaluate_batch(morphology, layout, np.asarray([genome], dtype=float), settings, terms)[0]
+
+
+def evaluate_batch(
+    morphology: Morphology,
+    layout: GenomeLayout,
+    genomes: np.ndarray,
+    settings: TrialSettings,
+    terms: tuple[str, ...],
+    reference: TrialSettings | None = None,
+) -> list[Evaluation]:
+    """Score `genomes` (shape (B, genes)), simulated as one batch in one world of
+    `settings.engine` and, when `reference` is given (the reference engine's trial settings),
+    also as one reference batch: each evaluation then carries its `reference_fitness`.
+
+    What the simulation does never raises (a genome that cannot be built, or whose trial the
+    engine aborted, scores 0 with its error); what the caller asked for does (a missing engine,
+    bad settings). A world that raised is re-run one robot per world, so that one genome's
+    engine error never scores the others of its batch."""
+    trial_time = settings.time_for(morphology)
+    scenes: dict[int, Scene] = {}
+    failed: dict[int, Evaluation] = {}
+    for b, genome in enumerate(genomes):
+        try:
+            scenes[b] = build_scene(morphology, layout.decode(genome))
+        except MorphoError:
+            raise
+        except Exception as e:  # noqa: BLE001 - nothing a genome does may stop the GA
+            failed[b] = _failure(terms, None, f"{type(e).__name__}: {e}")
+    built = list(scenes.values())
+    results = _run(built, trial_time, settings) if built else []
+    ref_fitness = [math.nan] * len(built)
+    if reference is not None and built:
+        ref_fitness = [score(r, terms)[0] for r in _run(built, trial_time, reference)]
+    out = dict(failed)
+    for b, result, f_ref in zip(scenes, results, ref_fitness, strict=True):
         f, values = score(result, terms)
         if not math.isfinite(f):  # defensive: the terms are bounded, so this means a bug
-            return Evaluation(0.0, {t: 0.0 for t in terms}, result, "non-finite fitness")
-        return Evaluation(f, values, result)
-    except MorphoError:
-        raise
-    except Exception as e:  # noqa: BLE001 - nothing the physics does may stop the GA
-        return Evaluation(0.0, {t: 0.0 for t in terms}, None, f"{type(e).__name__}: {e}")
+            out[b] = _failure(terms, result, "non-finite fitness")
+        else:
+            out[b] = Evaluation(f, values, result, reference_fitness=f_ref)
+    return [out[b] for b in range(len(genomes))]
 
 
-_WORKER_STATE: tuple[Morphology, GenomeLayout, TrialSettings, tuple[str, ...]] | None = None
+def _failure(terms: tuple[str, ...], trial: TrialResult | None, error: str) -> Evaluation:
+    return Evaluation(0.0, {t: 0.0 for t in terms}, trial, error)
 
 
-def _init_worker(morphology_json: str, settings: TrialSettings, terms: tuple[str, ...]) -> None:
+def _run(scenes: list[Scene], trial_time: float, settings: TrialSettings) -> list[TrialResult]:
+    """`run_batch`, re-run one robot per world when a trial of the batch went non-finite or the
+    engine raised: an engine error ends every trial of its world, and on Box2D 2.3 a robot whose
+    state is infinite corrupts the others of its world (measured with k = 1e39, beyond float32;
+    docs/engines.md). Alone, each robot gets the result it has alone."""
+    results = run_batch(scenes, trial_time, settings)
+    if len(scenes) > 1 and any(r.blowup in _CONTAGIOUS for r in results):
+        results = [run_batch([scene], trial_time, settings)[0] for scene in scenes]
+    return results
+
+
+#: Blow-ups after which the other trials of a world are not trusted (see `_run`).
+_CONTAGIOUS = ("non_finite", "engine_error")
+
+
+_Job = tuple[TrialSettings, tuple[str, ...], TrialSettings | None]
+_WORKER_STATE: tuple[Morphology, GenomeLayout, _Job] | None = None
+
+
+def _init_worker(morphology_json: str, job: _Job) -> None:
     global _WORKER_STATE
     # Ctrl-C reaches the whole process group; the parent decides how to stop, workers carry on.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _WORKER_STATE = (*_parsed(morphology_json), settings, terms)
+    _WORKER_STATE = (*_parsed(morphology_json), job)
 
 
 @functools.lru_cache(maxsize=4)
@@ -91,14 +147,14 @@ def _parsed(morphology_json: str) -> tuple[Morphology, GenomeLayout]:
 
 def _evaluate_chunk(genomes: np.ndarray) -> list[Evaluation]:
     assert _WORKER_STATE is not None, "the pool's initializer sets the worker state"
-    morphology, layout, settings, terms = _WORKER_STATE
-    return [evaluate_genome(morphology, layout, g, settings, terms) for g in genomes]
+    morphology, layout, job = _WORKER_STATE
+    return evaluate_batch(morphology, layout, genomes, *job)
 
 
-def _evaluate_chunk_dask(genomes: np.ndarray, job: tuple) -> list[Evaluation]:
-    morphology_json, settings, terms = job
+def _evaluate_chunk_dask(genomes: np.ndarray, job: tuple[str, _Job]) -> list[Evaluation]:
+    morphology_json, trial_job = job
     morphology, layout = _parsed(morphology_json)
-    return [evaluate_genome(morphology, layout, g, settings, terms) for g in genomes]
+    return evaluate_batch(morphology, layout, genomes, *trial_job)
 
 
 def default_workers() -> int:
@@ -112,7 +168,8 @@ def default_workers() -> int:
 class Evaluator:
     """Evaluates batches of genomes with `workers` local processes (1 = in this process), or on
     the Dask cluster at `scheduler` (e.g. "tcp://10.0.0.5:8786"; needs the `dask` extra), giving
-    up on reaching it after `connect_timeout` seconds.
+    up on reaching it after `connect_timeout` seconds. With `reference` (the reference engine's
+    trial settings), every genome is also scored on the reference, in the same batches.
 
     Use as a context manager so the pool or client is shut down.
     """
@@ -125,6 +182,7 @@ class Evaluator:
         workers: int = 1,
         scheduler: str | None = None,
         connect_timeout: float = DASK_CONNECT_TIMEOUT,
+        reference: TrialSettings | None = None,
     ):
         if workers < 1:
             raise SettingsError(f"workers: must be >= 1, got {workers}")
@@ -133,6 +191,8 @@ class Evaluator:
         self.layout = GenomeLayout.of(morphology)
         self.settings = settings
         self.terms = terms
+        self.reference = reference
+        self._trial_job: _Job = (settings, terms, reference)
         self.workers = workers
         self.connect_timeout = connect_timeout
         self._pool: ProcessPoolExecutor | None = None
@@ -144,7 +204,7 @@ class Evaluator:
                 max_workers=workers,
                 mp_context=multiprocessing.get_context("spawn"),
                 initializer=_init_worker,
-                initargs=(morphology.model_dump_json(), settings, terms),
+                initargs=(morphology.model_dump_json(), self._trial_job),
             )
 
     def _connect(self, scheduler: str) -> None:
@@ -160,7 +220,7 @@ class Evaluator:
             raise SettingsError(
                 f"scheduler: cannot reach the Dask scheduler at {scheduler} ({e})"
             ) from None
-        job = (self.morphology.model_dump_json(), self.settings, self.terms)
+        job = (self.morphology.model_dump_json(), self._trial_job)
         self._job = self._client.scatter(job, broadcast=True, hash=False)
 
     def _call_dask(self, genomes: np.ndarray) -> list[Evaluation]:
@@ -179,12 +239,9 @@ class Evaluator:
         if self._client is not None:
             return self._call_dask(genomes)
         if self._pool is None:
-            return [
-                evaluate_genome(self.morphology, self.layout, g, self.settings, self.terms)
-                for g in genomes
-            ]
+            return evaluate_batch(self.morphology, self.layout, genomes, *self._trial_job)
         # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
-        # keeping the per-task overhead small next to a trial.
+        # keeping the per-task overhead small next to a trial; each chunk is one world.
         chunks = np.array_split(genomes, min(len(genomes), 4 * self.workers))
         out: list[Evaluation] = []
         for part in self._pool.map(_evaluate_chunk, chunks):

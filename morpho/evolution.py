@@ -19,9 +19,19 @@ import numpy as np
 
 from ._settings import from_json_fields, is_number, is_whole
 from .behaviour import champion_behaviour
-from .crosscheck import DEFAULT_TOLERANCE, CrossCheck, Spread, crosscheck_many, perturbation_spread
+from .crosscheck import (
+    CROSSCHECK_STEP,
+    DEFAULT_TOLERANCE,
+    REFERENCE_MAX_STEP,
+    CrossCheck,
+    Spread,
+    chaos_test,
+    crosscheck_many,
+    perturbation_spread,
+    population_gaps,
+)
 from .errors import SettingsError
-from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator
+from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, evaluate_genome
 from .experiments import EXPERIMENTS
 from .ga import GASettings, GeneticAlgorithm
 from .genome import GenomeLayout, Parameters
@@ -31,11 +41,20 @@ from .trial import TrialSettings
 __all__ = [
     "EvolutionResult",
     "EvolutionSettings",
+    "CROSSCHECK_LEVELS",
     "EvolutionState",
     "GenerationRecord",
     "evolve",
     "genome_key",
+    "held_up",
 ]
+
+
+#: `EvolutionSettings.crosscheck` levels: every individual and the champions, the champions
+#: only, nothing.
+CROSSCHECK_LEVELS = ("all", "champions", "off")
+#: What a stored settings record without the cross-check fields was run with (morpho <= 0.2).
+_LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": REFERENCE_MAX_STEP}
 
 
 @dataclass(frozen=True)
@@ -43,9 +62,12 @@ class EvolutionSettings:
     """Everything that determines a run besides the morphology (defaults: Table 3).
 
     `workers` and `scheduler` (a Dask scheduler address, given up on after `scheduler_timeout`
-    seconds) choose where evaluations run; they do not change the result. Every
-    `crosscheck_every` generations (and at the end) the champions not yet checked are re-run on
-    the reference engine as one batch (0 = never); a fitness gap above `gap_tolerance` flags the
+    seconds) choose where evaluations run; they do not change the result. `crosscheck` (one of
+    CROSSCHECK_LEVELS) says what is re-run on the reference engine with internal step
+    `crosscheck_step` [s]: at "all", every individual of every generation, in its evaluation
+    batch (history gains the population's gap statistics); at "all" and "champions", every
+    `crosscheck_every` generations (and at the end) the champions not yet checked, recorded, as
+    one batch (0 = never), with the chaos test; a fitness gap above `gap_tolerance` flags a
     champion (see `morpho.crosscheck`).
     """
 
@@ -58,6 +80,8 @@ class EvolutionSettings:
     crosscheck_every: int = 10
     gap_tolerance: float = DEFAULT_TOLERANCE
     scheduler_timeout: float = DASK_CONNECT_TIMEOUT
+    crosscheck: str = "all"
+    crosscheck_step: float = CROSSCHECK_STEP
 
     def __post_init__(self) -> None:
         for name, low in (("generations", 1), ("seed", 0), ("workers", 1), ("crosscheck_every", 0)):
@@ -73,6 +97,17 @@ class EvolutionSettings:
             value = getattr(self, name)
             if not (is_number(value) and value >= 0):
                 raise SettingsError(f"EvolutionSettings.{name}: must be >= 0, got {value!r}")
+        if self.crosscheck not in CROSSCHECK_LEVELS:
+            raise SettingsError(
+                f"EvolutionSettings.crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, "
+                f"got {self.crosscheck!r}"
+            )
+        step = self.crosscheck_step
+        if not (is_number(step) and 0 < step < math.inf):
+            raise SettingsError(
+                f"EvolutionSettings.crosscheck_step: must be a positive number of seconds, got "
+                f"{step!r}"
+            )
 
     @classmethod
     def of(
@@ -100,7 +135,22 @@ class EvolutionSettings:
 
     @property
     def crosschecking(self) -> bool:
-        return self.crosscheck_every > 0 and self.trial.engine != "reference"
+        """Champions are cross-checked (the run's engine is not the reference itself)."""
+        return (
+            self.crosscheck != "off"
+            and self.crosscheck_every > 0
+            and self.trial.engine != "reference"
+        )
+
+    @property
+    def population_checked(self) -> bool:
+        """Every individual is also scored on the reference."""
+        return self.crosscheck == "all" and self.trial.engine != "reference"
+
+    def reference_trial(self) -> TrialSettings:
+        """The cross-check's trial settings: the run's, on the reference at `crosscheck_step`."""
+        numerics = replace(self.trial.numerics, reference_max_step=self.crosscheck_step)
+        return replace(self.trial, engine="reference", numerics=numerics)
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the history (not generations, workers or scheduler), as
@@ -111,25 +161,33 @@ class EvolutionSettings:
             "trial": self.trial.to_json(),
             "crosscheck_every": self.crosscheck_every,
             "gap_tolerance": self.gap_tolerance,
+            "crosscheck": self.crosscheck,
+            "crosscheck_step": self.crosscheck_step,
         }
 
     @classmethod
     def from_determining(cls, data: Any, **kw: Any) -> EvolutionSettings:
         """Inverse of `determining` (`kw`: the other fields); a field missing from `data` (a
-        record written before it existed) takes its default. SettingsError if malformed."""
+        record written before it existed) takes its default, but for the cross-check's level
+        and step, which take what such a run did (champions only, at 1/120 s).
+        SettingsError if malformed."""
         if not isinstance(data, dict):
             raise SettingsError("settings: expected an object")
         ga = GASettings.from_json(data.get("ga", {}))
         trial = TrialSettings.from_json(data.get("trial", {}))
         determining = {"seed", "ga", "trial", "crosscheck_every", "gap_tolerance"}
+        determining |= set(_LEGACY_CROSSCHECK)
         if set(data) - determining:
             raise SettingsError(f"settings: unknown field {sorted(set(data) - determining)}")
-        return from_json_fields(cls, {**data, **kw}, "settings", ga=ga, trial=trial)
+        data = {**_LEGACY_CROSSCHECK, **data, **kw}
+        return from_json_fields(cls, data, "settings", ga=ga, trial=trial)
 
 
 @dataclass(frozen=True)
 class GenerationRecord:
-    """Statistics of one evaluated generation. `elapsed` is wall time since the run began [s]."""
+    """Statistics of one evaluated generation. `elapsed` is wall time since the run began [s].
+    The `gap_*` fields and `rank_correlation` are the population's cross-check
+    (`crosscheck.population_gaps`; NaN when the individuals were not cross-checked)."""
 
     generation: int
     best: float
@@ -144,6 +202,10 @@ class GenerationRecord:
     best_genome: np.ndarray
     elapsed: float
     best_class: str = ""  # behaviour class of the champion (morpho.behaviour.classify)
+    gap_median: float = math.nan
+    gap_p90: float = math.nan
+    gap_over: float = math.nan
+    rank_correlation: float = math.nan
 
     def row(self, check: dict[str, Any] | None = None) -> dict[str, float | int | str]:
         """The history.csv row (everything but the wall time, so that reruns compare equal),
@@ -167,13 +229,19 @@ class GenerationRecord:
             fitness_gap=check["fitness_gap"] if check else nan,
             rms_gap=check["rms_gap"] if check else nan,
             gap_flagged=int("fitness_gap" in check["flags"]) if check else 0,
+            chaotic=int(bool(check.get("chaos", {}).get("chaotic"))) if check else 0,
+            gap_median=self.gap_median,
+            gap_p90=self.gap_p90,
+            gap_over_tolerance=self.gap_over,
+            rank_correlation=self.rank_correlation,
         )
         return out
 
 
-def champion_check(c: CrossCheck) -> dict[str, Any]:
-    """The deterministic part of a cross-check (no wall times), as stored in history."""
-    return {
+def champion_check(c: CrossCheck, chaos: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The deterministic part of a cross-check (no wall times), as stored in history, with the
+    champion's `crosscheck.chaos_test` record (records of morpho <= 0.2 have none)."""
+    out = {
         "fitness": c.fitness,
         "reference_fitness": c.reference_fitness,
         "terms": dict(c.terms),
@@ -184,6 +252,9 @@ def champion_check(c: CrossCheck) -> dict[str, Any]:
         "tolerance": c.tolerance,
         "flags": list(c.flags),
     }
+    if chaos is not None:
+        out["chaos"] = chaos
+    return out
 
 
 def genome_key(genome: np.ndarray) -> str:
@@ -242,11 +313,32 @@ class EvolutionResult:
     complete: bool  # False when stopped early (interrupt); resume to finish
     checks: dict[str, dict[str, Any]]
     behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
-    spread: Spread | None  # the champion re-scored with dt, k and friction nudged
+    spread: Spread | None  # the held-up champion re-scored with dt, k and friction nudged
+    # The result the run holds up (`held_up`): the fittest champion the cross-check did not flag.
+    chosen_genome: np.ndarray
+    chosen: Evaluation
+    chosen_generation: int
 
     @property
     def best_parameters(self) -> Parameters:
         return self.layout.decode(self.best_genome)
+
+    @property
+    def chosen_parameters(self) -> Parameters:
+        return self.layout.decode(self.chosen_genome)
+
+    def is_flagged(self, genome: np.ndarray) -> bool:
+        """The champion's cross-check flagged its fitness gap."""
+        return _is_flagged(self.checks, genome)
+
+    def is_chaotic(self, genome: np.ndarray) -> bool | None:
+        """The champion's chaos test found it chaotic (None: not tested)."""
+        chaos = (self.check_of(genome) or {}).get("chaos")
+        return None if chaos is None else bool(chaos["chaotic"])
+
+    def chaotic(self) -> list[GenerationRecord]:
+        """Generations whose champion the chaos test found chaotic."""
+        return [r for r in self.history if self.is_chaotic(r.best_genome)]
 
     def check_of(self, genome: np.ndarray) -> dict[str, Any] | None:
         """The cross-check of a champion genome, if it was checked."""
@@ -258,16 +350,38 @@ class EvolutionResult:
 
     def flagged(self) -> list[GenerationRecord]:
         """Generations whose champion's fitness gap exceeded the tolerance."""
-        return [
-            r
-            for r in self.history
-            if "fitness_gap" in (self.check_of(r.best_genome) or {"flags": ()})["flags"]
-        ]
+        return [r for r in self.history if self.is_flagged(r.best_genome)]
 
 
-def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, elapsed: float):
+def _is_flagged(checks: dict[str, dict[str, Any]], genome: np.ndarray) -> bool:
+    return "fitness_gap" in checks.get(genome_key(genome), {"flags": ()})["flags"]
+
+
+def held_up(
+    history: tuple[GenerationRecord, ...] | list[GenerationRecord],
+    checks: dict[str, dict[str, Any]],
+) -> GenerationRecord:
+    """The generation whose champion a run holds up as its result: the fittest champion whose
+    cross-check did not flag it (an unchecked one counts as not flagged; the first of equals),
+    or the fittest of all when every champion was flagged."""
+    unflagged = [r for r in history if not _is_flagged(checks, r.best_genome)]
+    return max(unflagged or history, key=lambda r: r.best)
+
+
+def _record(
+    g: int,
+    evaluations: list[Evaluation],
+    pop: np.ndarray,
+    elapsed: float,
+    tolerance: float | None,
+):
     f = np.array([e.fitness for e in evaluations])
     i = int(np.argmax(f))
+    nan = math.nan
+    gaps = {"gap_median": nan, "gap_p90": nan, "gap_over": nan, "spearman": nan}
+    if tolerance is not None:  # every individual was cross-checked
+        ref = np.array([e.reference_fitness for e in evaluations])
+        gaps = population_gaps(f, ref, tolerance)
     return GenerationRecord(
         generation=g,
         best=float(f[i]),
@@ -281,6 +395,10 @@ def _record(g: int, evaluations: list[Evaluation], pop: np.ndarray, elapsed: flo
         best_terms=dict(evaluations[i].terms),
         best_genome=pop[i].copy(),
         elapsed=elapsed,
+        gap_median=gaps["gap_median"],
+        gap_p90=gaps["gap_p90"],
+        gap_over=gaps["gap_over"],
+        rank_correlation=gaps["spearman"],
     ), i
 
 
@@ -317,6 +435,7 @@ def evolve(
         settings.workers,
         settings.scheduler,
         settings.scheduler_timeout,
+        reference=settings.reference_trial() if settings.population_checked else None,
     ) as evaluator:
         while ga.generation < settings.generations:
             if state is not None and should_stop is not None and should_stop():
@@ -332,7 +451,9 @@ def evolve(
             cache = {k: cache[k] if k in cache else fresh[k] for k in keys}
             evaluations = [cache[k] for k in keys]
             fit = np.array([e.fitness for e in evaluations])
-            record, i = _record(g, evaluations, pop, offset + time.perf_counter() - t0)
+            tolerance = settings.gap_tolerance if settings.population_checked else None
+            elapsed = offset + time.perf_counter() - t0
+            record, i = _record(g, evaluations, pop, elapsed, tolerance)
             behaviours = state.behaviours if state else {}
             key = genome_key(record.best_genome)
             if key not in behaviours:
@@ -357,7 +478,14 @@ def evolve(
             if on_generation:
                 on_generation(record, state)
     assert state is not None, "a fresh run evaluates at least one generation"
-    spread = perturbation_spread(morphology, layout.decode(state.best_genome), settings.trial)
+    chosen = held_up(state.history, state.checks)
+    if np.array_equal(chosen.best_genome, state.best_genome):
+        chosen_evaluation = state.best
+    else:  # the same trial the GA ran for it (deterministic)
+        chosen_evaluation = evaluate_genome(
+            morphology, layout, chosen.best_genome, settings.trial, terms
+        )
+    spread = perturbation_spread(morphology, layout.decode(chosen.best_genome), settings.trial)
     return EvolutionResult(
         morphology=morphology,
         layout=layout,
@@ -373,21 +501,33 @@ def evolve(
         checks=state.checks,
         behaviours=state.behaviours,
         spread=spread,
+        chosen_genome=chosen.best_genome,
+        chosen=chosen_evaluation,
+        chosen_generation=chosen.generation,
     )
 
 
 def _crosscheck_champions(
     morphology: Morphology, layout: GenomeLayout, settings: EvolutionSettings, state: EvolutionState
 ) -> EvolutionState:
-    """Cross-check every champion of `state` not yet checked, as one reference batch."""
+    """Cross-check every champion of `state` not yet checked, as one reference batch, and run
+    the chaos test on each."""
     genomes = state.unchecked()
     if not genomes:
         return state
+    params = [layout.decode(g) for g in genomes]
     checks = crosscheck_many(
         morphology,
-        [layout.decode(g) for g in genomes],
+        params,
         replace(settings.trial, record=True),
+        reference_max_step=settings.crosscheck_step,
         tolerance=settings.gap_tolerance,
     )
-    new = {genome_key(g): champion_check(c) for g, c in zip(genomes, checks, strict=True)}
+    chaos = [
+        chaos_test(morphology, p, settings.trial, c.fitness)
+        for p, c in zip(params, checks, strict=True)
+    ]
+    new = {
+        genome_key(g): champion_check(c, x) for g, c, x in zip(genomes, checks, chaos, strict=True)
+    }
     return replace(state, checks={**state.checks, **new})

@@ -20,6 +20,7 @@ from .genome import apply
 
 __all__ = [
     "best_record",
+    "choice",
     "history_csv",
     "plot_fitness",
     "versions",
@@ -51,21 +52,45 @@ def history_csv(result: EvolutionResult) -> str:
 
 
 def best_record(result: EvolutionResult) -> dict[str, Any]:
-    params = result.best_parameters
-    trial = result.best.trial
+    """best.json: the result the run holds up (`evolution.held_up`: the fittest champion the
+    cross-check did not flag), with its cross-check, chaos test and perturbations, and what was
+    passed over for it."""
+    params = result.chosen_parameters
+    trial = result.chosen.trial
+    genome = result.chosen_genome
     return {
-        "fitness": result.best.fitness,
-        "terms": result.best.terms,
-        "generation": result.best_generation,
-        "genome": dict(zip(result.layout.names, result.best_genome.tolist(), strict=True)),
+        "fitness": result.chosen.fitness,
+        "terms": result.chosen.terms,
+        "generation": result.chosen_generation,
+        "genome": dict(zip(result.layout.names, genome.tolist(), strict=True)),
         "parameters": params.to_json(),
         "trial": trial.summary() if trial else None,
-        "flags": list(result.best.flags),
-        "crosscheck": result.check_of(result.best_genome),
+        "flags": list(result.chosen.flags),
+        "choice": choice(result),
+        "chaotic": result.is_chaotic(genome),
+        "crosscheck": result.check_of(genome),
         "perturbation": vars(result.spread) if result.spread else None,
-        "behaviour": result.behaviour_of(result.best_genome),
+        "behaviour": result.behaviour_of(genome),
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
+
+
+def choice(result: EvolutionResult) -> str:
+    """One sentence: why the held-up champion is the result (and what was passed over)."""
+    g, best = result.chosen_generation, result.best_generation
+    if not result.checks:
+        return f"the fittest champion (generation {g}); no champion was cross-checked"
+    if result.is_flagged(result.chosen_genome):
+        return (
+            f"every champion was flagged by the cross-check: generation {g}'s, the fittest, "
+            f"has no fitness the reference confirms"
+        )
+    if g == best:
+        return f"the fittest champion (generation {g}), confirmed by the cross-check"
+    return (
+        f"the fittest champion the cross-check did not flag (generation {g}); the fittest of "
+        f"all (generation {best}, fitness {result.best.fitness:.4f}) was flagged"
+    )
 
 
 def plot_fitness(result: EvolutionResult, path: Path) -> None:
@@ -109,10 +134,15 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "workers": s.workers,
         "scheduler": s.scheduler,
         "crosscheck": {
+            "level": s.crosscheck if s.trial.engine != "reference" else "off",
             "every": s.crosscheck_every if s.crosschecking else 0,
+            "reference_step": s.crosscheck_step,
             "gap_tolerance": s.gap_tolerance,
             "champions_checked": len(result.checks),
             "flagged_generations": [r.generation for r in result.flagged()],
+            "chaotic_generations": [r.generation for r in result.chaotic()],
+            "result_generation": result.chosen_generation,
+            "result": choice(result),
         },
         "genes": list(result.layout.names),
         "fitness_terms": list(result.morphology.environment.fitness),

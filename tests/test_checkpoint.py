@@ -4,6 +4,7 @@ written before a settings field existed loads with the field's default."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import shutil
@@ -16,10 +17,10 @@ import pytest
 from morpho.checkpoint import CHECKPOINT, fingerprint, from_json, read_checkpoint
 from morpho.engines import Numerics
 from morpho.errors import CheckpointError
+from morpho.evolution import evolve
+from morpho.report import history_csv
 
 V01 = Path(__file__).parent / "data" / "checkpoint_v0.1"  # written by morpho 0.1: see its README.md
-#: The options of the run that wrote it (tests/data/checkpoint_v0.1/README.md).
-ARGS = ["quadruped", "--experiment", "3", "--population", "6", "--trial-time", "5", "--seed", "3"]
 
 
 def cli(*args) -> subprocess.CompletedProcess:
@@ -41,38 +42,39 @@ def test_a_v01_checkpoint_loads():
     assert (settings.seed, settings.ga.population, settings.trial.trial_time) == (3, 6, 5.0)
     assert settings.trial.engine == "box2d3" and settings.crosscheck_every == 1
     assert len(state.checks) >= 1  # the champions' cross-checks came along
+    # Made before the cross-check of every individual: it resumes as it was run.
+    assert (settings.crosscheck, settings.crosscheck_step) == ("champions", 1 / 120)
 
 
 @pytest.mark.slow
 def test_a_v01_checkpoint_resumes_to_the_uninterrupted_history(tmp_path):
     """Resumed to 3 generations it gives the history of an uninterrupted run of this morpho
-    with the same options (byte for byte but for the rounding of v0.1's reference)."""
+    with the same settings (but for rounding)."""
     resumed = tmp_path / "resumed"
     shutil.copytree(V01, resumed)
     proc = cli("evolve", "--resume", resumed, "--generations", "3", "--workers", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    whole = tmp_path / "whole"
-    proc = cli(
-        "evolve", *ARGS, "--generations", "3", "--crosscheck-every", "1", "--workers", "1",
-        "--quiet", "--out", whole,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    ours, theirs = (
-        csv.DictReader(io.StringIO((d / "history.csv").read_text())) for d in (resumed, whole)
-    )
-    ours, theirs = list(ours), list(theirs)
+    # The uninterrupted run with the checkpoint's own settings (v0.1 checked the champions only,
+    # at 1/120 s: options this morpho's CLI no longer defaults to).
+    _, robot, settings = read_checkpoint(V01)
+    whole = evolve(robot, dataclasses.replace(settings, generations=3, workers=1))
+    ours = list(csv.DictReader(io.StringIO((resumed / "history.csv").read_text())))
+    theirs = list(csv.DictReader(io.StringIO(history_csv(whole))))
     assert len(ours) == len(theirs) == 3 and ours[0].keys() == theirs[0].keys()
-    # The champions' cross-checks stored in the checkpoint were computed by v0.1's numpy
-    # reference, whose BLAS product sums a mass's edge forces in another order than today's
-    # compiled kernel: the reference columns agree to rounding (measured: 1e-16 in rms_gap),
-    # everything else byte for byte.
-    by_rounding = {"reference_fitness", "fitness_gap", "rms_gap"}
+    # The rows of generations 0 and 1 are v0.1's. Its champions' cross-checks were computed by
+    # v0.1's numpy reference, whose BLAS product sums a mass's edge forces in another order than
+    # today's compiled kernel (measured: 1e-16 in rms_gap), and today's box2d3 trials differ from
+    # v0.1's by a few ulp in some fitness values (generation 0's mean and median by 1e-17; so on
+    # main at 3bfd799 too): numbers agree to rounding, everything else byte for byte.
     for a, b in zip(ours, theirs, strict=True):
-        assert {k: v for k, v in a.items() if k not in by_rounding} == {
-            k: v for k, v in b.items() if k not in by_rounding
-        }
-        for k in by_rounding:
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-12, abs=1e-15)
+        assert a.keys() == b.keys()
+        for k in a:
+            try:
+                x, y = float(a[k]), float(b[k])
+            except ValueError:
+                assert a[k] == b[k], k
+            else:
+                assert x == pytest.approx(y, rel=1e-12, abs=1e-15, nan_ok=True), k
 
 
 def test_a_checkpoint_from_before_a_settings_field_loads_with_its_default():

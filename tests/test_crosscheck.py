@@ -13,9 +13,12 @@ from morpho.analytic import CASES
 from morpho.cli import app
 from morpho.crosscheck import (
     PERTURBATIONS,
+    average_ranks,
+    chaos_test,
     crosscheck,
     crosscheck_many,
     perturbation_spread,
+    population_gaps,
     trajectory_gap,
 )
 from morpho.engines import Numerics
@@ -160,3 +163,50 @@ def test_cli_bad_input_is_one_line_exit_2(args, needle):
     result = runner.invoke(app, ["crosscheck", *args])
     assert result.exit_code == 2
     assert needle in result.stderr and "Traceback" not in result.output
+
+
+def test_average_ranks_share_ties():
+    np.testing.assert_array_equal(average_ranks([0.3, 0.1, 0.3, 0.0, 0.3]), [4, 2, 4, 1, 4])
+
+
+def test_population_gaps_by_hand():
+    """Values exact in binary: gaps 1/8, 1/8, 1/4, 1/8; ranks (1, 2, 3.5, 3.5) and
+    (1.5, 1.5, 4, 3), centred dot product 4 over sqrt(4.5 * 4.5)."""
+    f, ref = [0.0, 0.25, 0.5, 0.5], [0.125, 0.125, 0.75, 0.375]
+    gaps = population_gaps(np.array(f), np.array(ref), tolerance=0.125)
+    assert gaps["gap_median"] == 0.125
+    assert gaps["gap_p90"] == pytest.approx(0.125 + 0.7 * 0.125)  # linear interpolation
+    assert gaps["gap_over"] == 0.25  # strictly above the tolerance
+    assert gaps["spearman"] == pytest.approx(4 / 4.5, rel=1e-15)
+    constant = population_gaps(np.zeros(4), np.array(ref), tolerance=0.125)
+    assert np.isnan(constant["spearman"])
+
+
+def test_spearman_agrees_with_scipy():
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(3)
+    f = np.round(rng.uniform(0, 1, 50), 1)  # many ties
+    ref = np.round(f + rng.normal(0, 0.2, 50), 1)
+    expected = stats.spearmanr(f, ref).statistic
+    assert population_gaps(f, ref, 0.1)["spearman"] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed, chaotic", [(24, False), (19, True)])
+def test_chaos_test_names_fragile_gaits(seed, chaotic):
+    """Random experiment-3 genomes over 10 s on box2d3 at 1/120 s. Measured: seed 24 moves by
+    0.0044 at most (0.0 with the start shifted by 1e-6 m), seed 19 by 0.49 at half the step."""
+    layout = GenomeLayout.of(exp3())
+    params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
+    settings = TrialSettings(engine="box2d3", trial_time=10.0, numerics=Numerics(dt=1 / 120))
+    record = chaos_test(exp3(), params, settings)
+    assert record["chaotic"] is chaotic
+    assert (record["change"] > 0.2) if chaotic else (record["change"] < 0.02)
+    assert record["change"] == max(
+        abs(record["shifted_fitness"] - record["fitness"]),
+        abs(record["half_step_fitness"] - record["fitness"]),
+    )
+
+
+def test_a_robot_standing_still_is_not_chaotic():
+    record = chaos_test(exp3(), None, TrialSettings(engine="reference", trial_time=5.0))
+    assert not record["chaotic"] and record["change"] < 1e-5  # measured 4.6e-7

@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.evaluate import Evaluator
+from morpho.crosscheck import crosscheck
+from morpho.evaluate import Evaluator, evaluate_batch, evaluate_genome
+from morpho.scene import build_scene
+from morpho.trial import run_scene
 
 SHORT = morpho.TrialSettings(trial_time=20.0)
 
@@ -88,7 +91,6 @@ def test_engine_error_is_a_flagged_blowup():
 
 
 def test_every_champion_is_crosschecked_against_the_reference(exp3):
-    from morpho.crosscheck import crosscheck
     from morpho.report import history_csv
 
     result = morpho.evolve(exp3, settings(workers=1, seed=4, generations=3, population=8))
@@ -98,7 +100,10 @@ def test_every_champion_is_crosschecked_against_the_reference(exp3):
     check = result.check_of(record.best_genome)
     assert check["fitness"] == record.best  # the engine side re-ran the same trial
     # The batch gives the same record as a single cross-check of that champion.
-    single = crosscheck(exp3, result.layout.decode(record.best_genome), SHORT)
+    step = result.settings.crosscheck_step
+    single = crosscheck(
+        exp3, result.layout.decode(record.best_genome), SHORT, reference_max_step=step
+    )
     assert check["reference_fitness"] == single.reference_fitness
     assert check["fitness_gap"] == pytest.approx(abs(single.reference_fitness - record.best))
     header = history_csv(result).splitlines()[0].split(",")
@@ -110,3 +115,121 @@ def test_crosscheck_can_be_switched_off(exp3):
     result = morpho.evolve(exp3, s)
     assert result.checks == {}
     assert np.isnan(result.history[0].row()["reference_fitness"])
+
+
+def test_a_batch_evaluates_each_genome_as_it_would_alone(any_engine, exp3):
+    """The evaluator hands each worker a batch built into one world (issue 12): every genome
+    scores exactly what it scores alone, bit for bit, on every engine, including genomes at the
+    corners of the gene box and far outside it (clipped)."""
+    layout = morpho.GenomeLayout.of(exp3)
+    rng = np.random.default_rng(7)
+    genomes = np.vstack(
+        [rng.uniform(layout.low, layout.high, (4, layout.size)), layout.low, layout.high]
+        + [np.full(layout.size, 1e6)]
+    )
+    settings = morpho.TrialSettings(engine=any_engine, trial_time=5.0)
+    terms = tuple(exp3.environment.fitness)
+    batch = evaluate_batch(exp3, layout, genomes, settings, terms)
+    for genome, together in zip(genomes, batch, strict=True):
+        alone = evaluate_genome(exp3, layout, genome, settings, terms)
+        assert (together.fitness, together.terms, together.error) == (
+            alone.fitness,
+            alone.terms,
+            alone.error,
+        )
+        assert together.trial.summary() == alone.trial.summary()
+    assert len({e.trial.final_com for e in batch}) >= 6  # the genomes really differ
+
+
+@pytest.mark.parametrize("field, factor", [("stiffness", 1e39), ("damping", 1e39)])
+def test_a_robot_that_breaks_its_world_does_not_score_the_others(any_engine, field, factor):
+    """Beyond float32, Box2D 2.3 raises on a damping of 1e39 (every trial of the world ends
+    with engine_error) and goes non-finite on k = 1e39 taking the other robot of its world
+    with it (measured). Such a batch is re-run one robot per world: each gets its result
+    alone."""
+    from morpho.evaluate import _run
+
+    good = build_scene(morpho.apply_experiment(morpho.load("quadruped"), 3))
+    bad = dataclasses.replace(good, **{field: getattr(good, field) * factor})
+    settings = morpho.TrialSettings(engine=any_engine)
+    together = _run([good, bad], 2.0, settings)
+    for scene, result in zip([good, bad], together, strict=True):
+        assert result.summary() == run_scene(scene, 2.0, settings).summary()
+
+
+def test_the_reference_fitness_of_a_batch_is_the_crosschecks(exp3):
+    """With a reference, each evaluation carries the fitness `crosscheck` finds on the reference
+    at the same step, and the engine's own fitness is unchanged by it."""
+    layout = morpho.GenomeLayout.of(exp3)
+    genomes = np.random.default_rng(8).uniform(layout.low, layout.high, (3, layout.size))
+    terms = tuple(exp3.environment.fitness)
+    step = 1 / 240
+    reference = morpho.EvolutionSettings(trial=SHORT, crosscheck_step=step).reference_trial()
+    checked = evaluate_batch(exp3, layout, genomes, SHORT, terms, reference)
+    plain = evaluate_batch(exp3, layout, genomes, SHORT, terms)
+    for genome, c, p in zip(genomes, checked, plain, strict=True):
+        assert c.fitness == p.fitness and np.isnan(p.reference_fitness)
+        single = crosscheck(exp3, layout.decode(genome), SHORT, reference_max_step=step)
+        assert c.reference_fitness == single.reference_fitness
+
+
+def test_every_individual_is_crosschecked_in_its_batch(exp3):
+    """At --crosscheck all (the default) each generation's gap statistics are those of its
+    individuals re-run one by one on the reference; the GA's own columns are the same at every
+    level, and "off" checks nothing."""
+    from morpho.crosscheck import crosscheck_many, population_gaps
+
+    base = settings(workers=1, seed=4, generations=2, population=8)
+    full = morpho.evolve(exp3, base)
+    last = full.history[-1]
+    params = [full.layout.decode(g) for g in full.final_population]
+    checks = crosscheck_many(exp3, params, SHORT, reference_max_step=base.crosscheck_step)
+    expected = population_gaps(
+        np.array([c.fitness for c in checks]),
+        np.array([c.reference_fitness for c in checks]),
+        base.gap_tolerance,
+    )
+    assert expected["gap_median"] == last.gap_median and expected["gap_p90"] == last.gap_p90
+    assert (expected["gap_over"], expected["spearman"]) == (last.gap_over, last.rank_correlation)
+    champions = morpho.evolve(exp3, dataclasses.replace(base, crosscheck="champions"))
+    off = morpho.evolve(exp3, dataclasses.replace(base, crosscheck="off"))
+    engine_columns = ("best", "mean", "std", "median", "worst", "blowups", "best_class")
+    for a, b, c in zip(full.history, champions.history, off.history, strict=True):
+        assert [getattr(a, k) for k in engine_columns] == [getattr(b, k) for k in engine_columns]
+        assert [getattr(a, k) for k in engine_columns] == [getattr(c, k) for k in engine_columns]
+        assert np.isnan(b.gap_median) and np.isnan(c.rank_correlation)
+    assert champions.checks == full.checks and off.checks == {}
+
+
+def test_each_champion_check_carries_its_chaos_test(exp3):
+    result = morpho.evolve(exp3, settings(workers=1, seed=4, generations=2, population=8))
+    for check in result.checks.values():
+        chaos = check["chaos"]
+        assert set(chaos) == {
+            "fitness",
+            "shifted_fitness",
+            "half_step_fitness",
+            "change",
+            "chaotic",
+        }
+        assert chaos["fitness"] == check["fitness"]
+    row = result.history[-1].row(result.check_of(result.history[-1].best_genome))
+    assert row["chaotic"] == int(result.is_chaotic(result.history[-1].best_genome))
+
+
+def record(generation: int, best: float, gene: float):
+    return morpho.evolution.GenerationRecord(
+        generation, best, 0.0, 0.0, 0.0, 0.0, 0, 0, 0, {}, np.array([gene]), 0.0
+    )
+
+
+def test_a_flagged_champion_is_never_held_up():
+    from morpho.evolution import genome_key, held_up
+
+    history = [record(0, 0.3, 1.0), record(1, 0.5, 2.0), record(2, 0.9, 3.0), record(3, 0.9, 4.0)]
+    flags = {1.0: [], 2.0: [], 3.0: ["fitness_gap"], 4.0: ["fitness_gap"]}
+    checks = {genome_key(np.array([g])): {"flags": f} for g, f in flags.items()}
+    assert held_up(history, checks).generation == 1  # the fittest unflagged
+    assert held_up(history, {}).generation == 2  # unchecked: the fittest, the first of equals
+    all_flagged = {k: {"flags": ["fitness_gap"]} for k in checks}
+    assert held_up(history, all_flagged).generation == 2  # nothing confirmed: the fittest

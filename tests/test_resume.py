@@ -103,7 +103,8 @@ def test_signal_leaves_a_checkpoint_that_resumes_identically(uninterrupted, tmp_
 
 
 def test_mismatched_or_corrupt_checkpoint_is_refused(uninterrupted, tmp_path):
-    for option, value in [("--seed", "6"), ("--population", "12"), ("--engine", "reference")]:
+    mismatched = [("--seed", "6"), ("--population", "12"), ("--engine", "reference")]
+    for option, value in [*mismatched, ("--crosscheck", "off")]:
         proc = cli("evolve", "--resume", uninterrupted, option, value)
         assert proc.returncode == 2 and "the run was made with" in proc.stderr, proc.stderr
     proc = cli("evolve", "caterpillar", "--resume", uninterrupted)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import signal
 import sys
@@ -15,14 +16,20 @@ import typer
 
 from .. import bundled
 from ..checkpoint import read_checkpoint, write_checkpoint
-from ..crosscheck import DEFAULT_TOLERANCE
+from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE, DEFAULT_TOLERANCE
 from ..evaluate import default_workers
-from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
+from ..evolution import (
+    CROSSCHECK_LEVELS,
+    EvolutionResult,
+    EvolutionSettings,
+    EvolutionState,
+    GenerationRecord,
+)
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..morphology import Morphology
 from ..render import render_run
-from ..report import write_run
+from ..report import choice, write_run
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -93,6 +100,7 @@ def _resolve_resume(
     if morphology is not None and load(morphology, experiment) != robot:
         raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
     stored = {
+        "crosscheck": settings.crosscheck,
         "crosscheck_every": settings.crosscheck_every,
         "gap_tolerance": settings.gap_tolerance,
         "population": settings.ga.population,
@@ -142,6 +150,14 @@ def evolve(
         Path | None,
         typer.Option(help="Continue the run in this folder from its checkpoint."),
     ] = None,
+    crosscheck: Annotated[
+        str | None,
+        typer.Option(
+            help="What is also scored on the reference engine: all (every individual, and the "
+            "champions), champions, off (default "
+            f"{default_of(EvolutionSettings, 'crosscheck')}).",
+        ),
+    ] = None,
     crosscheck_every: Annotated[
         int | None,
         typer.Option(
@@ -183,9 +199,14 @@ def evolve(
         "trial_time": trial_time,
         "engine": engine,
         "dt": dt,
+        "crosscheck": crosscheck,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
+    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
+        raise UserError(
+            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
+        )
     state = None
     if resume is not None:
         if out is not None and out != resume:
@@ -218,6 +239,7 @@ def evolve(
             **given(
                 seed=seed,
                 scheduler=scheduler,
+                crosscheck=crosscheck,
                 crosscheck_every=crosscheck_every,
                 gap_tolerance=gap_tolerance,
             ),
@@ -254,11 +276,17 @@ def evolve(
         formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
     render_run(out, formats)
     last = result.history[-1]
+    chaotic = " (chaotic: its fitness is not a property of the model)"
     typer.echo(
-        f"best fitness {result.best.fitness:.4f} (generation {result.best_generation}); "
+        f"result: fitness {result.chosen.fitness:.4f} (generation {result.chosen_generation})"
+        f"{chaotic if result.is_chaotic(result.chosen_genome) else ''}; "
         f"generation {last.generation} mean {last.mean:.4f}; {result.wall_time:.1f} s; "
         f"wrote {out}/"
     )
+    if result.chosen_generation != result.best_generation or result.is_flagged(
+        result.chosen_genome
+    ):
+        typer.echo(f"note: the result is {choice(result)}", err=True)
     _report_crosscheck(result, out)
     if not result.complete:
         typer.echo(
@@ -284,13 +312,20 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
     """The champion's perturbation spread and reference cross-check, and flagged champions."""
     if result.spread:
         moves = ", ".join(f"{k} {v:.4f}" for k, v in result.spread.fitness.items())
-        typer.echo(f"champion under perturbations (spread {result.spread.spread:.4f}): {moves}")
+        typer.echo(f"result under perturbations (spread {result.spread.spread:.4f}): {moves}")
+    last = result.history[-1]
+    if not math.isnan(last.gap_median):
+        typer.echo(
+            f"population cross-check, generation {last.generation}: median |gap| "
+            f"{last.gap_median:.4f}, p90 {last.gap_p90:.4f}, {last.gap_over:.0%} above "
+            f"{result.settings.gap_tolerance}, Spearman {last.rank_correlation:.3f}"
+        )
     if not result.checks:
         return
-    check = result.check_of(result.best_genome)
+    check = result.check_of(result.chosen_genome)
     if check:
         typer.echo(
-            f"cross-check: champion fitness {check['fitness']:.4f} on "
+            f"cross-check: result's fitness {check['fitness']:.4f} on "
             f"{result.settings.trial.engine}, {check['reference_fitness']:.4f} on the reference "
             f"(gap {check['fitness_gap']:.4f}, RMS trajectory gap {check['rms_gap']:.3g} m)"
         )
@@ -303,6 +338,15 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
             f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
             f"generations {gens}): their gait may be a numerical artefact of the engine; see "
             f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",
+            err=True,
+        )
+    chaotic = result.chaotic()
+    if chaotic:
+        gens = ", ".join(str(r.generation) for r in chaotic)
+        typer.echo(
+            f"warning: the champions of generations {gens} are chaotic (fitness moves by more "
+            f"than {CHAOS_TOLERANCE} with the start positions moved by {CHAOS_SHIFT:g} m or at "
+            f"half the step): their fitness is not worth quoting to three digits",
             err=True,
         )
 

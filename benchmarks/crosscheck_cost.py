@@ -1,0 +1,92 @@
+"""Cost of the cross-check of every individual, as a share of a generation.
+
+Paper experiment 3 at the default engine and step (100 individuals, 100 s trials): the same
+seed evolved for a few generations in this process (`workers=1`) with the cross-check off, at
+the champions only, and of every individual at several reference steps, the settings
+interleaved round after round. The cost is CPU seconds of this process per generation (the
+machine is shared: CPU time, unlike wall time, does not grow with the other sessions' load; with
+N workers a generation's wall time is its CPU time over N at the measured parallel efficiency,
+so the share is the same). Generation 0 pays numba's cache load and is timed after a warm-up.
+Per setting: median, min and max CPU seconds per generation and the extra over "off" as a share
+of an "off" generation.
+
+    python benchmarks/crosscheck_cost.py         # writes benchmarks/results/crosscheck_cost.csv
+    python benchmarks/crosscheck_cost.py --generations 2 --rounds 1 --steps 120,240
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+import morpho
+from morpho.evaluate import evaluate_batch
+
+OUT = Path(__file__).parent / "results" / "crosscheck_cost.csv"
+
+
+def generation_cpu(robot, generations: int, population: int, **kw) -> list[float]:
+    """CPU seconds of each generation (its evaluation, champion checks and bookkeeping)."""
+    settings = morpho.EvolutionSettings.of(
+        3, generations=generations, population=population, seed=1, workers=1, **kw
+    )
+    stamps = [time.process_time()]
+    morpho.evolve(robot, settings, lambda record, state: stamps.append(time.process_time()))
+    return np.diff(stamps).tolist()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--generations", type=int, default=3)
+    parser.add_argument("--population", type=int, default=100)
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--steps", default="120,240,480", help="reference steps 1/N s")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args()
+    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
+    layout = morpho.GenomeLayout.of(robot)
+    warm = morpho.EvolutionSettings(trial=morpho.TrialSettings(trial_time=1.0)).reference_trial()
+    evaluate_batch(robot, layout, layout.low[None], warm, robot.environment.fitness, warm)
+    configs = {"off": {"crosscheck": "off"}, "champions": {"crosscheck": "champions"}}
+    for n in map(int, args.steps.split(",")):
+        configs[f"all h=1/{n}"] = {"crosscheck": "all", "crosscheck_step": 1.0 / n}
+    times: dict[str, list[float]] = {name: [] for name in configs}
+    loads: dict[str, list[float]] = {name: [] for name in configs}
+    for round_ in range(args.rounds):
+        for name, kw in configs.items():
+            t = generation_cpu(robot, args.generations, args.population, **kw)
+            times[name] += t
+            loads[name].append(os.getloadavg()[0])
+            print(f"round {round_} {name:14s} CPU s per generation {[f'{x:.2f}' for x in t]}")
+    base = statistics.median(times["off"])
+    rows = []
+    for name in configs:
+        median = statistics.median(times[name])
+        rows.append(
+            {
+                "setting": name,
+                "generations_timed": len(times[name]),
+                "cpu_s_median": round(median, 3),
+                "cpu_s_min": round(min(times[name]), 3),
+                "cpu_s_max": round(max(times[name]), 3),
+                "extra_vs_off_pct": round(100 * (median - base) / base, 1),
+                "population": args.population,
+                "load_1min": round(statistics.mean(loads[name]), 2),
+            }
+        )
+        print(rows[-1], flush=True)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with args.out.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
