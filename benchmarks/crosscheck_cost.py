@@ -2,16 +2,17 @@
 
 Paper experiment 3 at the default engine and step (100 individuals, 100 s trials): the same
 seed evolved for a few generations in this process (`workers=1`) with the cross-check off, at
-the champions only, and of every individual at several reference steps, the settings
-interleaved round after round. The cost is CPU seconds of this process per generation (the
-machine is shared: CPU time, unlike wall time, does not grow with the other sessions' load; with
-N workers a generation's wall time is its CPU time over N at the measured parallel efficiency,
-so the share is the same). Generation 0 pays numba's cache load and is timed after a warm-up.
-Per setting: median, min and max CPU seconds per generation and the extra over "off" as a share
-of an "off" generation.
+the champions only, of every individual at several reference steps, and the whole GA on
+`--engine reference`, the settings interleaved round after round. The cost is CPU seconds of
+this process per generation (the machine is shared: CPU time, unlike wall time, does not grow
+with the other sessions' load; with N workers a generation's wall time is its CPU time over N
+at the measured parallel efficiency, so the share is the same). Generation 0 pays numba's cache
+load and is timed after a warm-up. Per setting: median, min and max CPU seconds per generation
+and the extra over "off" as a share of an "off" generation.
 
     python benchmarks/crosscheck_cost.py         # writes benchmarks/results/crosscheck_cost.csv
     python benchmarks/crosscheck_cost.py --generations 2 --rounds 1 --steps 120,240
+    python benchmarks/crosscheck_cost.py --trials 20 --repeats 3   # crosscheck_cost_trials.csv
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import morpho
 from morpho.evaluate import evaluate_batch
 
 OUT = Path(__file__).parent / "results" / "crosscheck_cost.csv"
+TRIALS_OUT = Path(__file__).parent / "results" / "crosscheck_cost_trials.csv"
 
 
 def generation_cpu(robot, generations: int, population: int, **kw) -> list[float]:
@@ -41,6 +43,58 @@ def generation_cpu(robot, generations: int, population: int, **kw) -> list[float
     return np.diff(stamps).tolist()
 
 
+def trial_cpu(robot, n_genomes: int, repeats: int, steps: list[int], out: Path) -> None:
+    """CPU seconds per trial of one batch of `n_genomes` random experiment-3 genomes (seed 0)
+    evaluated as the evaluator does, without and with the reference at each step 1/N s, the
+    settings interleaved `repeats` times; written to `out`."""
+    layout = morpho.GenomeLayout.of(robot)
+    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (n_genomes, layout.size))
+    terms = robot.environment.fitness
+    trial = morpho.TrialSettings()
+    configs: dict[str, morpho.TrialSettings | None] = {"off": None}
+    for n in steps:
+        evolution = morpho.EvolutionSettings(trial=trial, crosscheck_step=1.0 / n)
+        configs[f"all h=1/{n}"] = evolution.reference_trial()
+    times: dict[str, list[float]] = {name: [] for name in configs}
+    for _ in range(repeats):
+        for name, reference in configs.items():
+            t0 = time.process_time()
+            evaluate_batch(robot, layout, genomes, trial, terms, reference)
+            times[name].append((time.process_time() - t0) / n_genomes)
+    base = statistics.median(times["off"])
+    rows = [
+        {
+            "setting": name,
+            "genomes": n_genomes,
+            "repeats": repeats,
+            "cpu_ms_per_trial_median": round(1e3 * statistics.median(t), 2),
+            "cpu_ms_min": round(1e3 * min(t), 2),
+            "cpu_ms_max": round(1e3 * max(t), 2),
+            "extra_vs_off_pct": round(100 * (statistics.median(t) - base) / base, 1),
+            "load_1min": round(os.getloadavg()[0], 2),
+        }
+        for name, t in times.items()
+    ]
+    for row in rows:
+        print(row, flush=True)
+    write_csv(out, rows)
+
+
+def warm_up(robot) -> None:
+    """Load numba's compiled kernel (from its cache) before anything is timed."""
+    layout = morpho.GenomeLayout.of(robot)
+    warm = morpho.EvolutionSettings(trial=morpho.TrialSettings(trial_time=1.0)).reference_trial()
+    evaluate_batch(robot, layout, layout.low[None], warm, robot.environment.fitness, warm)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--generations", type=int, default=3)
@@ -48,14 +102,23 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--steps", default="120,240,480", help="reference steps 1/N s")
     parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument(
+        "--trials", type=int, default=0, help="instead: CPU per trial of one batch of N genomes"
+    )
+    parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
-    layout = morpho.GenomeLayout.of(robot)
-    warm = morpho.EvolutionSettings(trial=morpho.TrialSettings(trial_time=1.0)).reference_trial()
-    evaluate_batch(robot, layout, layout.low[None], warm, robot.environment.fitness, warm)
+    steps = [int(n) for n in args.steps.split(",") if n]
+    if args.trials:
+        warm_up(robot)
+        trial_cpu(robot, args.trials, args.repeats, steps, TRIALS_OUT)
+        return
+    warm_up(robot)
     configs = {"off": {"crosscheck": "off"}, "champions": {"crosscheck": "champions"}}
-    for n in map(int, args.steps.split(",")):
+    for n in steps:
         configs[f"all h=1/{n}"] = {"crosscheck": "all", "crosscheck_step": 1.0 / n}
+    # The whole GA on the batched reference at its default internal step (1/480 s).
+    configs["engine reference"] = {"trial": morpho.TrialSettings(engine="reference")}
     times: dict[str, list[float]] = {name: [] for name in configs}
     loads: dict[str, list[float]] = {name: [] for name in configs}
     for round_ in range(args.rounds):
@@ -81,11 +144,7 @@ def main() -> None:
             }
         )
         print(rows[-1], flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    with args.out.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(args.out, rows)
 
 
 if __name__ == "__main__":

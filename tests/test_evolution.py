@@ -233,3 +233,16 @@ def test_a_flagged_champion_is_never_held_up():
     assert held_up(history, {}).generation == 2  # unchecked: the fittest, the first of equals
     all_flagged = {k: {"flags": ["fitness_gap"]} for k in checks}
     assert held_up(history, all_flagged).generation == 2  # nothing confirmed: the fittest
+
+
+def test_an_unknown_crosscheck_level_is_one_line_and_exit_2(tmp_path):
+    from typer.testing import CliRunner
+
+    from morpho.cli import app
+
+    out = tmp_path / "run"
+    result = CliRunner().invoke(app, ["evolve", "quadruped", "--crosscheck", "some", "--out", out])
+    assert result.exit_code == 2 and "--crosscheck: must be one of all" in result.stderr
+    assert "Traceback" not in result.output and not out.exists()
+    with pytest.raises(morpho.SettingsError, match="crosscheck"):
+        morpho.EvolutionSettings(crosscheck="most")
