@@ -34,7 +34,14 @@ from .morphology import Morphology
 from .scene import build_scene
 from .trial import TrialResult, TrialSettings, run_scene
 
-__all__ = ["DASK_CONNECT_TIMEOUT", "Evaluation", "Evaluator", "evaluate_genome"]
+__all__ = [
+    "DASK_CONNECT_TIMEOUT",
+    "Evaluation",
+    "Evaluator",
+    "evaluate_genome",
+    "sigint_blocked",
+    "worker_pool",
+]
 
 #: Seconds to wait for a Dask scheduler before giving up.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -88,7 +95,7 @@ def _init_worker(
     global _WORKER_STATE
     # Ctrl-C reaches the whole process group; the parent decides how to stop, workers carry on.
     # SIGINT was blocked from the worker's first instruction (it inherits the mask the parent
-    # held while starting it, `_sigint_blocked`); ignoring it discards one already pending.
+    # held while starting it, `sigint_blocked`); ignoring it discards one already pending.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _die_with_parent(parent)
@@ -121,8 +128,29 @@ def _watch_parent(parent: int) -> None:
     os._exit(1)
 
 
+def _init_plain_worker(parent: int) -> None:
+    """The initializer of `worker_pool`'s workers: SIGINT ignored, dying with the parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _die_with_parent(parent)
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
+
+
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A spawn-context process pool whose workers ignore SIGINT (the parent decides how to
+    stop) and die with this process; submit to it inside `sigint_blocked()`, which is when
+    its workers start."""
+    with sigint_blocked():
+        return ProcessPoolExecutor(
+            workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_plain_worker,
+            initargs=(os.getpid(),),
+        )
+
+
 @contextlib.contextmanager
-def _sigint_blocked() -> Iterator[None]:
+def sigint_blocked() -> Iterator[None]:
     """SIGINT held back in this thread (and in every process it starts: the mask is inherited)
     while the pool starts workers; a Ctrl-C meanwhile is delivered when the block ends."""
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
@@ -189,7 +217,7 @@ class Evaluator:
         if scheduler is not None:
             self._connect(scheduler)
         elif workers > 1:
-            with _sigint_blocked():
+            with sigint_blocked():
                 self._pool = ProcessPoolExecutor(
                     max_workers=workers,
                     mp_context=multiprocessing.get_context("spawn"),
@@ -238,7 +266,7 @@ class Evaluator:
         # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
         # keeping the per-task overhead small next to a trial.
         chunks = np.array_split(genomes, min(len(genomes), 4 * self.workers))
-        with _sigint_blocked():  # workers are started (lazily) while the tasks are submitted
+        with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
             parts = self._pool.map(_evaluate_chunk, chunks)
         out: list[Evaluation] = []
         for part in parts:

@@ -19,9 +19,8 @@ from __future__ import annotations
 
 import collections
 import json
-import multiprocessing
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ import numpy as np
 from . import behaviour, bundled
 from ._files import atomic_write, pyplot, read_json, save_figure
 from .errors import SettingsError, UnreadableFile
+from .evaluate import sigint_blocked, worker_pool
 from .evolution import EvolutionSettings, evolve
 from .experiments import EXPERIMENTS, apply_experiment
 from .genome import GenomeLayout
@@ -259,9 +259,11 @@ def reproduce(
             on_run_done(len(finished), len(tasks))
 
     if settings.workers > 1 and settings.scheduler is None:
-        spawn = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(settings.workers, mp_context=spawn) as pool:
-            futures = {pool.submit(_run_one, e, s, settings, str(out)): (e, s) for e, s in tasks}
+        with worker_pool(settings.workers) as pool:  # workers ignore Ctrl-C, die with us
+            with sigint_blocked():  # the workers start as the tasks are submitted
+                futures = {
+                    pool.submit(_run_one, e, s, settings, str(out)): (e, s) for e, s in tasks
+                }
             for future in as_completed(futures):
                 done(futures[future], future.result())
     else:
