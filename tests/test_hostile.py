@@ -380,34 +380,38 @@ def test_cli_refuses_a_hostile_checkpoint_in_one_line_and_writes_nothing(tmp_pat
 
 
 # Genomes (--genome best.json) ------------------------------------------------------------------
-GOOD_PARAMETERS = {"phi": [0.0] * 8, "R": [0.5] * 8, "k": 125.0, "T": 6.0, "A": 0.3}
+HOSTILE = DATA / "hostile"
+#: The hostile genome files and what each must be refused with.
+HOSTILE_GENOMES = {
+    "genome_2d_R.json": "$.parameters.R[0]: Input should be a valid number",
+    "genome_nan_k.json": "$.parameters.k: Input should be a finite number",
+    "genome_null_phi.json": "$.parameters.phi[0]: Input should be a valid number",
+    "genome_infinity_A.json": "$.parameters.A: Input should be a finite number",
+    "genome_string_k.json": "$.parameters.k: Input should be a valid number",
+    "genome_zero_T.json": "$.parameters.T: Input should be greater than 0",
+    "genome_seven_R.json": "$.parameters: not of this morphology",
+    "genome_list.json": "$: Input should be a valid dictionary",
+    "genome_deep.json": "JSON nested 100000 levels deep",
+    "genome_duplicate_key.json": "invalid JSON: duplicate key 'parameters'",
+}
 
 
-@pytest.mark.parametrize(
-    "change, message",
-    [
-        ({"R": [[0.5] * 8]}, "$.parameters.R[0]: Input should be a valid number"),
-        ({"k": math.nan}, "$.parameters.k: Input should be a finite number"),
-        ({"phi": [None] * 8}, "$.parameters.phi[0]: Input should be a valid number"),
-        ({"A": math.inf}, "$.parameters.A: Input should be a finite number"),
-        ({"k": "125"}, "$.parameters.k: Input should be a valid number"),
-        ({"T": 0}, "$.parameters.T: Input should be greater than 0"),
-        ({"R": [0.5] * 7}, "$.parameters: not of this morphology"),
-    ],
-)
-def test_a_hostile_genome_is_refused(tmp_path, change, message):
-    path = tmp_path / "best.json"
-    path.write_text(json.dumps({"parameters": {**GOOD_PARAMETERS, **change}}))
+def test_the_hostile_genome_corpus_is_complete():
+    assert sorted(p.name for p in HOSTILE.glob("genome_*.json")) == sorted(HOSTILE_GENOMES)
+
+
+@pytest.mark.parametrize("name", sorted(HOSTILE_GENOMES))
+def test_a_hostile_genome_is_refused(name):
+    path = HOSTILE / name
     with pytest.raises(InputError) as info:
         load_parameters(path, morpho.load("quadruped"))
-    assert f"{path}: {message}" in str(info.value)
+    assert f"{path}: {HOSTILE_GENOMES[name]}" in str(info.value)
 
 
-def test_cli_refuses_a_nan_genome(tmp_path):
-    path = tmp_path / "best.json"
-    path.write_text(json.dumps({"parameters": {**GOOD_PARAMETERS, "k": math.nan}}))
-    proc = cli("simulate", "quadruped", "--genome", path, "--trial-time", "0.1")
-    assert_one_line_error(proc, "best.json: $.parameters.k: Input should be a finite number")
+@pytest.mark.parametrize("name", ["genome_2d_R.json", "genome_nan_k.json", "genome_deep.json"])
+def test_cli_refuses_a_hostile_genome_in_one_line(name):
+    proc = cli("simulate", "quadruped", "--genome", HOSTILE / name, "--trial-time", "0.1")
+    assert_one_line_error(proc, f"{name}: {HOSTILE_GENOMES[name]}")
 
 
 # Names -------------------------------------------------------------------------------------------
