@@ -288,6 +288,13 @@ class EvolutionState:
     def check_of(self, record: GenerationRecord) -> dict[str, Any] | None:
         return self.checks.get(genome_key(record.best_genome))
 
+    def evaluation_of(self, record: GenerationRecord) -> Evaluation:
+        """The evaluation of `record`'s champion: the best's when it is the best so far, else
+        its fitness and terms as recorded (without the trial summary, which is not kept)."""
+        if np.array_equal(record.best_genome, self.best_genome):
+            return self.best
+        return Evaluation(record.best, dict(record.best_terms), None)
+
     def unchecked(self) -> list[np.ndarray]:
         """Distinct champion genomes without a cross-check, in order of first appearance."""
         out: dict[str, np.ndarray] = {}
@@ -479,9 +486,8 @@ def evolve(
                 on_generation(record, state)
     assert state is not None, "a fresh run evaluates at least one generation"
     chosen = held_up(state.history, state.checks)
-    if np.array_equal(chosen.best_genome, state.best_genome):
-        chosen_evaluation = state.best
-    else:  # the same trial the GA ran for it (deterministic)
+    chosen_evaluation = state.evaluation_of(chosen)
+    if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
         chosen_evaluation = evaluate_genome(
             morphology, layout, chosen.best_genome, settings.trial, terms
         )

@@ -7,9 +7,10 @@ scored as `morpho evolve` scores it (one trial of the morphology's trial time, f
 the experiment, state sampled every 0.1 s).
 
 Ground truth: the reference engine (RK4, float64) at internal steps h = `TRUTH_STEPS` (1/480,
-1/1920, 1/7680 s; outer step 1/120 s). A genome's truth is the fitness at h/4 for the finest h
-whose fitness at h and at h/4 agree within `AGREE` (1e-3); a genome for which no such pair
-agrees is *chaotic*: it is counted and reported apart, never silently dropped. Truth is cached
+1/1920, 1/7680 s; outer step 1/120 s). A genome's truth is its fitness at 1/7680 s when that
+agrees with the fitness at 1/1920 s within `AGREE` (1e-3); otherwise the genome is *chaotic*:
+counted and reported apart, never silently dropped (those whose 1/480 and 1/1920 s values
+agree while the finest pair does not are counted too, `n_chaotic_coarse_only`). Truth is cached
 as CSV (`truth/<set>.csv`, with a `chaotic` column and the set's fingerprint) and recomputed
 only on request.
 
@@ -55,7 +56,9 @@ __all__ = [
     "GOAL",
     "TRUTH_STEPS",
     "GenomeSet",
+    "choose_default",
     "classify",
+    "coarse_only",
     "evolved_sets",
     "load_set",
     "load_sets",
@@ -78,6 +81,8 @@ AGREE = 1e-3
 REFERENCE_DT = 1 / 120
 #: Issue 11's goal for the default, on non-chaotic genomes: median |gap|, p90 |gap|, share > 0.1.
 GOAL = {"median": 0.005, "p90": 0.02, "share_gt_0.1": 0.01}
+#: Where the per-set scores of the sweep are kept (by code fingerprint), from the working folder.
+CACHE = Path("runs/bench-fitness-cache")
 #: Genomes per task of the worker pool (a batch for the reference, one by one for the others).
 CHUNK = 10
 
@@ -172,7 +177,8 @@ def evolved_sets(run_folder: Path) -> list[GenomeSet]:
         "numerics": settings["trial"]["numerics"],
         "command": " ".join(["morpho", *run.get("command", [])[1:]]),
     }
-    base = f"{_set_name(morphology, experiment)}-s{seed}"
+    size = f"g{source['generations']}p{source['population']}"
+    base = f"{_set_name(morphology, experiment)}-s{seed}-{size}"
     return [
         GenomeSet(
             f"{base}-champions",
@@ -372,6 +378,8 @@ def _score_all(
         out[key]["cpu"][start : start + n] = cpu
         out[key]["blowup"][start : start + n] = blowups
 
+    if not tasks:
+        return out
     if workers <= 1:
         for done, (name, label, t) in enumerate(tasks):
             if progress:
@@ -409,12 +417,19 @@ def reference_config(h: float) -> Config:
 
 def classify(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -> tuple[float, float]:
     """(truth, its step [s]) from the fitness at `steps` (coarse to fine, each a quarter of the
-    last): the value at h/4 for the finest h whose values at h and h/4 agree within `AGREE`;
-    (NaN, NaN) when no pair agrees (chaotic)."""
-    for i in range(len(steps) - 2, -1, -1):
-        if abs(values[i] - values[i + 1]) <= AGREE:
-            return float(values[i + 1]), float(steps[i + 1])
+    last): the value at the finest step when it agrees with the value at 4x that step within
+    `AGREE`; (NaN, NaN) otherwise (chaotic). A coarser pair that agrees does not make a truth
+    when the finest pair disagrees: measured, such genomes differ by up to 1.0 between 1/1920
+    and 1/7680 s (`coarse_only` counts them)."""
+    if abs(values[-2] - values[-1]) <= AGREE:
+        return float(values[-1]), float(steps[-1])
     return math.nan, math.nan
+
+
+def coarse_only(values: Sequence[float]) -> bool:
+    """Whether some coarser pair of `values` agrees within `AGREE` while the finest does not."""
+    pairs = [abs(a - b) <= AGREE for a, b in zip(values[:-1], values[1:], strict=False)]
+    return not pairs[-1] and any(pairs[:-1])
 
 
 def _truth_columns(h: float) -> tuple[str, str]:
@@ -435,7 +450,20 @@ def _read_truth(path: Path, gset: GenomeSet) -> list[dict] | None:
         rows = list(csv.DictReader(f))
     if len(rows) < len(gset.genomes) or any(r["set_fingerprint"] != gset.fingerprint for r in rows):
         return None
-    return [_typed(r) for r in rows[: len(gset.genomes)]]
+    out = [_typed(r) for r in rows[: len(gset.genomes)]]
+    for row in out:  # the rule lives here, not in the cache
+        row.update(_classified([row[_truth_columns(h)[0]] for h in TRUTH_STEPS]))
+    return out
+
+
+def _classified(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -> dict[str, Any]:
+    value, step = classify(values, steps)
+    return {
+        "truth": value,
+        "truth_step": step,
+        "chaotic": not math.isfinite(value),
+        "coarse_only": coarse_only(values),
+    }
 
 
 def _typed(row: dict[str, str]) -> dict[str, Any]:
@@ -445,7 +473,7 @@ def _typed(row: dict[str, str]) -> dict[str, Any]:
             out[k] = v
         elif k in ("index",):
             out[k] = int(v)
-        elif k == "chaotic":
+        elif k in ("chaotic", "coarse_only"):
             out[k] = v == "True"
         else:
             out[k] = float(v) if v != "" else math.nan
@@ -480,16 +508,13 @@ def truth(
         rows = []
         for i in range(len(gset.genomes)):
             values = [float(scored[(gset.name, c.label)]["fitness"][i]) for c in configs]
-            value, step = classify(values, steps)
             row: dict[str, Any] = {"set": gset.name, "index": i}
             for h, c, v in zip(steps, configs, values, strict=True):
                 f_col, cpu_col = _truth_columns(h)
                 row[f_col] = v
                 row[cpu_col] = float(scored[(gset.name, c.label)]["cpu"][i])
             row.update(
-                truth=value,
-                truth_step=step,
-                chaotic=not math.isfinite(value),
+                **_classified(values, steps),
                 blowup=scored[(gset.name, configs[-1].label)]["blowup"][i],
                 set_fingerprint=gset.fingerprint,
             )
@@ -618,6 +643,7 @@ def table(
                         "truth_step": rows[i]["truth_step"],
                         "gap": float(fitness[i] - truth_values[i]),
                         "chaotic": bool(rows[i]["chaotic"]),
+                        "coarse_only": bool(rows[i].get("coarse_only", False)),
                         "cpu_s": float(cpu[i]),
                         "blowup": blowup[i],
                     }
@@ -645,6 +671,7 @@ def table(
                 "dt": numerics.dt,
                 "knob": label.split(" @ ")[0],
                 **summarise(gaps, cpu, sum(r["chaotic"] for r in mine)),
+                "n_chaotic_coarse_only": sum(r["coarse_only"] for r in mine),
                 "blowups": sum(1 for r in mine if r["blowup"]),
             }
             row["is_default"] = label == default
@@ -660,6 +687,42 @@ def table(
             if r["set"] == pool:
                 r["cost_vs_default"] = r["cpu_s_per_trial"] / base if base > 0 else math.nan
     return summary, per_genome
+
+
+#: Engines to evolve with (issue 11, item 6 chooses the default among them).
+BOX2D_ENGINES = ("box2d", "box2d3")
+
+
+def choose_default(summary: list[dict], pool: str = "all") -> dict[str, Any]:
+    """Issue 11 item 6's rule on `pool`'s rows: the cheapest Box2D setting meeting `GOAL`
+    within 4x today's default CPU cost; if none, the one with the smallest p90 |gap| (then
+    median) within 2x. Returns the rule applied, the setting and its figures (setting "none"
+    when no Box2D row is there), with the cheapest reference setting meeting the goal beside."""
+    rows = [r for r in summary if r["set"] == pool and np.isfinite(r["median_abs_gap"])]
+    box2d = [r for r in rows if r["engine"] in BOX2D_ENGINES]
+    meeting = [r for r in box2d if r["meets_goal"] and r["cost_vs_default"] <= 4]
+    best: dict | None
+    if meeting:
+        best, rule = min(meeting, key=lambda r: r["cpu_s_per_trial"]), "cheapest meeting the goal"
+    else:
+        within = [r for r in box2d if r["cost_vs_default"] <= 2]
+        best = min(within, key=lambda r: (r["p90_abs_gap"], r["median_abs_gap"]), default=None)
+        rule = "none meets the goal within 4x: smallest p90 within 2x"
+    reference = min(
+        (r for r in rows if r["engine"] == "reference" and r["meets_goal"]),
+        key=lambda r: r["cpu_s_per_trial"],
+        default=None,
+    )
+    out: dict[str, Any] = {
+        "set": pool,
+        "rule": rule,
+        "setting": best["setting"] if best else "none",
+    }
+    keys = ("median_abs_gap", "p90_abs_gap", "share_gt_0.1", "cpu_s_per_trial", "cost_vs_default")
+    out.update({k: best[k] if best else math.nan for k in keys})
+    out["reference_meeting_goal"] = reference["setting"] if reference else "none"
+    out["reference_cost_vs_default"] = reference["cost_vs_default"] if reference else math.nan
+    return out
 
 
 def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") -> Path:
@@ -729,6 +792,17 @@ def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") ->
     return save_figure(fig, path)
 
 
+def _write_gzip_csv(path: Path, rows: list[dict]) -> Path:
+    """`write_csv`, gzip-compressed (no time stamp, so the same rows give the same bytes)."""
+    import gzip
+
+    from .._files import atomic_write, csv_text
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, gzip.compress(csv_text(rows).encode(), mtime=0))
+    return path
+
+
 def code_fingerprint() -> str:
     """12 hex digits of SHA-256 over the sources that determine a trial's fitness (engines,
     scene, oscillator, trial, fitness, evaluation) and the engines' binding versions."""
@@ -758,8 +832,8 @@ def _scores_of_set(
     cache_folder: Path,
 ) -> dict[tuple[str, str], dict[str, np.ndarray]]:
     """Scores of one set on every setting. Kept in cache_folder/<set>.json, so that a run
-    that was stopped continues where it stopped when re-run with the same --out; a cache of
-    other genomes, trial time or code (`code_fingerprint`) is ignored."""
+    that was stopped continues where it stopped when re-run; a cache of other genomes, trial
+    time or code (`code_fingerprint`) is ignored."""
     from .._files import atomic_write
 
     key = {"set": gset.fingerprint, "trial_time": trial_time, "code": code_fingerprint()}
@@ -803,10 +877,13 @@ def run(
     recompute_truth: bool = False,
     workers: int = 2,
     label: str = "",
+    cache: Path = CACHE,
     progress: Progress = None,
 ) -> list[Path]:
     """Run the benchmark on the sets of data/sets; write fitness<label>.csv (the table),
-    fitness<label>_genomes.csv (every genome x setting) and fitness<label>.png into `out`.
+    fitness<label>_default.csv (`choose_default` on the pools "all", "random", "evolved"),
+    fitness<label>_genomes.csv.gz (every genome x setting) and fitness<label>.png into `out`;
+    per-set scores are kept in cache/<code fingerprint>/ (a stopped run continues from them).
 
     `quick`: the first `QUICK_GENOMES` genomes of `QUICK_SETS`, `QUICK_TRIAL_TIME` s trials,
     four settings, truth computed afresh (never cached). `limit`: genomes per set."""
@@ -832,11 +909,13 @@ def run(
     scored: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     for gset in chosen:
         scored.update(
-            _scores_of_set(gset, configs, trial_time, workers, progress, out / f"{stem}_scores")
+            _scores_of_set(gset, configs, trial_time, workers, progress, cache / code_fingerprint())
         )
     summary, per_genome = table(chosen, truths, scored, configs)
+    pools = [p for p in ("all", "random", "evolved") if any(r["set"] == p for r in summary)]
     return [
         write_csv(out / f"{stem}.csv", summary),
-        write_csv(out / f"{stem}_genomes.csv", per_genome),
+        write_csv(out / f"{stem}_default.csv", [choose_default(summary, p) for p in pools]),
+        _write_gzip_csv(out / f"{stem}_genomes.csv.gz", per_genome),
         plot(summary, out / f"{stem}.png", label=label),
     ]
