@@ -174,8 +174,8 @@ def evolve(
         str | None,
         typer.Option(
             help="What is also scored on the reference engine: all (every individual, and the "
-            "champions), champions, off (default "
-            f"{default_of(EvolutionSettings, 'crosscheck')}).",
+            "champions), champions, off.  "
+            + default_text(default_of(EvolutionSettings, "crosscheck")),
         ),
     ] = None,
     crosscheck_every: Annotated[
