@@ -288,6 +288,13 @@ class EvolutionState:
     def check_of(self, record: GenerationRecord) -> dict[str, Any] | None:
         return self.checks.get(genome_key(record.best_genome))
 
+    def evaluation_of(self, record: GenerationRecord) -> Evaluation:
+        """The evaluation of `record`'s champion: the best's when it is the best so far, else
+        its fitness and terms as recorded (without the trial summary, which is not kept)."""
+        if np.array_equal(record.best_genome, self.best_genome):
+            return self.best
+        return Evaluation(record.best, dict(record.best_terms), None)
+
     def unchecked(self) -> list[np.ndarray]:
         """Distinct champion genomes without a cross-check, in order of first appearance."""
         out: dict[str, np.ndarray] = {}
@@ -366,21 +373,6 @@ def held_up(
     or the fittest of all when every champion was flagged."""
     unflagged = [r for r in history if not _is_flagged(checks, r.best_genome)]
     return max(unflagged or history, key=lambda r: r.best)
-
-
-def held_up_evaluation(
-    morphology: Morphology,
-    layout: GenomeLayout,
-    settings: EvolutionSettings,
-    state: EvolutionState,
-) -> tuple[GenerationRecord, Evaluation]:
-    """The generation `held_up` picks and its champion's evaluation: the state's best when it is
-    that champion, else the same trial the GA ran for it (deterministic) run again."""
-    chosen = held_up(state.history, state.checks)
-    if np.array_equal(chosen.best_genome, state.best_genome):
-        return chosen, state.best
-    terms = tuple(morphology.environment.fitness)
-    return chosen, evaluate_genome(morphology, layout, chosen.best_genome, settings.trial, terms)
 
 
 def _record(
@@ -493,7 +485,12 @@ def evolve(
             if on_generation:
                 on_generation(record, state)
     assert state is not None, "a fresh run evaluates at least one generation"
-    chosen, chosen_evaluation = held_up_evaluation(morphology, layout, settings, state)
+    chosen = held_up(state.history, state.checks)
+    chosen_evaluation = state.evaluation_of(chosen)
+    if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
+        chosen_evaluation = evaluate_genome(
+            morphology, layout, chosen.best_genome, settings.trial, terms
+        )
     spread = perturbation_spread(morphology, layout.decode(chosen.best_genome), settings.trial)
     return EvolutionResult(
         morphology=morphology,

@@ -33,7 +33,7 @@ from ..evolution import (
     EvolutionSettings,
     EvolutionState,
     GenerationRecord,
-    held_up_evaluation,
+    held_up,
 )
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
@@ -179,8 +179,8 @@ def evolve(
         str | None,
         typer.Option(
             help="What is also scored on the reference engine: all (every individual, and the "
-            "champions), champions, off (default "
-            f"{default_of(EvolutionSettings, 'crosscheck')}).",
+            "champions), champions, off.  "
+            + default_text(default_of(EvolutionSettings, "crosscheck")),
         ),
     ] = None,
     crosscheck_every: Annotated[
@@ -524,11 +524,10 @@ def _refresh_outputs(
     """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
     from .._files import atomic_write
 
-    layout = GenomeLayout.of(robot)
-    chosen, chosen_evaluation = held_up_evaluation(robot, layout, settings, state)
+    chosen = held_up(state.history, state.checks)
     result = EvolutionResult(
         morphology=robot,
-        layout=layout,
+        layout=GenomeLayout.of(robot),
         settings=settings,
         history=list(state.history),
         best_genome=state.best_genome,
@@ -542,7 +541,7 @@ def _refresh_outputs(
         behaviours=state.behaviours,
         spread=None,
         chosen_genome=chosen.best_genome,
-        chosen=chosen_evaluation,
+        chosen=state.evaluation_of(chosen),
         chosen_generation=chosen.generation,
     )
     atomic_write(out / "history.csv", history_csv(result))
