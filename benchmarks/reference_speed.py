@@ -1,7 +1,9 @@
 """Speed of the compiled reference engine against version 0.1's numpy reference, side by side.
 
-    python benchmarks/reference_speed.py      # ~5 min on 2 cores; writes benchmarks/results/
-        reference_speed.csv    us per robot-step, numpy v0.1 vs numba, batch 1/10/100, 1-2 threads
+    python benchmarks/reference_speed.py [--before COMMIT] [--only speed|compile|threads]
+    (~5-10 min on 2 cores) writes benchmarks/results/
+        reference_speed.csv    CPU us per robot-step, numpy v0.1 vs numba (and the kernel of
+                               COMMIT, side by side), batch 1/10/100, 1 thread
         reference_compile.csv  first use in a fresh process: cold (empty numba cache) and warm
         reference_threads.csv  robot-steps/s of worker-process layouts (the thread recommendation)
 
@@ -9,14 +11,17 @@ Workload: random experiment-3 quadruped genomes (10 masses, 22 edges, floor) fro
 dt = h = 1/120 s (the cross-check's reference step: one RK4 step per outer step), advanced in
 calls of 12 steps (a trial sampled every 0.1 s) from t = 0. A robot-step is one internal RK4
 step of one robot. The numpy implementation is v0.1's `morpho/engines/reference.py`, read from
-git (commit NUMPY_COMMIT), so both run in the same process on the same scenes; each repeat times
-numpy and numba back to back, and the CSV gives the median and minimum over repeats (the machine
-is shared: the load average is in every row).
+git (commit NUMPY_COMMIT). Each implementation (numpy, the kernel of --before's commit
+extracted from git, this tree's kernel) runs in its own fresh process, the processes alternated
+round after round, timed in CPU seconds of the thread; the CSV gives the median and minimum over
+the timings (the machine is shared: the load average range is in every row).
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
+import json
 import os
 import statistics
 import subprocess
@@ -65,44 +70,94 @@ def numpy_reference() -> types.ModuleType:
     return module
 
 
+BATCHES = (1, 10, 100)
+
+
 def seconds_per_robot_step(world, batch: int, steps: int) -> float:
-    t0 = time.perf_counter()
+    """CPU seconds of this thread per robot-step (a shared machine's other jobs do not count,
+    as they would in wall time; one thread only)."""
+    t0 = time.thread_time()
     for _ in range(steps // CALL):
         world.advance(CALL)
-    return (time.perf_counter() - t0) / (batch * (steps // CALL) * CALL)
+    return (time.thread_time() - t0) / (batch * (steps // CALL) * CALL)
 
 
-def speed_rows(repeats: int = 7) -> list[dict]:
-    legacy = numpy_reference()
+def _time_worlds(implementation: str, repeats: int) -> dict[int, list[float]]:
+    """us per robot-step of one implementation, `repeats` timings per batch size, 1 thread."""
+    if implementation == "numpy v0.1":
+        batch_class = numpy_reference().ReferenceBatch
+    else:
+        batch_class = ReferenceBatch
     pool = scenes(100)
-    rows = []
-    for batch in (1, 10, 100):
+    out = {}
+    for batch in BATCHES:
         steps = {1: 240, 10: 120, 100: 36}[batch]  # numpy: ~0.1-0.3 s per repeat
-        fast_steps = 20 * steps
-        worlds = {"numpy v0.1": legacy.ReferenceBatch(pool[:batch], NUMERICS)}
-        for threads in (1, 2):
-            worlds[f"numba, {threads} thread(s)"] = ReferenceBatch(
-                pool[:batch], NUMERICS, threads=threads
-            )
-        for world in worlds.values():
-            world.advance(CALL)  # compile / warm
-        times: dict[str, list[float]] = {name: [] for name in worlds}
-        for _ in range(repeats):
-            for name, world in worlds.items():
-                n = steps if name.startswith("numpy") else fast_steps
-                times[name].append(seconds_per_robot_step(world, batch, n))
-        numpy_median = statistics.median(times["numpy v0.1"])
-        for name, t in times.items():
+        if implementation != "numpy v0.1":
+            steps *= 20
+        world = batch_class(pool[:batch], NUMERICS, threads=1)
+        world.advance(CALL)  # compile / warm
+        out[batch] = [1e6 * seconds_per_robot_step(world, batch, steps) for _ in range(repeats)]
+    return out
+
+
+def _tree_of(commit: str, into: Path) -> Path:
+    """The morpho package of `commit`, extracted from git into `into`."""
+    root = Path(__file__).resolve().parents[1]
+    archive = subprocess.run(
+        ["git", "archive", commit, "morpho"], cwd=root, capture_output=True, check=True
+    ).stdout
+    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    return into
+
+
+def speed_rows(before: str | None, rounds: int = 5, repeats: int = 3) -> list[dict]:
+    """numpy v0.1, the kernel of commit `before` (if given) and this tree's kernel, each in its
+    own fresh process, the processes alternated `rounds` times (so that a change of the
+    machine's load hits all alike); median and minimum over rounds x repeats."""
+    implementations = ["numpy v0.1", "numba"]
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = {"numpy v0.1": None, "numba": None}
+        if before:
+            implementations.insert(1, f"numba {before}")
+            paths[f"numba {before}"] = _tree_of(before, Path(tmp))
+        times: dict[str, dict[int, list[float]]] = {
+            name: {b: [] for b in BATCHES} for name in implementations
+        }
+        loads = []
+        for _ in range(rounds):
+            for name in implementations:
+                env = dict(os.environ)
+                if paths[name] is not None:  # ahead of this tree's (editable) install
+                    env["PYTHONPATH"] = os.pathsep.join(
+                        [str(paths[name]), str(Path(__file__).parent)]
+                    )
+                out = subprocess.run(
+                    [sys.executable, __file__, "--worker", name, "--repeats", str(repeats)],
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                ).stdout
+                for batch, t in json.loads(out.splitlines()[-1]).items():
+                    times[name][int(batch)] += t
+                loads.append(os.getloadavg()[0])
+    rows = []
+    for batch in BATCHES:
+        numpy_median = statistics.median(times["numpy v0.1"][batch])
+        for name in implementations:
+            t = times[name][batch]
             rows.append(
                 {
-                    "implementation": name.split(",")[0],
-                    "threads": 1 if name.startswith("numpy") else int(name.split()[1]),
+                    "implementation": name,
+                    "threads": 1,
                     "batch": batch,
                     "h_s": NUMERICS.reference_max_step,
-                    "us_per_robot_step_median": 1e6 * statistics.median(t),
-                    "us_per_robot_step_min": 1e6 * min(t),
+                    "us_per_robot_step_median": statistics.median(t),
+                    "us_per_robot_step_min": min(t),
                     "speedup_vs_numpy_median": numpy_median / statistics.median(t),
-                    "load_1min": os.getloadavg()[0],
+                    "timings": len(t),
+                    "load_1min_min": min(loads),
+                    "load_1min_max": max(loads),
                 }
             )
             print(rows[-1], flush=True)
@@ -214,9 +269,25 @@ def write(name: str, rows: list[dict]) -> None:
 
 
 def main() -> None:
-    write("reference_compile.csv", compile_rows())
-    write("reference_speed.csv", speed_rows())
-    write("reference_threads.csv", thread_rows())
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--before", help="also time the kernel of this git commit, side by side")
+    parser.add_argument("--only", choices=["speed", "compile", "threads"], action="append")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    parser.add_argument("--repeats", type=int, default=3, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:  # one implementation's timings, as JSON on the last line
+        import morpho.engines.reference as used
+
+        print(used.__file__, file=sys.stderr)
+        print(json.dumps(_time_worlds(args.worker, args.repeats)))
+        return
+    only = args.only or ["compile", "speed", "threads"]
+    if "compile" in only:
+        write("reference_compile.csv", compile_rows())
+    if "speed" in only:
+        write("reference_speed.csv", speed_rows(args.before))
+    if "threads" in only:
+        write("reference_threads.csv", thread_rows())
 
 
 if __name__ == "__main__":

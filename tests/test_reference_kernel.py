@@ -128,11 +128,14 @@ def test_rest_lengths_follow_eq3_as_the_oscillator_computes_it():
         s = build_scene(robot, layout.decode(genome))
         ns = s.n_springs
         expected = rest_lengths(s.rest_lengths[ns:], s.muscle_R, s.muscle_phi, s.A, s.T, times)
-        out = s.rest_lengths.copy()[None]  # one row; the springs' part is never written
+        # one robot (the last axis) and one row; the springs' part is never written
+        L0 = s.rest_lengths[:, None]
+        out = L0.copy()[None]
+        RA, phi, T = (s.muscle_R * s.A)[:, None], s.muscle_phi[:, None], np.array([s.T])
         for t, row in zip(times, expected, strict=True):
-            _rest_lengths(s.rest_lengths, s.muscle_R * s.A, s.muscle_phi, ns, s.T, t, out, 0)
-            np.testing.assert_allclose(out[0, ns:], row, rtol=0, atol=1e-12)
-            np.testing.assert_array_equal(out[0, :ns], s.rest_lengths[:ns])
+            _rest_lengths(L0, RA, phi, ns, T, t, np.uint64(0), np.uint64(1), out, 0)
+            np.testing.assert_allclose(out[0, ns:, 0], row, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(out[0, :ns, 0], s.rest_lengths[:ns])
 
 
 def quadruped_batch(n: int, seed: int = 3) -> list[Scene]:
@@ -142,18 +145,26 @@ def quadruped_batch(n: int, seed: int = 3) -> list[Scene]:
     return [build_scene(robot, layout.decode(g)) for g in genomes]
 
 
-def test_threads_change_nothing():
-    """The robots are independent: the serial and the parallel kernel give the same bits."""
+def test_threads_and_lanes_change_nothing():
+    """The robots are independent: the serial and the parallel kernel, and any grouping of the
+    robots into lanes (one group, groups of 2 and a last group of 1, one robot each, a robot
+    alone) give the same bits."""
     scenes = quadruped_batch(5)
     runs = []
-    for threads in (1, 2):
-        world = ReferenceBatch(scenes, Numerics(dt=1 / 120), threads=threads)
+    for threads, lanes in ((1, None), (2, None), (2, 2), (1, 1), (1, 3)):
+        world = ReferenceBatch(scenes, Numerics(dt=1 / 120), threads=threads, lanes=lanes)
         world.advance(120)
         runs.append((world.positions(), world.contact.copy(), world.slide.copy()))
-    for a, b in zip(*runs, strict=True):
-        np.testing.assert_array_equal(a, b)
+    alone = ReferenceBatch(scenes[3:4], Numerics(dt=1 / 120))
+    alone.advance(120)
+    np.testing.assert_array_equal(alone.positions()[0], runs[0][0][3])
+    for run in runs[1:]:
+        for a, b in zip(runs[0], run, strict=True):
+            np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="threads"):
         ReferenceBatch(scenes, Numerics(), threads=0)
+    with pytest.raises(ValueError, match="lanes"):
+        ReferenceBatch(scenes, Numerics(), lanes=0)
 
 
 def test_batches_on_concurrent_python_threads_do_not_interfere():

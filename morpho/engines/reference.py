@@ -81,6 +81,11 @@ def _stack(scenes: Sequence[Scene], name: str) -> np.ndarray:
     return np.stack([np.asarray(getattr(s, name), dtype=float) for s in scenes])
 
 
+def _robot_last(a: np.ndarray, rows: int = 1) -> np.ndarray:
+    """(B, n) -> (n, B), (B, n, 2) -> (2, n, B) with rows=2: the robot axis last, contiguous."""
+    return np.ascontiguousarray(a.T if rows == 1 else np.moveaxis(a, 0, -1).transpose(1, 0, 2))
+
+
 class ReferenceBatch:
     """A batch of B scenes with the same masses-and-edges topology, integrated together (the
     reference engine's `base.World`).
@@ -89,7 +94,9 @@ class ReferenceBatch:
     start velocities (default 0). Fixed masses (`Scene.fixed`) never move. `contact` (B, n)
     bool and `slide` (B, n) (-1 / +1 sliding direction, 0 sticking or free) are the floor
     contact modes. `threads`: numba threads for this batch's calls (default `default_threads()`;
-    1 runs the robots one after the other without a thread pool).
+    1 runs the robots one after the other without a thread pool). `lanes`: robots the kernel
+    steps together in one group (default: the batch split evenly over the threads, at most
+    `_reference_kernel.LANES`); it changes the speed only, never a result.
     """
 
     def __init__(
@@ -98,6 +105,7 @@ class ReferenceBatch:
         numerics: Numerics,
         velocities: np.ndarray | None = None,
         threads: int | None = None,
+        lanes: int | None = None,
     ):
         if not scenes:
             raise ValueError("a reference batch needs at least one scene")
@@ -116,31 +124,40 @@ class ReferenceBatch:
         self.h = numerics.dt / self.n_sub  # internal step [s]
         self._steps = 0  # internal steps taken; time = _steps * h
         kernel = self._kernel = _kernel()
-        masses = _stack(scenes, "masses")
+        if lanes is None:  # the whole batch in one group, or one group per thread
+            lanes = min(kernel.LANES, -(-B // self.threads))
+        lanes = int(lanes)
+        if lanes < 1:
+            raise ValueError(f"lanes must be >= 1, got {lanes}")
+        masses = _stack(scenes, "masses")  # (B, n)
         ns = s0.n_springs
-        self._model = kernel.Model(
+        fixed = np.stack([np.asarray(s.fixed, dtype=bool) for s in scenes])
+        radii = _stack(scenes, "radii")
+        floor = np.array([s.floor for s in scenes], dtype=bool)
+        self._model = kernel.Model(  # per-robot arrays robot-last (the kernel's lanes)
             edge_i=s0.edges[:, 0].astype(np.uint32),
             edge_j=s0.edges[:, 1].astype(np.uint32),
             n_springs=ns,
-            masses=masses,
-            weight=masses[..., None] * _stack(scenes, "gravity")[:, None, :],
-            fixed=np.stack([np.asarray(s.fixed, dtype=bool) for s in scenes]),
-            radii=_stack(scenes, "radii"),
+            masses=_robot_last(masses),
+            weight=_robot_last(masses[..., None] * _stack(scenes, "gravity")[:, None, :], 2),
+            fixed=_robot_last(fixed),
+            radii=_robot_last(radii),
             stiffness=np.array([s.stiffness for s in scenes], dtype=float),
-            damping=_stack(scenes, "damping").reshape(B, e),
-            rest_lengths=_stack(scenes, "rest_lengths").reshape(B, e),
-            muscle_RA=np.stack([np.asarray(s.muscle_R, dtype=float) * s.A for s in scenes]).reshape(
-                B, e - ns
+            damping=_robot_last(_stack(scenes, "damping").reshape(B, e)),
+            rest_lengths=_robot_last(_stack(scenes, "rest_lengths").reshape(B, e)),
+            muscle_RA=_robot_last(
+                np.stack([np.asarray(s.muscle_R, dtype=float) * s.A for s in scenes]).reshape(
+                    B, e - ns
+                )
             ),
-            muscle_phi=_stack(scenes, "muscle_phi").reshape(B, e - ns),
+            muscle_phi=_robot_last(_stack(scenes, "muscle_phi").reshape(B, e - ns)),
             period=np.array([s.T for s in scenes], dtype=float),
             drag=np.array([s.drag for s in scenes], dtype=float),
-            floor=np.array([s.floor for s in scenes], dtype=bool),
+            floor=floor,
             friction=np.array([s.friction for s in scenes], dtype=float),
             restitution=np.array([s.restitution for s in scenes], dtype=float),
             restitution_threshold=RESTITUTION_THRESHOLD,
         )
-        fixed, radii = self._model.fixed, self._model.radii
         x = _stack(scenes, "positions").reshape(B, n, 2).copy()
         v = np.zeros_like(x) if velocities is None else np.array(velocities, float)
         if v.shape != x.shape:
@@ -149,21 +166,15 @@ class ReferenceBatch:
         # Contact modes: on the floor or not, and for those on it the sliding direction
         # (-1, +1) or 0 when sticking.
         y, vy = x[..., 1], v[..., 1]
-        contact = self._model.floor[:, None] & (y <= radii + 1e-12) & (vy <= 0) & ~fixed
+        contact = floor[:, None] & (y <= radii + 1e-12) & (vy <= 0) & ~fixed
         y[contact] = radii[contact]
         vy[contact] = 0.0
         slide = np.where(contact, np.sign(v[..., 0]), 0.0)
         self._state = kernel.State(
-            x=x,
-            v=v,
-            contact=contact,
-            slide=slide,
-            work=np.zeros((B, kernel.N_ROWS, 2, n)),
-            lengths=np.zeros((B, 3, e)),
-            edge_work=np.zeros((B, 6, e)),
+            x=x, v=v, contact=contact, slide=slide, **kernel.workspace(B, n, e, lanes)
         )
-        # One robot, or one thread: no thread pool at all.
-        serial = min(self.threads, B) == 1
+        # One group of robots, or one thread: no thread pool at all.
+        serial = min(self.threads, len(self._state.work)) == 1
         self._advance = kernel.advance_serial if serial else kernel.advance_parallel
 
     @property
