@@ -94,7 +94,11 @@ def _time_worlds(implementation: str, repeats: int) -> dict[int, list[float]]:
         steps = {1: 240, 10: 120, 100: 36}[batch]  # numpy: ~0.1-0.3 s per repeat
         if implementation != "numpy v0.1":
             steps *= 20
-        world = batch_class(pool[:batch], NUMERICS, threads=1)
+        world = (
+            batch_class(pool[:batch], NUMERICS)
+            if implementation == "numpy v0.1"
+            else batch_class(pool[:batch], NUMERICS, threads=1)
+        )
         world.advance(CALL)  # compile / warm
         out[batch] = [1e6 * seconds_per_robot_step(world, batch, steps) for _ in range(repeats)]
     return out

@@ -214,14 +214,31 @@ class TrialMonitor:
 
     def sample(self, step: int, pos: np.ndarray) -> None:
         """Look at the positions (n_masses, 2) [m] after `step` steps."""
+        x0, y0 = pos.min(axis=0).tolist()
+        x1, y1 = pos.max(axis=0).tolist()
+        cx, cy = (self.masses @ pos).tolist()
+        self.update(step, pos, x0, y0, x1, y1, cx, cy)
+
+    def update(
+        self,
+        step: int,
+        pos: np.ndarray,
+        x0: float,
+        y0: float,
+        x1: float,
+        y1: float,
+        cx: float,
+        cy: float,
+    ) -> None:
+        """`sample` given what it computes from the positions (n, 2) [m]: their bounding box
+        (x0, y0)-(x1, y1) and the centre of mass (cx, cy) [m] (a batch computes them for all
+        its robots at once)."""
         self.steps = step
         t = step * self.dt
         if self.record:
             self.times.append(t)
             self.frames.append(pos)
         # The bounding box decides the field test; NaN fails every comparison.
-        x0, y0 = pos.min(axis=0).tolist()
-        x1, y1 = pos.max(axis=0).tolist()
         if not (x0 >= self.lo_x and y0 >= self.lo_y and x1 <= self.hi_x and y1 <= self.hi_y):
             self._stop_blown_up("left_field" if np.isfinite(pos).all() else "non_finite")
             return
@@ -230,7 +247,7 @@ class TrialMonitor:
             if (np.einsum("ij,ij->i", d, d) > self.stretch_sq).any():
                 self._stop_blown_up("stretch")
                 return
-        cx, cy = self.com = tuple((self.masses @ pos).tolist())
+        self.com = (cx, cy)
         self.max_height = max(self.max_height, cy)
         dist = self.scene.goal.distance(cx, cy)
         self.min_distance = min(self.min_distance, dist)
@@ -313,11 +330,12 @@ def run_batch(
     engine = get_engine(settings.engine)
     velocities = check_batch(scenes, velocities)  # a caller's mistake is not a blow-up
     monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
+    sample = _BatchSampler(monitors)
     step = 0
     try:
         world = engine.build(scenes, settings.numerics, velocities)
         for step in sampled_steps(world, scenes, dt, n_steps, every):
-            if not _sample(monitors, step, world.positions()):
+            if not sample(step, world.positions()):
                 break
     except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
         for monitor in monitors:
@@ -326,18 +344,39 @@ def run_batch(
     return [monitor.result() for monitor in monitors]
 
 
-def _sample(monitors: list[TrialMonitor], step: int, positions: np.ndarray) -> bool:
-    """Give each running robot's monitor its positions (B, n, 2) after `step` steps; False when
-    every trial has ended."""
-    if len(monitors) == 1:  # a trial: the common case, without the batch's bookkeeping
-        monitors[0].sample(step, positions[0])
-        return monitors[0].running
-    running = False
-    for monitor, pos in zip(monitors, positions, strict=True):
-        if monitor.running:
-            monitor.sample(step, pos)
+class _BatchSampler:
+    """Gives each running robot's monitor its sample, the bounding boxes and centres of mass of
+    the whole batch computed in three numpy calls (the same numbers, to the bit, as each
+    monitor's own `sample`: min/max are exact and the stacked product multiplies each robot's
+    masses and positions as `masses @ pos` does)."""
+
+    def __init__(self, monitors: list[TrialMonitor]):
+        self.monitors = monitors
+        self.masses = np.stack([m.masses for m in monitors])[:, None, :]  # (B, 1, n)
+
+    def __call__(self, step: int, positions: np.ndarray) -> bool:
+        """Sample the positions (B, n, 2) after `step` steps; False when every trial has
+        ended."""
+        monitors = self.monitors
+        if len(monitors) == 1:  # a trial: the common case, without the batch's bookkeeping
+            monitors[0].sample(step, positions[0])
+            return monitors[0].running
+        live = [i for i, m in enumerate(monitors) if m.running]
+        if not live:
+            return False
+        if len(live) < len(monitors):
+            positions, masses = positions[live], self.masses[live]
+        else:
+            masses = self.masses
+        low, high = positions.min(axis=1).tolist(), positions.max(axis=1).tolist()
+        com = np.matmul(masses, positions)[:, 0, :].tolist()
+        running = False
+        for k, i in enumerate(live):
+            monitor = monitors[i]
+            (x0, y0), (x1, y1), (cx, cy) = low[k], high[k], com[k]
+            monitor.update(step, positions[k], x0, y0, x1, y1, cx, cy)
             running |= monitor.running
-    return running
+        return running
 
 
 def sampled_steps(
@@ -346,7 +385,11 @@ def sampled_steps(
     """Advance `world` (built from `scenes`) by `n_steps` steps of `dt` [s] in chunks of `every`
     steps, the driven muscles held at eq. 3's value at each step's midpoint; yield the number of
     steps taken after each chunk, for the caller to sample the state (stop iterating to end)."""
-    driven = any(len(s.active) for s in scenes)
+    # A world that follows eq. 3 itself (the reference: `rest_lengths_from_eq3`) ignores the
+    # rows; computing them cost 28 % of its batched trial (benchmarks/results/speed_ablation.csv).
+    driven = any(len(s.active) for s in scenes) and not getattr(
+        world, "rest_lengths_from_eq3", False
+    )
     step, table, table_start = 0, None, 0
     # The muscle table is computed in blocks and listed one chunk at a time (by the engine): 10^4
     # live row lists would be promoted to the GC's oldest generation and set off full

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 
 import pytest
 from typer.testing import CliRunner
@@ -41,6 +42,7 @@ EXPECTED = {
         "speed_generation.csv": {"what", "population", "seconds"},
         "speed_ablation.csv": {"skip", "skipped_s", "not_skipped_s", "same_fitness"},
         "speed_experiment_savings.csv": {"skip", "share_of_trials_saved_percent"},
+        "speed_trial_loop.csv": {"engine", "batch", "part", "cpu_s_median", "times_bare_steps"},
     },
     "stability": {
         "stability.csv": {"sweep", "config", "k", "dt", "omega_h", "trial_blowup", "class"},
@@ -165,3 +167,34 @@ def test_bench_fitness_bad_set_is_one_line(tmp_path) -> None:
     assert "bad.json: $.gene_names" in result.output
     result = runner.invoke(app, [*args, "--set", "nosuch", "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "nosuch" in result.output
+
+
+@pytest.mark.slow
+def test_bench_experiment_quick_times_real_runs(tmp_path) -> None:
+    """Two real `morpho evolve` runs (1 worker, all cores), measured from outside."""
+    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--out", str(tmp_path)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "experiment.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert sorted({int(r["workers"]) for r in rows}) == sorted({1, os.cpu_count() or 1})
+    for r in rows:
+        assert float(r["wall_s"]) > 0 and float(r["cpu_s"]) > 0
+        assert float(r["peak_rss_per_worker_MiB"]) > 10  # a Python process with numpy
+        assert 0 < float(r["last_best_fitness"]) <= 1
+    with (tmp_path / "experiment_summary.csv").open() as f:
+        summary = list(csv.DictReader(f))
+    assert {"wall_s_median", "parallel_efficiency", "rss_growth_per_worker_MiB_max"} <= set(
+        summary[0]
+    )
+
+
+def test_bench_experiment_extracts_the_previous_release(tmp_path) -> None:
+    """v0.1's package comes out of git whole (it is what the benchmark runs beside this code)."""
+    from morpho.bench import experiment
+
+    tree, why = experiment._previous_release(experiment.PREVIOUS_RELEASE, tmp_path / "v01")
+    if tree is None:
+        pytest.skip(why)  # not a git checkout with that commit
+    assert (tree / "morpho" / "cli.py").is_file()  # v0.1 had one CLI module
+    assert not (tree / "morpho" / "engines" / "_reference_kernel.py").exists()

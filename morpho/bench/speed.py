@@ -14,7 +14,11 @@ Figures (one CSV each, `speed_*.csv`); the engine settings are every registered 
   included, and a warm one), and experiment 3 for `exp3_generations` generations with the
   time of all 100 extrapolated from the per-generation mean when fewer were run;
 - ablation: each "skip what a scene does not need" case against the same scene without the
-  skip, on every engine to evolve with; seconds per trial and whether the fitness is the same.
+  skip, on every engine to evolve with; seconds per trial and whether the fitness is the same;
+  then each idea for fewer Python calls in the trial loop against the loop without it (CPU
+  seconds of the thread), with its decision (`trial_loop_ablation`);
+- trial loop: where a trial's CPU time goes (bare steps, driven lengths, muscle table, state
+  reads, monitors) and the whole loop's ratio to the bare engine steps (goal <= 1.1).
 """
 
 from __future__ import annotations
@@ -35,7 +39,7 @@ from ..fitness import score
 from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..scene import Scene, build_scene, muscle_table
-from ..trial import TrialSettings, run_scene
+from ..trial import TrialMonitor, TrialSettings, _BatchSampler, run_batch, run_scene, sampled_steps
 from .common import Progress, load_average, median_spread, pyplot, save_figure, timed, write_csv
 from .scenes import Config, configs, default_config, experiment3, quadruped_scene, walking_scene
 
@@ -279,6 +283,246 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
     return rows
 
 
+def _thread_seconds(fn: Any, repeats: int) -> tuple[float, Any]:
+    """Median CPU seconds of this thread over `repeats` calls of fn (the shared machine's
+    other jobs do not count, as they do in wall time), and the last call's value."""
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.thread_time()
+        out = fn()
+        times.append(time.thread_time() - t0)
+    return float(np.median(times)), out
+
+
+def _loop(scenes: list[Scene], trial_time: float, settings: TrialSettings, variant: str):
+    """`trial.run_batch`'s loop with one idea undone (`variant`): "" none, "per-robot sampling"
+    (each monitor computes its own box and centre of mass), "muscle table" (rows computed for
+    a world that ignores them). Returns the fitness of every robot."""
+    numerics, dt = settings.numerics, settings.numerics.dt
+    n_steps, every = round(trial_time / dt), round(settings.sample_interval / dt)
+    world = get_engine(settings.engine).build(scenes, numerics)
+    if variant == "muscle table":
+        world.rest_lengths_from_eq3 = False  # type: ignore[attr-defined]
+    monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
+    sampler = _BatchSampler(monitors)
+    for step in sampled_steps(world, scenes, dt, n_steps, every):
+        positions = world.positions()
+        if variant == "per-robot sampling":
+            for monitor, pos in zip(monitors, positions, strict=True):
+                if monitor.running:
+                    monitor.sample(step, pos)
+            if not any(m.running for m in monitors):
+                break
+        elif not sampler(step, positions):
+            break
+    return [score(m.result(), ("distance", "altitude"))[0] for m in monitors]
+
+
+def _joint_lengths_by_map(world: Any, rows: np.ndarray) -> None:
+    """`BatchWorld.advance` with the driven lengths set by map() over the property's setter
+    (one C-level loop per step instead of a Python loop)."""
+    from collections import deque
+
+    fset = type(world._driven[0]).length.__set__
+    drain: Any = deque(maxlen=0).extend
+    step, args, driven = world._step_call, world._step_args, world._driven
+    for row in rows.tolist():
+        drain(map(fset, driven, row))
+        step(*args)
+
+
+def trial_loop_ablation(repeats: int, quick: bool = False) -> list[dict]:
+    """Ideas for fewer Python calls per simulated second, each against the loop without it:
+    seconds (CPU of the thread) per batch and whether the fitness is the same; `decision`
+    says what was done with it and why."""
+    robot = experiment3()
+    layout = GenomeLayout.of(robot)
+    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (100, layout.size))
+    batch = 10 if quick else 100
+    scenes = [build_scene(robot, layout.decode(g)) for g in genomes[:batch]]
+    reference = TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 120))
+    trial_time = 1.0 if quick else 10.0
+    rows = []
+
+    def row(engine, idea, t_with, t_without, f_with, f_without, same_expected, decision):
+        rows.append(
+            {
+                "engine": engine,
+                "skip": idea,
+                "trial_time_s": trial_time,
+                "skipped_s": "" if t_with is None else round(t_with, 5),
+                "not_skipped_s": "" if t_without is None else round(t_without, 5),
+                "saving_percent": ""
+                if t_with is None
+                else round(100 * (1 - t_with / t_without), 1),
+                "fitness_skipped": "" if f_with is None else float(np.median(f_with)),
+                "fitness_not_skipped": "" if f_without is None else float(np.median(f_without)),
+                "same_fitness": "" if f_with is None else f_with == f_without,
+                "same_expected": same_expected,
+                "load_1min": round(load_average(), 2),
+                "decision": decision,
+            }
+        )
+
+    for idea, variant, decision in (
+        (
+            f"batch of {batch}: boxes and centres of mass in 3 numpy calls",
+            "per-robot sampling",
+            "kept: same bits, fewer calls",
+        ),
+        (
+            f"batch of {batch}: no muscle table for a world that follows eq. 3",
+            "muscle table",
+            "kept: the reference ignored the rows",
+        ),
+    ):
+        t_with, f_with = _thread_seconds(lambda: _loop(scenes, trial_time, reference, ""), repeats)
+        t_without, f_without = _thread_seconds(
+            lambda v=variant: _loop(scenes, trial_time, reference, v), repeats
+        )
+        row("reference", idea, t_with, t_without, f_with, f_without, True, decision)
+    # Box2D 3.1: the driven joints' lengths; pyb2d3 has no call that sets many joints at once.
+    box = TrialSettings()
+    scene = scenes[0]
+    n = round(trial_time / box.numerics.dt)
+    table = muscle_table([scene], box.numerics.dt, n)
+    assert table is not None
+    every = round(box.sample_interval / box.numerics.dt)
+
+    def advance(by_map: bool) -> np.ndarray:
+        world = get_engine(box.engine).build([scene], box.numerics)
+        for k in range(0, n, every):
+            rows_k = table[k : k + every]
+            _joint_lengths_by_map(world, rows_k) if by_map else world.advance(len(rows_k), rows_k)
+        return world.positions()
+
+    t_map, x_map = _thread_seconds(lambda: advance(True), repeats)
+    t_loop, x_loop = _thread_seconds(lambda: advance(False), repeats)
+    row(
+        box.engine,
+        "joint lengths set by map() over the property setter",
+        t_map,
+        t_loop,
+        None,
+        None,
+        True,
+        "rejected: within the noise, and the binding has no call for many joints"
+        if bool(np.array_equal(x_map, x_loop))
+        else "rejected: different trajectory",
+    )
+    # Reading the state at every step instead of at the samples (0.1 s): what reading only at
+    # the samples saves.
+    every_step = replace(box, sample_interval=box.numerics.dt)
+    t_samples, f_samples = _thread_seconds(lambda: _loop([scene], trial_time, box, ""), repeats)
+    t_steps, f_steps = _thread_seconds(lambda: _loop([scene], trial_time, every_step, ""), repeats)
+    row(
+        box.engine,
+        "state read only at the samples (every 0.1 s), not every step",
+        t_samples,
+        t_steps,
+        f_samples,
+        f_steps,
+        "",
+        "kept (in place): the fitness terms are sampled every 0.1 s by definition",
+    )
+    row(
+        "any",
+        "end a trial once its fitness can no longer change",
+        None,
+        None,
+        None,
+        None,
+        "",
+        "in place where provable (goal reached, blow-up; speed_experiment_savings.csv); "
+        "otherwise rejected: the terms are running extrema of a driven motion, which can "
+        "change until the last sample",
+    )
+    row(
+        "any",
+        "fewer, larger steps (more substeps) at equal error",
+        None,
+        None,
+        None,
+        None,
+        "",
+        "not decided here: the default step is chosen from `morpho bench fitness` (issue 11)",
+    )
+    return rows
+
+
+def trial_loop_costs(repeats: int, quick: bool = False) -> list[dict]:
+    """Where a trial's CPU time goes, against the bare engine steps of the same batch: the
+    step loop with the driven lengths set, the muscle table, the state reads, the monitors,
+    and the whole `run_batch` (its ratio to the bare steps is the trial loop's overhead)."""
+    robot = experiment3()
+    layout = GenomeLayout.of(robot)
+    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (100, layout.size))
+    cases = [
+        ("box2d3", 1, TrialSettings(stretch_limit=1e9)),
+        ("box2d3", 10, TrialSettings(stretch_limit=1e9)),
+        (
+            "reference",
+            100,
+            TrialSettings(
+                engine="reference", numerics=Numerics(reference_max_step=1 / 120), stretch_limit=1e9
+            ),
+        ),
+    ]
+    rows = []
+    trial_time = 1.0 if quick else 10.0
+    for engine, batch, settings in cases:
+        if quick:
+            batch = min(batch, 10)
+        scenes = [build_scene(robot, layout.decode(g)) for g in genomes[:batch]]
+        numerics = settings.numerics
+        dt = numerics.dt
+        n, every = round(trial_time / dt), round(settings.sample_interval / dt)
+        table = muscle_table(scenes, dt, n)
+        assert table is not None
+        eng = get_engine(engine)
+
+        def bare(eng=eng, scenes=scenes, numerics=numerics, n=n, every=every):
+            world = eng.build(scenes, numerics)
+            for _ in range(n // every):
+                world.advance(every, None)
+
+        def driven(eng=eng, scenes=scenes, numerics=numerics, n=n, every=every, table=table):
+            world = eng.build(scenes, numerics)
+            for k in range(n // every):
+                world.advance(every, table[k * every : (k + 1) * every])
+
+        world = eng.build(scenes, numerics)
+        monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
+        sampler = _BatchSampler(monitors)
+        positions = world.positions()
+        parts = {
+            "bare engine steps": bare,
+            "steps + driven lengths": driven,
+            "muscle table": lambda s=scenes, dt=dt, n=n: muscle_table(s, dt, n),
+            "state reads": lambda w=world, k=n // every: [w.positions() for _ in range(k)],
+            "monitors": lambda k=n // every, e=every, f=sampler, x=positions: [
+                f(e * (i + 1), x) for i in range(k)
+            ],
+            "run_batch (the trial loop)": lambda s=scenes, c=settings: run_batch(s, trial_time, c),
+        }
+        seconds = {name: _thread_seconds(fn, repeats)[0] for name, fn in parts.items()}
+        for name, t in seconds.items():
+            rows.append(
+                {
+                    "engine": engine,
+                    "batch": batch,
+                    "trial_time_s": trial_time,
+                    "part": name,
+                    "cpu_s_median": round(t, 5),
+                    "us_per_robot_step": round(1e6 * t / (batch * n), 3),
+                    "times_bare_steps": round(t / seconds["bare engine steps"], 3),
+                    "repeats": repeats,
+                    "load_1min": round(load_average(), 2),
+                }
+            )
+    return rows
+
+
 def experiment_savings(
     config: Config, generations_run: int, population: int, trial_time: float, workers: int
 ) -> list[dict]:
@@ -396,7 +640,9 @@ def run(
     ablations = [
         row for e in available_engines("evolve") for row in ablation(e, trial_time / 5, repeats)
     ]
+    ablations += trial_loop_ablation(repeats, quick)
     paths.append(write_csv(out / "speed_ablation.csv", ablations))
+    paths.append(write_csv(out / "speed_trial_loop.csv", trial_loop_costs(repeats, quick)))
     if progress:
         progress(total, total, "done")
     return paths

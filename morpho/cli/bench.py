@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import typer
 
 from ..bench import accuracy as accuracy_bench
+from ..bench import experiment as experiment_bench
 from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
@@ -186,6 +187,54 @@ def fitness(
         workers=workers,
         label=label,
         **options,
+    )
+
+
+@bench_app.command()
+@guard
+def experiment(
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder for the CSV files (default runs/bench-experiment-YYYYmmdd; "
+            "benchmarks/results to regenerate the committed results)."
+        ),
+    ] = None,
+    quick: QuickOpt = False,
+    generations: Annotated[int, typer.Option(min=1, help="Generations (paper: 100).")] = 100,
+    population: Annotated[int, typer.Option(min=2, help="Population (paper: 100).")] = 100,
+    trial_time: Annotated[
+        float, typer.Option(min=0.01, max=1000.0, help="Trial time [s] (paper: 100).")
+    ] = 100.0,
+    repeats: Annotated[int, typer.Option(min=1, help="Runs of each code path (medians).")] = 1,
+    engine: Annotated[
+        str | None, typer.Option(help="Engine of this code's runs (default: the default).")
+    ] = None,
+    previous: Annotated[
+        bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
+    ] = True,
+    quiet: QuietOpt = False,
+) -> None:
+    """Paper experiment 3 end to end on 1 worker and all cores, this code beside v0.1.
+
+    Writes experiment.csv (wall and CPU seconds, trials/s, peak and growth of RSS per worker,
+    one row per run) and experiment_summary.csv (medians, parallel efficiency).
+
+    Example: morpho bench experiment --quick --out /tmp/bench
+    """
+    if out is None:
+        out = Path("runs") / f"bench-experiment-{datetime.date.today():%Y%m%d}"
+    _run(
+        experiment_bench.run,
+        out,
+        quiet,
+        quick=quick,
+        generations=generations,
+        population=population,
+        trial_time=trial_time,
+        repeats=repeats,
+        engine=engine_name(engine),
+        previous=experiment_bench.PREVIOUS_RELEASE if previous else None,
     )
 
 

@@ -99,6 +99,9 @@ class ReferenceBatch:
     `_reference_kernel.LANES`); it changes the speed only, never a result.
     """
 
+    #: `advance` evaluates eq. 3 at its own stage times: the trial loop passes it no rows.
+    rest_lengths_from_eq3 = True
+
     def __init__(
         self,
         scenes: Sequence[Scene],

@@ -1,0 +1,243 @@
+"""`morpho bench experiment`: paper experiment 3 end to end, this code and the previous release's.
+
+Each run is a real `morpho evolve quadruped -e 3` in a fresh process (its pool of workers
+included), timed from outside: wall seconds, CPU seconds of the whole process tree
+(`RUSAGE_CHILDREN`), trials per second (generations x population / wall; a genome repeated
+within a generation is simulated once, so slightly fewer trials run than that), and the
+resident memory of every process of the tree read from /proc every `POLL` seconds: the peak per
+worker (VmHWM) and its growth from a third of the run to the end (VmRSS), which is zero when a
+worker leaks nothing. The previous release (v0.1, commit `PREVIOUS_RELEASE`) is extracted from
+git into a temporary folder and run the same way, with that folder first on PYTHONPATH; every
+repeat runs every code path and worker count once, in turn, so that the machine's changing
+load hits all of them alike. Parallel efficiency = wall(1 worker) / (W x wall(W workers)), W =
+all cores, from the medians.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from .common import Progress, load_average, write_csv
+
+__all__ = ["PREVIOUS_RELEASE", "run"]
+
+#: Version 0.1, the previous release: the last commit before the engine and speed issues.
+PREVIOUS_RELEASE = "5cd4789"
+#: Seconds between two reads of the process tree's memory.
+POLL = 0.25
+_ROOT = Path(__file__).resolve().parents[2]  # the checkout this package runs from
+
+
+def _previous_release(commit: str, into: Path) -> tuple[Path | None, str]:
+    """The morpho package of `commit` extracted into `into`, or None and why not."""
+    try:
+        into.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(
+            ["git", "archive", commit, "morpho"], cwd=_ROOT, capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    except (OSError, subprocess.CalledProcessError) as e:
+        return None, f"{commit} not available from {_ROOT}: {e}"
+    return into, ""
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below `pid` (Linux /proc)."""
+    parent: dict[int, int] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            parent[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
+    out, frontier = [], [pid]
+    while frontier:
+        p = frontier.pop()
+        children = [c for c, pp in parent.items() if pp == p]
+        out += children
+        frontier += children
+    return out
+
+
+def _memory_kib(pid: int) -> tuple[int, int] | None:
+    """(VmRSS, VmHWM) [KiB] of a process, None once it is gone."""
+    try:
+        fields = dict(
+            line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines()
+        )
+        return int(fields["VmRSS"].split()[0]), int(fields["VmHWM"].split()[0])
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _last_generation(folder: Path) -> dict[str, str]:
+    """The last row of the run's history.csv (empty if there is none)."""
+    try:
+        with (folder / "history.csv").open() as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return {}
+    return rows[-1] if rows else {}
+
+
+def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str, float | str]:
+    """Run `python -m morpho evolve ARGS --out FOLDER` and measure it from outside."""
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), env.get("PYTHONPATH", "")])
+    command = [sys.executable, "-m", "morpho", "evolve", *args, "--out", str(folder), "--quiet"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load_start = load_average()
+    t0 = time.perf_counter()
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    samples: dict[int, list[tuple[float, int, int]]] = {}  # pid -> (t, rss, hwm)
+    while process.poll() is None:
+        now = time.perf_counter() - t0
+        for pid in [process.pid, *_descendants(process.pid)]:
+            memory = _memory_kib(pid)
+            if memory is not None:
+                samples.setdefault(pid, []).append((now, *memory))
+        time.sleep(POLL)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    stderr = process.stderr.read() if process.stderr else ""
+    if process.returncode != 0:
+        raise RuntimeError(f"{' '.join(command)} exited {process.returncode}: {stderr[-2000:]}")
+    cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
+    workers = {p: s for p, s in samples.items() if p != process.pid and len(s) >= 3}
+    if not workers:  # one worker evaluates in the main process
+        workers = {p: s for p, s in samples.items() if p == process.pid and len(s) >= 3}
+    peak = max((max(h for _, _, h in s) for s in workers.values()), default=0)
+    growth = 0
+    for s in workers.values():
+        third = s[0][0] + (s[-1][0] - s[0][0]) / 3
+        start = next(rss for t, rss, _ in s if t >= third)
+        growth = max(growth, s[-1][1] - start)
+    main = samples.get(process.pid, [(0.0, 0, 0)])
+    last = _last_generation(folder)
+    return {
+        "wall_s": round(wall, 2),
+        "cpu_s": round(cpu, 2),
+        "worker_processes_seen": len(workers),
+        "peak_rss_per_worker_MiB": round(peak / 1024, 1),
+        "rss_growth_per_worker_MiB": round(growth / 1024, 1),
+        "peak_rss_main_MiB": round(max(h for _, _, h in main) / 1024, 1),
+        "last_best_fitness": last.get("best", ""),
+        "last_mean_fitness": last.get("mean", ""),
+        "load_1min_start": round(load_start, 2),
+        "load_1min_end": round(load_average(), 2),
+    }
+
+
+def run(
+    out: Path,
+    progress: Progress = None,
+    quick: bool = False,
+    generations: int = 100,
+    population: int = 100,
+    trial_time: float = 100.0,
+    repeats: int = 1,
+    engine: str | None = None,
+    previous: str | None = PREVIOUS_RELEASE,
+) -> list[Path]:
+    """Time experiment 3 (`generations` x `population`, `trial_time` s trials; `quick`: 2 x 8,
+    2 s) on 1 worker and on all cores, for this code (at `engine`, default the default engine)
+    and the `previous` release at its own defaults (None: skipped), `repeats` times each.
+    Writes experiment.csv (one row per run) and experiment_summary.csv (medians, efficiency)."""
+    if quick:
+        generations, population, trial_time = 2, 8, 2.0
+    cores = os.cpu_count() or 1
+    worker_counts = sorted({1, cores})
+    args = ["quadruped", "-e", "3", "--seed", "0", "--generations", str(generations)]
+    args += ["--population", str(population), "--trial-time", f"{trial_time:g}"]
+    rows: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="morpho-bench-experiment-") as tmp:
+        paths: dict[str, tuple[Path | None, list[str]]] = {
+            "this code": (None, ["--engine", engine] if engine else [])
+        }
+        note = ""
+        if previous:
+            tree, note = _previous_release(previous, Path(tmp) / "previous")
+            if tree is not None:
+                paths[f"v0.1 ({previous})"] = (tree, [])
+        total, done = repeats * len(paths) * len(worker_counts), 0
+        for repeat in range(repeats):
+            for code, (tree, extra) in paths.items():
+                for workers in worker_counts:
+                    if progress:
+                        progress(done, total, f"{code}, {workers} worker(s), repeat {repeat + 1}")
+                    folder = Path(tmp) / f"run-{done}"
+                    measured = _one_run(tree, [*args, "--workers", str(workers), *extra], folder)
+                    wall = float(measured["wall_s"])
+                    rows.append(
+                        {
+                            "code": code,
+                            "engine": engine if (engine and tree is None) else "default",
+                            "workers": workers,
+                            "generations": generations,
+                            "population": population,
+                            "trial_time_s": trial_time,
+                            "repeat": repeat + 1,
+                            **measured,
+                            "trials_per_s": round(generations * population / wall, 1),
+                        }
+                    )
+                    done += 1
+    if progress:
+        progress(total, total, "done")
+    summary = _summary(rows, worker_counts, note)
+    return [
+        write_csv(out / "experiment.csv", rows),
+        write_csv(out / "experiment_summary.csv", summary),
+    ]
+
+
+def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict]:
+    """Medians per code path and worker count, and the parallel efficiency on all cores."""
+    out = []
+    for code in dict.fromkeys(r["code"] for r in rows):
+        walls = {
+            w: statistics.median(
+                r["wall_s"] for r in rows if r["code"] == code and r["workers"] == w
+            )
+            for w in worker_counts
+        }
+        top = worker_counts[-1]
+        efficiency = walls[1] / (top * walls[top]) if top > 1 else 1.0
+        for w in worker_counts:
+            mine = [r for r in rows if r["code"] == code and r["workers"] == w]
+            out.append(
+                {
+                    "code": code,
+                    "engine": mine[0]["engine"],
+                    "workers": w,
+                    "runs": len(mine),
+                    "wall_s_median": round(walls[w], 2),
+                    "wall_s_min": min(r["wall_s"] for r in mine),
+                    "wall_s_max": max(r["wall_s"] for r in mine),
+                    "cpu_s_median": round(statistics.median(r["cpu_s"] for r in mine), 2),
+                    "trials_per_s_median": round(
+                        statistics.median(r["trials_per_s"] for r in mine), 1
+                    ),
+                    "parallel_efficiency": round(efficiency, 3) if w == top else "",
+                    "peak_rss_per_worker_MiB_max": max(r["peak_rss_per_worker_MiB"] for r in mine),
+                    "rss_growth_per_worker_MiB_max": max(
+                        r["rss_growth_per_worker_MiB"] for r in mine
+                    ),
+                    "load_1min_range": f"{min(r['load_1min_start'] for r in mine)}-"
+                    f"{max(r['load_1min_end'] for r in mine)}",
+                    "note": note,
+                }
+            )
+    return out
