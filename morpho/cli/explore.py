@@ -1,0 +1,330 @@
+"""`morpho explore`: a MAP-Elites archive with progress, checkpoints, clean interruption and
+resume (the run-folder machinery of `morpho evolve`)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from datetime import datetime
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from .. import bundled
+from .._files import atomic_write
+from ..crosscheck import DEFAULT_TOLERANCE
+from ..evaluate import default_workers
+from ..explore import (
+    MEASURES,
+    ExploreResult,
+    ExploreSettings,
+    ExploreState,
+    IterationRecord,
+    read_checkpoint,
+    require_ribs,
+    write_checkpoint,
+    write_tables,
+)
+from ..explore import explore as run_explore
+from ..morphology import Morphology
+from ._common import (
+    DtOpt,
+    EngineOpt,
+    ExperimentOpt,
+    SchedulerOpt,
+    TrialTimeOpt,
+    UserError,
+    WorkersOpt,
+    default_of,
+    given,
+    guard,
+    load,
+    prepare_out_folder,
+    progress_bar,
+    trial_settings,
+)
+from .evolve import _StopRequest
+
+__all__ = ["register"]
+
+
+def _measures(text: str | None) -> tuple[str, str] | None:
+    if text is None:
+        return None
+    names = tuple(n.strip() for n in text.split(","))
+    if len(names) != 2 or len(set(names)) != 2 or not set(names) <= set(MEASURES):
+        raise UserError(
+            f"--descriptors {text}: expected two different names of {', '.join(MEASURES)}, "
+            "separated by a comma"
+        )
+    return names[0], names[1]
+
+
+def _resolve_resume(
+    resume: Path, morphology: str | None, experiment: int | None, options: dict[str, Any]
+) -> tuple[ExploreState, Morphology, ExploreSettings]:
+    """State, morphology and settings of the folder `resume`; every option the user gave must
+    agree with the checkpoint."""
+    state, robot, settings = read_checkpoint(resume)
+    if morphology is not None and load(morphology, experiment) != robot:
+        raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
+    stored: dict[str, Any] = {
+        "batch": settings.batch,
+        "cells": settings.cells,
+        "descriptors": settings.measures,
+        "seed": settings.seed,
+        "trial_time": settings.trial.time_for(robot),
+        "engine": settings.trial.engine,
+        "dt": settings.trial.numerics.dt,
+        "crosscheck_every": settings.crosscheck_every,
+        "gap_tolerance": settings.gap_tolerance,
+    }
+    for name, value in given(**options).items():
+        if value != stored[name]:
+            shown = ",".join(settings.measures) if name == "descriptors" else stored[name]
+            raise UserError(
+                f"--resume {resume}: the run was made with --{name.replace('_', '-')} {shown}"
+            )
+    return state, robot, settings
+
+
+def explore(
+    morphology: Annotated[
+        str | None, typer.Argument(help="Morphology file, or a bundled name.")
+    ] = None,
+    experiment: ExperimentOpt = None,
+    iterations: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help=f"Iterations (default {default_of(ExploreSettings, 'iterations')}).",
+        ),
+    ] = None,
+    batch: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Genomes per emitter per iteration; two emitters "
+            f"(default {default_of(ExploreSettings, 'batch')}).",
+        ),
+    ] = None,
+    cells: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help=f"Cells per descriptor axis (default {default_of(ExploreSettings, 'cells')}).",
+        ),
+    ] = None,
+    descriptors: Annotated[
+        str | None,
+        typer.Option(
+            help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)} "
+            f"(default {','.join(default_of(ExploreSettings, 'measures'))}).",
+        ),
+    ] = None,
+    trial_time: TrialTimeOpt = None,
+    seed: Annotated[
+        int | None,
+        typer.Option(min=0, help=f"Random seed (default {default_of(ExploreSettings, 'seed')})."),
+    ] = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    engine: EngineOpt = None,
+    dt: DtOpt = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(help="Output folder (default: runs/NAME-explore-YYYYmmdd-HHMMSS)."),
+    ] = None,
+    resume: Annotated[
+        Path | None, typer.Option(help="Continue the exploration in this folder.")
+    ] = None,
+    crosscheck_every: Annotated[
+        int | None,
+        typer.Option(
+            min=0,
+            help="Re-run new elites on the reference engine every N iterations and at the end "
+            f"(default {default_of(ExploreSettings, 'crosscheck_every')}; 0 = never).",
+        ),
+    ] = None,
+    gap_tolerance: Annotated[
+        float | None,
+        typer.Option(
+            min=0.0, help=f"Fitness gap that flags an elite (default {DEFAULT_TOLERANCE})."
+        ),
+    ] = None,
+    players: Annotated[
+        bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
+    ] = True,
+    quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
+) -> None:
+    """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
+    behaviour descriptors, each cell holding the fittest genome found with that behaviour.
+
+    Writes OUT/archive.csv (one row per elite), OUT/archive.png (heatmap), OUT/progress.csv and
+    OUT/progress.png (coverage and QD-score per iteration), OUT/archive.html (click a cell to
+    play its elite), OUT/run.json and, after every iteration, OUT/checkpoint.json. Ctrl-C stops
+    after the current iteration; --resume OUT continues to exactly the archive of an
+    uninterrupted run (--iterations may extend it). Needs pyribs: pip install 'morpho[explore]'.
+
+    Example: morpho explore quadruped.json --experiment 3 --iterations 5 --batch 10 --out
+    runs/map
+    """
+    require_ribs()  # before anything is written
+    options = {
+        "batch": batch,
+        "cells": cells,
+        "descriptors": _measures(descriptors),
+        "seed": seed,
+        "trial_time": trial_time,
+        "engine": engine,
+        "dt": dt,
+        "crosscheck_every": crosscheck_every,
+        "gap_tolerance": gap_tolerance,
+    }
+    state = None
+    place: dict[str, Any] = {"workers": workers or default_workers(), "scheduler": scheduler}
+    if resume is not None:
+        if out is not None and out != resume:
+            raise UserError("--out and --resume name different folders; give only --resume")
+        if experiment is not None and morphology is None:
+            raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+        state, robot, settings = _resolve_resume(resume, morphology, experiment, options)
+        settings = replace(settings, **place, **given(iterations=iterations))
+        out = resume
+        try:
+            previous = json.loads((resume / "run.json").read_text())
+        except (OSError, ValueError):
+            previous = {}
+        source = previous.get("morphology_source", "")
+        experiment = previous.get("experiment", experiment)
+    else:
+        if morphology is None:
+            raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
+        robot = load(morphology, experiment)
+        source = str(bundled.resolve(morphology))
+        settings = ExploreSettings(
+            trial=trial_settings(engine, dt, trial_time),
+            **place,
+            **given(
+                iterations=iterations,
+                batch=batch,
+                cells=cells,
+                measures=options["descriptors"],
+                seed=seed,
+                crosscheck_every=crosscheck_every,
+                gap_tolerance=gap_tolerance,
+            ),
+        )
+        out = out or Path("runs") / f"{robot.name}-explore-{datetime.now():%Y%m%d-%H%M%S}"
+        prepare_out_folder(out, "morpho explore", lambda f: (f / "run.json").exists())
+    info = {
+        "command": sys.argv,
+        "morphology_source": source,
+        "experiment": experiment,
+        "started": datetime.now().isoformat(timespec="seconds"),
+    }
+    if resume is None:
+        atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+
+    def checkpoint(record: IterationRecord, st: ExploreState) -> None:
+        write_checkpoint(out, st, robot, settings)
+
+    stop = _StopRequest()
+    with stop:
+        try:
+            result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+        except KeyboardInterrupt:
+            typer.echo(
+                f"abandoned the current iteration; the checkpoint in {out}/ is valid. "
+                f"Resume with: morpho explore --resume {out}",
+                err=True,
+            )
+            raise typer.Exit(stop.exit_code) from None
+    _write_outputs(result, out, info, players)
+    last = result.state.history[-1]
+    checked = result.state.checks.values()
+    flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
+    typer.echo(
+        f"{last.elites} elites, coverage {last.coverage:.1%}, QD-score {last.qd_score:.2f}, "
+        f"best {last.best:.4f} after {last.evaluations} trials; {result.wall_time:.1f} s; "
+        f"wrote {out}/"
+    )
+    if flagged:
+        typer.echo(
+            f"warning: {flagged} of {len(checked)} cross-checked elites differ from the "
+            f"reference by more than {settings.gap_tolerance} in fitness (gap_flagged in "
+            f"{out}/archive.csv): their gait may be a numerical artefact of the engine",
+            err=True,
+        )
+    if not result.complete:
+        typer.echo(
+            f"interrupted after iteration {last.iteration}. "
+            f"Resume with: morpho explore --resume {out}",
+            err=True,
+        )
+        raise typer.Exit(stop.exit_code)
+
+
+def _write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], players: bool) -> None:
+    """archive.csv, progress.csv, the figures, archive.html (+ elites/) and run.json."""
+    from ..render import archive
+
+    write_tables(result, out)
+    archive.heatmap(result, out / "archive.png")
+    archive.progress(result, out / "progress.png")
+    archive.page(result, out / "archive.html", players=players)
+    last = result.state.history[-1]
+    run = {
+        **info,
+        "complete": result.complete,
+        "settings": result.settings.determining(),
+        "iterations": result.settings.iterations,
+        "trials": last.evaluations,
+        "elites": last.elites,
+        "coverage": last.coverage,
+        "qd_score": last.qd_score,
+        "best": last.best,
+        "crosschecked": len(result.state.checks),
+        "flagged": sum(1 for c in result.state.checks.values() if "fitness_gap" in c["flags"]),
+        "wall_time": result.wall_time,
+        "morphology": result.morphology.model_dump(mode="json"),
+        "trial": result.settings.trial.to_json(),
+    }
+    atomic_write(out / "run.json", json.dumps(run, indent=2) + "\n")
+
+
+def _run_with_progress(
+    robot: Morphology,
+    settings: ExploreSettings,
+    quiet: bool,
+    state: ExploreState | None,
+    checkpoint: Any,
+    stop: _StopRequest,
+) -> ExploreResult:
+    if quiet:
+        return run_explore(robot, settings, checkpoint, state, stop)
+    done = state.iterations_done if state else 0
+    fields = "cov {task.fields[cov]}  QD {task.fields[qd]}  best {task.fields[best]}"
+    with progress_bar("iteration", fields) as progress:
+        task = progress.add_task(
+            "explore", total=settings.iterations, completed=done, cov="-", qd="-", best="-"
+        )
+
+        def update(record: IterationRecord, st: ExploreState) -> None:
+            checkpoint(record, st)
+            progress.update(
+                task,
+                advance=1,
+                cov=f"{record.coverage:.1%}",
+                qd=f"{record.qd_score:.2f}",
+                best=f"{record.best:.3f}",
+            )
+
+        return run_explore(robot, settings, update, state, stop)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to the `morpho` app."""
+    app.command()(guard(explore))

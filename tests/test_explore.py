@@ -1,0 +1,341 @@
+"""`morpho explore`: a real pyribs archive over real trials; every elite's fitness and
+descriptors are what a trial of it gives; the archive does not depend on workers, Dask or
+resumption; bad input exits 2; the archive page plays the clicked elite in headless Chromium."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import morpho
+from morpho.behaviour import classify, describe
+from morpho.crosscheck import crosscheck
+from morpho.evaluate import evaluate_genome
+from morpho.explore import (
+    INSTALL,
+    MEASURES,
+    ExploreSettings,
+    ExploreState,
+    explore,
+    read_checkpoint,
+    write_checkpoint,
+)
+from morpho.genome import GenomeLayout
+from morpho.trial import TrialSettings
+
+pytest.importorskip("ribs")
+
+SMALL = ExploreSettings(
+    iterations=3,
+    batch=4,
+    cells=10,
+    trial=TrialSettings(trial_time=5.0),
+    seed=3,
+    crosscheck_every=2,
+)
+
+
+def same_state(a: ExploreState, b: ExploreState) -> None:
+    assert [r.row() for r in a.history] == [r.row() for r in b.history]
+    for name in ("index", "solutions", "fitness", "measures"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.info == b.info
+    assert a.checks == b.checks
+
+
+@pytest.fixture(scope="module")
+def robot(quadruped) -> morpho.Morphology:
+    return morpho.apply_experiment(quadruped, 3)
+
+
+@pytest.fixture(scope="module")
+def small(robot):
+    return explore(robot, SMALL)
+
+
+def test_every_elite_is_what_its_trial_gives(small, robot):
+    """Fitness as `evolve` scores it (an unrecorded trial), descriptors of the recorded trial,
+    the cell ribs' grid puts those descriptors in, and the record's statistics."""
+    s, layout = small.state, small.layout
+    assert len(s.index) > 3 and np.all(np.diff(s.index) > 0)  # sorted, one elite per cell
+    terms = tuple(robot.environment.fitness)
+    recorded = replace(SMALL.trial, record=True)
+    lows = np.array([m.low for m in SMALL.axes])
+    widths = np.array([(m.high - m.low) / SMALL.cells for m in SMALL.axes])
+    for i, key in enumerate(s.keys()[:4]):
+        genome = small.genome(i)
+        plain = evaluate_genome(robot, layout, genome, SMALL.trial, terms)
+        assert plain.fitness == s.fitness[i] > 0
+        trial = evaluate_genome(robot, layout, genome, recorded, terms).trial
+        d = describe(robot, trial)
+        values = d.as_dict()
+        assert [values[k] for k in SMALL.measures] == s.measures[i].tolist()
+        assert s.info[key]["class"] == classify(d)
+        cell = np.clip(((s.measures[i] - lows) / widths).astype(int), 0, SMALL.cells - 1)
+        assert s.index[i] == cell[0] * SMALL.cells + cell[1]
+    last = s.history[-1]
+    assert last.evaluations == SMALL.iterations * 2 * SMALL.batch
+    assert last.elites == len(s.index) and last.coverage == len(s.index) / SMALL.cells**2
+    assert last.qd_score == pytest.approx(s.fitness.sum()) and last.best == s.fitness.max()
+    assert sum(r.new for r in s.history) >= last.elites  # cells only fill, never empty
+
+
+def test_every_final_elite_is_crosschecked_on_the_reference(small, robot):
+    s = small.state
+    assert set(s.checks) == set(s.keys())
+    i = len(s.index) // 2
+    check = crosscheck(robot, small.layout.decode(small.genome(i)), SMALL.trial)
+    stored = s.checks[s.keys()[i]]
+    assert stored["reference_fitness"] == check.reference_fitness
+    assert stored["fitness"] == s.fitness[i]
+
+
+def test_result_does_not_depend_on_workers_or_resumption(small, robot, tmp_path):
+    same_state(explore(robot, replace(SMALL, workers=2)).state, small.state)
+    # Stopped after the first iteration, checkpointed, read back and resumed.
+    first = explore(robot, replace(SMALL, iterations=1))
+    write_checkpoint(tmp_path, first.state, robot, replace(SMALL, iterations=1))
+    state, stored_robot, settings = read_checkpoint(tmp_path)
+    assert stored_robot == robot and settings == replace(SMALL, iterations=1)
+    same_state(state, first.state)
+    resumed = explore(robot, replace(settings, iterations=SMALL.iterations), resume=state)
+    same_state(resumed.state, small.state)
+
+
+@pytest.mark.slow
+def test_dask_gives_the_same_archive(small, robot):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        state = explore(robot, replace(SMALL, scheduler=cluster.scheduler_address)).state
+    same_state(state, small.state)
+
+
+def test_settings_are_checked():
+    for bad in (
+        {"measures": ("mean_duty_factor",)},
+        {"measures": ("mean_duty_factor", "mean_duty_factor")},
+        {"measures": ("mean_duty_factor", "speed")},
+        {"batch": 0},
+        {"cells": 1.5},
+        {"sigma": -1.0},
+    ):
+        with pytest.raises(morpho.SettingsError, match="ExploreSettings"):
+            ExploreSettings(**bad)
+    assert set(ExploreSettings().measures) <= set(MEASURES)
+
+
+# The command -------------------------------------------------------------------------------
+
+ARGS = [
+    "quadruped",
+    "--experiment",
+    "3",
+    "--iterations",
+    "4",
+    "--batch",
+    "4",
+    "--cells",
+    "8",
+    "--trial-time",
+    "5",
+    "--seed",
+    "2",
+    "--crosscheck-every",
+    "2",
+    "--quiet",
+]
+
+
+def cli(*args, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "morpho", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("explore")
+    proc = cli("explore", *ARGS, "--workers", "1", "--out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "coverage" in proc.stdout and "QD-score" in proc.stdout
+    return out
+
+
+def test_command_writes_the_archive_and_its_pictures(folder):
+    run = json.loads((folder / "run.json").read_text())
+    rows = list(csv.DictReader((folder / "archive.csv").open()))
+    assert len(rows) == run["elites"] > 0 and run["complete"] is True
+    columns = ["cell_0", "cell_1", "mean_duty_factor", "com_height_ratio", "fitness", "class"]
+    columns += ["reference_fitness", "fitness_gap", "gap_flagged", "phi1", "R8"]
+    assert set(columns) <= set(rows[0])
+    assert all(r["reference_fitness"] != "nan" for r in rows)  # every elite cross-checked
+    progress = list(csv.DictReader((folder / "progress.csv").open()))
+    assert [int(p["iteration"]) for p in progress] == [0, 1, 2, 3]
+    assert float(progress[-1]["qd_score"]) == pytest.approx(sum(float(r["fitness"]) for r in rows))
+    for png in ("archive.png", "progress.png"):
+        assert (folder / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (folder / "archive.html").read_text()
+    players = sorted(p.name for p in (folder / "elites").iterdir())
+    assert len(players) == len(rows) and page.count("data-player=") == len(rows)
+    for r in rows:
+        assert f'data-player="elites/cell_{r["cell_0"]}_{r["cell_1"]}.html"' in page
+
+
+def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path):
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "morpho",
+            "explore",
+            *ARGS,
+            "--workers",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--no-players",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        try:
+            if len(json.loads((tmp_path / "checkpoint.json").read_text())["state"]["history"]):
+                break
+        except (FileNotFoundError, json.JSONDecodeError):
+            pass
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    assert f"Resume with: morpho explore --resume {tmp_path}" in stderr
+    assert "Traceback" not in stderr
+    assert json.loads((tmp_path / "run.json").read_text())["complete"] is False
+    resumed = cli("explore", "--resume", tmp_path, "--quiet", "--no-players")
+    assert resumed.returncode == 0, resumed.stderr
+    for name in ("archive.csv", "progress.csv"):
+        assert (tmp_path / name).read_bytes() == (folder / name).read_bytes(), name
+
+
+def test_bad_input_is_one_line_and_exit_2(folder, tmp_path):
+    checks = [
+        (("explore", "quadruped", "--descriptors", "duty"), "--descriptors duty"),
+        (("explore", "--resume", folder, "--seed", "9"), "the run was made with --seed 2"),
+        (
+            ("explore", "--resume", folder, "--descriptors", "pitch_mean,phase_lag"),
+            "--descriptors mean_duty_factor,com_height_ratio",
+        ),
+        (("explore", "caterpillar", "--resume", folder), "another morphology"),
+        (("explore", "--resume", tmp_path), "no checkpoint"),
+    ]
+    data = json.loads((folder / "checkpoint.json").read_text())
+    data["settings"]["seed"] = 7
+    (tmp_path / "t").mkdir()
+    (tmp_path / "t" / "checkpoint.json").write_text(json.dumps(data))
+    checks.append((("explore", "--resume", tmp_path / "t"), "fingerprint"))
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "checkpoint.json").write_text(json.dumps(data)[:300])
+    checks.append((("explore", "--resume", tmp_path / "c"), "unreadable checkpoint"))
+    for args, message in checks:
+        proc = cli(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert message in proc.stderr and len(proc.stderr.splitlines()) == 1, proc.stderr
+
+
+def test_without_ribs_the_command_names_the_extra(tmp_path):
+    """`import ribs` fails exactly as when it is not installed (a None entry in sys.modules
+    is how Python marks a module as unimportable)."""
+    code = (
+        "import sys; sys.modules['ribs'] = None; sys.argv = ['morpho', 'explore', 'quadruped', "
+        f"'--out', {str(tmp_path / 'x')!r}]; from morpho.cli import main; main()"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"error: {INSTALL}" and "pip install 'morpho[explore]'" in INSTALL
+    assert not (tmp_path / "x").exists()
+
+
+# The page in a real browser ----------------------------------------------------------------
+
+
+@pytest.mark.skipif(
+    __import__("shutil").which("chromium") is None, reason="chromium is not installed"
+)
+def test_clicking_a_cell_plays_its_elite(folder, tmp_path_factory, robot):
+    from test_player_browser import Browser, expected_centres, is_colour
+
+    from morpho.render import Replay, pictures, player
+
+    rows = list(csv.DictReader((folder / "archive.csv").open()))
+    row = max(rows, key=lambda r: float(r["fitness"]))
+    cell = f"{row['cell_0']}_{row['cell_1']}"
+    frame = 60  # 2 s into the trial
+    browser = Browser(tmp_path_factory.mktemp("chromium-profile"))
+    try:
+        session = browser.open(f"{(folder / 'archive.html').as_uri()}#frame={frame}")
+        browser.call(
+            "Emulation.setDeviceMetricsOverride",
+            session,
+            width=1600,
+            height=900,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
+        box = browser.wait_for(
+            session,
+            f"(() => {{ const r = document.querySelector('[data-cell=\"{cell}\"]')"
+            ".getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()",
+        )
+        for kind in ("mousePressed", "mouseReleased"):
+            browser.call(
+                "Input.dispatchMouseEvent",
+                session,
+                type=kind,
+                x=box[0],
+                y=box[1],
+                button="left",
+                clickCount=1,
+            )
+        wanted = f"elites/cell_{cell}.html#frame={frame}"
+        browser.wait_for(session, f"document.body.dataset.loaded === {json.dumps(wanted)}")
+        left, top = browser.wait_for(
+            session,
+            "(() => { const f = document.getElementById('player'); const r = "
+            "f.getBoundingClientRect(); return [r.x + f.clientLeft, r.y + f.clientTop]; })()",
+        )
+        time.sleep(0.5)  # the player draws on load; give it a frame
+        png = browser.call("Page.captureScreenshot", session, format="png")["data"]
+    finally:
+        browser.close()
+    import base64
+    import io
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(base64.b64decode(png))).convert("RGB")).astype(int)
+    names = [n for n in row if n.startswith(("phi", "R"))]
+    stored = json.loads((folder / "run.json").read_text())
+    genome = np.array([float(row[n]) for n in names])
+    params = GenomeLayout.of(robot).decode(genome)
+    scoring = TrialSettings.from_json(stored["trial"])
+    data = player.data(Replay.run(robot, params, scoring=scoring), reference=False)
+    centres = expected_centres(data, frame) + np.array([left, top])
+    hits = [is_colour(img[int(round(r)), int(round(c))], pictures.MASS_COLOUR) for c, r in centres]
+    assert all(hits), f"the elite's masses are not drawn where frame {frame} puts them"
