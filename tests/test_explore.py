@@ -196,6 +196,7 @@ def test_command_writes_the_archive_and_its_pictures(folder):
         assert f'data-player="elites/cell_{r["cell_0"]}_{r["cell_1"]}.html"' in page
 
 
+@pytest.mark.slow
 def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path):
     proc = subprocess.Popen(
         [
@@ -234,6 +235,7 @@ def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path):
         assert (tmp_path / name).read_bytes() == (folder / name).read_bytes(), name
 
 
+@pytest.mark.slow
 def test_bad_input_is_one_line_and_exit_2(folder, tmp_path):
     checks = [
         (("explore", "quadruped", "--descriptors", "duty"), "--descriptors duty"),
@@ -275,6 +277,7 @@ def test_without_ribs_the_command_names_the_extra(tmp_path):
 # The page in a real browser ----------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     __import__("shutil").which("chromium") is None, reason="chromium is not installed"
 )
