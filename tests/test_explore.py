@@ -266,7 +266,7 @@ def test_without_ribs_the_command_names_the_extra(tmp_path):
     is how Python marks a module as unimportable)."""
     code = (
         "import sys; sys.modules['ribs'] = None; sys.argv = ['morpho', 'explore', 'quadruped', "
-        f"'--out', {str(tmp_path / 'x')!r}]; from morpho.cli import main; main()"
+        f"'--out', {str(tmp_path / 'x')!r}]; from morpho.cli import main; sys.exit(main())"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
