@@ -237,14 +237,16 @@ def explore(
     with stop:
         try:
             result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+            stop.writing = True  # a signal now exits once the files are written
+            _write_outputs(result, out, info, players)
         except KeyboardInterrupt:
+            done = "writing the files" if stop.writing else "the current iteration"
             typer.echo(
-                f"abandoned the current iteration; the checkpoint in {out}/ is valid. "
+                f"abandoned {done}; the checkpoint in {out}/ is valid. "
                 f"Resume with: morpho explore --resume {out}",
                 err=True,
             )
             raise typer.Exit(stop.exit_code) from None
-    _write_outputs(result, out, info, players)
     last = result.state.history[-1]
     checked = result.state.checks.values()
     flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
@@ -260,7 +262,7 @@ def explore(
             f"{out}/archive.csv): their gait may be a numerical artefact of the engine",
             err=True,
         )
-    if not result.complete:
+    if not result.complete or stop():
         typer.echo(
             f"interrupted after iteration {last.iteration}. "
             f"Resume with: morpho explore --resume {out}",
