@@ -324,12 +324,15 @@ class RunFolder:
             raise UserError(f"--resume {out}: cannot write there ({e.strerror})") from None
         return folder
 
-    def mark(self, fingerprint: str) -> None:
-        """Write the marker of a run of `fingerprint` (refused if it marks another run)."""
+    def mark(self, fingerprint: str, resumed: str | None = None) -> None:
+        """Write the marker of a run of `fingerprint` (refused if it marks another run). A
+        resumed run passes its checkpoint's stored fingerprint as `resumed`: a marker (or a
+        pre-marker folder's checkpoint) naming it is the same run, whose settings this morpho
+        stores with more fields (so its fingerprint changes), and is re-marked."""
         theirs = marked_fingerprint(self.path)
-        if theirs not in (None, fingerprint):
+        if theirs not in (None, fingerprint, resumed):
             raise UserError(f"{self.path / RUN_MARKER}: marks a run of another robot or settings")
-        if theirs is None:
+        if theirs != fingerprint:
             record = {"morpho": "run", "fingerprint": fingerprint}
             atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
 
@@ -385,6 +388,16 @@ def marked_fingerprint(out: Path) -> str | None:
         value = data.get(key) if isinstance(data, dict) else None
         return value if isinstance(value, str) else "?"
     return None
+
+
+def checkpoint_fingerprint(out: Path) -> str | None:
+    """The fingerprint stored in run folder `out`'s checkpoint (None: no readable one)."""
+    try:
+        data = read_json(out / "checkpoint.json")
+    except UnreadableFile:
+        return None
+    value = data.get("fingerprint") if isinstance(data, dict) else None
+    return value if isinstance(value, str) else None
 
 
 def _refusal(out: Path, fingerprint: str) -> str:

@@ -55,6 +55,7 @@ from ._common import (
     UserError,
     WorkersOpt,
     check_work,
+    checkpoint_fingerprint,
     default_of,
     default_text,
     engine_name,
@@ -253,7 +254,10 @@ def evolve(
         state, robot, settings = _resolve_resume(
             resume, morphology, experiment, options, generations
         )
-        folder.mark(fingerprint(robot.model_dump(mode="json"), settings.determining()))
+        folder.mark(
+            fingerprint(robot.model_dump(mode="json"), settings.determining()),
+            resumed=checkpoint_fingerprint(resume),
+        )
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
         check_work(robot, settings)
