@@ -22,6 +22,7 @@ __all__ = [
     "InputError",
     "MorphoError",
     "MorphologyError",
+    "NumericalDampingWarning",
     "SettingsError",
 ]
 
@@ -58,3 +59,9 @@ class DependencyMissing(MorphoError, RuntimeError):
 
 class EngineUnavailable(DependencyMissing):
     """An engine's optional binding is not installed; the message gives the install command."""
+
+
+class NumericalDampingWarning(UserWarning):
+    """An engine cannot represent a joint's damping at its step: its integrator's own numerical
+    damping (about omega h) exceeds what it can compensate (docs/engines.md). The trial runs,
+    over-damped; a smaller step removes the warning."""

@@ -1,15 +1,17 @@
 """Box2D 2.3 (PyPI `Box2D`, pybox2d) engine. The only module that imports Box2D 2.3.
 
-Mapping of the model onto Box2D (derivation in docs/physics.md):
-- each mass is a dynamic body (static if fixed) with fixed rotation and one circle fixture of the
-  mass's contact radius; density = m / (pi r^2) so that the body's mass is exactly m;
+Mapping of the model onto Box2D (derivations and measurements in docs/engines.md):
+- each mass is a dynamic body (static if fixed) with fixed rotation and one circle fixture of
+  the mass's contact radius less `CONTACT_SKIN` (Box2D's edge skin minus its linear slop, so
+  that a resting mass's centre sits at its model radius); its density gives it exactly mass m;
 - each spring or muscle with k > 0 is a soft b2DistanceJoint anchored at the two body centres
   with frequency f = sqrt(k / m_eff) / (2 pi), m_eff = m_a m_b / (m_a + m_b), and a damping
-  ratio c' / (2 sqrt(k m_eff)) where c' <= c removes the numerical damping of Box2D's implicit
-  soft step (`_soft_joint`, docs/reference.md): the joint then applies -k (l - L) - c dl/dt;
+  ratio c' / (2 sqrt(k m_eff)) where c' removes the numerical damping of Box2D's implicit soft
+  step (`soft_joint`): c' may be negative, down to what the scene's fastest mode tolerates;
 - k = 0 (and k < MIN_STIFFNESS, 1e-12 N/m) creates no joint at all (Box2D reads frequency 0
   as a rigid rod);
-- viscous drag c [N s/m] becomes linearDamping = c / m;
+- viscous drag c [N s/m] becomes linearDamping (1 - e^(-h c / m)) / h, so that Box2D's
+  per-step factor 1 - h linearDamping is the exact decay e^(-h c / m);
 - masses collide with the floor only (collision filter), never with each other or with another
   robot of the batch; sleeping is off. A batch shares one world and one floor.
 """
@@ -25,9 +27,9 @@ import numpy as np
 
 from ..scene import Scene, check_batch
 from .base import BatchWorld
-from .numerics import Numerics
+from .numerics import Numerics, fastest_mode, warn_numerical_damping
 
-__all__ = ["ENGINE", "Box2D23World"]
+__all__ = ["CONTACT_SKIN", "ENGINE", "Box2D23World", "compensable_share", "soft_joint"]
 
 _MASS_CATEGORY = 0x0002
 _FLOOR_CATEGORY = 0x0001
@@ -39,21 +41,44 @@ _FLOOR_CATEGORY = 0x0001
 MIN_STIFFNESS = 1e-12
 
 
-def _soft_joint(k: float, c: float, m_eff: float, dt: float) -> dict[str, float]:
-    """Box2D soft-joint parameters for a spring k [N/m] with axial damping c [N s/m] on its
-    effective mass m_eff [kg], at time step dt [s] (derivation in docs/reference.md).
+#: How far above its radius Box2D 2.3 rests a circle on an edge [m]: the edge's skin
+#: (b2_polygonRadius, 0.01 m) less the linear slop the position solver leaves (0.005 m).
+CONTACT_SKIN = float(Box2D.b2_polygonRadius - Box2D.b2_linearSlop)
+#: Safety factor on the fastest mode's omega h when bounding the compensation.
+MODE_MARGIN = 1.5
 
-    Box2D 2.3 steps the joint's mode m x'' + c' x' + k x = 0 by linearly implicit Euler; the
-    determinant of that step is 1 / (1 + h c'/m + h^2 k/m), of the exact flow e^(-c h/m). The
-    stiffness is kept (statics stay exact) and c' is chosen to make the two equal, i.e. to cancel
-    the numerical damping (about omega h / 2 in damping ratio); when that exceeds the physical
-    damping, c' = 0 is the closest stable choice.
+
+def compensable_share(omega_h: float) -> float:
+    """The share alpha (1/2 .. 1) of the implicit step's numerical damping h k that may be
+    removed when the scene's fastest mode has omega h = `omega_h` (docs/engines.md): removing
+    alpha h K turns the step of a mode x = omega h into (1 + s + (1 - alpha) x^2) v' = v - x^2 C,
+    stable while x^2 (2 alpha - 1) < 4; evaluated at MODE_MARGIN times the fastest mode."""
+    x = MODE_MARGIN * omega_h
+    return 1.0 if x <= 2.0 else 0.5 * (1.0 + 4.0 / (x * x))
+
+
+def soft_joint(
+    k: float, c: float, m_eff: float, dt: float, alpha: float = 1.0
+) -> tuple[dict[str, float], float]:
+    """Box2D soft-joint parameters for a spring k [N/m] with axial damping c [N s/m] on its
+    effective mass m_eff [kg] at time step dt [s], removing at most the share `alpha` of the
+    step's numerical damping (`compensable_share`); and the damping ratio the joint then
+    represents (derivation in docs/engines.md).
+
+    Box2D 2.3 steps the joint's mode m x'' + c' x' + k x = 0 by linearly implicit Euler, whose
+    one-step determinant is 1 / (1 + h c'/m + h^2 k/m); the exact flow's is e^(-c h/m). k is
+    kept (statics stay exact) and c' = m (e^(c h/m) - 1)/h - h k makes the two equal; c' is
+    bounded below by c - alpha h k (the fastest mode's stability) and by -(1 - 1e-3) h k (Box2D
+    reads c' + h k = 0 as a rigid rod).
     """
-    c_box = max(0.0, m_eff * math.expm1(c * dt / m_eff) / dt - dt * k)
+    h = dt
+    exact = m_eff * math.expm1(c * h / m_eff) / h - h * k
+    c_box = max(exact, c - alpha * h * k, -(1.0 - 1e-3) * h * k)
+    represented = math.log1p(h * (c_box + h * k) / m_eff) / (2.0 * h * math.sqrt(k / m_eff))
     return {
         "frequencyHz": math.sqrt(k / m_eff) / (2.0 * math.pi),
         "dampingRatio": c_box / (2.0 * math.sqrt(k * m_eff)),
-    }
+    }, represented
 
 
 class Box2D23World(BatchWorld):
@@ -91,17 +116,19 @@ class Box2D23World(BatchWorld):
         """Create one robot's bodies and joints; masses collide with the floor only."""
         world = self.world
         bodies = []
+        h = self._dt
         for spec in scene.bodies():
             make = world.CreateStaticBody if spec.fixed else world.CreateDynamicBody
             body = make(
                 position=(spec.x, spec.y),
                 fixedRotation=True,
-                linearDamping=spec.drag_rate,
+                linearDamping=-math.expm1(-h * spec.drag_rate) / h,
                 allowSleep=False,
             )
+            radius = max(spec.radius - CONTACT_SKIN, 0.5 * spec.radius)
             body.CreateCircleFixture(
-                radius=spec.radius,
-                density=spec.density,
+                radius=radius,
+                density=spec.mass / (math.pi * radius * radius),
                 friction=scene.friction,
                 restitution=scene.restitution,
                 categoryBits=_MASS_CATEGORY,
@@ -110,19 +137,28 @@ class Box2D23World(BatchWorld):
             bodies.append(body)
         joints = []
         if scene.stiffness >= MIN_STIFFNESS:
+            alpha = compensable_share(fastest_mode(scene) * h)
+            poor = []  # (asked, represented) damping ratios of joints Box2D cannot represent
             for (i, j), L0, c, m_eff in zip(
                 scene.edges, scene.rest_lengths, scene.damping, scene.effective_masses, strict=True
             ):
+                params, represented = soft_joint(scene.stiffness, float(c), float(m_eff), h, alpha)
+                asked = float(c) / (2.0 * math.sqrt(scene.stiffness * float(m_eff)))
+                if represented - asked > 0.1 * asked + 1e-3:
+                    poor.append((asked, represented))
                 joint = world.CreateDistanceJoint(
                     bodyA=bodies[i],
                     bodyB=bodies[j],
                     localAnchorA=(0.0, 0.0),
                     localAnchorB=(0.0, 0.0),
                     length=float(L0),
-                    **_soft_joint(scene.stiffness, float(c), float(m_eff), self._dt),
+                    **params,
                     collideConnected=False,
                 )
                 joints.append(joint)
+            if poor:
+                asked, represented = max(poor, key=lambda p: p[1] - p[0])
+                warn_numerical_damping("box2d", h, asked, represented, len(poor))
         self.bodies += bodies
         self.joints += joints
         self._driven += [joints[scene.n_springs + a] for a in scene.active] if joints else []

@@ -1,19 +1,25 @@
 """Box2D 3.1 (PyPI `pyb2d3`, pinned in pyproject) engine. The only module that imports pyb2d3.
 
-Mapping of the model onto Box2D 3.1 (the same as the Box2D 2.3 engine's where 3.1 allows):
+Mapping of the model onto Box2D 3.1 (derivations and measurements in docs/engines.md):
 - each mass is a dynamic body (a static one if fixed) at its position with fixed rotation and
   one circle shape of the mass's contact radius; density = m / (pi r^2) so that the body's
   mass is m (in float32);
 - each spring or muscle is a b2DistanceJoint anchored at the two body centres with the spring
-  enabled, the length limit and the motor off, hertz f = sqrt(k / m_eff) / (2 pi) and damping
-  ratio zeta = c / (2 sqrt(k m_eff)), m_eff = 1 / (1/m_a + 1/m_b) (1/m = 0 for a fixed mass):
-  the soft constraint then applies -k (l - L) - c dl/dt. k = 0 creates no joint at all; a
-  k > 0 whose hertz rounds to 0 in float32 gets hertz 0 with the spring enabled, which 3.1
-  reads as "no spring force" (with the spring disabled the joint would be a rigid rod);
-- a driven muscle's joint length is set before every step (this also zeroes its warm-start
-  impulse, which a soft spring does not need);
-- viscous drag c [N s/m] becomes linear_damping = c / m; 3.1 applies it per substep h as
-  v <- v / (1 + h c / m) + h (F / m + g), where Box2D 2.3 multiplies by clamp(1 - h c / m, 0, 1);
+  enabled and the length limit off, hertz f = sqrt(k / m_eff) / (2 pi), m_eff = 1 / (1/m_a +
+  1/m_b) (1/m = 0 for a fixed mass), and the damping ratio that makes the soft step's
+  one-substep determinant the exact flow's e^(-2 zeta omega h) (`soft_damping_ratio`): it
+  removes the soft step's numerical damping of about omega h (h = dt / substeps), so it may
+  be negative, down to what the scene's fastest mode tolerates; beyond that the damping cannot
+  be represented (NumericalDampingWarning). k = 0 creates no joint at all; a k > 0 whose hertz
+  rounds to 0 in float32 gets hertz 0 with the spring enabled, which 3.1 reads as "no spring
+  force" (with the spring disabled the joint would be a rigid rod);
+- a driven muscle keeps the joint length L_min = L0 (1 - R A), its shortest rest length, and
+  its motor (speed +MOTOR_SPEED, so that it always pushes at its force limit) adds the force
+  k (L(t) - L_min) >= 0 along the joint: the same force as a rest length L(t), set through
+  `max_motor_force` every step (setting the length instead zeroes the joint's warm-start
+  impulse every step, which measurably loosens the coupled joints: docs/engines.md);
+- viscous drag c [N s/m] becomes linear_damping (e^(h c / m) - 1) / h, so that 3.1's
+  per-substep factor 1 / (1 + h linear_damping) is the exact decay e^(-h c / m);
 - masses collide with the floor only (collision filter), never with another robot of the batch
   (a batch shares one world and one floor); sleeping is off (world and bodies);
 - `Numerics.substeps` is the number of substeps per step, the engine's accuracy knob; the
@@ -34,9 +40,61 @@ import pyb2d3 as b2d
 
 from ..scene import Scene, check_batch
 from .base import BatchWorld
-from .numerics import Numerics
+from .numerics import Numerics, fastest_mode, warn_numerical_damping
 
-__all__ = ["ENGINE", "Box2D3World"]
+__all__ = ["ENGINE", "MOTOR_SPEED", "Box2D3World", "compensable_share", "soft_damping_ratio"]
+
+#: Motor target speed [m/s] of a driven muscle: far beyond any joint speed, so that the motor
+#: always acts at its force limit (its force is the muscle's k (L(t) - L_min)).
+MOTOR_SPEED = 1.0e6
+#: Safety factor on the fastest mode's omega h when bounding the compensation.
+MODE_MARGIN = 1.5
+
+
+def compensable_share(omega_h: float) -> float:
+    """The share alpha (<= 1) of the soft step's numerical damping that may be removed when the
+    scene's fastest mode has omega h_sub = `omega_h` (docs/engines.md): with the damping lowered
+    by 2 alpha h k the step of an undamped mode x = omega h has D = 1 + (1 - 2 alpha) x^2 and is
+    stable while D > D_min(x) = (x^2 - 2 + sqrt((2 - x^2)^2 + 16 x^2)) / 4; evaluated at
+    MODE_MARGIN times the fastest mode."""
+    x = MODE_MARGIN * omega_h
+    if x == 0.0:
+        return 1.0
+    d_min = (x * x - 2.0 + math.sqrt((2.0 - x * x) ** 2 + 16.0 * x * x)) / 4.0
+    return min(1.0, 0.5 * (1.0 + (1.0 - d_min) / (x * x)))
+
+
+def soft_damping_ratio(
+    zeta: float, omega: float, h: float, alpha: float = 1.0
+) -> tuple[float, float]:
+    """(the damping ratio to give Box2D 3.1, the damping ratio the joint then represents) for a
+    joint of damping ratio `zeta` and angular frequency `omega` [rad/s] at substep `h` [s],
+    removing at most the share `alpha` of the numerical damping (`compensable_share`).
+
+    One substep of 3.1's soft joint (solve, integrate positions, relax) maps (C, C') with
+    determinant (1 + s) / (1 + s + x^2)^2, x = omega h, s = 2 zeta_b x (docs/engines.md); the
+    exact flow's is E = e^(-2 zeta x). With u = 1 + s the match is E u^2 + (2 E x^2 - 1) u +
+    E x^4 = 0, whose larger root u = (1 - 2 E x^2 + sqrt(1 - 4 E x^2)) / (2 E) keeps the
+    determinant decreasing in s. zeta_b is bounded below by zeta - alpha x (the fastest mode's
+    stability); Box2D divides by 2 zeta_b + x, which must not be 0.
+    """
+    x = omega * h
+    if x == 0.0:
+        return zeta, zeta
+    e = math.exp(-2.0 * zeta * x)
+    disc = 1.0 - 4.0 * e * x * x
+    exact = (
+        ((1.0 - 2.0 * e * x * x + math.sqrt(disc)) / (2.0 * e) - 1.0) / (2.0 * x)
+        if disc >= 0
+        else -math.inf
+    )
+    zeta_b = max(exact, zeta - alpha * x)
+    if abs(2.0 * zeta_b + x) < 1e-6:
+        zeta_b = 1e-6 - 0.5 * x
+    s = 2.0 * zeta_b * x
+    represented = -math.log((1.0 + s) / (1.0 + s + x * x) ** 2) / (2.0 * x)
+    return zeta_b, represented
+
 
 _FLOOR_CATEGORY = 0x0001
 _MASS_CATEGORY = 0x0002
@@ -82,15 +140,19 @@ class Box2D3World(BatchWorld):
             )
         self.world = world
         self._step_call, self._step_args = world.step, (numerics.dt, numerics.substeps)
+        self._h = numerics.dt / numerics.substeps
         self._batch = b2d.Bodies()
+        self._shortest: list[float] = []  # L_min [m] of each driven muscle, as _driven
         self._populate(scenes, velocities)
+        self._shortest_row = np.array(self._shortest)
+        self._k = scenes[0].stiffness
 
     def _set_velocity(self, body: Any, vx: float, vy: float) -> None:
         body.linear_velocity = (vx, vy)
 
     def _add(self, scene: Scene) -> None:
         """Create one robot's bodies and joints; masses collide with the floor only."""
-        world = self.world
+        world, h = self.world, self._h
         bodies = []
         for spec in scene.bodies():
             body = world.create_body_from_def(
@@ -98,7 +160,7 @@ class Box2D3World(BatchWorld):
                     type=b2d.BodyType.STATIC if spec.fixed else b2d.BodyType.DYNAMIC,
                     position=(spec.x, spec.y),
                     fixed_rotation=True,
-                    linear_damping=spec.drag_rate,
+                    linear_damping=math.expm1(h * spec.drag_rate) / h,
                     enable_sleep=False,
                 )
             )
@@ -109,31 +171,69 @@ class Box2D3World(BatchWorld):
             bodies.append(body)
             self._batch.append(body.id)
         k = scene.stiffness
-        joints = []
+        joints: list[Any] = []
+        driven = set((scene.n_springs + scene.active).tolist())
+        shortest = scene.rest_lengths.copy()
+        if len(scene.active):
+            muscles = scene.n_springs + scene.active
+            shortest[muscles] *= 1.0 - scene.muscle_R[scene.active] * scene.A
+        alpha = compensable_share(fastest_mode(scene) * h)
+        poor = []  # (asked, represented) damping ratios of joints 3.1 cannot represent
         # k = 0: no joints at all (nothing to solve); a k too small for float32 still gets
         # hertz 0 with the spring enabled, which 3.1 reads as no force.
-        edges = zip(
-            scene.edges, scene.rest_lengths, scene.damping, scene.effective_masses, strict=True
-        )
-        for (i, j), L0, c, m_eff in edges if k > 0 else ():
+        edges = zip(scene.edges, scene.damping, scene.effective_masses, strict=True)
+        for e, ((i, j), c, m_eff) in enumerate(edges) if k > 0 else ():
+            omega = math.sqrt(k / m_eff)
+            asked = float(c / (2.0 * math.sqrt(k * m_eff)))
+            zeta_b, represented = soft_damping_ratio(asked, omega, h, alpha)
+            if represented - asked > 0.1 * asked + 1e-3:
+                poor.append((asked, represented))
             joints.append(
                 world.create_distance_joint(
                     body_a=bodies[i],
                     body_b=bodies[j],
                     local_anchor_a=(0.0, 0.0),
                     local_anchor_b=(0.0, 0.0),
-                    length=float(L0),
+                    length=float(shortest[e]),
                     enable_spring=True,
-                    hertz=math.sqrt(k / m_eff) / (2.0 * math.pi),
-                    damping_ratio=float(c / (2.0 * math.sqrt(k * m_eff))),
+                    hertz=omega / (2.0 * math.pi),
+                    damping_ratio=zeta_b,
                     enable_limit=False,
-                    enable_motor=False,
+                    enable_motor=e in driven,
+                    motor_speed=MOTOR_SPEED,
+                    max_motor_force=float(k * (scene.rest_lengths[e] - shortest[e])),
                     collide_connected=False,
                 )
             )
+        if poor:
+            asked, represented = max(poor, key=lambda p: p[1] - p[0])
+            warn_numerical_damping("box2d3", h, asked, represented, len(poor))
         self.bodies += bodies
         self.joints += joints
-        self._driven += [joints[scene.n_springs + a] for a in scene.active] if joints else []
+        if joints:
+            self._driven += [joints[scene.n_springs + a] for a in scene.active]
+            self._shortest += [float(shortest[scene.n_springs + a]) for a in scene.active]
+
+    def _hold(self, handle: Any, length: float) -> None:
+        raise NotImplementedError  # set_rest_lengths and advance are this class's own
+
+    def set_rest_lengths(self, lengths: Sequence[float]) -> None:
+        forces = np.maximum(self._k * (np.asarray(lengths, float) - self._shortest_row), 0.0)
+        for joint, force in zip(self._driven, forces.tolist(), strict=True):
+            joint.max_motor_force = force
+
+    def advance(self, n_steps: int, rest_lengths: np.ndarray | None = None) -> None:
+        step, args = self._step_call, self._step_args
+        if rest_lengths is None or not self._driven:
+            for _ in range(n_steps):
+                step(*args)
+            return
+        driven = self._driven
+        forces = np.maximum(self._k * (rest_lengths - self._shortest_row), 0.0)
+        for row in forces.tolist():
+            for joint, force in zip(driven, row, strict=False):  # strict costs 0.4 us/step
+                joint.max_motor_force = force
+            step(*args)
 
     def positions(self) -> np.ndarray:
         return self._shaped(self._batch.get_positions().astype(np.float64))

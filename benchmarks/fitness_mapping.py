@@ -1,0 +1,245 @@
+"""Fitness gap of the Box2D mappings against the converged reference, on the real task.
+
+Random genomes (uniform in the gene box, fixed seed) of the quadruped's experiments 1 and 3 and
+of the caterpillar, 100 s trials. Ground truth: the reference engine at an internal step of
+1/1920 s; a genome whose reference fitness at 1/480 s differs from it by more than 1e-3 is
+*chaotic* (the reference has not converged on it) and is counted apart, never in the gaps.
+The ground truth is cached in benchmarks/results/fitness_mapping_reference.json.
+
+For each Box2D setting: median, p90 and max |gap|, the share above 0.01 and 0.1, the mean signed
+bias (engine - reference) over the non-chaotic genomes, and CPU seconds per trial.
+
+    python benchmarks/fitness_mapping.py                      # this tree's mappings
+    python benchmarks/fitness_mapping.py --tree OLD=/path     # also another tree, side by side
+
+Each extra tree runs in a subprocess with PYTHONPATH set to it, interleaved setting by setting
+with this tree, so that both see the same machine load. Writes
+benchmarks/results/fitness_mapping.csv.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).parent / "results"
+CACHE = RESULTS / "fitness_mapping_reference.json"
+SETS = {
+    "quadruped-e1": ("quadruped", 1),
+    "quadruped-e3": ("quadruped", 3),
+    "caterpillar": ("caterpillar", None),
+}
+#: label -> (engine, dt, extra Numerics fields)
+SETTINGS = {
+    "box2d3 1/120 2sub": ("box2d3", 1 / 120, {"substeps": 2}),
+    "box2d3 1/120 4sub": ("box2d3", 1 / 120, {"substeps": 4}),
+    "box2d3 1/240 2sub": ("box2d3", 1 / 240, {"substeps": 2}),
+    "box2d3 1/240 4sub": ("box2d3", 1 / 240, {"substeps": 4}),
+    "box2d3 1/480 2sub": ("box2d3", 1 / 480, {"substeps": 2}),
+    "box2d 1/60 8/3": ("box2d", 1 / 60, {}),
+    "box2d 1/120 8/3": ("box2d", 1 / 120, {}),
+    "box2d 1/120 4/2": ("box2d", 1 / 120, {"velocity_iterations": 4, "position_iterations": 2}),
+    "box2d 1/240 8/3": ("box2d", 1 / 240, {}),
+    "box2d 1/480 8/3": ("box2d", 1 / 480, {}),
+    "reference 1/120": ("reference", 1 / 120, {"reference_max_step": 1 / 120}),
+}
+
+
+def genome_sets(n: int, seed: int) -> dict[str, tuple[object, np.ndarray]]:
+    import morpho
+
+    out = {}
+    for name, (robot, exp) in SETS.items():
+        m = morpho.load(robot)
+        if exp is not None:
+            m = morpho.apply_experiment(m, exp)
+        layout = morpho.GenomeLayout.of(m)
+        rng = np.random.default_rng([seed, len(out)])
+        out[name] = (m, rng.uniform(layout.low, layout.high, (n, layout.size)))
+    return out
+
+
+def fitnesses(morphology, genomes: np.ndarray, engine: str, numerics) -> tuple[list[float], float]:
+    """Fitness of every genome (one trial each, as the GA runs it) and CPU seconds per trial."""
+    from morpho.evaluate import evaluate_genome
+    from morpho.genome import GenomeLayout
+    from morpho.trial import TrialSettings
+
+    layout = GenomeLayout.of(morphology)
+    settings = TrialSettings(engine=engine, numerics=numerics)
+    terms = tuple(morphology.environment.fitness)
+    t0 = time.process_time()
+    out = [evaluate_genome(morphology, layout, g, settings, terms).fitness for g in genomes]
+    return out, (time.process_time() - t0) / len(genomes)
+
+
+def reference_batch(morphology, genomes: np.ndarray, h: float) -> list[float]:
+    """Reference fitness at internal step h, genomes integrated as batches of 10 (cheaper)."""
+    from morpho.engines import Numerics
+    from morpho.fitness import score
+    from morpho.genome import GenomeLayout
+    from morpho.scene import build_scene
+    from morpho.trial import TrialSettings, run_batch
+
+    layout = GenomeLayout.of(morphology)
+    settings = TrialSettings(
+        engine="reference", numerics=Numerics(dt=1 / 120, reference_max_step=h)
+    )
+    terms = tuple(morphology.environment.fitness)
+    out = []
+    for i in range(0, len(genomes), 10):
+        scenes = [build_scene(morphology, layout.decode(g)) for g in genomes[i : i + 10]]
+        for r in run_batch(scenes, settings.time_for(morphology), settings):
+            out.append(score(r, terms)[0])
+    return out
+
+
+def ground_truth(n: int, seed: int) -> dict[str, dict[str, list[float]]]:
+    key = f"n={n} seed={seed}"
+    cache = json.loads(CACHE.read_text()) if CACHE.exists() else {}
+    if key not in cache:
+        cache[key] = {}
+        for name, (m, genomes) in genome_sets(n, seed).items():
+            t0 = time.time()
+            fine = reference_batch(m, genomes, 1 / 1920)
+            coarse = reference_batch(m, genomes, 1 / 480)
+            cache[key][name] = {"fine": fine, "coarse": coarse}
+            print(f"reference {name}: {time.time() - t0:.0f} s", file=sys.stderr)
+        RESULTS.mkdir(exist_ok=True)
+        CACHE.write_text(json.dumps(cache, indent=1))
+    return cache[key]
+
+
+def _use_tree(path: str | None) -> None:
+    """Import morpho from `path` (ahead of an editable install's finder)."""
+    if path:
+        sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in str(f)]
+        sys.path.insert(0, path)
+
+
+def _ablate(names: str) -> None:
+    """Undo one fix of this tree's mappings (to measure what it does)."""
+    import math
+
+    from morpho.engines import box2d3, box2d23
+
+    for name in filter(None, names.split(",")):
+        if name == "b3-nocomp":  # 3.1: the file's damping ratio as it is
+            box2d3.soft_damping_ratio = lambda z, o, h, a=1.0: (z, z)
+        elif name == "b3-length":  # 3.1: muscles driven by setting the joint length
+
+            def advance(self, n_steps, rest_lengths=None):
+                for row in rest_lengths.tolist() if rest_lengths is not None else [None] * n_steps:
+                    for joint, length in zip(self._driven, row or (), strict=False):
+                        joint.max_motor_force = 0.0
+                        joint.length = length
+                    self._step_call(*self._step_args)
+
+            box2d3.Box2D3World.advance = advance
+        elif name == "b23-clip":  # 2.3: compensation clipped at c' >= 0 (version 0.1)
+
+            def clipped(k, c, m, dt, alpha=1.0, old=box2d23.soft_joint):
+                p, _ = old(k, c, m, dt, alpha)
+                p["dampingRatio"] = max(p["dampingRatio"], 0.0)
+                return p, 0.0
+
+            box2d23.soft_joint = clipped
+        elif name == "b23-noskin":  # 2.3: circles of the model radius
+            box2d23.CONTACT_SKIN = 0.0
+        else:
+            raise SystemExit(f"unknown ablation {name}")
+    del math
+
+
+def converged(truth: dict[str, list[float]]) -> np.ndarray:
+    """Genomes on which the reference has converged (1/480 s and 1/1920 s agree to 1e-3)."""
+    return np.abs(np.array(truth["fine"]) - np.array(truth["coarse"])) <= 1e-3
+
+
+def worker(n: int, seed: int, label: str, sets: list[str]) -> None:
+    """One setting on the converged genomes of `sets`, in this process's morpho: JSON on
+    stdout (NaN for the chaotic genomes, which are not run)."""
+    from morpho.engines import Numerics
+
+    _ablate(os.environ.get("MORPHO_ABLATE", ""))
+    truth = json.loads(CACHE.read_text())[f"n={n} seed={seed}"]
+    engine, dt, extra = SETTINGS[label]
+    out = {}
+    for name, (m, genomes) in genome_sets(n, seed).items():
+        if name not in sets:
+            continue
+        ok = converged(truth[name])
+        f, cpu = fitnesses(m, genomes[ok], engine, Numerics(dt=dt, **extra))
+        full = np.full(len(genomes), np.nan)
+        full[ok] = f
+        out[name] = {"fitness": full.tolist(), "cpu": cpu}
+    print(json.dumps(out))
+
+
+def stats(f: np.ndarray, ref: np.ndarray, ok: np.ndarray) -> dict[str, float]:
+    gap = (f - ref)[ok]
+    a = np.abs(gap)
+    return {
+        "median": float(np.median(a)),
+        "p90": float(np.quantile(a, 0.9)),
+        "max": float(a.max()),
+        "share>0.01": float(np.mean(a > 0.01)),
+        "share>0.1": float(np.mean(a > 0.1)),
+        "bias": float(gap.mean()),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--n", type=int, default=50)
+    p.add_argument("--seed", type=int, default=11)
+    p.add_argument("--tree", action="append", default=[], help="NAME=PATH of another morpho tree")
+    p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated labels")
+    p.add_argument("--out", default=str(RESULTS / "fitness_mapping.csv"))
+    p.add_argument("--sets", default=",".join(SETS), help="comma-separated set names")
+    p.add_argument("--worker", help=argparse.SUPPRESS)
+    a = p.parse_args()
+    if a.worker:
+        _use_tree(os.environ.get("MORPHO_TREE"))
+        return worker(a.n, a.seed, a.worker, a.sets.split(","))
+    truth = ground_truth(a.n, a.seed)
+    trees = [("this", str(Path(__file__).resolve().parent.parent))]
+    trees += [tuple(t.split("=", 1)) for t in a.tree]
+    # NAME=PATH:ablation,... runs that tree with some fixes undone
+    trees = [(t, *p.split(":", 1)) if ":" in p else (t, p, "") for t, p in trees]
+    rows = []
+    for label in a.settings.split(","):
+        for tree, path, ablate in trees:
+            env = dict(os.environ, MORPHO_TREE=path, MORPHO_ABLATE=ablate)
+            cmd = [sys.executable, __file__, "--n", str(a.n), "--seed", str(a.seed)]
+            cmd += ["--sets", a.sets, "--worker", label]
+            res = json.loads(
+                subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+            )
+            for name, r in res.items():
+                fine, ok = np.array(truth[name]["fine"]), converged(truth[name])
+                row = {"tree": tree, "set": name, "setting": label, "chaotic": int((~ok).sum())}
+                row |= stats(np.array(r["fitness"]), fine, ok) | {"cpu_s": r["cpu"]}
+                rows.append(row)
+                print(
+                    f"{tree:6} {name:13} {label:18} med {row['median']:.4f} p90 {row['p90']:.4f} "
+                    f"max {row['max']:.3f} >.01 {row['share>0.01']:.2f} >.1 {row['share>0.1']:.2f} "
+                    f"bias {row['bias']:+.4f} cpu {row['cpu_s']:.3f} s (chaotic {row['chaotic']})",
+                    flush=True,
+                )
+    with open(a.out, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
