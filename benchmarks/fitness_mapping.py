@@ -32,6 +32,10 @@ import numpy as np
 
 RESULTS = Path(__file__).parent / "results"
 CACHE = RESULTS / "fitness_mapping_reference.json"
+#: Sets of `morpho bench fitness` (benchmarks/data/fitness) used with that benchmark's cached
+#: truth (reference at 1/480, 1/1920, 1/7680 s): name -> its set file's stem.
+FITBENCH = {"fb-e1": "quadruped-exp1-random", "fb-e3": "quadruped-exp3-random"}
+FITBENCH_DATA = Path(__file__).parent / "data" / "fitness"
 SETS = {
     "quadruped-e1": ("quadruped", 1),
     "quadruped-e3": ("quadruped", 3),
@@ -64,7 +68,21 @@ def genome_sets(n: int, seed: int) -> dict[str, tuple[object, np.ndarray]]:
         layout = morpho.GenomeLayout.of(m)
         rng = np.random.default_rng([seed, len(out)])
         out[name] = (m, rng.uniform(layout.low, layout.high, (n, layout.size)))
+    for name, stem in FITBENCH.items():  # read by hand: an older tree has no morpho.bench.fitness
+        data = json.loads((FITBENCH_DATA / "sets" / f"{stem}.json").read_text())
+        m = morpho.apply_experiment(morpho.load(data["morphology"]), data["experiment"])
+        rows = len(_fitbench_truth(stem)[0])
+        out[name] = (m, np.array(data["genomes"], dtype=float)[:rows])
     return out
+
+
+def _fitbench_truth(stem: str) -> tuple[list[float], list[float]]:
+    """(truth, a stand-in "coarse" value that differs from it by 1 where chaotic) of a set of
+    `morpho bench fitness`, from its cached truth CSV."""
+    with open(FITBENCH_DATA / "truth" / f"{stem}.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    fine = [0.0 if r["chaotic"] == "True" else float(r["truth"]) for r in rows]
+    return fine, [f + (r["chaotic"] == "True") for f, r in zip(fine, rows, strict=True)]
 
 
 def fitnesses(morphology, genomes: np.ndarray, engine: str, numerics) -> tuple[list[float], float]:
@@ -103,11 +121,21 @@ def reference_batch(morphology, genomes: np.ndarray, h: float) -> list[float]:
 
 
 def ground_truth(n: int, seed: int) -> dict[str, dict[str, list[float]]]:
+    out = _own_truth(n, seed)
+    for name, stem in FITBENCH.items():
+        fine, coarse = _fitbench_truth(stem)
+        out[name] = {"fine": fine, "coarse": coarse}
+    return out
+
+
+def _own_truth(n: int, seed: int) -> dict[str, dict[str, list[float]]]:
     key = f"n={n} seed={seed}"
     cache = json.loads(CACHE.read_text()) if CACHE.exists() else {}
     if key not in cache:
         cache[key] = {}
         for name, (m, genomes) in genome_sets(n, seed).items():
+            if name in FITBENCH:
+                continue
             t0 = time.time()
             fine = reference_batch(m, genomes, 1 / 1920)
             coarse = reference_batch(m, genomes, 1 / 480)
@@ -170,7 +198,7 @@ def worker(n: int, seed: int, label: str, sets: list[str]) -> None:
     from morpho.engines import Numerics
 
     _ablate(os.environ.get("MORPHO_ABLATE", ""))
-    truth = json.loads(CACHE.read_text())[f"n={n} seed={seed}"]
+    truth = ground_truth(n, seed)
     engine, dt, extra = SETTINGS[label]
     out = {}
     for name, (m, genomes) in genome_sets(n, seed).items():
@@ -204,7 +232,7 @@ def main() -> None:
     p.add_argument("--tree", action="append", default=[], help="NAME=PATH of another morpho tree")
     p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated labels")
     p.add_argument("--out", default=str(RESULTS / "fitness_mapping.csv"))
-    p.add_argument("--sets", default=",".join(SETS), help="comma-separated set names")
+    p.add_argument("--sets", default=",".join([*SETS, *FITBENCH]), help="comma-separated set names")
     p.add_argument("--worker", help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.worker:

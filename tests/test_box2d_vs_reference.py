@@ -1,8 +1,8 @@
 """Box2D 2.3 against the float64 reference engine, with tolerances measured on this machine.
 
 Every tolerance is the measured value with a margin of about 1.5x, so a change of the Box2D
-mapping (morpho/engines/box2d23.py `_soft_joint`) or of the reference shows up here. How the
-figures were measured is in docs/reference.md.
+mapping (morpho/engines/box2d23.py `soft_joint`, `CONTACT_SKIN`) or of the reference shows up
+here. How the figures were measured is in docs/reference.md and docs/engines.md.
 """
 
 from __future__ import annotations
@@ -58,10 +58,11 @@ def contact_free():
 
 
 # Measured RMS gap [m] over 10 s at dt = 1/60, 1/240, 1/960 s (reference at 1/480 s internal
-# step, itself converged to 3e-8 m):
-#   zero_g:  0.0085, 0.00028, 0.000070   (0.0095, 0.0050, 0.0018 before the damping fix)
-#   hanging: 0.0211, 0.0023,  0.00056    (0.0258, 0.0104, 0.0033 before the damping fix)
-MEASURED = {"zero_g": (0.0085, 0.00028, 0.000070), "hanging": (0.0211, 0.0023, 0.00056)}
+# step, itself converged to 3e-8 m), with the compensation allowed below c' = 0:
+#   zero_g:  0.0012, 0.00028, 0.000070   (0.0085 at 1/60 s clipped at c' >= 0; 0.0095, 0.0050,
+#                                         0.0018 uncompensated)
+#   hanging: 0.0099, 0.0023,  0.00056    (0.0211 clipped; 0.0258, 0.0104, 0.0033 uncompensated)
+MEASURED = {"zero_g": (0.0012, 0.00028, 0.000070), "hanging": (0.0099, 0.0023, 0.00056)}
 
 
 @pytest.mark.parametrize("kind", ["zero_g", "hanging"])
@@ -70,8 +71,8 @@ def test_contact_free_quadruped_converges_to_the_reference(contact_free, kind):
     gaps = [rms(trajectory(scene, "box2d", dt), ref) for dt in (1 / 60, 1 / 240, 1 / 960)]
     for gap, measured in zip(gaps, MEASURED[kind], strict=True):
         assert gap < 1.5 * measured, gaps
-    # First order once the damping compensation is active (dt <= 1/240 s): 4x smaller step,
-    # measured 4.0x (zero_g) and 4.1x (hanging) smaller gap; require at least 3x.
+    # First order (the compensation is complete from 1/60 s on): 4x smaller step, measured
+    # 4.0x (zero_g) and 4.1x (hanging) smaller gap; require at least 3x.
     assert gaps[2] < gaps[1] / 3, gaps
 
 
@@ -85,16 +86,17 @@ def test_box2d_is_first_order_on_the_driven_muscle():
     assert errors[0] < 0.02
 
 
-def test_standing_quadruped_sits_in_box2d_skin():
+def test_standing_quadruped_sits_at_its_radius():
     """Still muscles, 10 s: the reference's feet rest exactly at y = r and the body sags by
-    k-statics; Box2D's feet rest 5.0 mm higher (edge skin 0.01 m minus the 0.005 m linear slop
-    it lets a circle sink) and the body is lifted by the same 5.0 mm (measured 5.000 mm, body
-    mean height 0.70386 m vs 0.70886 m), i.e. the sag itself agrees to < 1e-5 m."""
+    k-statics. Box2D 2.3's circles are made smaller by CONTACT_SKIN (the edge's 0.01 m skin
+    less the 0.005 m linear slop it lets a circle sink), so its feet rest at y = r too
+    (measured 7e-10 m above; 5.000 mm above with circles of radius r, version 0.1) and the
+    body's mean height agrees (measured to < 1e-5 m)."""
     scene = build_scene(morpho.apply_experiment(morpho.load("quadruped"), 3))
     ref, box = trajectory(scene, "reference")[-1], trajectory(scene, "box2d")[-1]
     np.testing.assert_array_equal(ref[:4, 1], scene.radii[:4])
-    np.testing.assert_allclose(box[:4, 1] - ref[:4, 1], 0.005, atol=2e-5)
-    assert box[4:, 1].mean() - ref[4:, 1].mean() == pytest.approx(0.005, abs=5e-5)
+    np.testing.assert_allclose(box[:4, 1] - ref[:4, 1], 0.0, atol=2e-5)
+    assert box[4:, 1].mean() - ref[4:, 1].mean() == pytest.approx(0.0, abs=5e-5)
 
 
 def test_sliding_block_stops_short_in_box2d():
@@ -131,14 +133,16 @@ def test_gait_displacement_agrees_for_a_robust_gait():
     assert abs(box - ref) < 0.03
 
 
-def test_a_box2d_step_artefact_is_exposed():
-    """Random experiment-3 genome (seed 0): at 1/60 s Box2D walks 1.93 m in 10 s (1.91 m at
-    1/120 s), the reference 0.231 m (0.232 at a 1/120 s internal step). Box2D itself agrees
-    once its step is small: 0.165 m at 1/240 s, 0.161 m at 1/480 s. A gait of the step size,
-    not of the model."""
+def test_the_seed0_step_artefact_is_gone():
+    """Random experiment-3 genome (seed 0), reference 0.231 m in 10 s. With version 0.1's
+    mapping (damping compensation clipped at c' >= 0, circles of radius r) Box2D walked 1.93 m
+    at 1/60 s and 1.91 m at 1/120 s (0.165 m from 1/240 s on): the over-damped feet made a gait
+    of the step size. With the compensation allowed below 0 it walks 0.204 m at 1/60 s, 0.204
+    at 1/120, 0.201 at 1/240 (measured; the same ablated to c' >= 0: 2.08, 1.90, 0.201).
+    Tolerance 0.05 m (measured 0.027 m)."""
     robot, params = _gait(0)
     scene = build_scene(robot, params)
     ref = com_dx(trajectory(scene, "reference"), scene.weights)
     assert ref == pytest.approx(0.231, abs=0.01)
-    assert com_dx(trajectory(scene, "box2d"), scene.weights) > 1.5
-    assert abs(com_dx(trajectory(scene, "box2d", 1 / 240), scene.weights) - ref) < 0.1
+    for dt in (1 / 60, 1 / 120):
+        assert abs(com_dx(trajectory(scene, "box2d", dt), scene.weights) - ref) < 0.05

@@ -26,6 +26,9 @@ from morpho.trial import TrialSettings, run_batch, run_scene
 
 #: The measurements below were made on Box2D 2.3 at 1/60 s; pin them whatever the defaults.
 BOX2D_60 = {"engine": "box2d", "numerics": Numerics(dt=1 / 60)}
+#: The artefact below was measured on Box2D 3.1 at 1/120 s with 2 substeps (the default when it
+#: was measured); pinned whatever the defaults.
+BOX2D3_120 = {"engine": "box2d3", "numerics": Numerics(dt=1 / 120, substeps=2)}
 
 runner = CliRunner()
 
@@ -35,27 +38,30 @@ def exp3() -> morpho.Morphology:
 
 
 def artefact_genome():
-    """Seed-0 random experiment-3 genome: Box2D at 1/60 s walks 1.9 m in 10 s, the reference
-    0.23 m (tests/test_box2d_vs_reference.py)."""
+    """Seed-19 random experiment-3 genome, 10 s: Box2D 3.1 at 1/120 s with 2 substeps scores
+    0.671, the reference 0.019 at its 1/120 s cross-check step (0.065 at 1/1920 s), and Box2D
+    3.1 itself 0.063 at 1/240 s or with 4 substeps: a gait of the step. (The seed-0 genome this
+    test used to take, 1.9 m on version 0.1's Box2D 2.3 at 1/60 s, no longer walks off since
+    the damping compensation goes below 0: tests/test_box2d_vs_reference.py; of seeds 0-39 only
+    seed 19 has a gap above 0.2 at the default or on Box2D 2.3 at 1/60 s.)"""
     layout = GenomeLayout.of(exp3())
-    return layout.decode(np.random.default_rng(0).uniform(layout.low, layout.high))
+    return layout.decode(np.random.default_rng(19).uniform(layout.low, layout.high))
 
 
 @pytest.fixture(scope="module")
 def artefact():
     return crosscheck(
-        exp3(), artefact_genome(), TrialSettings(trial_time=10.0, **BOX2D_60), tolerance=0.05
+        exp3(), artefact_genome(), TrialSettings(trial_time=10.0, **BOX2D3_120), tolerance=0.05
     )
 
 
 def test_record_holds_both_engines(artefact):
     c = artefact
-    assert (c.engine, c.reference) == ("box2d", "reference")
+    assert (c.engine, c.reference) == ("box2d3", "reference")
     assert c.fitness_gap == abs(c.reference_fitness - c.fitness)
     assert set(c.terms) == set(c.reference_terms) == {"distance", "altitude"}
     assert c.horizon == pytest.approx(10.0)
-    # Measured: Box2D fitness 0.623 (distance 0.695) vs reference 0.172 (distance 0.204);
-    # RMS trajectory gap 1.53 m.
+    # Measured: Box2D 3.1 fitness 0.671 vs reference 0.019; RMS trajectory gap 1.28 m.
     assert c.fitness > 0.5 and c.reference_fitness < 0.25
     assert c.rms_gap > 1.0
     assert "fitness_gap" in c.flags and not c.ok
@@ -92,20 +98,22 @@ def test_batched_reference_trials_equal_single_trials():
 
 
 def test_crosscheck_many_matches_crosscheck(artefact):
-    settings = TrialSettings(trial_time=10.0, **BOX2D_60)
+    settings = TrialSettings(trial_time=10.0, **BOX2D3_120)
     many = crosscheck_many(exp3(), [artefact_genome()], settings, tolerance=0.05)
     assert many[0].summary() | {"wall_time": None} == artefact.summary() | {"wall_time": None}
 
 
 @pytest.mark.parametrize("seed, robust", [(3, True), (4, False)])
 def test_perturbation_spread_separates_robust_from_fragile(seed, robust):
-    """Random experiment-3 genomes over 10 s on Box2D. Measured spread: seed 3 0.011 (fitness
-    0.329 moves by <= 0.012), seed 4 0.42 (0.263 jumps to 0.683 with k +5 %)."""
+    """Random experiment-3 genomes over 10 s on Box2D 2.3 at 1/60 s. Measured spread: seed 3
+    0.027 (fitness 0.30-0.33 under every perturbation), seed 4 0.31 (0.254 with k -5 %, 0.712
+    with k +5 %). (Version 0.1's mapping: 0.011 and 0.42; the thresholds sit between the two
+    with a margin of about 2 on each side.)"""
     layout = GenomeLayout.of(exp3())
     params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
     spread = perturbation_spread(exp3(), params, TrialSettings(trial_time=10.0, **BOX2D_60))
     assert set(spread.fitness) == {name for name, _, _ in PERTURBATIONS}
-    assert (spread.spread < 0.03) if robust else (spread.spread > 0.3)
+    assert (spread.spread < 0.06) if robust else (spread.spread > 0.15)
 
 
 def test_trajectory_gap_needs_recorded_trials():

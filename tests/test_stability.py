@@ -9,7 +9,6 @@ of tests/conftest.py). What it found so far is kept as a test of its own below.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -112,14 +111,13 @@ def test_random_robots_never_raise_and_every_blowup_is_flagged(robot, engine) ->
     assert classify(verdict, result.blowup) != "blown_up", verdict
 
 
-def test_box2d23_floor_skin_push_is_bounded_and_not_a_blowup() -> None:
-    """Found by the property test (energy excess 1.0129 and 1.0018 > 1 on box2d): without
-    gravity, masses resting at y = r sit inside the 0.01 m skin of Box2D 2.3's floor edge, and
-    its position correction pushes them out, stretching their springs. The energy rises once
-    (2.6 mJ here, in the first 0.1 s) and then only falls; no other engine does it, and Box2D
-    2.3 does not either when the robot starts 0.011 m up (measured energy change 1e-13 J). The
-    monitor allows lifting the robot by the skin against its springs (n_edges k skin^2 / 2 =
-    47 mJ here), so this is stable, as it is."""
+def test_box2d23_floor_skin_no_longer_pushes() -> None:
+    """Found by the property test (energy excess 1.0129 and 1.0018 > 1 on box2d, version 0.1):
+    without gravity, masses resting at y = r sat inside the 0.01 m skin of Box2D 2.3's floor
+    edge and its position correction pushed them out, stretching their springs (2.6 mJ once).
+    The circles are now smaller by CONTACT_SKIN, so a mass at y = r sits at the slop the
+    solver leaves alone: measured energy change at most 2e-13 J (rounding) over 3 s. The
+    monitor still allows lifting the robot by the skin (n_edges k skin^2 / 2), harmlessly."""
     robot = load_file(FLOOR_SKIN_ROBOT)
     scene = build_scene(robot)
     world = get_engine("box2d").build([scene], Numerics())
@@ -129,12 +127,9 @@ def test_box2d23_floor_skin_push_is_bounded_and_not_a_blowup() -> None:
         world.advance(12)
         pos, vel = world.positions()[0], world.velocities()[0]
         gains.append(_energy(scene, pos, vel, scene.rest_lengths) - e0)
-    assert 1e-3 < gains[0] < 5e-3 and max(gains) == gains[0]  # one push, then it only falls
-    lifted = replace(scene, positions=scene.positions + [0.0, 0.011])
-    world = get_engine("box2d").build([lifted], Numerics())
-    world.advance(360)
-    moved = world.positions()[0] - lifted.positions
-    assert np.abs(moved).max() < 1e-6  # out of the skin, nothing pushes it
+    assert max(abs(g) for g in gains) < 1e-9
+    moved = world.positions()[0] - scene.positions
+    assert np.abs(moved).max() < 5e-6  # nothing pushes it (measured 1.0e-6 m: float32)
     result = run_scene(scene, TRIAL_TIME, TrialSettings(engine="box2d"))
     verdict = monitor(scene, Config("box2d", "box2d", Numerics()), TRIAL_TIME)
     assert classify(verdict, result.blowup) == "stable", verdict

@@ -55,13 +55,14 @@ def compensable_share(omega_h: float) -> float:
     """The share alpha (<= 1) of the soft step's numerical damping that may be removed when the
     scene's fastest mode has omega h_sub = `omega_h` (docs/engines.md): with the damping lowered
     by 2 alpha h k the step of an undamped mode x = omega h has D = 1 + (1 - 2 alpha) x^2 and is
-    stable while D > D_min(x) = (x^2 - 2 + sqrt((2 - x^2)^2 + 16 x^2)) / 4; evaluated at
-    MODE_MARGIN times the fastest mode."""
+    stable while D > D_min(x) = (x^2 - 2 + sqrt((2 - x^2)^2 + 16 x^2)) / 4, and its
+    determinant keeps its sign while 1 - 2 alpha x^2 >= 0; evaluated at MODE_MARGIN times the
+    fastest mode."""
     x = MODE_MARGIN * omega_h
     if x == 0.0:
         return 1.0
     d_min = (x * x - 2.0 + math.sqrt((2.0 - x * x) ** 2 + 16.0 * x * x)) / 4.0
-    return min(1.0, 0.5 * (1.0 + (1.0 - d_min) / (x * x)))
+    return max(0.0, min(1.0, 0.5 * (1.0 + (1.0 - d_min) / (x * x)), 0.5 / (x * x)))
 
 
 def soft_damping_ratio(
@@ -75,8 +76,8 @@ def soft_damping_ratio(
     determinant (1 + s) / (1 + s + x^2)^2, x = omega h, s = 2 zeta_b x (docs/engines.md); the
     exact flow's is E = e^(-2 zeta x). With u = 1 + s the match is E u^2 + (2 E x^2 - 1) u +
     E x^4 = 0, whose larger root u = (1 - 2 E x^2 + sqrt(1 - 4 E x^2)) / (2 E) keeps the
-    determinant decreasing in s. zeta_b is bounded below by zeta - alpha x (the fastest mode's
-    stability); Box2D divides by 2 zeta_b + x, which must not be 0.
+    determinant decreasing in s. With alpha < 1, zeta_b is bounded below by zeta - alpha x (the
+    fastest mode's stability); Box2D divides by 2 zeta_b + x, which must not be 0.
     """
     x = omega * h
     if x == 0.0:
@@ -88,11 +89,12 @@ def soft_damping_ratio(
         if disc >= 0
         else -math.inf
     )
-    zeta_b = max(exact, zeta - alpha * x)
+    zeta_b = exact if alpha >= 1.0 else max(exact, zeta - alpha * x)
     if abs(2.0 * zeta_b + x) < 1e-6:
         zeta_b = 1e-6 - 0.5 * x
     s = 2.0 * zeta_b * x
-    represented = -math.log((1.0 + s) / (1.0 + s + x * x) ** 2) / (2.0 * x)
+    det = (1.0 + s) / (1.0 + s + x * x) ** 2
+    represented = -math.log(det) / (2.0 * x) if det > 0 else math.inf
     return zeta_b, represented
 
 
