@@ -34,8 +34,8 @@ RESULTS = Path(__file__).parent / "results"
 CACHE = RESULTS / "fitness_mapping_reference.json"
 #: Sets of `morpho bench fitness` (benchmarks/data/fitness) used with that benchmark's cached
 #: truth (reference at 1/480, 1/1920, 1/7680 s): name -> its set file's stem.
-FITBENCH = {"fb-e1": "quadruped-exp1-random", "fb-e3": "quadruped-exp3-random"}
 FITBENCH_DATA = Path(__file__).parent / "data" / "fitness"
+FITBENCH = {f"fb-{p.stem}": p.stem for p in sorted((FITBENCH_DATA / "truth").glob("*.csv"))}
 SETS = {
     "quadruped-e1": ("quadruped", 1),
     "quadruped-e3": ("quadruped", 3),
@@ -70,7 +70,8 @@ def genome_sets(n: int, seed: int) -> dict[str, tuple[object, np.ndarray]]:
         out[name] = (m, rng.uniform(layout.low, layout.high, (n, layout.size)))
     for name, stem in FITBENCH.items():  # read by hand: an older tree has no morpho.bench.fitness
         data = json.loads((FITBENCH_DATA / "sets" / f"{stem}.json").read_text())
-        m = morpho.apply_experiment(morpho.load(data["morphology"]), data["experiment"])
+        m = morpho.load(data["morphology"])
+        m = morpho.apply_experiment(m, data["experiment"]) if data["experiment"] else m
         rows = len(_fitbench_truth(stem)[0])
         out[name] = (m, np.array(data["genomes"], dtype=float)[:rows])
     return out
@@ -78,11 +79,18 @@ def genome_sets(n: int, seed: int) -> dict[str, tuple[object, np.ndarray]]:
 
 def _fitbench_truth(stem: str) -> tuple[list[float], list[float]]:
     """(truth, a stand-in "coarse" value that differs from it by 1 where chaotic) of a set of
-    `morpho bench fitness`, from its cached truth CSV."""
+    `morpho bench fitness`, from its cached truth CSV: a genome counts when its finest pair of
+    reference steps (1/1920, 1/7680 s) agree, as that benchmark rules."""
     with open(FITBENCH_DATA / "truth" / f"{stem}.csv") as fh:
         rows = list(csv.DictReader(fh))
-    fine = [0.0 if r["chaotic"] == "True" else float(r["truth"]) for r in rows]
-    return fine, [f + (r["chaotic"] == "True") for f, r in zip(fine, rows, strict=True)]
+    ok = [
+        r["chaotic"] == "False"
+        and r["truth"] != "nan"
+        and abs(float(r["truth_step"]) - 1 / 7680) < 1e-12
+        for r in rows
+    ]
+    fine = [float(r["truth"]) if good else 0.0 for r, good in zip(rows, ok, strict=True)]
+    return fine, [f + (not good) for f, good in zip(fine, ok, strict=True)]
 
 
 def fitnesses(morphology, genomes: np.ndarray, engine: str, numerics) -> tuple[list[float], float]:
@@ -205,6 +213,8 @@ def worker(n: int, seed: int, label: str, sets: list[str]) -> None:
         if name not in sets:
             continue
         ok = converged(truth[name])
+        if not ok.any():
+            continue
         f, cpu = fitnesses(m, genomes[ok], engine, Numerics(dt=dt, **extra))
         full = np.full(len(genomes), np.nan)
         full[ok] = f
@@ -232,7 +242,11 @@ def main() -> None:
     p.add_argument("--tree", action="append", default=[], help="NAME=PATH of another morpho tree")
     p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated labels")
     p.add_argument("--out", default=str(RESULTS / "fitness_mapping.csv"))
-    p.add_argument("--sets", default=",".join([*SETS, *FITBENCH]), help="comma-separated set names")
+    p.add_argument(
+        "--sets",
+        default=",".join(SETS),
+        help="comma-separated set names (fb-*: sets of morpho bench fitness)",
+    )
     p.add_argument("--worker", help=argparse.SUPPRESS)
     a = p.parse_args()
     if a.worker:
@@ -252,8 +266,12 @@ def main() -> None:
             res = json.loads(
                 subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
             )
+            pooled: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+            cpu = []
             for name, r in res.items():
                 fine, ok = np.array(truth[name]["fine"]), converged(truth[name])
+                pooled.append((np.array(r["fitness"]), fine, ok))
+                cpu += [r["cpu"]] * int(ok.sum())
                 row = {"tree": tree, "set": name, "setting": label, "chaotic": int((~ok).sum())}
                 row |= stats(np.array(r["fitness"]), fine, ok) | {"cpu_s": r["cpu"]}
                 rows.append(row)
@@ -261,6 +279,27 @@ def main() -> None:
                     f"{tree:6} {name:13} {label:18} med {row['median']:.4f} p90 {row['p90']:.4f} "
                     f"max {row['max']:.3f} >.01 {row['share>0.01']:.2f} >.1 {row['share>0.1']:.2f} "
                     f"bias {row['bias']:+.4f} cpu {row['cpu_s']:.3f} s (chaotic {row['chaotic']})",
+                    flush=True,
+                )
+            if len(pooled) > 1:
+                f, fine, ok = (np.concatenate(a) for a in zip(*pooled, strict=True))
+                row = {"tree": tree, "set": "all", "setting": label, "chaotic": int((~ok).sum())}
+                row |= stats(f, fine, ok) | {"cpu_s": float(np.mean(cpu))}
+                rows.append(row)
+                print(
+                    f"{tree:6} all ({int(ok.sum())}) {label:18} "
+                    + " ".join(
+                        f"{k} {row[k]:.4f}"
+                        for k in (
+                            "median",
+                            "p90",
+                            "max",
+                            "share>0.01",
+                            "share>0.1",
+                            "bias",
+                            "cpu_s",
+                        )
+                    ),
                     flush=True,
                 )
     with open(a.out, "w", newline="") as fh:

@@ -44,35 +44,21 @@ def test_a_v01_checkpoint_loads():
 
 
 @pytest.mark.slow
-def test_a_v01_checkpoint_resumes_to_the_uninterrupted_history(tmp_path):
-    """Resumed to 3 generations it gives the history of an uninterrupted run of this morpho
-    with the same options (byte for byte but for the rounding of v0.1's reference)."""
+def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path):
+    """Resumed to 3 generations it keeps v0.1's two generations as stored and adds the third.
+    (It used to equal an uninterrupted run of this morpho byte for byte; since the Box2D
+    mappings changed (issue 11: damping compensation, motor-driven muscles) today's morpho
+    scores the same genomes differently from generation 0 on, so the two runs part there.)"""
     resumed = tmp_path / "resumed"
     shutil.copytree(V01, resumed)
+    stored = json.loads((V01 / "checkpoint.json").read_text())["history"]
     proc = cli("evolve", "--resume", resumed, "--generations", "3", "--workers", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    whole = tmp_path / "whole"
-    proc = cli(
-        "evolve", *ARGS, "--generations", "3", "--crosscheck-every", "1", "--workers", "1",
-        "--quiet", "--out", whole,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    ours, theirs = (
-        csv.DictReader(io.StringIO((d / "history.csv").read_text())) for d in (resumed, whole)
-    )
-    ours, theirs = list(ours), list(theirs)
-    assert len(ours) == len(theirs) == 3 and ours[0].keys() == theirs[0].keys()
-    # The champions' cross-checks stored in the checkpoint were computed by v0.1's numpy
-    # reference, whose BLAS product sums a mass's edge forces in another order than today's
-    # compiled kernel: the reference columns agree to rounding (measured: 1e-16 in rms_gap),
-    # everything else byte for byte.
-    by_rounding = {"reference_fitness", "fitness_gap", "rms_gap"}
-    for a, b in zip(ours, theirs, strict=True):
-        assert {k: v for k, v in a.items() if k not in by_rounding} == {
-            k: v for k, v in b.items() if k not in by_rounding
-        }
-        for k in by_rounding:
-            assert float(a[k]) == pytest.approx(float(b[k]), rel=1e-12, abs=1e-15)
+    rows = list(csv.DictReader(io.StringIO((resumed / "history.csv").read_text())))
+    assert [int(r["generation"]) for r in rows] == [0, 1, 2]
+    for row, old in zip(rows, stored, strict=False):
+        for key in ("best", "mean", "std", "median", "worst"):
+            assert float(row[key]) == old[key]
 
 
 def test_a_checkpoint_from_before_a_settings_field_loads_with_its_default():

@@ -138,9 +138,12 @@ def test_cli_side_by_side_and_exit_status(tmp_path):
             }
         )
     )
+    # At 1/60 s with the default substeps (4) the seed-19 artefact is there too (measured 0.686
+    # vs the reference's 0.019); at the default 1/120 s it is not (0.063).
     args = ["crosscheck", "quadruped", "-e", "3", "--genome", str(best), "--trial-time", "10"]
+    args += ["--dt", str(1 / 60)]
     gap = runner.invoke(app, args)
-    assert gap.exit_code == 1, gap.output  # fitness gap 0.45 > default tolerance 0.1
+    assert gap.exit_code == 1, gap.output  # fitness gap 0.67 > default tolerance 0.1
     assert "fitness gap" in gap.stdout and "flags: fitness_gap" in gap.stdout
     loose = runner.invoke(app, [*args, "--tolerance", "0.9", "--json"])
     assert loose.exit_code == 0, loose.output

@@ -23,14 +23,15 @@ class Numerics(JsonSettings):
 
     dt: time step [s]; velocity_iterations, position_iterations: Box2D 2.3 solver iterations
     (velocity_iterations is also Chipmunk's iteration count); substeps: sub-steps per step
-    (Box2D 3.x); reference_max_step: largest internal RK4 step [s] of the reference engine (it
-    takes ceil(dt / reference_max_step) per step).
+    (Box2D 3.x; the default 4 at dt = 1/120 s was chosen by `morpho bench fitness`, README
+    "Speed, accuracy and stability"); reference_max_step: largest internal RK4 step [s] of the
+    reference engine (it takes ceil(dt / reference_max_step) per step).
     """
 
     dt: float = 1.0 / 120.0
     velocity_iterations: int = 8
     position_iterations: int = 3
-    substeps: int = 2
+    substeps: int = 4
     reference_max_step: float = 1.0 / 480.0
 
     json_name = "numerics"
