@@ -11,6 +11,13 @@ bias (engine - reference) over the non-chaotic genomes, and CPU seconds per tria
 
     python benchmarks/fitness_mapping.py                      # this tree's mappings
     python benchmarks/fitness_mapping.py --tree OLD=/path     # also another tree, side by side
+    python benchmarks/fitness_mapping.py --tree x=.:b3-length # this tree with one fix undone
+    python benchmarks/fitness_mapping.py --sets fb-quadruped-exp1-random,...  # the sets of
+        # `morpho bench fitness` (benchmarks/data/fitness) with that benchmark's cached truth
+
+Results: benchmarks/results/fitness_mapping.csv (before/after at 1/120 s, 2 substeps),
+fitness_mapping_ablation.csv (each fix undone), fitness_mapping_fitbench_sets.csv (the 379
+non-chaotic genomes of `morpho bench fitness` at the candidate defaults; set "all" pooled).
 
 Each extra tree runs in a subprocess with PYTHONPATH set to it, interleaved setting by setting
 with this tree, so that both see the same machine load. Writes
