@@ -4,7 +4,7 @@ Random genomes (uniform in the gene box, fixed seed) of the quadruped's experime
 of the caterpillar, 100 s trials. Ground truth: the reference engine at an internal step of
 1/1920 s; a genome whose reference fitness at 1/480 s differs from it by more than 1e-3 is
 *chaotic* (the reference has not converged on it) and is counted apart, never in the gaps.
-The ground truth is cached in benchmarks/results/fitness_mapping_reference.json.
+The ground truth is cached in benchmarks/results/mapping_reference_truth.json.
 
 For each Box2D setting: median, p90 and max |gap|, the share above 0.01 and 0.1, the mean signed
 bias (engine - reference) over the non-chaotic genomes, and CPU seconds per trial.
@@ -15,13 +15,13 @@ bias (engine - reference) over the non-chaotic genomes, and CPU seconds per tria
     python benchmarks/fitness_mapping.py --sets fb-quadruped-exp1-random,...  # the sets of
         # `morpho bench fitness` (benchmarks/data/fitness) with that benchmark's cached truth
 
-Results: benchmarks/results/fitness_mapping.csv (before/after at 1/120 s, 2 substeps),
-fitness_mapping_ablation.csv (each fix undone), fitness_mapping_fitbench_sets.csv (the 379
+Results: benchmarks/results/mapping_fitness.csv (before/after at 1/120 s, 2 substeps),
+mapping_ablation.csv (each fix undone), mapping_fitbench_sets.csv (the 379
 non-chaotic genomes of `morpho bench fitness` at the candidate defaults; set "all" pooled).
 
 Each extra tree runs in a subprocess with PYTHONPATH set to it, interleaved setting by setting
 with this tree, so that both see the same machine load. Writes
-benchmarks/results/fitness_mapping.csv.
+benchmarks/results/mapping_fitness.csv.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 RESULTS = Path(__file__).parent / "results"
-CACHE = RESULTS / "fitness_mapping_reference.json"
+CACHE = RESULTS / "mapping_reference_truth.json"
 #: Sets of `morpho bench fitness` (benchmarks/data/fitness) used with that benchmark's cached
 #: truth (reference at 1/480, 1/1920, 1/7680 s): name -> its set file's stem.
 FITBENCH_DATA = Path(__file__).parent / "data" / "fitness"
@@ -248,7 +248,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--tree", action="append", default=[], help="NAME=PATH of another morpho tree")
     p.add_argument("--settings", default=",".join(SETTINGS), help="comma-separated labels")
-    p.add_argument("--out", default=str(RESULTS / "fitness_mapping.csv"))
+    p.add_argument("--out", default=str(RESULTS / "mapping_fitness.csv"))
     p.add_argument(
         "--sets",
         default=",".join(SETS),
