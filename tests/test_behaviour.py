@@ -12,12 +12,18 @@ import pytest
 
 import morpho
 from morpho import behaviour
+from morpho.engines import Numerics
 from morpho.genome import Parameters
 from morpho.trial import TrialSettings, record_trial, run_trial
 
 PI = math.pi
 LEG = [0, PI, PI, 0]  # per leg: straight muscles in phase, diagonal ones opposite
 EXAMPLE_TIME = 20.0  # [s] trial time of every example
+#: The engine setting the examples are classified at, pinned whatever the default: the bound is a
+#: Box2D gait, not one of the model (the reference runs it as a crawl; with the default's 4
+#: substeps Box2D 3.1 no longer runs it either), so its class depends on the setting. Measured
+#: here with the fixed Box2D mappings: every example as documented.
+EXAMPLE_NUMERICS = Numerics(dt=1 / 120, substeps=2)
 
 #: name -> (parameters, expected class). Sources in docs/behaviour.md.
 EXAMPLES = {
@@ -60,7 +66,12 @@ EXAMPLES = {
 def example(quadruped, name: str) -> behaviour.Descriptors:
     params, _ = EXAMPLES[name]
     return behaviour.describe(
-        quadruped, record_trial(quadruped, params, TrialSettings(trial_time=EXAMPLE_TIME))
+        quadruped,
+        record_trial(
+            quadruped,
+            params,
+            TrialSettings(engine="box2d3", numerics=EXAMPLE_NUMERICS, trial_time=EXAMPLE_TIME),
+        ),
     )
 
 
