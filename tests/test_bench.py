@@ -159,7 +159,7 @@ def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
         assert int(row["n_chaotic"]) == len(mine)
         assert int(row["n_scored"]) + int(row["n_chaotic"]) == int(row["n_genomes"])
     assert len(chaotic) >= 1  # measured: one of the 8 genomes
-    assert table[("all", "box2d3 2 sub @ 1/120")]["is_default"] == "True"
+    assert table[("all", "box2d3 4 sub @ 1/120")]["is_default"] == "True"  # 2 sub before issue 11
     coarse = float(table[("all", "box2d3 2 sub @ 1/60")]["median_abs_gap"])
     fine = float(table[("all", "box2d3 2 sub @ 1/240")]["median_abs_gap"])
     assert fine < coarse

@@ -174,8 +174,9 @@ def test_a_damped_spring_decays_at_its_damping_ratio(zeta: float, substeps: int)
 def test_an_unrepresentable_damping_warns() -> None:
     """A stiff spring at a coarse step: the fastest mode bounds the compensation, the damping
     ratio cannot be represented, and the engine says so (NumericalDampingWarning)."""
+    # A step no other test uses: the warning is given once per engine and step in a process.
     with pytest.warns(NumericalDampingWarning, match="box2d3: at a .*substep"):
-        get_engine("box2d3").build([_hanging(k=1e6, m=1.0)], Numerics(dt=1 / 60, substeps=1))
+        get_engine("box2d3").build([_hanging(k=1e6, m=1.0)], Numerics(dt=1 / 37, substeps=1))
 
 
 def test_fixed_mass_is_static_and_m_eff_is_the_moving_mass() -> None:

@@ -551,6 +551,7 @@ def settings(quick: bool = False) -> list[Config]:
     if quick:
         for dt in (1 / 60, 1 / 120, 1 / 240):
             add("box2d3", "2 sub", Numerics(dt=dt, substeps=2))
+        add("box2d3", "4 sub", Numerics(dt=1 / 120, substeps=4))  # the default
         add("box2d", "8/3", Numerics(dt=1 / 120))
         out.append(reference_config(1 / 120))
         return out
