@@ -22,6 +22,7 @@ __all__ = [
     "InputError",
     "MorphoError",
     "MorphologyError",
+    "NumericalDampingWarning",
     "SettingsError",
     "UnreadableFile",
 ]
@@ -69,3 +70,9 @@ class UnreadableFile(InputError):
         self.source = source
         self.reason = reason
         super().__init__(f"{source}: {reason}")
+
+
+class NumericalDampingWarning(UserWarning):
+    """An engine cannot represent a joint's damping at its step: its integrator's own numerical
+    damping (about omega h) exceeds what it can compensate (docs/engines.md). The trial runs,
+    over-damped; a smaller step removes the warning."""
