@@ -178,3 +178,31 @@ def test_bench_fitness_bad_set_is_one_line(tmp_path) -> None:
     assert "bad.json: $.gene_names" in result.output
     result = runner.invoke(app, [*args, "--set", "nosuch", "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "nosuch" in result.output
+
+
+def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
+    """The committed truth of the caterpillar's random set, cut to 2 rows: asking for 3 genomes
+    computes only the third, which reproduces the committed row to the bit; asking for 1 then
+    reads the cache and leaves its 3 rows."""
+    from morpho.bench import fitness as F
+
+    data = tmp_path / "data"
+    (data / "sets").mkdir(parents=True)
+    (data / "truth").mkdir()
+    name = "caterpillar-random"
+    (data / "sets" / f"{name}.json").write_bytes((F.DATA / "sets" / f"{name}.json").read_bytes())
+    committed = (F.DATA / "truth" / f"{name}.csv").read_text().splitlines()
+    (data / "truth" / f"{name}.csv").write_text("\n".join(committed[:3]) + "\n")
+    gset = F.load_set(data / "sets" / f"{name}.json")
+    rows = F.truth([gset.head(3)], data, workers=1)[name]
+    with (data / "truth" / f"{name}.csv").open() as f:
+        cached = list(csv.DictReader(f))
+    with (F.DATA / "truth" / f"{name}.csv").open() as f:
+        expected = list(csv.DictReader(f))[:3]
+    strip = ("cpu_s_h480", "cpu_s_h1920", "cpu_s_h7680")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in cached] == [
+        {k: v for k, v in r.items() if k not in strip} for r in expected
+    ]
+    assert [r["index"] for r in rows] == [0, 1, 2]
+    assert len(F.truth([gset.head(1)], data, workers=1)[name]) == 1
+    assert (data / "truth" / f"{name}.csv").read_text().count("\n") == 4

@@ -11,7 +11,7 @@ Ground truth: the reference engine (RK4, float64) at internal steps h = `TRUTH_S
 agrees with the fitness at 1/1920 s within `AGREE` (1e-3); otherwise the genome is *chaotic*:
 counted and reported apart, never silently dropped (those whose 1/480 and 1/1920 s values
 agree while the finest pair does not are counted too, `n_chaotic_coarse_only`). Truth is cached
-as CSV (`truth/<set>.csv`, with a `chaotic` column and the set's fingerprint) and recomputed
+as CSV (`truth/<set>.csv`, with a `chaotic` column and each genome's fingerprint) and recomputed
 only on request.
 
 Settings swept (`settings`): Box2D 2.3 step x velocity/position iterations, Box2D 3.1 step x
@@ -112,6 +112,12 @@ class GenomeSet:
         names and the genomes' float64 bytes."""
         h = hashlib.sha256(json.dumps([self.morphology, self.experiment, self.gene_names]).encode())
         h.update(np.ascontiguousarray(self.genomes, dtype=float).tobytes())
+        return h.hexdigest()[:12]
+
+    def genome_fingerprint(self, i: int) -> str:
+        """12 hex digits of SHA-256 over what determines genome i's truth (as `fingerprint`)."""
+        h = hashlib.sha256(json.dumps([self.morphology, self.experiment, self.gene_names]).encode())
+        h.update(np.ascontiguousarray(self.genomes[i], dtype=float).tobytes())
         return h.hexdigest()[:12]
 
     def head(self, n: int | None) -> GenomeSet:
@@ -440,20 +446,24 @@ def truth_path(data: Path, gset: GenomeSet) -> Path:
     return data / "truth" / f"{gset.name}.csv"
 
 
-def _read_truth(path: Path, gset: GenomeSet) -> list[dict] | None:
-    """The cached truth rows of `gset` (None if absent or for other genomes)."""
+def _read_truth(path: Path, gset: GenomeSet) -> tuple[list[dict], list[dict]]:
+    """The cached truth rows of `gset`'s genomes from the first on, as long as each row is of
+    the genome at its index (the truth rule applied anew), and the cached rows beyond the
+    set's genomes, as they are (([], []) if there is no cache)."""
     import csv
 
     if not path.is_file():
-        return None
+        return [], []
     with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    if len(rows) < len(gset.genomes) or any(r["set_fingerprint"] != gset.fingerprint for r in rows):
-        return None
-    out = [_typed(r) for r in rows[: len(gset.genomes)]]
-    for row in out:  # the rule lives here, not in the cache
+        rows = [_typed(r) for r in csv.DictReader(f)]
+    n = len(gset.genomes)
+    out: list[dict] = []
+    for i, row in enumerate(rows[:n]):
+        if row.get("genome_fingerprint") != gset.genome_fingerprint(i):
+            return out, []  # a cache of other genomes from here on
         row.update(_classified([row[_truth_columns(h)[0]] for h in TRUTH_STEPS]))
-    return out
+        out.append(row)
+    return out, rows[n:]
 
 
 def _classified(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -> dict[str, Any]:
@@ -469,7 +479,7 @@ def _classified(values: Sequence[float], steps: Sequence[float] = TRUTH_STEPS) -
 def _typed(row: dict[str, str]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for k, v in row.items():
-        if k in ("set", "set_fingerprint", "blowup"):
+        if k in ("set", "genome_fingerprint", "blowup"):
             out[k] = v
         elif k in ("index",):
             out[k] = int(v)
@@ -490,39 +500,53 @@ def truth(
     steps: Sequence[float] = TRUTH_STEPS,
 ) -> dict[str, list[dict]]:
     """Per set, one row per genome: the fitness and CPU time at every truth step, `truth`,
-    `truth_step` and `chaotic`. Read from data/truth/<set>.csv when it holds these genomes
-    (unless `recompute`); computed and written there otherwise (`data` None: never cached)."""
+    `truth_step`, `chaotic` and `coarse_only`. Read from data/truth/<set>.csv for the genomes
+    it holds (each row checked against its genome's fingerprint) unless `recompute`; the others
+    are computed and added there (`data` None: never cached; a cache never loses rows)."""
     out: dict[str, list[dict]] = {}
-    todo = []
+    cached: dict[str, list[dict]] = {}
+    todo: list[tuple[GenomeSet, int]] = []  # (set, index of its first genome to compute)
     for gset in sets:
-        cached = None if (recompute or data is None) else _read_truth(truth_path(data, gset), gset)
-        if cached is not None:
-            out[gset.name] = cached
-        else:
-            todo.append(gset)
+        rows, beyond = ([], []) if data is None else _read_truth(truth_path(data, gset), gset)
+        cached[gset.name] = beyond if len(rows) == len(gset.genomes) else []
+        start = 0 if recompute else len(rows)
+        if start < len(gset.genomes):
+            todo.append((gset, start))
+        out[gset.name] = rows
     configs = [reference_config(h) for h in steps]
+    missing = [replace(s, genomes=s.genomes[start:]) for s, start in todo]
     scored = _score_all(
-        [(s, c) for s in todo for c in configs], trial_time, workers, progress, "truth"
+        [(s, c) for s in missing for c in configs], trial_time, workers, progress, "truth"
     )
-    for gset in todo:
+    for (gset, start), part in zip(todo, missing, strict=True):
         rows = []
-        for i in range(len(gset.genomes)):
-            values = [float(scored[(gset.name, c.label)]["fitness"][i]) for c in configs]
-            row: dict[str, Any] = {"set": gset.name, "index": i}
+        for j in range(len(part.genomes)):
+            values = [float(scored[(gset.name, c.label)]["fitness"][j]) for c in configs]
+            row: dict[str, Any] = {"set": gset.name, "index": start + j}
             for h, c, v in zip(steps, configs, values, strict=True):
                 f_col, cpu_col = _truth_columns(h)
                 row[f_col] = v
-                row[cpu_col] = float(scored[(gset.name, c.label)]["cpu"][i])
+                row[cpu_col] = float(scored[(gset.name, c.label)]["cpu"][j])
             row.update(
                 **_classified(values, steps),
-                blowup=scored[(gset.name, configs[-1].label)]["blowup"][i],
-                set_fingerprint=gset.fingerprint,
+                blowup=scored[(gset.name, configs[-1].label)]["blowup"][j],
+                genome_fingerprint=gset.genome_fingerprint(start + j),
             )
             rows.append(row)
-        out[gset.name] = rows
-        if data is not None:
-            write_csv(truth_path(data, gset), rows)
+        out[gset.name] = out[gset.name][:start] + rows
+        if data is not None:  # rows cached beyond the set's genomes are kept
+            kept = out[gset.name] + cached[gset.name]
+            write_csv(truth_path(data, gset), [_truth_row(r) for r in kept])
     return out
+
+
+def _truth_row(row: dict[str, Any]) -> dict[str, Any]:
+    """A truth row in the cache's column order."""
+    keys = ["set", "index"]
+    for h in TRUTH_STEPS:
+        keys += _truth_columns(h)
+    keys += ["truth", "truth_step", "chaotic", "coarse_only", "blowup", "genome_fingerprint"]
+    return {k: row[k] for k in keys}
 
 
 # --- the sweep -----------------------------------------------------------------------------
