@@ -10,7 +10,8 @@ worker leaks nothing. The previous release (v0.1, commit `PREVIOUS_RELEASE`) is 
 git into a temporary folder and run the same way, with that folder first on PYTHONPATH; every
 repeat runs every code path and worker count once, in turn, so that the machine's changing
 load hits all of them alike. Parallel efficiency = wall(1 worker) / (W x wall(W workers)), W =
-all cores, from the medians.
+all cores, from the medians; CPU efficiency = cpu(1) / cpu(W), the part of it that does not
+depend on other jobs sharing the cores (the pool's own cost).
 """
 
 from __future__ import annotations
@@ -213,6 +214,12 @@ def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict
             )
             for w in worker_counts
         }
+        cpus = {
+            w: statistics.median(
+                r["cpu_s"] for r in rows if r["code"] == code and r["workers"] == w
+            )
+            for w in worker_counts
+        }
         top = worker_counts[-1]
         efficiency = walls[1] / (top * walls[top]) if top > 1 else 1.0
         for w in worker_counts:
@@ -231,6 +238,9 @@ def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict
                         statistics.median(r["trials_per_s"] for r in mine), 1
                     ),
                     "parallel_efficiency": round(efficiency, 3) if w == top else "",
+                    # the work the pool adds: cpu(1) / cpu(W); the wall efficiency reaches it
+                    # only on otherwise idle cores
+                    "cpu_efficiency": round(cpus[1] / cpus[top], 3) if w == top else "",
                     "peak_rss_per_worker_MiB_max": max(r["peak_rss_per_worker_MiB"] for r in mine),
                     "rss_growth_per_worker_MiB_max": max(
                         r["rss_growth_per_worker_MiB"] for r in mine
