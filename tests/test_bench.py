@@ -4,6 +4,7 @@ columns and PNGs, no timing assertions) and the skipping that the speed benchmar
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 import os
 
@@ -58,8 +59,14 @@ PNGS = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("command", ["accuracy", "speed", "stability"])
-def test_bench_quick_writes_csv_and_png(command, tmp_path) -> None:
-    result = runner.invoke(app, ["bench", command, "--quick", "--quiet", "--out", str(tmp_path)])
+def test_bench_quick_writes_csv_and_png(command, tmp_path, monkeypatch) -> None:
+    if command == "stability":  # without --out: a new runs/bench-... folder, never the committed
+        monkeypatch.chdir(tmp_path)
+        result = runner.invoke(app, ["bench", command, "--quick", "-q"])
+        assert result.exit_code == 0, result.output
+        (tmp_path,) = (tmp_path / "runs").glob("bench-stability-*")
+    else:
+        result = runner.invoke(app, ["bench", command, "--quick", "-q", "-o", str(tmp_path)])
     assert result.exit_code == 0, result.output
     for name, columns in EXPECTED[command].items():
         with (tmp_path / name).open() as f:
@@ -116,13 +123,15 @@ def test_pymunk_trial_is_finite_and_deterministic() -> None:
     assert (a.trajectory == b.trajectory).all()
 
 
-def test_fitness_truth_is_the_finest_agreeing_pair() -> None:
-    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify
+def test_fitness_truth_needs_the_finest_pair_to_agree() -> None:
+    from morpho.bench.fitness import AGREE, TRUTH_STEPS, classify, coarse_only
 
     assert classify([0.5, 0.6, 0.6 + AGREE / 2]) == (0.6 + AGREE / 2, TRUTH_STEPS[2])
-    assert classify([0.5, 0.5 + AGREE / 2, 0.7]) == (0.5 + AGREE / 2, TRUTH_STEPS[1])
-    value, step = classify([0.5, 0.6, 0.7])
-    assert math.isnan(value) and math.isnan(step)  # chaotic
+    for values in ([0.5, 0.5 + AGREE / 2, 0.7], [0.5, 0.6, 0.7]):
+        value, step = classify(values)
+        assert math.isnan(value) and math.isnan(step)  # chaotic
+    assert coarse_only([0.5, 0.5 + AGREE / 2, 0.7])
+    assert not coarse_only([0.5, 0.6, 0.7]) and not coarse_only([0.5, 0.6, 0.6])
 
 
 @pytest.mark.slow
@@ -131,16 +140,20 @@ def test_bench_fitness_quick_measures_gaps_against_the_truth(tmp_path) -> None:
     the reference at the truth step is the truth, chaotic genomes are counted and left out of
     the statistics, and a finer Box2D 3.1 step shrinks the median gap (measured: 0.0073 at
     1/60 s, 0.0031 at 1/240 s)."""
-    result = runner.invoke(app, ["bench", "fitness", "--quick", "--quiet", "--out", str(tmp_path)])
+    args = ["--quick", "--quiet", "--out", str(tmp_path), "--cache", str(tmp_path / "cache")]
+    result = runner.invoke(app, ["bench", "fitness", *args])
     assert result.exit_code == 0, result.output
     with (tmp_path / "fitness.csv").open() as f:
         table = {(r["set"], r["setting"]): r for r in csv.DictReader(f)}
-    with (tmp_path / "fitness_genomes.csv").open() as f:
+    with gzip.open(tmp_path / "fitness_genomes.csv.gz", "rt") as f:
         genomes = list(csv.DictReader(f))
-    assert (tmp_path / "fitness.png").stat().st_size > 0
+    assert (tmp_path / "fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    with (tmp_path / "fitness_default.csv").open() as f:
+        choice = {r["set"]: r for r in csv.DictReader(f)}
+    assert set(choice) == {"all"} and choice["all"]["rule"]
     finest = [g for g in genomes if g["setting"] == "reference h=1/7680"]
-    at_truth_step = [g for g in finest if g["truth_step"] and float(g["truth_step"]) == 1 / 7680]
-    assert at_truth_step and all(float(g["gap"]) == 0.0 for g in at_truth_step)
+    converged = [g for g in finest if g["chaotic"] == "False"]
+    assert converged and all(float(g["gap"]) == 0.0 for g in converged)
     chaotic = {(g["set"], g["index"]) for g in finest if g["chaotic"] == "True"}
     for name in ("quadruped-exp3-random", "caterpillar-random", "all"):
         row = table[(name, "box2d3 2 sub @ 1/120")]
