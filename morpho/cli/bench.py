@@ -206,7 +206,7 @@ def fitness(
             typer.echo(f"wrote {path}")
         return
     if out is None:
-        out = Path("runs") / f"bench-fitness-{datetime.now():%Y%m%d}"
+        out = default_out("fitness")
     options = given(sets=sets or None, limit=limit)
     _run(
         fitness_bench.run,
@@ -247,6 +247,8 @@ def experiment(
 
     Example: morpho bench experiment --quick
     """
+    if out is None:
+        out = default_out("experiment")
     _run(
         experiment_bench.run,
         out,
