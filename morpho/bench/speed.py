@@ -278,6 +278,7 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
                 "same_fitness": f_skip == f_full,
                 "same_expected": same_expected,
                 "load_1min": round(load_average(), 2),
+                "decision": "kept (in place)",
             }
         )
     return rows
