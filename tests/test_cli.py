@@ -459,3 +459,13 @@ def test_show_genome_draws_the_genome(tmp_path):
         pictures["none"].size != pictures["low"].size
         or ImageChops.difference(pictures["none"], pictures["low"]).getbbox() is not None
     )
+
+
+def test_show_genome_takes_the_name_as_plain_text(tmp_path):
+    from morpho.genome import Parameters
+    from morpho.render.pictures import show_genome
+
+    data = json.loads(_quadruped_text())
+    robot = morpho.morphology.from_data({**data, "name": "$\\sqrt{$" * 3})  # bad mathtext
+    show_genome(robot, Parameters.of(robot), tmp_path / "g.png")
+    assert (tmp_path / "g.png").read_bytes()[:4] == b"\x89PNG"

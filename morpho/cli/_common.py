@@ -256,7 +256,9 @@ SchedulerOpt = Annotated[
     str | None,
     typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
 ]
-QuietOpt = Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")]
+QuietOpt = Annotated[
+    bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")
+]
 #: The fitness-gap tolerance of the reference cross-check, under one name everywhere.
 GapToleranceOpt = Annotated[
     float | None,

@@ -308,6 +308,7 @@ def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
     fig.suptitle(
         f"{morphology.name}: k {params.k:.4g} N/m, T {params.T:.4g} s, A {params.A:.3g}",
         fontsize=11,
+        parse_math=False,  # a name is plain text, never mathtext
     )
     fig.tight_layout()
     save_figure(fig, path)
