@@ -296,15 +296,34 @@ def test_help_keeps_units_and_shows_defaults_one_way():
     assert runner.invoke(app, ["-V"]).output == f"morpho {morpho.__version__}\n"
 
 
+def invoke(*args, cwd=None, check=False) -> subprocess.CompletedProcess:
+    """The CLI run in this process by typer's CliRunner (for the quick commands), as a
+    CompletedProcess so that `assert_clean_error` reads it like a real process."""
+    import contextlib
+
+    from typer.testing import CliRunner
+
+    from morpho.cli import app
+
+    with contextlib.chdir(cwd or os.getcwd()):
+        result = CliRunner().invoke(app, list(map(str, args)))
+    proc = subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
 def test_old_tolerance_name_still_works_with_a_warning():
-    proc = morpho_cli("crosscheck", "quadruped", "--analytic", "--tolerance", "0.2", "--json")
+    proc = invoke("crosscheck", "quadruped", "--analytic", "--tolerance", "0.2", "--json")
     assert "warning: --tolerance is deprecated; use --gap-tolerance" in proc.stderr
     assert proc.returncode in (0, 1) and json.loads(proc.stdout)
 
 
 def test_engine_and_format_are_choices():
-    assert_clean_error(morpho_cli("render", "quadruped", "--format", "avi"), "'avi' is not one of")
-    assert_clean_error(morpho_cli("simulate", "quadruped", "-e", "5"), "'5' is not one of")
+    assert_clean_error(invoke("render", "quadruped", "--format", "avi"), "'avi' is not one of")
+    assert_clean_error(invoke("simulate", "quadruped", "-e", "5"), "'5' is not one of")
 
 
 def _quadruped_text() -> str:
@@ -344,9 +363,9 @@ def test_validate_refuses_coerced_types_where_the_schema_does(tmp_path, old, new
     assert text != _quadruped_text()
     f = tmp_path / "robot.json"
     f.write_text(text)
-    proc = morpho_cli("validate", f)
+    proc = invoke("validate", f)
     assert_clean_error(proc, f"{f}: {needle}")
-    schema = json.loads(morpho_cli("schema", check=True).stdout)
+    schema = json.loads(invoke("schema", check=True).stdout)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(json.loads(text), schema)
 
@@ -356,7 +375,7 @@ def test_validate_points_at_the_line_and_suggests_the_key(tmp_path):
     text = text.replace('{"a": 1, "b": 6, "phase": 0.0', '{"a": 1, "b": 6, "phase": 90.0')
     f = tmp_path / "robot.json"
     f.write_text(text)
-    proc = morpho_cli("validate", f)
+    proc = invoke("validate", f)
     assert_clean_error(proc)
     lines = proc.stderr.splitlines()
     typo_line = next(n for n, t in enumerate(text.splitlines(), 1) if "positon" in t)
@@ -371,35 +390,35 @@ def test_validate_points_at_the_line_and_suggests_the_key(tmp_path):
 def test_trailing_comma_is_named(tmp_path):
     f = tmp_path / "robot.json"
     f.write_text(_quadruped_text().replace('"radius": 0.05}\n  ],', '"radius": 0.05},\n  ],', 1))
-    proc = morpho_cli("validate", f)
+    proc = invoke("validate", f)
     assert_clean_error(proc, "invalid JSON: a trailing comma before ']' (line 15, column")
 
 
 def test_new_writes_an_editable_compact_copy(tmp_path):
     f = tmp_path / "mine.json"
-    proc = morpho_cli("new", "quadruped", f, check=True)
+    proc = invoke("new", "quadruped", f, check=True)
     assert str(f) in proc.stdout
     text = f.read_text()
     data = json.loads(text)
     assert data["$schema"] == morpho.morphology.SCHEMA_ID and data["name"] == "mine"
     assert len(text.splitlines()) < 80  # one mass, spring or muscle per line
     assert '{"id": 1, "position": [0.55, 0.05], "mass": 0.1, "radius": 0.05}' in text
-    assert morpho_cli("validate", f).returncode == 0
-    assert_clean_error(morpho_cli("new", "quadruped", f), "exists; add --force")
-    assert morpho_cli("new", "quadruped", f, "--force").returncode == 0
-    assert_clean_error(morpho_cli("new", "hexapod", tmp_path / "h.json"), "not a bundled robot")
+    assert invoke("validate", f).returncode == 0
+    assert_clean_error(invoke("new", "quadruped", f), "exists; add --force")
+    assert invoke("new", "quadruped", f, "--force").returncode == 0
+    assert_clean_error(invoke("new", "hexapod", tmp_path / "h.json"), "not a bundled robot")
 
 
 def test_a_path_with_a_folder_is_never_the_bundled_robot(tmp_path):
-    proc = morpho_cli("validate", "robot/quadruped.json", cwd=tmp_path)
+    proc = invoke("validate", "robot/quadruped.json", cwd=tmp_path)
     assert_clean_error(proc, "robot/quadruped.json: no such file (the bundled one is plain")
-    assert morpho_cli("validate", "quadruped.json", cwd=tmp_path).returncode == 0
+    assert invoke("validate", "quadruped.json", cwd=tmp_path).returncode == 0
 
 
 def test_schema_is_shipped_with_an_id():
     shipped = morpho.bundled.resolve("quadruped").parents[1] / "morphology.schema.json"
     assert json.loads(shipped.read_text()) == morpho.morphology.schema()
-    assert json.loads(morpho_cli("schema", check=True).stdout)["$id"] == "urn:morpho:morphology-1"
+    assert json.loads(invoke("schema", check=True).stdout)["$id"] == "urn:morpho:morphology-1"
 
 
 def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
@@ -411,7 +430,7 @@ def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
     robot.write_text(json.dumps(eleven))
     best = json.loads((run_dir / "best.json").read_text())
     assert best["parameters"]["robot"] == morpho.genome.body_fingerprint(morpho.load("quadruped"))
-    proc = morpho_cli("simulate", robot, "-e", "3", "--genome", run_dir / "best.json")
+    proc = invoke("simulate", robot, "-e", "3", "--genome", run_dir / "best.json")
     assert_clean_error(
         proc,
         "a genome of robot 'quadruped' (10 masses, 14 springs, 8 muscles), not of 'eleven' "
@@ -421,14 +440,14 @@ def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
     del best["parameters"]["robot"]
     old = tmp_path / "old.json"
     old.write_text(json.dumps(best))
-    assert_clean_error(morpho_cli("simulate", robot, "--genome", old), "a genome of robot")
+    assert_clean_error(invoke("simulate", robot, "--genome", old), "a genome of robot")
     out = tmp_path / "g.png"
-    morpho_cli("show", "quadruped", "-e", "3", "--genome", old, "-o", out, check=True)
+    invoke("show", "quadruped", "-e", "3", "--genome", old, "-o", out, check=True)
     assert out.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_list_keeps_whole_words():
-    listing = morpho_cli("list", check=True).stdout
+    listing = invoke("list", check=True).stdout
     assert "The quadruped of Fig. 2" in listing
 
 
