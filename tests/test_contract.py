@@ -172,8 +172,13 @@ def test_a_missing_binding_is_engine_unavailable_with_the_install_command(ghost)
         morpho.run_trial(morpho.load("quadruped"), None, TrialSettings(engine=ghost))
 
 
-def test_the_cli_says_how_to_install_a_missing_engine(ghost):
-    result = CliRunner().invoke(app, ["simulate", "quadruped", "--engine", ghost])
+def test_the_cli_says_how_to_install_a_missing_engine(monkeypatch):
+    # --engine is a choice among the engines registered at import, so the ghost binding takes
+    # the place of a registered one.
+    monkeypatch.setitem(
+        ENGINES, "pymunk", Registration("ghost_binding_for_tests", "pip install ghost-binding")
+    )
+    result = CliRunner().invoke(app, ["simulate", "quadruped", "--engine", "pymunk"])
     assert result.exit_code == 2, result.output
     assert "pip install ghost-binding" in result.stderr
     assert "engine_error" not in result.output and "Traceback" not in result.output
