@@ -10,7 +10,6 @@ than a fifth of the run (`_PlotPacer`), so a running evolution can be watched in
 from __future__ import annotations
 
 import json
-import shutil
 import signal
 import sys
 import time
@@ -172,7 +171,7 @@ def evolve(
     gap_tolerance: GapToleranceOpt = None,
     render: Annotated[
         bool,
-        typer.Option(help="Also render the champion: champion.gif, champion.html (and .mp4)."),
+        typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4."),
     ] = False,
     quiet: QuietOpt = False,
     log_every: Annotated[
@@ -282,7 +281,7 @@ def evolve(
     write_run(result, out, info)
     formats: tuple[str, ...] = ("strip",)
     if render:
-        formats += ("gif", "html") + (("mp4",) if shutil.which("ffmpeg") else ())
+        formats += ("gif", "html", "mp4")
     render_run(out, formats)
     last = result.history[-1]
     typer.echo(
