@@ -17,7 +17,7 @@ __all__ = ["register"]
 def watch(
     run: Annotated[Path, typer.Argument(help="The run folder (`morpho evolve --out RUN`).")],
     port: Annotated[
-        int, typer.Option(min=0, max=65535, help="Port on 127.0.0.1 (default 0: a free one).")
+        int, typer.Option(min=0, max=65535, help="Port on 127.0.0.1 (0: a free one).")
     ] = 0,
     open_browser: Annotated[
         bool, typer.Option("--open", help="Open the page in the default web browser.")
