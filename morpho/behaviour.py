@@ -45,6 +45,7 @@ __all__ = [
     "champion_behaviour",
     "Thresholds",
     "classify",
+    "contacts",
     "describe",
     "feet",
     "run_gait",
@@ -102,6 +103,14 @@ def feet(scene: Scene) -> np.ndarray:
     return np.flatnonzero(gap <= gap.min() + CONTACT_GAP)
 
 
+def contacts(scene: Scene, traj: np.ndarray) -> np.ndarray:
+    """Floor contact of every mass at every sample, (n, n_masses) bool: gap y - r at most
+    `CONTACT_GAP` (all False without a floor)."""
+    if not scene.floor:
+        return np.zeros(traj.shape[:2], dtype=bool)
+    return (traj[..., 1] - scene.radii) <= CONTACT_GAP
+
+
 def _pitch(p0: np.ndarray, traj: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Best-fit rotation [rad] of each pose (n, m, 2) relative to p0 (m, 2), weights w (m,)."""
     a = p0 - w @ p0
@@ -130,11 +139,7 @@ def describe(robot: Scene | Morphology, trial: TrialResult) -> Descriptors:
     goal = scene.goal
     heading = 1.0 if (goal.x_min + goal.x_max) / 2 >= com[0, 0] else -1.0
 
-    touching = (
-        (traj[..., 1] - scene.radii) <= CONTACT_GAP
-        if scene.floor
-        else np.zeros(traj.shape[:2], dtype=bool)
-    )
+    touching = contacts(scene, traj)
     foot = feet(scene)
     body = np.setdiff1d(np.arange(scene.n_masses), foot)
     foot_x = scene.positions[foot, 0] * heading

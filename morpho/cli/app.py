@@ -12,7 +12,7 @@ from typing import Annotated
 import typer
 
 from .. import __version__
-from . import bench, crosscheck, evolve, files, render, reproduce, soda, watch
+from . import bench, compare, crosscheck, evolve, files, render, reproduce, soda, watch
 
 __all__ = ["app", "main"]
 
@@ -35,7 +35,7 @@ def _root(
 
 
 #: The command groups, in the order `morpho --help` lists them.
-for module in (evolve, files, render, watch, reproduce, crosscheck, soda, bench):
+for module in (evolve, files, render, watch, compare, reproduce, crosscheck, soda, bench):
     module.register(app)
 
 

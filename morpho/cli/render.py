@@ -107,8 +107,9 @@ def render(
         typer.Option(
             "--format",
             "-f",
-            help="gif, mp4, html (player) or strip (film-strip PNG); "
-            "default: from --out's suffix, or every format when --out is not given.",
+            help="gif, mp4, html (player), strip (film-strip PNG) or gait (footfall diagram and "
+            "centre-of-mass curves, PNG); default: from --out's suffix (.png: strip), or every "
+            "format when --out is not given.",
         ),
     ] = None,
     speed: Annotated[
@@ -125,9 +126,9 @@ def render(
     """Render a trial: animated GIF and MP4, film strip, HTML player.
 
     A run folder renders its champion into the folder (champion.gif, champion_strip.png,
-    champion.html, champion.mp4), with the run's engine, time step and trial time. A genome
-    from a run (--genome RUN/best.json) is replayed with that run's settings too; --engine,
-    --dt and --trial-time change them, with a warning.
+    champion.html, champion.mp4, champion_gait.png), with the run's engine, time step and
+    trial time. A genome from a run (--genome RUN/best.json) is replayed with that run's
+    settings too; --engine, --dt and --trial-time change them, with a warning.
 
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
@@ -159,7 +160,8 @@ def render(
         replay = rendering.Replay.run(robot, params, scoring=scoring)
         stem = Path(target).name.removesuffix(".json")
         paths = {
-            f: out or Path(f"{stem}{'_strip' if f == 'strip' else ''}{formats[f]}") for f in chosen
+            f: out or Path(f"{stem}{'_' + f if f in ('strip', 'gait') else ''}{formats[f]}")
+            for f in chosen
         }
     with _progress(quiet) as progress:
         for f, path in paths.items():

@@ -3,7 +3,8 @@ offline HTML player, and `render_run`, which renders a run folder's champion.
 
 Modules: `replay` (a recorded trial with what every renderer needs, the run-folder reader and
 the world-to-pixel `View`), `pictures` (matplotlib drawings; the colour conventions),
-`video` (GIF and MP4 frames with pillow) and `player` (the HTML page). matplotlib and pillow are
+`video` (GIF and MP4 frames with pillow), `player` (the HTML page) and `gait` (footfall
+diagram and centre-of-mass curves). matplotlib and pillow are
 imported only when something is drawn.
 """
 
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from .. import behaviour
 from ..errors import SettingsError
-from . import pictures, player, video
+from . import gait, pictures, player, video
 from .replay import Replay, View, load_run, run_trial_settings
 
 __all__ = [
@@ -28,14 +29,16 @@ __all__ = [
     "run_trial_settings",
 ]
 
-#: Output formats of `render`, with their file suffix.
-FORMATS = {"gif": ".gif", "mp4": ".mp4", "html": ".html", "strip": ".png"}
+#: Output formats of `render`, with their file suffix ("gait" before "strip": an output file
+#: named *.png is a film strip unless the format is given).
+FORMATS = {"gif": ".gif", "mp4": ".mp4", "html": ".html", "gait": ".png", "strip": ".png"}
 #: The file `render_run` writes for each format.
 RUN_FILES = {
     "gif": "champion.gif",
     "mp4": "champion.mp4",
     "html": "champion.html",
     "strip": "champion_strip.png",
+    "gait": "champion_gait.png",
 }
 
 
@@ -68,6 +71,8 @@ def render(
         )
     elif fmt == "html":
         player.write(replay, path, reference=reference)
+    elif fmt == "gait":
+        gait.gait_picture(replay.morphology, replay.trial, path, replay.title)
     else:
         raise SettingsError(f"format: unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
     return path
@@ -75,7 +80,7 @@ def render(
 
 def render_run(
     run_dir: Path,
-    formats: tuple[str, ...] = ("gif", "strip", "html", "mp4"),
+    formats: tuple[str, ...] = ("gif", "strip", "html", "mp4", "gait"),
     *,
     speed: float | None = None,
     progress: Callable[[str, int, int], None] | None = None,
