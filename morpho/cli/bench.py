@@ -1,16 +1,18 @@
 """`morpho bench accuracy|speed|stability|fitness`: the benchmarks of `morpho.bench` as commands.
 
-Each writes its CSV files and PNG plots into `--out` (default benchmarks/results/); `--quick`
-runs a small smoke version in seconds. Figures depend on the machine and its load: each CSV
-row carries the 1-minute load average at the time it was measured. The help texts quote the
-benchmarks' own keyword defaults (read from their signatures).
+Each writes its CSV files and PNG plots into `--out` (default: a new runs/bench-NAME-DATE/, so
+that a run never overwrites the committed results; regenerate those on purpose with
+`--out benchmarks/results`); `--quick` runs a small smoke version in seconds. Figures depend
+on the machine and its load: each CSV row carries the 1-minute load average at the time it was
+measured. The help texts quote the benchmarks' own keyword defaults (read from their
+signatures).
 """
 
 from __future__ import annotations
 
-import datetime
 import inspect
 from collections.abc import Callable
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,7 +22,16 @@ from ..bench import accuracy as accuracy_bench
 from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
-from ._common import engine_name, given, guard, prepare_out_folder, progress_bar
+from ._common import (
+    EngineOpt,
+    QuietOpt,
+    default_text,
+    engine_name,
+    given,
+    guard,
+    prepare_out_folder,
+    progress_bar,
+)
 
 __all__ = ["register"]
 
@@ -29,10 +40,21 @@ bench_app = typer.Typer(
     no_args_is_help=True,
 )
 
-OutOpt = Annotated[Path, typer.Option(help="Folder for the CSV and PNG files.")]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        "-o",
+        help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
+        + default_text("runs/bench-NAME-YYYYmmdd-HHMMSS"),
+    ),
+]
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
-QuietOpt = Annotated[bool, typer.Option(help="No progress display.")]
-DEFAULT_OUT = Path("benchmarks/results")
+
+
+def default_out(name: str) -> Path:
+    """A new folder for a benchmark's results: runs/bench-NAME-DATE."""
+    return Path("runs") / f"bench-{name}-{datetime.now():%Y%m%d-%H%M%S}"
 
 
 def _default(job: Callable[..., Any], name: str) -> Any:
@@ -40,8 +62,9 @@ def _default(job: Callable[..., Any], name: str) -> Any:
     return inspect.signature(job).parameters[name].default
 
 
-def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw: Any) -> None:
+def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
     """Run a benchmark with a progress bar and list the files it wrote."""
+    out = out or default_out(job.__module__.rsplit(".", 1)[-1])
     prepare_out_folder(out)
     if quiet:
         paths = job(out, progress=None, **kw)
@@ -60,13 +83,14 @@ def _run(job: Callable[..., list[Path]], out: Path, quiet: bool, **kw: Any) -> N
 @bench_app.command()
 @guard
 def accuracy(
-    out: OutOpt = DEFAULT_OUT,
+    out: OutOpt = None,
     quick: QuickOpt = False,
     repeats: Annotated[
         int | None,
         typer.Option(
             min=1,
-            help=f"Timing repeats (median; default {_default(accuracy_bench.run, 'repeats')}).",
+            help="Timing repeats (median).  "
+            + default_text(_default(accuracy_bench.run, "repeats")),
         ),
     ] = None,
     quiet: QuietOpt = False,
@@ -75,7 +99,7 @@ def accuracy(
 
     Writes accuracy.csv, accuracy.png (RMS position error) and accuracy_fitness.png.
 
-    Example: morpho bench accuracy --quick --out /tmp/bench
+    Example: morpho bench accuracy --quick
     """
     _run(accuracy_bench.run, out, quiet, quick=quick, **given(repeats=repeats))
 
@@ -83,18 +107,18 @@ def accuracy(
 @bench_app.command()
 @guard
 def speed(
-    out: OutOpt = DEFAULT_OUT,
+    out: OutOpt = None,
     quick: QuickOpt = False,
     exp3_generations: Annotated[
         int | None,
         typer.Option(
             min=0,
             help="Generations of paper experiment 3 to time (0 = skip, 100 = the full run, "
-            "minutes); fewer are extrapolated to 100 (default "
-            f"{_default(speed_bench.run, 'exp3_generations')}).",
+            "minutes); fewer are extrapolated to 100.  "
+            + default_text(_default(speed_bench.run, "exp3_generations")),
         ),
     ] = None,
-    engine: Annotated[str | None, typer.Option(help="Engine for the GA figures.")] = None,
+    engine: EngineOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
@@ -110,12 +134,12 @@ def speed(
 
 @bench_app.command()
 @guard
-def stability(out: OutOpt = DEFAULT_OUT, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
+def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
     """Stability sweeps (k, step, R*A, T, mass ratio, Table 2 samples) per engine.
 
     Writes stability.csv, stability_summary.csv, stability_maps.png, stability_sweeps.png.
 
-    Example: morpho bench stability --out /tmp/bench
+    Example: morpho bench stability --quick
     """
     _run(stability_bench.run, out, quiet, quick=quick)
 
@@ -126,14 +150,16 @@ def fitness(
     out: Annotated[
         Path | None,
         typer.Option(
-            help="Folder for the CSV and PNG files (default runs/bench-fitness-YYYYmmdd; "
-            "benchmarks/results to regenerate the committed results)."
+            "--out",
+            "-o",
+            help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
+            + default_text("runs/bench-fitness-YYYYmmdd"),
         ),
     ] = None,
     quick: QuickOpt = False,
     sets: Annotated[
         list[str] | None,
-        typer.Option("--set", help="A genome set by name (repeatable; default: all)."),
+        typer.Option("--set", help="A genome set by name (repeatable).  " + default_text("all")),
     ] = None,
     limit: Annotated[
         int | None, typer.Option(min=1, help="Only the first N genomes of each set.")
@@ -149,6 +175,10 @@ def fitness(
     data: Annotated[
         Path, typer.Option(help="Folder of the genome sets (sets/) and cached truth (truth/).")
     ] = fitness_bench.DATA,
+    cache: Annotated[
+        Path,
+        typer.Option(help="Folder of per-set scores: a stopped run continues from them."),
+    ] = fitness_bench.CACHE,
     make_sets: Annotated[
         bool,
         typer.Option(
@@ -164,8 +194,9 @@ def fitness(
     """Fitness work-precision on the real task: every engine setting against the converged
     reference, over random and evolved genomes (chaotic genomes counted apart).
 
-    Writes fitness.csv (the table), fitness_genomes.csv (every genome and setting) and
-    fitness.png; truth is read from DATA/truth/ (computed and cached there when missing).
+    Writes fitness.csv (the table), fitness_default.csv (issue 11's rule for the default),
+    fitness_genomes.csv.gz (every genome and setting) and fitness.png; truth is read from
+    DATA/truth/ (computed and cached there when missing), per-set scores kept in --cache.
 
     Example: morpho bench fitness --quick --out /tmp/bench
     """
@@ -174,7 +205,7 @@ def fitness(
             typer.echo(f"wrote {path}")
         return
     if out is None:
-        out = Path("runs") / f"bench-fitness-{datetime.date.today():%Y%m%d}"
+        out = Path("runs") / f"bench-fitness-{datetime.now():%Y%m%d}"
     options = given(sets=sets or None, limit=limit)
     _run(
         fitness_bench.run,
@@ -185,6 +216,7 @@ def fitness(
         recompute_truth=recompute_truth,
         workers=workers,
         label=label,
+        cache=cache,
         **options,
     )
 
