@@ -288,7 +288,7 @@ def test_help_keeps_units_and_shows_defaults_one_way():
     ):
         assert needle in evolve, needle
     assert "--gap-tolerance" in helps["crosscheck"] and "--tolerance " not in helps["crosscheck"]
-    assert "-f, --format <gif|mp4|html|strip>" in helps["render"]
+    assert "-f, --format <gif|mp4|html|gait|strip>" in helps["render"]
     for command in ("bench accuracy", "reproduce"):
         assert "-o, --out" in helps[command] and "-q, --quiet" in helps[command], command
     top = " ".join(runner.invoke(app, ["--help"]).output.split())
