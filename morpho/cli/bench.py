@@ -1,4 +1,4 @@
-"""`morpho bench accuracy|speed|stability|fitness`: the benchmarks of `morpho.bench` as commands.
+"""`morpho bench accuracy|speed|stability|fitness|experiment`: the benchmarks as commands.
 
 Each writes its CSV files and PNG plots into `--out` (default: a new runs/bench-NAME-DATE/, so
 that a run never overwrites the committed results; regenerate those on purpose with
@@ -225,23 +225,16 @@ def fitness(
 @bench_app.command()
 @guard
 def experiment(
-    out: Annotated[
-        Path | None,
-        typer.Option(
-            help="Folder for the CSV files (default runs/bench-experiment-YYYYmmdd; "
-            "benchmarks/results to regenerate the committed results)."
-        ),
-    ] = None,
+    out: OutOpt = None,
     quick: QuickOpt = False,
     generations: Annotated[int, typer.Option(min=1, help="Generations (paper: 100).")] = 100,
     population: Annotated[int, typer.Option(min=2, help="Population (paper: 100).")] = 100,
     trial_time: Annotated[
-        float, typer.Option(min=0.01, max=1000.0, help="Trial time [s] (paper: 100).")
+        float,
+        typer.Option(min=0.01, max=1000.0, help="Trial time [s] (paper: 100)."),
     ] = 100.0,
     repeats: Annotated[int, typer.Option(min=1, help="Runs of each code path (medians).")] = 1,
-    engine: Annotated[
-        str | None, typer.Option(help="Engine of this code's runs (default: the default).")
-    ] = None,
+    engine: EngineOpt = None,
     previous: Annotated[
         bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
     ] = True,
@@ -250,9 +243,9 @@ def experiment(
     """Paper experiment 3 end to end on 1 worker and all cores, this code beside v0.1.
 
     Writes experiment.csv (wall and CPU seconds, trials/s, peak and growth of RSS per worker,
-    one row per run) and experiment_summary.csv (medians, parallel efficiency).
+    one row per run) and experiment_summary.csv (medians, parallel and CPU efficiency).
 
-    Example: morpho bench experiment --quick --out /tmp/bench
+    Example: morpho bench experiment --quick
     """
     if out is None:
         out = default_out("experiment")
