@@ -24,6 +24,7 @@ __all__ = [
     "MorphologyError",
     "NumericalDampingWarning",
     "SettingsError",
+    "UnreadableFile",
 ]
 
 
@@ -59,6 +60,16 @@ class DependencyMissing(MorphoError, RuntimeError):
 
 class EngineUnavailable(DependencyMissing):
     """An engine's optional binding is not installed; the message gives the install command."""
+
+
+class UnreadableFile(InputError):
+    """A file morpho cannot read as it must (missing, not a regular file, too large, nested too
+    deeply, not UTF-8, not JSON): `source` names it, `reason` says why (one line)."""
+
+    def __init__(self, source: str, reason: str):
+        self.source = source
+        self.reason = reason
+        super().__init__(f"{source}: {reason}")
 
 
 class NumericalDampingWarning(UserWarning):

@@ -18,8 +18,6 @@ from morpho.engines import Numerics
 from morpho.errors import CheckpointError
 
 V01 = Path(__file__).parent / "data" / "checkpoint_v0.1"  # written by morpho 0.1: see its README.md
-#: The options of the run that wrote it (tests/data/checkpoint_v0.1/README.md).
-ARGS = ["quadruped", "--experiment", "3", "--population", "6", "--trial-time", "5", "--seed", "3"]
 
 
 def cli(*args) -> subprocess.CompletedProcess:
@@ -41,6 +39,8 @@ def test_a_v01_checkpoint_loads():
     assert (settings.seed, settings.ga.population, settings.trial.trial_time) == (3, 6, 5.0)
     assert settings.trial.engine == "box2d3" and settings.crosscheck_every == 1
     assert len(state.checks) >= 1  # the champions' cross-checks came along
+    # Made before the cross-check of every individual: it resumes as it was run.
+    assert (settings.crosscheck, settings.crosscheck_step) == ("champions", 1 / 120)
 
 
 @pytest.mark.slow
@@ -48,7 +48,8 @@ def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path):
     """Resumed to 3 generations it keeps v0.1's two generations as stored and adds the third.
     (It used to equal an uninterrupted run of this morpho byte for byte; since the Box2D
     mappings changed (issue 11: damping compensation, motor-driven muscles) today's morpho
-    scores the same genomes differently from generation 0 on, so the two runs part there.)"""
+    scores the same genomes differently from generation 0 on, so the two runs part there: the
+    comparison with an uninterrupted run of the checkpoint's own settings held until then.)"""
     resumed = tmp_path / "resumed"
     shutil.copytree(V01, resumed)
     stored = json.loads((V01 / "checkpoint.json").read_text())["history"]
@@ -85,7 +86,7 @@ def test_a_field_this_morpho_does_not_know_is_refused():
         (lambda d: d["settings"].update(seed=4), "fingerprint"),
         (lambda d: d["morphology"].update(damping_ratio=0.2), "fingerprint"),
         (lambda d: d.update(format="morpho-checkpoint-0"), "not a morpho checkpoint"),
-        (lambda d: d.pop("population"), "corrupt"),
+        (lambda d: d.pop("population"), r"\$.population: Field required"),
     ],
 )
 def test_tampered_or_corrupt_checkpoints_are_refused(change, message):

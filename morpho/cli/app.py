@@ -12,7 +12,8 @@ from typing import Annotated
 import typer
 
 from .. import __version__
-from . import bench, crosscheck, evolve, files, render, reproduce, soda, watch
+from . import bench, crosscheck, evolve, explore, files, render, reproduce, soda, watch
+from ._common import run_app
 
 __all__ = ["app", "main"]
 
@@ -48,9 +49,10 @@ def _root(
 
 
 #: The command groups, in the order `morpho --help` lists them.
-for module in (evolve, files, render, watch, reproduce, crosscheck, soda, bench):
+for module in (evolve, explore, files, render, watch, reproduce, crosscheck, soda, bench):
     module.register(app)
 
 
-def main() -> None:
-    app()
+def main() -> int:
+    """Run the command line; its exit status (usage errors one line: `_common.run_app`)."""
+    return run_app(app)
