@@ -27,9 +27,10 @@ from morpho.trial import TrialSettings, run_batch, run_scene
 F32 = 1e-6
 
 
-def driven(seed: int = 0, floor: bool = True):
-    """Experiment-3 quadruped with a random genome from the whole gene box."""
-    robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
+def driven(seed: int = 0, floor: bool = True, experiment: int = 3):
+    """Quadruped of `experiment` (3: k fixed; 1: k a gene) with a random genome from the whole
+    gene box."""
+    robot = morpho.apply_experiment(morpho.load("quadruped"), experiment)
     if not floor:
         data = robot.model_dump()
         data["environment"]["floor"]["enabled"] = False
@@ -121,8 +122,10 @@ def test_a_batch_of_two_equals_each_robot_alone(any_engine, floor):
     """Measured on every engine (2 to 100 robots per world, experiments 1-3, 10-30 s): a robot's
     trajectory in a batch is bit-identical to the same robot alone in its own world."""
     scenes = [driven(4, floor), driven(5, floor)]
+    scenes += [driven(4, floor, experiment=1), driven(5, floor, experiment=1)]  # k differs
+    assert scenes[2].stiffness != scenes[3].stiffness
     settings = TrialSettings(engine=any_engine, record=True)
-    batch = run_batch(scenes, 5.0, settings)
+    batch = run_batch(scenes[:2], 5.0, settings) + run_batch(scenes[2:], 5.0, settings)
     for scene, together in zip(scenes, batch, strict=True):
         alone = run_scene(scene, 5.0, settings)
         assert together.summary() == alone.summary()

@@ -145,9 +145,10 @@ class Box2D3World(BatchWorld):
         self._h = numerics.dt / numerics.substeps
         self._batch = b2d.Bodies()
         self._shortest: list[float] = []  # L_min [m] of each driven muscle, as _driven
+        self._stiffness: list[float] = []  # k [N/m] of each driven muscle's robot, as _driven
         self._populate(scenes, velocities)
         self._shortest_row = np.array(self._shortest)
-        self._k = scenes[0].stiffness
+        self._k = np.array(self._stiffness)
 
     def _set_velocity(self, body: Any, vx: float, vy: float) -> None:
         body.linear_velocity = (vx, vy)
@@ -215,6 +216,7 @@ class Box2D3World(BatchWorld):
         if joints:
             self._driven += [joints[scene.n_springs + a] for a in scene.active]
             self._shortest += [float(shortest[scene.n_springs + a]) for a in scene.active]
+            self._stiffness += [k] * len(scene.active)
 
     def _hold(self, handle: Any, length: float) -> None:
         raise NotImplementedError  # set_rest_lengths and advance are this class's own
