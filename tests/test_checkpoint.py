@@ -48,7 +48,8 @@ def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path):
     """Resumed to 3 generations it keeps v0.1's two generations as stored and adds the third.
     (It used to equal an uninterrupted run of this morpho byte for byte; since the Box2D
     mappings changed (issue 11: damping compensation, motor-driven muscles) today's morpho
-    scores the same genomes differently from generation 0 on, so the two runs part there.)"""
+    scores the same genomes differently from generation 0 on, so the two runs part there: the
+    comparison with an uninterrupted run of the checkpoint's own settings held until then.)"""
     resumed = tmp_path / "resumed"
     shutil.copytree(V01, resumed)
     stored = json.loads((V01 / "checkpoint.json").read_text())["history"]
