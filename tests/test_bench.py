@@ -195,6 +195,7 @@ def test_bench_experiment_quick_times_real_runs(tmp_path) -> None:
         assert float(r["wall_s"]) > 0 and float(r["cpu_s"]) > 0
         assert float(r["peak_rss_per_worker_MiB"]) > 10  # a Python process with numpy
         assert 0 < float(r["last_best_fitness"]) <= 1
+        assert r["package"].endswith("__init__.py")  # the morpho that ran is named
     with (tmp_path / "experiment_summary.csv").open() as f:
         summary = list(csv.DictReader(f))
     assert {"wall_s_median", "parallel_efficiency", "rss_growth_per_worker_MiB_max"} <= set(

@@ -99,8 +99,15 @@ def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     load_start = load_average()
     t0 = time.perf_counter()
+    # Run from the run's parent folder: `python -m` puts the working directory first on
+    # sys.path, and a checkout's own morpho/ there would shadow the code path under test.
     process = subprocess.Popen(
-        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        command,
+        env=env,
+        cwd=folder.parent,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     samples: dict[int, list[tuple[float, int, int]]] = {}  # pid -> (t, rss, hwm)
     while process.poll() is None:
@@ -127,7 +134,15 @@ def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str
         growth = max(growth, s[-1][1] - start)
     main = samples.get(process.pid, [(0.0, 0, 0)])
     last = _last_generation(folder)
+    package = subprocess.run(
+        [sys.executable, "-c", "import morpho; print(morpho.__file__)"],
+        env=env,
+        cwd=folder.parent,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     return {
+        "package": package,  # the morpho that ran (which code path)
         "wall_s": round(wall, 2),
         "cpu_s": round(cpu, 2),
         "worker_processes_seen": len(workers),
