@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from importlib import resources
 from pathlib import Path
 
@@ -21,11 +22,12 @@ def bundled_morphologies() -> dict[str, Path]:
 
 
 def resolve(name_or_path: str | Path) -> Path:
-    """An existing file as given, else the bundled morphology of that name (with or without
-    `.json`). A path with a folder part (`robot/quadruped.json`) is only ever that file: a typo
-    in the folder is "no such file", never silently the bundled robot."""
+    """An existing file as given (even a broken symlink or a loop, for the reader to name),
+    else the bundled morphology of that name (with or without `.json`). A path with a folder
+    part (`robot/quadruped.json`) is only ever that file: a typo in the folder is "no such
+    file", never silently the bundled robot."""
     path = Path(name_or_path)
-    if path.exists():
+    if os.path.lexists(path):  # False, never an error, for a name too long or with a NUL
         return path
     bundled = bundled_morphologies()
     stem = path.name.removesuffix(".json")

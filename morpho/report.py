@@ -9,19 +9,23 @@ from __future__ import annotations
 import json
 import platform
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import __version__
-from ._files import atomic_write, csv_text, pyplot, save_figure
+from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
+from .errors import InputError
 from .evolution import EvolutionResult
 from .genome import apply, parameters_record
 
 __all__ = [
     "best_record",
+    "choice",
     "history_csv",
     "plot_fitness",
+    "read_run_info",
     "versions",
     "write_run",
 ]
@@ -51,21 +55,45 @@ def history_csv(result: EvolutionResult) -> str:
 
 
 def best_record(result: EvolutionResult) -> dict[str, Any]:
-    params = result.best_parameters
-    trial = result.best.trial
+    """best.json: the result the run holds up (`evolution.held_up`: the fittest champion the
+    cross-check did not flag), with its cross-check, chaos test and perturbations, and what was
+    passed over for it."""
+    params = result.chosen_parameters
+    trial = result.chosen.trial
+    genome = result.chosen_genome
     return {
-        "fitness": result.best.fitness,
-        "terms": result.best.terms,
-        "generation": result.best_generation,
-        "genome": dict(zip(result.layout.names, result.best_genome.tolist(), strict=True)),
+        "fitness": result.chosen.fitness,
+        "terms": result.chosen.terms,
+        "generation": result.chosen_generation,
+        "genome": dict(zip(result.layout.names, genome.tolist(), strict=True)),
         "parameters": parameters_record(params, result.morphology),
         "trial": trial.summary() if trial else None,
-        "flags": list(result.best.flags),
-        "crosscheck": result.check_of(result.best_genome),
+        "flags": list(result.chosen.flags),
+        "choice": choice(result),
+        "chaotic": result.is_chaotic(genome),
+        "crosscheck": result.check_of(genome),
         "perturbation": vars(result.spread) if result.spread else None,
-        "behaviour": result.behaviour_of(result.best_genome),
+        "behaviour": result.behaviour_of(genome),
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
+
+
+def choice(result: EvolutionResult) -> str:
+    """One sentence: why the held-up champion is the result (and what was passed over)."""
+    g, best = result.chosen_generation, result.best_generation
+    if not result.checks:
+        return f"the fittest champion (generation {g}); no champion was cross-checked"
+    if result.is_flagged(result.chosen_genome):
+        return (
+            f"every champion was flagged by the cross-check: generation {g}'s, the fittest, "
+            f"has no fitness the reference confirms"
+        )
+    if g == best:
+        return f"the fittest champion (generation {g}), confirmed by the cross-check"
+    return (
+        f"the fittest champion the cross-check did not flag (generation {g}); the fittest of "
+        f"all (generation {best}, fitness {result.best.fitness:.4f}) was flagged"
+    )
 
 
 def plot_fitness(result: EvolutionResult, path: Path) -> None:
@@ -84,7 +112,8 @@ def plot_fitness(result: EvolutionResult, path: Path) -> None:
     ax.xaxis.get_major_locator().set_params(integer=True)
     ax.set_ylabel("fitness (" + " × ".join(result.morphology.environment.fitness) + ")")
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"{result.morphology.name}, seed {result.settings.seed}")
+    # A name is plain text: `$...$` in it is not mathtext.
+    ax.set_title(f"{result.morphology.name}, seed {result.settings.seed}", parse_math=False)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
@@ -109,10 +138,15 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "workers": s.workers,
         "scheduler": s.scheduler,
         "crosscheck": {
+            "level": s.crosscheck if s.trial.engine != "reference" else "off",
             "every": s.crosscheck_every if s.crosschecking else 0,
+            "reference_step": s.crosscheck_step,
             "gap_tolerance": s.gap_tolerance,
             "champions_checked": len(result.checks),
             "flagged_generations": [r.generation for r in result.flagged()],
+            "chaotic_generations": [r.generation for r in result.chaotic()],
+            "result_generation": result.chosen_generation,
+            "result": choice(result),
         },
         "genes": list(result.layout.names),
         "fitness_terms": list(result.morphology.environment.fitness),
@@ -121,3 +155,28 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "morphology": result.morphology.model_dump(mode="json"),
     }
     atomic_write(out / "run.json", json.dumps(info, indent=2) + "\n")
+
+
+class RunInfo(BaseModel):
+    """What is read back from a run.json (strictly typed; its other fields are not read)."""
+
+    model_config = ConfigDict(strict=True, extra="allow", frozen=True)
+    morphology_source: Annotated[str, Field(max_length=4096)] = ""
+    experiment: Annotated[int, Field(ge=1, le=4)] | None = None
+    complete: bool = False
+    morphology: dict[str, Any] | None = None
+    trial: dict[str, Any] | None = None
+
+
+def read_run_info(out: Path, required: bool = False) -> dict[str, Any]:
+    """The run.json of run folder `out` as validated by `RunInfo` ({} if there is none and it
+    is not `required`); InputError (`run.json: $.path: message` lines) if it is malformed."""
+    path = Path(out) / "run.json"
+    if not required and not path.exists():
+        return {}  # the first session never saved a generation (e.g. it was killed)
+    data = read_json(path)
+    try:
+        RunInfo.model_validate(data)
+    except ValidationError as e:
+        raise InputError("\n".join(model_lines(str(path), e))) from None
+    return data

@@ -43,14 +43,20 @@ __all__ = [
     "run_scene",
     "run_trial",
     "sampled_steps",
+    "trial_steps",
 ]
 
 #: How far below the floor [m] a mass may be before it counts as having tunnelled through.
 FLOOR_TUNNEL_DEPTH = 1.0
 #: Sampling period [s] of recorded trials that are drawn, animated or described (30 per second).
 RECORD_INTERVAL = 1.0 / 30.0
-#: Steps of muscle rest lengths computed at once: bounds the memory of long trials.
+#: Steps of muscle rest lengths computed at once: bounds the memory of long trials, whatever
+#: dt and the sampling interval.
 TABLE_BLOCK = 8192
+#: Smallest time step [s] accepted (1200 times the default's cost): guards against typos.
+MIN_DT = 1e-5
+#: Most steps one trial may take (trial_time / dt): 10^8 steps of the quadruped take hours.
+MAX_TRIAL_STEPS = 10**8
 
 
 @dataclass(frozen=True)
@@ -90,6 +96,13 @@ class TrialSettings:
                 )
         if not isinstance(self.record, bool):
             raise SettingsError(f"TrialSettings.record: must be True or False, got {self.record!r}")
+        if self.numerics.dt < MIN_DT:
+            raise SettingsError(
+                f"TrialSettings.numerics.dt: must be >= {MIN_DT:g} s (at most "
+                f"{1 / MIN_DT:,.0f} steps per simulated second), got {self.numerics.dt!r}"
+            )
+        if self.trial_time is not None:
+            trial_steps(self.trial_time, self.numerics.dt)
 
     def time_for(self, morphology: Morphology) -> float:
         """The trial time [s] for `morphology`: this setting's, else the file's."""
@@ -214,14 +227,31 @@ class TrialMonitor:
 
     def sample(self, step: int, pos: np.ndarray) -> None:
         """Look at the positions (n_masses, 2) [m] after `step` steps."""
+        x0, y0 = pos.min(axis=0).tolist()
+        x1, y1 = pos.max(axis=0).tolist()
+        cx, cy = (self.masses @ pos).tolist()
+        self.update(step, pos, x0, y0, x1, y1, cx, cy)
+
+    def update(
+        self,
+        step: int,
+        pos: np.ndarray,
+        x0: float,
+        y0: float,
+        x1: float,
+        y1: float,
+        cx: float,
+        cy: float,
+    ) -> None:
+        """`sample` given what it computes from the positions (n, 2) [m]: their bounding box
+        (x0, y0)-(x1, y1) and the centre of mass (cx, cy) [m] (a batch computes them for all
+        its robots at once)."""
         self.steps = step
         t = step * self.dt
         if self.record:
             self.times.append(t)
             self.frames.append(pos)
         # The bounding box decides the field test; NaN fails every comparison.
-        x0, y0 = pos.min(axis=0).tolist()
-        x1, y1 = pos.max(axis=0).tolist()
         if not (x0 >= self.lo_x and y0 >= self.lo_y and x1 <= self.hi_x and y1 <= self.hi_y):
             self._stop_blown_up("left_field" if np.isfinite(pos).all() else "non_finite")
             return
@@ -230,7 +260,7 @@ class TrialMonitor:
             if (np.einsum("ij,ij->i", d, d) > self.stretch_sq).any():
                 self._stop_blown_up("stretch")
                 return
-        cx, cy = self.com = tuple((self.masses @ pos).tolist())
+        self.com = (cx, cy)
         self.max_height = max(self.max_height, cy)
         dist = self.scene.goal.distance(cx, cy)
         self.min_distance = min(self.min_distance, dist)
@@ -308,16 +338,17 @@ def run_batch(
             f"got {trial_time!r}"
         )
     dt = settings.numerics.dt
-    n_steps = max(1, round(trial_time / dt))
+    n_steps = trial_steps(trial_time, dt)
     every = max(1, round(settings.sample_interval / dt))
     engine = get_engine(settings.engine)
     velocities = check_batch(scenes, velocities)  # a caller's mistake is not a blow-up
     monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
+    sample = _BatchSampler(monitors)
     step = 0
     try:
         world = engine.build(scenes, settings.numerics, velocities)
         for step in sampled_steps(world, scenes, dt, n_steps, every):
-            if not _sample(monitors, step, world.positions()):
+            if not sample(step, world.positions()):
                 break
     except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
         for monitor in monitors:
@@ -326,18 +357,52 @@ def run_batch(
     return [monitor.result() for monitor in monitors]
 
 
-def _sample(monitors: list[TrialMonitor], step: int, positions: np.ndarray) -> bool:
-    """Give each running robot's monitor its positions (B, n, 2) after `step` steps; False when
-    every trial has ended."""
-    if len(monitors) == 1:  # a trial: the common case, without the batch's bookkeeping
-        monitors[0].sample(step, positions[0])
-        return monitors[0].running
-    running = False
-    for monitor, pos in zip(monitors, positions, strict=True):
-        if monitor.running:
-            monitor.sample(step, pos)
+def trial_steps(trial_time: float, dt: float) -> int:
+    """The number of steps of a trial of `trial_time` [s] at step `dt` [s]; SettingsError if it
+    is more than `MAX_TRIAL_STEPS`."""
+    n_steps = max(1, round(trial_time / dt))
+    if n_steps > MAX_TRIAL_STEPS:
+        raise SettingsError(
+            f"trial_time / dt: a trial of {trial_time:g} s at dt {dt:g} s takes {n_steps:.3g} "
+            f"steps, more than the {MAX_TRIAL_STEPS:.0e} allowed (hours per trial); shorten "
+            "the trial or enlarge dt"
+        )
+    return n_steps
+
+
+class _BatchSampler:
+    """Gives each running robot's monitor its sample, the bounding boxes and centres of mass of
+    the whole batch computed in three numpy calls (the same numbers, to the bit, as each
+    monitor's own `sample`: min/max are exact and the stacked product multiplies each robot's
+    masses and positions as `masses @ pos` does)."""
+
+    def __init__(self, monitors: list[TrialMonitor]):
+        self.monitors = monitors
+        self.masses = np.stack([m.masses for m in monitors])[:, None, :]  # (B, 1, n)
+
+    def __call__(self, step: int, positions: np.ndarray) -> bool:
+        """Sample the positions (B, n, 2) after `step` steps; False when every trial has
+        ended."""
+        monitors = self.monitors
+        if len(monitors) == 1:  # a trial: the common case, without the batch's bookkeeping
+            monitors[0].sample(step, positions[0])
+            return monitors[0].running
+        live = [i for i, m in enumerate(monitors) if m.running]
+        if not live:
+            return False
+        if len(live) < len(monitors):
+            positions, masses = positions[live], self.masses[live]
+        else:
+            masses = self.masses
+        low, high = positions.min(axis=1).tolist(), positions.max(axis=1).tolist()
+        com = np.matmul(masses, positions)[:, 0, :].tolist()
+        running = False
+        for k, i in enumerate(live):
+            monitor = monitors[i]
+            (x0, y0), (x1, y1), (cx, cy) = low[k], high[k], com[k]
+            monitor.update(step, positions[k], x0, y0, x1, y1, cx, cy)
             running |= monitor.running
-    return running
+        return running
 
 
 def sampled_steps(
@@ -346,21 +411,26 @@ def sampled_steps(
     """Advance `world` (built from `scenes`) by `n_steps` steps of `dt` [s] in chunks of `every`
     steps, the driven muscles held at eq. 3's value at each step's midpoint; yield the number of
     steps taken after each chunk, for the caller to sample the state (stop iterating to end)."""
-    driven = any(len(s.active) for s in scenes)
+    # A world that follows eq. 3 itself (the reference: `rest_lengths_from_eq3`) ignores the
+    # rows; computing them cost 28 % of its batched trial (benchmarks/results/speed_ablation.csv).
+    driven = any(len(s.active) for s in scenes) and not getattr(
+        world, "rest_lengths_from_eq3", False
+    )
     step, table, table_start = 0, None, 0
     # The muscle table is computed in blocks and listed one chunk at a time (by the engine): 10^4
     # live row lists would be promoted to the GC's oldest generation and set off full
     # collections, and a whole long trial's table would not fit in memory.
     while step < n_steps:
-        n = min(every, n_steps - step)
-        rows = None
-        if driven:
-            if table is None or step + n > table_start + len(table):
-                table_start = step
-                block = min(max(TABLE_BLOCK, n), n_steps - step)
-                table = muscle_table(scenes, dt, block, step)
-                assert table is not None  # some muscle is driven
-            rows = table[step - table_start : step - table_start + n]
-        world.advance(n, rows)
-        step += n
+        end = min(step + every, n_steps)
+        while step < end:  # a chunk longer than a table block advances block by block
+            n = min(end - step, TABLE_BLOCK)
+            rows = None
+            if driven:
+                if table is None or step + n > table_start + len(table):
+                    table_start = step
+                    table = muscle_table(scenes, dt, min(TABLE_BLOCK, n_steps - step), step)
+                    assert table is not None  # some muscle is driven
+                rows = table[step - table_start : step - table_start + n]
+            world.advance(n, rows)
+            step += n
         yield step
