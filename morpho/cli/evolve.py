@@ -10,6 +10,7 @@ than a fifth of the run (`_PlotPacer`), so a running evolution can be watched in
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import time
@@ -21,16 +22,25 @@ from typing import Annotated, Any
 import typer
 
 from .. import bundled
-from ..checkpoint import read_checkpoint, write_checkpoint
+from .._files import atomic_write
+from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from ..errors import MorphoError
 from ..evaluate import default_workers
-from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
+from ..evolution import (
+    CROSSCHECK_LEVELS,
+    EvolutionResult,
+    EvolutionSettings,
+    EvolutionState,
+    GenerationRecord,
+    held_up,
+)
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render import render_run
-from ..report import best_record, history_csv, plot_fitness, write_run
+from ..report import best_record, choice, history_csv, plot_fitness, read_run_info, write_run
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -39,10 +49,12 @@ from ._common import (
     GenerationsOpt,
     PopulationOpt,
     QuietOpt,
+    RunFolder,
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
+    check_work,
     default_of,
     default_text,
     engine_name,
@@ -50,8 +62,9 @@ from ._common import (
     given,
     guard,
     load,
-    prepare_out_folder,
+    os_message,
     progress_bar,
+    slug,
     trial_settings,
 )
 
@@ -59,13 +72,15 @@ __all__ = ["register"]
 
 
 class _StopRequest:
-    """SIGINT/SIGTERM handler: the first signal asks the run to stop after the current
-    generation; a second one abandons the generation at once."""
+    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
+    the first signal asks the run to stop after the current generation (or, once the final
+    files are being written, to exit when they are); a second one abandons at once."""
 
     EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
     def __init__(self) -> None:
         self.signum: int | None = None
+        self.writing = False  # the final files are being written
         self._previous: dict[int, Any] = {}
 
     def __call__(self) -> bool:
@@ -75,9 +90,8 @@ class _StopRequest:
         if self.signum is not None:
             raise KeyboardInterrupt
         self.signum = signum
-        typer.echo(
-            "\nstopping after this generation (signal again to abandon it at once)", err=True
-        )
+        what = "the run's files are written" if self.writing else "this generation"
+        typer.echo(f"\nstopping after {what} (signal again to abandon at once)", err=True)
 
     def __enter__(self) -> _StopRequest:
         for sig in self.EXIT:
@@ -106,6 +120,7 @@ def _resolve_resume(
     if morphology is not None and load(morphology, experiment) != robot:
         raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
     stored = {
+        "crosscheck": settings.crosscheck,
         "crosscheck_every": settings.crosscheck_every,
         "gap_tolerance": settings.gap_tolerance,
         "population": settings.ga.population,
@@ -160,6 +175,14 @@ def evolve(
         Path | None,
         typer.Option(help="Continue the run in this folder from its checkpoint."),
     ] = None,
+    crosscheck: Annotated[
+        str | None,
+        typer.Option(
+            help="What is also scored on the reference engine: all (every individual, and the "
+            "champions), champions, off.  "
+            + default_text(default_of(EvolutionSettings, "crosscheck")),
+        ),
+    ] = None,
     crosscheck_every: Annotated[
         int | None,
         typer.Option(
@@ -182,6 +205,13 @@ def evolve(
             + default_text("1 when stdout is not a terminal; the bar on a terminal"),
         ),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            help="Start the run in --out even if the folder is not empty (morpho's files "
+            "there are replaced)."
+        ),
+    ] = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
@@ -194,8 +224,6 @@ def evolve(
     Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20 --seed 1
     -o runs/try
     """
-    from .._files import atomic_write
-
     experiment = experiment_number(experiment_choice)
     engine_id = engine_name(engine)
     options = {
@@ -205,24 +233,31 @@ def evolve(
         "trial_time": trial_time,
         "engine": engine_id,
         "dt": dt,
+        "crosscheck": crosscheck,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
+    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
+        raise UserError(
+            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
+        )
     state = None
     if resume is not None:
         if out is not None and out != resume:
             raise UserError("--out and --resume name different folders; give only --resume")
         if experiment is not None and morphology is None:
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+        if force:
+            raise UserError("--force starts a run over; it does not go with --resume")
+        folder = RunFolder.reopen(resume)
         state, robot, settings = _resolve_resume(
             resume, morphology, experiment, options, generations
         )
+        folder.mark(fingerprint(robot.model_dump(mode="json"), settings.determining()))
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        try:
-            previous = json.loads((resume / "run.json").read_text())
-        except (OSError, ValueError):
-            previous = {}  # the first session never reached its end (e.g. it was killed)
+        check_work(robot, settings)
+        previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
     else:
@@ -240,12 +275,15 @@ def evolve(
             **given(
                 seed=seed,
                 scheduler=scheduler,
+                crosscheck=crosscheck,
                 crosscheck_every=crosscheck_every,
                 gap_tolerance=gap_tolerance,
             ),
         )
-        out = out or Path("runs") / f"{robot.name}-{datetime.now():%Y%m%d-%H%M%S}"
-        prepare_out_folder(out, "morpho run", lambda folder: (folder / "run.json").exists())
+        check_work(robot, settings)  # every check before anything is written
+        out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
+        stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+        folder = RunFolder.claim(out, stored, force)
     started = datetime.now().isoformat(timespec="seconds")
     info = {
         "command": sys.argv,
@@ -253,42 +291,66 @@ def evolve(
         "experiment": experiment,
         "started": started,
     }
-    if resume is None:  # so that a run killed before its end can still be resumed with its info
-        atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+    saved = [state is not None]
 
     pacer = _PlotPacer()
 
     def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
         write_checkpoint(out, st, robot, settings)
+        if not saved[0]:  # so that a run killed before its end can be resumed with its info
+            atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+            saved[0] = True
         _refresh_outputs(robot, settings, st, out, pacer)
 
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
-    if not quiet:
-        typer.echo(_start_line(robot, settings, experiment, out, state))
     stop = _StopRequest()
     with stop:
         try:
+            if not quiet:
+                typer.echo(_start_line(robot, settings, experiment, out, state))
             result = _run_with_progress(
                 robot, settings, mode, log_every or 1, state, checkpoint, stop
             )
+            stop.writing = True
+            _write_outputs(result, out, info, render)
         except KeyboardInterrupt:
-            typer.echo(
-                f"abandoned the current generation; the checkpoint in {out}/ is valid. "
-                f"Resume with: morpho evolve --resume {out}",
-                err=True,
-            )
+            if not saved[0]:
+                folder.abandon()
+                typer.echo("abandoned before the first generation was saved", err=True)
+            elif stop.writing:
+                typer.echo(
+                    f"abandoned writing the run's files; the checkpoint in {out}/ is valid: "
+                    f"morpho evolve --resume {out} writes them",
+                    err=True,
+                )
+            else:
+                typer.echo(
+                    f"abandoned the current generation; the checkpoint in {out}/ is valid. "
+                    f"Resume with: morpho evolve --resume {out}",
+                    err=True,
+                )
             raise typer.Exit(stop.exit_code) from None
-    write_run(result, out, info)
-    formats: tuple[str, ...] = ("strip",)
-    if render:
-        formats += ("gif", "html", "mp4")
-    render_run(out, formats)
+        except OSError as e:
+            if not saved[0]:
+                folder.abandon()
+            hint = f"; the last checkpoint in {out}/ is valid" if saved[0] else ""
+            raise UserError(f"{os_message(e)}{hint}") from None
+        except BaseException:
+            if not saved[0]:
+                folder.abandon()  # a check that failed at the start: no stub folder
+            raise
     last = result.history[-1]
+    chaotic = " (chaotic: its fitness is not a property of the model)"
     typer.echo(
-        f"best fitness {result.best.fitness:.4f} (generation {result.best_generation}); "
+        f"result: fitness {result.chosen.fitness:.4f} (generation {result.chosen_generation})"
+        f"{chaotic if result.is_chaotic(result.chosen_genome) else ''}; "
         f"generation {last.generation} mean {last.mean:.4f}; {result.wall_time:.1f} s; "
         f"wrote {out}/"
     )
+    if result.chosen_generation != result.best_generation or result.is_flagged(
+        result.chosen_genome
+    ):
+        typer.echo(f"note: the result is {choice(result)}", err=True)
     _report_crosscheck(result, out)
     if result.complete:
         if render:
@@ -302,6 +364,19 @@ def evolve(
             err=True,
         )
         raise typer.Exit(stop.exit_code)
+    if stop.signum is not None:
+        typer.echo("interrupted while writing the run's files; they are complete", err=True)
+        raise typer.Exit(stop.exit_code)
+
+
+def _write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], render: bool) -> None:
+    """history.csv, best.json, fitness.png, run.json, the film strip (and with `render` the
+    GIF, HTML player and MP4)."""
+    write_run(result, out, info)
+    formats: tuple[str, ...] = ("strip",)
+    if render:
+        formats += ("gif", "html", "mp4")
+    render_run(out, formats)
 
 
 def _check_text(state: EvolutionState) -> str:
@@ -319,13 +394,20 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
     """The champion's perturbation spread and reference cross-check, and flagged champions."""
     if result.spread:
         moves = ", ".join(f"{k} {v:.4f}" for k, v in result.spread.fitness.items())
-        typer.echo(f"champion under perturbations (spread {result.spread.spread:.4f}): {moves}")
+        typer.echo(f"result under perturbations (spread {result.spread.spread:.4f}): {moves}")
+    last = result.history[-1]
+    if not math.isnan(last.gap_median):
+        typer.echo(
+            f"population cross-check, generation {last.generation}: median |gap| "
+            f"{last.gap_median:.4f}, p90 {last.gap_p90:.4f}, {last.gap_over:.0%} above "
+            f"{result.settings.gap_tolerance}, Spearman {last.rank_correlation:.3f}"
+        )
     if not result.checks:
         return
-    check = result.check_of(result.best_genome)
+    check = result.check_of(result.chosen_genome)
     if check:
         typer.echo(
-            f"cross-check: champion fitness {check['fitness']:.4f} on "
+            f"cross-check: result's fitness {check['fitness']:.4f} on "
             f"{result.settings.trial.engine}, {check['reference_fitness']:.4f} on the reference "
             f"(gap {check['fitness_gap']:.4f}, RMS trajectory gap {check['rms_gap']:.3g} m)"
         )
@@ -338,6 +420,15 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
             f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
             f"generations {gens}): their gait may be a numerical artefact of the engine; see "
             f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",
+            err=True,
+        )
+    chaotic = result.chaotic()
+    if chaotic:
+        gens = ", ".join(str(r.generation) for r in chaotic)
+        typer.echo(
+            f"warning: the champions of generations {gens} are chaotic (fitness moves by more "
+            f"than {CHAOS_TOLERANCE} with the start positions moved by {CHAOS_SHIFT:g} m or at "
+            f"half the step): their fitness is not worth quoting to three digits",
             err=True,
         )
 
@@ -433,6 +524,7 @@ def _refresh_outputs(
     """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
     from .._files import atomic_write
 
+    chosen = held_up(state.history, state.checks)
     result = EvolutionResult(
         morphology=robot,
         layout=GenomeLayout.of(robot),
@@ -448,6 +540,9 @@ def _refresh_outputs(
         checks=state.checks,
         behaviours=state.behaviours,
         spread=None,
+        chosen_genome=chosen.best_genome,
+        chosen=state.evaluation_of(chosen),
+        chosen_generation=chosen.generation,
     )
     atomic_write(out / "history.csv", history_csv(result))
     atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
