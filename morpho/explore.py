@@ -32,12 +32,12 @@ from typing import Any
 
 import numpy as np
 
-from ._files import atomic_write, csv_text
+from ._files import atomic_write, csv_text, read_json
 from ._settings import from_json_fields, is_number, is_whole
 from .behaviour import classify, describe
-from .checkpoint import fingerprint
+from .checkpoint import digest, fingerprint
 from .crosscheck import DEFAULT_TOLERANCE, crosscheck_many
-from .errors import CheckpointError, DependencyMissing, SettingsError
+from .errors import CheckpointError, DependencyMissing, SettingsError, UnreadableFile
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator
 from .evolution import champion_check, genome_key
 from .genome import GenomeLayout
@@ -482,7 +482,7 @@ def to_json(state: ExploreState, morphology: Morphology, settings: ExploreSettin
     """The checkpoint of `state` as a JSON object (fingerprint as `checkpoint.fingerprint`)."""
     stored_morphology = morphology.model_dump(mode="json")
     stored_settings = settings.determining()
-    return {
+    content = {
         "format": FORMAT,
         "fingerprint": fingerprint(stored_morphology, stored_settings),
         "morphology": stored_morphology,
@@ -490,6 +490,7 @@ def to_json(state: ExploreState, morphology: Morphology, settings: ExploreSettin
         "iterations": settings.iterations,
         "state": state.to_json(),
     }
+    return {**content, "digest": digest(content)}
 
 
 def write_checkpoint(
@@ -503,14 +504,18 @@ def read_checkpoint(out: Path) -> tuple[ExploreState, Morphology, ExploreSetting
     """State, morphology and settings of explore folder `out`; CheckpointError (one line naming
     the file) when it is missing, corrupt, tampered with or not an explore checkpoint."""
     path = Path(out) / CHECKPOINT
+    if not path.exists():
+        raise CheckpointError(f"{path}: no checkpoint (not a morpho explore folder?)")
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"{path}: no checkpoint (not a morpho explore folder?)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{path}: unreadable checkpoint ({e})") from None
+        data = read_json(path)  # regular files only, size and depth bounded
+    except UnreadableFile as e:
+        raise CheckpointError(str(e)) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a morpho explore checkpoint")
+    if data.get("digest") != digest(data):
+        raise CheckpointError(
+            f"{path}: $.digest: the content does not match its digest (edited or corrupt)"
+        )
     try:
         if fingerprint(data["morphology"], data["settings"]) != data["fingerprint"]:
             raise CheckpointError(f"{path}: its content does not match its fingerprint")

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -251,10 +252,18 @@ def test_bad_input_is_one_line_and_exit_2(folder, tmp_path):
     data["settings"]["seed"] = 7
     (tmp_path / "t").mkdir()
     (tmp_path / "t" / "checkpoint.json").write_text(json.dumps(data))
-    checks.append((("explore", "--resume", tmp_path / "t"), "fingerprint"))
+    checks.append((("explore", "--resume", tmp_path / "t"), "$.digest"))
+    data = json.loads((folder / "checkpoint.json").read_text())
+    data["state"]["fitness"][0] = 0.5  # the digest covers the archive too, not only settings
+    (tmp_path / "e").mkdir()
+    (tmp_path / "e" / "checkpoint.json").write_text(json.dumps(data))
+    checks.append((("explore", "--resume", tmp_path / "e"), "$.digest"))
     (tmp_path / "c").mkdir()
     (tmp_path / "c" / "checkpoint.json").write_text(json.dumps(data)[:300])
-    checks.append((("explore", "--resume", tmp_path / "c"), "unreadable checkpoint"))
+    checks.append((("explore", "--resume", tmp_path / "c"), "checkpoint.json: "))
+    (tmp_path / "f").mkdir()
+    os.mkfifo(tmp_path / "f" / "checkpoint.json")  # read through the bounded reader: no hang
+    checks.append((("explore", "--resume", tmp_path / "f"), "checkpoint.json: "))
     for args, message in checks:
         proc = cli(*args)
         assert proc.returncode == 2, (args, proc.stderr)

@@ -14,6 +14,7 @@ import typer
 
 from .. import bundled
 from .._files import atomic_write
+from ..checkpoint import fingerprint
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..evaluate import default_workers
 from ..explore import (
@@ -29,21 +30,26 @@ from ..explore import (
 )
 from ..explore import explore as run_explore
 from ..morphology import Morphology
+from ..report import read_run_info
 from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
+    RunFolder,
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
+    checkpoint_fingerprint,
     default_of,
+    default_text,
     experiment_number,
     given,
     guard,
     load,
-    prepare_out_folder,
+    os_message,
     progress_bar,
+    slug,
     trial_settings,
 )
 from .evolve import _StopRequest
@@ -100,35 +106,38 @@ def explore(
         int | None,
         typer.Option(
             min=1,
-            help=f"Iterations (default {default_of(ExploreSettings, 'iterations')}).",
+            help="Iterations.  " + default_text(default_of(ExploreSettings, "iterations")),
         ),
     ] = None,
     batch: Annotated[
         int | None,
         typer.Option(
             min=1,
-            help="Genomes per emitter per iteration; two emitters "
-            f"(default {default_of(ExploreSettings, 'batch')}).",
+            help="Genomes per emitter per iteration; two emitters.  "
+            + default_text(default_of(ExploreSettings, "batch")),
         ),
     ] = None,
     cells: Annotated[
         int | None,
         typer.Option(
             min=1,
-            help=f"Cells per descriptor axis (default {default_of(ExploreSettings, 'cells')}).",
+            help="Cells per descriptor axis.  "
+            + default_text(default_of(ExploreSettings, "cells")),
         ),
     ] = None,
     descriptors: Annotated[
         str | None,
         typer.Option(
-            help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)} "
-            f"(default {','.join(default_of(ExploreSettings, 'measures'))}).",
+            help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
+            + default_text(",".join(default_of(ExploreSettings, "measures"))),
         ),
     ] = None,
     trial_time: TrialTimeOpt = None,
     seed: Annotated[
         int | None,
-        typer.Option(min=0, help=f"Random seed (default {default_of(ExploreSettings, 'seed')})."),
+        typer.Option(
+            min=0, help="Random seed.  " + default_text(default_of(ExploreSettings, "seed"))
+        ),
     ] = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
@@ -136,8 +145,19 @@ def explore(
     dt: DtOpt = None,
     out: Annotated[
         Path | None,
-        typer.Option(help="Output folder (default: runs/NAME-explore-YYYYmmdd-HHMMSS)."),
+        typer.Option(
+            "--out",
+            "-o",
+            help="Output folder.  " + default_text("runs/NAME-explore-YYYYmmdd-HHMMSS"),
+        ),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(
+            help="Start in --out even if the folder is not empty (morpho's files there are "
+            "replaced)."
+        ),
+    ] = False,
     resume: Annotated[
         Path | None, typer.Option(help="Continue the exploration in this folder.")
     ] = None,
@@ -146,19 +166,19 @@ def explore(
         typer.Option(
             min=0,
             help="Re-run new elites on the reference engine every N iterations and at the end "
-            f"(default {default_of(ExploreSettings, 'crosscheck_every')}; 0 = never).",
+            "(0 = never).  " + default_text(default_of(ExploreSettings, "crosscheck_every")),
         ),
     ] = None,
     gap_tolerance: Annotated[
         float | None,
         typer.Option(
-            min=0.0, help=f"Fitness gap that flags an elite (default {DEFAULT_TOLERANCE})."
+            min=0.0, help="Fitness gap that flags an elite.  " + default_text(DEFAULT_TOLERANCE)
         ),
     ] = None,
     players: Annotated[
         bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
     ] = True,
-    quiet: Annotated[bool, typer.Option(help="No progress display.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")] = False,
 ) -> None:
     """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
     behaviour descriptors, each cell holding the fittest genome found with that behaviour.
@@ -192,13 +212,17 @@ def explore(
             raise UserError("--out and --resume name different folders; give only --resume")
         if experiment is not None and morphology is None:
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+        if force:
+            raise UserError("--force starts a run over; it does not go with --resume")
         state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
         settings = replace(settings, **place, **given(iterations=iterations))
+        folder = RunFolder.reopen(resume)
+        folder.mark(
+            fingerprint(robot.model_dump(mode="json"), settings.determining()),
+            resumed=checkpoint_fingerprint(resume),
+        )
         out = resume
-        try:
-            previous = json.loads((resume / "run.json").read_text())
-        except (OSError, ValueError):
-            previous = {}
+        previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment_n = previous.get("experiment", experiment_n)
     else:
@@ -219,19 +243,22 @@ def explore(
                 gap_tolerance=gap_tolerance,
             ),
         )
-        out = out or Path("runs") / f"{robot.name}-explore-{datetime.now():%Y%m%d-%H%M%S}"
-        prepare_out_folder(out, "morpho explore", lambda f: (f / "run.json").exists())
+        out = out or Path("runs") / f"{slug(robot.name)}-explore-{datetime.now():%Y%m%d-%H%M%S}"
+        stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+        folder = RunFolder.claim(out, stored, force)  # after every check: no stub folders
     info = {
         "command": sys.argv,
         "morphology_source": source,
         "experiment": experiment_n,
         "started": datetime.now().isoformat(timespec="seconds"),
     }
-    if resume is None:
-        atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+    saved = [state is not None]
 
     def checkpoint(record: IterationRecord, st: ExploreState) -> None:
         write_checkpoint(out, st, robot, settings)
+        if not saved[0]:  # so that a run killed before its end can be resumed with its info
+            atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
+            saved[0] = True
 
     stop = _StopRequest()
     with stop:
@@ -240,6 +267,10 @@ def explore(
             stop.writing = True  # a signal now exits once the files are written
             _write_outputs(result, out, info, players)
         except KeyboardInterrupt:
+            if not saved[0]:
+                folder.abandon()
+                typer.echo("abandoned before the first iteration was saved", err=True)
+                raise typer.Exit(stop.exit_code) from None
             done = "writing the files" if stop.writing else "the current iteration"
             typer.echo(
                 f"abandoned {done}; the checkpoint in {out}/ is valid. "
@@ -247,6 +278,15 @@ def explore(
                 err=True,
             )
             raise typer.Exit(stop.exit_code) from None
+        except OSError as e:
+            if not saved[0]:
+                folder.abandon()
+            hint = f"; the last checkpoint in {out}/ is valid" if saved[0] else ""
+            raise UserError(f"{os_message(e)}{hint}") from None
+        except BaseException:
+            if not saved[0]:
+                folder.abandon()  # a check that failed at the start: no stub folder
+            raise
     last = result.state.history[-1]
     checked = result.state.checks.values()
     flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
