@@ -41,6 +41,7 @@ __all__ = [
     "json_path",
     "lock_folder",
     "model_lines",
+    "parse_json",
     "pyplot",
     "read_bytes",
     "read_json",

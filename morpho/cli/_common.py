@@ -325,13 +325,10 @@ class RunFolder:
         return folder
 
     def mark(self, fingerprint: str) -> None:
-        """Write the marker of a run of `fingerprint` (refused if it marks another run)."""
-        theirs = marked_fingerprint(self.path)
-        if theirs not in (None, fingerprint):
-            raise UserError(f"{self.path / RUN_MARKER}: marks a run of another robot or settings")
-        if theirs is None:
-            record = {"morpho": "run", "fingerprint": fingerprint}
-            atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
+        """Write the marker of a run of `fingerprint` (the run's checkpoint, validated, is what
+        a resume trusts; the marker names the run for the next `--out` on this folder)."""
+        record = {"morpho": "run", "fingerprint": fingerprint}
+        atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
 
     def abandon(self) -> None:
         """Remove the folder again if this process created it and it holds only the marker
