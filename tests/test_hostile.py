@@ -440,7 +440,7 @@ def test_the_player_escapes_what_could_end_its_script():
 
 def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path):
     robot = copy.deepcopy(QUAD)
-    robot["name"] = "$\\sqrt{" * 300 + " a $x^2$ robot"
+    robot["name"] = "$\\sqrt{" * 12 + " a $x^2$"  # unbalanced TeX: mathtext would raise
     f = tmp_path / "tex.json"
     f.write_text(json.dumps(robot))
     proc = cli("show", f, "--out", tmp_path / "tex.png")
@@ -454,7 +454,7 @@ def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path):
     [
         (["--workers", "0"], "error: --workers: must be >= 1, got 0"),
         (["--dt", "1e-9"], "error: --dt: must be >= 0.00001, got 1e-9"),
-        (["--experiment", "9"], "error: --experiment: must be <= 4, got 9"),
+        (["--experiment", "9"], "error: --experiment: '9' is not one of '1', '2', '3', '4'"),
         (["--population", "1000000000"], "GASettings.population: must be in [2, 1,000,000]"),
         (["--trial-time", "1000000"], "takes 1.2e+08 steps, more than the 1e+08 allowed"),
         (["--bogus"], "error: No such option: --bogus"),

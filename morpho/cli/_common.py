@@ -146,7 +146,7 @@ def usage_message(e: Any) -> str:
     if not isinstance(e, click.BadParameter) or e.param is None:
         return str(e.format_message())
     name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
-    message = str(e.message)
+    message = str(e.message).removeprefix("Value error, ")  # pydantic's prefix
     bound, click_range = _BOUND.match(message), _CLICK_RANGE.fullmatch(message)
     if bound:
         value = _rejected_value(e)
