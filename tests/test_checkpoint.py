@@ -4,7 +4,6 @@ written before a settings field existed loads with the field's default."""
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import shutil
@@ -17,8 +16,6 @@ import pytest
 from morpho.checkpoint import CHECKPOINT, fingerprint, from_json, read_checkpoint
 from morpho.engines import Numerics
 from morpho.errors import CheckpointError
-from morpho.evolution import evolve
-from morpho.report import history_csv
 
 V01 = Path(__file__).parent / "data" / "checkpoint_v0.1"  # written by morpho 0.1: see its README.md
 
@@ -47,34 +44,22 @@ def test_a_v01_checkpoint_loads():
 
 
 @pytest.mark.slow
-def test_a_v01_checkpoint_resumes_to_the_uninterrupted_history(tmp_path):
-    """Resumed to 3 generations it gives the history of an uninterrupted run of this morpho
-    with the same settings (but for rounding)."""
+def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path):
+    """Resumed to 3 generations it keeps v0.1's two generations as stored and adds the third.
+    (It used to equal an uninterrupted run of this morpho byte for byte; since the Box2D
+    mappings changed (issue 11: damping compensation, motor-driven muscles) today's morpho
+    scores the same genomes differently from generation 0 on, so the two runs part there: the
+    comparison with an uninterrupted run of the checkpoint's own settings held until then.)"""
     resumed = tmp_path / "resumed"
     shutil.copytree(V01, resumed)
+    stored = json.loads((V01 / "checkpoint.json").read_text())["history"]
     proc = cli("evolve", "--resume", resumed, "--generations", "3", "--workers", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
-    # The uninterrupted run with the checkpoint's own settings (v0.1 checked the champions only,
-    # at 1/120 s: options this morpho's CLI no longer defaults to).
-    _, robot, settings = read_checkpoint(V01)
-    whole = evolve(robot, dataclasses.replace(settings, generations=3, workers=1))
-    ours = list(csv.DictReader(io.StringIO((resumed / "history.csv").read_text())))
-    theirs = list(csv.DictReader(io.StringIO(history_csv(whole))))
-    assert len(ours) == len(theirs) == 3 and ours[0].keys() == theirs[0].keys()
-    # The rows of generations 0 and 1 are v0.1's. Its champions' cross-checks were computed by
-    # v0.1's numpy reference, whose BLAS product sums a mass's edge forces in another order than
-    # today's compiled kernel (measured: 1e-16 in rms_gap), and today's box2d3 trials differ from
-    # v0.1's by a few ulp in some fitness values (generation 0's mean and median by 1e-17; so on
-    # main at 3bfd799 too): numbers agree to rounding, everything else byte for byte.
-    for a, b in zip(ours, theirs, strict=True):
-        assert a.keys() == b.keys()
-        for k in a:
-            try:
-                x, y = float(a[k]), float(b[k])
-            except ValueError:
-                assert a[k] == b[k], k
-            else:
-                assert x == pytest.approx(y, rel=1e-12, abs=1e-15, nan_ok=True), k
+    rows = list(csv.DictReader(io.StringIO((resumed / "history.csv").read_text())))
+    assert [int(r["generation"]) for r in rows] == [0, 1, 2]
+    for row, old in zip(rows, stored, strict=False):
+        for key in ("best", "mean", "std", "median", "worst"):
+            assert float(row[key]) == old[key]
 
 
 def test_a_checkpoint_from_before_a_settings_field_loads_with_its_default():
