@@ -204,11 +204,12 @@ def test_spearman_agrees_with_scipy():
 
 @pytest.mark.parametrize("seed, chaotic", [(24, False), (19, True)])
 def test_chaos_test_names_fragile_gaits(seed, chaotic):
-    """Random experiment-3 genomes over 10 s on box2d3 at 1/120 s. Measured: seed 24 moves by
-    0.0044 at most (0.0 with the start shifted by 1e-6 m), seed 19 by 0.49 at half the step."""
+    """Random experiment-3 genomes over 10 s on box2d3 at 1/120 s with 2 substeps (pinned: the
+    default's 4 substeps do not have seed 19's artefact). Measured: seed 24 moves by 0.0044 at
+    most (0.0 with the start shifted by 1e-6 m), seed 19 by 0.49 at half the step."""
     layout = GenomeLayout.of(exp3())
     params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
-    settings = TrialSettings(engine="box2d3", trial_time=10.0, numerics=Numerics(dt=1 / 120))
+    settings = TrialSettings(trial_time=10.0, **BOX2D3_120)
     record = chaos_test(exp3(), params, settings)
     assert record["chaotic"] is chaotic
     assert (record["change"] > 0.2) if chaotic else (record["change"] < 0.02)
