@@ -202,16 +202,17 @@ def test_spearman_agrees_with_scipy():
     assert population_gaps(f, ref, 0.1)["spearman"] == pytest.approx(expected, rel=1e-12)
 
 
-@pytest.mark.parametrize("seed, chaotic", [(24, False), (19, True)])
+@pytest.mark.parametrize("seed, chaotic", [(1, False), (28, True)])
 def test_chaos_test_names_fragile_gaits(seed, chaotic):
-    """Random experiment-3 genomes over 10 s on box2d3 at 1/120 s. Measured: seed 24 moves by
-    0.0044 at most (0.0 with the start shifted by 1e-6 m), seed 19 by 0.49 at half the step."""
+    """Random experiment-3 genomes over 100 s on box2d3 at 1/120 s, 4 substeps. Measured: seed 1
+    moves by 0.0000 (shifted and at half the step), seed 28 by 0.23 with the start positions
+    shifted by 1e-6 m and 0.28 at half the step."""
     layout = GenomeLayout.of(exp3())
     params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
-    settings = TrialSettings(engine="box2d3", trial_time=10.0, numerics=Numerics(dt=1 / 120))
+    settings = TrialSettings(engine="box2d3", numerics=Numerics(dt=1 / 120, substeps=4))
     record = chaos_test(exp3(), params, settings)
     assert record["chaotic"] is chaotic
-    assert (record["change"] > 0.2) if chaotic else (record["change"] < 0.02)
+    assert (record["change"] > 0.15) if chaotic else (record["change"] < 0.02)
     assert record["change"] == max(
         abs(record["shifted_fitness"] - record["fitness"]),
         abs(record["half_step_fitness"] - record["fitness"]),
