@@ -167,7 +167,7 @@ def test_cli_analytic_prints_every_case():
     [
         (["nosuch.json"], "no such file"),
         (["quadruped", "--engine", "nope"], "is not one of"),
-        (["quadruped", "--genome", "missing.json"], "cannot read"),
+        (["quadruped", "--genome", "missing.json"], "missing.json: no such file"),
     ],
 )
 def test_cli_bad_input_is_one_line_exit_2(args, needle):

@@ -109,13 +109,14 @@ def test_mismatched_or_corrupt_checkpoint_is_refused(uninterrupted, tmp_path):
         assert proc.returncode == 2 and "the run was made with" in proc.stderr, proc.stderr
     proc = cli("evolve", "caterpillar", "--resume", uninterrupted)
     assert proc.returncode == 2 and "another morphology" in proc.stderr
-    # Tampered content: the fingerprint no longer matches.
+    # Tampered content: the digest over the whole checkpoint no longer matches.
     data = json.loads((uninterrupted / "checkpoint.json").read_text())
     data["settings"]["seed"] = 99
     (tmp_path / "checkpoint.json").write_text(json.dumps(data))
     proc = cli("evolve", "--resume", tmp_path)
-    assert proc.returncode == 2 and "fingerprint" in proc.stderr
+    assert proc.returncode == 2 and "$.digest" in proc.stderr, proc.stderr
     (tmp_path / "checkpoint.json").write_text(json.dumps(data)[:500])
     proc = cli("evolve", "--resume", tmp_path)
-    assert proc.returncode == 2 and "unreadable checkpoint" in proc.stderr
+    assert proc.returncode == 2 and "checkpoint.json: " in proc.stderr, proc.stderr
+    assert len(proc.stderr.splitlines()) == 1 and "Traceback" not in proc.stderr
     assert "Traceback" not in proc.stderr
