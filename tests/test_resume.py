@@ -109,12 +109,12 @@ def test_mismatched_or_corrupt_checkpoint_is_refused(uninterrupted, tmp_path):
         assert proc.returncode == 2 and "the run was made with" in proc.stderr, proc.stderr
     proc = cli("evolve", "caterpillar", "--resume", uninterrupted)
     assert proc.returncode == 2 and "another morphology" in proc.stderr
-    # Tampered content: the fingerprint no longer matches.
+    # Tampered content: the digest of the whole content no longer matches.
     data = json.loads((uninterrupted / "checkpoint.json").read_text())
     data["settings"]["seed"] = 99
     (tmp_path / "checkpoint.json").write_text(json.dumps(data))
     proc = cli("evolve", "--resume", tmp_path)
-    assert proc.returncode == 2 and "fingerprint" in proc.stderr
+    assert proc.returncode == 2 and "$.digest: the content does not match" in proc.stderr
     (tmp_path / "checkpoint.json").write_text(json.dumps(data)[:500])
     proc = cli("evolve", "--resume", tmp_path)
     assert proc.returncode == 2 and "unreadable checkpoint" in proc.stderr
