@@ -41,10 +41,12 @@ __all__ = [
     "json_path",
     "lock_folder",
     "model_lines",
+    "no_duplicate_keys",
     "parse_json",
     "pyplot",
     "read_bytes",
     "read_json",
+    "refuse_constant",
     "remove_stale_temps",
     "save_figure",
 ]
@@ -138,8 +140,8 @@ def parse_json(
     try:
         return json.loads(
             text,
-            object_pairs_hook=_no_duplicate_keys,
-            parse_constant=None if constants else _no_constant,
+            object_pairs_hook=no_duplicate_keys,
+            parse_constant=None if constants else refuse_constant,
         )
     except json.JSONDecodeError as e:
         raise UnreadableFile(
@@ -151,11 +153,13 @@ def parse_json(
         raise UnreadableFile(source, "JSON nested too deeply") from None
 
 
-def _no_constant(token: str) -> float:
+def refuse_constant(token: str) -> float:
+    """`json.loads`' parse_constant: NaN, Infinity and -Infinity are refused (ValueError)."""
     raise ValueError(f"{token} is not valid JSON")
 
 
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+def no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """`json.loads`' object_pairs_hook: an object naming a key twice is refused (ValueError)."""
     out: dict[str, Any] = {}
     for key, value in pairs:
         if key in out:

@@ -27,7 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from pydantic.fields import FieldInfo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from ._files import json_depth, read_bytes
+from ._files import json_depth, no_duplicate_keys, read_bytes, refuse_constant
 from .errors import MorphologyError, UnreadableFile
 from .fitness import TERMS
 
@@ -564,19 +564,6 @@ def _problems_from(error: ValidationError) -> list[tuple[Loc, str]]:
     return [(loc, m) for loc, m in out if not (loc in dropped and loc in missing)]
 
 
-def _reject_constants(token: str) -> float:
-    raise ValueError(f"{token} is not valid JSON")
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in pairs:
-        if key in out:
-            raise ValueError(f"duplicate key {key!r}")
-        out[key] = value
-    return out
-
-
 def _line_column(text: str, offset: int) -> tuple[int, int]:
     """1-based line and column of character `offset` of `text`."""
     line = text.count("\n", 0, offset) + 1
@@ -659,9 +646,7 @@ def loads(text: str | bytes, source: str = "<string>") -> Morphology:
         message = f"JSON nested {depth} levels deep; morpho reads at most {MAX_DEPTH}"
         raise MorphologyError(source, [Problem(path="", message=message)])
     try:
-        data = json.loads(
-            text, parse_constant=_reject_constants, object_pairs_hook=_no_duplicate_keys
-        )
+        data = json.loads(text, parse_constant=refuse_constant, object_pairs_hook=no_duplicate_keys)
     except json.JSONDecodeError as e:
         raise MorphologyError(source, [Problem(path="", message=_json_error(text, e))]) from None
     except ValueError as e:  # a refused constant or a duplicate key
