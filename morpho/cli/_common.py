@@ -10,13 +10,14 @@ and formats are choices (`Enum`s), so that the help lists them and the shell com
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
 import re
 import sys
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import MISSING, dataclass, field, fields
 from enum import Enum
 from pathlib import Path
@@ -335,6 +336,23 @@ class RunFolder:
         if theirs != fingerprint:
             record = {"morpho": "run", "fingerprint": fingerprint}
             atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
+
+    @contextlib.contextmanager
+    def until_saved(self, saved: list[bool]) -> Iterator[None]:
+        """Around a run: while `saved[0]` is false (nothing of the run stored yet) any exception
+        removes the folder again (no stub folder); an OSError becomes one line, which names the
+        last checkpoint as valid once one was saved."""
+        try:
+            yield
+        except OSError as e:
+            if not saved[0]:
+                self.abandon()
+            hint = f"; the last checkpoint in {self.path}/ is valid" if saved[0] else ""
+            raise UserError(f"{os_message(e)}{hint}") from None
+        except BaseException:
+            if not saved[0]:
+                self.abandon()  # a check that failed at the start, or Ctrl-C
+            raise
 
     def abandon(self) -> None:
         """Remove the folder again if this process created it and it holds only the marker

@@ -63,7 +63,6 @@ from ._common import (
     given,
     guard,
     load,
-    os_message,
     progress_bar,
     slug,
     trial_settings,
@@ -308,7 +307,7 @@ def evolve(
 
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
     stop = _StopRequest()
-    with stop:
+    with stop, folder.until_saved(saved):
         try:
             if not quiet:
                 typer.echo(_start_line(robot, settings, experiment, out, state))
@@ -319,7 +318,6 @@ def evolve(
             _write_outputs(result, out, info, render)
         except KeyboardInterrupt:
             if not saved[0]:
-                folder.abandon()
                 typer.echo("abandoned before the first generation was saved", err=True)
             elif stop.writing:
                 typer.echo(
@@ -334,15 +332,6 @@ def evolve(
                     err=True,
                 )
             raise typer.Exit(stop.exit_code) from None
-        except OSError as e:
-            if not saved[0]:
-                folder.abandon()
-            hint = f"; the last checkpoint in {out}/ is valid" if saved[0] else ""
-            raise UserError(f"{os_message(e)}{hint}") from None
-        except BaseException:
-            if not saved[0]:
-                folder.abandon()  # a check that failed at the start: no stub folder
-            raise
     last = result.history[-1]
     chaotic = " (chaotic: its fitness is not a property of the model)"
     typer.echo(

@@ -47,7 +47,6 @@ from ._common import (
     given,
     guard,
     load,
-    os_message,
     progress_bar,
     slug,
     trial_settings,
@@ -261,14 +260,13 @@ def explore(
             saved[0] = True
 
     stop = _StopRequest()
-    with stop:
+    with stop, folder.until_saved(saved):
         try:
             result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
             stop.writing = True  # a signal now exits once the files are written
             _write_outputs(result, out, info, players)
         except KeyboardInterrupt:
             if not saved[0]:
-                folder.abandon()
                 typer.echo("abandoned before the first iteration was saved", err=True)
                 raise typer.Exit(stop.exit_code) from None
             done = "writing the files" if stop.writing else "the current iteration"
@@ -278,15 +276,6 @@ def explore(
                 err=True,
             )
             raise typer.Exit(stop.exit_code) from None
-        except OSError as e:
-            if not saved[0]:
-                folder.abandon()
-            hint = f"; the last checkpoint in {out}/ is valid" if saved[0] else ""
-            raise UserError(f"{os_message(e)}{hint}") from None
-        except BaseException:
-            if not saved[0]:
-                folder.abandon()  # a check that failed at the start: no stub folder
-            raise
     last = result.state.history[-1]
     checked = result.state.checks.values()
     flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
