@@ -147,20 +147,8 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
             color="black",
             zorder=5,
         )
-    for i, seg in enumerate(segs[scene.n_springs :]):
-        # A third of the way from end a: crossing muscles share their midpoint.
-        mx, my = seg[0] + (seg[1] - seg[0]) / 3
-        ax_r.text(
-            mx,
-            my,
-            f"m{i + 1}",
-            fontsize=8,
-            color="darkred",
-            ha="center",
-            va="center",
-            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
-            zorder=5,
-        )
+    muscles = segs[scene.n_springs :]
+    _label_muscles(ax_r, muscles, [f"m{i + 1}" for i in range(len(muscles))], 8)
     ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
     ax_r.set_ylim(y_lo, hi[1] + pad)
     ax_r.set_aspect("equal")
@@ -307,6 +295,24 @@ def _scale_bar(ax, window_width: float) -> None:
     )
 
 
+def _label_muscles(ax, muscle_segments, labels: list[str], fontsize: int) -> None:
+    """Write each muscle's label a third of the way from its end a (crossing muscles share their
+    midpoint), in a white box above the drawing."""
+    for seg, label in zip(muscle_segments, labels, strict=True):
+        mx, my = seg[0] + (seg[1] - seg[0]) / 3
+        ax.text(
+            mx,
+            my,
+            label,
+            fontsize=fontsize,
+            color="darkred",
+            ha="center",
+            va="center",
+            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
+            zorder=5,
+        )
+
+
 def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
     """Draw a genome on its robot to a PNG: the robot with each muscle mi labelled with its
     phase phi_i [rad] and relative amplitude R_i, and a polar chart of the muscles at angle
@@ -322,19 +328,11 @@ def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
     y_lo = min(lo[1] - pad, -0.1) if scene.floor else lo[1] - pad
     _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
     segs = _draw_body(ax_r, scene, pos, lw=1.5)
-    for i, seg in enumerate(segs[scene.n_springs :]):
-        mx, my = seg[0] + (seg[1] - seg[0]) / 3
-        ax_r.text(
-            mx,
-            my,
-            f"m{i + 1}\nφ {params.phase[i]:.2f}\nR {params.amplitude[i]:.2f}",
-            fontsize=7,
-            color="darkred",
-            ha="center",
-            va="center",
-            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
-            zorder=5,
-        )
+    labels = [
+        f"m{i + 1}\nφ {params.phase[i]:.2f}\nR {params.amplitude[i]:.2f}"
+        for i in range(len(scene.muscle_R))
+    ]
+    _label_muscles(ax_r, segs[scene.n_springs :], labels, 7)
     ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
     ax_r.set_ylim(y_lo, hi[1] + pad)
     ax_r.set_aspect("equal")
