@@ -310,6 +310,9 @@ def test_clicking_a_cell_plays_its_elite(folder, tmp_path_factory, robot):
             deviceScaleFactor=1,
             mobile=False,
         )
+        # The cells are parsed before the script that gives them their click handlers: a click
+        # as soon as the cell exists can land before the handler does (CI saw exactly that).
+        browser.wait_for(session, "document.readyState === 'complete'")
         box = browser.wait_for(
             session,
             f"(() => {{ const r = document.querySelector('[data-cell=\"{cell}\"]')"
@@ -325,6 +328,14 @@ def test_clicking_a_cell_plays_its_elite(folder, tmp_path_factory, robot):
                 button="left",
                 clickCount=1,
             )
+        hit = browser.call(
+            "Runtime.evaluate",
+            session,
+            expression=f"document.elementFromPoint({box[0]}, {box[1]}).dataset.cell || ''",
+            returnByValue=True,
+        )["result"].get("value")
+        assert hit == cell, f"the click at {box} lands on cell {hit!r}, not {cell}"
+        browser.wait_for(session, f"document.body.dataset.shown === {json.dumps(cell)}")
         wanted = f"elites/cell_{cell}.html#frame={frame}"
         browser.wait_for(session, f"document.body.dataset.loaded === {json.dumps(wanted)}")
         left, top = browser.wait_for(
