@@ -47,6 +47,7 @@ __all__ = [
     "evolve",
     "genome_key",
     "held_up",
+    "is_crosscheck",
 ]
 
 
@@ -68,7 +69,9 @@ class EvolutionSettings:
     batch (history gains the population's gap statistics); at "all" and "champions", every
     `crosscheck_every` generations (and at the end) the champions not yet checked, recorded, as
     one batch (0 = never), with the chaos test; a fitness gap above `gap_tolerance` flags a
-    champion (see `morpho.crosscheck`).
+    champion (see `morpho.crosscheck`). On the reference engine itself there is nothing to
+    cross-check, but the champions still get the chaos test on the same schedule (unless
+    `crosscheck` is "off"): a chaotic gait is a property of the model, not of an engine.
     """
 
     generations: int = 100
@@ -141,6 +144,12 @@ class EvolutionSettings:
             and self.crosscheck_every > 0
             and self.trial.engine != "reference"
         )
+
+    @property
+    def chaos_testing(self) -> bool:
+        """Champions get the chaos test, on every engine (with the cross-check where there is
+        one)."""
+        return self.crosscheck != "off" and self.crosscheck_every > 0
 
     @property
     def population_checked(self) -> bool:
@@ -225,9 +234,9 @@ class GenerationRecord:
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
         out.update(
             best_class=self.best_class,
-            reference_fitness=check["reference_fitness"] if check else nan,
-            fitness_gap=check["fitness_gap"] if check else nan,
-            rms_gap=check["rms_gap"] if check else nan,
+            reference_fitness=check.get("reference_fitness", nan) if check else nan,
+            fitness_gap=check.get("fitness_gap", nan) if check else nan,
+            rms_gap=check.get("rms_gap", nan) if check else nan,
             gap_flagged=int("fitness_gap" in check["flags"]) if check else 0,
             chaotic=int(bool(check.get("chaos", {}).get("chaotic"))) if check else 0,
             gap_median=self.gap_median,
@@ -240,7 +249,8 @@ class GenerationRecord:
 
 def champion_check(c: CrossCheck, chaos: dict[str, Any] | None = None) -> dict[str, Any]:
     """The deterministic part of a cross-check (no wall times), as stored in history, with the
-    champion's `crosscheck.chaos_test` record (records of morpho <= 0.2 have none)."""
+    champion's `crosscheck.chaos_test` record (records of morpho <= 0.2 have none). A run on
+    the reference engine stores `chaos_check` records instead (see `is_crosscheck`)."""
     out = {
         "fitness": c.fitness,
         "reference_fitness": c.reference_fitness,
@@ -255,6 +265,22 @@ def champion_check(c: CrossCheck, chaos: dict[str, Any] | None = None) -> dict[s
     if chaos is not None:
         out["chaos"] = chaos
     return out
+
+
+def chaos_check(evaluation: Evaluation, chaos: dict[str, Any]) -> dict[str, Any]:
+    """A champion's record on the reference engine: its fitness and the chaos test, no
+    cross-check (no reference fields, never flagged)."""
+    return {
+        "fitness": evaluation.fitness,
+        "terms": dict(evaluation.terms),
+        "flags": [],
+        "chaos": chaos,
+    }
+
+
+def is_crosscheck(check: dict[str, Any] | None) -> bool:
+    """The champion record holds a cross-check against the reference (not only a chaos test)."""
+    return check is not None and "reference_fitness" in check
 
 
 def genome_key(genome: np.ndarray) -> str:
@@ -480,7 +506,7 @@ def evolve(
             state = EvolutionState(history, ga.population, pop, fit, *best, checks, behaviours)
             last = ga.generation >= settings.generations
             due = last or ga.generation % max(settings.crosscheck_every, 1) == 0
-            if settings.crosschecking and (due or (should_stop is not None and should_stop())):
+            if settings.chaos_testing and (due or (should_stop is not None and should_stop())):
                 state = _crosscheck_champions(morphology, layout, settings, state)
             if on_generation:
                 on_generation(record, state)
@@ -517,11 +543,21 @@ def _crosscheck_champions(
     morphology: Morphology, layout: GenomeLayout, settings: EvolutionSettings, state: EvolutionState
 ) -> EvolutionState:
     """Cross-check every champion of `state` not yet checked, as one reference batch, and run
-    the chaos test on each."""
+    the chaos test on each (on the reference engine: only the chaos test)."""
     genomes = state.unchecked()
     if not genomes:
         return state
     params = [layout.decode(g) for g in genomes]
+    if not settings.crosschecking:  # the run's engine is the reference
+        first: dict[str, GenerationRecord] = {}
+        for r in state.history:
+            first.setdefault(genome_key(r.best_genome), r)
+        evaluations = [state.evaluation_of(first[genome_key(g)]) for g in genomes]
+        new = {
+            genome_key(g): chaos_check(e, chaos_test(morphology, p, settings.trial, e.fitness))
+            for g, p, e in zip(genomes, params, evaluations, strict=True)
+        }
+        return replace(state, checks={**state.checks, **new})
     checks = crosscheck_many(
         morphology,
         params,

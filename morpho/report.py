@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from . import __version__
 from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
 from .errors import InputError
-from .evolution import EvolutionResult
+from .evolution import EvolutionResult, is_crosscheck
 from .genome import apply, parameters_record
 
 __all__ = [
@@ -81,7 +81,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
 def choice(result: EvolutionResult) -> str:
     """One sentence: why the held-up champion is the result (and what was passed over)."""
     g, best = result.chosen_generation, result.best_generation
-    if not result.checks:
+    if not any(map(is_crosscheck, result.checks.values())):
         return f"the fittest champion (generation {g}); no champion was cross-checked"
     if result.is_flagged(result.chosen_genome):
         return (
@@ -142,7 +142,8 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
             "every": s.crosscheck_every if s.crosschecking else 0,
             "reference_step": s.crosscheck_step,
             "gap_tolerance": s.gap_tolerance,
-            "champions_checked": len(result.checks),
+            "champions_checked": sum(map(is_crosscheck, result.checks.values())),
+            "champions_chaos_tested": sum("chaos" in c for c in result.checks.values()),
             "flagged_generations": [r.generation for r in result.flagged()],
             "chaotic_generations": [r.generation for r in result.chaotic()],
             "result_generation": result.chosen_generation,

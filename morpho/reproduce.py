@@ -1,18 +1,22 @@
 """Reproduce the paper's four experiments: repeated seeded runs, set beside the reported results.
 
-`reproduce` runs every (experiment, seed) pair with `morpho.evolve` (one process per run, runs in
-parallel), writes each run folder (`report.write_run`), classifies every individual of each final
-population (`behaviour`), and writes OUT/report.md with figures:
+`reproduce` runs every (experiment, seed) pair on one engine with `morpho.evolve` (one process
+per run, runs in parallel) into OUT/ENGINE/expN/seedS/ (`report.write_run`), classifies every
+individual of each final population on that engine (`behaviour`), and writes OUT/report.md from
+*every* finished run of the same size in OUT, whatever engine it ran on: reproductions on two
+engines into one folder are set side by side, claim by claim. Figures:
 
 - fitness_expN.png: the population's mean fitness per generation, mean over seeds with the
-  min-max band across seeds (Figs 5, 6, 8, 10);
+  min-max band across seeds, one colour per engine (Figs 5, 6, 8, 10);
 - behaviours.png: the behaviour classes of the final populations, pooled over seeds;
-- typical_expN.png: a film strip of a typical individual: the fittest individual of the class
-  most common among the top quarter (by fitness) of the pooled final populations.
+- typical_expN_ENGINE.png: a film strip of a typical individual: the fittest individual of the
+  class most common among the top quarter (by fitness) of the pooled final populations.
 
 The paper's claims checked (section 3.4): exp. 2 ends above exp. 1; exp. 3 ends near 0.97
 (within `TOLERANCE_3`); exp. 4 stalls near 0.6 (within `TOLERANCE_4`); the typical behaviours
-are jump, crawl, walk, run.
+are jump, crawl, walk, run. Each is judged per engine; the report says whether it holds on
+every engine, some or none. Beside them, each run's champions: the result it holds up, whether
+the cross-check flagged it, and how many of its distinct champions were flagged or chaotic.
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ import numpy as np
 
 from . import behaviour, bundled
 from ._files import atomic_write, pyplot, read_json, save_figure
+from .engines import DEFAULT_ENGINE, check_engine_name
 from .errors import SettingsError, UnreadableFile
 from .evaluate import sigint_blocked, worker_pool
-from .evolution import EvolutionSettings, evolve
+from .evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
 from .experiments import EXPERIMENTS, apply_experiment
 from .genome import GenomeLayout
 from .morphology import Morphology
@@ -45,7 +50,9 @@ __all__ = [
     "ReproduceSettings",
     "fitness_figure",
     "reproduce",
+    "run_folder",
     "size_warning",
+    "write_report",
 ]
 
 #: What the paper reports for each experiment (section 3.4).
@@ -63,7 +70,9 @@ PAPER_SIZE = {"generations": 100, "population": 100, "trial_time": 100.0}
 
 @dataclass(frozen=True)
 class ReproduceSettings:
-    """Which runs to make; None means the paper's value (Table 3)."""
+    """Which runs to make; None means the paper's value (Table 3). `engine`: what the runs
+    evolve on (with its default step and, but on the reference itself, the default
+    cross-check of every individual)."""
 
     experiments: tuple[int, ...] = (1, 2, 3, 4)
     seeds: int = 5
@@ -73,6 +82,7 @@ class ReproduceSettings:
     workers: int = 1
     morphology: str = "quadruped"
     scheduler: str | None = None  # evaluate on this Dask cluster (runs go one after another)
+    engine: str = DEFAULT_ENGINE
 
     def __post_init__(self) -> None:
         bad = [e for e in self.experiments if e not in EXPERIMENTS]
@@ -82,36 +92,83 @@ class ReproduceSettings:
             )
         if self.seeds < 1 or self.workers < 1:
             raise SettingsError("seeds and workers: must be >= 1")
+        check_engine_name(self.engine, "engine")
+
+    def size(self) -> dict[str, Any]:
+        """What makes runs comparable in one report: the robot and the run size."""
+        return {
+            "morphology": self.morphology,
+            "generations": self.generations,
+            "population": self.population,
+            "trial_time": self.trial_time,
+        }
+
+
+def run_folder(out: Path, engine: str, exp: int, seed: int) -> Path:
+    """The run folder of one (engine, experiment, seed) of a reproduction in `out`."""
+    return Path(out) / engine / f"exp{exp}" / f"seed{seed}"
 
 
 def population_behaviour(
-    robot: Morphology, genomes: np.ndarray, trial_time: float | None
+    robot: Morphology, genomes: np.ndarray, trial: TrialSettings
 ) -> tuple[list[str], list[dict[str, Any]]]:
-    """Behaviour class and descriptors of each genome, from trials recorded at 30 Hz on the
-    default engine (the one the runs evolve on)."""
+    """Behaviour class and descriptors of each genome, from trials recorded at 30 Hz with
+    `trial`'s settings (the engine the runs evolved on)."""
     layout = GenomeLayout.of(robot)
     classes, descriptors = [], []
     for genome in genomes:
-        trial = record_trial(robot, layout.decode(genome), TrialSettings(trial_time=trial_time))
-        d = behaviour.describe(robot, trial)
+        recorded = record_trial(robot, layout.decode(genome), trial)
+        d = behaviour.describe(robot, recorded)
         classes.append(behaviour.classify(d))
         descriptors.append(d.as_dict())
     return classes, descriptors
+
+
+def champions(result: EvolutionResult) -> dict[str, Any]:
+    """The run's held-up result and what its cross-check and chaos tests said of its
+    champions (distinct genomes): checked against the reference, flagged, chaos-tested,
+    chaotic; with the last generation's population cross-check (None where not run)."""
+    genome = result.chosen_genome
+    check = result.check_of(genome)
+    distinct = {genome_key(r.best_genome) for r in result.history}
+    records = [result.checks[k] for k in distinct if k in result.checks]
+    last = result.history[-1]
+    population = None
+    if np.isfinite(last.gap_median):
+        population = {
+            "gap_median": last.gap_median,
+            "gap_p90": last.gap_p90,
+            "gap_over_tolerance": last.gap_over,
+            "rank_correlation": last.rank_correlation,
+        }
+    return {
+        "result": {
+            "fitness": result.chosen.fitness,
+            "generation": result.chosen_generation,
+            "reference_fitness": check["reference_fitness"] if is_crosscheck(check) else None,
+            "flagged": result.is_flagged(genome),
+            "chaotic": result.is_chaotic(genome),
+            "class": result.behaviour_of(genome)["class"],
+        },
+        "distinct": len(distinct),
+        "crosschecked": sum(map(is_crosscheck, records)),
+        "flagged": sum("fitness_gap" in c["flags"] for c in records),
+        "chaos_tested": sum("chaos" in c for c in records),
+        "chaotic": sum(bool(c.get("chaos", {}).get("chaotic")) for c in records),
+        "population_gap": population,
+    }
+
+
+def _key(exp: int, seed: int, s: ReproduceSettings) -> dict[str, Any]:
+    return {"experiment": exp, "seed": seed, "engine": s.engine, **s.size()}
 
 
 def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
     """One evolution run, its run folder, and the behaviour of its final population. A run
     whose folder already holds the result of the same settings is not run again, so an
     interrupted reproduction continues where it stopped."""
-    folder = Path(out) / f"exp{exp}" / f"seed{seed}"
-    key = {
-        "experiment": exp,
-        "seed": seed,
-        "morphology": s.morphology,
-        "generations": s.generations,
-        "population": s.population,
-        "trial_time": s.trial_time,
-    }
+    folder = run_folder(Path(out), s.engine, exp, seed)
+    key = _key(exp, seed, s)
     try:  # a cached result of this very run, read through the bounded reader
         saved = read_json(folder / "result.json")
         if saved["key"] == key:
@@ -119,18 +176,19 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     except (UnreadableFile, TypeError, KeyError):
         pass
     robot = apply_experiment(bundled.load(s.morphology), exp)
+    trial = TrialSettings(engine=s.engine, trial_time=s.trial_time)
     settings = EvolutionSettings.of(
         exp,
         generations=s.generations,
         population=s.population,
-        trial=TrialSettings(trial_time=s.trial_time),
+        trial=trial,
         seed=seed,
         scheduler=s.scheduler,
     )
     result = evolve(robot, settings)
     folder.mkdir(parents=True, exist_ok=True)
     write_run(result, folder, {"experiment": exp, "morphology_source": s.morphology})
-    classes, descriptors = population_behaviour(robot, result.final_population, s.trial_time)
+    classes, descriptors = population_behaviour(robot, result.final_population, trial)
     population = {
         "fitness": result.final_fitness.tolist(),
         "classes": classes,
@@ -141,45 +199,57 @@ def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, A
     summary = {
         "experiment": exp,
         "seed": seed,
+        "engine": s.engine,
         "mean": [r.mean for r in result.history],
         "best": [r.best for r in result.history],
+        "champions": champions(result),
+        "wall_time_s": result.wall_time,
         **population,
     }
     atomic_write(folder / "result.json", json.dumps({"key": key, "result": summary}) + "\n")
     return summary
 
 
-def fitness_figure(exp: int, runs: list[dict]) -> Any:
-    """The population's mean fitness per generation, mean over seeds with the min-max band."""
+#: Colours of the engines in the figures, in report order.
+_ENGINE_COLOURS = ("C0", "C1", "C2", "C4")
+
+
+def fitness_figure(exp: int, by_engine: dict[str, list[dict]]) -> Any:
+    """The population's mean fitness per generation, mean over seeds with the min-max band,
+    one colour per engine (`by_engine`: engine -> its runs of experiment `exp`)."""
     plt = pyplot()
-    mean = np.array([r["mean"] for r in runs])
-    best = np.array([r["best"] for r in runs])
-    g = np.arange(mean.shape[1])
     fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
-    ax.fill_between(g, mean.min(0), mean.max(0), color="C0", alpha=0.2, label="min-max over seeds")
-    ax.plot(g, mean.mean(0), color="C0", lw=2, label="average fitness (mean over seeds)")
-    ax.plot(g, best.mean(0), color="C3", lw=1, ls="--", label="best fitness (mean over seeds)")
+    for colour, (engine, runs) in zip(_ENGINE_COLOURS, by_engine.items(), strict=False):
+        mean = np.array([r["mean"] for r in runs])
+        best = np.array([r["best"] for r in runs])
+        g = np.arange(mean.shape[1])
+        label = f"{engine}, {len(runs)} seeds"
+        ax.fill_between(g, mean.min(0), mean.max(0), color=colour, alpha=0.2)
+        ax.plot(g, mean.mean(0), color=colour, lw=2, label=f"{label}: average (band: min-max)")
+        ax.plot(g, best.mean(0), color=colour, lw=1, ls="--", label=f"{label}: best")
     ax.set_xlabel("generation")
     ax.xaxis.get_major_locator().set_params(integer=True)  # no generation 0.5
     ax.set_ylabel(" × ".join(EXPERIMENTS[exp].fitness))
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"experiment {exp}: {len(runs)} seeds")
+    ax.set_title(f"experiment {exp}")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     return fig
 
 
-def _plot_behaviours(dist: dict[int, collections.Counter], path: Path) -> None:
+def _plot_behaviours(dist: dict[tuple[str, int], collections.Counter], path: Path) -> None:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.2), dpi=110)
-    exps = sorted(dist)
-    bottom = np.zeros(len(exps))
+    cells = sorted(dist, key=lambda c: (c[1], c[0]))
+    fig, ax = plt.subplots(figsize=(max(5.5, 1.0 * len(cells) + 2.5), 3.4), dpi=110)
+    bottom = np.zeros(len(cells))
+    labels = [f"exp {e}\n{engine}" for engine, e in cells]
     for k, name in enumerate(behaviour.CLASSES):
-        share = np.array([dist[e][name] / max(sum(dist[e].values()), 1) for e in exps])
-        ax.bar([f"exp {e}" for e in exps], share, bottom=bottom, color=f"C{k}", label=name)
+        share = np.array([dist[c][name] / max(sum(dist[c].values()), 1) for c in cells])
+        ax.bar(labels, share, bottom=bottom, color=f"C{k}", label=name)
         bottom += share
     ax.set_ylabel("share of final population")
+    ax.tick_params(axis="x", labelsize=7)
     ax.set_ylim(0, 1)
     ax.legend(fontsize=7, bbox_to_anchor=(1.02, 1), loc="upper left")
     fig.tight_layout()
@@ -200,15 +270,16 @@ def _typical(runs: list[dict]) -> tuple[str, int, int]:
     return label, i, j
 
 
-def size_warning(settings: ReproduceSettings) -> str | None:
-    """A warning when the runs are smaller than the paper's (Table 3) or there is one seed,
-    naming what is smaller; None at the paper's size with several seeds."""
+def size_warning(settings: ReproduceSettings, seeds: int | None = None) -> str | None:
+    """A warning when the runs are smaller than the paper's (Table 3) or there is one seed
+    (`seeds`: the fewest of any experiment, default `settings.seeds`), naming what is smaller;
+    None at the paper's size with several seeds."""
     small = [
         f"{name.replace('_', ' ')} {value:g} (paper {PAPER_SIZE[name]:g})"
         for name in PAPER_SIZE
         if (value := getattr(settings, name)) is not None and value < PAPER_SIZE[name]
     ]
-    if settings.seeds < 2:
+    if (settings.seeds if seeds is None else seeds) < 2:
         small.append("1 seed (no spread across seeds)")
     if not small:
         return None
@@ -244,123 +315,298 @@ def reproduce(
     out: Path,
     on_run_done: Callable[[int, int], None] | None = None,
 ) -> Path:
-    """Run the experiments, write run folders and OUT/report.md; return the report's path.
+    """Run the experiments on `settings.engine`, write their run folders, and OUT/report.md
+    from every finished run of the same size in OUT (`write_report`); return the report's path.
 
     on_run_done(done, total) is called as each (experiment, seed) run finishes.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tasks = [(e, seed) for e in settings.experiments for seed in range(settings.seeds)]
-    finished: dict[tuple[int, int], dict[str, Any]] = {}
+    finished = 0
 
-    def done(task: tuple[int, int], result: dict[str, Any]) -> None:
-        finished[task] = result
+    def done() -> None:
+        nonlocal finished
+        finished += 1
         if on_run_done:
-            on_run_done(len(finished), len(tasks))
+            on_run_done(finished, len(tasks))
 
     if settings.workers > 1 and settings.scheduler is None:
         with worker_pool(settings.workers) as pool:  # workers ignore Ctrl-C, die with us
             with sigint_blocked():  # the workers start as the tasks are submitted
-                futures = {
-                    pool.submit(_run_one, e, s, settings, str(out)): (e, s) for e, s in tasks
-                }
+                futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
             for future in as_completed(futures):
-                done(futures[future], future.result())
+                future.result()
+                done()
     else:
         for task in tasks:
-            done(task, _run_one(*task, settings, str(out)))
-    results = [finished[task] for task in tasks]
-    by_exp = {e: [r for r in results if r["experiment"] == e] for e in settings.experiments}
+            _run_one(*task, settings, str(out))
+            done()
+    return write_report(settings, out)
 
-    final = {e: np.array([r["mean"][-1] for r in runs]) for e, runs in by_exp.items()}
-    dist = {
-        e: collections.Counter(c for r in runs for c in r["classes"]) for e, runs in by_exp.items()
+
+def _finished_runs(settings: ReproduceSettings, out: Path) -> dict[str, dict[int, list[dict]]]:
+    """engine -> experiment -> the finished runs (result summaries, by seed) in `out` of the
+    same size as `settings`; the default engine first, then the others by name."""
+    found: dict[str, dict[int, list[dict]]] = {}
+    for engine_dir in sorted(p for p in out.iterdir() if p.is_dir()):
+        for e in EXPERIMENTS:
+            runs = []
+            for seed_dir in sorted(
+                (engine_dir / f"exp{e}").glob("seed*"), key=lambda p: p.name.zfill(12)
+            ):
+                try:
+                    saved = read_json(seed_dir / "result.json")
+                    key, result = saved["key"], saved["result"]
+                except (UnreadableFile, TypeError, KeyError):
+                    continue  # not a finished run (or not one of morpho's)
+                if key.get("engine") != engine_dir.name or key.get("experiment") != e:
+                    continue
+                if {k: key.get(k) for k in settings.size()} == settings.size():
+                    runs.append(result)
+            if runs:
+                found.setdefault(engine_dir.name, {})[e] = runs
+    order = sorted(found, key=lambda name: (name != DEFAULT_ENGINE, name))
+    return {name: found[name] for name in order}
+
+
+def _holds(verdicts: dict[str, bool]) -> str:
+    """'both', 'box2d3 only', 'neither' ... of a claim judged on each engine."""
+    holding = [engine for engine, ok in verdicts.items() if ok]
+    if len(verdicts) == 1:
+        return "yes" if holding else "**no**"
+    if len(holding) == len(verdicts):
+        return "on every engine" if len(verdicts) > 2 else "on both"
+    if not holding:
+        return "**on neither**" if len(verdicts) == 2 else "**on none**"
+    return "on " + ", ".join(holding) + " only"
+
+
+def _mean_sd(values: list[float] | np.ndarray) -> str:
+    v = np.asarray(values, dtype=float)
+    return f"{v.mean():.3f} ± {v.std():.3f}" if len(v) > 1 else f"{v.mean():.3f} (one seed)"
+
+
+def write_report(settings: ReproduceSettings, out: Path) -> Path:
+    """OUT/report.md, its figures and OUT/summary.json from every finished run of the same size
+    as `settings` in OUT (`_finished_runs`), engines side by side; return the report's path."""
+    out = Path(out)
+    runs = _finished_runs(settings, out)
+    engines = list(runs)
+    exps = sorted({e for by_exp in runs.values() for e in by_exp})
+    fewest = min(len(r) for by_exp in runs.values() for r in by_exp.values())
+    final = {
+        engine: {e: np.array([r["mean"][-1] for r in rs]) for e, rs in by_exp.items()}
+        for engine, by_exp in runs.items()
     }
-    robot = bundled.load(settings.morphology)
+    dist = {
+        (engine, e): collections.Counter(c for r in rs for c in r["classes"])
+        for engine, by_exp in runs.items()
+        for e, rs in by_exp.items()
+    }
+    size = settings.size()
+    cells = ", ".join(
+        f"{engine}: " + ", ".join(f"exp. {e} × {len(rs)}" for e, rs in by_exp.items())
+        for engine, by_exp in runs.items()
+    )
     lines = [
         "# morpho reproduction of Uehara, Yokoi & Kakazu, section 3.4",
         "",
-        f"Morphology `{settings.morphology}`; {settings.seeds} seeds per experiment; "
-        f"generations {settings.generations or 'Table 3 (100)'}, population "
-        f"{settings.population or 'Table 3 (100)'}, trial time "
-        f"{settings.trial_time or 'Table 3 (100 s)'}. Run folders: `expN/seedS/`.",
+        f"Morphology `{size['morphology']}`; generations {size['generations'] or 'Table 3 (100)'}"
+        f", population {size['population'] or 'Table 3 (100)'}, trial time "
+        f"{size['trial_time'] or 'Table 3 (100 s)'}. Seeds per experiment and engine: {cells}. "
+        "Each engine at its default step; on Box2D every individual is also scored on the "
+        "reference (`--crosscheck all`). Run folders: `ENGINE/expN/seedS/`.",
         "",
     ]
-    warning = size_warning(settings)
+    warning = size_warning(settings, fewest)
     if warning:
         lines += [warning, ""]
-    lines += [
-        "## Average fitness (Figs 5, 6, 8, 10)",
-        "",
-    ]
-    for e in settings.experiments:
-        save_figure(fitness_figure(e, by_exp[e]), out / f"fitness_exp{e}.png")
+    head = " | ".join(engines)
+    lines += ["## Average fitness (Figs 5, 6, 8, 10)", ""]
+    for e in exps:
+        by_engine = {engine: runs[engine][e] for engine in engines if e in runs[engine]}
+        save_figure(fitness_figure(e, by_engine), out / f"fitness_exp{e}.png")
         lines.append(f"![experiment {e}](fitness_exp{e}.png)")
-    lines += ["", "| exp | final average fitness, mean ± sd over seeds | paper |", "|---|---|---|"]
-    for e in settings.experiments:
-        v = final[e]
-        spread = f" ± {v.std():.3f}" if len(v) > 1 else " (one seed)"
-        lines.append(f"| {e} | {v.mean():.3f}{spread} | {PAPER[e]['final_mean']} |")
-    checks = _verdicts(final)
-    lines += ["", "| claim | paper | morpho | agrees |", "|---|---|---|---|"]
+    lines += [
+        "",
+        "Final average fitness, mean ± sd over seeds (runs not made: —):",
+        "",
+        f"| exp | paper | {head} |",
+        "|---|---|" + "---|" * len(engines),
+    ]
+    for e in exps:
+        values = [_mean_sd(final[g][e]) if e in final[g] else "—" for g in engines]
+        lines.append(f"| {e} | {PAPER[e]['final_mean']} | " + " | ".join(values) + " |")
+
+    verdicts = {engine: _verdicts(final[engine]) for engine in engines}
+    claims: dict[str, dict[str, Any]] = {}
+    for engine, checks in verdicts.items():
+        for claim, paper, morpho, ok in checks:
+            entry = claims.setdefault(claim, {"paper": paper, "morpho": {}, "agrees": {}})
+            entry["morpho"][engine] = morpho
+            entry["agrees"][engine] = ok
     small = " (too small a run to tell)" if warning else ""
-    lines += [f"| {c} | {p} | {m} | {'yes' if ok else '**no**'}{small} |" for c, p, m, ok in checks]
+    lines += [
+        "",
+        "## The paper's claims",
+        "",
+        f"| claim | paper | {head} | holds |",
+        "|---|---|" + "---|" * len(engines) + "---|",
+    ]
+    for claim, c in claims.items():
+        values = [
+            (c["morpho"][g] + ("" if c["agrees"][g] else " (no)")) if g in c["morpho"] else "—"
+            for g in engines
+        ]
+        lines.append(
+            f"| {claim} | {c['paper']} | "
+            + " | ".join(values)
+            + f" | {_holds(c['agrees'])}{small} |"
+        )
 
     _plot_behaviours(dist, out / "behaviours.png")
     lines += [
         "",
         "## Behaviour of the final populations (Figs 4, 7, 9, 11)",
         "",
-        "Classes from `morpho.behaviour.classify` (docs/behaviour.md); *stand* and "
-        "*tumble* are morpho's additions to the paper's jump, crawl, walk and run.",
+        "Classes from `morpho.behaviour.classify` (docs/behaviour.md), each population "
+        "classified on the engine it evolved on; *stand* and *tumble* are morpho's additions "
+        "to the paper's jump, crawl, walk and run.",
         "",
         "![behaviour classes](behaviours.png)",
         "",
-        "| exp | classes (share of all final individuals) | typical (top quarter) "
+        "| exp | engine | classes (share of all final individuals) | typical (top quarter) "
         "| paper's typical | agrees |",
-        "|---|---|---|---|---|",
+        "|---|---|---|---|---|---|",
     ]
-    typical_ok = {}
-    for e in settings.experiments:
-        total = sum(dist[e].values())
-        shares = ", ".join(f"{c} {n / total:.0%}" for c, n in dist[e].most_common())
-        label, i, j = _typical(by_exp[e])
-        typical_ok[e] = label == PAPER[e]["behaviour"]
-        run = by_exp[e][i]
+    typical: dict[int, dict[str, bool]] = {}
+    pictures = []
+    robot = bundled.load(settings.morphology)
+    for e in exps:
         robot_e = apply_experiment(robot, e)
-        params = GenomeLayout.of(robot_e).decode(np.array(run["genomes"][j]))
-        film_strip(
-            robot_e,
-            params,
-            out / f"typical_exp{e}.png",
-            trial_time=settings.trial_time,
-            title=f"experiment {e}, seed {run['seed']}: {label}, fitness {run['fitness'][j]:.3f}",
-        )
-        lines.append(
-            f"| {e} | {shares} | {label} | {PAPER[e]['behaviour']} | "
-            f"{'yes' if typical_ok[e] else '**no**'}{small} |"
-        )
-    lines.append("")
+        layout = GenomeLayout.of(robot_e)
+        for engine in engines:
+            if e not in runs[engine]:
+                continue
+            total = sum(dist[engine, e].values())
+            shares = ", ".join(f"{c} {n / total:.0%}" for c, n in dist[engine, e].most_common())
+            label, i, j = _typical(runs[engine][e])
+            ok = label == PAPER[e]["behaviour"]
+            typical.setdefault(e, {})[engine] = ok
+            run = runs[engine][e][i]
+            params = layout.decode(np.array(run["genomes"][j]))
+            trial = record_trial(
+                robot_e, params, TrialSettings(engine=engine, trial_time=settings.trial_time)
+            )
+            name = f"typical_exp{e}_{engine}.png"
+            film_strip(
+                robot_e,
+                params,
+                out / name,
+                trial=trial,
+                title=f"experiment {e} on {engine}, seed {run['seed']}: {label}, "
+                f"fitness {run['fitness'][j]:.3f}",
+            )
+            pictures.append(f"![typical individual, experiment {e}, {engine}]({name})")
+            lines.append(
+                f"| {e} | {engine} | {shares} | {label} | {PAPER[e]['behaviour']} | "
+                f"{'yes' if ok else '**no**'}{small} |"
+            )
+    lines += ["", *pictures]
     lines += [
-        f"![typical individual, experiment {e}](typical_exp{e}.png)" for e in settings.experiments
+        "",
+        "| exp | typical behaviour is the paper's |",
+        "|---|---|",
+        *[f"| {e} | {_holds(typical[e])}{small} |" for e in exps],
     ]
 
-    disagree = [f"- {c}: the paper says {p}, morpho gets {m}." for c, p, m, ok in checks if not ok]
-    disagree += [
-        f"- experiment {e}: the paper's typical behaviour is {PAPER[e]['behaviour']}, "
-        f"morpho's is {_typical(by_exp[e])[0]}."
-        for e, ok in typical_ok.items()
-        if not ok
+    lines += [
+        "",
+        "## Champions: cross-check and chaos",
+        "",
+        "Per run, the result it holds up (the fittest champion the cross-check did not flag) "
+        "and its distinct champions (one per generation's best genome): cross-checked "
+        "against the reference (Box2D runs; flagged: fitness gap above the tolerance) and "
+        "chaos-tested (fitness moves by more than 0.05 with the start moved by 1e-6 m or at "
+        "half the step; every engine). Population: the last generation's cross-check, median "
+        "and 90th percentile |gap|, share above the tolerance, Spearman rank correlation, "
+        "mean over seeds.",
+        "",
+        "| exp | engine | result fitness | on the reference | results flagged / chaotic "
+        "| champions flagged | champions chaotic | population gap (median, p90, > tol, ρ) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
+    champion_summary: dict[str, dict[int, Any]] = {}
+    for e in exps:
+        for engine in engines:
+            if e not in runs[engine]:
+                continue
+            ch = [r["champions"] for r in runs[engine][e]]
+            res = [c["result"] for c in ch]
+            ref = [r["reference_fitness"] for r in res if r["reference_fitness"] is not None]
+            gaps = [c["population_gap"] for c in ch if c["population_gap"]]
+            pop = "—"
+            if gaps:
+                pop = ", ".join(
+                    f"{np.mean([g[k] for g in gaps]):{fmt}}"
+                    for k, fmt in (
+                        ("gap_median", ".4f"),
+                        ("gap_p90", ".3f"),
+                        ("gap_over_tolerance", ".0%"),
+                        ("rank_correlation", ".2f"),
+                    )
+                )
+            n = len(ch)
+            row = {
+                "result_fitness": [r["fitness"] for r in res],
+                "reference_fitness": ref,
+                "results_flagged": sum(bool(r["flagged"]) for r in res),
+                "results_chaotic": sum(bool(r["chaotic"]) for r in res),
+                "champions": sum(c["distinct"] for c in ch),
+                "crosschecked": sum(c["crosschecked"] for c in ch),
+                "flagged": sum(c["flagged"] for c in ch),
+                "chaos_tested": sum(c["chaos_tested"] for c in ch),
+                "chaotic": sum(c["chaotic"] for c in ch),
+            }
+            champion_summary.setdefault(engine, {})[e] = row
+            flagged = f"{row['flagged']} of {row['crosschecked']}" if row["crosschecked"] else "—"
+            lines.append(
+                f"| {e} | {engine} | {_mean_sd(row['result_fitness'])} | "
+                f"{_mean_sd(ref) if ref else '—'} | "
+                f"{row['results_flagged']} / {row['results_chaotic']} of {n} | {flagged} | "
+                f"{row['chaotic']} of {row['chaos_tested']} | {pop} |"
+            )
+
+    disagree = [
+        f"- {claim}: the paper says {c['paper']}, morpho gets "
+        + ", ".join(f"{c['morpho'][g]} on {g}" for g in engines if g in c["morpho"])
+        + "."
+        for claim, c in claims.items()
+        if not all(c["agrees"].values())
+    ]
+    for e in exps:
+        for engine, ok in typical.get(e, {}).items():
+            if not ok:
+                disagree.append(
+                    f"- experiment {e} on {engine}: the paper's typical behaviour is "
+                    f"{PAPER[e]['behaviour']}, morpho's is {_typical(runs[engine][e])[0]}."
+                )
     lines += ["", "## Where morpho disagrees with the paper", ""]
     lines += disagree or ["- nowhere, on the claims checked above."]
     lines.append("")
     summary = {
-        "settings": asdict(settings),
-        "final_mean": {e: v.tolist() for e, v in final.items()},
-        "classes": {e: dict(c) for e, c in dist.items()},
-        "checks": [{"claim": c, "paper": p, "morpho": m, "agrees": ok} for c, p, m, ok in checks],
-        "typical_agrees": typical_ok,
+        "settings": {**asdict(settings), "experiments": exps},
+        "engines": engines,
+        "seeds": {g: {e: len(rs) for e, rs in by_exp.items()} for g, by_exp in runs.items()},
+        "final_mean": {g: {e: v.tolist() for e, v in f.items()} for g, f in final.items()},
+        "classes": {g: {e: dict(dist[g, e]) for e in runs[g]} for g in engines},
+        "checks": [
+            {"claim": claim, "paper": c["paper"], "morpho": c["morpho"], "agrees": c["agrees"]}
+            for claim, c in claims.items()
+        ],
+        "typical_agrees": typical,
+        "champions": champion_summary,
     }
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     atomic_write(out / "report.md", "\n".join(lines))

@@ -35,7 +35,7 @@ def test_speed_figure_keeps_its_y_label_on_the_figure():
 
 def test_reproduce_figure_has_whole_generations_only():
     runs = [{"mean": [0.1, 0.2, 0.3], "best": [0.2, 0.3, 0.4]} for _ in range(2)]
-    fig = fitness_figure(3, runs)
+    fig = fitness_figure(3, {"box2d3": runs, "reference": runs})
     fig.canvas.draw()
     ax = fig.axes[0]
     lo, hi = ax.get_xlim()

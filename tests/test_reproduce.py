@@ -30,9 +30,9 @@ def test_report_files(report):
     names = {p.name for p in out.iterdir()}
     assert {"report.md", "summary.json", "behaviours.png"} <= names
     for e in (1, 2, 3, 4):
-        assert {f"fitness_exp{e}.png", f"typical_exp{e}.png"} <= names
+        assert {f"fitness_exp{e}.png", f"typical_exp{e}_box2d3.png"} <= names
         for seed in (0, 1):
-            run = out / f"exp{e}" / f"seed{seed}"
+            run = out / "box2d3" / f"exp{e}" / f"seed{seed}"
             assert {"history.csv", "best.json", "run.json", "population.json"} <= {
                 p.name for p in run.iterdir()
             }
@@ -47,11 +47,54 @@ def test_report_states_each_claim(report):
         "exp. 3 final average",
         "exp. 4 final average",
     ]
+    assert summary["engines"] == ["box2d3"]
     for c in summary["checks"]:
-        assert f"| {c['claim']} | {c['paper']} | {c['morpho']} |" in text
+        assert list(c["morpho"]) == ["box2d3"]
+        assert f"| {c['claim']} | {c['paper']} | {c['morpho']['box2d3']}" in text
     assert "## Where morpho disagrees with the paper" in text
     # Every final individual is classified: 2 seeds x population 4 per experiment.
-    assert all(sum(c.values()) == 8 for c in summary["classes"].values())
+    assert all(sum(c.values()) == 8 for c in summary["classes"]["box2d3"].values())
+    # Every run's champions were cross-checked (box2d3 runs check every individual too).
+    for e, row in summary["champions"]["box2d3"].items():
+        assert row["crosschecked"] == row["champions"] >= 2, e
+        assert row["chaos_tested"] == row["champions"], e
+
+
+@pytest.mark.slow
+def test_a_second_engine_into_the_same_folder_is_set_side_by_side(report, tmp_path):
+    """The reference's runs of experiments 1 and 3 beside box2d3's: one report, both engines
+    in every table where both ran, '—' where one did not, and each claim judged on each."""
+    import shutil
+
+    out = tmp_path / "both"
+    shutil.copytree(report.parent, out)
+    settings = ReproduceSettings(
+        experiments=(1, 3),
+        seeds=2,
+        generations=2,
+        population=4,
+        trial_time=1.0,
+        workers=1,
+        engine="reference",
+    )
+    text = reproduce(settings, out).read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["engines"] == ["box2d3", "reference"]  # the default engine first
+    assert summary["seeds"] == {
+        "box2d3": {"1": 2, "2": 2, "3": 2, "4": 2},
+        "reference": {"1": 2, "3": 2},
+    }
+    assert "| exp | paper | box2d3 | reference |" in text
+    assert "| 2 | above exp. 1 (Fig. 6) | " in text and " | — |" in text
+    claims = {c["claim"]: c for c in summary["checks"]}
+    assert list(claims["exp. 3 final average"]["agrees"]) == ["box2d3", "reference"]
+    assert list(claims["exp. 4 final average"]["agrees"]) == ["box2d3"]
+    for e in ("1", "3"):
+        assert (out / f"typical_exp{e}_reference.png").exists()
+        row = summary["champions"]["reference"][e]
+        # On the reference nothing is cross-checked, but every champion is chaos-tested.
+        assert row["crosschecked"] == row["flagged"] == 0
+        assert row["chaos_tested"] == row["champions"] >= 2
 
 
 def test_reproduce_command_bad_experiments(tmp_path):
@@ -70,7 +113,7 @@ def test_reproduce_command_refuses_a_foreign_folder(tmp_path):
 def test_a_restarted_reproduction_reuses_finished_runs(report):
     """Same folder, same settings: every run is read back, none simulated again."""
     out = report.parent
-    result = out / "exp1" / "seed0" / "result.json"
+    result = out / "box2d3" / "exp1" / "seed0" / "result.json"
     before = result.stat().st_mtime_ns
     settings = ReproduceSettings(
         experiments=(1, 2, 3, 4), seeds=2, generations=2, population=4, trial_time=1.0, workers=1

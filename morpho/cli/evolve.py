@@ -34,6 +34,7 @@ from ..evolution import (
     EvolutionState,
     GenerationRecord,
     held_up,
+    is_crosscheck,
 )
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
@@ -375,7 +376,7 @@ def _write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], ren
 def _check_text(state: EvolutionState) -> str:
     """'ref 0.91': the latest cross-checked champion's reference fitness, and how many distinct
     champions the cross-check flagged so far."""
-    checked = [c for c in map(state.check_of, state.history) if c]
+    checked = [c for c in map(state.check_of, state.history) if is_crosscheck(c)]
     if not checked:
         return ""
     flagged = sum(1 for c in state.checks.values() if "fitness_gap" in c["flags"])
@@ -398,7 +399,7 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
     if not result.checks:
         return
     check = result.check_of(result.chosen_genome)
-    if check:
+    if is_crosscheck(check):
         typer.echo(
             f"cross-check: result's fitness {check['fitness']:.4f} on "
             f"{result.settings.trial.engine}, {check['reference_fitness']:.4f} on the reference "
@@ -409,7 +410,8 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
         distinct = sum(1 for c in result.checks.values() if "fitness_gap" in c["flags"])
         gens = ", ".join(str(r.generation) for r in flagged)
         typer.echo(
-            f"warning: {distinct} of {len(result.checks)} distinct champions differ from the "
+            f"warning: {distinct} of {sum(map(is_crosscheck, result.checks.values()))} "
+            "distinct champions differ from the "
             f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
             f"generations {gens}): their gait may be a numerical artefact of the engine; see "
             f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",

@@ -13,6 +13,7 @@ from ..experiments import EXPERIMENTS
 from ..reproduce import ReproduceSettings
 from ..reproduce import reproduce as run_reproduce
 from ._common import (
+    EngineOpt,
     GenerationsOpt,
     PopulationOpt,
     QuietOpt,
@@ -21,6 +22,7 @@ from ._common import (
     UserError,
     default_of,
     default_text,
+    engine_name,
     given,
     guard,
     prepare_out_folder,
@@ -41,7 +43,12 @@ def _experiments(text: str) -> tuple[int, ...]:
 
 
 def _holds_a_reproduction(out: Path) -> bool:
-    return (out / "summary.json").exists() or any(out.glob("exp*/seed*/result.json"))
+    """A folder of morpho's reproductions (runs of any engine, or of morpho <= 0.2's layout)."""
+    return (
+        (out / "summary.json").exists()
+        or any(out.glob("*/exp*/seed*/result.json"))
+        or any(out.glob("exp*/seed*/result.json"))
+    )
 
 
 def reproduce(
@@ -63,6 +70,7 @@ def reproduce(
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
+    engine: EngineOpt = None,
     workers: Annotated[
         int | None, typer.Option(min=1, help="Runs in parallel.  " + default_text("all cores"))
     ] = None,
@@ -75,8 +83,11 @@ def reproduce(
 ) -> None:
     """Run the paper's experiments over several seeds; report them beside the paper's results.
 
-    Writes OUT/report.md with figures, and the run folders OUT/expN/seedS/. Run again with
-    the same --out and settings to continue an interrupted reproduction: finished runs are kept.
+    Writes the run folders OUT/ENGINE/expN/seedS/ and OUT/report.md with figures, from every
+    finished run of the same size in OUT: run again with another --engine (or more
+    --experiments) into the same OUT and the report sets the engines side by side, claim by
+    claim. Run again with the same --out and settings to continue an interrupted reproduction:
+    finished runs are kept.
 
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
@@ -88,7 +99,9 @@ def reproduce(
         workers=workers or default_workers(),
         scheduler=scheduler,
         **given(
-            experiments=None if experiments is None else _experiments(experiments), seeds=seeds
+            experiments=None if experiments is None else _experiments(experiments),
+            seeds=seeds,
+            engine=engine_name(engine),
         ),
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
