@@ -13,7 +13,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -278,7 +278,7 @@ def chaos_check(evaluation: Evaluation, chaos: dict[str, Any]) -> dict[str, Any]
     }
 
 
-def is_crosscheck(check: dict[str, Any] | None) -> bool:
+def is_crosscheck(check: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
     """The champion record holds a cross-check against the reference (not only a chaos test)."""
     return check is not None and "reference_fitness" in check
 
