@@ -27,6 +27,7 @@ import warnings
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import resource_tracker
 from typing import Any
 
 import numpy as np
@@ -207,7 +208,13 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 @contextlib.contextmanager
 def sigint_blocked() -> Iterator[None]:
     """SIGINT held back in this thread (and in every process it starts: the mask is inherited)
-    while the pool starts workers; a Ctrl-C meanwhile is delivered when the block ends."""
+    while the pool starts workers; a Ctrl-C meanwhile is delivered when the block ends.
+
+    multiprocessing's resource tracker is started first: CPython starts it (at a pool's first
+    lock) with SIGINT blocked and then *unblocks* SIGINT in the calling thread, whatever the
+    mask was, which inside this block would let the workers started after it inherit SIGINT
+    unblocked (a Ctrl-C during their start-up would be their traceback)."""
+    resource_tracker.ensure_running()
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield

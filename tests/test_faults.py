@@ -111,10 +111,12 @@ def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, d
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGINT)  # the second one abandons at once
     _, stderr = proc.communicate(timeout=120)
-    # KNOWN RACE (open, see the stop-17 note): about 1 run in 15 of this test, one of its cases
-    # ends killed by the second SIGINT (status -2) after printing the abandon line, instead of
-    # exiting 130; no traceback, no stub folder and no surviving worker either way. Its cause is
-    # not found yet (suspected: a C library's own SIGINT handler in the parent at that moment).
+    # KNOWN RACE (open, see the stop-17 and stop-18 notes): in stop 17 about 1 run in 15 of this
+    # test ended killed by SIGINT (status -2) after printing the abandon line, instead of
+    # exiting 130; no traceback, no stub folder and no surviving worker either way. Not seen in
+    # 165 runs since (idle, loaded, under strace). Closed since: the resource tracker's start
+    # unblocking SIGINT inside `sigint_blocked` (test above), and a signal after a stop going
+    # back to Python's default handler (`_StopRequest.__exit__` now ignores it).
     assert proc.returncode in (0, 130, -signal.SIGINT), stderr
     if proc.returncode == -signal.SIGINT:
         assert "abandoned" in stderr, stderr
@@ -122,6 +124,33 @@ def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, d
     wait_for(lambda: not alive_in_session(proc.pid), timeout=30)
     if not (out / "checkpoint.json").exists():
         assert not out.exists()  # abandoned before a generation was saved: no stub folder
+
+
+_MASK_AFTER_POOL_START = """
+import multiprocessing, signal
+from concurrent.futures import ProcessPoolExecutor
+{block}
+    ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")).shutdown()
+    print(signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, set()))
+"""
+
+
+@pytest.mark.parametrize(
+    ("block", "still_blocked"),
+    [
+        # CPython starts its resource tracker at a pool's first lock and then unblocks SIGINT
+        # in the calling thread, whatever the mask was: the control case.
+        ("if signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) is not None:", "False"),
+        ("from morpho.evaluate import sigint_blocked\nwith sigint_blocked():", "True"),
+    ],
+)
+def test_sigint_stays_blocked_while_a_pool_starts(block, still_blocked):
+    """In a fresh interpreter (no resource tracker running yet), starting a spawn pool inside
+    `sigint_blocked` leaves SIGINT blocked, so that the workers started there inherit it."""
+    code = _MASK_AFTER_POOL_START.format(block=block)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == still_blocked
 
 
 def test_a_signal_while_the_final_files_are_written_lets_them_finish(tmp_path):

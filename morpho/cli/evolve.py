@@ -100,8 +100,13 @@ class _StopRequest:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        # After a stop the process only finishes its last lines and exits with exit_code: a
+        # further signal is ignored rather than given back to Python's default handler, whose
+        # KeyboardInterrupt could then escape past every handler (the process would end killed
+        # by SIGINT instead of exiting with its status).
+        stopping = self.signum is not None
         for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
+            signal.signal(sig, signal.SIG_IGN if stopping else handler)
 
     @property
     def exit_code(self) -> int:
