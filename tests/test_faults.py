@@ -116,7 +116,7 @@ def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, d
     # exiting 130; no traceback, no stub folder and no surviving worker either way. Not seen in
     # 165 runs since (idle, loaded, under strace). Closed since: the resource tracker's start
     # unblocking SIGINT inside `sigint_blocked` (test above), and a signal after a stop going
-    # back to Python's default handler (`_StopRequest.__exit__` now ignores it).
+    # back to Python's default handler (`StopRequest.__exit__` now ignores it).
     assert proc.returncode in (0, 130, -signal.SIGINT), stderr
     if proc.returncode == -signal.SIGINT:
         assert "abandoned" in stderr, stderr

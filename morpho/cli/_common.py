@@ -15,6 +15,7 @@ import functools
 import json
 import os
 import re
+import signal
 import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
@@ -42,6 +43,7 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "RUN_MARKER",
     "RunFolder",
+    "StopRequest",
     "UserError",
     "check_out_file",
     "check_work",
@@ -109,6 +111,47 @@ def _click_exceptions() -> Any:
     """The module of the click exceptions typer raises (click's, or the copy of click that
     recent typers carry)."""
     return sys.modules[typer.BadParameter.__module__]
+
+
+class StopRequest:
+    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
+    the first signal asks the run to stop after the current generation (or, once the final
+    files are being written, to exit when they are); a second one abandons at once."""
+
+    EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.writing = False  # the final files are being written
+        self._previous: dict[int, Any] = {}
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+        what = "the run's files are written" if self.writing else "this generation"
+        typer.echo(f"\nstopping after {what} (signal again to abandon at once)", err=True)
+
+    def __enter__(self) -> StopRequest:
+        for sig in self.EXIT:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        # After a stop the process only finishes its last lines and exits with exit_code: a
+        # further signal is ignored rather than given back to Python's default handler, whose
+        # KeyboardInterrupt could then escape past every handler (the process would end killed
+        # by SIGINT instead of exiting with its status).
+        stopping = self.signum is not None
+        for sig, handler in self._previous.items():
+            signal.signal(sig, signal.SIG_IGN if stopping else handler)
+
+    @property
+    def exit_code(self) -> int:
+        return self.EXIT.get(self.signum or signal.SIGINT, 130)
 
 
 def run_app(app: Any) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import math
-import signal
 import sys
 import time
 from dataclasses import replace
@@ -52,6 +51,7 @@ from ._common import (
     QuietOpt,
     RunFolder,
     SchedulerOpt,
+    StopRequest,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
@@ -70,47 +70,6 @@ from ._common import (
 )
 
 __all__ = ["register"]
-
-
-class _StopRequest:
-    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
-    the first signal asks the run to stop after the current generation (or, once the final
-    files are being written, to exit when they are); a second one abandons at once."""
-
-    EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self.writing = False  # the final files are being written
-        self._previous: dict[int, Any] = {}
-
-    def __call__(self) -> bool:
-        return self.signum is not None
-
-    def _handle(self, signum: int, frame: object) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt
-        self.signum = signum
-        what = "the run's files are written" if self.writing else "this generation"
-        typer.echo(f"\nstopping after {what} (signal again to abandon at once)", err=True)
-
-    def __enter__(self) -> _StopRequest:
-        for sig in self.EXIT:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        # After a stop the process only finishes its last lines and exits with exit_code: a
-        # further signal is ignored rather than given back to Python's default handler, whose
-        # KeyboardInterrupt could then escape past every handler (the process would end killed
-        # by SIGINT instead of exiting with its status).
-        stopping = self.signum is not None
-        for sig, handler in self._previous.items():
-            signal.signal(sig, signal.SIG_IGN if stopping else handler)
-
-    @property
-    def exit_code(self) -> int:
-        return self.EXIT.get(self.signum or signal.SIGINT, 130)
 
 
 def _resolve_resume(
@@ -312,7 +271,7 @@ def evolve(
         _refresh_outputs(robot, settings, st, out, pacer)
 
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
-    stop = _StopRequest()
+    stop = StopRequest()
     with stop, folder.until_saved(saved):
         try:
             if not quiet:
@@ -573,7 +532,7 @@ def _run_with_progress(
     log_every: int,
     state: EvolutionState | None,
     checkpoint: Any,
-    stop: _StopRequest,
+    stop: StopRequest,
 ) -> EvolutionResult:
     """Run the evolution with `mode` "quiet" (no output), "lines" (a plain line every
     `log_every` generations and at the last) or "bar" (a rich progress bar)."""

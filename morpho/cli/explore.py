@@ -37,6 +37,7 @@ from ._common import (
     ExperimentOpt,
     RunFolder,
     SchedulerOpt,
+    StopRequest,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
@@ -51,7 +52,6 @@ from ._common import (
     slug,
     trial_settings,
 )
-from .evolve import _StopRequest
 
 __all__ = ["register"]
 
@@ -259,7 +259,7 @@ def explore(
             atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
             saved[0] = True
 
-    stop = _StopRequest()
+    stop = StopRequest()
     with stop, folder.until_saved(saved):
         try:
             result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
@@ -334,7 +334,7 @@ def _run_with_progress(
     quiet: bool,
     state: ExploreState | None,
     checkpoint: Any,
-    stop: _StopRequest,
+    stop: StopRequest,
 ) -> ExploreResult:
     if quiet:
         return run_explore(robot, settings, checkpoint, state, stop)
