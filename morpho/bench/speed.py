@@ -446,7 +446,10 @@ def trial_loop_ablation(repeats: int, quick: bool = False) -> list[dict]:
         None,
         None,
         "",
-        "not decided here: the default step is chosen from `morpho bench fitness` (issue 11)",
+        "rejected: box2d3 at 1/60 s with 8 substeps (the default's 1/480 s substep, half the "
+        "Python calls) costs 12 % less CPU per trial but misses more (p90 |gap| 0.0064 vs "
+        "0.0047, 3.4 % vs 2.4 % above 0.1 on the 379 non-chaotic genomes of `morpho bench "
+        "fitness`; benchmarks/results/fitness_fewer_calls.csv)",
     )
     return rows
 
