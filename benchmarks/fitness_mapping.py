@@ -55,7 +55,8 @@ SETTINGS = {
     "box2d3 1/240 2sub": ("box2d3", 1 / 240, {"substeps": 2}),
     "box2d3 1/240 4sub": ("box2d3", 1 / 240, {"substeps": 4}),
     "box2d3 1/480 2sub": ("box2d3", 1 / 480, {"substeps": 2}),
-    "box2d3 1/60 8sub": ("box2d3", 1 / 60, {"substeps": 8}),  # the default's substep, half the calls
+    # the default's substep (1/480 s) in half the calls
+    "box2d3 1/60 8sub": ("box2d3", 1 / 60, {"substeps": 8}),
     "box2d 1/60 8/3": ("box2d", 1 / 60, {}),
     "box2d 1/120 8/3": ("box2d", 1 / 120, {}),
     "box2d 1/120 4/2": ("box2d", 1 / 120, {"velocity_iterations": 4, "position_iterations": 2}),
