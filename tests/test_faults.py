@@ -251,7 +251,27 @@ def test_a_robot_without_genes_leaves_no_stub_folder(tmp_path):
     path = tmp_path / "nogenes.json"
     path.write_text(json.dumps(robot))
     proc = cli("evolve", path, *TINY, "--out", tmp_path / "run")
-    assert proc.returncode == 2 and "leaves nothing to evolve" in proc.stderr, proc.stderr
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith(f"error: {path}: $.genes: leaves nothing to evolve")
+    assert len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_experiment_that_leaves_a_valid_file_nothing_to_evolve_names_file_and_option(tmp_path):
+    """A robot without muscles evolves its own k, T and A; experiment 3 fixes those, leaving
+    no gene: one line naming the file, the option and the field, no folder."""
+    robot = json.loads(
+        (Path(__file__).parent.parent / "morpho/morphologies/quadruped.json").read_text()
+    )
+    robot["muscles"] = []
+    path = tmp_path / "nomuscles.json"
+    path.write_text(json.dumps(robot))
+    alone = cli("evolve", path, *TINY, "--out", tmp_path / "alone")
+    assert alone.returncode == 0, alone.stderr
+    proc = cli("evolve", path, "--experiment", "3", *TINY, "--out", tmp_path / "run")
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert proc.stderr.startswith(f"error: {path} (--experiment 3): $.genes: leaves nothing")
     assert not (tmp_path / "run").exists()
 
 

@@ -45,6 +45,7 @@ __all__ = [
     "RunFolder",
     "StopRequest",
     "UserError",
+    "check_genes",
     "check_out_file",
     "check_work",
     "default_of",
@@ -473,15 +474,27 @@ def _refusal(out: Path, fingerprint: str) -> str:
     return "folder is not empty and is not a morpho run folder; choose another --out (or --force)"
 
 
-def check_work(
-    robot: Morphology, settings: EvolutionSettings, available: int | None = None
-) -> None:
-    """Refuse, before anything is written, a run that cannot work: no genes to evolve, a trial
-    of too many steps, a population needing more than half the `available` memory [bytes]
-    (default: what the system says is available). UserError/SettingsError."""
+def check_genes(robot: Morphology, source: str) -> GenomeLayout:
+    """The robot's genome layout; UserError naming `source` (e.g. `robot.json (--experiment
+    3)`) and `$.genes` if it has no gene to evolve."""
     layout = GenomeLayout.of(robot)
     if layout.size == 0:
-        raise SettingsError("genes: the morphology's genes section leaves nothing to evolve")
+        why = "every gene is fixed, or the robot has no muscles for phi and R"
+        raise UserError(f"{source}: $.genes: leaves nothing to evolve ({why})")
+    return layout
+
+
+def check_work(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    available: int | None = None,
+    source: str = "the morphology",
+) -> None:
+    """Refuse, before anything is written, a run that cannot work: no genes to evolve (named
+    as in `source`, e.g. `robot.json (--experiment 3)`), a trial of too many steps, a
+    population needing more than half the `available` memory [bytes] (default: what the
+    system says is available). UserError/SettingsError."""
+    layout = check_genes(robot, source)
     trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
     need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
     have = _available_memory() if available is None else available

@@ -224,7 +224,7 @@ def evolve(
         )
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        check_work(robot, settings)
+        check_work(robot, settings, source=f"{resume}/checkpoint.json")
         previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
@@ -248,7 +248,8 @@ def evolve(
                 gap_tolerance=gap_tolerance,
             ),
         )
-        check_work(robot, settings)  # every check before anything is written
+        where = morphology if experiment is None else f"{morphology} (--experiment {experiment})"
+        check_work(robot, settings, source=where)  # every check before anything is written
         out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
         stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
         folder = RunFolder.claim(out, stored, force)

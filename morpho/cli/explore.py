@@ -41,6 +41,7 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     WorkersOpt,
+    check_genes,
     checkpoint_fingerprint,
     default_of,
     default_text,
@@ -228,6 +229,8 @@ def explore(
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
         robot = load(morphology, experiment_n)
+        where = morphology if experiment is None else f"{morphology} (--experiment {experiment_n})"
+        check_genes(robot, where)
         source = str(bundled.resolve(morphology))
         settings = ExploreSettings(
             trial=trial_settings(engine, dt, trial_time),
