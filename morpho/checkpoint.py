@@ -267,6 +267,17 @@ class CheckRecord(BaseModel):
     flags: list[str]
 
 
+class ChaosRecord(BaseModel):
+    """A champion of a run on the reference engine: its fitness and chaos test, no
+    cross-check (`evolution.chaos_check`)."""
+
+    model_config = _OPEN
+    fitness: Fitness
+    terms: dict[str, Fitness]
+    flags: Annotated[list[str], Field(max_length=0)]
+    chaos: dict[str, float | bool]
+
+
 class BehaviourRecord(BaseModel):
     model_config = _OPEN
     class_: Annotated[str, Field(alias="class")]
@@ -312,5 +323,5 @@ class _Checkpoint(BaseModel):
     best_genome: list[Finite]
     best: EvaluationRecord
     best_generation: Count
-    checks: dict[Key, CheckRecord]
+    checks: dict[Key, CheckRecord | ChaosRecord]
     behaviours: dict[Key, BehaviourRecord]

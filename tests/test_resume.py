@@ -120,3 +120,18 @@ def test_mismatched_or_corrupt_checkpoint_is_refused(uninterrupted, tmp_path):
     assert proc.returncode == 2 and "checkpoint.json: " in proc.stderr, proc.stderr
     assert len(proc.stderr.splitlines()) == 1 and "Traceback" not in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_run_on_the_reference_resumes_with_its_chaos_tested_champions(tmp_path):
+    """A run on the reference engine stores chaos-only champion records (no cross-check):
+    its checkpoint reads back, and the resumed run's history equals the uninterrupted one's."""
+    tiny = ["quadruped", "--engine", "reference", "--population", "4", "--trial-time", "2"]
+    tiny += ["--crosscheck-every", "1", "--workers", "1", "--quiet"]
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert cli("evolve", *tiny, "--generations", "3", "--out", whole).returncode == 0
+    assert cli("evolve", *tiny, "--generations", "2", "--out", part).returncode == 0
+    checks = json.loads((part / "checkpoint.json").read_text())["checks"]
+    assert checks and all("chaos" in c and "reference_fitness" not in c for c in checks.values())
+    proc = cli("evolve", "--resume", part, "--generations", "3", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert (part / "history.csv").read_text() == (whole / "history.csv").read_text()
