@@ -214,8 +214,9 @@ def sigint_blocked() -> Iterator[None]:
     lock) with SIGINT blocked and then *unblocks* SIGINT in the calling thread, whatever the
     mask was, which inside this block would let the workers started after it inherit SIGINT
     unblocked (a Ctrl-C during their start-up would be their traceback)."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, set())  # the mask to restore
     resource_tracker.ensure_running()
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:
         yield
     finally:

@@ -23,9 +23,9 @@ from __future__ import annotations
 
 import collections
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import as_completed
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +33,7 @@ import numpy as np
 
 from . import behaviour, bundled
 from ._files import atomic_write, pyplot, read_json, save_figure
+from .crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from .engines import DEFAULT_ENGINE, check_engine_name
 from .errors import SettingsError, UnreadableFile
 from .evaluate import sigint_blocked, worker_pool
@@ -238,9 +239,11 @@ def fitness_figure(exp: int, by_engine: dict[str, list[dict]]) -> Any:
     return fig
 
 
-def _plot_behaviours(dist: dict[tuple[str, int], collections.Counter], path: Path) -> None:
+def _plot_behaviours(
+    dist: dict[tuple[str, int], collections.Counter], engines: list[str], path: Path
+) -> None:
     plt = pyplot()
-    cells = sorted(dist, key=lambda c: (c[1], c[0]))
+    cells = sorted(dist, key=lambda c: (c[1], engines.index(c[0])))
     fig, ax = plt.subplots(figsize=(max(5.5, 1.0 * len(cells) + 2.5), 3.4), dpi=110)
     bottom = np.zeros(len(cells))
     labels = [f"exp {e}\n{engine}" for engine, e in cells]
@@ -360,26 +363,52 @@ def _finished_runs(settings: ReproduceSettings, out: Path) -> dict[str, dict[int
                     key, result = saved["key"], saved["result"]
                 except (UnreadableFile, TypeError, KeyError):
                     continue  # not a finished run (or not one of morpho's)
+                if not isinstance(key, dict) or seed_dir.name != f"seed{key.get('seed')}":
+                    continue  # a copy (seed0-backup) or a stray file, not the run of its folder
                 if key.get("engine") != engine_dir.name or key.get("experiment") != e:
                     continue
                 if {k: key.get(k) for k in settings.size()} == settings.size():
                     runs.append(result)
             if runs:
                 found.setdefault(engine_dir.name, {})[e] = runs
-    order = sorted(found, key=lambda name: (name != DEFAULT_ENGINE, name))
-    return {name: found[name] for name in order}
+    return {name: found[name] for name in _engine_order(found)}
 
 
-def _holds(verdicts: dict[str, bool]) -> str:
-    """'both', 'box2d3 only', 'neither' ... of a claim judged on each engine."""
-    holding = [engine for engine, ok in verdicts.items() if ok]
-    if len(verdicts) == 1:
+def _engine_order(names: Iterable[str]) -> list[str]:
+    """The default engine first, then the others by name."""
+    return sorted(names, key=lambda name: (name != DEFAULT_ENGINE, name))
+
+
+def _holds(verdicts: dict[str, bool], engines: list[str]) -> str:
+    """Where a claim holds, of the `engines` of the report (`verdicts`: engine -> holds, for
+    the engines it was judged on): 'yes'/'no' with one engine; 'on both', 'on box2d3 only',
+    'on neither' ...; an engine that did not run the claim's experiments is named as such."""
+    holding = [g for g in engines if verdicts.get(g)]
+    failing = [g for g in engines if g in verdicts and not verdicts[g]]
+    missing = [g for g in engines if g not in verdicts]
+    if len(engines) == 1:
         return "yes" if holding else "**no**"
-    if len(holding) == len(verdicts):
-        return "on every engine" if len(verdicts) > 2 else "on both"
-    if not holding:
-        return "**on neither**" if len(verdicts) == 2 else "**on none**"
-    return "on " + ", ".join(holding) + " only"
+    if not missing:
+        if not failing:
+            return "on both" if len(engines) == 2 else "on every engine"
+        if not holding:
+            return "**on neither**" if len(engines) == 2 else "**on none**"
+        return "on " + ", ".join(holding) + " only"
+    parts = [f"on {', '.join(holding)}"] if holding else []
+    parts += [f"**not on {', '.join(failing)}**"] if failing else []
+    return "; ".join(parts) + f" ({', '.join(missing)}: not run)"
+
+
+def _old_layout(out: Path) -> list[Path]:
+    """Run folders of morpho <= 0.2's layout (OUT/expN/seedS), which the report does not read:
+    they ran on the Box2D mappings before issue 11's fixes."""
+    return sorted(p.parent for p in out.glob("exp*/seed*/result.json"))
+
+
+def _nanmean(values: list[float], fmt: str) -> str:
+    """The mean of the finite values, formatted; '—' if there is none."""
+    v = np.asarray(values, dtype=float)
+    return f"{v[np.isfinite(v)].mean():{fmt}}" if np.isfinite(v).any() else "—"
 
 
 def _mean_sd(values: list[float] | np.ndarray) -> str:
@@ -392,9 +421,15 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
     as `settings` in OUT (`_finished_runs`), engines side by side; return the report's path."""
     out = Path(out)
     runs = _finished_runs(settings, out)
+    if not runs:
+        raise SettingsError(f"{out}: no finished run of this size ({settings.size()}) to report")
     engines = list(runs)
     exps = sorted({e for by_exp in runs.values() for e in by_exp})
-    fewest = min(len(r) for by_exp in runs.values() for r in by_exp.values())
+    # Each engine's own warning (its fewest seeds): one small cell does not mark the others.
+    warnings = {
+        g: size_warning(settings, min(len(r) for r in by_exp.values()))
+        for g, by_exp in runs.items()
+    }
     final = {
         engine: {e: np.array([r["mean"][-1] for r in rs]) for e, rs in by_exp.items()}
         for engine, by_exp in runs.items()
@@ -415,13 +450,21 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
         f"Morphology `{size['morphology']}`; generations {size['generations'] or 'Table 3 (100)'}"
         f", population {size['population'] or 'Table 3 (100)'}, trial time "
         f"{size['trial_time'] or 'Table 3 (100 s)'}. Seeds per experiment and engine: {cells}. "
-        "Each engine at its default step; on Box2D every individual is also scored on the "
-        "reference (`--crosscheck all`). Run folders: `ENGINE/expN/seedS/`.",
+        "Each engine at its default step; on every engine but the reference itself every "
+        "individual is also scored on the reference (`--crosscheck all`). Run folders: "
+        "`ENGINE/expN/seedS/`.",
         "",
     ]
-    warning = size_warning(settings, fewest)
-    if warning:
-        lines += [warning, ""]
+    for g, warning in warnings.items():
+        if warning:
+            lines += [f"{g}: {warning}" if len(engines) > 1 else warning, ""]
+    old = _old_layout(out)
+    if old:
+        lines += [
+            f"Not read: {len(old)} run folder(s) of morpho <= 0.2's layout (`expN/seedS/`), "
+            "made with the Box2D mappings before issue 11's fixes.",
+            "",
+        ]
     head = " | ".join(engines)
     lines += ["## Average fitness (Figs 5, 6, 8, 10)", ""]
     for e in exps:
@@ -446,7 +489,10 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
             entry = claims.setdefault(claim, {"paper": paper, "morpho": {}, "agrees": {}})
             entry["morpho"][engine] = morpho
             entry["agrees"][engine] = ok
-    small = " (too small a run to tell)" if warning else ""
+
+    def small(judged: Iterable[str]) -> str:
+        return " (too small a run to tell)" if any(warnings[g] for g in judged) else ""
+
     lines += [
         "",
         "## The paper's claims",
@@ -462,10 +508,10 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
         lines.append(
             f"| {claim} | {c['paper']} | "
             + " | ".join(values)
-            + f" | {_holds(c['agrees'])}{small} |"
+            + f" | {_holds(c['agrees'], engines)}{small(c['agrees'])} |"
         )
 
-    _plot_behaviours(dist, out / "behaviours.png")
+    _plot_behaviours(dist, engines, out / "behaviours.png")
     lines += [
         "",
         "## Behaviour of the final populations (Figs 4, 7, 9, 11)",
@@ -511,14 +557,14 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
             pictures.append(f"![typical individual, experiment {e}, {engine}]({name})")
             lines.append(
                 f"| {e} | {engine} | {shares} | {label} | {PAPER[e]['behaviour']} | "
-                f"{'yes' if ok else '**no**'}{small} |"
+                f"{'yes' if ok else '**no**'}{small([engine])} |"
             )
     lines += ["", *pictures]
     lines += [
         "",
         "| exp | typical behaviour is the paper's |",
         "|---|---|",
-        *[f"| {e} | {_holds(typical[e])}{small} |" for e in exps],
+        *[f"| {e} | {_holds(typical[e], engines)}{small(typical[e])} |" for e in exps],
     ]
 
     lines += [
@@ -527,11 +573,13 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
         "",
         "Per run, the result it holds up (the fittest champion the cross-check did not flag) "
         "and its distinct champions (one per generation's best genome): cross-checked "
-        "against the reference (Box2D runs; flagged: fitness gap above the tolerance) and "
-        "chaos-tested (fitness moves by more than 0.05 with the start moved by 1e-6 m or at "
-        "half the step; every engine). Population: the last generation's cross-check, median "
-        "and 90th percentile |gap|, share above the tolerance, Spearman rank correlation, "
-        "mean over seeds.",
+        "against the reference (every engine but the reference; flagged: fitness gap above "
+        "the tolerance) and chaos-tested (fitness moves by more than "
+        f"{CHAOS_TOLERANCE} with the start moved by {CHAOS_SHIFT:g} m or at half the step; "
+        "every engine). Population: the last generation's cross-check, median and 90th "
+        "percentile |gap|, share above the tolerance, Spearman rank correlation, mean over "
+        "seeds (— where undefined, e.g. a population of equal fitness has no rank "
+        "correlation).",
         "",
         "| exp | engine | result fitness | on the reference | results flagged / chaotic "
         "| champions flagged | champions chaotic | population gap (median, p90, > tol, ρ) |",
@@ -549,7 +597,7 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
             pop = "—"
             if gaps:
                 pop = ", ".join(
-                    f"{np.mean([g[k] for g in gaps]):{fmt}}"
+                    _nanmean([g[k] for g in gaps], fmt)
                     for k, fmt in (
                         ("gap_median", ".4f"),
                         ("gap_p90", ".3f"),
@@ -596,7 +644,8 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
     lines += disagree or ["- nowhere, on the claims checked above."]
     lines.append("")
     summary = {
-        "settings": {**asdict(settings), "experiments": exps},
+        "size": settings.size(),
+        "experiments": exps,
         "engines": engines,
         "seeds": {g: {e: len(rs) for e, rs in by_exp.items()} for g, by_exp in runs.items()},
         "final_mean": {g: {e: v.tolist() for e, v in f.items()} for g, f in final.items()},

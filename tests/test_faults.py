@@ -111,12 +111,12 @@ def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, d
     if proc.poll() is None:
         os.killpg(proc.pid, signal.SIGINT)  # the second one abandons at once
     _, stderr = proc.communicate(timeout=120)
-    # KNOWN RACE (open, see the stop-17 and stop-18 notes): in stop 17 about 1 run in 15 of this
-    # test ended killed by SIGINT (status -2) after printing the abandon line, instead of
-    # exiting 130; no traceback, no stub folder and no surviving worker either way. Not seen in
-    # 165 runs since (idle, loaded, under strace). Closed since: the resource tracker's start
-    # unblocking SIGINT inside `sigint_blocked` (test above), and a signal after a stop going
-    # back to Python's default handler (`StopRequest.__exit__` now ignores it).
+    # KNOWN RACE (issue 13, open): once, about 1 run in 15 of this test ended killed by SIGINT
+    # (status -2) after printing the abandon line, instead of exiting 130; no traceback, no stub
+    # folder and no surviving worker either way. Not seen in 165 runs since (idle, loaded,
+    # under strace). Closed since: the resource tracker's start unblocking SIGINT inside
+    # `sigint_blocked` (test_sigint_stays_blocked_while_a_pool_starts); the rest of its cause
+    # is not found, so the test names it rather than fail on it.
     assert proc.returncode in (0, 130, -signal.SIGINT), stderr
     if proc.returncode == -signal.SIGINT:
         assert "abandoned" in stderr, stderr
@@ -150,6 +150,8 @@ def test_sigint_stays_blocked_while_a_pool_starts(block, still_blocked):
     code = _MASK_AFTER_POOL_START.format(block=block)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
+    if still_blocked == "False" and proc.stdout.strip() == "True":
+        pytest.skip("this CPython's resource tracker no longer unblocks SIGINT")
     assert proc.stdout.strip() == still_blocked
 
 

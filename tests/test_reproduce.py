@@ -89,6 +89,9 @@ def test_a_second_engine_into_the_same_folder_is_set_side_by_side(report, tmp_pa
     claims = {c["claim"]: c for c in summary["checks"]}
     assert list(claims["exp. 3 final average"]["agrees"]) == ["box2d3", "reference"]
     assert list(claims["exp. 4 final average"]["agrees"]) == ["box2d3"]
+    # Where one engine did not run a claim's experiments, the verdict says so.
+    exp4 = next(line for line in text.splitlines() if line.startswith("| exp. 4 final average"))
+    assert exp4.endswith("(reference: not run) (too small a run to tell) |"), exp4
     for e in ("1", "3"):
         assert (out / f"typical_exp{e}_reference.png").exists()
         row = summary["champions"]["reference"][e]
@@ -118,7 +121,38 @@ def test_a_restarted_reproduction_reuses_finished_runs(report):
     settings = ReproduceSettings(
         experiments=(1, 2, 3, 4), seeds=2, generations=2, population=4, trial_time=1.0, workers=1
     )
+    report_before = (out / "report.md").read_bytes()
+    summary_before = (out / "summary.json").read_bytes()
     calls = []
     reproduce(settings, out, lambda done, total: calls.append((done, total)))
     assert result.stat().st_mtime_ns == before  # read back, not rewritten
     assert calls == [(i, 8) for i in range(1, 9)]
+    # The report is written from what is on disk: the same, whoever wrote the runs.
+    assert (out / "report.md").read_bytes() == report_before
+    assert (out / "summary.json").read_bytes() == summary_before
+
+
+def _no_constants(name: str) -> None:
+    raise ValueError(f"{name} in summary.json")
+
+
+@pytest.mark.slow
+def test_copies_and_strays_in_the_folder_are_not_counted(report, tmp_path):
+    """A copied seed folder, a stray file and folder, and a folder of morpho <= 0.2's layout
+    change no count; the old layout is named as not read; summary.json is strict JSON."""
+    import shutil
+
+    out = tmp_path / "r"
+    shutil.copytree(report.parent, out)
+    shutil.copytree(out / "box2d3" / "exp1" / "seed0", out / "box2d3" / "exp1" / "seed0-backup")
+    (out / "box2d3" / "exp2" / "seed9").mkdir()
+    (out / "box2d3" / "exp2" / "seed9" / "result.json").write_text('{"key": 3, "result": 4}')
+    (out / "notes").mkdir()
+    shutil.copytree(out / "box2d3" / "exp3", out / "exp3")  # the old layout
+    settings = ReproduceSettings(
+        experiments=(1,), seeds=2, generations=2, population=4, trial_time=1.0, workers=1
+    )
+    text = reproduce(settings, out).read_text()
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
+    assert summary["seeds"] == {"box2d3": {"1": 2, "2": 2, "3": 2, "4": 2}}
+    assert "Not read: 2 run folder(s) of morpho <= 0.2's layout" in text

@@ -142,13 +142,8 @@ class StopRequest:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        # After a stop the process only finishes its last lines and exits with exit_code: a
-        # further signal is ignored rather than given back to Python's default handler, whose
-        # KeyboardInterrupt could then escape past every handler (the process would end killed
-        # by SIGINT instead of exiting with its status).
-        stopping = self.signum is not None
         for sig, handler in self._previous.items():
-            signal.signal(sig, signal.SIG_IGN if stopping else handler)
+            signal.signal(sig, handler)
 
     @property
     def exit_code(self) -> int:
@@ -474,13 +469,13 @@ def _refusal(out: Path, fingerprint: str) -> str:
     return "folder is not empty and is not a morpho run folder; choose another --out (or --force)"
 
 
-def check_genes(robot: Morphology, source: str) -> GenomeLayout:
+def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> GenomeLayout:
     """The robot's genome layout; UserError naming `source` (e.g. `robot.json (--experiment
-    3)`) and `$.genes` if it has no gene to evolve."""
+    3)`) and the genes' `field` in it if it has no gene to evolve."""
     layout = GenomeLayout.of(robot)
     if layout.size == 0:
         why = "every gene is fixed, or the robot has no muscles for phi and R"
-        raise UserError(f"{source}: $.genes: leaves nothing to evolve ({why})")
+        raise UserError(f"{source}: {field}: leaves nothing to evolve ({why})")
     return layout
 
 
@@ -489,12 +484,13 @@ def check_work(
     settings: EvolutionSettings,
     available: int | None = None,
     source: str = "the morphology",
+    field: str = "$.genes",
 ) -> None:
     """Refuse, before anything is written, a run that cannot work: no genes to evolve (named
     as in `source`, e.g. `robot.json (--experiment 3)`), a trial of too many steps, a
     population needing more than half the `available` memory [bytes] (default: what the
     system says is available). UserError/SettingsError."""
-    layout = check_genes(robot, source)
+    layout = check_genes(robot, source, field)
     trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
     need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
     have = _available_memory() if available is None else available

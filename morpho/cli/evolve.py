@@ -224,7 +224,7 @@ def evolve(
         )
         out = resume
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        check_work(robot, settings, source=f"{resume}/checkpoint.json")
+        check_work(robot, settings, source=f"{resume}/checkpoint.json", field="$.morphology.genes")
         previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
