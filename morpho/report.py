@@ -140,6 +140,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "crosscheck": {
             "level": s.crosscheck if s.trial.engine != "reference" else "off",
             "every": s.crosscheck_every if s.crosschecking else 0,
+            "chaos_every": s.crosscheck_every if s.chaos_testing else 0,
             "reference_step": s.crosscheck_step,
             "gap_tolerance": s.gap_tolerance,
             "champions_checked": sum(map(is_crosscheck, result.checks.values())),
