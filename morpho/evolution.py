@@ -321,13 +321,14 @@ class EvolutionState:
             return self.best
         return Evaluation(record.best, dict(record.best_terms), None)
 
-    def unchecked(self) -> list[np.ndarray]:
-        """Distinct champion genomes without a cross-check, in order of first appearance."""
-        out: dict[str, np.ndarray] = {}
+    def unchecked(self) -> list[GenerationRecord]:
+        """The generation records of the distinct champions without a check, each at its first
+        appearance, in order."""
+        out: dict[str, GenerationRecord] = {}
         for r in self.history:
             key = genome_key(r.best_genome)
             if key not in self.checks:
-                out.setdefault(key, r.best_genome)
+                out.setdefault(key, r)
         return list(out.values())
 
 
@@ -544,15 +545,13 @@ def _crosscheck_champions(
 ) -> EvolutionState:
     """Cross-check every champion of `state` not yet checked, as one reference batch, and run
     the chaos test on each (on the reference engine: only the chaos test)."""
-    genomes = state.unchecked()
-    if not genomes:
+    records = state.unchecked()
+    if not records:
         return state
+    genomes = [r.best_genome for r in records]
     params = [layout.decode(g) for g in genomes]
     if not settings.crosschecking:  # the run's engine is the reference
-        first: dict[str, GenerationRecord] = {}
-        for r in state.history:
-            first.setdefault(genome_key(r.best_genome), r)
-        evaluations = [state.evaluation_of(first[genome_key(g)]) for g in genomes]
+        evaluations = [state.evaluation_of(r) for r in records]
         new = {
             genome_key(g): chaos_check(e, chaos_test(morphology, p, settings.trial, e.fitness))
             for g, p, e in zip(genomes, params, evaluations, strict=True)

@@ -164,18 +164,26 @@ def _key(exp: int, seed: int, s: ReproduceSettings) -> dict[str, Any]:
     return {"experiment": exp, "seed": seed, "engine": s.engine, **s.size()}
 
 
+def _read_result(folder: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(key, result summary) of the finished run in `folder`, read through the bounded reader;
+    None where there is none (or it is not one of morpho's)."""
+    try:
+        saved = read_json(folder / "result.json")
+        key, result = saved["key"], saved["result"]
+    except (UnreadableFile, TypeError, KeyError):
+        return None
+    return (key, result) if isinstance(key, dict) else None
+
+
 def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
     """One evolution run, its run folder, and the behaviour of its final population. A run
     whose folder already holds the result of the same settings is not run again, so an
     interrupted reproduction continues where it stopped."""
     folder = run_folder(Path(out), s.engine, exp, seed)
     key = _key(exp, seed, s)
-    try:  # a cached result of this very run, read through the bounded reader
-        saved = read_json(folder / "result.json")
-        if saved["key"] == key:
-            return saved["result"]
-    except (UnreadableFile, TypeError, KeyError):
-        pass
+    cached = _read_result(folder)
+    if cached is not None and cached[0] == key:  # a result of this very run
+        return cached[1]
     robot = apply_experiment(bundled.load(s.morphology), exp)
     trial = TrialSettings(engine=s.engine, trial_time=s.trial_time)
     settings = EvolutionSettings.of(
@@ -358,13 +366,12 @@ def _finished_runs(settings: ReproduceSettings, out: Path) -> dict[str, dict[int
             for seed_dir in sorted(
                 (engine_dir / f"exp{e}").glob("seed*"), key=lambda p: p.name.zfill(12)
             ):
-                try:
-                    saved = read_json(seed_dir / "result.json")
-                    key, result = saved["key"], saved["result"]
-                except (UnreadableFile, TypeError, KeyError):
+                cached = _read_result(seed_dir)
+                if cached is None:
                     continue  # not a finished run (or not one of morpho's)
-                if not isinstance(key, dict) or seed_dir.name != f"seed{key.get('seed')}":
-                    continue  # a copy (seed0-backup) or a stray file, not the run of its folder
+                key, result = cached
+                if seed_dir.name != f"seed{key.get('seed')}":
+                    continue  # a copy (seed0-backup), not the run of its folder
                 if key.get("engine") != engine_dir.name or key.get("experiment") != e:
                     continue
                 if {k: key.get(k) for k in settings.size()} == settings.size():

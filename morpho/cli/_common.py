@@ -62,6 +62,7 @@ __all__ = [
     "read_genome",
     "run_app",
     "slug",
+    "source_name",
     "trial_settings",
 ]
 
@@ -225,6 +226,11 @@ def default_text(value: Any) -> str:
     return f"[default: {value}]"
 
 
+def source_name(name: str, experiment: int | str | None = None) -> str:
+    """How messages name a morphology as given: `robot.json (--experiment 3)`."""
+    return name if experiment is None else f"{name} (--experiment {experiment})"
+
+
 def load(name: str, experiment: int | str | None = None) -> Morphology:
     """A morphology file or bundled name, with a paper experiment's preset applied."""
     morphology = bundled.load(name)
@@ -233,7 +239,7 @@ def load(name: str, experiment: int | str | None = None) -> Morphology:
     try:
         return apply_experiment(morphology, int(experiment))
     except ValidationError as e:  # a file valid alone, invalid with the experiment's values
-        raise UserError("\n".join(model_lines(f"{name} (--experiment {experiment})", e))) from None
+        raise UserError("\n".join(model_lines(source_name(name, experiment), e))) from None
 
 
 def experiment_number(choice: Any) -> int | None:

@@ -66,6 +66,7 @@ from ._common import (
     load,
     progress_bar,
     slug,
+    source_name,
     trial_settings,
 )
 
@@ -248,8 +249,8 @@ def evolve(
                 gap_tolerance=gap_tolerance,
             ),
         )
-        where = morphology if experiment is None else f"{morphology} (--experiment {experiment})"
-        check_work(robot, settings, source=where)  # every check before anything is written
+        # every check before anything is written
+        check_work(robot, settings, source=source_name(morphology, experiment))
         out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
         stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
         folder = RunFolder.claim(out, stored, force)

@@ -51,6 +51,7 @@ from ._common import (
     load,
     progress_bar,
     slug,
+    source_name,
     trial_settings,
 )
 
@@ -229,8 +230,7 @@ def explore(
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
         robot = load(morphology, experiment_n)
-        where = morphology if experiment is None else f"{morphology} (--experiment {experiment_n})"
-        check_genes(robot, where)
+        check_genes(robot, source_name(morphology, experiment_n))
         source = str(bundled.resolve(morphology))
         settings = ExploreSettings(
             trial=trial_settings(engine, dt, trial_time),
