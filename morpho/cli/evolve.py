@@ -455,12 +455,10 @@ def _start_line(
 class _PlotPacer:
     """When to redraw fitness.png during a run: after the first generation, then only when the
     time since the last drawing is at least `RATIO` times the drawing's own time, so drawing
-    costs at most 1/(RATIO+1) of the run. The parent draws while the workers wait for the next
-    generation, so this is time the whole pool loses: a drawing takes about 0.35 s against
-    generations of about 5 s (paper size, 2 workers), and at RATIO 4 it took up to a fifth of
-    the run. The final drawing is `write_run`'s."""
+    costs at most 1/(RATIO+1) of the run (a drawing took 2-3 s on a loaded 2-core machine,
+    against generations of about 2 s). The final drawing is `write_run`'s."""
 
-    RATIO = 19.0
+    RATIO = 4.0
 
     def __init__(self) -> None:
         self._last_end: float | None = None
