@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -27,6 +28,7 @@ __all__ = [
     "CHAOS_TOLERANCE",
     "CROSSCHECK_STEP",
     "DEFAULT_TOLERANCE",
+    "Mapper",
     "PERTURBATIONS",
     "REFERENCE_MAX_STEP",
     "CrossCheck",
@@ -37,6 +39,7 @@ __all__ = [
     "crosscheck_many",
     "perturbation_spread",
     "population_gaps",
+    "serial_map",
     "trajectory_gap",
 ]
 
@@ -220,20 +223,29 @@ class Spread:
     spread: float
 
 
+#: How a caller runs independent tasks: mapper(task, items) == [task(x) for x in items], in
+#: order (`evaluate.Evaluator.map` runs them on its workers; tasks are picklable).
+Mapper = Callable[[Callable[[Any], Any], Sequence[Any]], list[Any]]
+
+
+def serial_map(task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+    """The `Mapper` that runs every task here, one after another."""
+    return [task(x) for x in items]
+
+
 def perturbation_spread(
-    morphology: Morphology, params: Parameters | None = None, settings: TrialSettings | None = None
+    morphology: Morphology,
+    params: Parameters | None = None,
+    settings: TrialSettings | None = None,
+    mapper: Mapper = serial_map,
 ) -> Spread:
     """Re-score `params` on `settings.engine` with the time step, k and floor friction each
-    nudged (PERTURBATIONS): a robust gait barely moves, a numerical artefact collapses."""
+    nudged (PERTURBATIONS): a robust gait barely moves, a numerical artefact collapses. The
+    seven trials are independent tasks of `mapper`."""
     settings = replace(settings or TrialSettings(), record=False)
     params = params or Parameters.of(morphology)
-    names = morphology.environment.fitness
-
-    def fitness(robot: Morphology, p: Parameters, s: TrialSettings) -> float:
-        return score(run_scene(build_scene(robot, p), s.time_for(robot), s), names)[0]
-
-    out = {}
-    for name, what, factor in PERTURBATIONS:
+    cases = []
+    for _, what, factor in PERTURBATIONS:
         robot, p, s = morphology, params, settings
         if what == "dt":
             s = replace(s, numerics=replace(s.numerics, dt=s.numerics.dt * factor))
@@ -243,9 +255,17 @@ def perturbation_spread(
             data = morphology.model_dump()
             data["environment"]["floor"]["friction"] *= factor
             robot = Morphology.model_validate(data)
-        out[name] = fitness(robot, p, s)
-    base = fitness(morphology, params, settings)
+        cases.append((robot, p, s))
+    *nudged, base = mapper(_fitness_of, [*cases, (morphology, params, settings)])
+    out = {name: f for (name, _, _), f in zip(PERTURBATIONS, nudged, strict=True)}
     return Spread(base, out, max(abs(f - base) for f in out.values()))
+
+
+def _fitness_of(case: tuple[Morphology, Parameters, TrialSettings]) -> float:
+    """The fitness of one (morphology, parameters, trial settings) trial."""
+    robot, p, s = case
+    trial = run_scene(build_scene(robot, p), s.time_for(robot), s)
+    return score(trial, robot.environment.fitness)[0]
 
 
 def average_ranks(x: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import signal
 import threading
 import time
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from multiprocessing import resource_tracker
@@ -336,6 +336,22 @@ class Evaluator:
         for part in parts:
             out.extend(part)
         return out
+
+    def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
+        """[task(x) for x in items], in order, on the workers or the cluster when there are
+        any (a `crosscheck.Mapper`): the champions' cross-checks and chaos tests run there
+        instead of keeping the workers idle while this process runs them one by one. `task`
+        must pickle (a module-level function, or a functools.partial of one); one item runs
+        here."""
+        items = list(items)
+        if len(items) < 2 or (self._pool is None and self._client is None):
+            return [task(x) for x in items]
+        if self._client is not None:
+            return list(self._client.gather(self._client.map(task, items, retries=3, pure=False)))
+        assert self._pool is not None
+        with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
+            results = self._pool.map(task, items)
+        return list(results)
 
     def close(self, abandon: bool = False) -> None:
         """Shut the pool or client down; with `abandon`, the workers are killed first instead

@@ -9,6 +9,7 @@ exactly the history of an uninterrupted run: the GA's random stream of generatio
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
@@ -24,11 +25,13 @@ from .crosscheck import (
     DEFAULT_TOLERANCE,
     REFERENCE_MAX_STEP,
     CrossCheck,
+    Mapper,
     Spread,
     chaos_test,
     crosscheck_many,
     perturbation_spread,
     population_gaps,
+    serial_map,
 )
 from .errors import SettingsError
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, evaluate_genome
@@ -508,17 +511,19 @@ def evolve(
             last = ga.generation >= settings.generations
             due = last or ga.generation % max(settings.crosscheck_every, 1) == 0
             if settings.chaos_testing and (due or (should_stop is not None and should_stop())):
-                state = _crosscheck_champions(morphology, layout, settings, state)
+                state = _crosscheck_champions(morphology, layout, settings, state, evaluator.map)
             if on_generation:
                 on_generation(record, state)
-    assert state is not None, "a fresh run evaluates at least one generation"
-    chosen = held_up(state.history, state.checks)
-    chosen_evaluation = state.evaluation_of(chosen)
-    if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
-        chosen_evaluation = evaluate_genome(
-            morphology, layout, chosen.best_genome, settings.trial, terms
+        assert state is not None, "a fresh run evaluates at least one generation"
+        chosen = held_up(state.history, state.checks)
+        chosen_evaluation = state.evaluation_of(chosen)
+        if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
+            chosen_evaluation = evaluate_genome(
+                morphology, layout, chosen.best_genome, settings.trial, terms
+            )
+        spread = perturbation_spread(
+            morphology, layout.decode(chosen.best_genome), settings.trial, evaluator.map
         )
-    spread = perturbation_spread(morphology, layout.decode(chosen.best_genome), settings.trial)
     return EvolutionResult(
         morphology=morphology,
         layout=layout,
@@ -541,34 +546,45 @@ def evolve(
 
 
 def _crosscheck_champions(
-    morphology: Morphology, layout: GenomeLayout, settings: EvolutionSettings, state: EvolutionState
+    morphology: Morphology,
+    layout: GenomeLayout,
+    settings: EvolutionSettings,
+    state: EvolutionState,
+    mapper: Mapper = serial_map,
 ) -> EvolutionState:
-    """Cross-check every champion of `state` not yet checked, as one reference batch, and run
-    the chaos test on each (on the reference engine: only the chaos test)."""
+    """Cross-check every champion of `state` not yet checked and run the chaos test on each (on
+    the reference engine: only the chaos test), one independent task of `mapper` per champion."""
     records = state.unchecked()
     if not records:
         return state
-    genomes = [r.best_genome for r in records]
-    params = [layout.decode(g) for g in genomes]
-    if not settings.crosschecking:  # the run's engine is the reference
-        evaluations = [state.evaluation_of(r) for r in records]
-        new = {
-            genome_key(g): chaos_check(e, chaos_test(morphology, p, settings.trial, e.fitness))
-            for g, p, e in zip(genomes, params, evaluations, strict=True)
-        }
-        return replace(state, checks={**state.checks, **new})
-    checks = crosscheck_many(
+    params = [layout.decode(r.best_genome) for r in records]
+    if settings.crosschecking:
+        task = functools.partial(_check_champion, morphology, settings)
+        checks = mapper(task, params)
+    else:  # the run's engine is the reference
+        task = functools.partial(_chaos_champion, morphology, settings.trial)
+        checks = mapper(task, list(zip(params, map(state.evaluation_of, records), strict=True)))
+    new = {genome_key(r.best_genome): c for r, c in zip(records, checks, strict=True)}
+    return replace(state, checks={**state.checks, **new})
+
+
+def _check_champion(
+    morphology: Morphology, settings: EvolutionSettings, params: Parameters
+) -> dict[str, Any]:
+    """The `champion_check` record of one champion: its cross-check and chaos test."""
+    (check,) = crosscheck_many(
         morphology,
-        params,
+        [params],
         replace(settings.trial, record=True),
         reference_max_step=settings.crosscheck_step,
         tolerance=settings.gap_tolerance,
     )
-    chaos = [
-        chaos_test(morphology, p, settings.trial, c.fitness)
-        for p, c in zip(params, checks, strict=True)
-    ]
-    new = {
-        genome_key(g): champion_check(c, x) for g, c, x in zip(genomes, checks, chaos, strict=True)
-    }
-    return replace(state, checks={**state.checks, **new})
+    return champion_check(check, chaos_test(morphology, params, settings.trial, check.fitness))
+
+
+def _chaos_champion(
+    morphology: Morphology, trial: TrialSettings, champion: tuple[Parameters, Evaluation]
+) -> dict[str, Any]:
+    """The `chaos_check` record of one champion of a run on the reference engine."""
+    params, evaluation = champion
+    return chaos_check(evaluation, chaos_test(morphology, params, trial, evaluation.fitness))

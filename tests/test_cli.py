@@ -494,3 +494,35 @@ def test_show_genome_takes_the_name_as_plain_text(tmp_path):
     robot = morpho.morphology.from_data({**data, "name": "$\\sqrt{$" * 3})  # bad mathtext
     show_genome(robot, Parameters.of(robot), tmp_path / "g.png")
     assert (tmp_path / "g.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    "engine, stored",
+    [("reference", ("trial", "numerics", "reference_max_step")), ("box2d3", ("crosscheck_step",))],
+)
+def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, stored):
+    """--reference-step is the engine's internal step on --engine reference and the
+    cross-check's on Box2D; the checkpoint keeps it, and --resume holds the user to it."""
+    out = tmp_path / "run"
+    tiny = ["-e", "3", "--generations", "1", "--population", "4", "--trial-time", "1", "-q"]
+    invoke(
+        "evolve",
+        "quadruped",
+        *tiny,
+        "--engine",
+        engine,
+        "--reference-step",
+        0.004,
+        "-o",
+        out,
+        check=True,
+    )
+    value = json.loads((out / "checkpoint.json").read_text())["settings"]
+    for key in stored:
+        value = value[key]
+    assert value == 0.004
+    proc = invoke("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
+    assert_clean_error(proc, "made with --reference-step 0.004, not 0.002")
+    invoke(
+        "evolve", "--resume", out, "--generations", "2", "--reference-step", 0.004, "-q", check=True
+    )

@@ -12,8 +12,11 @@ distributed = pytest.importorskip("distributed")
 
 
 def history_hash(result) -> str:
+    """The history, the champions' checks (run as tasks on the workers) and the spread."""
     rows = [r.row() | {"genome": r.best_genome.tobytes().hex()} for r in result.history]
-    return hashlib.sha256(repr(rows).encode()).hexdigest()
+    assert result.checks, "the run cross-checks its champions"
+    checks = sorted(result.checks.items())
+    return hashlib.sha256(repr((rows, checks, result.spread)).encode()).hexdigest()
 
 
 @pytest.mark.slow

@@ -46,6 +46,9 @@ def test_same_seed_same_history_with_one_and_two_workers(exp3):
         np.testing.assert_array_equal(ra.pop("best_genome"), rb.pop("best_genome"))
         assert ra == rb
     np.testing.assert_array_equal(serial.final_population, parallel.final_population)
+    # the champions' cross-checks, chaos tests and the result's spread ran on the workers
+    assert serial.checks and parallel.checks == serial.checks
+    assert parallel.spread == serial.spread
 
 
 @pytest.mark.slow

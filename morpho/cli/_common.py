@@ -264,10 +264,15 @@ def engine_name(name: Any) -> str | None:
 
 
 def trial_settings(
-    engine: Any, dt: float | None, trial_time: float | None, **kw: Any
+    engine: Any,
+    dt: float | None,
+    trial_time: float | None,
+    reference_step: float | None = None,
+    **kw: Any,
 ) -> TrialSettings:
-    """TrialSettings from the options given (the library's defaults for the others)."""
-    numerics = Numerics(**given(dt=dt))
+    """TrialSettings from the options given (the library's defaults for the others);
+    `reference_step` is the reference engine's internal step [s] (used by --engine reference)."""
+    numerics = Numerics(**given(dt=dt, reference_max_step=reference_step))
     return TrialSettings(
         numerics=numerics, **given(engine=engine_name(engine), trial_time=trial_time), **kw
     )
@@ -320,7 +325,7 @@ def slug(name: str, limit: int = 64) -> str:
 @dataclass
 class RunFolder:
     """A run folder claimed by this process: it exists, holds morpho's marker and is locked
-    (flock, until the process ends) so that a second writer is refused.
+    (flock, until `until_saved` ends or the process does) so that a second writer is refused.
 
     `created`: the folders this process made, the run folder last (`abandon` removes them
     again while no generation was saved).
@@ -352,23 +357,35 @@ class RunFolder:
             folder.mark(fingerprint)
         except (OSError, UserError) as e:
             folder.abandon()  # a disk full at the start: no empty folder left behind
-            os.close(folder.lock)
+            folder.release()
             if isinstance(e, UserError):
                 raise
             raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
         return folder
 
     @classmethod
-    def reopen(cls, out: Path) -> RunFolder:
-        """A run folder to resume: locked, and cleaned of what a killed writer left."""
+    def reopen(cls, out: Path, fingerprint: str, resumed: str | None) -> RunFolder:
+        """A run folder to resume (`mark`'s arguments): locked, cleaned of what a killed writer
+        left, and marked."""
         if not out.is_dir():
             raise UserError(f"--resume {out}: no such folder")
+        folder = cls(out, [], _lock(out))
         try:
-            folder = cls(out, [], _lock(out))
             remove_stale_temps(out)
+            folder.mark(fingerprint, resumed)
         except OSError as e:
+            folder.release()
             raise UserError(f"--resume {out}: cannot write there ({e.strerror})") from None
+        except BaseException:
+            folder.release()
+            raise
         return folder
+
+    def release(self) -> None:
+        """Give up the folder's lock (once; a second call does nothing)."""
+        if self.lock >= 0:
+            os.close(self.lock)
+            self.lock = -1
 
     def mark(self, fingerprint: str, resumed: str | None = None) -> None:
         """Write the marker of a run of `fingerprint` (refused if it marks another run). A
@@ -398,6 +415,8 @@ class RunFolder:
             if not saved[0]:
                 self.abandon()  # a check that failed at the start, or Ctrl-C
             raise
+        finally:
+            self.release()  # the command is over (an in-process caller may run another)
 
     def abandon(self) -> None:
         """Remove the folder again if this process created it and it holds only the marker
@@ -616,6 +635,20 @@ DtOpt = Annotated[
     float | None,
     typer.Option(
         min=MIN_DT, help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}")
+    ),
+]
+#: The reference integrator's largest internal step, wherever a command runs it.
+ReferenceStepOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--reference-step",
+        min=MIN_DT,
+        help="Largest internal RK4 step [s] of the reference: of the engine itself with "
+        "--engine reference (it takes ceil(dt / step) per --dt step), else of the cross-check.  "
+        + default_text(
+            f"1/{1 / default_of(Numerics, 'reference_max_step'):.0f} s with --engine reference, "
+            f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s for the cross-check"
+        ),
     ),
 ]
 WorkersOpt = Annotated[

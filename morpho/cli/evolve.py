@@ -49,6 +49,7 @@ from ._common import (
     GenerationsOpt,
     PopulationOpt,
     QuietOpt,
+    ReferenceStepOpt,
     RunFolder,
     SchedulerOpt,
     StopRequest,
@@ -73,6 +74,14 @@ from ._common import (
 __all__ = ["register"]
 
 
+def reference_step_of(settings: EvolutionSettings) -> float:
+    """The reference's internal step [s] in a run: the engine's on the reference engine, else
+    the cross-check's (what --reference-step sets)."""
+    if settings.trial.engine == "reference":
+        return settings.trial.numerics.reference_max_step
+    return settings.crosscheck_step
+
+
 def _resolve_resume(
     resume: Path,
     morphology: str | None,
@@ -95,6 +104,7 @@ def _resolve_resume(
         "trial_time": settings.trial.time_for(robot),
         "engine": settings.trial.engine,
         "dt": settings.trial.numerics.dt,
+        "reference_step": reference_step_of(settings),
     }
     for name, value in given(**options).items():
         if value != stored[name]:
@@ -131,6 +141,7 @@ def evolve(
     ] = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
+    reference_step: ReferenceStepOpt = None,
     out: Annotated[
         Path | None,
         typer.Option(
@@ -199,6 +210,7 @@ def evolve(
         "trial_time": trial_time,
         "engine": engine_id,
         "dt": dt,
+        "reference_step": reference_step,
         "crosscheck": crosscheck,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
@@ -215,17 +227,17 @@ def evolve(
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         if force:
             raise UserError("--force starts a run over; it does not go with --resume")
-        folder = RunFolder.reopen(resume)
         state, robot, settings = _resolve_resume(
             resume, morphology, experiment, options, generations
         )
-        folder.mark(
+        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
+        check_work(robot, settings, source=f"{resume}/checkpoint.json", field="$.morphology.genes")
+        folder = RunFolder.reopen(
+            resume,
             fingerprint(robot.model_dump(mode="json"), settings.determining()),
             resumed=checkpoint_fingerprint(resume),
         )
         out = resume
-        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        check_work(robot, settings, source=f"{resume}/checkpoint.json", field="$.morphology.genes")
         previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
@@ -234,14 +246,18 @@ def evolve(
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
         robot = load(morphology, experiment)
         source = str(bundled.resolve(morphology))
+        on_reference = engine_id == "reference"
         settings = EvolutionSettings.of(
             experiment,
             generations=generations,
             population=population,
             elite=elite,
-            trial=trial_settings(engine_id, dt, trial_time),
+            trial=trial_settings(
+                engine_id, dt, trial_time, reference_step if on_reference else None
+            ),
             workers=workers or default_workers(),
             **given(
+                crosscheck_step=None if on_reference else reference_step,
                 seed=seed,
                 scheduler=scheduler,
                 crosscheck=crosscheck,
@@ -440,6 +456,8 @@ def _start_line(
     what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
     done = f", from generation {state.generations_done + 1}" if state else ""
     where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
+    on_reference = settings.trial.engine == "reference"
+    inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
     try:
         about = f"about {_duration(_estimate(robot, settings, state))}"
     except MorphoError:
@@ -448,7 +466,7 @@ def _start_line(
         f"evolving {robot.name} ({what}): {layout.size} genes, population "
         f"{settings.ga.population} x {settings.generations} generations{done}, trial "
         f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
-        f"{settings.trial.numerics.dt:.3g} s), {where}; writing {out}/; {about}"
+        f"{settings.trial.numerics.dt:.3g} s{inner}), {where}; writing {out}/; {about}"
     )
 
 

@@ -217,8 +217,8 @@ def explore(
             raise UserError("--force starts a run over; it does not go with --resume")
         state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
         settings = replace(settings, **place, **given(iterations=iterations))
-        folder = RunFolder.reopen(resume)
-        folder.mark(
+        folder = RunFolder.reopen(
+            resume,
             fingerprint(robot.model_dump(mode="json"), settings.determining()),
             resumed=checkpoint_fingerprint(resume),
         )
