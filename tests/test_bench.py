@@ -7,6 +7,7 @@ import csv
 import gzip
 import math
 import os
+import subprocess
 
 import pytest
 from typer.testing import CliRunner
@@ -201,6 +202,30 @@ def test_bench_experiment_quick_times_real_runs(tmp_path) -> None:
     assert {"wall_s_median", "parallel_efficiency", "rss_growth_per_worker_MiB_max"} <= set(
         summary[0]
     )
+
+
+@pytest.mark.slow
+def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
+    """--also COMMIT runs that commit's package with the same options; --workers 1 alone
+    gives no efficiency (nothing to compare with); an unknown commit is one line, exit 2."""
+    if subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True).returncode != 0:
+        pytest.skip("not a git checkout")
+    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--workers", "1"]
+    args += ["--engine", "reference", "--reference-step", str(1 / 240)]
+    result = runner.invoke(app, [*args, "--also", "HEAD", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "experiment.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["code"], r["workers"]) for r in rows] == [("this code", "1"), ("commit HEAD", "1")]
+    assert "morpho-bench-experiment-" in rows[1]["package"]  # the extracted tree ran
+    assert {r["engine"] for r in rows} == {"reference"}
+    assert {float(r["reference_step"]) for r in rows} == {1 / 240}
+    with (tmp_path / "experiment_summary.csv").open() as f:
+        assert {r["parallel_efficiency"] for r in csv.DictReader(f)} == {""}
+    result = runner.invoke(app, [*args, "--also", "nosuchcommit", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "--also nosuchcommit" in result.output
+    result = runner.invoke(app, [*args[:-4], "--workers", "0,x", "--out", str(tmp_path)])
+    assert result.exit_code == 2 and "--workers '0,x'" in result.output
 
 
 def test_bench_experiment_extracts_the_previous_release(tmp_path) -> None:

@@ -26,6 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..errors import SettingsError
 from .common import Progress, load_average, write_csv
 
 __all__ = ["PREVIOUS_RELEASE", "run"]
@@ -38,7 +39,8 @@ _ROOT = Path(__file__).resolve().parents[2]  # the checkout this package runs fr
 
 
 def _previous_release(commit: str, into: Path) -> tuple[Path | None, str]:
-    """The morpho package of `commit` extracted into `into`, or None and why not."""
+    """The morpho package of `commit` (any commit of this checkout) extracted into `into`, or
+    None and why not."""
     try:
         into.mkdir(parents=True, exist_ok=True)
         archive = subprocess.run(
@@ -166,41 +168,55 @@ def run(
     repeats: int = 1,
     engine: str | None = None,
     previous: str | None = PREVIOUS_RELEASE,
+    workers: tuple[int, ...] | None = None,
+    reference_step: float | None = None,
+    also: tuple[str, ...] = (),
 ) -> list[Path]:
     """Time experiment 3 (`generations` x `population`, `trial_time` s trials; `quick`: 2 x 8,
-    2 s) on 1 worker and on all cores, for this code (at `engine`, default the default engine)
-    and the `previous` release at its own defaults (None: skipped), `repeats` times each.
-    Writes experiment.csv (one row per run) and experiment_summary.csv (medians, efficiency)."""
+    2 s) on each of `workers` (default 1 and all cores), for this code (at `engine`, default
+    the default engine, and `reference_step`, evolve's --reference-step), for each commit of
+    `also` (this checkout's history, with the same options) and for the `previous` release at
+    its own defaults (None: skipped), `repeats` times each. Writes experiment.csv (one row per
+    run) and experiment_summary.csv (medians; the efficiencies when 1 worker is timed)."""
     if quick:
         generations, population, trial_time = 2, 8, 2.0
     cores = os.cpu_count() or 1
-    worker_counts = sorted({1, cores})
+    worker_counts = sorted(set(workers or (1, cores)))
     args = ["quadruped", "-e", "3", "--seed", "0", "--generations", str(generations)]
     args += ["--population", str(population), "--trial-time", f"{trial_time:g}"]
+    options = ["--engine", engine] if engine else []
+    if reference_step is not None:
+        options += ["--reference-step", repr(reference_step)]
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="morpho-bench-experiment-") as tmp:
-        paths: dict[str, tuple[Path | None, list[str]]] = {
-            "this code": (None, ["--engine", engine] if engine else [])
-        }
-        note = ""
+        paths: dict[str, tuple[Path | None, list[str]]] = {"this code": (None, options)}
+        notes = []
+        for commit in also:
+            tree, why = _previous_release(commit, Path(tmp) / f"commit-{commit}")
+            if tree is None:
+                raise SettingsError(f"--also {commit}: {why}")
+            paths[f"commit {commit}"] = (tree, options)
         if previous:
-            tree, note = _previous_release(previous, Path(tmp) / "previous")
+            tree, why = _previous_release(previous, Path(tmp) / "previous")
+            notes.append(why)
             if tree is not None:
                 paths[f"v0.1 ({previous})"] = (tree, [])
+        note = "; ".join(n for n in notes if n)
         total, done = repeats * len(paths) * len(worker_counts), 0
         for repeat in range(repeats):
             for code, (tree, extra) in paths.items():
-                for workers in worker_counts:
+                for count in worker_counts:
                     if progress:
-                        progress(done, total, f"{code}, {workers} worker(s), repeat {repeat + 1}")
+                        progress(done, total, f"{code}, {count} worker(s), repeat {repeat + 1}")
                     folder = Path(tmp) / f"run-{done}"
-                    measured = _one_run(tree, [*args, "--workers", str(workers), *extra], folder)
+                    measured = _one_run(tree, [*args, "--workers", str(count), *extra], folder)
                     wall = float(measured["wall_s"])
                     rows.append(
                         {
                             "code": code,
-                            "engine": engine if (engine and tree is None) else "default",
-                            "workers": workers,
+                            "engine": engine if (engine and extra) else "default",
+                            "reference_step": reference_step if extra else "",
+                            "workers": count,
                             "generations": generations,
                             "population": population,
                             "trial_time_s": trial_time,
@@ -236,7 +252,8 @@ def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict
             for w in worker_counts
         }
         top = worker_counts[-1]
-        efficiency = walls[1] / (top * walls[top]) if top > 1 else 1.0
+        timed_one = 1 in walls and top > 1  # the efficiencies compare all cores with one
+        efficiency = walls[1] / (top * walls[top]) if timed_one else None
         for w in worker_counts:
             mine = [r for r in rows if r["code"] == code and r["workers"] == w]
             out.append(
@@ -252,10 +269,14 @@ def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict
                     "trials_per_s_median": round(
                         statistics.median(r["trials_per_s"] for r in mine), 1
                     ),
-                    "parallel_efficiency": round(efficiency, 3) if w == top else "",
+                    "parallel_efficiency": (
+                        round(efficiency, 3) if efficiency is not None and w == top else ""
+                    ),
                     # the work the pool adds: cpu(1) / cpu(W); the wall efficiency reaches it
                     # only on otherwise idle cores
-                    "cpu_efficiency": round(cpus[1] / cpus[top], 3) if w == top else "",
+                    "cpu_efficiency": (
+                        round(cpus[1] / cpus[top], 3) if efficiency is not None and w == top else ""
+                    ),
                     "peak_rss_per_worker_MiB_max": max(r["peak_rss_per_worker_MiB"] for r in mine),
                     "rss_growth_per_worker_MiB_max": max(
                         r["rss_growth_per_worker_MiB"] for r in mine

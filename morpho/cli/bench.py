@@ -26,6 +26,8 @@ from ..bench import stability as stability_bench
 from ._common import (
     EngineOpt,
     QuietOpt,
+    ReferenceStepOpt,
+    UserError,
     default_text,
     engine_name,
     given,
@@ -238,6 +240,19 @@ def experiment(
     previous: Annotated[
         bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
     ] = True,
+    workers: Annotated[
+        str | None,
+        typer.Option(
+            help="Comma-separated worker counts to time.  " + default_text("1 and all cores")
+        ),
+    ] = None,
+    reference_step: ReferenceStepOpt = None,
+    also: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Also time this commit of the checkout (with the same options); repeatable."
+        ),
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Paper experiment 3 end to end on 1 worker and all cores, this code beside v0.1.
@@ -249,6 +264,14 @@ def experiment(
     """
     if out is None:
         out = default_out("experiment")
+    counts = None
+    if workers is not None:
+        try:
+            counts = tuple(int(part) for part in workers.split(","))
+        except ValueError:
+            counts = ()
+        if not counts or min(counts) < 1:
+            raise UserError(f"--workers {workers!r}: expected worker counts like 1,2")
     _run(
         experiment_bench.run,
         out,
@@ -260,6 +283,9 @@ def experiment(
         repeats=repeats,
         engine=engine_name(engine),
         previous=experiment_bench.PREVIOUS_RELEASE if previous else None,
+        workers=counts,
+        reference_step=reference_step,
+        also=tuple(also or ()),
     )
 
 
