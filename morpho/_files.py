@@ -193,7 +193,7 @@ def model_lines(source: str, error: Any, at: tuple[int | str, ...] = ()) -> list
 
 def lock_folder(folder: Path) -> int:
     """An exclusive lock (flock) on `folder`, held while the returned descriptor is open (until
-    the process ends); BlockingIOError if another process holds it."""
+    it is closed or the process ends); BlockingIOError if another process holds it."""
     fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

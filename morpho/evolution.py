@@ -31,7 +31,6 @@ from .crosscheck import (
     crosscheck_many,
     perturbation_spread,
     population_gaps,
-    serial_map,
 )
 from .errors import SettingsError
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, evaluate_genome
@@ -70,8 +69,9 @@ class EvolutionSettings:
     CROSSCHECK_LEVELS) says what is re-run on the reference engine with internal step
     `crosscheck_step` [s]: at "all", every individual of every generation, in its evaluation
     batch (history gains the population's gap statistics); at "all" and "champions", every
-    `crosscheck_every` generations (and at the end) the champions not yet checked, recorded, as
-    one batch (0 = never), with the chaos test; a fitness gap above `gap_tolerance` flags a
+    `crosscheck_every` generations (and at the end) the champions not yet checked, recorded,
+    one task per champion on the workers (0 = never), with the chaos test; a fitness gap above
+    `gap_tolerance` flags a
     champion (see `morpho.crosscheck`). On the reference engine itself there is nothing to
     cross-check, but the champions still get the chaos test on the same schedule (unless
     `crosscheck` is "off"): a chaotic gait is a property of the model, not of an engine.
@@ -550,7 +550,7 @@ def _crosscheck_champions(
     layout: GenomeLayout,
     settings: EvolutionSettings,
     state: EvolutionState,
-    mapper: Mapper = serial_map,
+    mapper: Mapper,
 ) -> EvolutionState:
     """Cross-check every champion of `state` not yet checked and run the chaos test on each (on
     the reference engine: only the chaos test), one independent task of `mapper` per champion."""

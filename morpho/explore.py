@@ -16,8 +16,9 @@ workers. Genomes with fitness 0 (blow-ups, robots that never moved towards the g
 enter the archive (`threshold_min` 0).
 
 Every `crosscheck_every` iterations and at the end the elites not yet checked are re-run on
-the reference engine as one batch (`crosscheck.crosscheck_many`), as `evolve` does for its
-champions. `ExploreState` is what a checkpoint stores (`to_json` / `read_checkpoint`).
+the reference engine as one batch (`crosscheck.crosscheck_many`) in the main process (`evolve`
+runs its champions' checks as tasks on its workers). `ExploreState` is what a checkpoint
+stores (`to_json` / `read_checkpoint`).
 """
 
 from __future__ import annotations

@@ -228,6 +228,21 @@ def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
     assert result.exit_code == 2 and "--workers '0,x'" in result.output
 
 
+def test_bench_experiment_refuses_a_commit_without_the_options(tmp_path) -> None:
+    """A commit whose evolve has no --reference-step is refused before anything runs or any
+    folder is made (f3bcde4: the last commit before the option)."""
+    git = ["git", "rev-parse", "--verify", "f3bcde4^{commit}"]
+    known = subprocess.run(git, capture_output=True)
+    if known.returncode != 0:
+        pytest.skip("not a git checkout with that commit")
+    out = tmp_path / "out"
+    args = ["bench", "experiment", "--quick", "--no-previous", "--reference-step", "0.004"]
+    result = runner.invoke(app, [*args, "--also", "f3bcde4", "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    assert "--also f3bcde4: its morpho evolve has no --reference-step" in result.output
+    assert not out.exists()
+
+
 def test_bench_experiment_extracts_the_previous_release(tmp_path) -> None:
     """v0.1's package comes out of git whole (it is what the benchmark runs beside this code)."""
     from morpho.bench import experiment

@@ -521,8 +521,21 @@ def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, store
     for key in stored:
         value = value[key]
     assert value == 0.004
+    settings = json.loads((out / "checkpoint.json").read_text())["settings"]
+    other = 1 / 120 if engine == "reference" else 1 / 480  # the other keeps its default
+    assert (settings["crosscheck_step"], settings["trial"]["numerics"]["reference_max_step"]) == (
+        (other, 0.004) if engine == "reference" else (0.004, other)
+    )
     proc = invoke("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
     assert_clean_error(proc, "made with --reference-step 0.004, not 0.002")
     invoke(
         "evolve", "--resume", out, "--generations", "2", "--reference-step", 0.004, "-q", check=True
     )
+
+
+@pytest.mark.parametrize("command", ["evolve", "explore"])
+def test_resume_of_a_missing_folder_or_a_file_is_one_line(tmp_path, command):
+    """The folder is checked and locked before its checkpoint is read."""
+    (tmp_path / "file").write_text("x")
+    for path in (tmp_path / "nosuch", tmp_path / "file"):
+        assert_clean_error(invoke(command, "--resume", path), f"--resume {path}: no such folder")

@@ -14,7 +14,7 @@ distributed = pytest.importorskip("distributed")
 def history_hash(result) -> str:
     """The history, the champions' checks (run as tasks on the workers) and the spread."""
     rows = [r.row() | {"genome": r.best_genome.tobytes().hex()} for r in result.history]
-    assert result.checks, "the run cross-checks its champions"
+    assert len(result.checks) >= 2, "two or more champions checked at once (tasks on Dask)"
     checks = sorted(result.checks.items())
     return hashlib.sha256(repr((rows, checks, result.spread)).encode()).hexdigest()
 

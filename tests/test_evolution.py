@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -38,16 +39,20 @@ def settings(workers, seed=1, generations=4, population=16):
 
 
 @pytest.mark.slow
-def test_same_seed_same_history_with_one_and_two_workers(exp3):
-    serial = morpho.evolve(exp3, settings(workers=1))
-    parallel = morpho.evolve(exp3, settings(workers=2))
+@pytest.mark.parametrize("engine", ["box2d3", "reference"])
+def test_same_seed_same_history_with_one_and_two_workers(exp3, engine):
+    trial = dataclasses.replace(SHORT, engine=engine)
+    # seed 4: three or four distinct champions in four generations, on either engine
+    serial = morpho.evolve(exp3, dataclasses.replace(settings(workers=1, seed=4), trial=trial))
+    parallel = morpho.evolve(exp3, dataclasses.replace(settings(workers=2, seed=4), trial=trial))
     a, b = rows(serial), rows(parallel)
     for ra, rb in zip(a, b, strict=True):
         np.testing.assert_array_equal(ra.pop("best_genome"), rb.pop("best_genome"))
         assert ra == rb
     np.testing.assert_array_equal(serial.final_population, parallel.final_population)
-    # the champions' cross-checks, chaos tests and the result's spread ran on the workers
-    assert serial.checks and parallel.checks == serial.checks
+    # the champions' checks (all due at the end: two or more go to the workers as tasks) and
+    # the result's spread ran on the workers
+    assert len(serial.checks) >= 2 and parallel.checks == serial.checks
     assert parallel.spread == serial.spread
 
 
@@ -249,3 +254,16 @@ def test_an_unknown_crosscheck_level_is_one_line_and_exit_2(tmp_path):
     assert "Traceback" not in result.output and not out.exists()
     with pytest.raises(morpho.SettingsError, match="crosscheck"):
         morpho.EvolutionSettings(crosscheck="most")
+
+
+def _task(x):
+    return x * x, os.getpid()
+
+
+def test_evaluator_map_runs_tasks_on_the_workers_in_order(exp3):
+    with Evaluator(exp3, SHORT, ("distance",), workers=2) as evaluator:
+        out = evaluator.map(_task, range(6))
+        (one,) = evaluator.map(_task, [7])
+    assert [x for x, _ in out] == [i * i for i in range(6)]
+    assert os.getpid() not in {pid for _, pid in out}  # on the pool's workers
+    assert one == (49, os.getpid())  # one task runs here

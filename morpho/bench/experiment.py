@@ -29,7 +29,7 @@ from pathlib import Path
 from ..errors import SettingsError
 from .common import Progress, load_average, write_csv
 
-__all__ = ["PREVIOUS_RELEASE", "run"]
+__all__ = ["PREVIOUS_RELEASE", "check_commits", "run"]
 
 #: Version 0.1, the previous release: the last commit before the engine and speed issues.
 PREVIOUS_RELEASE = "5cd4789"
@@ -50,6 +50,33 @@ def _previous_release(commit: str, into: Path) -> tuple[Path | None, str]:
     except (OSError, subprocess.CalledProcessError) as e:
         return None, f"{commit} not available from {_ROOT}: {e}"
     return into, ""
+
+
+def check_commits(commits: tuple[str, ...], options: tuple[str, ...]) -> None:
+    """SettingsError (naming --also) unless every commit exists in this checkout and its
+    `morpho evolve` has every option of `options` (e.g. --reference-step, newer than it)."""
+    with tempfile.TemporaryDirectory(prefix="morpho-bench-check-") as tmp:
+        for i, commit in enumerate(commits):
+            known = subprocess.run(
+                ["git", "rev-parse", "--verify", "--quiet", f"{commit}^{{commit}}"],
+                cwd=_ROOT,
+                capture_output=True,
+            )
+            if known.returncode != 0:
+                raise SettingsError(f"--also {commit}: not a commit of {_ROOT}")
+            tree, why = _previous_release(commit, Path(tmp) / str(i))
+            if tree is None:
+                raise SettingsError(f"--also {commit}: {why}")
+            helps = subprocess.run(
+                [sys.executable, "-m", "morpho", "evolve", "--help"],
+                env={**os.environ, "PYTHONPATH": str(tree), "COLUMNS": "200"},
+                cwd=tmp,
+                capture_output=True,
+                text=True,
+            ).stdout
+            missing = ", ".join(o for o in options if o not in helps)
+            if missing:
+                raise SettingsError(f"--also {commit}: its morpho evolve has no {missing}")
 
 
 def _descendants(pid: int) -> list[int]:
@@ -123,7 +150,8 @@ def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     stderr = process.stderr.read() if process.stderr else ""
     if process.returncode != 0:
-        raise RuntimeError(f"{' '.join(command)} exited {process.returncode}: {stderr[-2000:]}")
+        why = (stderr.strip().splitlines() or ["(nothing on stderr)"])[-1]
+        raise SettingsError(f"{' '.join(command)} exited {process.returncode}: {why}")
     cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
     workers = {p: s for p, s in samples.items() if p != process.pid and len(s) >= 3}
     if not workers:  # one worker evaluates in the main process
@@ -191,8 +219,8 @@ def run(
     with tempfile.TemporaryDirectory(prefix="morpho-bench-experiment-") as tmp:
         paths: dict[str, tuple[Path | None, list[str]]] = {"this code": (None, options)}
         notes = []
-        for commit in also:
-            tree, why = _previous_release(commit, Path(tmp) / f"commit-{commit}")
+        for i, commit in enumerate(also):
+            tree, why = _previous_release(commit, Path(tmp) / f"commit-{i}")
             if tree is None:
                 raise SettingsError(f"--also {commit}: {why}")
             paths[f"commit {commit}"] = (tree, options)

@@ -364,22 +364,28 @@ class RunFolder:
         return folder
 
     @classmethod
-    def reopen(cls, out: Path, fingerprint: str, resumed: str | None) -> RunFolder:
-        """A run folder to resume (`mark`'s arguments): locked, cleaned of what a killed writer
-        left, and marked."""
+    def reopen(cls, out: Path) -> RunFolder:
+        """A run folder to resume: locked, and cleaned of what a killed writer left. Read its
+        checkpoint after this (under the lock), inside `held`."""
         if not out.is_dir():
             raise UserError(f"--resume {out}: no such folder")
         folder = cls(out, [], _lock(out))
         try:
             remove_stale_temps(out)
-            folder.mark(fingerprint, resumed)
         except OSError as e:
             folder.release()
             raise UserError(f"--resume {out}: cannot write there ({e.strerror})") from None
-        except BaseException:
-            folder.release()
-            raise
         return folder
+
+    @contextlib.contextmanager
+    def held(self) -> Iterator[None]:
+        """Around what follows `claim` or `reopen` before `until_saved`: an exception there
+        releases the lock (an in-process caller may run another command on the folder)."""
+        try:
+            yield
+        except BaseException:
+            self.release()
+            raise
 
     def release(self) -> None:
         """Give up the folder's lock (once; a second call does nothing)."""
@@ -644,7 +650,7 @@ ReferenceStepOpt = Annotated[
         "--reference-step",
         min=MIN_DT,
         help="Largest internal RK4 step [s] of the reference: of the engine itself with "
-        "--engine reference (it takes ceil(dt / step) per --dt step), else of the cross-check.  "
+        "--engine reference (ceil(dt / step) per trial step dt), else of the cross-check.  "
         + default_text(
             f"1/{1 / default_of(Numerics, 'reference_max_step'):.0f} s with --engine reference, "
             f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s for the cross-check"

@@ -255,7 +255,8 @@ def experiment(
     ] = None,
     quiet: QuietOpt = False,
 ) -> None:
-    """Paper experiment 3 end to end on 1 worker and all cores, this code beside v0.1.
+    """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code beside
+    v0.1 and any --also commit.
 
     Writes experiment.csv (wall and CPU seconds, trials/s, peak and growth of RSS per worker,
     one row per run) and experiment_summary.csv (medians, parallel and CPU efficiency).
@@ -272,6 +273,9 @@ def experiment(
             counts = ()
         if not counts or min(counts) < 1:
             raise UserError(f"--workers {workers!r}: expected worker counts like 1,2")
+    given_options = {"--engine": engine, "--reference-step": reference_step}
+    passed = tuple(name for name, value in given_options.items() if value is not None)
+    experiment_bench.check_commits(tuple(also or ()), passed)  # before --out is made
     _run(
         experiment_bench.run,
         out,

@@ -24,6 +24,7 @@ from .. import bundled
 from .._files import atomic_write
 from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
+from ..engines import DEFAULT_ENGINE
 from ..errors import MorphoError
 from ..evaluate import default_workers
 from ..evolution import (
@@ -227,18 +228,20 @@ def evolve(
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         if force:
             raise UserError("--force starts a run over; it does not go with --resume")
-        state, robot, settings = _resolve_resume(
-            resume, morphology, experiment, options, generations
-        )
-        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        check_work(robot, settings, source=f"{resume}/checkpoint.json", field="$.morphology.genes")
-        folder = RunFolder.reopen(
-            resume,
-            fingerprint(robot.model_dump(mode="json"), settings.determining()),
-            resumed=checkpoint_fingerprint(resume),
-        )
+        folder = RunFolder.reopen(resume)
+        with folder.held():  # the checkpoint is read under the lock: no writer is saving it
+            state, robot, settings = _resolve_resume(
+                resume, morphology, experiment, options, generations
+            )
+            settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
+            source_of = f"{resume}/checkpoint.json"
+            check_work(robot, settings, source=source_of, field="$.morphology.genes")
+            folder.mark(
+                fingerprint(robot.model_dump(mode="json"), settings.determining()),
+                resumed=checkpoint_fingerprint(resume),
+            )
+            previous = read_run_info(resume)
         out = resume
-        previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
     else:
@@ -246,7 +249,7 @@ def evolve(
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
         robot = load(morphology, experiment)
         source = str(bundled.resolve(morphology))
-        on_reference = engine_id == "reference"
+        on_reference = (engine_id or DEFAULT_ENGINE) == "reference"
         settings = EvolutionSettings.of(
             experiment,
             generations=generations,

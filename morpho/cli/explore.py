@@ -215,15 +215,16 @@ def explore(
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         if force:
             raise UserError("--force starts a run over; it does not go with --resume")
-        state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
-        settings = replace(settings, **place, **given(iterations=iterations))
-        folder = RunFolder.reopen(
-            resume,
-            fingerprint(robot.model_dump(mode="json"), settings.determining()),
-            resumed=checkpoint_fingerprint(resume),
-        )
+        folder = RunFolder.reopen(resume)
+        with folder.held():  # the checkpoint is read under the lock: no writer is saving it
+            state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
+            settings = replace(settings, **place, **given(iterations=iterations))
+            folder.mark(
+                fingerprint(robot.model_dump(mode="json"), settings.determining()),
+                resumed=checkpoint_fingerprint(resume),
+            )
+            previous = read_run_info(resume)
         out = resume
-        previous = read_run_info(resume)
         source = previous.get("morphology_source", "")
         experiment_n = previous.get("experiment", experiment_n)
     else:
