@@ -3,13 +3,13 @@ distributed cluster.
 
 An evaluation is a pure function of (morphology, trial settings, fitness terms, genome), so the
 result does not depend on the number of workers, on the cluster, or on the order in which
-tasks finish. Genomes are sent in a few batches per worker, so that the per-task overhead
-(~1 ms for Dask, far less for the local pool) is small next to a trial (tens of ms), and each
-batch is simulated in one world of the engine (`trial.run_batch`): a robot in a batch follows
-bit for bit its trajectory alone (tests/test_contract.py), so batching changes the cost, never
-a fitness. With a cross-check step, the same batch is also integrated on the reference engine and
-each evaluation carries its reference fitness (docs/reference.md, "Cross-check of every
-individual").
+tasks finish. Genomes are sent in `CHUNKS_PER_WORKER` batches per worker, so that the per-task
+overhead (~1 ms for Dask, far less for the local pool) is small next to a trial (tens of ms),
+and each batch is simulated in one world of the engine (`trial.run_batch`): a robot in a batch
+follows bit for bit its trajectory alone (tests/test_contract.py), so batching changes the
+cost, never a fitness. With a cross-check step, the same batch is also integrated on the
+reference engine and each evaluation carries its reference fitness (docs/reference.md,
+"Cross-check of every individual").
 """
 
 from __future__ import annotations
@@ -52,6 +52,14 @@ __all__ = [
 
 #: Seconds to wait for a Dask scheduler before giving up.
 DASK_CONNECT_TIMEOUT = 10.0
+#: Chunks (one world and one reference batch each) per worker and generation: more balance
+#: uneven trials (early goal, blow-ups) better, fewer are larger batches, which cost less per
+#: trial. Measured on paper experiment 3 (box2d3 default, every individual cross-checked, idle
+#: 2-core machine): 96-97 CPU ms per trial in batches of 48, 101-104 in 12, 108-110 in 6; a
+#: 2-worker run of 10 generations (about 45 new genomes per bred generation) kept its workers
+#: busy 55-56 CPU-s at 2 chunks per worker against 59-60 at 4, with the same idle tail
+#: (1.5 s); at 1 chunk per worker one run's tail grew to 4.5 s (README, "Speed").
+CHUNKS_PER_WORKER = 2
 
 
 @dataclass(frozen=True)
@@ -312,7 +320,7 @@ class Evaluator:
 
     def _call_dask(self, genomes: np.ndarray) -> list[Evaluation]:
         workers = max(1, sum(self._client.nthreads().values()))
-        chunks = np.array_split(genomes, min(len(genomes), 4 * workers))
+        chunks = np.array_split(genomes, min(len(genomes), CHUNKS_PER_WORKER * workers))
         # retries: a task whose worker died is run again elsewhere (same input, same result).
         futures = self._client.map(
             _evaluate_chunk_dask, chunks, job=self._job, retries=3, pure=False
@@ -327,9 +335,7 @@ class Evaluator:
             return self._call_dask(genomes)
         if self._pool is None:
             return evaluate_batch(self.morphology, self.layout, genomes, *self._trial_job)
-        # A few chunks per worker balances uneven trial lengths (early goal, blow-ups) while
-        # keeping the per-task overhead small next to a trial; each chunk is one world.
-        chunks = np.array_split(genomes, min(len(genomes), 4 * self.workers))
+        chunks = np.array_split(genomes, min(len(genomes), CHUNKS_PER_WORKER * self.workers))
         with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
             parts = self._pool.map(_evaluate_chunk, chunks)
         out: list[Evaluation] = []
