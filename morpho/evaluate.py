@@ -41,6 +41,7 @@ from .scene import Scene, build_scene
 from .trial import TrialResult, TrialSettings, run_batch
 
 __all__ = [
+    "CHUNKS_PER_WORKER",
     "DASK_CONNECT_TIMEOUT",
     "Evaluation",
     "Evaluator",

@@ -16,13 +16,14 @@ workers. Genomes with fitness 0 (blow-ups, robots that never moved towards the g
 enter the archive (`threshold_min` 0).
 
 Every `crosscheck_every` iterations and at the end the elites not yet checked are re-run on
-the reference engine as one batch (`crosscheck.crosscheck_many`) in the main process (`evolve`
-runs its champions' checks as tasks on its workers). `ExploreState` is what a checkpoint
-stores (`to_json` / `read_checkpoint`).
+the reference engine (`crosscheck.crosscheck_many`), as tasks on the workers
+(`Evaluator.map`, `evaluate.CHUNKS_PER_WORKER` per worker, each a reference batch). `ExploreState`
+is what a checkpoint stores (`to_json` / `read_checkpoint`).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import time
@@ -37,11 +38,11 @@ from ._files import atomic_write, csv_text, read_json
 from ._settings import from_json_fields, is_number, is_whole
 from .behaviour import classify, describe
 from .checkpoint import digest, fingerprint
-from .crosscheck import DEFAULT_TOLERANCE, crosscheck_many
+from .crosscheck import DEFAULT_TOLERANCE, Mapper, crosscheck_many
 from .errors import CheckpointError, DependencyMissing, SettingsError, UnreadableFile
-from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator
+from .evaluate import CHUNKS_PER_WORKER, DASK_CONNECT_TIMEOUT, Evaluation, Evaluator
 from .evolution import champion_check, genome_key
-from .genome import GenomeLayout
+from .genome import GenomeLayout, Parameters
 from .morphology import Morphology
 from .trial import TrialSettings
 
@@ -444,7 +445,7 @@ def explore(
             last = it + 1 >= settings.iterations
             due = last or (it + 1) % max(settings.crosscheck_every, 1) == 0
             if settings.crosschecking and (due or (should_stop is not None and should_stop())):
-                state = _crosscheck_elites(morphology, layout, settings, state)
+                state = _crosscheck_elites(morphology, layout, settings, state, evaluator.map)
             if on_iteration:
                 on_iteration(record, state)
     assert state is not None, "a fresh run evaluates at least one iteration"
@@ -459,21 +460,35 @@ def explore(
 
 
 def _crosscheck_elites(
-    morphology: Morphology, layout: GenomeLayout, settings: ExploreSettings, state: ExploreState
+    morphology: Morphology,
+    layout: GenomeLayout,
+    settings: ExploreSettings,
+    state: ExploreState,
+    mapper: Mapper,
 ) -> ExploreState:
-    """Cross-check every elite not yet checked, the reference trials as one batch."""
+    """Cross-check every elite not yet checked: `CHUNKS_PER_WORKER` tasks per worker of
+    `mapper`, each one reference batch."""
     todo = state.unchecked()
     if not todo:
         return state
-    checks = crosscheck_many(
-        morphology,
-        [layout.decode(_genes(layout, state.solutions[i])) for i in todo],
-        replace(settings.trial, record=True),
-        tolerance=settings.gap_tolerance,
-    )
+    params = [layout.decode(_genes(layout, state.solutions[i])) for i in todo]
+    parts = np.array_split(np.arange(len(params)), CHUNKS_PER_WORKER * settings.workers)
+    task = functools.partial(_crosscheck_part, morphology, settings)
+    done = mapper(task, [[params[j] for j in part] for part in parts if len(part)])
+    checks = [check for part in done for check in part]
     keys = state.keys()
-    new = {keys[i]: champion_check(c) for i, c in zip(todo, checks, strict=True)}
+    new = {keys[i]: c for i, c in zip(todo, checks, strict=True)}
     return replace(state, checks={**state.checks, **new})
+
+
+def _crosscheck_part(
+    morphology: Morphology, settings: ExploreSettings, params: list[Parameters]
+) -> list[dict[str, Any]]:
+    """The `champion_check` records of some elites, their reference trials as one batch."""
+    checks = crosscheck_many(
+        morphology, params, replace(settings.trial, record=True), tolerance=settings.gap_tolerance
+    )
+    return [champion_check(c) for c in checks]
 
 
 # Checkpoint and tables --------------------------------------------------------------------------
