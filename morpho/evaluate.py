@@ -45,6 +45,7 @@ __all__ = [
     "DASK_CONNECT_TIMEOUT",
     "Evaluation",
     "Evaluator",
+    "chunked",
     "evaluate_batch",
     "evaluate_genome",
     "sigint_blocked",
@@ -251,6 +252,12 @@ def _evaluate_chunk_dask(genomes: np.ndarray, job: tuple[str, _Job]) -> list[Eva
     return evaluate_batch(morphology, layout, genomes, *trial_job)
 
 
+def chunked(items: np.ndarray, workers: int) -> list[np.ndarray]:
+    """`items` (at least one) split in order into `CHUNKS_PER_WORKER` batches per worker, or
+    one per item when there are fewer."""
+    return np.array_split(items, min(len(items), CHUNKS_PER_WORKER * workers))
+
+
 def default_workers() -> int:
     """Number of usable cores."""
     try:
@@ -322,12 +329,8 @@ class Evaluator:
 
     def _call_dask(self, genomes: np.ndarray) -> list[Evaluation]:
         workers = max(1, sum(self._client.nthreads().values()))
-        chunks = np.array_split(genomes, min(len(genomes), CHUNKS_PER_WORKER * workers))
-        # retries: a task whose worker died is run again elsewhere (same input, same result).
-        futures = self._client.map(
-            _evaluate_chunk_dask, chunks, job=self._job, retries=3, pure=False
-        )
-        return [e for part in self._client.gather(futures) for e in part]
+        parts = self._on_cluster(_evaluate_chunk_dask, chunked(genomes, workers), job=self._job)
+        return [e for part in parts for e in part]
 
     def __call__(self, genomes: np.ndarray) -> list[Evaluation]:
         genomes = np.asarray(genomes, dtype=float)
@@ -337,13 +340,8 @@ class Evaluator:
             return self._call_dask(genomes)
         if self._pool is None:
             return evaluate_batch(self.morphology, self.layout, genomes, *self._trial_job)
-        chunks = np.array_split(genomes, min(len(genomes), CHUNKS_PER_WORKER * self.workers))
-        with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
-            parts = self._pool.map(_evaluate_chunk, chunks)
-        out: list[Evaluation] = []
-        for part in parts:
-            out.extend(part)
-        return out
+        parts = self._on_pool(_evaluate_chunk, chunked(genomes, self.workers))
+        return [e for part in parts for e in part]
 
     def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         """[task(x) for x in items], in order, on the workers or the cluster when there are
@@ -355,11 +353,20 @@ class Evaluator:
         if len(items) < 2 or (self._pool is None and self._client is None):
             return [task(x) for x in items]
         if self._client is not None:
-            return list(self._client.gather(self._client.map(task, items, retries=3, pure=False)))
+            return self._on_cluster(task, items)
+        return self._on_pool(task, items)
+
+    def _on_pool(self, task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         assert self._pool is not None
         with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
             results = self._pool.map(task, items)
-        return list(results)
+        return list(results)  # waited for with SIGINT deliverable
+
+    def _on_cluster(self, task: Callable[..., Any], items: Sequence[Any], **kw: Any) -> list[Any]:
+        """task(x, **kw) on the cluster (`kw` may hold scattered futures)."""
+        # retries: a task whose worker died is run again elsewhere (same input, same result).
+        futures = self._client.map(task, items, retries=3, pure=False, **kw)
+        return list(self._client.gather(futures))
 
     def close(self, abandon: bool = False) -> None:
         """Shut the pool or client down; with `abandon`, the workers are killed first instead

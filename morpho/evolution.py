@@ -71,10 +71,10 @@ class EvolutionSettings:
     batch (history gains the population's gap statistics); at "all" and "champions", every
     `crosscheck_every` generations (and at the end) the champions not yet checked, recorded,
     one task per champion on the workers (0 = never), with the chaos test; a fitness gap above
-    `gap_tolerance` flags a
-    champion (see `morpho.crosscheck`). On the reference engine itself there is nothing to
-    cross-check, but the champions still get the chaos test on the same schedule (unless
-    `crosscheck` is "off"): a chaotic gait is a property of the model, not of an engine.
+    `gap_tolerance` flags a champion (see `morpho.crosscheck`). On the reference engine
+    itself there is nothing to cross-check, but the champions still get the chaos test on the
+    same schedule (unless `crosscheck` is "off"): a chaotic gait is a property of the model,
+    not of an engine.
     """
 
     generations: int = 100

@@ -40,7 +40,7 @@ from .behaviour import classify, describe
 from .checkpoint import digest, fingerprint
 from .crosscheck import DEFAULT_TOLERANCE, Mapper, crosscheck_many
 from .errors import CheckpointError, DependencyMissing, SettingsError, UnreadableFile
-from .evaluate import CHUNKS_PER_WORKER, DASK_CONNECT_TIMEOUT, Evaluation, Evaluator
+from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, chunked
 from .evolution import champion_check, genome_key
 from .genome import GenomeLayout, Parameters
 from .morphology import Morphology
@@ -466,15 +466,15 @@ def _crosscheck_elites(
     state: ExploreState,
     mapper: Mapper,
 ) -> ExploreState:
-    """Cross-check every elite not yet checked: `CHUNKS_PER_WORKER` tasks per worker of
-    `mapper`, each one reference batch."""
+    """Cross-check every elite not yet checked: `evaluate.chunked` tasks of `mapper`, each one
+    reference batch."""
     todo = state.unchecked()
     if not todo:
         return state
     params = [layout.decode(_genes(layout, state.solutions[i])) for i in todo]
-    parts = np.array_split(np.arange(len(params)), CHUNKS_PER_WORKER * settings.workers)
+    parts = chunked(np.arange(len(params)), settings.workers)
     task = functools.partial(_crosscheck_part, morphology, settings)
-    done = mapper(task, [[params[j] for j in part] for part in parts if len(part)])
+    done = mapper(task, [[params[j] for j in part] for part in parts])
     checks = [check for part in done for check in part]
     keys = state.keys()
     new = {keys[i]: c for i, c in zip(todo, checks, strict=True)}
