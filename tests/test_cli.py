@@ -497,10 +497,10 @@ def test_show_genome_takes_the_name_as_plain_text(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "engine, stored",
-    [("reference", ("trial", "numerics", "reference_max_step")), ("box2d3", ("crosscheck_step",))],
+    "engine, expected",  # (the cross-check's step, the reference engine's step)
+    [("reference", (1 / 120, 0.004)), ("box2d3", (0.004, 1 / 480))],
 )
-def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, stored):
+def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, expected):
     """--reference-step is the engine's internal step on --engine reference and the
     cross-check's on Box2D; the checkpoint keeps it, and --resume holds the user to it."""
     out = tmp_path / "run"
@@ -517,15 +517,9 @@ def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, store
         out,
         check=True,
     )
-    value = json.loads((out / "checkpoint.json").read_text())["settings"]
-    for key in stored:
-        value = value[key]
-    assert value == 0.004
     settings = json.loads((out / "checkpoint.json").read_text())["settings"]
-    other = 1 / 120 if engine == "reference" else 1 / 480  # the other keeps its default
-    assert (settings["crosscheck_step"], settings["trial"]["numerics"]["reference_max_step"]) == (
-        (other, 0.004) if engine == "reference" else (0.004, other)
-    )
+    steps = (settings["crosscheck_step"], settings["trial"]["numerics"]["reference_max_step"])
+    assert steps == expected  # the other keeps its default
     proc = invoke("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
     assert_clean_error(proc, "made with --reference-step 0.004, not 0.002")
     invoke(
