@@ -48,7 +48,7 @@ __all__ = [
     "chunked",
     "evaluate_batch",
     "evaluate_genome",
-    "sigint_blocked",
+    "stop_signals_blocked",
     "worker_pool",
 ]
 
@@ -160,11 +160,7 @@ _WORKER_STATE: tuple[Morphology, GenomeLayout, _Job] | None = None
 
 def _init_worker(parent: int, morphology_json: str, job: _Job) -> None:
     global _WORKER_STATE
-    # Ctrl-C reaches the whole process group; the parent decides how to stop, workers carry on.
-    # SIGINT was blocked from the worker's first instruction (it inherits the mask the parent
-    # held while starting it, `sigint_blocked`); ignoring it discards one already pending.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _ignore_stop_signals()
     _die_with_parent(parent)
     # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
     warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
@@ -195,19 +191,35 @@ def _watch_parent(parent: int) -> None:
     os._exit(1)
 
 
+#: The signals a run stops on: Ctrl-C and SIGTERM reach the whole process group (a terminal,
+#: `kill -- -PGID`, systemd, Slurm, `timeout --foreground`); the parent decides how to stop
+#: (`cli._common.StopRequest`), its workers carry on with their batch.
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def _ignore_stop_signals() -> None:
+    """Ignore SIGINT and SIGTERM in a worker. They were blocked from the worker's first
+    instruction (it inherits the mask the parent held while starting it, `stop_signals_blocked`);
+    ignoring them discards one already pending. An abandoned pool's workers are killed with
+    SIGKILL (`Evaluator.close`), a worker whose parent dies by PR_SET_PDEATHSIG."""
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
 def _init_plain_worker(parent: int) -> None:
-    """The initializer of `worker_pool`'s workers: SIGINT ignored, dying with the parent."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    """The initializer of `worker_pool`'s workers: SIGINT and SIGTERM ignored, dying with the
+    parent."""
+    _ignore_stop_signals()
     _die_with_parent(parent)
     warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
 
 
 def worker_pool(workers: int) -> ProcessPoolExecutor:
-    """A spawn-context process pool whose workers ignore SIGINT (the parent decides how to
-    stop) and die with this process; submit to it inside `sigint_blocked()`, which is when
-    its workers start."""
-    with sigint_blocked():
+    """A spawn-context process pool whose workers ignore SIGINT and SIGTERM (the parent decides
+    how to stop) and die with this process; submit to it inside `stop_signals_blocked()`, which
+    is when its workers start."""
+    with stop_signals_blocked():
         return ProcessPoolExecutor(
             workers,
             mp_context=multiprocessing.get_context("spawn"),
@@ -217,9 +229,10 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
 
 
 @contextlib.contextmanager
-def sigint_blocked() -> Iterator[None]:
-    """SIGINT held back in this thread (and in every process it starts: the mask is inherited)
-    while the pool starts workers; a Ctrl-C meanwhile is delivered when the block ends.
+def stop_signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM held back in this thread (and in every process it starts: the mask is
+    inherited) while the pool starts workers; a signal meanwhile is delivered when the block
+    ends.
 
     multiprocessing's resource tracker is started first: CPython starts it (at a pool's first
     lock) with SIGINT blocked and then *unblocks* SIGINT in the calling thread, whatever the
@@ -227,7 +240,7 @@ def sigint_blocked() -> Iterator[None]:
     unblocked (a Ctrl-C during their start-up would be their traceback)."""
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, set())  # the mask to restore
     resource_tracker.ensure_running()
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
     try:
         yield
     finally:
@@ -301,7 +314,7 @@ class Evaluator:
         if scheduler is not None:
             self._connect(scheduler)
         elif workers > 1:
-            with sigint_blocked():
+            with stop_signals_blocked():
                 self._pool = ProcessPoolExecutor(
                     max_workers=workers,
                     mp_context=multiprocessing.get_context("spawn"),
@@ -358,7 +371,7 @@ class Evaluator:
 
     def _on_pool(self, task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:
         assert self._pool is not None
-        with sigint_blocked():  # workers are started (lazily) while the tasks are submitted
+        with stop_signals_blocked():  # workers are started (lazily) while the tasks are submitted
             results = self._pool.map(task, items)
         return list(results)  # waited for with SIGINT deliverable
 

@@ -36,7 +36,7 @@ from ._files import atomic_write, pyplot, read_json, save_figure
 from .crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from .engines import DEFAULT_ENGINE, check_engine_name
 from .errors import SettingsError, UnreadableFile
-from .evaluate import sigint_blocked, worker_pool
+from .evaluate import stop_signals_blocked, worker_pool
 from .evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
 from .experiments import EXPERIMENTS, apply_experiment
 from .genome import GenomeLayout
@@ -344,7 +344,7 @@ def reproduce(
 
     if settings.workers > 1 and settings.scheduler is None:
         with worker_pool(settings.workers) as pool:  # workers ignore Ctrl-C, die with us
-            with sigint_blocked():  # the workers start as the tasks are submitted
+            with stop_signals_blocked():  # the workers start as the tasks are submitted
                 futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
             for future in as_completed(futures):
                 future.result()

@@ -85,6 +85,22 @@ def test_no_worker_survives_its_parent_killed_with_sigkill(tmp_path):
     wait_for(lambda: not alive_in_session(proc.pid), timeout=30)  # PR_SET_PDEATHSIG
 
 
+def test_sigterm_to_the_whole_group_stops_the_run_cleanly(tmp_path):
+    """SIGTERM to the process group (`kill -- -PGID`, systemd, Slurm, `timeout`) while the
+    workers run trials: they ignore it, the parent finishes the generation, says how to resume
+    and exits 143 (before the fix, the workers died and the parent's pool broke: a
+    BrokenProcessPool traceback, exit 1)."""
+    out = tmp_path / "run"
+    proc = start("evolve", "quadruped", *LONG, "--workers", "2", "--out", out)
+    wait_for(lambda: (out / "checkpoint.json").exists())  # the workers are running trials
+    os.killpg(proc.pid, signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    assert_no_traceback(stderr)
+    assert f"morpho evolve --resume {out}" in stderr
+    wait_for(lambda: not alive_in_session(proc.pid), timeout=30)
+
+
 def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path):
     proc = start("evolve", "quadruped", *TINY, "--workers", "2", "--out", tmp_path / "run")
     maps = Path(f"/proc/{proc.pid}/maps")
@@ -115,7 +131,7 @@ def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, d
     # (status -2) after printing the abandon line, instead of exiting 130; no traceback, no stub
     # folder and no surviving worker either way. Not seen in 165 runs since (idle, loaded,
     # under strace). Closed since: the resource tracker's start unblocking SIGINT inside
-    # `sigint_blocked` (test_sigint_stays_blocked_while_a_pool_starts); the rest of its cause
+    # `stop_signals_blocked` (test_sigint_stays_blocked_while_a_pool_starts); the rest of its cause
     # is not found, so the test names it rather than fail on it.
     assert proc.returncode in (0, 130, -signal.SIGINT), stderr
     if proc.returncode == -signal.SIGINT:
@@ -141,12 +157,12 @@ from concurrent.futures import ProcessPoolExecutor
         # CPython starts its resource tracker at a pool's first lock and then unblocks SIGINT
         # in the calling thread, whatever the mask was: the control case.
         ("if signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) is not None:", "False"),
-        ("from morpho.evaluate import sigint_blocked\nwith sigint_blocked():", "True"),
+        ("from morpho.evaluate import stop_signals_blocked\nwith stop_signals_blocked():", "True"),
     ],
 )
 def test_sigint_stays_blocked_while_a_pool_starts(block, still_blocked):
     """In a fresh interpreter (no resource tracker running yet), starting a spawn pool inside
-    `sigint_blocked` leaves SIGINT blocked, so that the workers started there inherit it."""
+    `stop_signals_blocked` leaves SIGINT blocked, so that the workers started there inherit it."""
     code = _MASK_AFTER_POOL_START.format(block=block)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
