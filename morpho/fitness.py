@@ -6,6 +6,7 @@ t_end the trial time:
     distance = 1 - min_t d(c(t)) / d(c0)                       (1 once c enters G)
     altitude = 1 - clip(max_t c_y(t) - c0_y, 0, c0_y) / c0_y   (1 if c never rises above c0_y)
     time     = 1 - t_goal / t_end  if G was reached, else 0
+    altitude_strict = 1 if max_t c_y(t) <= c0_y, else 0         (the yes/no reading of Altitude)
 
 The fitness is the product of the chosen terms. A blown-up trial is not a gait: its fitness and
 every term are 0.
@@ -23,7 +24,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from .trial import TrialResult
 
-__all__ = ["TERMS", "altitude", "distance", "fitness", "score", "terms", "time"]
+__all__ = ["TERMS", "altitude", "altitude_strict", "distance", "fitness", "score", "terms", "time"]
 
 
 def distance(r: TrialResult) -> float:
@@ -45,11 +46,19 @@ def time(r: TrialResult) -> float:
     return 1.0 - r.goal_time / r.trial_time if r.goal_time is not None else 0.0
 
 
-#: Term name -> term function, in the order the paper introduces them.
+def altitude_strict(r: TrialResult) -> float:
+    """Section 3.4.2's question read literally, as yes (1) or no (0): did the centre of mass
+    never rise above its start height? (docs/physics.md, "The strict reading of Altitude")."""
+    return 1.0 if r.max_com_height <= r.start_com[1] else 0.0
+
+
+#: Term name -> term function, in the order the paper introduces them (then alternative
+#: readings of them).
 TERMS: dict[str, Callable[[TrialResult], float]] = {
     "distance": distance,
     "altitude": altitude,
     "time": time,
+    "altitude_strict": altitude_strict,
 }
 
 

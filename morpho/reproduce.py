@@ -1,10 +1,19 @@
 """Reproduce the paper's four experiments: repeated seeded runs, set beside the reported results.
 
-`reproduce` runs every (experiment, seed) pair on one engine with `morpho.evolve` (one process
-per run, runs in parallel) into OUT/ENGINE/expN/seedS/ (`report.write_run`), classifies every
-individual of each final population on that engine (`behaviour`), and writes OUT/report.md from
-*every* finished run of the same size in OUT, whatever engine it ran on: reproductions on two
-engines into one folder are set side by side, claim by claim. Figures:
+The unit of work is a *cell* (`Cell`): a robot, an experiment, a seed, a run size and an engine,
+run with `morpho.evolve` into its own run folder, whose result.json caches the run under the
+cell's key (`run_cell`): a cell whose folder holds the result of the same key is read back, not
+run again, so an interrupted reproduction continues where it stopped; a folder holding the
+finished run of another key is refused, never replaced (`check_folders`). `run_cells` runs
+cells in parallel (one process per run). `morpho study` (`morpho.study`) runs its grid of cells
+through the same functions.
+
+`reproduce` runs every (experiment, seed) pair of the bundled robot on one engine into
+OUT/ENGINE/expN/seedS/ and writes OUT/report.md from *every* finished run of the same size in
+OUT, whatever engine it ran on: reproductions on two engines into one folder are set side by
+side, claim by claim; finished runs of other sizes are listed, grouped by size. The report is
+built in three steps: `statistics` (the numbers), `summary` (summary.json) and `markdown`
+(report.md, with its figures):
 
 - fitness_expN.png: the population's mean fitness per generation, mean over seeds with the
   min-max band across seeds, one colour per engine (Figs 5, 6, 8, 10);
@@ -14,18 +23,20 @@ engines into one folder are set side by side, claim by claim. Figures:
 
 The paper's claims checked (section 3.4): exp. 2 ends above exp. 1; exp. 3 ends near 0.97
 (within `TOLERANCE_3`); exp. 4 stalls near 0.6 (within `TOLERANCE_4`); the typical behaviours
-are jump, crawl, walk, run. Each is judged per engine; the report says whether it holds on
-every engine, some or none. Beside them, each run's champions: the result it holds up, whether
-the cross-check flagged it, and how many of its distinct champions were flagged or chaotic.
+are jump, crawl, walk, run. Each is judged per engine with its margin (how far inside (+) or
+outside (−) the claim the mean is) beside the seeds' spread; the report says whether it holds
+on every engine, some or none. Beside them, each run's champions: the result it holds up,
+whether the cross-check flagged it, how many of its distinct champions were flagged or chaotic.
 """
 
 from __future__ import annotations
 
 import collections
+import hashlib
 import json
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -48,11 +59,20 @@ from .trial import TrialSettings, record_trial
 __all__ = [
     "PAPER",
     "PAPER_SIZE",
+    "Cell",
     "ReproduceSettings",
+    "RunSize",
+    "Statistics",
+    "check_folders",
     "fitness_figure",
+    "markdown",
     "reproduce",
+    "run_cell",
+    "run_cells",
     "run_folder",
     "size_warning",
+    "statistics",
+    "summary",
     "write_report",
 ]
 
@@ -70,10 +90,268 @@ PAPER_SIZE = {"generations": 100, "population": 100, "trial_time": 100.0}
 
 
 @dataclass(frozen=True)
+class RunSize:
+    """The size of a run; None means the paper's value (Table 3). trial_time in s."""
+
+    generations: int | None = None
+    population: int | None = None
+    trial_time: float | None = None
+
+    def as_key(self) -> dict[str, Any]:
+        return {
+            "generations": self.generations,
+            "population": self.population,
+            "trial_time": self.trial_time,
+        }
+
+    def describe(self) -> str:
+        """'generations 4, population 12, trial time 30 s' (Table 3's values named so)."""
+        g, p, t = self.generations, self.population, self.trial_time
+        return (
+            f"generations {g if g is not None else 'Table 3 (100)'}, population "
+            f"{p if p is not None else 'Table 3 (100)'}, trial time "
+            f"{f'{t:g} s' if t is not None else 'Table 3 (100 s)'}"
+        )
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One run: `robot` (before the experiment's preset) named `morphology`, experiment, seed,
+    engine and size. `fitness` replaces the preset's terms (a study's alternative reading);
+    `pinned` adds a digest of the prepared robot to the key, so that a changed variant is a
+    new run, not a stale cache hit. `scheduler`: evaluate on this Dask cluster."""
+
+    robot: Morphology
+    morphology: str
+    experiment: int
+    seed: int
+    engine: str = DEFAULT_ENGINE
+    size: RunSize = field(default_factory=RunSize)
+    fitness: tuple[str, ...] | None = None
+    scheduler: str | None = None
+    pinned: bool = False
+
+    def prepared(self) -> Morphology:
+        """The robot set up for the experiment (Tables 2-4), with `fitness` if given."""
+        robot = apply_experiment(self.robot, self.experiment)
+        if self.fitness is None:
+            return robot
+        data = robot.model_dump()
+        data["environment"]["fitness"] = list(self.fitness)
+        return Morphology.model_validate(data)
+
+    def trial(self) -> TrialSettings:
+        return TrialSettings(engine=self.engine, trial_time=self.size.trial_time)
+
+    def key(self) -> dict[str, Any]:
+        """What result.json is cached under: equal keys, equal runs."""
+        key = {
+            "experiment": self.experiment,
+            "seed": self.seed,
+            "engine": self.engine,
+            "morphology": self.morphology,
+            **self.size.as_key(),
+        }
+        if self.pinned:
+            text = self.prepared().model_dump_json()
+            key["robot_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+        return key
+
+    def describe(self) -> str:
+        return f"{self.morphology} exp {self.experiment} seed {self.seed} on {self.engine}"
+
+
+# Run folders: where a cell's run lives, and its cached result. (The one place of reproduce's
+# folder handling: `morpho.runfolder` is to take it over.) -----------------------------------
+
+
+def run_folder(out: Path, engine: str, exp: int, seed: int) -> Path:
+    """The run folder of one (engine, experiment, seed) of a reproduction in `out`."""
+    return Path(out) / engine / f"exp{exp}" / f"seed{seed}"
+
+
+def read_result(folder: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """(key, result summary) of the finished run in `folder`, read through the bounded reader;
+    None where there is none (or it is not one of morpho's)."""
+    try:
+        saved = read_json(folder / "result.json")
+        key, result = saved["key"], saved["result"]
+    except (UnreadableFile, TypeError, KeyError):
+        return None
+    return (key, result) if isinstance(key, dict) and isinstance(result, dict) else None
+
+
+def _write_result(folder: Path, key: dict[str, Any], result: dict[str, Any]) -> None:
+    atomic_write(folder / "result.json", json.dumps({"key": key, "result": result}) + "\n")
+
+
+def _differences(held: dict[str, Any], wanted: dict[str, Any]) -> str:
+    """'generations 4 (this run: 5), trial_time 30.0 (this run: 100)': where two keys differ."""
+    names = [k for k in {**held, **wanted} if held.get(k) != wanted.get(k)]
+    return ", ".join(f"{k} {held.get(k)} (this run: {wanted.get(k)})" for k in names)
+
+
+def check_folders(jobs: Iterable[tuple[Cell, Path]]) -> None:
+    """Refuse, before any run, a cell whose folder holds the finished run of another key
+    (another size, robot or engine): it would be replaced. SettingsError, one line."""
+    for cell, folder in jobs:
+        held = read_result(folder)
+        if held is not None and held[0] != cell.key():
+            raise SettingsError(
+                f"{folder}: holds a finished run of other settings "
+                f"({_differences(held[0], cell.key())}); it is kept: choose another --out, or "
+                "move that run away"
+            )
+
+
+def run_cell(cell: Cell, folder: Path) -> tuple[dict[str, Any], bool]:
+    """(result summary, read back) of one cell: the cached result if `folder` holds the run of
+    this key, else one evolution run into `folder` with the behaviour of its final population,
+    cached in result.json (written last: a folder without it is an unfinished run)."""
+    folder = Path(folder)
+    key = cell.key()
+    cached = read_result(folder)
+    if cached is not None:
+        if cached[0] != key:
+            check_folders([(cell, folder)])  # raises: never replaced silently
+        return cached[1], True
+    robot = cell.prepared()
+    trial = cell.trial()
+    settings = EvolutionSettings.of(
+        cell.experiment,
+        generations=cell.size.generations,
+        population=cell.size.population,
+        trial=trial,
+        seed=cell.seed,
+        scheduler=cell.scheduler,
+    )
+    result = evolve(robot, settings)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_run(result, folder, {"experiment": cell.experiment, "morphology_source": cell.morphology})
+    classes, descriptors = population_behaviour(robot, result.final_population, trial)
+    population = {
+        "fitness": result.final_fitness.tolist(),
+        "classes": classes,
+        "genomes": result.final_population.tolist(),
+        "descriptors": descriptors,
+    }
+    atomic_write(folder / "population.json", json.dumps(population) + "\n")
+    summary = {
+        "experiment": cell.experiment,
+        "seed": cell.seed,
+        "engine": cell.engine,
+        "mean": [r.mean for r in result.history],
+        "best": [r.best for r in result.history],
+        "champions": champions(result),
+        "wall_time_s": result.wall_time,
+        **population,
+    }
+    _write_result(folder, key, summary)
+    return summary, False
+
+
+def _run_job(cell: Cell, folder: str) -> tuple[dict[str, Any], bool]:
+    return run_cell(cell, Path(folder))
+
+
+#: on_done(cell, result summary, read back, runs finished, runs in all), called as each run ends.
+OnRunDone = Callable[[Cell, dict[str, Any], bool, int, int], None]
+
+
+def run_cells(
+    jobs: Sequence[tuple[Cell, Path]], workers: int = 1, on_done: OnRunDone | None = None
+) -> None:
+    """Run every (cell, folder) with `run_cell`, `workers` runs in parallel (one process per
+    run; 1: here, one after another), after `check_folders` refused any conflict."""
+    check_folders(jobs)
+    total = len(jobs)
+    finished = 0
+
+    def done(cell: Cell, outcome: tuple[dict[str, Any], bool]) -> None:
+        nonlocal finished
+        finished += 1
+        if on_done:
+            on_done(cell, outcome[0], outcome[1], finished, total)
+
+    # Read-back cells are reported first, without a worker.
+    todo = []
+    for cell, folder in jobs:
+        cached = read_result(folder)
+        if cached is not None:
+            done(cell, (cached[1], True))
+        else:
+            todo.append((cell, folder))
+    if workers > 1 and len(todo) > 1:
+        with worker_pool(min(workers, len(todo))) as pool:  # workers ignore Ctrl-C
+            with sigint_blocked():  # the workers start as the tasks are submitted
+                futures = {pool.submit(_run_job, c, str(f)): c for c, f in todo}
+            for future in as_completed(futures):
+                done(futures[future], future.result())
+    else:
+        for cell, folder in todo:
+            done(cell, run_cell(cell, folder))
+
+
+def population_behaviour(
+    robot: Morphology, genomes: np.ndarray, trial: TrialSettings
+) -> tuple[list[str], list[dict[str, Any]]]:
+    """Behaviour class and descriptors of each genome, from trials recorded at 30 Hz with
+    `trial`'s settings (the engine the runs evolved on)."""
+    layout = GenomeLayout.of(robot)
+    classes, descriptors = [], []
+    for genome in genomes:
+        recorded = record_trial(robot, layout.decode(genome), trial)
+        d = behaviour.describe(robot, recorded)
+        classes.append(behaviour.classify(d))
+        descriptors.append(d.as_dict())
+    return classes, descriptors
+
+
+def champions(result: EvolutionResult) -> dict[str, Any]:
+    """The run's held-up result and what its cross-check and chaos tests said of its
+    champions (distinct genomes): checked against the reference, flagged, chaos-tested,
+    chaotic; the held-up result's perturbation spread; the last generation's population
+    cross-check (None where not run)."""
+    genome = result.chosen_genome
+    check = result.check_of(genome)
+    distinct = {genome_key(r.best_genome) for r in result.history}
+    records = [result.checks[k] for k in distinct if k in result.checks]
+    last = result.history[-1]
+    population = None
+    if np.isfinite(last.gap_median):
+        population = {
+            "gap_median": last.gap_median,
+            "gap_p90": last.gap_p90,
+            "gap_over_tolerance": last.gap_over,
+            "rank_correlation": last.rank_correlation,
+        }
+    spread = None
+    if result.spread is not None:
+        spread = {"base": result.spread.base, "spread": result.spread.spread}
+    return {
+        "result": {
+            "fitness": result.chosen.fitness,
+            "generation": result.chosen_generation,
+            "reference_fitness": check["reference_fitness"] if is_crosscheck(check) else None,
+            "flagged": result.is_flagged(genome),
+            "chaotic": result.is_chaotic(genome),
+            "class": result.behaviour_of(genome)["class"],
+            "spread": spread,
+        },
+        "distinct": len(distinct),
+        "crosschecked": sum(map(is_crosscheck, records)),
+        "flagged": sum("fitness_gap" in c["flags"] for c in records),
+        "chaos_tested": sum("chaos" in c for c in records),
+        "chaotic": sum(bool(c.get("chaos", {}).get("chaotic")) for c in records),
+        "population_gap": population,
+    }
+
+
+@dataclass(frozen=True)
 class ReproduceSettings:
     """Which runs to make; None means the paper's value (Table 3). `engine`: what the runs
     evolve on (with its default step and, but on the reference itself, the default
-    cross-check of every individual)."""
+    cross-check of every individual). `workers`: runs in parallel."""
 
     experiments: tuple[int, ...] = (1, 2, 3, 4)
     seeds: int = 5
@@ -95,135 +373,278 @@ class ReproduceSettings:
             raise SettingsError("seeds and workers: must be >= 1")
         check_engine_name(self.engine, "engine")
 
+    @property
+    def run_size(self) -> RunSize:
+        return RunSize(self.generations, self.population, self.trial_time)
+
     def size(self) -> dict[str, Any]:
         """What makes runs comparable in one report: the robot and the run size."""
-        return {
-            "morphology": self.morphology,
-            "generations": self.generations,
-            "population": self.population,
-            "trial_time": self.trial_time,
-        }
+        return {"morphology": self.morphology, **self.run_size.as_key()}
+
+    def jobs(self, out: Path) -> list[tuple[Cell, Path]]:
+        """(cell, run folder) of every (experiment, seed), experiments in order."""
+        robot = bundled.load(self.morphology)
+        cells = [
+            Cell(robot, self.morphology, e, seed, self.engine, self.run_size, None, self.scheduler)
+            for e in self.experiments
+            for seed in range(self.seeds)
+        ]
+        return [(c, run_folder(out, c.engine, c.experiment, c.seed)) for c in cells]
 
 
-def run_folder(out: Path, engine: str, exp: int, seed: int) -> Path:
-    """The run folder of one (engine, experiment, seed) of a reproduction in `out`."""
-    return Path(out) / engine / f"exp{exp}" / f"seed{seed}"
+def reproduce(settings: ReproduceSettings, out: Path, on_done: OnRunDone | None = None) -> Path:
+    """Run the experiments on `settings.engine`, write their run folders, and OUT/report.md
+    from every finished run of the same size in OUT (`write_report`); return the report's path.
+    A folder holding a finished run of another size is refused before any run (SettingsError).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = settings.jobs(out)
+    run_cells(jobs, settings.workers if settings.scheduler is None else 1, on_done)
+    return write_report(settings, out)
 
 
-def population_behaviour(
-    robot: Morphology, genomes: np.ndarray, trial: TrialSettings
-) -> tuple[list[str], list[dict[str, Any]]]:
-    """Behaviour class and descriptors of each genome, from trials recorded at 30 Hz with
-    `trial`'s settings (the engine the runs evolved on)."""
-    layout = GenomeLayout.of(robot)
-    classes, descriptors = [], []
-    for genome in genomes:
-        recorded = record_trial(robot, layout.decode(genome), trial)
-        d = behaviour.describe(robot, recorded)
-        classes.append(behaviour.classify(d))
-        descriptors.append(d.as_dict())
-    return classes, descriptors
+# Statistics: the numbers of a report, from the runs' result summaries ----------------------
 
 
-def champions(result: EvolutionResult) -> dict[str, Any]:
-    """The run's held-up result and what its cross-check and chaos tests said of its
-    champions (distinct genomes): checked against the reference, flagged, chaos-tested,
-    chaotic; with the last generation's population cross-check (None where not run)."""
-    genome = result.chosen_genome
-    check = result.check_of(genome)
-    distinct = {genome_key(r.best_genome) for r in result.history}
-    records = [result.checks[k] for k in distinct if k in result.checks]
-    last = result.history[-1]
-    population = None
-    if np.isfinite(last.gap_median):
-        population = {
-            "gap_median": last.gap_median,
-            "gap_p90": last.gap_p90,
-            "gap_over_tolerance": last.gap_over,
-            "rank_correlation": last.rank_correlation,
-        }
-    return {
-        "result": {
-            "fitness": result.chosen.fitness,
-            "generation": result.chosen_generation,
-            "reference_fitness": check["reference_fitness"] if is_crosscheck(check) else None,
-            "flagged": result.is_flagged(genome),
-            "chaotic": result.is_chaotic(genome),
-            "class": result.behaviour_of(genome)["class"],
-        },
-        "distinct": len(distinct),
-        "crosschecked": sum(map(is_crosscheck, records)),
-        "flagged": sum("fitness_gap" in c["flags"] for c in records),
-        "chaos_tested": sum("chaos" in c for c in records),
-        "chaotic": sum(bool(c.get("chaos", {}).get("chaotic")) for c in records),
-        "population_gap": population,
-    }
-
-
-def _key(exp: int, seed: int, s: ReproduceSettings) -> dict[str, Any]:
-    return {"experiment": exp, "seed": seed, "engine": s.engine, **s.size()}
-
-
-def _read_result(folder: Path) -> tuple[dict[str, Any], dict[str, Any]] | None:
-    """(key, result summary) of the finished run in `folder`, read through the bounded reader;
-    None where there is none (or it is not one of morpho's)."""
-    try:
-        saved = read_json(folder / "result.json")
-        key, result = saved["key"], saved["result"]
-    except (UnreadableFile, TypeError, KeyError):
+def size_warning(settings: ReproduceSettings | RunSize, seeds: int) -> str | None:
+    """A warning when the runs are smaller than the paper's (Table 3) or there is one seed
+    (`seeds`: the fewest of any experiment), naming what is smaller; None at the paper's size
+    with several seeds."""
+    size = settings.run_size if isinstance(settings, ReproduceSettings) else settings
+    small = [
+        f"{name.replace('_', ' ')} {value:g} (paper {PAPER_SIZE[name]:g})"
+        for name in PAPER_SIZE
+        if (value := getattr(size, name)) is not None and value < PAPER_SIZE[name]
+    ]
+    if seeds < 2:
+        small.append("1 seed (no spread across seeds)")
+    if not small:
         return None
-    return (key, result) if isinstance(key, dict) else None
-
-
-def _run_one(exp: int, seed: int, s: ReproduceSettings, out: str) -> dict[str, Any]:
-    """One evolution run, its run folder, and the behaviour of its final population. A run
-    whose folder already holds the result of the same settings is not run again, so an
-    interrupted reproduction continues where it stopped."""
-    folder = run_folder(Path(out), s.engine, exp, seed)
-    key = _key(exp, seed, s)
-    cached = _read_result(folder)
-    if cached is not None and cached[0] == key:  # a result of this very run
-        return cached[1]
-    robot = apply_experiment(bundled.load(s.morphology), exp)
-    trial = TrialSettings(engine=s.engine, trial_time=s.trial_time)
-    settings = EvolutionSettings.of(
-        exp,
-        generations=s.generations,
-        population=s.population,
-        trial=trial,
-        seed=seed,
-        scheduler=s.scheduler,
+    return (
+        "**Warning: far below the paper's size** — " + ", ".join(small) + ". The fitness "
+        "figures and the agreement verdicts below show that the pipeline runs; they are no "
+        "evidence for or against the paper."
     )
-    result = evolve(robot, settings)
-    folder.mkdir(parents=True, exist_ok=True)
-    write_run(result, folder, {"experiment": exp, "morphology_source": s.morphology})
-    classes, descriptors = population_behaviour(robot, result.final_population, trial)
-    population = {
-        "fitness": result.final_fitness.tolist(),
-        "classes": classes,
-        "genomes": result.final_population.tolist(),
-        "descriptors": descriptors,
-    }
-    atomic_write(folder / "population.json", json.dumps(population) + "\n")
-    summary = {
-        "experiment": exp,
-        "seed": seed,
-        "engine": s.engine,
-        "mean": [r.mean for r in result.history],
-        "best": [r.best for r in result.history],
-        "champions": champions(result),
-        "wall_time_s": result.wall_time,
-        **population,
-    }
-    atomic_write(folder / "result.json", json.dumps({"key": key, "result": summary}) + "\n")
-    return summary
 
+
+@dataclass(frozen=True)
+class Verdict:
+    """One claim judged on one engine: `margin` > 0 how far inside the claim the mean is, < 0
+    how far outside; `spread` the seeds' spread (sd) it is set against."""
+
+    claim: str
+    paper: str
+    morpho: str
+    holds: bool
+    margin: float
+    spread: float
+
+    def judged(self) -> str:
+        """'holds (margin +0.021, spread 0.012)'; 'within the seeds' spread' when |margin| is
+        smaller than the spread."""
+        tie = "; within the seeds' spread" if abs(self.margin) < self.spread else ""
+        word = "holds" if self.holds else "does not"
+        return f"{word} (margin {self.margin:+.3f}, seeds' sd {self.spread:.3f}{tie})"
+
+
+def verdicts(final: dict[int, np.ndarray]) -> list[Verdict]:
+    """The final-fitness claims that can be checked on these final means (exp -> per seed)."""
+    out = []
+    m = {e: float(v.mean()) for e, v in final.items()}
+    sd = {e: float(v.std()) for e, v in final.items()}
+    if 1 in m and 2 in m:
+        gap = m[2] - m[1]
+        spread = float(np.hypot(sd[1], sd[2]))
+        note = " (smaller than the spread across seeds)" if abs(gap) < spread else ""
+        morpho = f"{m[2]:.3f} vs {m[1]:.3f}{note}"
+        out.append(Verdict("exp. 2 ends above exp. 1", "yes", morpho, gap > 0, gap, spread))
+    for e, target, tolerance, claim, paper in (
+        (3, 0.97, TOLERANCE_3, "exp. 3 final average", "about 0.97"),
+        (4, 0.6, TOLERANCE_4, "exp. 4 final average", "near 0.6"),
+    ):
+        if e in m:
+            margin = tolerance - abs(m[e] - target)
+            out.append(Verdict(claim, paper, f"{m[e]:.3f}", margin >= 0, margin, sd[e]))
+    return out
+
+
+def typical(runs: list[dict]) -> tuple[str, int, int]:
+    """(class, run index, individual index) of the typical individual (module docstring)."""
+    pool = [
+        (f, c, i, j)
+        for i, r in enumerate(runs)
+        for j, (f, c) in enumerate(zip(r["fitness"], r["classes"], strict=True))
+    ]
+    pool.sort(key=lambda p: -p[0])
+    top = pool[: max(1, len(pool) // 4)]
+    label = collections.Counter(p[1] for p in top).most_common(1)[0][0]
+    f, c, i, j = next(p for p in pool if p[1] == label)
+    return label, i, j
+
+
+def _champion_row(runs: list[dict]) -> dict[str, Any]:
+    """The champions of one (engine, experiment)'s runs, counted and listed."""
+    ch = [r["champions"] for r in runs]
+    res = [c["result"] for c in ch]
+    return {
+        "result_fitness": [r["fitness"] for r in res],
+        "reference_fitness": [
+            r["reference_fitness"] for r in res if r["reference_fitness"] is not None
+        ],
+        "results_flagged": sum(bool(r["flagged"]) for r in res),
+        "results_chaotic": sum(bool(r["chaotic"]) for r in res),
+        "result_spread": [r["spread"]["spread"] for r in res if r.get("spread")],
+        "champions": sum(c["distinct"] for c in ch),
+        "crosschecked": sum(c["crosschecked"] for c in ch),
+        "flagged": sum(c["flagged"] for c in ch),
+        "chaos_tested": sum(c["chaos_tested"] for c in ch),
+        "chaotic": sum(c["chaotic"] for c in ch),
+        "population_gap": [c["population_gap"] for c in ch if c["population_gap"]],
+    }
+
+
+@dataclass(frozen=True)
+class Statistics:
+    """The numbers of a report: `runs` engine -> experiment -> result summaries (by seed),
+    the final means per seed, the behaviour classes, the claims judged per engine, the
+    typical individual of each (engine, experiment) and the champions' rows."""
+
+    runs: dict[str, dict[int, list[dict]]]
+    engines: list[str]
+    experiments: list[int]
+    final: dict[str, dict[int, np.ndarray]]
+    classes: dict[tuple[str, int], collections.Counter]
+    claims: dict[str, dict[str, Verdict]]  # claim -> engine -> verdict
+    typical: dict[tuple[str, int], tuple[str, int, int]]
+    champions: dict[tuple[str, int], dict[str, Any]]
+
+    def typical_agrees(self) -> dict[int, dict[str, bool]]:
+        """experiment -> engine -> the typical behaviour is the paper's."""
+        out: dict[int, dict[str, bool]] = {}
+        for (engine, e), (label, _, _) in self.typical.items():
+            out.setdefault(e, {})[engine] = label == PAPER[e]["behaviour"]
+        return out
+
+
+def statistics(runs: dict[str, dict[int, list[dict]]]) -> Statistics:
+    """Statistics of the finished runs `runs` (engine -> experiment -> result summaries)."""
+    engines = list(runs)
+    final = {
+        engine: {e: np.array([r["mean"][-1] for r in rs]) for e, rs in by_exp.items()}
+        for engine, by_exp in runs.items()
+    }
+    claims: dict[str, dict[str, Verdict]] = {}
+    for engine in engines:
+        for v in verdicts(final[engine]):
+            claims.setdefault(v.claim, {})[engine] = v
+    cells = [(g, e) for e in sorted({e for b in runs.values() for e in b}) for g in engines]
+    cells = [(g, e) for g, e in cells if e in runs[g]]
+    return Statistics(
+        runs=runs,
+        engines=engines,
+        experiments=sorted({e for by_exp in runs.values() for e in by_exp}),
+        final=final,
+        classes={
+            (g, e): collections.Counter(c for r in runs[g][e] for c in r["classes"])
+            for g, e in cells
+        },
+        claims=claims,
+        typical={(g, e): typical(runs[g][e]) for g, e in cells},
+        champions={(g, e): _champion_row(runs[g][e]) for g, e in cells},
+    )
+
+
+def finished_runs(
+    out: Path, size: dict[str, Any] | None = None
+) -> dict[str, dict[int, list[dict]]]:
+    """engine -> experiment -> the finished runs (result summaries, by seed) in OUT/ENGINE/
+    expN/seedS of the same size as `size` (`ReproduceSettings.size()`; None: of any size);
+    the default engine first, then the others by name. Copies (seed0-backup) and strays
+    are skipped."""
+    found: dict[str, dict[int, list[dict]]] = {}
+    for engine, e, key, result in _held_runs(out):
+        if size is None or {k: key.get(k) for k in size} == size:
+            found.setdefault(engine, {}).setdefault(e, []).append(result)
+    return {name: found[name] for name in _engine_order(found)}
+
+
+def _held_runs(out: Path) -> Iterable[tuple[str, int, dict, dict]]:
+    """(engine, experiment, key, result) of every finished run in OUT/ENGINE/expN/seedS."""
+    for engine_dir in sorted(p for p in Path(out).iterdir() if p.is_dir()):
+        for e in EXPERIMENTS:
+            seed_dirs = (engine_dir / f"exp{e}").glob("seed*")
+            for seed_dir in sorted(seed_dirs, key=lambda p: p.name.zfill(12)):
+                cached = read_result(seed_dir)
+                if cached is None:
+                    continue  # not a finished run (or not one of morpho's)
+                key, result = cached
+                if seed_dir.name != f"seed{key.get('seed')}":
+                    continue  # a copy (seed0-backup), not the run of its folder
+                if key.get("engine") != engine_dir.name or key.get("experiment") != e:
+                    continue
+                yield engine_dir.name, e, key, result
+
+
+def other_sizes(out: Path, size: dict[str, Any]) -> dict[str, collections.Counter]:
+    """The finished runs in OUT of sizes other than `size`: 'morphology M, generations ...'
+    -> Counter of 'ENGINE exp. N' -> runs."""
+    found: dict[str, collections.Counter] = {}
+    for engine, e, key, _ in _held_runs(out):
+        held = {k: key.get(k) for k in size}
+        if held != size:
+            name = (
+                f"morphology {held['morphology']}, "
+                + RunSize(held["generations"], held["population"], held["trial_time"]).describe()
+            )
+            found.setdefault(name, collections.Counter())[f"{engine} exp. {e}"] += 1
+    return found
+
+
+def _engine_order(names: Iterable[str]) -> list[str]:
+    """The default engine first, then the others by name."""
+    return sorted(names, key=lambda name: (name != DEFAULT_ENGINE, name))
+
+
+# Summary: summary.json -----------------------------------------------------------------------
+
+
+def summary(stats: Statistics, size: dict[str, Any]) -> dict[str, Any]:
+    """The report's numbers as JSON-ready data (summary.json)."""
+    s = stats
+    champions: dict[str, dict[int, Any]] = {}
+    for (g, e), row in s.champions.items():
+        champions.setdefault(g, {})[e] = {k: v for k, v in row.items() if k != "population_gap"}
+    return {
+        "size": size,
+        "experiments": s.experiments,
+        "engines": s.engines,
+        "seeds": {g: {e: len(rs) for e, rs in by_exp.items()} for g, by_exp in s.runs.items()},
+        "final_mean": {g: {e: v.tolist() for e, v in f.items()} for g, f in s.final.items()},
+        "classes": {g: {e: dict(s.classes[g, e]) for e in s.runs[g]} for g in s.engines},
+        "checks": [
+            {
+                "claim": claim,
+                "paper": next(iter(by_engine.values())).paper,
+                "morpho": {g: v.morpho for g, v in by_engine.items()},
+                "agrees": {g: v.holds for g, v in by_engine.items()},
+                "margin": {g: v.margin for g, v in by_engine.items()},
+                "spread": {g: v.spread for g, v in by_engine.items()},
+            }
+            for claim, by_engine in s.claims.items()
+        ],
+        "typical_agrees": s.typical_agrees(),
+        "champions": champions,
+    }
+
+
+# Markdown: report.md and its figures -------------------------------------------------------
 
 #: Colours of the engines in the figures, in report order.
 _ENGINE_COLOURS = ("C0", "C1", "C2", "C4")
 
 
-def fitness_figure(exp: int, by_engine: dict[str, list[dict]]) -> Any:
+def fitness_figure(exp: int, by_engine: dict[str, list[dict]], title: str = "") -> Any:
     """The population's mean fitness per generation, mean over seeds with the min-max band,
     one colour per engine (`by_engine`: engine -> its runs of experiment `exp`)."""
     plt = pyplot()
@@ -240,21 +661,20 @@ def fitness_figure(exp: int, by_engine: dict[str, list[dict]]) -> Any:
     ax.xaxis.get_major_locator().set_params(integer=True)  # no generation 0.5
     ax.set_ylabel(" × ".join(EXPERIMENTS[exp].fitness))
     ax.set_ylim(0, 1.02)
-    ax.set_title(f"experiment {exp}")
+    ax.set_title(title or f"experiment {exp}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     return fig
 
 
-def _plot_behaviours(
-    dist: dict[tuple[str, int], collections.Counter], engines: list[str], path: Path
-) -> None:
+def behaviour_figure(dist: dict[tuple[str, int], collections.Counter], path: Path) -> None:
+    """Stacked shares of the behaviour classes per (label, experiment) of `dist`, in order."""
     plt = pyplot()
-    cells = sorted(dist, key=lambda c: (c[1], engines.index(c[0])))
+    cells = list(dist)
     fig, ax = plt.subplots(figsize=(max(5.5, 1.0 * len(cells) + 2.5), 3.4), dpi=110)
     bottom = np.zeros(len(cells))
-    labels = [f"exp {e}\n{engine}" for engine, e in cells]
+    labels = [f"exp {e}\n{name}" for name, e in cells]
     for k, name in enumerate(behaviour.CLASSES):
         share = np.array([dist[c][name] / max(sum(dist[c].values()), 1) for c in cells])
         ax.bar(labels, share, bottom=bottom, color=f"C{k}", label=name)
@@ -267,123 +687,13 @@ def _plot_behaviours(
     save_figure(fig, path)
 
 
-def _typical(runs: list[dict]) -> tuple[str, int, int]:
-    """(class, run index, individual index) of the typical individual (module docstring)."""
-    pool = [
-        (f, c, i, j)
-        for i, r in enumerate(runs)
-        for j, (f, c) in enumerate(zip(r["fitness"], r["classes"], strict=True))
-    ]
-    pool.sort(key=lambda p: -p[0])
-    top = pool[: max(1, len(pool) // 4)]
-    label = collections.Counter(p[1] for p in top).most_common(1)[0][0]
-    f, c, i, j = next(p for p in pool if p[1] == label)
-    return label, i, j
-
-
-def size_warning(settings: ReproduceSettings, seeds: int | None = None) -> str | None:
-    """A warning when the runs are smaller than the paper's (Table 3) or there is one seed
-    (`seeds`: the fewest of any experiment, default `settings.seeds`), naming what is smaller;
-    None at the paper's size with several seeds."""
-    small = [
-        f"{name.replace('_', ' ')} {value:g} (paper {PAPER_SIZE[name]:g})"
-        for name in PAPER_SIZE
-        if (value := getattr(settings, name)) is not None and value < PAPER_SIZE[name]
-    ]
-    if (settings.seeds if seeds is None else seeds) < 2:
-        small.append("1 seed (no spread across seeds)")
-    if not small:
-        return None
-    return (
-        "**Warning: far below the paper's size** — " + ", ".join(small) + ". The fitness "
-        "figures and the agreement verdicts below show that the pipeline runs; they are no "
-        "evidence for or against the paper."
-    )
-
-
-def _verdicts(final: dict[int, np.ndarray]) -> list[tuple[str, str, str, bool]]:
-    """(claim, paper, morpho, agrees) for each final-fitness claim that can be checked."""
-    out = []
-    m = {e: float(v.mean()) for e, v in final.items()}
-    if 1 in m and 2 in m:
-        gap = m[2] - m[1]
-        spread = float(np.hypot(final[1].std(), final[2].std()))
-        note = " (smaller than the spread across seeds)" if abs(gap) < spread else ""
-        out.append(("exp. 2 ends above exp. 1", "yes", f"{m[2]:.3f} vs {m[1]:.3f}{note}", gap > 0))
-    if 3 in m:
-        out.append(
-            ("exp. 3 final average", "about 0.97", f"{m[3]:.3f}", abs(m[3] - 0.97) <= TOLERANCE_3)
-        )
-    if 4 in m:
-        out.append(
-            ("exp. 4 final average", "near 0.6", f"{m[4]:.3f}", abs(m[4] - 0.6) <= TOLERANCE_4)
-        )
-    return out
-
-
-def reproduce(
-    settings: ReproduceSettings,
-    out: Path,
-    on_run_done: Callable[[int, int], None] | None = None,
-) -> Path:
-    """Run the experiments on `settings.engine`, write their run folders, and OUT/report.md
-    from every finished run of the same size in OUT (`write_report`); return the report's path.
-
-    on_run_done(done, total) is called as each (experiment, seed) run finishes.
-    """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    tasks = [(e, seed) for e in settings.experiments for seed in range(settings.seeds)]
-    finished = 0
-
-    def done() -> None:
-        nonlocal finished
-        finished += 1
-        if on_run_done:
-            on_run_done(finished, len(tasks))
-
-    if settings.workers > 1 and settings.scheduler is None:
-        with worker_pool(settings.workers) as pool:  # workers ignore Ctrl-C, die with us
-            with sigint_blocked():  # the workers start as the tasks are submitted
-                futures = [pool.submit(_run_one, e, s, settings, str(out)) for e, s in tasks]
-            for future in as_completed(futures):
-                future.result()
-                done()
-    else:
-        for task in tasks:
-            _run_one(*task, settings, str(out))
-            done()
-    return write_report(settings, out)
-
-
-def _finished_runs(settings: ReproduceSettings, out: Path) -> dict[str, dict[int, list[dict]]]:
-    """engine -> experiment -> the finished runs (result summaries, by seed) in `out` of the
-    same size as `settings`; the default engine first, then the others by name."""
-    found: dict[str, dict[int, list[dict]]] = {}
-    for engine_dir in sorted(p for p in out.iterdir() if p.is_dir()):
-        for e in EXPERIMENTS:
-            runs = []
-            for seed_dir in sorted(
-                (engine_dir / f"exp{e}").glob("seed*"), key=lambda p: p.name.zfill(12)
-            ):
-                cached = _read_result(seed_dir)
-                if cached is None:
-                    continue  # not a finished run (or not one of morpho's)
-                key, result = cached
-                if seed_dir.name != f"seed{key.get('seed')}":
-                    continue  # a copy (seed0-backup), not the run of its folder
-                if key.get("engine") != engine_dir.name or key.get("experiment") != e:
-                    continue
-                if {k: key.get(k) for k in settings.size()} == settings.size():
-                    runs.append(result)
-            if runs:
-                found.setdefault(engine_dir.name, {})[e] = runs
-    return {name: found[name] for name in _engine_order(found)}
-
-
-def _engine_order(names: Iterable[str]) -> list[str]:
-    """The default engine first, then the others by name."""
-    return sorted(names, key=lambda name: (name != DEFAULT_ENGINE, name))
+def typical_strip(
+    robot: Morphology, run: dict, j: int, trial: TrialSettings, path: Path, title: str
+) -> None:
+    """A film strip of individual `j` of `run`'s final population, replayed with `trial`."""
+    params = GenomeLayout.of(robot).decode(np.array(run["genomes"][j]))
+    recorded = record_trial(robot, params, trial)
+    film_strip(robot, params, path, trial=recorded, title=title)
 
 
 def _holds(verdicts: dict[str, bool], engines: list[str]) -> str:
@@ -412,59 +722,48 @@ def _old_layout(out: Path) -> list[Path]:
     return sorted(p.parent for p in out.glob("exp*/seed*/result.json"))
 
 
-def _nanmean(values: list[float], fmt: str) -> str:
-    """The mean of the finite values, formatted; '—' if there is none."""
+def _nanmean(values: list[float], fmt: str, undefined: str = "—") -> str:
+    """The mean of the finite values, formatted; `undefined` if there is none."""
     v = np.asarray(values, dtype=float)
-    return f"{v[np.isfinite(v)].mean():{fmt}}" if np.isfinite(v).any() else "—"
+    return f"{v[np.isfinite(v)].mean():{fmt}}" if np.isfinite(v).any() else undefined
 
 
-def _mean_sd(values: list[float] | np.ndarray) -> str:
+def mean_sd(values: list[float] | np.ndarray) -> str:
+    """'0.512 ± 0.034' over seeds ('(one seed)' for one value)."""
     v = np.asarray(values, dtype=float)
     return f"{v.mean():.3f} ± {v.std():.3f}" if len(v) > 1 else f"{v.mean():.3f} (one seed)"
 
 
-def write_report(settings: ReproduceSettings, out: Path) -> Path:
-    """OUT/report.md, its figures and OUT/summary.json from every finished run of the same size
-    as `settings` in OUT (`_finished_runs`), engines side by side; return the report's path."""
-    out = Path(out)
-    runs = _finished_runs(settings, out)
-    if not runs:
-        raise SettingsError(f"{out}: no finished run of this size ({settings.size()}) to report")
-    engines = list(runs)
-    exps = sorted({e for by_exp in runs.values() for e in by_exp})
-    # Each engine's own warning (its fewest seeds): one small cell does not mark the others.
-    warnings = {
-        g: size_warning(settings, min(len(r) for r in by_exp.values()))
-        for g, by_exp in runs.items()
-    }
-    final = {
-        engine: {e: np.array([r["mean"][-1] for r in rs]) for e, rs in by_exp.items()}
-        for engine, by_exp in runs.items()
-    }
-    dist = {
-        (engine, e): collections.Counter(c for r in rs for c in r["classes"])
-        for engine, by_exp in runs.items()
-        for e, rs in by_exp.items()
-    }
-    size = settings.size()
+def _population_gap(gaps: list[dict]) -> str:
+    """The last generation's cross-check, mean over seeds: median, p90, share over, ρ."""
+    if not gaps:
+        return "—"
+    parts = [
+        _nanmean([g[k] for g in gaps], fmt)
+        for k, fmt in (("gap_median", ".4f"), ("gap_p90", ".3f"), ("gap_over_tolerance", ".0%"))
+    ]
+    rho = [g["rank_correlation"] for g in gaps]
+    return ", ".join([*parts, _nanmean(rho, ".2f", "n/a (constant fitness)")])
+
+
+def _header(settings: ReproduceSettings, stats: Statistics, out: Path) -> list[str]:
     cells = ", ".join(
         f"{engine}: " + ", ".join(f"exp. {e} × {len(rs)}" for e, rs in by_exp.items())
-        for engine, by_exp in runs.items()
+        for engine, by_exp in stats.runs.items()
     )
     lines = [
         "# morpho reproduction of Uehara, Yokoi & Kakazu, section 3.4",
         "",
-        f"Morphology `{size['morphology']}`; generations {size['generations'] or 'Table 3 (100)'}"
-        f", population {size['population'] or 'Table 3 (100)'}, trial time "
-        f"{size['trial_time'] or 'Table 3 (100 s)'}. Seeds per experiment and engine: {cells}. "
-        "Each engine at its default step; on every engine but the reference itself every "
-        "individual is also scored on the reference (`--crosscheck all`). Run folders: "
-        "`ENGINE/expN/seedS/`.",
+        f"Morphology `{settings.morphology}`; {settings.run_size.describe()}. Seeds per "
+        f"experiment and engine: {cells}. Each engine at its default step; on every engine but "
+        "the reference itself every individual is also scored on the reference (`--crosscheck "
+        "all`). Run folders: `ENGINE/expN/seedS/`.",
         "",
     ]
-    for g, warning in warnings.items():
+    for g, by_exp in stats.runs.items():
+        warning = size_warning(settings, min(len(r) for r in by_exp.values()))
         if warning:
-            lines += [f"{g}: {warning}" if len(engines) > 1 else warning, ""]
+            lines += [f"{g}: {warning}" if len(stats.engines) > 1 else warning, ""]
     old = _old_layout(out)
     if old:
         lines += [
@@ -472,10 +771,83 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
             "made with the Box2D mappings before issue 11's fixes.",
             "",
         ]
+    return lines
+
+
+def _claims_table(stats: Statistics, small: Callable[[Iterable[str]], str]) -> list[str]:
+    engines = stats.engines
+    head = " | ".join(engines)
+    lines = [
+        "## The paper's claims",
+        "",
+        f"| claim | paper | {head} | holds |",
+        "|---|---|" + "---|" * len(engines) + "---|",
+    ]
+    for claim, by_engine in stats.claims.items():
+        values = [
+            (by_engine[g].morpho + ("" if by_engine[g].holds else " (no)"))
+            if g in by_engine
+            else "—"
+            for g in engines
+        ]
+        agrees = {g: v.holds for g, v in by_engine.items()}
+        paper = next(iter(by_engine.values())).paper
+        lines.append(
+            f"| {claim} | {paper} | "
+            + " | ".join(values)
+            + f" | {_holds(agrees, engines)}{small(agrees)} |"
+        )
+    return lines
+
+
+def _champions_table(stats: Statistics) -> list[str]:
+    lines = [
+        "## Champions: cross-check and chaos",
+        "",
+        "Per run, the result it holds up (the fittest champion the cross-check did not flag) "
+        "and its distinct champions (one per generation's best genome): cross-checked "
+        "against the reference (every engine but the reference; flagged: fitness gap above "
+        "the tolerance) and chaos-tested (fitness moves by more than "
+        f"{CHAOS_TOLERANCE} with the start moved by {CHAOS_SHIFT:g} m or at half the step; "
+        "every engine). Population: the last generation's cross-check, median and 90th "
+        "percentile |gap|, share above the tolerance, Spearman rank correlation, mean over "
+        "seeds (— where not run; n/a where a population of equal fitness has no rank "
+        "correlation).",
+        "",
+        "| exp | engine | result fitness | on the reference | results flagged / chaotic "
+        "| champions flagged | champions chaotic | population gap (median, p90, > tol, ρ) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (engine, e), row in sorted(stats.champions.items(), key=lambda c: c[0][1]):
+        ref = row["reference_fitness"]
+        n = len(row["result_fitness"])
+        flagged = f"{row['flagged']} of {row['crosschecked']}" if row["crosschecked"] else "—"
+        lines.append(
+            f"| {e} | {engine} | {mean_sd(row['result_fitness'])} | "
+            f"{mean_sd(ref) if ref else '—'} | "
+            f"{row['results_flagged']} / {row['results_chaotic']} of {n} | {flagged} | "
+            f"{row['chaotic']} of {row['chaos_tested']} | "
+            f"{_population_gap(row['population_gap'])} |"
+        )
+    return lines
+
+
+def markdown(settings: ReproduceSettings, stats: Statistics, out: Path) -> str:
+    """report.md's text for `stats`, writing its figures into `out`."""
+    engines, exps = stats.engines, stats.experiments
+    small_runs = {
+        g: size_warning(settings, min(len(r) for r in by_exp.values())) is not None
+        for g, by_exp in stats.runs.items()
+    }
+
+    def small(judged: Iterable[str]) -> str:
+        return " (too small a run to tell)" if any(small_runs[g] for g in judged) else ""
+
+    lines = _header(settings, stats, out)
     head = " | ".join(engines)
     lines += ["## Average fitness (Figs 5, 6, 8, 10)", ""]
     for e in exps:
-        by_engine = {engine: runs[engine][e] for engine in engines if e in runs[engine]}
+        by_engine = {g: stats.runs[g][e] for g in engines if e in stats.runs[g]}
         save_figure(fitness_figure(e, by_engine), out / f"fitness_exp{e}.png")
         lines.append(f"![experiment {e}](fitness_exp{e}.png)")
     lines += [
@@ -486,39 +858,12 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
         "|---|---|" + "---|" * len(engines),
     ]
     for e in exps:
-        values = [_mean_sd(final[g][e]) if e in final[g] else "—" for g in engines]
+        values = [mean_sd(stats.final[g][e]) if e in stats.final[g] else "—" for g in engines]
         lines.append(f"| {e} | {PAPER[e]['final_mean']} | " + " | ".join(values) + " |")
+    lines += ["", *_claims_table(stats, small)]
 
-    verdicts = {engine: _verdicts(final[engine]) for engine in engines}
-    claims: dict[str, dict[str, Any]] = {}
-    for engine, checks in verdicts.items():
-        for claim, paper, morpho, ok in checks:
-            entry = claims.setdefault(claim, {"paper": paper, "morpho": {}, "agrees": {}})
-            entry["morpho"][engine] = morpho
-            entry["agrees"][engine] = ok
-
-    def small(judged: Iterable[str]) -> str:
-        return " (too small a run to tell)" if any(warnings[g] for g in judged) else ""
-
-    lines += [
-        "",
-        "## The paper's claims",
-        "",
-        f"| claim | paper | {head} | holds |",
-        "|---|---|" + "---|" * len(engines) + "---|",
-    ]
-    for claim, c in claims.items():
-        values = [
-            (c["morpho"][g] + ("" if c["agrees"][g] else " (no)")) if g in c["morpho"] else "—"
-            for g in engines
-        ]
-        lines.append(
-            f"| {claim} | {c['paper']} | "
-            + " | ".join(values)
-            + f" | {_holds(c['agrees'], engines)}{small(c['agrees'])} |"
-        )
-
-    _plot_behaviours(dist, engines, out / "behaviours.png")
+    dist = {(g, e): stats.classes[g, e] for e in exps for g in engines if (g, e) in stats.classes}
+    behaviour_figure(dist, out / "behaviours.png")
     lines += [
         "",
         "## Behaviour of the final populations (Figs 4, 7, 9, 11)",
@@ -533,137 +878,83 @@ def write_report(settings: ReproduceSettings, out: Path) -> Path:
         "| paper's typical | agrees |",
         "|---|---|---|---|---|---|",
     ]
-    typical: dict[int, dict[str, bool]] = {}
-    pictures = []
     robot = bundled.load(settings.morphology)
-    for e in exps:
-        robot_e = apply_experiment(robot, e)
-        layout = GenomeLayout.of(robot_e)
-        for engine in engines:
-            if e not in runs[engine]:
-                continue
-            total = sum(dist[engine, e].values())
-            shares = ", ".join(f"{c} {n / total:.0%}" for c, n in dist[engine, e].most_common())
-            label, i, j = _typical(runs[engine][e])
-            ok = label == PAPER[e]["behaviour"]
-            typical.setdefault(e, {})[engine] = ok
-            run = runs[engine][e][i]
-            params = layout.decode(np.array(run["genomes"][j]))
-            trial = record_trial(
-                robot_e, params, TrialSettings(engine=engine, trial_time=settings.trial_time)
-            )
-            name = f"typical_exp{e}_{engine}.png"
-            film_strip(
-                robot_e,
-                params,
-                out / name,
-                trial=trial,
-                title=f"experiment {e} on {engine}, seed {run['seed']}: {label}, "
-                f"fitness {run['fitness'][j]:.3f}",
-            )
-            pictures.append(f"![typical individual, experiment {e}, {engine}]({name})")
-            lines.append(
-                f"| {e} | {engine} | {shares} | {label} | {PAPER[e]['behaviour']} | "
-                f"{'yes' if ok else '**no**'}{small([engine])} |"
-            )
-    lines += ["", *pictures]
+    pictures = []
+    for g, e in dist:
+        total = sum(dist[g, e].values())
+        shares = ", ".join(f"{c} {n / total:.0%}" for c, n in dist[g, e].most_common())
+        label, i, j = stats.typical[g, e]
+        ok = label == PAPER[e]["behaviour"]
+        run = stats.runs[g][e][i]
+        name = f"typical_exp{e}_{g}.png"
+        title = (
+            f"experiment {e} on {g}, seed {run['seed']}: {label}, fitness {run['fitness'][j]:.3f}"
+        )
+        trial = TrialSettings(engine=g, trial_time=settings.trial_time)
+        typical_strip(apply_experiment(robot, e), run, j, trial, out / name, title)
+        pictures.append(f"![typical individual, experiment {e}, {g}]({name})")
+        lines.append(
+            f"| {e} | {g} | {shares} | {label} | {PAPER[e]['behaviour']} | "
+            f"{'yes' if ok else '**no**'}{small([g])} |"
+        )
+    agrees = stats.typical_agrees()
     lines += [
+        "",
+        *pictures,
         "",
         "| exp | typical behaviour is the paper's |",
         "|---|---|",
-        *[f"| {e} | {_holds(typical[e], engines)}{small(typical[e])} |" for e in exps],
+        *[f"| {e} | {_holds(agrees[e], engines)}{small(agrees[e])} |" for e in exps],
+        "",
+        *_champions_table(stats),
+        "",
+        "## Where morpho disagrees with the paper",
+        "",
     ]
-
-    lines += [
-        "",
-        "## Champions: cross-check and chaos",
-        "",
-        "Per run, the result it holds up (the fittest champion the cross-check did not flag) "
-        "and its distinct champions (one per generation's best genome): cross-checked "
-        "against the reference (every engine but the reference; flagged: fitness gap above "
-        "the tolerance) and chaos-tested (fitness moves by more than "
-        f"{CHAOS_TOLERANCE} with the start moved by {CHAOS_SHIFT:g} m or at half the step; "
-        "every engine). Population: the last generation's cross-check, median and 90th "
-        "percentile |gap|, share above the tolerance, Spearman rank correlation, mean over "
-        "seeds (— where undefined, e.g. a population of equal fitness has no rank "
-        "correlation).",
-        "",
-        "| exp | engine | result fitness | on the reference | results flagged / chaotic "
-        "| champions flagged | champions chaotic | population gap (median, p90, > tol, ρ) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
-    champion_summary: dict[str, dict[int, Any]] = {}
-    for e in exps:
-        for engine in engines:
-            if e not in runs[engine]:
-                continue
-            ch = [r["champions"] for r in runs[engine][e]]
-            res = [c["result"] for c in ch]
-            ref = [r["reference_fitness"] for r in res if r["reference_fitness"] is not None]
-            gaps = [c["population_gap"] for c in ch if c["population_gap"]]
-            pop = "—"
-            if gaps:
-                pop = ", ".join(
-                    _nanmean([g[k] for g in gaps], fmt)
-                    for k, fmt in (
-                        ("gap_median", ".4f"),
-                        ("gap_p90", ".3f"),
-                        ("gap_over_tolerance", ".0%"),
-                        ("rank_correlation", ".2f"),
-                    )
-                )
-            n = len(ch)
-            row = {
-                "result_fitness": [r["fitness"] for r in res],
-                "reference_fitness": ref,
-                "results_flagged": sum(bool(r["flagged"]) for r in res),
-                "results_chaotic": sum(bool(r["chaotic"]) for r in res),
-                "champions": sum(c["distinct"] for c in ch),
-                "crosschecked": sum(c["crosschecked"] for c in ch),
-                "flagged": sum(c["flagged"] for c in ch),
-                "chaos_tested": sum(c["chaos_tested"] for c in ch),
-                "chaotic": sum(c["chaotic"] for c in ch),
-            }
-            champion_summary.setdefault(engine, {})[e] = row
-            flagged = f"{row['flagged']} of {row['crosschecked']}" if row["crosschecked"] else "—"
-            lines.append(
-                f"| {e} | {engine} | {_mean_sd(row['result_fitness'])} | "
-                f"{_mean_sd(ref) if ref else '—'} | "
-                f"{row['results_flagged']} / {row['results_chaotic']} of {n} | {flagged} | "
-                f"{row['chaotic']} of {row['chaos_tested']} | {pop} |"
-            )
-
     disagree = [
-        f"- {claim}: the paper says {c['paper']}, morpho gets "
-        + ", ".join(f"{c['morpho'][g]} on {g}" for g in engines if g in c["morpho"])
+        f"- {claim}: the paper says {next(iter(v.values())).paper}, morpho gets "
+        + ", ".join(f"{v[g].morpho} on {g}" for g in engines if g in v)
         + "."
-        for claim, c in claims.items()
-        if not all(c["agrees"].values())
+        for claim, v in stats.claims.items()
+        if not all(x.holds for x in v.values())
     ]
-    for e in exps:
-        for engine, ok in typical.get(e, {}).items():
-            if not ok:
-                disagree.append(
-                    f"- experiment {e} on {engine}: the paper's typical behaviour is "
-                    f"{PAPER[e]['behaviour']}, morpho's is {_typical(runs[engine][e])[0]}."
-                )
-    lines += ["", "## Where morpho disagrees with the paper", ""]
+    for (g, e), (label, _, _) in stats.typical.items():
+        if label != PAPER[e]["behaviour"]:
+            disagree.append(
+                f"- experiment {e} on {g}: the paper's typical behaviour is "
+                f"{PAPER[e]['behaviour']}, morpho's is {label}."
+            )
     lines += disagree or ["- nowhere, on the claims checked above."]
-    lines.append("")
-    summary = {
-        "size": settings.size(),
-        "experiments": exps,
-        "engines": engines,
-        "seeds": {g: {e: len(rs) for e, rs in by_exp.items()} for g, by_exp in runs.items()},
-        "final_mean": {g: {e: v.tolist() for e, v in f.items()} for g, f in final.items()},
-        "classes": {g: {e: dict(dist[g, e]) for e in runs[g]} for g in engines},
-        "checks": [
-            {"claim": claim, "paper": c["paper"], "morpho": c["morpho"], "agrees": c["agrees"]}
-            for claim, c in claims.items()
-        ],
-        "typical_agrees": typical,
-        "champions": champion_summary,
-    }
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    atomic_write(out / "report.md", "\n".join(lines))
+    return "\n".join([*lines, *_other_sizes(out, settings.size())])
+
+
+def _other_sizes(out: Path, size: dict[str, Any]) -> list[str]:
+    """The section listing the finished runs of other sizes held in `out` (none: nothing)."""
+    others = other_sizes(out, size)
+    if not others:
+        return [""]
+    lines = [
+        "",
+        "## Other finished runs in this folder",
+        "",
+        "Runs of other sizes are not mixed into the figures and claims above; run `morpho "
+        "reproduce` with their size into this folder for their report.",
+        "",
+    ]
+    for name, counts in others.items():
+        held = ", ".join(f"{where} × {n}" for where, n in sorted(counts.items()))
+        lines.append(f"- {name}: {held}")
+    return [*lines, ""]
+
+
+def write_report(settings: ReproduceSettings, out: Path) -> Path:
+    """OUT/report.md, its figures and OUT/summary.json from every finished run of the same size
+    as `settings` in OUT, engines side by side; return the report's path."""
+    out = Path(out)
+    runs = finished_runs(out, settings.size())
+    if not runs:
+        raise SettingsError(f"{out}: no finished run of this size ({settings.size()}) to report")
+    stats = statistics(runs)
+    atomic_write(out / "summary.json", json.dumps(summary(stats, settings.size()), indent=2) + "\n")
+    atomic_write(out / "report.md", markdown(settings, stats, out))
     return out / "report.md"

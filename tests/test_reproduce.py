@@ -124,9 +124,11 @@ def test_a_restarted_reproduction_reuses_finished_runs(report):
     report_before = (out / "report.md").read_bytes()
     summary_before = (out / "summary.json").read_bytes()
     calls = []
-    reproduce(settings, out, lambda done, total: calls.append((done, total)))
+    reproduce(
+        settings, out, lambda cell, r, cached, done, total: calls.append((cached, done, total))
+    )
     assert result.stat().st_mtime_ns == before  # read back, not rewritten
-    assert calls == [(i, 8) for i in range(1, 9)]
+    assert calls == [(True, i, 8) for i in range(1, 9)]
     # The report is written from what is on disk: the same, whoever wrote the runs.
     assert (out / "report.md").read_bytes() == report_before
     assert (out / "summary.json").read_bytes() == summary_before
@@ -156,3 +158,63 @@ def test_copies_and_strays_in_the_folder_are_not_counted(report, tmp_path):
     summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
     assert summary["seeds"] == {"box2d3": {"1": 2, "2": 2, "3": 2, "4": 2}}
     assert "Not read: 2 run folder(s) of morpho <= 0.2's layout" in text
+
+
+def _tiny(out, *extra):
+    """`morpho reproduce` of experiment 3 at a tiny size (about a second a run), piped."""
+    args = ["reproduce", "--experiments", "3", "--seeds", "1", "--generations", "1"]
+    args += ["--population", "4", "--trial-time", "1", "--engine", "reference", "--out", str(out)]
+    return runner.invoke(app, [*args, *extra])
+
+
+def test_a_run_of_another_size_is_refused_and_kept(tmp_path):
+    """Issue 20, S4: a second reproduction of another size into the same --out used to replace
+    the finished runs it overlapped and drop the others from report.md. Now it is refused
+    (one line naming the run folder and the sizes), the first run is kept unchanged, and the
+    report lists it."""
+    out = tmp_path / "r"
+    first = _tiny(out)
+    assert first.exit_code == 0, first.output
+    lines = first.output.splitlines()
+    assert lines[0].startswith("reproducing experiments 3 × 1 seeds of quadruped on reference")
+    assert lines[1].startswith("run 1/1: quadruped exp 3 seed 0 on reference: final average ")
+    result = out / "reference" / "exp3" / "seed0" / "result.json"
+    kept = result.read_bytes()
+    second = _tiny(out, "--generations", "2")
+    assert second.exit_code == 2
+    assert "reference/exp3/seed0: holds a finished run of other settings" in second.output
+    assert "generations 1 (this run: 2)" in second.output
+    assert "Traceback" not in second.output
+    assert result.read_bytes() == kept
+    # The same size again: read back, nothing run.
+    again = _tiny(out)
+    assert again.exit_code == 0 and "read back" in again.output
+
+
+def test_the_report_lists_finished_runs_of_other_sizes(tmp_path):
+    """Runs of two sizes on two engines in one folder: each report is of its own size and
+    lists the other size's runs instead of dropping them."""
+    out = tmp_path / "r"
+    assert _tiny(out).exit_code == 0
+    other = _tiny(out, "--engine", "box2d3", "--generations", "2")
+    assert other.exit_code == 0, other.output
+    text = (out / "report.md").read_text()
+    assert "## Other finished runs in this folder" in text
+    assert (
+        "- morphology quadruped, generations 1, population 4, trial time 1 s: reference exp. 3 × 1"
+        in text
+    )
+
+
+@pytest.mark.parametrize("bad", ["1,,2", "1,", ",3", "3,3", "1;2", "１"])
+def test_reproduce_command_refuses_malformed_experiments(bad, tmp_path):
+    result = runner.invoke(app, ["reproduce", "--experiments", bad, "--out", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "--experiments" in result.output, result.output
+    assert not (tmp_path / "r").exists()
+
+
+def test_workers_is_the_deprecated_name_of_parallel_runs(tmp_path):
+    result = _tiny(tmp_path / "r", "--workers", "1")
+    assert result.exit_code == 0, result.output
+    assert "warning: reproduce --workers is deprecated; use --parallel-runs" in result.output
+    assert "--parallel-runs" in runner.invoke(app, ["reproduce", "--help"]).output

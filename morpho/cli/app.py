@@ -12,7 +12,19 @@ from typing import Annotated
 import typer
 
 from .. import __version__
-from . import bench, compare, crosscheck, evolve, explore, files, render, reproduce, soda, watch
+from . import (
+    bench,
+    compare,
+    crosscheck,
+    evolve,
+    explore,
+    files,
+    render,
+    reproduce,
+    soda,
+    study,
+    watch,
+)
 from ._common import run_app
 
 __all__ = ["app", "main"]
@@ -49,7 +61,19 @@ def _root(
 
 
 #: The command groups, in the order `morpho --help` lists them.
-for module in (evolve, explore, files, render, watch, compare, reproduce, crosscheck, soda, bench):
+for module in (
+    evolve,
+    explore,
+    files,
+    render,
+    watch,
+    compare,
+    reproduce,
+    study,
+    crosscheck,
+    soda,
+    bench,
+):
     module.register(app)
 
 

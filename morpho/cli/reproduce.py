@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from datetime import datetime
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
-from ..reproduce import ReproduceSettings
+from ..reproduce import Cell, OnRunDone, ReproduceSettings, check_folders
 from ..reproduce import reproduce as run_reproduce
 from ._common import (
     EngineOpt,
@@ -33,13 +36,43 @@ __all__ = ["register"]
 
 
 def _experiments(text: str) -> tuple[int, ...]:
-    try:
-        out = tuple(int(part) for part in text.split(",") if part.strip())
-    except ValueError:
-        raise UserError(f"--experiments {text!r}: expected numbers like 1,2,3,4") from None
-    if not out or any(e not in EXPERIMENTS for e in out):
+    """1,3 -> (1, 3); an empty part (1,,2), a repeat, or a number not an experiment: refused."""
+    parts = [part.strip() for part in text.split(",")]
+    if not all(part.isdecimal() and part.isascii() for part in parts):
+        raise UserError(f"--experiments {text!r}: expected numbers like 1,2,3,4")
+    out = tuple(int(part) for part in parts)
+    if any(e not in EXPERIMENTS for e in out):
         raise UserError(f"--experiments {text!r}: choose among {', '.join(map(str, EXPERIMENTS))}")
+    if len(set(out)) < len(out):
+        raise UserError(f"--experiments {text!r}: an experiment is named twice")
     return out
+
+
+def run_line(cell: Cell, result: dict[str, Any], cached: bool, done: int, total: int) -> str:
+    """One plain line per finished run: which, its final average and result, its time."""
+    ch = result["champions"]["result"]
+    how = "read back" if cached else f"{result['wall_time_s']:.1f} s"
+    return (
+        f"run {done}/{total}: {cell.describe()}: final average {result['mean'][-1]:.3f}, "
+        f"result {ch['fitness']:.3f} ({ch['class']}), {how}"
+    )
+
+
+def report_runs(total: int, quiet: bool) -> AbstractContextManager[OnRunDone | None]:
+    """The progress of `total` runs: a bar on a terminal, a line per finished run when piped,
+    nothing with --quiet. A context manager yielding the on_done callback."""
+    if quiet:
+        return nullcontext(None)
+    if not sys.stdout.isatty():
+        return nullcontext(lambda *run: typer.echo(run_line(*run)))
+    return _bar(total)
+
+
+@contextmanager
+def _bar(total: int) -> Iterator[OnRunDone]:
+    with progress_bar("runs") as progress:
+        task = progress.add_task("runs", total=total)
+        yield lambda cell, result, cached, done, total: progress.update(task, completed=done)
 
 
 def _holds_a_reproduction(out: Path) -> bool:
@@ -71,9 +104,15 @@ def reproduce(
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     engine: EngineOpt = None,
-    workers: Annotated[
-        int | None, typer.Option(min=1, help="Runs in parallel.  " + default_text("all cores"))
+    parallel_runs: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="Runs at once, one process each (each run evaluates in its own process).  "
+            + default_text("all cores"),
+        ),
     ] = None,
+    workers: Annotated[int | None, typer.Option(min=1, hidden=True)] = None,
     scheduler: SchedulerOpt = None,
     out: Annotated[
         Path | None,
@@ -89,6 +128,9 @@ def reproduce(
     claim. Run again with the same --out and settings to continue an interrupted reproduction:
     finished runs are kept.
 
+    A folder holding a finished run of another size is refused (one line), never replaced.
+    Piped, it prints a start line and one line per finished run.
+
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
     """
@@ -96,7 +138,7 @@ def reproduce(
         generations=generations,
         population=population,
         trial_time=trial_time,
-        workers=workers or default_workers(),
+        workers=parallel_runs_of(parallel_runs, workers) or default_workers(),
         scheduler=scheduler,
         **given(
             experiments=None if experiments is None else _experiments(experiments),
@@ -106,15 +148,33 @@ def reproduce(
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
     prepare_out_folder(out, "reproduction", _holds_a_reproduction)
-    if quiet:
-        report = run_reproduce(settings, out, None)
-    else:
-        with progress_bar("runs") as progress:
-            task = progress.add_task("reproduce", total=len(settings.experiments) * settings.seeds)
-            report = run_reproduce(
-                settings, out, lambda done, total: progress.update(task, completed=done)
+    check_folders(settings.jobs(out))  # a finished run of another size: refused, not replaced
+    total = len(settings.experiments) * settings.seeds
+    if not quiet:
+        typer.echo(
+            f"reproducing experiments {', '.join(map(str, settings.experiments))} × "
+            f"{settings.seeds} seeds of {settings.morphology} on {settings.engine} "
+            f"({settings.run_size.describe()}): {total} runs, "
+            + (
+                f"evaluated on {settings.scheduler}"
+                if settings.scheduler
+                else f"{min(settings.workers, total)} at once"
             )
+            + f"; writing {out}/"
+        )
+    with report_runs(total, quiet) as on_done:
+        report = run_reproduce(settings, out, on_done)
     typer.echo(f"wrote {report}")
+
+
+def parallel_runs_of(parallel_runs: int | None, workers: int | None) -> int | None:
+    """--parallel-runs, or the deprecated --workers (with a warning line)."""
+    if workers is None:
+        return parallel_runs
+    typer.echo("warning: reproduce --workers is deprecated; use --parallel-runs", err=True)
+    if parallel_runs is not None and parallel_runs != workers:
+        raise UserError("--workers and --parallel-runs disagree; give only --parallel-runs")
+    return workers
 
 
 def register(app: typer.Typer) -> None:

@@ -1,0 +1,93 @@
+"""`morpho study PLAN`: run a declared grid of readings of the paper, with a report."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from ..evaluate import default_workers
+from ..study import finished_runs as count_finished
+from ..study import holds_a_study, load_plan, plan_schema, total_runs
+from ..study import study as run_study
+from ._common import QuietOpt, SchedulerOpt, guard, prepare_out_folder
+from .reproduce import report_runs
+
+__all__ = ["register"]
+
+
+def study(
+    plan: Annotated[
+        Path | None, typer.Argument(help="Plan file (TOML), e.g. docs/study/plan.toml.")
+    ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", "-o", help="Folder.  [default: runs/study-PLAN_NAME]"),
+    ] = None,
+    parallel_runs: Annotated[
+        int | None,
+        typer.Option(min=1, help="Runs at once, one process each.  [default: all cores]"),
+    ] = None,
+    scheduler: SchedulerOpt = None,
+    report_only: Annotated[
+        bool, typer.Option("--report-only", help="Write the report from the finished runs only.")
+    ] = False,
+    schema: Annotated[
+        bool, typer.Option("--schema", help="Print the plan's JSON Schema and exit.")
+    ] = False,
+    quiet: QuietOpt = False,
+) -> None:
+    """Run every reading × experiment × seed of a study plan, cached and resumable, and write
+    OUT/report.md: per reading the paper's four claims judged, final average ± sd, behaviour
+    classes, a typical film strip and the champions' robustness. Every reading is in the
+    report; unfinished ones say "not run yet". Run the same command again to continue an
+    interrupted study: finished runs are read back, never run again or replaced. A bad plan is
+    refused (one line naming the file and the TOML key) before any run.
+
+    Example: morpho study docs/study/plan.toml --out runs/study-first
+    """
+    if schema:
+        typer.echo(json.dumps(plan_schema(), indent=2))
+        return
+    if plan is None:
+        raise typer.BadParameter("Missing argument 'PLAN'.", param_hint="PLAN")
+    sp = load_plan(plan)
+    out = out or Path("runs") / f"study-{sp.plan.name}"
+    prepare_out_folder(out, "study", holds_a_study)
+    total = total_runs(sp)
+    if not quiet:
+        done = count_finished(sp, out) if out.is_dir() else 0
+        what = (
+            "writing the report"
+            if report_only
+            else (
+                f"{total - done} to run"
+                + (
+                    f" on {scheduler}"
+                    if scheduler
+                    else f", {parallel_runs or default_workers()} at once"
+                )
+            )
+        )
+        typer.echo(
+            f"study {sp.plan.name} ({plan}): {len(sp.readings)} readings × experiments "
+            f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seeds = {total} runs "
+            f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
+        )
+    with report_runs(total, quiet or report_only) as on_done:
+        report = run_study(
+            sp,
+            out,
+            parallel_runs or default_workers(),
+            scheduler,
+            on_done,
+            run=not report_only,
+        )
+    typer.echo(f"wrote {report}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to the `morpho` app."""
+    app.command()(guard(study))

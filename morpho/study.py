@@ -1,0 +1,588 @@
+"""A declared study of the paper's unknowns: a grid of readings, each run as reproduce's cells.
+
+A plan (TOML, `Plan`) names the experiments, the seeds, the run size, the engine and *axes*:
+each axis a set of named variants, each variant a few overrides of the robot, its environment
+or its fitness (`Variant`). The readings are every combination of one variant per axis
+(`readings`), named by their variants joined with '.'. Every reading × experiment × seed is one
+`morpho.reproduce.Cell`, run (cached, resumable, never silently replaced) by
+`morpho.reproduce.run_cells` into OUT/READING/ENGINE/expN/seedS/; the cache key holds a digest
+of the reading's robot, so a changed variant is a new run.
+
+The report (OUT/report.md, `write_report`) has every reading of the plan, finished or not: per
+reading the paper's four claims judged with their margins against the seeds' spread
+(`morpho.reproduce.verdicts`), the final average ± sd, the behaviour classes of the final
+populations, a typical individual's film strip and the champions' robustness (the spread of
+their fitness with the step, k and the floor friction nudged, `crosscheck.perturbation_spread`).
+Variant formulas are in docs/study/README.md.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from . import bundled
+from ._files import atomic_write, read_bytes, save_figure
+from .engines import check_engine_name
+from .errors import MorphoError, SettingsError, UnreadableFile
+from .evolution import EvolutionSettings
+from .experiments import EXPERIMENTS
+from .fitness import TERMS
+from .morphology import MAX_TRIAL_TIME, Morphology
+from .morphology import load as load_morphology
+from .morphology import loads as parse_morphology
+from .reproduce import (
+    PAPER,
+    Cell,
+    OnRunDone,
+    RunSize,
+    Statistics,
+    behaviour_figure,
+    check_folders,
+    fitness_figure,
+    mean_sd,
+    read_result,
+    run_cells,
+    run_folder,
+    size_warning,
+    statistics,
+    typical_strip,
+)
+from .trial import trial_steps
+
+__all__ = [
+    "Plan",
+    "Reading",
+    "StudyPlan",
+    "Variant",
+    "load_plan",
+    "plan_schema",
+    "study",
+    "write_report",
+]
+
+#: A name of an axis, a variant or a plan: it becomes part of folder and file names.
+Name = Annotated[str, Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,31}$")]
+#: The alternative readings of Altitude a variant may choose (`morpho.fitness.TERMS`).
+ALTITUDE_TERMS = tuple(t for t in TERMS if t.startswith("altitude"))
+AltitudeTerm = Literal[*ALTITUDE_TERMS]  # type: ignore[valid-type]
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+MAX_SEEDS = 1000
+MAX_GENERATIONS = 100_000
+MAX_POPULATION = 100_000
+
+_STRICT = ConfigDict(frozen=True, extra="forbid", strict=True)
+
+
+class Variant(BaseModel):
+    """One variant of an axis: the overrides it makes (absent: unchanged). Two axes of a plan
+    must not override the same field."""
+
+    model_config = _STRICT
+    robot: str | None = Field(
+        None,
+        description="Base robot: a bundled name, or a morphology file (a path relative to the "
+        "plan's folder). Default: the bundled quadruped.",
+    )
+    positions_scale: Positive | None = Field(
+        None, description="Scale of every mass position about the lowest mass [-]."
+    )
+    drag: NonNegative | None = Field(None, description="environment.drag c [N s/m].")
+    friction: NonNegative | None = Field(None, description="environment.floor.friction μ [-].")
+    goal_distance: Positive | None = Field(
+        None,
+        description="Distance [m] from the start centre of mass to the goal's left edge; the "
+        "goal keeps its width and the field is widened to hold it.",
+    )
+    trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME)] | None = Field(
+        None, description="Trial time [s] (default: the plan's size.trial_time)."
+    )
+    altitude: AltitudeTerm | None = Field(
+        None, description="The fitness term that replaces `altitude` (an alternative reading)."
+    )
+
+
+class Size(BaseModel):
+    """The run size of every cell (Table 3's by default)."""
+
+    model_config = _STRICT
+    generations: Annotated[int, Field(ge=1, le=MAX_GENERATIONS)] = 100
+    population: Annotated[int, Field(ge=2, le=MAX_POPULATION)] = 100
+    trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME)] = 100.0
+
+
+class Plan(BaseModel):
+    """A study plan: experiments × seeds × the readings of its axes, at one size and engine."""
+
+    model_config = _STRICT
+    name: Name
+    description: str = Field("", max_length=10_000)
+    engine: str = Field("reference", description="The engine every cell evolves on.")
+    experiments: Annotated[list[Literal[1, 2, 3, 4]], Field(min_length=1, max_length=4)]
+    seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
+    size: Size = Size()
+    axes: dict[Name, Annotated[dict[Name, Variant], Field(min_length=1)]] = Field(
+        default_factory=dict, description="Axis name -> variant name -> overrides."
+    )
+
+    @field_validator("engine")
+    @classmethod
+    def _engine(cls, name: str) -> str:
+        try:
+            return check_engine_name(name)
+        except SettingsError as e:
+            raise ValueError(str(e).removeprefix("engine: ")) from None
+
+    @field_validator("experiments")
+    @classmethod
+    def _distinct(cls, value: list[int]) -> list[int]:
+        if len(set(value)) < len(value):
+            raise ValueError("an experiment is named twice")
+        return value
+
+
+def plan_schema() -> dict[str, Any]:
+    """The JSON Schema of a plan (the TOML's tables as JSON objects)."""
+    return Plan.model_json_schema()
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One combination of variants: `variants` axis -> variant name, `robot` the base robot
+    with its overrides made, `altitude` the Altitude term's name, `trial_time` [s]."""
+
+    name: str
+    variants: dict[str, str]
+    robot: Morphology
+    altitude: str
+    trial_time: float
+
+    def cells(self, plan: Plan) -> list[Cell]:
+        """Its cells: every experiment × seed of the plan, experiments in order."""
+        size = RunSize(plan.size.generations, plan.size.population, self.trial_time)
+        return [
+            Cell(
+                self.robot,
+                self.name,
+                e,
+                seed,
+                plan.engine,
+                size,
+                self._fitness(e),
+                pinned=True,
+            )
+            for e in plan.experiments
+            for seed in range(plan.seeds)
+        ]
+
+    def _fitness(self, experiment: int) -> tuple[str, ...] | None:
+        terms = EXPERIMENTS[experiment].fitness
+        if self.altitude == "altitude" or "altitude" not in terms:
+            return None
+        return tuple(self.altitude if t == "altitude" else t for t in terms)
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """A validated plan file: its model, its path and its readings, in grid order."""
+
+    plan: Plan
+    path: Path
+    readings: list[Reading]
+
+    def jobs(self, out: Path) -> list[tuple[Cell, Path]]:
+        """(cell, run folder) of every cell of every reading."""
+        return [
+            (c, run_folder(Path(out) / r.name, c.engine, c.experiment, c.seed))
+            for r in self.readings
+            for c in r.cells(self.plan)
+        ]
+
+
+class PlanError(MorphoError, ValueError):
+    """A plan that cannot run: one line per problem, naming the file and the TOML path."""
+
+
+def load_plan(path: str | Path) -> StudyPlan:
+    """Read, validate and expand a plan file; PlanError (file: TOML path: problem) on any
+    problem, before anything runs."""
+    path = Path(path)
+    try:
+        raw = read_bytes(path)
+    except UnreadableFile as e:
+        raise PlanError(f"{path}: {e.reason}") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise PlanError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as e:
+        raise PlanError(f"{path}: invalid TOML: {e}") from None
+    try:
+        plan = Plan.model_validate(data)
+    except ValidationError as e:
+        raise PlanError("\n".join(_plan_lines(path, e))) from None
+    _check_size(path, plan)
+    _check_overlaps(path, plan)
+    return StudyPlan(plan, path, readings(plan, path))
+
+
+def _plan_lines(path: Path, error: ValidationError) -> list[str]:
+    lines = []
+    for e in error.errors(include_url=False):
+        where = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-"))
+        message = "unknown key" if e["type"] == "extra_forbidden" else e["msg"]
+        lines.append(f"{path}: {where or '(top level)'}: {message}")
+    return lines[:20]
+
+
+def _check_size(path: Path, plan: Plan) -> None:
+    """An impossible size: settings the GA refuses, a trial of too many steps."""
+    s = plan.size
+    try:
+        EvolutionSettings.of(
+            plan.experiments[0], generations=s.generations, population=s.population
+        )
+    except SettingsError as e:
+        raise PlanError(f"{path}: size: {e}") from None
+    times: dict[tuple[str, ...], float] = {("size", "trial_time"): s.trial_time}
+    for axis, variants in plan.axes.items():
+        for name, v in variants.items():
+            if v.trial_time is not None:
+                times["axes", axis, name, "trial_time"] = v.trial_time
+    for where, t in times.items():
+        try:
+            trial_steps(t, EvolutionSettings().trial.numerics.dt)
+        except SettingsError as e:
+            raise PlanError(f"{path}: {'.'.join(where)}: {e}") from None
+
+
+def _check_overlaps(path: Path, plan: Plan) -> None:
+    """Two axes overriding the same field: the second one is named."""
+    owner: dict[str, str] = {}
+    for axis, variants in plan.axes.items():
+        fields = {f for v in variants.values() for f in v.model_fields_set}
+        for f in sorted(fields):
+            if f in owner:
+                raise PlanError(
+                    f"{path}: axes.{axis}: overrides {f}, which axis {owner[f]} already does"
+                )
+            owner[f] = axis
+
+
+def readings(plan: Plan, path: Path) -> list[Reading]:
+    """Every combination of one variant per axis, in the axes' order (the last one fastest);
+    each robot built and validated (PlanError naming the variants that made it invalid)."""
+    axes = list(plan.axes.items())
+    out = []
+    base_cache: dict[str, Morphology] = {}
+    for combination in itertools.product(*(list(v.items()) for _, v in axes)):
+        variants = {axis: name for (axis, _), (name, _) in zip(axes, combination, strict=True)}
+        where = ", ".join(f"axes.{a}.{n}" for a, n in variants.items()) or "(no axes)"
+        merged: dict[str, Any] = {}
+        for _, v in combination:
+            merged.update({f: getattr(v, f) for f in v.model_fields_set})
+        robot_name = merged.pop("robot", None) or "quadruped"
+        if robot_name not in base_cache:
+            axis = next((a for a, n in variants.items() if plan.axes[a][n].robot), None)
+            at = f"axes.{axis}.{variants[axis]}.robot" if axis else "(default robot)"
+            base_cache[robot_name] = _base_robot(path, robot_name, at)
+        altitude = merged.pop("altitude", None) or "altitude"
+        trial_time = merged.pop("trial_time", None) or plan.size.trial_time
+        try:
+            robot = vary(base_cache[robot_name], **merged)
+        except MorphoError as e:
+            first = str(e).splitlines()[0]
+            raise PlanError(f"{path}: {where}: makes an invalid robot: {first}") from None
+        name = ".".join(variants.values()) or plan.name
+        out.append(Reading(name, variants, robot, altitude, trial_time))
+    return out
+
+
+def _base_robot(plan_path: Path, name: str, where: str) -> Morphology:
+    """A bundled robot by name, or a morphology file relative to the plan's folder."""
+    try:
+        if "/" in name or name.endswith(".json"):
+            return load_morphology(plan_path.parent / name)
+        return bundled.load(name)
+    except MorphoError as e:
+        first = str(e).splitlines()[0]
+        raise PlanError(f"{plan_path}: {where}: {first}") from None
+
+
+def vary(
+    robot: Morphology,
+    positions_scale: float | None = None,
+    drag: float | None = None,
+    friction: float | None = None,
+    goal_distance: float | None = None,
+) -> Morphology:
+    """`robot` with the overrides made (docs/study/README.md, "Variants"); MorphologyError if
+    that makes an invalid robot."""
+    data = robot.model_dump()
+    env = data["environment"]
+    if positions_scale is not None:
+        y_low = min(m["position"][1] for m in data["masses"])
+        for m in data["masses"]:
+            x, y = m["position"]
+            m["position"] = [x * positions_scale, y_low + (y - y_low) * positions_scale]
+    if drag is not None:
+        env["drag"] = drag
+    if friction is not None:
+        env["floor"]["friction"] = friction
+    if goal_distance is not None:
+        weights = np.array([m["mass"] for m in data["masses"]])
+        xs = np.array([m["position"][0] for m in data["masses"]])
+        start_x = float(weights @ xs / weights.sum())
+        shift = start_x + goal_distance - env["goal"]["x_min"]
+        env["goal"]["x_min"] += shift
+        env["goal"]["x_max"] += shift
+        env["field"]["x_max"] = max(env["field"]["x_max"], env["goal"]["x_max"])
+    return parse_morphology(json.dumps(data), f"{robot.name} (varied)")
+
+
+def study(
+    sp: StudyPlan,
+    out: Path,
+    parallel_runs: int = 1,
+    scheduler: str | None = None,
+    on_done: OnRunDone | None = None,
+    run: bool = True,
+) -> Path:
+    """Run every cell of the plan not yet finished in `out` (`parallel_runs` at once, or one
+    after another evaluating on the Dask `scheduler`), then write OUT/report.md from every
+    finished run (`write_report`); with `run` False, only the report. Return its path."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = sp.jobs(out)
+    if scheduler:
+        jobs = [(replace(c, scheduler=scheduler), f) for c, f in jobs]  # not in the key
+    check_folders(jobs)
+    atomic_write(out / "study.json", json.dumps({"morpho": "study", "plan": sp.plan.name}) + "\n")
+    if run:
+        run_cells(jobs, 1 if scheduler else parallel_runs, on_done)
+    return write_report(sp, out)
+
+
+# The report -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _ReadingRuns:
+    reading: Reading
+    done: int
+    total: int
+    stats: Statistics | None
+
+
+def _reading_runs(sp: StudyPlan, out: Path) -> list[_ReadingRuns]:
+    """Every reading with its finished runs (read from the cache, keys checked)."""
+    found = []
+    for r in sp.readings:
+        runs: dict[int, list[dict]] = {}
+        cells = r.cells(sp.plan)
+        for c in cells:
+            held = read_result(run_folder(out / r.name, c.engine, c.experiment, c.seed))
+            if held is not None and held[0] == c.key():
+                runs.setdefault(c.experiment, []).append(held[1])
+        done = sum(map(len, runs.values()))
+        stats = statistics({sp.plan.engine: runs}) if runs else None
+        found.append(_ReadingRuns(r, done, len(cells), stats))
+    return found
+
+
+def _claims(rr: _ReadingRuns, plan: Plan) -> list[tuple[str, str]]:
+    """(claim, verdict text) for the paper's four claims on one reading."""
+    engine = plan.engine
+    stats = rr.stats
+    judged = {} if stats is None else {c: v[engine] for c, v in stats.claims.items()}
+    out = []
+    for claim, needs in (
+        ("exp. 2 ends above exp. 1", (1, 2)),
+        ("exp. 3 final average", (3,)),
+        ("exp. 4 final average", (4,)),
+    ):
+        if claim in judged:
+            v = judged[claim]
+            out.append((f"{claim} ({v.paper})", f"{v.morpho}: {v.judged()}"))
+        elif not set(needs) <= set(plan.experiments):
+            out.append(
+                (claim, "not judged: the plan has no experiment " + " or ".join(map(str, needs)))
+            )
+        else:
+            out.append((claim, "not run yet"))
+    if stats is None:
+        out.append(("typical behaviours jump, crawl, walk, run", "not run yet"))
+        return out
+    parts = []
+    for e in stats.experiments:
+        label, _, _ = stats.typical[engine, e]
+        paper = PAPER[e]["behaviour"]
+        share = _top_share(stats.runs[engine][e], paper)
+        word = "holds" if label == paper else "does not"
+        parts.append(f"exp. {e}: {label} ({word}; {paper} is {share:.0%} of the top quarter)")
+    out.append(("typical behaviours jump, crawl, walk, run", "; ".join(parts)))
+    return out
+
+
+def _top_share(runs: list[dict], label: str) -> float:
+    """The share of `label` among the top quarter (by fitness) of the pooled populations."""
+    pool = sorted(
+        ((f, c) for r in runs for f, c in zip(r["fitness"], r["classes"], strict=True)),
+        key=lambda p: -p[0],
+    )
+    top = pool[: max(1, len(pool) // 4)]
+    return sum(c == label for _, c in top) / len(top)
+
+
+def _robustness(stats: Statistics, engine: str, e: int) -> str:
+    row = stats.champions[engine, e]
+    spread = row["result_spread"]
+    chaotic = f"{row['results_chaotic']} of {len(row['result_fitness'])} chaotic"
+    if not spread:
+        return f"{mean_sd(row['result_fitness'])}; spread not measured; {chaotic}"
+    return (
+        f"{mean_sd(row['result_fitness'])}; spread {np.mean(spread):.3f} mean, "
+        f"{np.max(spread):.3f} max; {chaotic}"
+    )
+
+
+def _reading_section(rr: _ReadingRuns, sp: StudyPlan, out: Path) -> list[str]:
+    r, plan, engine = rr.reading, sp.plan, sp.plan.engine
+    variants = ", ".join(f"{a} = {n}" for a, n in r.variants.items())
+    lines = [
+        f"## {r.name}",
+        "",
+        f"Variants: {variants or 'none'}. Altitude term: `{r.altitude}`; "
+        f"trial time {r.trial_time:g} s. Runs finished: {rr.done} of {rr.total}.",
+        "",
+    ]
+    if rr.stats is None:
+        return [*lines, "**Not run yet.**", ""]
+    stats = rr.stats
+    warning = size_warning(
+        RunSize(plan.size.generations, plan.size.population, r.trial_time),
+        min(len(v) for v in stats.runs[engine].values()),
+    )
+    if warning:
+        lines += [warning, ""]
+    lines += ["| claim | judged |", "|---|---|"]
+    lines += [f"| {c} | {v} |" for c, v in _claims(rr, plan)]
+    lines += [
+        "",
+        "| exp | runs | final average ± sd | classes (share of final individuals) | typical "
+        "| champions: result ± sd; perturbation spread; chaotic |",
+        "|---|---|---|---|---|---|",
+    ]
+    pictures = []
+    cells = {c.experiment: c for c in r.cells(plan)}
+    for e in stats.experiments:
+        runs = stats.runs[engine][e]
+        counts = stats.classes[engine, e]
+        total = sum(counts.values())
+        shares = ", ".join(f"{c} {n / total:.0%}" for c, n in counts.most_common())
+        label, i, j = stats.typical[engine, e]
+        lines.append(
+            f"| {e} | {len(runs)} | {mean_sd(stats.final[engine][e])} | {shares} | {label} | "
+            f"{_robustness(stats, engine, e)} |"
+        )
+        save_figure(
+            fitness_figure(e, {engine: runs}, f"{r.name}, experiment {e}"),
+            out / f"fitness_{r.name}_exp{e}.png",
+        )
+        strip = f"typical_{r.name}_exp{e}.png"
+        cell = cells[e]
+        title = (
+            f"{r.name}, exp. {e}, seed {runs[i]['seed']}: {label}, "
+            f"fitness {runs[i]['fitness'][j]:.3f}"
+        )
+        typical_strip(cell.prepared(), runs[i], j, cell.trial(), out / strip, title)
+        pictures += [
+            f"![{r.name} experiment {e}](fitness_{r.name}_exp{e}.png)",
+            f"![typical]({strip})",
+        ]
+    dist = {(r.name, e): stats.classes[engine, e] for e in stats.experiments}
+    behaviour_figure(dist, out / f"behaviours_{r.name}.png")
+    return [*lines, "", *pictures, f"![behaviour classes](behaviours_{r.name}.png)", ""]
+
+
+def write_report(sp: StudyPlan, out: Path) -> Path:
+    """OUT/report.md and OUT/summary.json: every reading of the plan, finished or not."""
+    out = Path(out)
+    plan = sp.plan
+    found = _reading_runs(sp, out)
+    lines = [
+        f"# Study `{plan.name}`",
+        "",
+        plan.description.strip(),
+        "",
+        f"Plan: `{sp.path.name}`. Engine {plan.engine}; experiments "
+        f"{', '.join(map(str, plan.experiments))}; {plan.seeds} seeds; "
+        f"{RunSize(plan.size.generations, plan.size.population, plan.size.trial_time).describe()}. "
+        f"{len(found)} readings, {sum(f.total for f in found)} runs, "
+        f"{sum(f.done for f in found)} finished. Run folders: `READING/ENGINE/expN/seedS/`.",
+        "",
+        "| reading | runs finished | "
+        + " | ".join(f"exp. {e} final average" for e in plan.experiments)
+        + " | claims holding |",
+        "|---|---|" + "---|" * len(plan.experiments) + "---|",
+    ]
+    summary = []
+    for rr in found:
+        finals = []
+        for e in plan.experiments:
+            s = rr.stats
+            has = s is not None and e in s.final[plan.engine]
+            finals.append(mean_sd(s.final[plan.engine][e]) if has and s else "not run yet")
+        claims = _claims(rr, plan)
+        holding = sum(" holds" in v or v.startswith("holds") for _, v in claims)
+        judged = sum(("holds" in v or "does not" in v) for _, v in claims)
+        lines.append(
+            f"| [{rr.reading.name}](#{rr.reading.name.replace('.', '')}) | "
+            f"{rr.done} of {rr.total} | "
+            + " | ".join(finals)
+            + f" | {holding} of {judged} judged |"
+        )
+        summary.append(
+            {
+                "reading": rr.reading.name,
+                "variants": rr.reading.variants,
+                "runs": rr.done,
+                "of": rr.total,
+                "claims": dict(claims),
+                "final_mean": {}
+                if rr.stats is None
+                else {e: v.tolist() for e, v in rr.stats.final[plan.engine].items()},
+            }
+        )
+    lines.append("")
+    for rr in found:
+        lines += _reading_section(rr, sp, out)
+    atomic_write(
+        out / "summary.json", json.dumps({"plan": plan.name, "readings": summary}, indent=2) + "\n"
+    )
+    atomic_write(out / "report.md", "\n".join(lines))
+    return out / "report.md"
+
+
+def holds_a_study(out: Path) -> bool:
+    """A folder written by `morpho study` (its study.json)."""
+    return (Path(out) / "study.json").is_file()
+
+
+def total_runs(sp: StudyPlan) -> int:
+    return len(sp.readings) * len(sp.plan.experiments) * sp.plan.seeds
+
+
+def finished_runs(sp: StudyPlan, out: Path) -> int:
+    """How many of the plan's runs `out` holds finished."""
+    return sum(
+        1 for c, f in sp.jobs(out) if (held := read_result(f)) is not None and held[0] == c.key()
+    )
