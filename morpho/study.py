@@ -398,38 +398,51 @@ def _reading_runs(sp: StudyPlan, out: Path) -> list[_ReadingRuns]:
     return found
 
 
-def _claims(rr: _ReadingRuns, plan: Plan) -> list[tuple[str, str]]:
-    """(claim, verdict text) for the paper's four claims on one reading."""
+#: The paper's four claims (section 3.4): name, the `reproduce.verdicts` claim it is (None:
+#: the typical behaviours), the experiments it needs.
+CLAIMS = (
+    ("exp. 2 ends above exp. 1", "exp. 2 ends above exp. 1", (1, 2)),
+    ("exp. 3 final average about 0.97", "exp. 3 final average", (3,)),
+    ("exp. 4 final average near 0.6", "exp. 4 final average", (4,)),
+    ("typical behaviours jump, crawl, walk, run", None, (1, 2, 3, 4)),
+)
+
+
+def _claims(rr: _ReadingRuns, plan: Plan) -> list[tuple[str, str, bool | None]]:
+    """(claim, verdict text, holds; None where not judged) of the paper's four claims on one
+    reading. The typical behaviours are judged on the experiments the plan has."""
     engine = plan.engine
     stats = rr.stats
     judged = {} if stats is None else {c: v[engine] for c, v in stats.claims.items()}
-    out = []
-    for claim, needs in (
-        ("exp. 2 ends above exp. 1", (1, 2)),
-        ("exp. 3 final average", (3,)),
-        ("exp. 4 final average", (4,)),
-    ):
-        if claim in judged:
-            v = judged[claim]
-            out.append((f"{claim} ({v.paper})", f"{v.morpho}: {v.judged()}"))
-        elif not set(needs) <= set(plan.experiments):
-            out.append(
-                (claim, "not judged: the plan has no experiment " + " or ".join(map(str, needs)))
-            )
+    out: list[tuple[str, str, bool | None]] = []
+    for name, verdict, needs in CLAIMS:
+        if verdict in judged:
+            v = judged[verdict]
+            out.append((name, f"{v.morpho}: {v.judged()}", v.holds))
+        elif not set(needs) & set(plan.experiments) or (
+            verdict and not set(needs) <= set(plan.experiments)
+        ):
+            missing = " or ".join(str(e) for e in needs if e not in plan.experiments)
+            out.append((name, f"not judged: the plan has no experiment {missing}", None))
+        elif stats is None or verdict is not None:
+            out.append((name, "not run yet", None))
         else:
-            out.append((claim, "not run yet"))
-    if stats is None:
-        out.append(("typical behaviours jump, crawl, walk, run", "not run yet"))
-        return out
-    parts = []
+            out.append((name, *_typical_claim(stats, engine)))
+    return out
+
+
+def _typical_claim(stats: Statistics, engine: str) -> tuple[str, bool]:
+    """The typical behaviours of the experiments run against the paper's, with the share of
+    the paper's class among the top quarter; holds if every one is the paper's."""
+    parts, holds = [], True
     for e in stats.experiments:
         label, _, _ = stats.typical[engine, e]
         paper = PAPER[e]["behaviour"]
         share = _top_share(stats.runs[engine][e], paper)
-        word = "holds" if label == paper else "does not"
-        parts.append(f"exp. {e}: {label} ({word}; {paper} is {share:.0%} of the top quarter)")
-    out.append(("typical behaviours jump, crawl, walk, run", "; ".join(parts)))
-    return out
+        holds &= label == paper
+        word = "as the paper's" if label == paper else f"not the paper's {paper}"
+        parts.append(f"exp. {e}: {label}, {word} ({paper} {share:.0%} of the top quarter)")
+    return ("holds: " if holds else "does not: ") + "; ".join(parts), holds
 
 
 def _top_share(runs: list[dict], label: str) -> float:
@@ -474,7 +487,7 @@ def _reading_section(rr: _ReadingRuns, sp: StudyPlan, out: Path) -> list[str]:
     if warning:
         lines += [warning, ""]
     lines += ["| claim | judged |", "|---|---|"]
-    lines += [f"| {c} | {v} |" for c, v in _claims(rr, plan)]
+    lines += [f"| {c} | {v} |" for c, v, _ in _claims(rr, plan)]
     lines += [
         "",
         "| exp | runs | final average ± sd | classes (share of final individuals) | typical "
@@ -506,7 +519,7 @@ def _reading_section(rr: _ReadingRuns, sp: StudyPlan, out: Path) -> list[str]:
         typical_strip(cell.prepared(), runs[i], j, cell.trial(), out / strip, title)
         pictures += [
             f"![{r.name} experiment {e}](fitness_{r.name}_exp{e}.png)",
-            f"![typical]({strip})",
+            f"![typical individual, {r.name}, experiment {e}]({strip})",
         ]
     dist = {(r.name, e): stats.classes[engine, e] for e in stats.experiments}
     behaviour_figure(dist, out / f"behaviours_{r.name}.png")
@@ -524,7 +537,7 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
         plan.description.strip(),
         "",
         f"Plan: `{sp.path.name}`. Engine {plan.engine}; experiments "
-        f"{', '.join(map(str, plan.experiments))}; {plan.seeds} seeds; "
+        f"{', '.join(map(str, plan.experiments))}; {plan.seeds} seed(s) each; "
         f"{RunSize(plan.size.generations, plan.size.population, plan.size.trial_time).describe()}. "
         f"{len(found)} readings, {sum(f.total for f in found)} runs, "
         f"{sum(f.done for f in found)} finished. Run folders: `READING/ENGINE/expN/seedS/`.",
@@ -542,8 +555,8 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
             has = s is not None and e in s.final[plan.engine]
             finals.append(mean_sd(s.final[plan.engine][e]) if has and s else "not run yet")
         claims = _claims(rr, plan)
-        holding = sum(" holds" in v or v.startswith("holds") for _, v in claims)
-        judged = sum(("holds" in v or "does not" in v) for _, v in claims)
+        holding = sum(h is True for _, _, h in claims)
+        judged = sum(h is not None for _, _, h in claims)
         lines.append(
             f"| [{rr.reading.name}](#{rr.reading.name.replace('.', '')}) | "
             f"{rr.done} of {rr.total} | "
@@ -556,7 +569,7 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
                 "variants": rr.reading.variants,
                 "runs": rr.done,
                 "of": rr.total,
-                "claims": dict(claims),
+                "claims": {c: {"verdict": v, "holds": h} for c, v, h in claims},
                 "final_mean": {}
                 if rr.stats is None
                 else {e: v.tolist() for e, v in rr.stats.final[plan.engine].items()},

@@ -176,7 +176,7 @@ def test_a_run_of_another_size_is_refused_and_kept(tmp_path):
     first = _tiny(out)
     assert first.exit_code == 0, first.output
     lines = first.output.splitlines()
-    assert lines[0].startswith("reproducing experiments 3 × 1 seeds of quadruped on reference")
+    assert lines[0].startswith("reproducing experiments 3 × 1 seed(s) of quadruped on reference")
     assert lines[1].startswith("run 1/1: quadruped exp 3 seed 0 on reference: final average ")
     result = out / "reference" / "exp3" / "seed0" / "result.json"
     kept = result.read_bytes()

@@ -88,11 +88,20 @@ def test_the_report_has_every_reading_and_judges_the_claims(tiny):
     for r in summary["readings"]:
         assert r["runs"] == r["of"] == 2
         claims = r["claims"]
-        assert claims["exp. 2 ends above exp. 1"].startswith("not judged")
-        verdict = claims["exp. 3 final average (about 0.97)"]
-        assert ("holds (margin" in verdict or "does not (margin" in verdict) and "sd" in verdict
-        assert claims["exp. 4 final average"].startswith("not judged")
-        assert "exp. 3: " in claims["typical behaviours jump, crawl, walk, run"]
+        assert claims["exp. 2 ends above exp. 1"] == {
+            "verdict": "not judged: the plan has no experiment 1 or 2",
+            "holds": None,
+        }
+        exp3 = claims["exp. 3 final average about 0.97"]
+        word = "holds" if exp3["holds"] else "does not"
+        assert f": {word} (margin " in exp3["verdict"] and "seeds' sd" in exp3["verdict"]
+        assert claims["exp. 4 final average near 0.6"]["verdict"].startswith("not judged")
+        typical = claims["typical behaviours jump, crawl, walk, run"]
+        assert typical["holds"] is not None and "exp. 3: " in typical["verdict"]
+        judged = sum(c["holds"] is not None for c in claims.values())
+        holding = sum(c["holds"] is True for c in claims.values())
+        assert f"| {r['runs']} of {r['of']} | " in text
+        assert f" | {holding} of {judged} judged |" in text
     for reading in ("none", "soda"):
         assert f"## {reading}" in text
         assert (out / f"typical_{reading}_exp3.png").stat().st_size > 1000

@@ -153,7 +153,7 @@ def reproduce(
     if not quiet:
         typer.echo(
             f"reproducing experiments {', '.join(map(str, settings.experiments))} × "
-            f"{settings.seeds} seeds of {settings.morphology} on {settings.engine} "
+            f"{settings.seeds} seed(s) of {settings.morphology} on {settings.engine} "
             f"({settings.run_size.describe()}): {total} runs, "
             + (
                 f"evaluated on {settings.scheduler}"

@@ -73,7 +73,7 @@ def study(
         )
         typer.echo(
             f"study {sp.plan.name} ({plan}): {len(sp.readings)} readings × experiments "
-            f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seeds = {total} runs "
+            f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seed(s) = {total} runs "
             f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
         )
     with report_runs(total, quiet or report_only) as on_done:
