@@ -235,6 +235,8 @@ def test_a_bad_plan_is_one_line_before_any_run(case, tmp_path):
 def test_a_missing_plan_file_is_one_line(tmp_path):
     result = _invoke(tmp_path / "nope.toml")
     assert result.exit_code == 2 and "nope.toml: " in result.output
+    result = _invoke()
+    assert result.exit_code == 2 and "error: Missing argument 'PLAN'" in result.output
 
 
 def test_the_first_plan_is_valid_and_full_size():

@@ -12,7 +12,7 @@ from ..evaluate import default_workers
 from ..study import finished_runs as count_finished
 from ..study import holds_a_study, load_plan, plan_schema, total_runs
 from ..study import study as run_study
-from ._common import QuietOpt, SchedulerOpt, guard, prepare_out_folder
+from ._common import QuietOpt, SchedulerOpt, UserError, guard, prepare_out_folder
 from .reproduce import report_runs
 
 __all__ = ["register"]
@@ -52,7 +52,7 @@ def study(
         typer.echo(json.dumps(plan_schema(), indent=2))
         return
     if plan is None:
-        raise typer.BadParameter("Missing argument 'PLAN'.", param_hint="PLAN")
+        raise UserError("Missing argument 'PLAN' (a plan file; --schema for its format).")
     sp = load_plan(plan)
     out = out or Path("runs") / f"study-{sp.plan.name}"
     prepare_out_folder(out, "study", holds_a_study)
