@@ -60,12 +60,19 @@ __all__ = [
     "PAPER",
     "PAPER_SIZE",
     "Cell",
+    "OnRunDone",
     "ReproduceSettings",
     "RunSize",
     "Statistics",
+    "Verdict",
+    "behaviour_figure",
     "check_folders",
+    "finished_runs",
     "fitness_figure",
     "markdown",
+    "mean_sd",
+    "other_sizes",
+    "read_result",
     "reproduce",
     "run_cell",
     "run_cells",
@@ -73,6 +80,8 @@ __all__ = [
     "size_warning",
     "statistics",
     "summary",
+    "typical_strip",
+    "verdicts",
     "write_report",
 ]
 
@@ -407,11 +416,16 @@ def reproduce(settings: ReproduceSettings, out: Path, on_done: OnRunDone | None 
 # Statistics: the numbers of a report, from the runs' result summaries ----------------------
 
 
-def size_warning(settings: ReproduceSettings | RunSize, seeds: int) -> str | None:
+def size_warning(settings: ReproduceSettings | RunSize, seeds: int | None = None) -> str | None:
     """A warning when the runs are smaller than the paper's (Table 3) or there is one seed
-    (`seeds`: the fewest of any experiment), naming what is smaller; None at the paper's size
-    with several seeds."""
-    size = settings.run_size if isinstance(settings, ReproduceSettings) else settings
+    (`seeds`: the fewest of any experiment; default: the ReproduceSettings' seeds), naming what
+    is smaller; None at the paper's size with several seeds."""
+    if isinstance(settings, ReproduceSettings):
+        size, seeds = settings.run_size, settings.seeds if seeds is None else seeds
+    elif seeds is None:
+        raise SettingsError("size_warning: the number of seeds is needed with a RunSize")
+    else:
+        size = settings
     small = [
         f"{name.replace('_', ' ')} {value:g} (paper {PAPER_SIZE[name]:g})"
         for name in PAPER_SIZE

@@ -58,13 +58,21 @@ from .reproduce import (
 from .trial import trial_steps
 
 __all__ = [
+    "CLAIMS",
     "Plan",
+    "PlanError",
     "Reading",
+    "Size",
     "StudyPlan",
     "Variant",
+    "finished_runs",
+    "holds_a_study",
     "load_plan",
     "plan_schema",
+    "readings",
     "study",
+    "total_runs",
+    "vary",
     "write_report",
 ]
 
