@@ -332,7 +332,7 @@ def vary(
     friction: float | None = None,
     goal_distance: float | None = None,
 ) -> Morphology:
-    """`robot` with the overrides made (docs/study/README.md, "Variants"); MorphologyError if
+    """`robot` with the overrides made (docs/study/README.md, "Plan format"); MorphologyError if
     that makes an invalid robot."""
     data = robot.model_dump()
     env = data["environment"]
