@@ -263,3 +263,31 @@ def test_the_schema_is_derived_and_the_help_has_an_example():
     assert schema["additionalProperties"] is False and "axes" in schema["properties"]
     assert json.loads(_invoke("--schema").output)["title"] == "Plan"
     assert "Example: morpho study docs/study/plan.toml" in _invoke("--help").output
+
+
+def _results(out: Path) -> dict[str, dict]:
+    """Every run's result summary in `out` but its wall time, by run folder."""
+    found = {}
+    for path in sorted(out.glob("*/reference/exp3/seed*/result.json")):
+        saved = json.loads(path.read_text())
+        saved["result"].pop("wall_time_s")
+        found[str(path.relative_to(out))] = saved
+    return found
+
+
+@pytest.mark.slow
+def test_the_same_plan_gives_the_same_runs_on_a_pool_and_on_dask(tiny, tmp_path):
+    """Reproducible: the tiny plan's runs, made one after another (the fixture), two at once
+    in worker processes, and on a Dask cluster, are the same to the bit."""
+    distributed = pytest.importorskip("distributed")
+    plan, out, _ = tiny
+    sp = load_plan(plan)
+    serial = _results(out)
+    assert len(serial) == 4
+    study(sp, tmp_path / "pool", 2)
+    assert _results(tmp_path / "pool") == serial
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        study(sp, tmp_path / "dask", 1, scheduler=cluster.scheduler_address)
+    assert _results(tmp_path / "dask") == serial
