@@ -1,6 +1,6 @@
-"""Reading and writing files: the input boundary (`read_bytes`, `read_json`, `model_lines`),
-atomic writes, folder locks, and matplotlib figures as PNG. A leaf: it imports only
-`morpho.errors`.
+"""Reading and writing files: the input boundary (`read_bytes`, `read_text`, `read_json`,
+`model_lines`), atomic writes, folder locks, and matplotlib figures as PNG. A leaf: it imports
+only `morpho.errors`.
 
 Every file morpho reads goes through `read_bytes`: only a regular file is read (a FIFO or a
 device is refused without blocking: opened non-blocking, checked with fstat before any read),
@@ -46,6 +46,7 @@ __all__ = [
     "pyplot",
     "read_bytes",
     "read_json",
+    "read_text",
     "refuse_constant",
     "remove_stale_temps",
     "save_figure",
@@ -86,6 +87,16 @@ def read_bytes(path: str | Path, limit: int = MAX_FILE_BYTES) -> bytes:
     if len(raw) > limit:  # grew while being read
         raise UnreadableFile(source, f"file is larger than {_size(limit)}")
     return raw
+
+
+def read_text(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text (a byte-order mark tolerated) of the regular file `path`, read with
+    `read_bytes`; `UnreadableFile` naming the file if it is not UTF-8."""
+    raw = read_bytes(path, limit)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise UnreadableFile(str(path), f"not UTF-8 text ({e.reason} at byte {e.start})") from None
 
 
 def _os_reason(e: OSError) -> str:

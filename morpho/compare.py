@@ -3,14 +3,16 @@ of each run's champion per generation, and the final figures side by side.
 
 Reads only the run folders' files: history.csv (per generation: best, mean, best_class),
 best.json (the champion: generation, class, goal time) and run.json (settings, wall time), so
-an unfinished run compares as far as it got (its history.csv is the last one written). Writes
+an unfinished run compares as far as it got (its history.csv is the last one written). Each is
+read through the bounded reader (`_files.read_text` / `read_json`: a regular file of at most
+16 MiB, JSON at most 64 levels deep; a FIFO or a device is refused without blocking). Writes
 OUT/compare_fitness.png, OUT/compare_classes.png and OUT/compare.md.
 """
 
 from __future__ import annotations
 
 import csv
-import json
+import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ._files import atomic_write, pyplot, save_figure
+from ._files import atomic_write, pyplot, read_json, read_text, save_figure
 from .behaviour import CLASSES
 from .errors import InputError
 
@@ -52,30 +54,32 @@ class RunSummary:
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file (not a finished morpho run folder)") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{path}: cannot read it ({e})") from None
+    if not path.exists() and not path.is_symlink():
+        raise InputError(f"{path}: no such file (not a finished morpho run folder)")
+    data = read_json(path)
     if not isinstance(data, dict):
         raise InputError(f"{path}: $: expected an object")
     return data
+
+
+def _read_history(path: Path) -> list[dict[str, str]]:
+    """The rows of a history.csv, read through the bounded reader."""
+    if not path.exists() and not path.is_symlink():
+        raise InputError(f"{path}: no such file (not a morpho run folder)")
+    try:
+        return list(csv.DictReader(io.StringIO(read_text(path), newline="")))
+    except csv.Error as e:
+        raise InputError(f"{path}: not a morpho history ({e})") from None
 
 
 def read_run(run_dir: Path) -> RunSummary:
     """A run folder's history, champion and settings; InputError naming the file otherwise."""
     run_dir = Path(run_dir)
     path = run_dir / "history.csv"
+    rows = _read_history(path)
     try:
-        with path.open(newline="") as f:
-            rows = list(csv.DictReader(f))
         columns = {k: np.array([float(r[k]) for r in rows]) for k in ("generation", "best", "mean")}
         classes = tuple(r.get("best_class") or "" for r in rows)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file (not a morpho run folder)") from None
-    except (OSError, UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{path}: cannot read it ({e})") from None
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{path}: not a morpho history ({type(e).__name__}: {e})") from None
     if not rows:

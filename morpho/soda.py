@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import io
 import math
-import os
 import re
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -29,10 +27,12 @@ from defusedxml import DefusedXmlException, DTDForbidden
 from defusedxml.ElementTree import DefusedXMLParser, iterparse
 
 from . import morphology as morph
+from .errors import SettingsError
 from .morphology import (
     MAX_CONNECTIONS,
     MAX_FILE_BYTES,
     MAX_MASSES,
+    MAX_NAME_LENGTH,
     Morphology,
     MorphologyError,
     Problem,
@@ -46,7 +46,7 @@ __all__ = [
     "Units",
     "export_warnings",
     "parse_xml",
-    "read_bounded",
+    "robot_name",
     "to_xml",
 ]
 
@@ -79,8 +79,27 @@ FIELD_MARGIN = 1.0
 FIELD_HEIGHT = 2.0
 RELAX_TOLERANCE = 1e-9
 
-_NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?")
-_INT_ID = re.compile(r"m?(\d{1,9})")
+#: Units' bounds (inclusive): 1 px per km to 1 px per micrometre, one frame per 1000 s to a
+#: MHz, 1 mg to 1000 t, 1 micrometre to 1 km. Within them every product the mapping forms
+#: (k m / h^2, g s / h^2, ...) is a finite float; what is still out of a morphology's range is
+#: refused by its validation, at the element it came from.
+UNIT_RANGES = {
+    "scale": (1e-3, 1e6, "px/m"),
+    "frame_rate": (1e-3, 1e6, "frames/s"),
+    "mass": (1e-6, 1e6, "kg"),
+    "radius": (1e-6, 1e3, "m"),
+}
+#: Significant digits of the numbers `to_xml` writes: every float32 (sodaconstructor's Java
+#: floats) round-trips at 9, and import's relaxation is exact only to 1e-9 (RELAX_TOLERANCE),
+#: so further digits are noise. Relative error at most 5e-9.
+EXPORT_DIGITS = 9
+
+# ASCII digits only: `\d` and float() also take fullwidth and other Unicode digits.
+_NUMBER = re.compile(r"[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?")
+_INT_ID = re.compile(r"m?([0-9]{1,9})")
+#: Element names of other spring-mass XML dialects (refused with a hint, not one missing
+#: element at a time).
+_OTHER_DIALECT = ("node", "link")
 GRAVITY_DIRECTIONS = ("down", "up", "off")
 WAVE_DIRECTIONS = {"forward": 1, "backward": -1, "reverse": -1}
 SWITCH = ("on", "off")
@@ -101,10 +120,13 @@ class Units:
     radius: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ("scale", "frame_rate", "mass", "radius"):
+        for name, (low, high, unit) in UNIT_RANGES.items():
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"--{name.replace('_', '-')}: must be a positive number")
+            if not (isinstance(value, int | float) and low <= value <= high):  # NaN fails too
+                raise SettingsError(
+                    f"--{name.replace('_', '-')}: must be a number from {low:g} to {high:g} "
+                    f"{unit} (got {value!r})"
+                )
 
     @property
     def metre(self) -> float:
@@ -137,39 +159,11 @@ def _fail(source: str, location: str, message: str) -> SodaError:
     return SodaError(source, [Problem(path=location, message=message)])
 
 
-# --------------------------------------------------------------------------------------------
-def read_bounded(path: str | Path, limit: int = MAX_FILE_BYTES) -> bytes:
-    """The bytes of a regular file of at most `limit` bytes; `SodaError` otherwise.
-
-    A FIFO, device or socket is refused without blocking (opened non-blocking, checked with
-    fstat before any read).
-    """
-    source = str(path)
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except FileNotFoundError:
-        raise _fail(source, "", "no such file") from None
-    except IsADirectoryError:
-        raise _fail(source, "", "is a directory") from None
-    except OSError as e:
-        raise _fail(source, "", f"cannot read: {e.strerror}") from None
-    try:
-        info = os.fstat(fd)
-        if stat.S_ISDIR(info.st_mode):
-            raise _fail(source, "", "is a directory")
-        if not stat.S_ISREG(info.st_mode):
-            raise _fail(source, "", "not a regular file (a FIFO, device or socket)")
-        if info.st_size > limit:
-            raise _fail(source, "", f"file is larger than {limit // 2**20} MiB")
-        with os.fdopen(fd, "rb", closefd=False) as f:
-            raw = f.read(limit + 1)
-    except OSError as e:
-        raise _fail(source, "", f"cannot read: {e.strerror}") from None
-    finally:
-        os.close(fd)
-    if len(raw) > limit:
-        raise _fail(source, "", f"file is larger than {limit // 2**20} MiB")
-    return raw
+def robot_name(stem: str) -> str:
+    """The robot name derived from a file's stem: unprintable characters replaced by "_",
+    cut to `MAX_NAME_LENGTH` characters ("robot" if nothing is left)."""
+    name = "".join(c if c.isprintable() else "_" for c in stem).strip()
+    return name[:MAX_NAME_LENGTH].strip() or "robot"
 
 
 class _Parser(DefusedXMLParser):
@@ -190,7 +184,9 @@ class _Parser(DefusedXMLParser):
 # --------------------------------------------------------------------------------------------
 def _parse_tree(data: bytes | str, source: str) -> tuple[Element, dict[int, str]]:
     """The root element and the XPath-like location of every element (by id()), parsed with
-    defusedxml under depth and element-count bounds."""
+    defusedxml under depth and element-count bounds: more masses or links than a morphology
+    may have are refused as soon as they are counted, before anything is built from them; a
+    file of another dialect (`<node>`/`<link>`) is refused with a hint."""
     if isinstance(data, str):
         data = data.encode("utf-8")
         # a str was already decoded: drop a declared encoding so the bytes are read as UTF-8
@@ -200,6 +196,7 @@ def _parse_tree(data: bytes | str, source: str) -> tuple[Element, dict[int, str]
     paths: dict[int, str] = {}
     stack: list[tuple[str, dict[str, int]]] = []
     count = 0
+    tags = {"mass": 0, "link": 0, "other": 0}  # masses, springs + muscles, <node>/<link>
     root: Element | None = None
     try:
         for event, element in iterparse(
@@ -211,6 +208,7 @@ def _parse_tree(data: bytes | str, source: str) -> tuple[Element, dict[int, str]
             count += 1
             if count > MAX_ELEMENTS:
                 raise _fail(source, "", f"more than {MAX_ELEMENTS} elements")
+            _count_tag(source, element.tag, tags)
             if len(stack) >= MAX_DEPTH:
                 raise _fail(source, stack[-1][0], f"elements nested deeper than {MAX_DEPTH}")
             if stack:
@@ -242,7 +240,34 @@ def _parse_tree(data: bytes | str, source: str) -> tuple[Element, dict[int, str]
     except (ValueError, LookupError) as e:  # unknown encodings and the like
         raise _fail(source, "", f"not readable XML: {e}") from None
     assert root is not None  # a well-formed document has a root
+    if tags["other"] and not tags["mass"]:
+        raise _fail(
+            source,
+            "",
+            "<node>/<link> elements: another spring-mass XML dialect, which morpho does not "
+            "read; morpho reads sodaconstructor models: <model> holding <nodes> of <mass id x "
+            "y> and <links> of <spring a b restlength> / <muscle ...> (docs/sodaconstructor.md)",
+        )
     return root, paths
+
+
+def _count_tag(source: str, tag: object, tags: dict[str, int]) -> None:
+    """Count `tag` in `tags`; refuse a file with more masses or links than a morphology."""
+    if tag == "mass":
+        tags["mass"] += 1
+        if tags["mass"] > MAX_MASSES:
+            raise _fail(source, "", f"more than {MAX_MASSES} <mass> elements (morpho's limit)")
+    elif tag in ("spring", "muscle"):
+        tags["link"] += 1
+        if tags["link"] > MAX_CONNECTIONS:
+            raise _fail(
+                source,
+                "",
+                f"more than {MAX_CONNECTIONS} <spring> and <muscle> elements together (morpho's "
+                "limit)",
+            )
+    elif tag in _OTHER_DIALECT:
+        tags["other"] += 1
 
 
 def _clean(tag: str) -> str:
@@ -301,7 +326,8 @@ class _Reader:
         if len(raw) > MAX_NUMBER_CHARS:
             raise self.fail(location, f"number longer than {MAX_NUMBER_CHARS} characters")
         if not _NUMBER.fullmatch(raw):
-            raise self.fail(location, f"{raw!r} is not a number")
+            hint = " (digits must be ASCII 0-9)" if not raw.isascii() else ""
+            raise self.fail(location, f"{raw!r} is not a number{hint}")
         value = float(raw)
         if not math.isfinite(value):
             raise self.fail(location, f"{raw} is not a finite number")
@@ -598,7 +624,7 @@ def parse_xml(
         ],
         "oscillator": {
             "amplitude": wave_amplitude,
-            "period": 1.0 / (speed * units.frame_rate) if speed > 0 else 0.0,
+            "period": _period(speed, units.frame_rate, r.where(wave, "speed"), r),
         },
         "spring_constant": k * units.mass * h2,
         "damping_ratio": 0.0,
@@ -616,6 +642,16 @@ def parse_xml(
         },
     }
     return ImportResult(_validated(spec, source, r, masses, parsed), r.all_warnings())
+
+
+def _period(speed: float, frame_rate: float, location: str, r: _Reader) -> float:
+    """The oscillator period [s] of a wave of `speed` cycles per frame (0: off)."""
+    if speed == 0:
+        return 0.0
+    period = 1.0 / (speed * frame_rate) if speed * frame_rate > 0 else math.inf
+    if not math.isfinite(period):
+        raise r.fail(location, f"{speed:g} gives a period too long to represent")
+    return period
 
 
 def _more(n: int, one: str, many: str) -> str:
@@ -742,9 +778,9 @@ def _uniform(values: list[float]) -> bool:
 
 def _scale_for_export(robot: Morphology) -> tuple[float, float]:
     """The mass [kg] and radius [m] the conversion uses: the robot's if uniform, else means."""
-    masses = [m.mass for m in robot.masses]
-    radii = [m.radius for m in robot.masses]
-    return float(np.mean(masses)), float(np.mean(radii))
+    n = len(robot.masses)
+    # a sum of value / n cannot overflow, as a mean of fields near DBL_MAX summed first would
+    return sum(m.mass / n for m in robot.masses), sum(m.radius / n for m in robot.masses)
 
 
 def _floor_line(robot: Morphology, radius: float) -> float:
@@ -847,31 +883,80 @@ def export_warnings(robot: Morphology, units: Units | None = None) -> list[SodaW
 
 
 def _export_values(robot: Morphology, units: Units, mass: float) -> dict[str, float]:
+    """gravity, springyness and friction of the XML (inf where a division overflows)."""
     h2 = units.frame_rate**2
     gy = robot.environment.gravity[1]
     drag = robot.environment.drag
     return {
         "g": abs(gy) * units.scale / h2,
-        "k": robot.spring_constant / (mass * h2),
-        "f": -math.expm1(-drag / (mass * units.frame_rate)),
+        "k": _ratio(robot.spring_constant, mass * h2),
+        "f": -math.expm1(-_ratio(drag, mass * units.frame_rate)),
     }
 
 
+def _friction(f: float, source: str) -> str:
+    """The XML's friction (below 1: the fraction of speed a frame keeps is 1 - f > 0)."""
+    text = _num(f)
+    if float(text) >= 1:
+        raise _fail(
+            source,
+            "$.environment.drag",
+            "too large to export: sodaconstructor's friction would round to 1 (the whole "
+            "speed lost every frame; it must be below 1)",
+        )
+    return text
+
+
+def _ratio(a: float, b: float) -> float:
+    """a / b for a >= 0, b >= 0, inf where b underflowed to 0 (or the quotient overflows)."""
+    if b == 0:
+        return math.inf if a else 0.0
+    try:
+        return a / b
+    except OverflowError:
+        return math.inf
+
+
 def _num(value: float) -> str:
-    """Shortest text that reads back to the same float."""
-    return repr(float(value)) if value else "0.0"
+    """The shortest decimal that reads back to `value` at `EXPORT_DIGITS` significant digits
+    (656.9999999999999 -> "657")."""
+    return format(float(value), f".{EXPORT_DIGITS}g") if value else "0"
 
 
-def to_xml(robot: Morphology, units: Units | None = None) -> str:
+def to_xml(robot: Morphology, units: Units | None = None, source: str = "<morphology>") -> str:
     """The morphology as a sodaconstructor XML model (see `export_warnings` for what is lost).
 
     The container is the middle of the field (the inverse of import's widening); x is measured
     from its left wall, y downwards from its top, the floor is its bottom. Muscle phases are
-    written for a wave of phase 0 running forward.
+    written for a wave of phase 0 running forward. A number that cannot be written (not
+    finite in pixels and frames), or XML that would not import back (checked with the same
+    scale and frame rate), is a `SodaError` naming the morphology's field (`source`: the file).
     """
     units = units or Units()
+    text = _xml_text(robot, units, source)
+    try:
+        check = Units(scale=units.scale, frame_rate=units.frame_rate)
+        parse_xml(text, source, check, "check", rest_lengths="positions")
+    except MorphologyError as e:
+        first = e.problems[0] if e.problems else Problem(path="", message="?")
+        raise _fail(
+            source, "", f"cannot be exported: its XML would not import back ({first})"
+        ) from None
+    return text
+
+
+def _xml_text(robot: Morphology, units: Units, source: str) -> str:
+    """`to_xml` before its import check."""
     mass, radius = _scale_for_export(robot)
     values = _export_values(robot, units, mass)
+
+    def num(value: float, field: str) -> str:
+        if not math.isfinite(value):
+            raise _fail(
+                source, field, "too large to export: not a finite number in pixels and frames"
+            )
+        return _num(value)
+
     env = robot.environment
     px = units.scale
     floor = _floor_line(robot, radius)
@@ -886,7 +971,7 @@ def to_xml(robot: Morphology, units: Units | None = None) -> str:
     gy = env.gravity[1]
     direction = "down" if gy < 0 else ("up" if gy > 0 else "off")
     T = robot.oscillator.period
-    speed = 1.0 / (T * units.frame_rate) if T > 0 else 0.0
+    speed = _ratio(1.0, T * units.frame_rate) if T > 0 else 0.0
     ident = {m.id: f"m{m.id}" for m in robot.masses}
     positions = {m.id: m.position for m in robot.masses}
 
@@ -897,14 +982,17 @@ def to_xml(robot: Morphology, units: Units | None = None) -> str:
     def attrs(**kw: str) -> str:
         return " ".join(f"{k}={quoteattr(v)}" for k, v in kw.items())
 
+    field = "$.environment.field"
     lines = [
         '<?xml version="1.0" encoding="ISO-8859-1" standalone="no"?>',
         "<!DOCTYPE sodaconstructor>",
         "<model>",
-        f"  <container {attrs(width=_num(width), height=_num(height))}/>",
+        f"  <container {attrs(width=num(width, field), height=num(height, field))}/>",
         "  <environment "
         + attrs(
-            gravity=_num(values["g"]), friction=_num(values["f"]), springyness=_num(values["k"])
+            gravity=num(values["g"], "$.environment.gravity"),
+            friction=_friction(values["f"], source),
+            springyness=num(values["k"], "$.spring_constant"),
         )
         + "/>",
         "  <collisions "
@@ -914,41 +1002,45 @@ def to_xml(robot: Morphology, units: Units | None = None) -> str:
         )
         + "/>",
         "  <wave "
-        + attrs(amplitude=_num(robot.oscillator.amplitude), phase="0.0", speed=_num(speed))
+        + attrs(
+            amplitude=_num(robot.oscillator.amplitude),
+            phase="0",
+            speed=num(speed, "$.oscillator.period"),
+        )
         + "/>",
         "  <settings "
         + attrs(gravitydirection=direction, wavedirection="forward", autoreverse="off")
         + "/>",
         "  <nodes>",
     ]
-    for m in robot.masses:
+    for i, m in enumerate(robot.masses):
         x, y = m.position
         extra = {"fixed": "true"} if m.fixed else {}
+        where = f"$.masses[{i}].position"
         lines.append(
             "    <mass "
             + attrs(
                 id=ident[m.id],
-                x=_num((x - x0) * px),
-                y=_num(height - (y - floor) * px),
-                vx="0.0",
-                vy="0.0",
+                x=num((x - x0) * px, where),
+                y=num(height - (y - floor) * px, where),
+                vx="0",
+                vy="0",
                 **extra,
             )
             + "/>"
         )
     lines += ["  </nodes>", "  <links>"]
-    for s in robot.springs:
-        lines.append(
-            f"    <spring {attrs(a=ident[s.a], b=ident[s.b], restlength=_num(rest(s.a, s.b)))}/>"
-        )
-    for mu in robot.muscles:
+    for i, s in enumerate(robot.springs):
+        length = num(rest(s.a, s.b), f"$.springs[{i}]")
+        lines.append(f"    <spring {attrs(a=ident[s.a], b=ident[s.b], restlength=length)}/>")
+    for i, mu in enumerate(robot.muscles):
         phase = (0.5 - mu.phase / (2 * math.pi)) % 1.0
         lines.append(
             "    <muscle "
             + attrs(
                 a=ident[mu.a],
                 b=ident[mu.b],
-                restlength=_num(rest(mu.a, mu.b)),
+                restlength=num(rest(mu.a, mu.b), f"$.muscles[{i}]"),
                 amplitude=_num(mu.amplitude),
                 phase=_num(phase),
             )

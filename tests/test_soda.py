@@ -18,15 +18,16 @@ from defusedxml.ElementTree import fromstring
 from typer.testing import CliRunner
 
 from morpho import bundled
+from morpho._files import read_bytes
 from morpho.cli import app
 from morpho.genome import Parameters
 from morpho.morphology import loads
 from morpho.soda import (
+    EXPORT_DIGITS,
     FIELD_MARGIN,
     Units,
     export_warnings,
     parse_xml,
-    read_bounded,
     to_xml,
 )
 from morpho.trial import TrialSettings, run_trial
@@ -149,12 +150,19 @@ def _shifted(robot):
     return x0
 
 
-def assert_same_world(a, b, x0, tol=1e-9):
-    """Everything the XML carries agrees; b is a shifted by -x0 in x."""
+#: Relative agreement of a round trip: each number is written to EXPORT_DIGITS significant
+#: digits (relative error at most 5e-9), and a value read back is at most a quotient of two.
+ROUND_TRIP = 2 * 0.5 * 10.0 ** (1 - EXPORT_DIGITS)
+
+
+def assert_same_world(a, b, x0, tol=ROUND_TRIP):
+    """Everything the XML carries agrees; b is a shifted by -x0 in x. Lengths agree to `tol`
+    of the field's width (the pixel coordinates' magnitude)."""
     assert len(a.masses) == len(b.masses)
+    span = tol * (a.environment.field.x_max - a.environment.field.x_min)
     for ma, mb in zip(a.masses, b.masses, strict=True):
         assert mb.id == ma.id and mb.fixed == ma.fixed
-        assert mb.position == pytest.approx((ma.position[0] - x0, ma.position[1]), abs=tol)
+        assert mb.position == pytest.approx((ma.position[0] - x0, ma.position[1]), abs=span)
         assert (mb.mass, mb.radius) == pytest.approx((ma.mass, ma.radius), rel=tol)
     assert [(s.a, s.b) for s in a.springs] == [(s.a, s.b) for s in b.springs]
     assert [(m.a, m.b) for m in a.muscles] == [(m.a, m.b) for m in b.muscles]
@@ -173,7 +181,7 @@ def assert_same_world(a, b, x0, tol=1e-9):
     assert eb.floor.restitution == pytest.approx(ea.floor.restitution, rel=tol)
     fa, fb = ea.field, eb.field
     assert (fb.x_min, fb.x_max, fb.y_max) == pytest.approx(
-        (fa.x_min - x0, fa.x_max - x0, fa.y_max), abs=tol
+        (fa.x_min - x0, fa.x_max - x0, fa.y_max), abs=span
     )
 
 
@@ -187,7 +195,7 @@ def _variants():
     yield "caterpillar", cat
     yield "caterpillar-variant", type(cat).model_validate(data)
     for name in MODELS:
-        yield name, parse_xml(read_bounded(DATA / f"{name}.xml"), name).morphology
+        yield name, parse_xml(read_bytes(DATA / f"{name}.xml"), name).morphology
 
 
 @pytest.mark.parametrize(
@@ -210,7 +218,10 @@ def test_export_of_import_keeps_every_understood_attribute():
                 if tag == "settings":
                     assert b.get(key) == value, (name, tag, key)
                 else:
-                    assert float(b.get(key)) == pytest.approx(float(value), rel=1e-9), (tag, key)
+                    assert float(b.get(key)) == pytest.approx(float(value), rel=ROUND_TRIP), (
+                        tag,
+                        key,
+                    )
         for path in ("nodes/mass", "links/spring", "links/muscle"):
             for a, b in zip(original.findall(path), again.findall(path), strict=True):
                 assert set(a.attrib) <= set(b.attrib), (name, path)
@@ -219,11 +230,13 @@ def test_export_of_import_keeps_every_understood_attribute():
                         assert b.get(key) == value
                     elif key == "phase":  # wave phase 0 and forward here: the same number
                         gap = (float(b.get(key)) - float(value) + 0.5) % 1 - 0.5
-                        assert abs(gap) < 1e-9
+                        assert abs(gap) < ROUND_TRIP
                     elif key == "restlength":  # rounded in the file; export writes distances
                         assert float(b.get(key)) == pytest.approx(float(value), rel=1e-4)
                     else:
-                        assert float(b.get(key)) == pytest.approx(float(value), abs=1e-9)
+                        assert float(b.get(key)) == pytest.approx(
+                            float(value), rel=ROUND_TRIP, abs=1e-9
+                        )
 
 
 def test_export_warns_about_what_the_format_lacks():

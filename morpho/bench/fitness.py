@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import io
 import json
 import math
 import multiprocessing
@@ -38,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from .. import bundled
+from .._files import read_json, read_text
 from ..engines import DEFAULT_ENGINE, Numerics, available
 from ..errors import InputError, SettingsError
 from ..evaluate import evaluate_genome
@@ -161,8 +163,8 @@ def evolved_sets(run_folder: Path) -> list[GenomeSet]:
     """The champions (distinct, in order of first appearance) and the final population of a
     finished `morpho evolve` run folder (its run.json and checkpoint.json)."""
     try:
-        run = json.loads((run_folder / "run.json").read_text())
-        state = json.loads((run_folder / "checkpoint.json").read_text())
+        run = read_json(run_folder / "run.json")
+        state = read_json(run_folder / "checkpoint.json")
     except (OSError, ValueError) as e:
         raise InputError(f"{run_folder}: not a finished run folder ({e})") from None
     settings = state["settings"]
@@ -244,7 +246,7 @@ def make_sets(data: Path, runs: Sequence[Path] = (), n_random: int = 100) -> lis
 def load_set(path: Path) -> GenomeSet:
     """A genome set file; InputError naming the file and the JSON path of the first problem."""
     try:
-        data = json.loads(path.read_text())
+        data = read_json(path)
     except (OSError, ValueError) as e:
         raise InputError(f"{path}: cannot read a genome set ({e})") from None
     if not isinstance(data, dict):
@@ -454,8 +456,7 @@ def _read_truth(path: Path, gset: GenomeSet) -> tuple[list[dict], list[dict]]:
 
     if not path.is_file():
         return [], []
-    with path.open(newline="") as f:
-        rows = [_typed(r) for r in csv.DictReader(f)]
+    rows = [_typed(r) for r in csv.DictReader(io.StringIO(read_text(path), newline=""))]
     n = len(gset.genomes)
     out: list[dict] = []
     for i, row in enumerate(rows[:n]):
@@ -865,7 +866,7 @@ def _scores_of_set(
     path = cache_folder / f"{gset.name}.json"
     cached: dict[str, Any] = {}
     try:
-        data = json.loads(path.read_text())
+        data = read_json(path)
         if data.get("key") == key:
             cached = data["scores"]
     except (OSError, ValueError, KeyError, TypeError):

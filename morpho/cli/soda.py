@@ -13,11 +13,13 @@ from ._common import UserError, guard
 
 __all__ = ["register"]
 
+# Ranges: soda.UNIT_RANGES, checked (with a one-line error naming the option) by soda.Units.
 ScaleOpt = Annotated[
-    float, typer.Option(min=1e-9, help="Pixels per metre (120: OpenConstructor's model area).")
+    float,
+    typer.Option(help="Pixels per metre, 0.001 to 1e6 (120: OpenConstructor's model area)."),
 ]
 FrameRateOpt = Annotated[
-    float, typer.Option(min=1e-9, help="sodaconstructor physics steps (frames) per second.")
+    float, typer.Option(help="sodaconstructor physics steps (frames) per second, 0.001 to 1e6.")
 ]
 OutOpt = Annotated[Path, typer.Option("--out", "-o", help="The file to write.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")]
@@ -51,9 +53,9 @@ def import_(
     out: OutOpt,
     scale: ScaleOpt = 120.0,
     frame_rate: FrameRateOpt = 60.0,
-    mass: Annotated[float, typer.Option(min=1e-9, help="Mass of every mass, kg.")] = 0.1,
+    mass: Annotated[float, typer.Option(help="Mass of every mass, kg (1e-6 to 1e6).")] = 0.1,
     radius: Annotated[
-        float, typer.Option(min=1e-9, help="Contact radius of every mass, m.")
+        float, typer.Option(help="Contact radius of every mass, m (1e-6 to 1000).")
     ] = 0.03,
     rest_lengths: Annotated[
         str,
@@ -67,19 +69,22 @@ def import_(
     """Convert a sodaconstructor XML model into a morphology file (SI units).
 
     Pixels become metres at --scale px/m, frames seconds at --frame-rate; every warning names
-    what morpho cannot represent. The mapping is written out in docs/sodaconstructor.md.
+    what morpho cannot represent. The robot is named after FILE (its first 100 printable
+    characters). The mapping is written out in docs/sodaconstructor.md.
 
     Example: morpho import walker.xml -o walker.json
     """
+    from .._files import read_bytes
     from ..morphology import dumps
-    from ..soda import RestLengths, Units, parse_xml, read_bounded
+    from ..soda import RestLengths, Units, parse_xml, robot_name
 
     if rest_lengths not in ("relax", "positions"):
         raise UserError(f"--rest-lengths: {rest_lengths!r} is not relax or positions")
     mode: RestLengths = "relax" if rest_lengths == "relax" else "positions"
     _check_out(out, force)
     units = Units(scale=scale, frame_rate=frame_rate, mass=mass, radius=radius)
-    result = parse_xml(read_bounded(file), str(file), units, name=file.stem, rest_lengths=mode)
+    name = robot_name(file.stem)
+    result = parse_xml(read_bytes(file), str(file), units, name=name, rest_lengths=mode)
     _warn(str(file), result.warnings)
     robot = result.morphology
     _write(out, dumps(robot))
@@ -104,16 +109,17 @@ def export(
     Example: morpho export quadruped -o quadruped.xml
     """
     from .. import bundled
-    from ..morphology import loads
-    from ..soda import Units, export_warnings, read_bounded, to_xml
+    from ..morphology import load
+    from ..soda import Units, export_warnings, to_xml
 
     _check_out(out, force)
     path = bundled.resolve(morphology)
-    robot = loads(read_bounded(path), str(path))
+    robot = load(path)
     units = Units(scale=scale, frame_rate=frame_rate)
+    text = to_xml(robot, units, str(path))  # before any warning: a refusal is its one line
     warnings = export_warnings(robot, units)
     _warn(str(path), warnings)
-    _write(out, to_xml(robot, units))
+    _write(out, text)
     typer.echo(f"wrote {out} ({len(robot.masses)} masses; {len(warnings)} warnings)")
 
 
