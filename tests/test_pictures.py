@@ -5,11 +5,15 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
+from morpho import bundled
+from morpho._files import pyplot
 from morpho.cli import app
-from morpho.morphology import dumps
+from morpho.genome import Parameters
+from morpho.morphology import Morphology, dumps, loads
 from morpho.render import pictures
 
 runner = CliRunner()
@@ -70,3 +74,58 @@ def test_film_strip_has_a_muscle_colour_legend(quadruped, tmp_path):
     legend = pixels[-int(0.12 * len(pixels)) :]  # the band under the panels
     for colour in (pictures.MUSCLE_COLOURS[0], pictures.MUSCLE_COLOURS[2]):
         assert (np.abs(legend - np.array(colour)).max(axis=-1) <= 10).sum() > 20, colour
+
+
+def _twelve_muscles() -> Morphology:
+    """The quadruped with four of its springs made muscles (12), the second four in phase."""
+    data = json.loads(dumps(bundled.load("quadruped")))
+    moved, data["springs"] = data["springs"][:4], data["springs"][4:]
+    data["muscles"] += [{"a": s["a"], "b": s["b"], "phase": 1.0, "amplitude": 0.5} for s in moved]
+    return loads(json.dumps(data))
+
+
+def _label_boxes(fig) -> list:
+    """(text, display box) of every muscle label ("m..." texts) in the figure."""
+    renderer = fig.canvas.get_renderer()
+    texts = [t for ax in fig.axes for t in ax.texts if t.get_text().startswith("m")]
+    return [(t.get_text(), t.get_window_extent(renderer)) for t in texts]
+
+
+@pytest.mark.parametrize("kind", ["genome", "morphology"])
+def test_no_two_labels_overlap_on_a_twelve_muscle_robot(kind):
+    """The φ/R labels of a 12-muscle `show --genome` overlapped (crossing muscles share their
+    third points; muscles in phase share a point of the polar chart)."""
+    robot = _twelve_muscles()
+    if kind == "genome":
+        fig = pictures.genome_figure(robot, Parameters.of(robot))
+    else:
+        fig = pictures.morphology_figure(robot)
+    fig.canvas.draw()
+    boxes = _label_boxes(fig)
+    on_robot = [text for text, _ in boxes if "\n" not in text or "φ" in text]
+    assert len(on_robot) >= 12  # every muscle labelled on the robot
+    for i, (text_a, a) in enumerate(boxes):
+        for text_b, b in boxes[i + 1 :]:
+            w = min(a.x1, b.x1) - max(a.x0, b.x0)
+            h = min(a.y1, b.y1) - max(a.y0, b.y0)
+            assert w <= 0 or h <= 0, (text_a, text_b)  # boxes in display pixels
+    pyplot().close(fig)
+
+
+def test_show_draws_a_field_near_dbl_max(tmp_path):
+    """A valid file with a field near DBL_MAX gave "Axis limits cannot be NaN or Inf"."""
+    data = json.loads(dumps(bundled.load("quadruped")))
+    data["environment"]["field"].update(x_min=-1.7e308, x_max=1.7e308)
+    path = tmp_path / "wide.json"
+    path.write_text(json.dumps(data))
+    robot = loads(path.read_bytes())
+    fig = pictures.morphology_figure(robot)
+    field_axes, robot_axes = fig.axes[:2]
+    assert field_axes.get_xlabel() == "x [1e+308 m]"  # the field in units of 1e308 m
+    assert field_axes.get_xlim() == pytest.approx((-1.7, 1.7))
+    assert robot_axes.get_xlabel() == "x [m]"  # the robot itself in metres
+    pyplot().close(fig)
+    result = runner.invoke(app, ["show", str(path), "-o", str(tmp_path / "w.png")])
+    assert result.exit_code == 0, result.output
+    with Image.open(tmp_path / "w.png") as img:
+        assert img.format == "PNG"

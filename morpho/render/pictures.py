@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,10 @@ __all__ = [
     "MUSCLE_COLOURS",
     "SPRING_COLOUR",
     "STRAIN_SCALE",
+    "drawing_unit",
     "film_strip",
+    "genome_figure",
+    "morphology_figure",
     "muscle_colours",
     "muscle_strain",
     "show",
@@ -66,28 +70,72 @@ def _rgb(c: tuple[int, int, int] | np.ndarray) -> tuple[float, float, float]:
     return r, g, b
 
 
-def _draw_floor_goal(ax, scene: Scene, x_lo: float, x_hi: float, y_lo: float, y_hi: float):
+#: Largest coordinate [m] drawn in metres; beyond it a picture's axes count in a power of ten
+#: of metres (`drawing_unit`), so that limits, spans and ticks stay finite near DBL_MAX.
+LARGEST_METRES = 1e100
+#: Largest ratio of a panel's x and y spans drawn to scale (equal aspect); beyond it the panel
+#: is stretched and its title says so.
+MAX_ASPECT = 1e3
+
+
+def drawing_unit(*coordinates: float) -> float:
+    """Metres per drawing unit: 1, or for coordinates beyond `LARGEST_METRES` the power of ten
+    of the largest, so that every drawn coordinate is at most 10 and a difference of two is
+    finite."""
+    big = max(abs(float(v)) for v in coordinates)
+    return 1.0 if big <= LARGEST_METRES else 10.0 ** np.floor(np.log10(big))
+
+
+def _unit_label(axis: str, unit: float) -> str:
+    return f"{axis} [m]" if unit == 1 else f"{axis} [{unit:.0e} m]"
+
+
+def _set_view(ax, x: tuple[float, float], y: tuple[float, float]) -> bool:
+    """Limits in drawing units; equal aspect unless the spans' ratio exceeds `MAX_ASPECT`
+    (returns whether the panel is to scale)."""
+    ax.set_xlim(*x)
+    ax.set_ylim(*y)
+    ratio = (x[1] - x[0]) / (y[1] - y[0])
+    to_scale = 1 / MAX_ASPECT <= ratio <= MAX_ASPECT
+    ax.set_aspect("equal" if to_scale else "auto")
+    return to_scale
+
+
+def _draw_floor_goal(
+    ax, scene: Scene, x_lo: float, x_hi: float, y_lo: float, y_hi: float, unit: float = 1.0
+):
+    """The goal band and the floor within x_lo..x_hi, y_lo.. [m], drawn in `unit`s."""
     g = scene.goal
     if g.x_max > x_lo and g.x_min < x_hi:
         ax.axvspan(
-            max(g.x_min, x_lo), min(g.x_max, x_hi), color=_rgb(GOAL_COLOUR), alpha=0.25, lw=0
+            max(g.x_min, x_lo) / unit,
+            min(g.x_max, x_hi) / unit,
+            color=_rgb(GOAL_COLOUR),
+            alpha=0.25,
+            lw=0,
         )
     if scene.floor and y_lo < 0:
-        ax.axhspan(y_lo, 0, color=_rgb(FLOOR_COLOUR), alpha=0.25, lw=0)
+        ax.axhspan(y_lo / unit, 0, color=_rgb(FLOOR_COLOUR), alpha=0.25, lw=0)
         ax.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
 
 
-def _draw_body(ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: float = 1.0):
+def _draw_body(
+    ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: float = 1.0, unit: float = 1.0
+):
+    """Springs, muscles (coloured by strain), masses and the COM at `pos` [m], drawn in
+    `unit`s; the segments drawn (n_edges, 2, 2) in those units."""
     from matplotlib.collections import LineCollection
     from matplotlib.patches import Circle
 
+    colours = [_rgb(c) for c in muscle_colours(muscle_strain(scene, pos))]
+    com = scene.weights @ (pos / unit)
+    pos = pos / unit
     e = scene.edges
     segs = np.stack([pos[e[:, 0]], pos[e[:, 1]]], axis=1)
     ns = scene.n_springs
     ax.add_collection(LineCollection(list(segs[:ns]), colors=[_rgb(SPRING_COLOUR)], linewidths=lw))
-    colours = [_rgb(c) for c in muscle_colours(muscle_strain(scene, pos))]
     ax.add_collection(LineCollection(list(segs[ns:]), colors=colours, linewidths=3 * lw, zorder=2))
-    for (x, y), r, fixed in zip(pos, scene.radii, scene.fixed, strict=True):
+    for (x, y), r, fixed in zip(pos, scene.radii / unit, scene.fixed, strict=True):
         ax.add_patch(
             Circle(
                 (x, y),
@@ -98,14 +146,19 @@ def _draw_body(ax, scene: Scene, pos: np.ndarray, *, labels: bool = False, lw: f
                 zorder=3,
             )
         )
-    com = scene.weights @ pos
     ax.plot(*com, marker="x", color="black", ms=6 * lw, mew=1.5 * lw, zorder=4)
     return segs
 
 
 def show(morphology: Morphology, path: Path, params: Parameters | None = None) -> None:
-    """Draw a morphology to a PNG: the whole field with the goal, and a close-up of the robot
-    with masses numbered by their file ids and muscles by their index (phi_i, R_i)."""
+    """Draw a morphology to a PNG (`morphology_figure`)."""
+    save_figure(morphology_figure(morphology, params), path)
+
+
+def morphology_figure(morphology: Morphology, params: Parameters | None = None) -> Any:
+    """The whole field with the goal, and a close-up of the robot with masses numbered by their
+    file ids and muscles by their index (phi_i, R_i). A field or robot beyond `LARGEST_METRES`
+    is drawn in a power of ten of metres (`drawing_unit`), said on its axes."""
     plt = pyplot()
     from matplotlib.lines import Line2D
 
@@ -116,28 +169,36 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
         1, 2, figsize=(11, 5), dpi=110, gridspec_kw={"width_ratios": [1, 1.3]}
     )
     f = env.field
+    unit = drawing_unit(f.x_min, f.x_max, f.y_min, f.y_max)
     for box, style in (
         (f, {"fill": False, "ec": "black", "lw": 1, "ls": "--"}),
         (env.goal, {"color": _rgb(GOAL_COLOUR), "alpha": 0.35, "lw": 0}),
     ):
-        width, height = box.x_max - box.x_min, box.y_max - box.y_min
-        ax_f.add_patch(plt.Rectangle((box.x_min, box.y_min), width, height, **style))
+        x0, y0 = box.x_min / unit, box.y_min / unit
+        corner, size = (x0, y0), (box.x_max / unit - x0, box.y_max / unit - y0)
+        ax_f.add_patch(plt.Rectangle(corner, *size, **style))
     if scene.floor:
         ax_f.axhline(0, color=_rgb(FLOOR_COLOUR), lw=1.5)
-    _draw_body(ax_f, scene, pos, lw=0.5)
-    ax_f.set_xlim(f.x_min - 0.3, f.x_max + 0.3)
-    ax_f.set_ylim(f.y_min - 0.3, f.y_max + 0.3)
-    ax_f.set_aspect("equal")
-    ax_f.set_title("field (dashed) and goal (green)")
-    ax_f.set_xlabel("x [m]")
-    ax_f.set_ylabel("y [m]")
+    _draw_body(ax_f, scene, pos, lw=0.5, unit=unit)
+    margin = 0.3 / unit
+    to_scale = _set_view(
+        ax_f,
+        (f.x_min / unit - margin, f.x_max / unit + margin),
+        (f.y_min / unit - margin, f.y_max / unit + margin),
+    )
+    ax_f.set_title("field (dashed) and goal (green)" + ("" if to_scale else ", not to scale"))
+    ax_f.set_xlabel(_unit_label("x", unit))
+    ax_f.set_ylabel(_unit_label("y", unit))
 
-    lo, hi = pos.min(axis=0), pos.max(axis=0)
-    pad = 0.15 * max(hi - lo) + scene.radii.max()
-    y_lo = min(lo[1] - pad, -0.1) if scene.floor else lo[1] - pad
-    _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
-    segs = _draw_body(ax_r, scene, pos, lw=1.5)
-    for mass, (x, y), r in zip(morphology.masses, pos, scene.radii, strict=True):
+    unit = drawing_unit(*pos.ravel(), scene.radii.max())
+    lo, hi = pos.min(axis=0) / unit, pos.max(axis=0) / unit
+    pad = 0.15 * max(hi - lo) + scene.radii.max() / unit
+    y_lo = min(lo[1] - pad, -0.1 / unit) if scene.floor else lo[1] - pad
+    _draw_floor_goal(
+        ax_r, scene, (lo[0] - pad) * unit, (hi[0] + pad) * unit, y_lo * unit, np.inf, unit
+    )
+    segs = _draw_body(ax_r, scene, pos, lw=1.5, unit=unit)
+    for mass, (x, y), r in zip(morphology.masses, pos / unit, scene.radii / unit, strict=True):
         ax_r.annotate(
             str(mass.id),
             (x, y),
@@ -147,12 +208,8 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
             color="black",
             zorder=5,
         )
-    muscles = segs[scene.n_springs :]
-    _label_muscles(ax_r, muscles, [f"m{i + 1}" for i in range(len(muscles))], 8)
-    ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax_r.set_ylim(y_lo, hi[1] + pad)
-    ax_r.set_aspect("equal")
-    ax_r.set_xlabel("x [m]")
+    _set_view(ax_r, (lo[0] - pad, hi[0] + pad), (y_lo, hi[1] + pad))
+    ax_r.set_xlabel(_unit_label("x", unit))
     ax_r.grid(alpha=0.2)
     ax_r.set_title(
         f"{morphology.name}: {len(morphology.masses)} masses, {len(morphology.springs)} springs, "
@@ -172,7 +229,9 @@ def show(morphology: Morphology, path: Path, params: Parameters | None = None) -
         fontsize=8,
     )
     fig.tight_layout()
-    save_figure(fig, path)
+    muscles = segs[scene.n_springs :]
+    _label_muscles(ax_r, muscles, [f"m{i + 1}" for i in range(len(muscles))], 8)
+    return fig
 
 
 def strip_times(trial: TrialResult, frames: int) -> np.ndarray:
@@ -295,54 +354,113 @@ def _scale_bar(ax, window_width: float) -> None:
     )
 
 
+#: Offsets [points] tried, in order, for a label that overlaps one already placed: rings
+#: around its anchor, nearest first (with a leader line back to the anchor).
+_RINGS = tuple(
+    (r * np.cos(a), r * np.sin(a))
+    for r in (14, 24, 36, 50, 66, 84)
+    for a in np.linspace(np.pi / 2, np.pi / 2 + 2 * np.pi, 12, endpoint=False)
+)
+
+
+def _place_labels(
+    ax,
+    candidates: list[list[tuple[float, float]]],
+    labels: list[str],
+    on_anchor: bool = True,
+    **style: Any,
+) -> None:
+    """Write each label at the first of its candidate anchors (data coordinates; unless not
+    `on_anchor`), or failing that at the first ring offset from its first anchor, whose box
+    overlaps no label placed before and stays inside the figure; the least overlapping choice
+    if none is free. Call after the figure's layout is final: boxes are measured in display
+    coordinates."""
+    renderer = ax.figure.canvas.get_renderer()
+    frame = ax.figure.bbox
+    placed: list = []
+    for anchors, label in zip(candidates, labels, strict=True):
+        options = [(xy, (0.0, 0.0)) for xy in anchors] if on_anchor else []
+        options += [(anchors[0], o) for o in _RINGS]
+        best = None
+        for xy, offset in options:
+            text = ax.annotate(
+                label, xy, xytext=offset, textcoords="offset points", ha="center",
+                va="center", zorder=5, **style,
+            )  # fmt: skip
+            box = text.get_window_extent(renderer).padded(2)
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0
+            inside = inside and box.y1 <= frame.y1
+            cost = sum(_overlap(box, other) for other in placed) + (0 if inside else 1e9)
+            if best is None or cost < best[0]:
+                if best is not None:
+                    best[1].remove()
+                best = (cost, text, box, offset)
+            else:
+                text.remove()
+            if cost == 0:
+                break
+        assert best is not None
+        _, text, box, offset = best
+        if offset != (0.0, 0.0):  # moved off its muscle or point: a leader line back
+            ax.annotate(
+                "", text.xy, xytext=offset, textcoords="offset points", zorder=4,
+                arrowprops={"arrowstyle": "-", "color": style.get("color", "black"), "lw": 0.6},
+            )  # fmt: skip
+        placed.append(box)
+
+
+def _overlap(a, b) -> float:
+    """Area [display px^2] shared by two boxes."""
+    w = min(a.x1, b.x1) - max(a.x0, b.x0)
+    h = min(a.y1, b.y1) - max(a.y0, b.y0)
+    return max(w, 0.0) * max(h, 0.0)
+
+
 def _label_muscles(ax, muscle_segments, labels: list[str], fontsize: int) -> None:
-    """Write each muscle's label a third of the way from its end a (crossing muscles share their
-    midpoint), in a white box above the drawing."""
-    for seg, label in zip(muscle_segments, labels, strict=True):
-        mx, my = seg[0] + (seg[1] - seg[0]) / 3
-        ax.text(
-            mx,
-            my,
-            label,
-            fontsize=fontsize,
-            color="darkred",
-            ha="center",
-            va="center",
-            bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
-            zorder=5,
-        )
+    """Write each muscle's label on it (a third of the way from its end a, else halfway, two
+    thirds, ...), in a white box above the drawing, so that no two labels overlap."""
+    ts = (1 / 3, 1 / 2, 2 / 3, 1 / 4, 3 / 4)
+    candidates = [[tuple(seg[0] + (seg[1] - seg[0]) * t) for t in ts] for seg in muscle_segments]
+    _place_labels(
+        ax,
+        candidates,
+        labels,
+        fontsize=fontsize,
+        color="darkred",
+        bbox={"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5},
+    )
 
 
 def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
-    """Draw a genome on its robot to a PNG: the robot with each muscle mi labelled with its
+    """Draw a genome on its robot to a PNG (`genome_figure`)."""
+    save_figure(genome_figure(morphology, params), path)
+
+
+def genome_figure(morphology: Morphology, params: Parameters) -> Any:
+    """A genome on its robot: the robot with each muscle mi labelled with its
     phase phi_i [rad] and relative amplitude R_i, and a polar chart of the muscles at angle
-    phi_i and radius R_i (muscles in phase sit on one ray); k, T and A in the title."""
+    phi_i and radius R_i (muscles at one point share one label); k, T and A in the title. No
+    two labels overlap (`_place_labels`)."""
     plt = pyplot()
     scene = build_scene(morphology, params)
     pos = scene.positions
     fig = plt.figure(figsize=(11, 5), dpi=110)
     ax_r = fig.add_subplot(1, 2, 1)
     ax_p = fig.add_subplot(1, 2, 2, projection="polar")
-    lo, hi = pos.min(axis=0), pos.max(axis=0)
-    pad = 0.2 * max(hi - lo) + scene.radii.max()
-    y_lo = min(lo[1] - pad, -0.1) if scene.floor else lo[1] - pad
-    _draw_floor_goal(ax_r, scene, lo[0] - pad, hi[0] + pad, y_lo, hi[1] + pad)
-    segs = _draw_body(ax_r, scene, pos, lw=1.5)
-    labels = [
-        f"m{i + 1}\nφ {params.phase[i]:.2f}\nR {params.amplitude[i]:.2f}"
-        for i in range(len(scene.muscle_R))
-    ]
-    _label_muscles(ax_r, segs[scene.n_springs :], labels, 7)
-    ax_r.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax_r.set_ylim(y_lo, hi[1] + pad)
-    ax_r.set_aspect("equal")
-    ax_r.set_xlabel("x [m]")
-    ax_r.set_ylabel("y [m]")
+    unit = drawing_unit(*pos.ravel(), scene.radii.max())
+    lo, hi = pos.min(axis=0) / unit, pos.max(axis=0) / unit
+    pad = 0.2 * max(hi - lo) + scene.radii.max() / unit
+    y_lo = min(lo[1] - pad, -0.1 / unit) if scene.floor else lo[1] - pad
+    _draw_floor_goal(
+        ax_r, scene, (lo[0] - pad) * unit, (hi[0] + pad) * unit, y_lo * unit, np.inf, unit
+    )
+    segs = _draw_body(ax_r, scene, pos, lw=1.5, unit=unit)
+    _set_view(ax_r, (lo[0] - pad, hi[0] + pad), (y_lo, hi[1] + pad))
+    ax_r.set_xlabel(_unit_label("x", unit))
+    ax_r.set_ylabel(_unit_label("y", unit))
     ax_r.set_title("muscles: phase φ [rad], relative amplitude R", fontsize=10)
     phase = np.mod(params.phase, 2 * np.pi)
     ax_p.scatter(phase, params.amplitude, color="darkred", zorder=3)
-    for i, (p, r) in enumerate(zip(phase, params.amplitude, strict=True)):
-        ax_p.annotate(f"m{i + 1}", (p, r), xytext=(4, 4), textcoords="offset points", fontsize=8)
     ax_p.set_ylim(0, 1)
     ax_p.set_xticks(np.arange(4) * np.pi / 2, ["0", "π/2", "π", "3π/2"])
     ax_p.set_title("φ (angle) and R (radius) of each muscle", fontsize=10)
@@ -352,4 +470,28 @@ def show_genome(morphology: Morphology, params: Parameters, path: Path) -> None:
         parse_math=False,  # a name is plain text, never mathtext
     )
     fig.tight_layout()
-    save_figure(fig, path)
+    labels = [
+        f"m{i + 1}\nφ {params.phase[i]:.2f}\nR {params.amplitude[i]:.2f}"
+        for i in range(len(scene.muscle_R))
+    ]
+    _label_muscles(ax_r, segs[scene.n_springs :], labels, 7)
+    points, names = _shared_points(phase, params.amplitude)
+    box = {"fc": "white", "ec": "none", "alpha": 0.8, "pad": 0.5}
+    _place_labels(ax_p, [[p] for p in points], names, on_anchor=False, fontsize=8, bbox=box)
+    return fig
+
+
+def _shared_points(
+    phase: np.ndarray, amplitude: np.ndarray
+) -> tuple[list[tuple[float, float]], list[str]]:
+    """The distinct (phi, R) points of the muscles (equal at the labels' 2 decimals) and the
+    label of each: the muscles at it, "m1, m2, ..." (five to a line)."""
+    groups: dict[tuple[float, float], list[int]] = {}
+    for i, key in enumerate(zip(np.round(phase, 2), np.round(amplitude, 2), strict=True)):
+        groups.setdefault((float(key[0]), float(key[1])), []).append(i)
+    points, names = [], []
+    for members in groups.values():
+        points.append((float(phase[members[0]]), float(amplitude[members[0]])))
+        words = [f"m{i + 1}" for i in members]
+        names.append("\n".join(", ".join(words[k : k + 5]) for k in range(0, len(words), 5)))
+    return points, names
