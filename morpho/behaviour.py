@@ -39,6 +39,7 @@ from .trial import TrialResult, TrialSettings, record_trial
 
 __all__ = [
     "CLASSES",
+    "CLASS_COLOURS",
     "CONTACT_GAP",
     "THRESHOLDS",
     "Descriptors",
@@ -55,6 +56,18 @@ __all__ = [
 CONTACT_GAP = 0.02
 #: Behaviour classes, in the order `classify` tests them (after "stand").
 CLASSES = ("stand", "tumble", "jump", "crawl", "run", "walk")
+#: The one colour of each behaviour class in every picture and page (archive.png, compare's
+#: class picture, reproduce's behaviours.png, the watch page), "#rrggbb"; "blowup": a trial
+#: that could not be described.
+CLASS_COLOURS = {
+    "stand": "#9e9e9e",
+    "tumble": "#d62728",
+    "jump": "#9467bd",
+    "crawl": "#8c564b",
+    "run": "#ff7f0e",
+    "walk": "#2ca02c",
+    "blowup": "#000000",
+}
 
 
 @dataclass(frozen=True)

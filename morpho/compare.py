@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ._files import atomic_write, pyplot, read_json, read_text, save_figure
-from .behaviour import CLASSES
+from .behaviour import CLASS_COLOURS
 from .errors import InputError
 
 __all__ = [
@@ -37,7 +37,7 @@ __all__ = [
 ]
 
 #: Classes in the class picture, in its legend's order ("blowup": no finite samples).
-CLASS_ORDER = (*CLASSES, "blowup")
+CLASS_ORDER = tuple(CLASS_COLOURS)
 
 
 @dataclass(frozen=True)
@@ -155,7 +155,7 @@ def class_figure(runs: list[RunSummary]) -> Any:
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
 
-    colours = [f"C{k}" for k in range(len(CLASS_ORDER))]
+    colours = [CLASS_COLOURS[name] for name in CLASS_ORDER]
     width = max(len(r.generation) for r in runs)
     grid = np.full((len(runs), width), np.nan)
     for i, r in enumerate(runs):

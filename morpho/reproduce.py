@@ -255,9 +255,9 @@ def _plot_behaviours(
     fig, ax = plt.subplots(figsize=(max(5.5, 1.0 * len(cells) + 2.5), 3.4), dpi=110)
     bottom = np.zeros(len(cells))
     labels = [f"exp {e}\n{engine}" for engine, e in cells]
-    for k, name in enumerate(behaviour.CLASSES):
+    for name in behaviour.CLASSES:
         share = np.array([dist[c][name] / max(sum(dist[c].values()), 1) for c in cells])
-        ax.bar(labels, share, bottom=bottom, color=f"C{k}", label=name)
+        ax.bar(labels, share, bottom=bottom, color=behaviour.CLASS_COLOURS[name], label=name)
         bottom += share
     ax.set_ylabel("share of final population")
     ax.tick_params(axis="x", labelsize=7)

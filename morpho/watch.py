@@ -6,21 +6,29 @@ rewrites atomically after every generation. The page (template `watch.html`) pol
 `/state.json` about once a second and draws:
 
 - the best and mean (± std) fitness per generation;
-- the current champion playing, in the HTML player of `render.player` (`/champion.html`), re-
-  simulated with the run's trial settings whenever the champion changes;
-- the behaviour classes (`behaviour.classify`) of the last evaluated population (at most
-  `CLASSIFIED` individuals, evenly spread over the fitness ranking, each a recorded trial with
-  the run's settings), and the champion's class per generation.
+- the current champion playing, in the HTML player of `render.player` (`/champion.html`): one
+  trial with the run's trial settings, simulated when a page first asks for that champion (no
+  page open, no trial);
+- the behaviour classes of the champions, as the run recorded them (history.csv's and the
+  checkpoint's `best_class`, `behaviour.classify` run by evolve): how many generations each
+  class led, and the champion's class per generation. Nothing else is simulated: the view
+  costs the run's machine no trial per generation.
 
 Only files are read: the view never talks to the evolving process, may start before it (the
 page waits for the first checkpoint) and outlives it. A checkpoint that cannot be read is shown
 as a message and retried.
+
+Only requests addressed to this machine are answered (`Host` 127.0.0.1, localhost or [::1],
+with any port; 403 otherwise), so a page of another site that a DNS rebinding points at
+127.0.0.1 cannot read a run. A client that goes away mid-response is dropped silently.
 """
 
 from __future__ import annotations
 
 import json
+import re
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
@@ -32,43 +40,27 @@ import numpy as np
 from . import behaviour
 from .checkpoint import CHECKPOINT, read_checkpoint
 from .errors import MorphoError
-from .evolution import EvolutionSettings
 from .genome import GenomeLayout
-from .morphology import Morphology
 from .render import Replay, player
-from .trial import record_trial
 
-__all__ = ["CLASSIFIED", "POLL_INTERVAL", "RunView", "WatchServer", "serve"]
+__all__ = ["POLL_INTERVAL", "RunView", "WatchServer", "local_host", "serve"]
 
-#: Most individuals of a population whose behaviour is classified (each costs a trial).
-CLASSIFIED = 32
 #: How often the run folder is checked [s].
 POLL_INTERVAL = 0.5
+#: Host headers answered: this machine's names, with an optional port.
+_LOCAL_HOST = re.compile(r"(127\.0\.0\.1|localhost|\[::1\])(:[0-9]{1,5})?")
 
 
-def classified_sample(fitness: np.ndarray, at_most: int = CLASSIFIED) -> np.ndarray:
-    """Indices of at most `at_most` individuals evenly spread over the fitness ranking (best
-    first; all of them for a population that small)."""
-    order = np.argsort(-np.asarray(fitness), kind="stable")
-    if len(order) <= at_most:
-        return order
-    return order[np.unique(np.linspace(0, len(order) - 1, at_most).round().astype(int))]
+def local_host(host: str | None) -> bool:
+    """Whether a request's Host header names this machine (127.0.0.1, localhost, [::1], any
+    port); a missing header is not."""
+    return host is not None and _LOCAL_HOST.fullmatch(host.strip().lower()) is not None
 
 
-def population_classes(
-    morphology: Morphology, settings: EvolutionSettings, genomes: np.ndarray
-) -> list[str]:
-    """Behaviour class of each genome, from a trial recorded with the run's trial settings
-    ("blowup" when it blew up at once)."""
-    layout = GenomeLayout.of(morphology)
-    out = []
-    for genome in genomes:
-        trial = record_trial(morphology, layout.decode(genome), settings.trial)
-        try:
-            out.append(behaviour.classify(behaviour.describe(morphology, trial)))
-        except ValueError:
-            out.append("blowup")
-    return out
+def class_counts(best_classes: list[str]) -> dict[str, int]:
+    """How many generations each behaviour class led (the champion's class per generation),
+    in `behaviour.CLASS_COLOURS`' order; "" (not recorded) is left out."""
+    return {c: best_classes.count(c) for c in behaviour.CLASS_COLOURS if c in best_classes}
 
 
 @dataclass
@@ -77,13 +69,19 @@ class RunView:
 
     run_dir: Path
     state: dict[str, Any] = field(default_factory=dict)
-    champion_html: str = ""
     _stamp: tuple[int, int] | None = None
     _champion_key: str = ""
+    _champion_page: Callable[[], str] | None = None  # builds the champion's player page
+    _champion_html: str = ""
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    _page_lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
-        self.state = {"status": "waiting", "message": "waiting for the first generation"}
+        self.state = {
+            "status": "waiting",
+            "message": "waiting for the first generation",
+            "class_colours": behaviour.CLASS_COLOURS,
+        }
 
     def publish(self, **changes: Any) -> None:
         with self._lock:
@@ -92,6 +90,15 @@ class RunView:
     def snapshot(self) -> dict[str, Any]:
         with self._lock:
             return dict(self.state)
+
+    def champion_html(self) -> str:
+        """The player page of the current champion ("" before the first), simulated on the
+        first request for that champion and kept."""
+        with self._page_lock:
+            build = self._champion_page
+            if build is not None:
+                self._champion_html, self._champion_page = build(), None
+            return self._champion_html
 
     def refresh(self) -> bool:
         """Re-read the checkpoint if it changed; return whether the view changed."""
@@ -136,24 +143,20 @@ class RunView:
         key = json.dumps(np.asarray(state.best_genome).tolist())
         if key != self._champion_key:
             params = GenomeLayout.of(morphology).decode(state.best_genome)
-            replay = Replay.run(
-                morphology,
-                params,
-                scoring=replace(settings.trial, record=False),
-                title=f"{morphology.name}: champion of generation {state.best_generation}",
-            )
-            self.champion_html = player.html(replay, reference=False)
+            title = f"{morphology.name}: champion of generation {state.best_generation}"
+            scoring = replace(settings.trial, record=False)
+
+            def page() -> str:
+                replay = Replay.run(morphology, params, scoring=scoring, title=title)
+                return player.html(replay, reference=False)
+
+            with self._page_lock:
+                self._champion_page = page
             self._champion_key = key
             self.publish(champion=state.best_generation, champion_version=done)
-        # The population the checkpoint's fitness belongs to is the last one evaluated.
-        sample = classified_sample(state.fitness)
-        classes = population_classes(morphology, settings, state.evaluated[sample])
-        counts = {c: classes.count(c) for c in (*behaviour.CLASSES, "blowup") if c in classes}
         self.publish(
-            classes=counts,
+            classes=class_counts([r.best_class for r in state.history]),
             classes_generation=state.history[-1].generation,
-            classified=len(sample),
-            population=len(state.fitness),
         )
         return True
 
@@ -162,6 +165,14 @@ class WatchServer(ThreadingHTTPServer):
     """The HTTP server of one `RunView` (daemon threads: Ctrl-C stops it at once)."""
 
     daemon_threads = True
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A client that went away (a closed tab, a dropped connection) is not an error."""
+        import sys
+
+        if isinstance(sys.exc_info()[1], ConnectionError):
+            return
+        super().handle_error(request, client_address)
 
     def __init__(self, view: RunView, port: int = 0):
         self.view = view
@@ -187,25 +198,31 @@ class _Handler(BaseHTTPRequestHandler):
     server: WatchServer
 
     def do_GET(self) -> None:  # noqa: N802 - the http.server name
+        if not local_host(self.headers.get("Host")):
+            self.send_error(403, "only requests to 127.0.0.1 or localhost are answered")
+            return
         route = self.path.split("?", 1)[0].split("#", 1)[0]
         view = self.server.view
         if route == "/":
             self._send(self.server.page, "text/html")
         elif route == "/state.json":
             self._send(json.dumps(view.snapshot()), "application/json")
-        elif route == "/champion.html" and view.champion_html:
-            self._send(view.champion_html, "text/html")
+        elif route == "/champion.html" and (champion := view.champion_html()):
+            self._send(champion, "text/html")
         else:
             self.send_error(404)
 
     def _send(self, text: str, kind: str) -> None:
         body = text.encode()
-        self.send_response(200)
-        self.send_header("Content-Type", f"{kind}; charset=utf-8")
-        self.send_header("Content-Length", str(len(body)))
-        self.send_header("Cache-Control", "no-store")
-        self.end_headers()
-        self.wfile.write(body)
+        try:
+            self.send_response(200)
+            self.send_header("Content-Type", f"{kind}; charset=utf-8")
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+        except ConnectionError:  # the client went away mid-response (BrokenPipe, reset)
+            self.close_connection = True
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002 - the base's name
         pass  # no line per request on the terminal

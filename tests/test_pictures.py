@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import json
 
 import numpy as np
@@ -9,9 +10,11 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
-from morpho import bundled
-from morpho._files import pyplot
+import morpho
+from morpho import behaviour, bundled, compare, reproduce
+from morpho._files import pyplot, save_figure
 from morpho.cli import app
+from morpho.compare import RunSummary
 from morpho.genome import Parameters
 from morpho.morphology import Morphology, dumps, loads
 from morpho.render import pictures
@@ -129,3 +132,56 @@ def test_show_draws_a_field_near_dbl_max(tmp_path):
     assert result.exit_code == 0, result.output
     with Image.open(tmp_path / "w.png") as img:
         assert img.format == "PNG"
+
+
+# --- one colour per behaviour class (behaviour.CLASS_COLOURS) in every picture ---------------
+def _pixels_of(path, colour: str) -> int:
+    """How many pixels of the PNG at `path` have the colour "#rrggbb" (within 2 per channel:
+    antialiasing leaves the inside of a cell or bar exact)."""
+    rgb = np.array([int(colour[k : k + 2], 16) for k in (1, 3, 5)])
+    with Image.open(path) as img:
+        pixels = np.asarray(img.convert("RGB")).astype(int)
+    return int((np.abs(pixels - rgb).max(axis=2) <= 2).sum())
+
+
+def test_compare_draws_each_class_in_the_tables_colour(tmp_path):
+    """compare's class picture took matplotlib's colour cycle (walk was brown, crawl's colour
+    in archive.png)."""
+    drawn = ["walk", "crawl", "tumble", "walk"]
+    run = RunSummary(
+        "r", np.arange(4.0), np.zeros(4), np.zeros(4), tuple(drawn), run={}, champion={}
+    )
+    path = save_figure(compare.class_figure([run]), tmp_path / "classes.png")
+    for name, colour in behaviour.CLASS_COLOURS.items():
+        if name in drawn:
+            assert _pixels_of(path, colour) > 1000, name  # its cells and its legend patch
+        elif name != "blowup":  # black: also the text's and the frame's colour
+            # no other class wears its colour (a few grey pixels of antialiased text)
+            assert _pixels_of(path, colour) < 100, name
+
+
+def test_reproduce_draws_each_class_in_the_tables_colour(tmp_path):
+    dist = {("box2d3", 3): collections.Counter(walk=3, jump=2, stand=1)}
+    path = tmp_path / "behaviours.png"
+    reproduce._plot_behaviours(dist, ["box2d3"], path)
+    for name in ("walk", "jump", "stand"):
+        assert _pixels_of(path, behaviour.CLASS_COLOURS[name]) > 1000, name
+
+
+def test_archive_draws_each_class_in_the_tables_colour(tmp_path, quadruped):
+    pytest.importorskip("ribs")
+    from morpho.explore import ExploreSettings, explore
+    from morpho.render import archive
+    from morpho.trial import TrialSettings
+
+    robot = morpho.apply_experiment(quadruped, 3)
+    settings = ExploreSettings(
+        iterations=1, batch=8, cells=5, trial=TrialSettings(trial_time=2.0), seed=1
+    )
+    result = explore(robot, settings)
+    path = archive.heatmap(result, tmp_path / "archive.png")
+    elites = result.state.keys()  # the archive's genome keys (a list, not a dict's view)
+    drawn = {result.state.info[k]["class"] for k in elites}
+    assert drawn
+    for name in drawn:
+        assert _pixels_of(path, behaviour.CLASS_COLOURS[name]) > 100, name

@@ -24,10 +24,12 @@ def watch(
     ] = False,
 ) -> None:
     """Serve a page that follows a run as its generations finish: fitness curves, the
-    current champion playing, the behaviour classes of the population.
+    current champion playing, the behaviour classes of the champions.
 
     Start it beside (before or after) `morpho evolve ... --out RUN`; it only reads RUN's
-    checkpoint.json. The page is served on 127.0.0.1 only; Ctrl-C stops it.
+    checkpoint.json (and simulates the champion once when the page first shows it). The page
+    is served on 127.0.0.1 only, to requests addressed to 127.0.0.1 or localhost; Ctrl-C stops
+    it (exit status 130).
 
     Example: morpho evolve quadruped.json --experiment 3 --out runs/try & morpho watch runs/try
     """
@@ -40,10 +42,8 @@ def watch(
     typer.echo(f"watching {run} at {server.url} (Ctrl-C to stop)", err=False)
     if open_browser:
         webbrowser.open(server.url)
-    try:
+    try:  # Ctrl-C: the guard's one line, exit status 130
         server.serve_forever(poll_interval=0.2)
-    except KeyboardInterrupt:
-        typer.echo("stopped")
     finally:
         server.stopped.set()
         server.server_close()

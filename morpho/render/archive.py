@@ -15,26 +15,15 @@ from pathlib import Path
 import numpy as np
 
 from .._files import atomic_write, pyplot, save_figure
-from ..behaviour import CLASSES
+from ..behaviour import CLASS_COLOURS
 from ..explore import ExploreResult
 from . import player
 from .replay import Replay
 
-__all__ = ["CLASS_COLOURS", "ELITES", "heatmap", "page", "player_name", "progress"]
+__all__ = ["ELITES", "heatmap", "page", "player_name", "progress"]
 
 #: Folder of the elites' players, next to archive.html.
 ELITES = "elites"
-#: Colour of each behaviour class in the class map ("blowup": trials that could not be described).
-CLASS_COLOURS = {
-    "stand": "#9e9e9e",
-    "tumble": "#d62728",
-    "jump": "#9467bd",
-    "crawl": "#8c564b",
-    "run": "#ff7f0e",
-    "walk": "#2ca02c",
-    "blowup": "#000000",
-}
-assert set(CLASSES) <= set(CLASS_COLOURS)
 
 
 def _cells(result: ExploreResult) -> list[tuple[int, int]]:
