@@ -17,6 +17,7 @@ depend on other jobs sharing the cores (the pool's own cost).
 from __future__ import annotations
 
 import csv
+import io
 import os
 import resource
 import statistics
@@ -26,7 +27,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from ..errors import SettingsError
+from .._files import read_text
+from ..errors import MorphoError, SettingsError
 from .common import Progress, load_average, write_csv
 
 __all__ = ["PREVIOUS_RELEASE", "check_commits", "run"]
@@ -112,9 +114,8 @@ def _memory_kib(pid: int) -> tuple[int, int] | None:
 def _last_generation(folder: Path) -> dict[str, str]:
     """The last row of the run's history.csv (empty if there is none)."""
     try:
-        with (folder / "history.csv").open() as f:
-            rows = list(csv.DictReader(f))
-    except OSError:
+        rows = list(csv.DictReader(io.StringIO(read_text(folder / "history.csv"), newline="")))
+    except (OSError, MorphoError):
         return {}
     return rows[-1] if rows else {}
 
