@@ -162,8 +162,12 @@ def _fail(source: str, location: str, message: str) -> SodaError:
 def robot_name(stem: str) -> str:
     """The robot name derived from a file's stem: unprintable characters replaced by "_",
     cut to `MAX_NAME_LENGTH` characters ("robot" if nothing is left)."""
-    name = "".join(c if c.isprintable() else "_" for c in stem).strip()
-    return name[:MAX_NAME_LENGTH].strip() or "robot"
+    return _printable(stem)[:MAX_NAME_LENGTH].strip() or "robot"
+
+
+def _printable(text: str) -> str:
+    """`text` with every unprintable character (control, surrogate, format) replaced by "_"."""
+    return "".join(c if c.isprintable() else "_" for c in text).strip()
 
 
 class _Parser(DefusedXMLParser):
@@ -597,7 +601,7 @@ def parse_xml(
     goal_x = com_x + ((wall if com_x < wall else x_hi) - com_x) / 2
     spec: dict[str, Any] = {
         "name": name,
-        "description": f"Imported from sodaconstructor XML {Path(source).name} "
+        "description": f"Imported from sodaconstructor XML {_printable(Path(source).name)} "
         f"({units.scale:g} px/m, {units.frame_rate:g} frames/s, {units.mass:g} kg masses).",
         "masses": [
             {

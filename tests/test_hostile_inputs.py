@@ -182,6 +182,17 @@ def test_import_names_a_robot_after_a_long_stem_cut_to_the_name_limit(tmp_path):
     assert invoke("validate", out).returncode == 0
 
 
+def test_import_names_a_robot_after_a_stem_with_control_characters(tmp_path):
+    """A control character in the file's name was refused in the description it would give."""
+    path = tmp_path / "a\x01b\nc.xml"
+    path.write_bytes((SODA / "worm.xml").read_bytes())
+    out = tmp_path / "ctrl.json"
+    proc = invoke("import", path, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(out.read_text())
+    assert data["name"] == "a_b_c" and "a_b_c.xml" in data["description"]
+
+
 def test_import_refuses_more_links_than_a_morphology_at_once(tmp_path):
     """20,001 links took 80 s before the morphology's limit refused them; now counted as they
     are parsed. Bound: the refusal takes well under REFUSAL_TIMEOUT (about 3 s here)."""
