@@ -207,6 +207,13 @@ def test_import_refuses_more_links_than_a_morphology_at_once(tmp_path):
     refused(cli("import", path, "-o", tmp_path / "o.json"), "more than 20000 <spring> and <muscle>")
 
 
+def test_import_refuses_more_masses_than_a_morphology(tmp_path):
+    masses = "".join(f'<mass id="m{i}" x="{i % 50 * 5}" y="{i // 50 * 5}"/>' for i in range(2001))
+    path = tmp_path / "masses.xml"
+    path.write_text(f"{HEAD}<nodes>{masses}</nodes></model>")
+    refused(invoke("import", path, "-o", tmp_path / "o.json"), "more than 2000 <mass> elements")
+
+
 def test_import_names_the_dialect_of_a_node_link_file(tmp_path):
     """A <node>/<link> file was refused one missing element at a time with no hint."""
     path = tmp_path / "other.xml"
