@@ -92,12 +92,17 @@ class RunView:
             return dict(self.state)
 
     def champion_html(self) -> str:
-        """The player page of the current champion ("" before the first), simulated on the
-        first request for that champion and kept."""
+        """The player page of the current champion ("" before the first, or if it cannot be
+        simulated: the page then shows why), simulated on the first request for that champion
+        and kept."""
         with self._page_lock:
-            build = self._champion_page
+            build, self._champion_page = self._champion_page, None
             if build is not None:
-                self._champion_html, self._champion_page = build(), None
+                try:
+                    self._champion_html = build()
+                except Exception as e:  # noqa: BLE001 - the view must outlive a bad champion
+                    self._champion_html = ""
+                    self.publish(status="error", message=f"champion: {type(e).__name__}: {e}")
             return self._champion_html
 
     def refresh(self) -> bool:
