@@ -689,9 +689,9 @@ def behaviour_figure(dist: dict[tuple[str, int], collections.Counter], path: Pat
     fig, ax = plt.subplots(figsize=(max(5.5, 1.0 * len(cells) + 2.5), 3.4), dpi=110)
     bottom = np.zeros(len(cells))
     labels = [f"exp {e}\n{name}" for name, e in cells]
-    for k, name in enumerate(behaviour.CLASSES):
+    for name in behaviour.CLASSES:
         share = np.array([dist[c][name] / max(sum(dist[c].values()), 1) for c in cells])
-        ax.bar(labels, share, bottom=bottom, color=f"C{k}", label=name)
+        ax.bar(labels, share, bottom=bottom, color=behaviour.CLASS_COLOURS[name], label=name)
         bottom += share
     ax.set_ylabel("share of final population")
     ax.tick_params(axis="x", labelsize=7)
