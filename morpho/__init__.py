@@ -14,10 +14,14 @@ only what that module needs; submodules are reachable as attributes too (`morpho
 
 from __future__ import annotations
 
+import functools
 import importlib
+import subprocess
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+#: The release (PEP 440; the same as pyproject.toml's). `version_label()` adds the commit.
+__version__ = "0.2.0.dev0"
 
 #: Public name -> the module that defines it.
 _API = {
@@ -42,7 +46,7 @@ _API = {
     "run_trial": "trial",
 }
 
-__all__ = sorted(_API)
+__all__ = sorted([*_API, "version_label"])
 
 if TYPE_CHECKING:
     from .bundled import bundled_morphologies as bundled_morphologies
@@ -64,6 +68,31 @@ if TYPE_CHECKING:
     from .trial import TrialResult as TrialResult
     from .trial import TrialSettings as TrialSettings
     from .trial import run_trial as run_trial
+
+
+@functools.cache
+def version_label() -> str:
+    """The version as `morpho -V` and run.json state it: `0.2.0.dev0 (git 1802e8c)` when this
+    package runs from a git checkout (the commit checked out), else just `__version__`."""
+    root = Path(__file__).resolve().parent.parent
+    if not (root / ".git").exists() or not (root / "pyproject.toml").is_file():
+        return __version__  # an installed package, not a checkout
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return __version__  # no git, or not a repository after all
+    return f"{__version__} (git {commit})" if commit else __version__
+
+
+def __dir__() -> list[str]:
+    """The public names (imported on first use) with the module's own."""
+    return sorted({*globals(), *_API})
 
 
 def __getattr__(name: str) -> Any:

@@ -7,9 +7,11 @@ from importlib import resources
 from pathlib import Path
 
 from . import morphology
+from ._files import read_bytes, read_json
+from .errors import MorphoError
 from .morphology import Morphology, MorphologyError, Problem
 
-__all__ = ["bundled_morphologies", "load", "resolve"]
+__all__ = ["bundled_morphologies", "has_folder_part", "load", "resolve", "run_file_kind"]
 
 
 def _bundled_dir() -> Path:
@@ -31,7 +33,7 @@ def resolve(name_or_path: str | Path) -> Path:
         return path
     bundled = bundled_morphologies()
     stem = path.name.removesuffix(".json")
-    if len(path.parts) > 1:
+    if has_folder_part(name_or_path):
         hint = f" (the bundled one is plain {stem!r})" if stem in bundled else ""
         raise MorphologyError(str(name_or_path), [Problem(path="", message="no such file" + hint)])
     if stem in bundled:
@@ -40,6 +42,59 @@ def resolve(name_or_path: str | Path) -> Path:
     raise MorphologyError(str(name_or_path), [Problem(path="", message=hint)])
 
 
+def has_folder_part(name_or_path: str | Path) -> bool:
+    """Whether a name as typed has a folder part (`./quadruped`, `.//quadruped.json`,
+    `robots/mine.json`): pathlib drops a leading `./`, the typed string keeps it."""
+    text = str(name_or_path)
+    return len(Path(text).parts) > 1 or any(sep in text for sep in (os.sep, os.altsep) if sep)
+
+
 def load(name_or_path: str | Path) -> Morphology:
-    """Load and validate a morphology file or a bundled morphology by name."""
-    return morphology.load(resolve(name_or_path))
+    """Load and validate a morphology file or a bundled morphology by name; a run's own file
+    given instead (best.json, run.json, checkpoint.json, history.csv) is named as such."""
+    path = resolve(name_or_path)
+    try:
+        return morphology.load(path)
+    except MorphologyError:
+        kind = run_file_kind(path)
+        if kind is None:
+            raise
+        hint = RUN_FILE_HINTS[kind].format(path=path)
+        raise MorphologyError(str(path), [Problem(path="", message=hint)]) from None
+
+
+#: What to do with a run's file given where a morphology is expected, by kind.
+RUN_FILE_HINTS = {
+    "best.json": "this is a best.json (a run's champion), not a morphology: use "
+    "`morpho simulate ROBOT --genome {path}`",
+    "run.json": "this is a run.json (a run's record), not a morphology: give the run folder "
+    "(`morpho render RUN`), or its champion as `--genome RUN/best.json`",
+    "checkpoint.json": "this is a checkpoint.json (a run's state), not a morphology: continue "
+    "the run with `morpho evolve --resume RUN`",
+    "history.csv": "this is a history.csv (a run's fitness per generation), not a morphology: "
+    "compare runs with `morpho compare RUN ...`",
+}
+
+
+def run_file_kind(path: Path) -> str | None:
+    """Which of a run's files `path` holds (a key of `RUN_FILE_HINTS`), None for anything else
+    (read through the bounded reader; unreadable is None)."""
+    if path.suffix.lower() == ".csv":
+        try:
+            header = read_bytes(path)[:4096]
+        except MorphoError:
+            return None
+        return "history.csv" if header.startswith(b"generation,") else None
+    try:
+        data = read_json(path)
+    except MorphoError:
+        return None
+    if not isinstance(data, dict):
+        return None
+    if "parameters" in data and "genome" in data:
+        return "best.json"
+    if "versions" in data and "ga" in data:
+        return "run.json"
+    if str(data.get("format", "")).startswith("morpho-checkpoint"):
+        return "checkpoint.json"
+    return None

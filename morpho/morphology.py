@@ -536,8 +536,9 @@ _RANGE_ERRORS = {"greater_than", "greater_than_equal", "less_than", "less_than_e
 
 
 def _problems_from(error: ValidationError) -> list[tuple[Loc, str]]:
-    """(location, message) of each pydantic error: an unknown key with its likely intended name
-    ("did you mean"), a range error with the field's unit and range."""
+    """(location, message) of each pydantic error: an unknown key or choice (a fitness term)
+    with its likely intended name ("did you mean"), a range error with the field's unit and
+    range."""
     found: list[tuple[Loc, str, str]] = []
     for e in error.errors(include_url=False):
         # pydantic puts the tagged-union / function-wrapper names into loc; keep only data keys.
@@ -545,6 +546,10 @@ def _problems_from(error: ValidationError) -> list[tuple[Loc, str]]:
         message = e["msg"]
         if e["type"] in ("float_type", "int_type", "bool_type", "string_type"):
             message += f", not {_json_kind(e['input'])}"
+        elif e["type"] == "literal_error" and isinstance(e["input"], str):  # a fitness term
+            choices = re.findall(r"'([^']*)'", str(e.get("ctx", {}).get("expected", "")))
+            near = difflib.get_close_matches(e["input"], choices, n=1)
+            message += f"; did you mean {near[0]!r}?" if near else ""
         found.append((loc, e["type"], message))
     missing = {loc for loc, kind, _ in found if kind == "missing"}
     out: list[tuple[Loc, str]] = []

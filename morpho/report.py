@@ -8,24 +8,32 @@ from __future__ import annotations
 
 import json
 import platform
+import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from . import __version__
+from . import version_label
 from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
-from .errors import InputError
-from .evolution import EvolutionResult, is_crosscheck
+from .errors import InputError, SettingsError
+from .evolution import EvolutionResult, EvolutionSettings, is_crosscheck
 from .genome import apply, parameters_record
+from .morphology import Morphology
+from .trial import TrialSettings
 
 __all__ = [
+    "RunPhysics",
+    "RunSettingsWarning",
     "best_record",
     "choice",
     "history_csv",
     "plot_fitness",
+    "physics_record",
     "read_run_info",
+    "run_physics",
     "versions",
     "write_run",
 ]
@@ -38,7 +46,7 @@ def versions(engine: str) -> dict[str, str]:
     from .engines import get_engine
 
     return {
-        "morpho": __version__,
+        "morpho": version_label(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "pydantic": pydantic.__version__,
@@ -74,8 +82,17 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "crosscheck": result.check_of(genome),
         "perturbation": vars(result.spread) if result.spread else None,
         "behaviour": result.behaviour_of(genome),
+        "physics": physics_record(result.settings, result.morphology),
         "morphology": apply(result.morphology, params).model_dump(mode="json"),
     }
+
+
+def physics_record(settings: EvolutionSettings, morphology: Morphology) -> dict[str, Any]:
+    """How a run simulated its trials, as best.json and run.json store it: the trial settings
+    (engine, numerics, sampling; the trial time [s] resolved against the morphology file) and
+    the cross-check's reference step [s]."""
+    trial = {**settings.trial.to_json(), "trial_time": settings.trial.time_for(morphology)}
+    return {"trial": trial, "reference_step": settings.crosscheck_step}
 
 
 def choice(result: EvolutionResult) -> str:
@@ -134,7 +151,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "seed": s.seed,
         "generations": s.generations,
         "ga": s.ga.to_json(),
-        "trial": {**s.trial.to_json(), "trial_time": s.trial.time_for(result.morphology)},
+        "trial": physics_record(s, result.morphology)["trial"],
         "workers": s.workers,
         "scheduler": s.scheduler,
         "crosscheck": {
@@ -182,3 +199,75 @@ def read_run_info(out: Path, required: bool = False) -> dict[str, Any]:
     except ValidationError as e:
         raise InputError("\n".join(model_lines(str(path), e))) from None
     return data
+
+
+class RunSettingsWarning(UserWarning):
+    """A genome replayed without the settings of the run that evolved it (none were found)."""
+
+
+@dataclass(frozen=True)
+class RunPhysics:
+    """The physics a run's genome was evolved with, to replay it with.
+
+    trial: engine, numerics (dt, substeps, reference_max_step, ...), sampling and the trial time
+    [s]; reference_step: the cross-check's reference step [s] (None: not recorded, the
+    default); experiment: the paper experiment the run applied (None: none or not recorded);
+    source: the file they were read from ("" for the defaults).
+    """
+
+    trial: TrialSettings
+    reference_step: float | None = None
+    experiment: int | None = None
+    source: str = ""
+
+
+def run_physics(genome: Path) -> RunPhysics:
+    """The physics the genome file `genome` (a run's best.json) was evolved with: its own
+    "physics" record, else (a best.json older than the record) the run.json beside it, else the
+    defaults with a `RunSettingsWarning` saying so. InputError naming the file and field if the
+    record is there but does not read."""
+    genome = Path(genome)
+    best = read_json(genome)
+    experiment = _experiment_of(genome.parent / "run.json")
+    if isinstance(best, dict) and "physics" in best:
+        return _physics_from(best["physics"], genome, "$.physics", experiment)
+    run_json = genome.parent / "run.json"
+    if run_json.is_file():
+        run = read_run_info(genome.parent, required=True)
+        record = {
+            "trial": run.get("trial"),
+            "reference_step": (run.get("crosscheck") or {}).get("reference_step"),
+        }
+        return _physics_from(record, run_json, "$", experiment)
+    warnings.warn(
+        f"{genome} holds no run settings and no run.json is beside it: replaying on the "
+        "default engine, step and trial time, which may not be the run's",
+        RunSettingsWarning,
+        stacklevel=2,
+    )
+    return RunPhysics(TrialSettings())
+
+
+def _experiment_of(run_json: Path) -> int | None:
+    """The experiment a run.json records (None: none, or no readable run.json)."""
+    if not run_json.is_file():
+        return None
+    try:
+        value = read_run_info(run_json.parent, required=True).get("experiment")
+    except InputError:
+        return None
+    return value if isinstance(value, int) else None
+
+
+def _physics_from(record: Any, path: Path, where: str, experiment: int | None) -> RunPhysics:
+    """`RunPhysics` from a physics record (`where` is its JSON path in `path`)."""
+    if not isinstance(record, dict) or not isinstance(record.get("trial"), dict):
+        raise InputError(f"{path}: {where}.trial: expected the trial settings of a run")
+    step = record.get("reference_step")
+    try:
+        trial = TrialSettings.from_json(record["trial"])
+        if step is not None:
+            EvolutionSettings(crosscheck_step=step)  # the same check as the run's
+    except SettingsError as e:
+        raise InputError(f"{path}: {where}: {e}") from None
+    return RunPhysics(trial, step, experiment, str(path))

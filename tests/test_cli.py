@@ -299,7 +299,7 @@ def test_help_keeps_units_and_shows_defaults_one_way():
         assert "-o, --out" in helps[command] and "-q, --quiet" in helps[command], command
     top = " ".join(runner.invoke(app, ["--help"]).output.split())
     assert "--install-completion" in top and "-V, --version" in top
-    assert runner.invoke(app, ["-V"]).output == f"morpho {morpho.__version__}\n"
+    assert runner.invoke(app, ["-V"]).output == f"morpho {morpho.version_label()}\n"
 
 
 def invoke(*args, cwd=None, check=False) -> subprocess.CompletedProcess:

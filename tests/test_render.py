@@ -132,10 +132,8 @@ def test_a_genome_from_a_run_is_replayed_with_the_runs_settings(run_dir, tmp_pat
     # Asked for another step: a warning naming both, and the trial really uses the new step.
     result = runner.invoke(app, [*args, "--dt", str(1 / 60), "--engine", "box2d"])
     assert result.exit_code == 0, result.output
-    assert re.search(
-        r"warning: rendering with --dt 0.0166667; run .* evolved with 0.0111111", result.output
-    )
-    assert "warning: rendering with --engine box2d; run" in result.output
+    assert re.search(r"warning: --dt 0.0166667 overrides the run's 0.0111111 s", result.output)
+    assert "warning: --engine box2d overrides the run's box2d3" in result.output
     assert _player_fitness(out) != pytest.approx(best["fitness"], abs=1e-6)
 
 
@@ -143,10 +141,7 @@ def test_a_run_folder_rendered_with_another_trial_time_warns(run_dir, tmp_path):
     out = tmp_path / "s.png"
     result = runner.invoke(app, ["render", str(run_dir), "--trial-time", "1", "-o", str(out)])
     assert result.exit_code == 0, result.output
-    assert (
-        "warning: rendering with --trial-time 1; run" in result.output
-        and "evolved with 2" in result.output
-    )
+    assert "warning: --trial-time 1 overrides the run's 2 s" in result.output
     assert out.stat().st_size > 0
 
 

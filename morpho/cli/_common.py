@@ -13,13 +13,15 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import math
 import os
 import re
 import signal
 import sys
 import tempfile
+import warnings
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, replace
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -37,6 +39,7 @@ from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
 from ..genome import GenomeLayout, Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
+from ..report import run_physics
 from ..trial import MIN_DT, TrialSettings, trial_steps
 
 __all__ = [
@@ -45,6 +48,7 @@ __all__ = [
     "RunFolder",
     "StopRequest",
     "UserError",
+    "as_typed",
     "check_genes",
     "check_out_file",
     "check_work",
@@ -59,8 +63,11 @@ __all__ = [
     "load",
     "prepare_out_folder",
     "progress_bar",
+    "parse_seconds",
     "read_genome",
+    "replay_settings",
     "run_app",
+    "seconds_parser",
     "slug",
     "source_name",
     "trial_settings",
@@ -93,7 +100,7 @@ def guard(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except MorphoError as e:
-            fail(str(e).splitlines())
+            fail(map(as_typed, str(e).splitlines()))
         except OSError as e:
             fail([os_message(e)])
         except KeyboardInterrupt:
@@ -156,6 +163,7 @@ def run_app(app: Any) -> int:
     option, a value out of range) is one line `error: --workers: must be >= 1, got 0`, exit
     status 2; Ctrl-C is exit status 130 (one line from `guard`); never a traceback."""
     click = _click_exceptions()
+    warnings.showwarning = show_warning
     try:
         status = app(standalone_mode=False)
     except click.UsageError as e:
@@ -171,6 +179,49 @@ def run_app(app: Any) -> int:
     return status if isinstance(status, int) else 0
 
 
+def show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: Any = None,
+    line: str | None = None,
+) -> None:
+    """`warnings.showwarning` for the command line: one `warning: ...` line on stderr per
+    warning (Python's own shows the file, line and source line of where it was raised)."""
+    text = " ".join(str(message).split())
+    typer.echo(f"warning: {as_typed(text)}", err=True)
+
+
+#: Settings fields -> the option that sets them, for errors about an option to name it as typed
+#: (`GASettings.elite: must be in [0, population)` -> `--elite: ...`). The one table: every
+#: command's errors go through `as_typed`.
+OPTION_OF_FIELD = {
+    "GASettings.population": "--population",
+    "GASettings.elite": "--elite",
+    "EvolutionSettings.generations": "--generations",
+    "EvolutionSettings.seed": "--seed",
+    "EvolutionSettings.workers": "--workers",
+    "EvolutionSettings.scheduler": "--scheduler",
+    "EvolutionSettings.crosscheck": "--crosscheck",
+    "EvolutionSettings.crosscheck_every": "--crosscheck-every",
+    "EvolutionSettings.crosscheck_step": "--reference-step",
+    "EvolutionSettings.gap_tolerance": "--gap-tolerance",
+    "TrialSettings.engine": "--engine",
+    "TrialSettings.trial_time": "--trial-time",
+    "TrialSettings.numerics.dt": "--dt",
+    "Numerics.dt": "--dt",
+    "Numerics.reference_max_step": "--reference-step",
+}
+_FIELD = re.compile(r"^(" + "|".join(map(re.escape, OPTION_OF_FIELD)) + r")(?=:)")
+
+
+def as_typed(line: str) -> str:
+    """An error line about a settings field (`GASettings.elite: ...`) naming the option as
+    typed (`--elite: ...`); any other line unchanged."""
+    return _FIELD.sub(lambda m: OPTION_OF_FIELD[m[1]], line)
+
+
 _BOUNDS = {
     "greater than or equal to": ">=",
     "less than or equal to": "<=",
@@ -184,6 +235,12 @@ _CLICK_RANGE = re.compile(r"(?P<value>.+) is not in the range (?P<range>.+)\.")
 def usage_message(e: Any) -> str:
     """A usage error as one line, the parameter first: "--workers: must be >= 1, got 0"."""
     click = _click_exceptions()
+    if (
+        isinstance(e, click.MissingParameter)
+        and getattr(e.param, "param_type_name", "") == "argument"
+    ):
+        name = getattr(e.param, "metavar", None) or getattr(e.param, "name", None) or "ARGUMENT"
+        return f"Missing argument '{str(name).upper()}'."  # typer's own words
     if not isinstance(e, click.BadParameter) or e.param is None:
         return str(e.format_message())
     name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
@@ -271,11 +328,128 @@ def trial_settings(
     **kw: Any,
 ) -> TrialSettings:
     """TrialSettings from the options given (the library's defaults for the others);
-    `reference_step` is the reference engine's internal step [s] (used by --engine reference)."""
+    `reference_step` is the reference engine's internal step [s] (used by --engine reference).
+    A --trial-time shorter than one step is refused."""
     numerics = Numerics(**given(dt=dt, reference_max_step=reference_step))
+    check_trial_time(trial_time, numerics.dt)
     return TrialSettings(
         numerics=numerics, **given(engine=engine_name(engine), trial_time=trial_time), **kw
     )
+
+
+def check_trial_time(trial_time: float | None, dt: float) -> None:
+    """UserError if --trial-time `trial_time` [s] is shorter than one step `dt` [s]."""
+    if trial_time is not None and trial_time < dt:
+        raise UserError(
+            f"--trial-time {trial_time:g}: shorter than one time step ({dt:.6g} s); "
+            "give at least one step"
+        )
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    """The physics to replay a genome with: its run's (`report.run_physics`) with the options
+    given on top. trial: the trial settings; reference_step: the cross-check's reference step
+    [s] (None: the library's default)."""
+
+    trial: TrialSettings
+    reference_step: float | None
+
+
+def replay_settings(
+    genome: Path | None,
+    robot: Morphology,
+    engine: Any = None,
+    dt: float | None = None,
+    trial_time: float | None = None,
+    reference_step: float | None = None,
+    experiment: int | None = None,
+) -> ReplaySettings:
+    """The settings to replay `genome` (a run's best.json) on `robot` with: the run's engine,
+    numerics, trial time and reference step, each option given replacing its value with a
+    warning naming both (`warning: --dt 0.01 overrides the run's 0.02 s`). Without a genome,
+    the options given over the library's defaults. `experiment`: the --experiment given, which
+    is compared with the run's (a warning when it differs)."""
+    if genome is None:
+        return ReplaySettings(
+            trial_settings(engine, dt, trial_time, reference_step), reference_step
+        )
+    physics = run_physics(genome)
+    base = physics.trial
+    engine_id = engine_name(engine)
+    settings = replace(
+        base,
+        engine=engine_id or base.engine,
+        numerics=replace(base.numerics, dt=dt) if dt is not None else base.numerics,
+        trial_time=trial_time or base.time_for(robot),
+    )
+    run_step = physics.reference_step
+    if settings.engine == "reference" and reference_step is not None:
+        run_step = base.numerics.reference_max_step
+        settings = replace(
+            settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
+        )
+    check_trial_time(trial_time, settings.numerics.dt)
+    trial_steps(settings.time_for(robot), settings.numerics.dt)
+    if physics.source:
+        for option, mine, theirs, unit in (
+            ("--engine", engine_id, base.engine, ""),
+            ("--dt", dt, base.numerics.dt, " s"),
+            ("--trial-time", trial_time, base.time_for(robot), " s"),
+            ("--reference-step", reference_step, run_step, " s"),
+        ):
+            if mine is not None and theirs is not None and mine != theirs:
+                typer.echo(
+                    f"warning: {option} {_shown(mine)} overrides the run's {_shown(theirs)}{unit}"
+                    f" ({physics.source})",
+                    err=True,
+                )
+        if physics.experiment is not None and experiment != physics.experiment:
+            given_text = f"--experiment {experiment}" if experiment else "no --experiment"
+            typer.echo(
+                f"warning: the run was evolved with --experiment {physics.experiment}; "
+                f"{given_text} scores it with other genes or fitness terms",
+                err=True,
+            )
+    return ReplaySettings(settings, reference_step if reference_step is not None else run_step)
+
+
+def _shown(value: object) -> str:
+    """A setting's value in a message: floats to 6 significant digits."""
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+#: `a/b` or a plain number: how steps and times are written (`1/240`, `0.02`, `2e-3`).
+_FRACTION = re.compile(r"\s*([^/\s]+)\s*/\s*([^/\s]+)\s*")
+
+
+def parse_seconds(text: str) -> float:
+    """A duration [s] as typed: a number (`0.02`) or a fraction `a/b` (`1/240`); ValueError
+    with a one-line message otherwise (typer prints it after the option's name)."""
+    if isinstance(text, float | int):
+        return float(text)
+    fraction = _FRACTION.fullmatch(text)
+    try:
+        value = float(fraction[1]) / float(fraction[2]) if fraction else float(text)
+    except (ValueError, ZeroDivisionError):
+        value = math.nan
+    if not math.isfinite(value):
+        raise ValueError(f"expected a number of seconds such as 0.02 or 1/240, got {text!r}")
+    return value
+
+
+def seconds_parser(low: float, high: float = math.inf) -> Callable[[str], float]:
+    """`parse_seconds` refusing a value outside [low, high] (`must be >= 1e-06, got 1e-9`)."""
+
+    def parse(text: str) -> float:
+        value = parse_seconds(text)
+        if value < low:
+            raise ValueError(f"must be >= {low:g}, got {text}")
+        if value > high:
+            raise ValueError(f"must be <= {high:g}, got {text}")
+        return value
+
+    return parse
 
 
 def prepare_out_folder(
@@ -604,8 +778,8 @@ ExperimentOpt = Annotated[
 TrialTimeOpt = Annotated[
     float | None,
     typer.Option(
-        min=1e-9,
-        max=MAX_TRIAL_TIME,
+        parser=seconds_parser(1e-9, MAX_TRIAL_TIME),
+        metavar="SECONDS",
         help="Trial time [s].  " + default_text("the file's environment.trial_time"),
     ),
 ]
@@ -640,7 +814,9 @@ EngineOpt = Annotated[
 DtOpt = Annotated[
     float | None,
     typer.Option(
-        min=MIN_DT, help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}")
+        parser=seconds_parser(MIN_DT),
+        metavar="SECONDS",
+        help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"),
     ),
 ]
 #: The reference integrator's largest internal step, wherever a command runs it.
@@ -648,7 +824,8 @@ ReferenceStepOpt = Annotated[
     float | None,
     typer.Option(
         "--reference-step",
-        min=MIN_DT,
+        parser=seconds_parser(MIN_DT),
+        metavar="SECONDS",
         help="Largest internal RK4 step [s] of the reference: of the engine itself with "
         "--engine reference (ceil(dt / step) per trial step dt), else of the cross-check.  "
         + default_text(

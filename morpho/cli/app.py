@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from .. import __version__
+from .. import version_label
 from . import bench, compare, crosscheck, evolve, explore, files, render, reproduce, soda, watch
 from ._common import run_app
 
@@ -28,7 +28,7 @@ app = typer.Typer(
 
 def _print_version(value: bool) -> None:
     if value:
-        typer.echo(f"morpho {__version__}")
+        typer.echo(f"morpho {version_label()}")
         raise typer.Exit()
 
 

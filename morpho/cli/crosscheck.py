@@ -17,9 +17,10 @@ from ._common import (
     ExperimentOpt,
     GapToleranceOpt,
     GenomeOpt,
-    MorphologyArg,
     OldToleranceOpt,
+    ReferenceStepOpt,
     TrialTimeOpt,
+    UserError,
     engine_name,
     experiment_number,
     gap_tolerance,
@@ -27,7 +28,7 @@ from ._common import (
     guard,
     load,
     read_genome,
-    trial_settings,
+    replay_settings,
 )
 
 __all__ = ["register"]
@@ -58,12 +59,16 @@ def _analytic(engine: str | None, dt: float | None, as_json: bool) -> bool:
 
 
 def crosscheck(
-    morphology: MorphologyArg,
+    morphology: Annotated[
+        str | None,
+        typer.Argument(help="Morphology file, or a bundled name (none with --analytic)."),
+    ] = None,
     genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
     engine: EngineOpt = None,
     trial_time: TrialTimeOpt = None,
     dt: DtOpt = None,
+    reference_step: ReferenceStepOpt = None,
     tolerance: GapToleranceOpt = None,
     old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
@@ -77,18 +82,28 @@ def crosscheck(
     Exits 1 when the fitness gap exceeds the tolerance (or, with --analytic, when the
     reference misses a closed-form solution by more than 1e-9).
 
+    A genome from a run (--genome RUN/best.json) is replayed with that run's engine, time
+    step, trial time and reference step; the options change them, with a warning.
+
     Example: morpho crosscheck quadruped --experiment 3 --genome runs/try/best.json
     """
     engine_id = engine_name(engine)
     tolerance = gap_tolerance(tolerance, old_tolerance)
-    robot = load(morphology, experiment_number(experiment))
     if analytic:
+        if morphology is not None or genome is not None or experiment is not None:
+            raise UserError("--analytic runs the closed-form cases: give no morphology or genome")
         if not _analytic(engine_id, dt, as_json):
             raise typer.Exit(EXIT_GAP)
         return
+    if morphology is None:
+        raise UserError("Missing argument 'MORPHOLOGY' (or --analytic for the closed-form cases).")
+    number = experiment_number(experiment)
+    robot = load(morphology, number)
     params = read_genome(genome, robot)
-    settings = trial_settings(engine_id, dt, trial_time)
-    check = run_crosscheck(robot, params, settings, **given(tolerance=tolerance))
+    replay = replay_settings(genome, robot, engine_id, dt, trial_time, reference_step, number)
+    settings = replay.trial
+    steps = given(reference_max_step=replay.reference_step, tolerance=tolerance)
+    check = run_crosscheck(robot, params, settings, **steps)
     spread = perturbation_spread(robot, params, settings)
     engine_used = settings.engine
     if as_json:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import textwrap
 from importlib import resources
@@ -29,7 +30,7 @@ from ._common import (
     guard,
     load,
     read_genome,
-    trial_settings,
+    replay_settings,
 )
 
 __all__ = ["register"]
@@ -46,11 +47,16 @@ def simulate(
 ) -> None:
     """Run one trial and print its fitness terms.
 
+    A genome from a run (--genome RUN/best.json) is replayed with that run's engine, time step
+    and trial time; --engine, --dt and --trial-time change them, with a warning.
+
     Example: morpho simulate quadruped.json --genome runs/try/best.json
     """
-    robot = load(morphology, experiment_number(experiment))
+    number = experiment_number(experiment)
+    robot = load(morphology, number)
     params = read_genome(genome, robot)
-    result = run_trial(robot, params, trial_settings(engine, dt, trial_time))
+    replay = replay_settings(genome, robot, engine, dt, trial_time, experiment=number)
+    result = run_trial(robot, params, replay.trial)
     total, values = score(result, robot.environment.fitness)
     if as_json:
         typer.echo(json.dumps({"fitness": total, "terms": values, "trial": result.summary()}))
@@ -138,17 +144,20 @@ def new(
         raise UserError(
             f"{file}: {'is a folder' if file.is_dir() else 'exists; add --force to replace it'}"
         )
-    if not file.parent.is_dir():
-        raise UserError(f"{file}: folder {file.parent} does not exist")
     data = json.loads(bundled_files[robot].read_text())
     data.pop("$schema", None)
     copy = {"$schema": SCHEMA_ID, **data, "name": _name_of(file, robot)}
     from_data(copy, str(file))  # the copy is a valid file (a name from FILE could be too long)
     from .._files import atomic_write
 
+    missing = [folder for folder in (file.parent, *file.parent.parents) if not folder.exists()]
     try:
+        file.parent.mkdir(parents=True, exist_ok=True)  # `robots/mine.json` makes robots/
         atomic_write(file, compact_json(copy))
     except OSError as e:
+        for folder in missing:  # innermost first: no empty folder left behind
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise UserError(f"{file}: cannot write there ({e.strerror})") from None
     typer.echo(f"wrote {file} (a copy of {robot}); check it with: morpho validate {file}")
 

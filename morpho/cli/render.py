@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import replace
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -13,7 +12,7 @@ import typer
 
 from .. import render as rendering
 from ..render import video
-from ..trial import TrialSettings
+from ..render.replay import run_morphology
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -24,13 +23,12 @@ from ._common import (
     UserError,
     check_out_file,
     default_text,
-    engine_name,
     experiment_number,
     guard,
     load,
     progress_bar,
     read_genome,
-    trial_settings,
+    replay_settings,
 )
 
 __all__ = ["register"]
@@ -63,43 +61,6 @@ def show(
     else:
         rendering.pictures.show_genome(robot, params, out)
     typer.echo(f"wrote {out}")
-
-
-def _shown(value: object) -> str:
-    return f"{value:.6g}" if isinstance(value, float) else str(value)
-
-
-def _settings_for(
-    base: TrialSettings,
-    origin: str,
-    engine: str | None,
-    dt: float | None,
-    trial_time: float | None,
-    file_time: float,
-) -> TrialSettings:
-    """`base` (the settings a run evolved with, or the defaults) with the options given; a
-    warning on stderr for each that differs from the run's (`origin` names the run, "" when
-    there is none). `file_time` [s] is the morphology file's trial time."""
-    wanted = trial_settings(engine, dt, trial_time)
-    run_time = base.trial_time or file_time
-    settings = replace(
-        base,
-        engine=wanted.engine if engine is not None else base.engine,
-        numerics=replace(base.numerics, dt=wanted.numerics.dt) if dt is not None else base.numerics,
-        trial_time=trial_time if trial_time is not None else run_time,
-    )
-    for name, mine, theirs in (
-        ("engine", settings.engine, base.engine),
-        ("dt", settings.numerics.dt, base.numerics.dt),
-        ("trial-time", settings.trial_time, run_time),
-    ):
-        if origin and mine != theirs:
-            typer.echo(
-                f"warning: rendering with --{name} {_shown(mine)}; {origin} evolved with "
-                f"{_shown(theirs)}: the champion may move differently from the run's",
-                err=True,
-            )
-    return settings
 
 
 def render(
@@ -158,18 +119,15 @@ def render(
     if run_dir.is_dir():
         if genome or experiment:
             raise UserError("--genome and --experiment apply to a morphology, not a run folder")
-        base = rendering.run_trial_settings(run_dir)
-        scoring = _settings_for(base, f"run {run_dir}", engine_name(engine), dt, trial_time, 0.0)
+        robot = run_morphology(run_dir)
+        scoring = replay_settings(run_dir / "best.json", robot, engine, dt, trial_time).trial
         replay = rendering.load_run(run_dir, scoring)
         paths = {f: out or run_dir / rendering.RUN_FILES[f] for f in chosen}
     else:
-        robot = load(target, experiment_number(experiment))
+        number = experiment_number(experiment)
+        robot = load(target, number)
         params = read_genome(genome, robot)
-        genome_run = genome.parent if genome and (genome.parent / "run.json").is_file() else None
-        base = rendering.run_trial_settings(genome_run) if genome_run else TrialSettings()
-        origin = f"run {genome_run}" if genome_run else ""
-        file_time = robot.environment.trial_time
-        scoring = _settings_for(base, origin, engine_name(engine), dt, trial_time, file_time)
+        scoring = replay_settings(genome, robot, engine, dt, trial_time, experiment=number).trial
         replay = rendering.Replay.run(robot, params, scoring=scoring)
         stem = Path(target).name.removesuffix(".json")
         paths = {

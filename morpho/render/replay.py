@@ -5,7 +5,8 @@ HTML player.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +15,19 @@ from .._files import read_json
 from ..errors import InputError
 from ..fitness import fitness, score
 from ..genome import Parameters, load_parameters
-from ..morphology import Morphology, from_data
-from ..report import read_run_info
+from ..morphology import Box, Morphology, from_data
+from ..report import read_run_info, run_physics
 from ..scene import Scene, build_scene
-from ..trial import TrialResult, TrialSettings, record_trial, run_trial
+from ..trial import RECORD_INTERVAL, TrialResult, TrialSettings, record_trial, run_scene, run_trial
 
-__all__ = ["Replay", "View", "load_run", "run_trial_settings"]
+__all__ = [
+    "Replay",
+    "View",
+    "load_run",
+    "record_scored",
+    "run_morphology",
+    "run_trial_settings",
+]
 
 
 @dataclass(frozen=True)
@@ -54,14 +62,16 @@ class Replay:
     ) -> Replay:
         """Simulate `morphology` with `params` (default: the file's) and record it.
 
-        The fitness terms come from a second, unrecorded trial with `scoring` (default: the
-        settings `morpho evolve` uses), because the terms are computed from the sampled state
-        and so depend on the sampling interval; the recording samples at 30 Hz.
+        The fitness terms come from the scored trial with `scoring` (default: the settings
+        `morpho evolve` uses), sampled as a run samples it, because the terms are computed from
+        the sampled state and so depend on the sampling interval. The recording (30 Hz) is the
+        same simulation and ends where the scored trial ended (`record_scored`).
         """
         params = params or Parameters.of(morphology)
         scoring = scoring or TrialSettings(trial_time=trial_time)
-        trial = record_trial(morphology, params, scoring)
-        _, terms = score(run_trial(morphology, params, scoring), morphology.environment.fitness)
+        scored = run_trial(morphology, params, scoring)
+        _, terms = score(scored, morphology.environment.fitness)
+        trial = record_scored(morphology, params, scoring, scored)
         return cls(morphology, params, trial, terms, title or morphology.name, recorded_fitness)
 
     def caption(self) -> str:
@@ -73,33 +83,60 @@ class Replay:
         return out
 
 
+def record_scored(
+    morphology: Morphology, params: Parameters, scoring: TrialSettings, scored: TrialResult
+) -> TrialResult:
+    """The trial `scored` (run with `scoring`) recorded at 30 Hz to its very end: the final
+    frame is at `scored.duration` (the goal time when it reached the goal). The goal stops a
+    trial at the first sample inside it, which at 30 Hz comes up to two frames before the
+    scored 10 Hz sample; so the recording runs the same simulation with the goal out of reach
+    for exactly the scored steps, and carries the scored trial's outcome (goal time, centre of
+    mass, blow-up). The goal is no body: it changes no force, only when a trial stops."""
+    scene = replace(build_scene(morphology, params), goal=_UNREACHABLE)
+    settings = replace(scoring, record=True, sample_interval=RECORD_INTERVAL)
+    recorded = run_scene(scene, scored.duration, settings) if scored.steps else None
+    if recorded is None or recorded.times is None or recorded.trajectory is None:
+        return record_trial(morphology, params, scoring)
+    return replace(scored, times=recorded.times, trajectory=recorded.trajectory)
+
+
+#: A goal no robot reaches (the empty box at infinity): its distance is always infinite.
+_UNREACHABLE = Box.model_construct(x_min=math.inf, x_max=math.inf, y_min=-math.inf, y_max=math.inf)
+
+
 def run_trial_settings(run_dir: Path) -> TrialSettings:
-    """The trial settings a run evolved with (engine, numerics, trial time, sampling), from its
-    run.json; InputError naming the file if it has none or they do not read."""
-    path = Path(run_dir) / "run.json"
-    if not path.exists():
-        raise InputError(f"{path}: no such file (not a morpho run folder)")
-    try:
-        return TrialSettings.from_json(read_run_info(run_dir, required=True)["trial"])
-    except (KeyError, TypeError, ValueError) as e:
-        raise InputError(f"{path}: $.trial: not the trial settings of a run ({e})") from None
+    """The trial settings a run folder's champion evolved with (`report.run_physics` of its
+    best.json: engine, numerics, trial time, sampling); InputError naming the file if the
+    folder holds no run or they do not read."""
+    path = Path(run_dir) / "best.json"
+    if not (Path(run_dir) / "run.json").exists() or not path.exists():
+        raise InputError(f"{run_dir}: not a morpho run folder (no run.json and best.json)")
+    return run_physics(path).trial
 
 
-def load_run(run_dir: Path, scoring: TrialSettings | None = None) -> Replay:
-    """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
-    settings (engine, numerics, trial time, sampling), or with `scoring` when given."""
+def run_morphology(run_dir: Path) -> Morphology:
+    """The morphology a run folder's run.json records (with the run's experiment applied);
+    InputError naming the folder if it is not a run folder."""
     run_dir = Path(run_dir)
     for name in ("run.json", "best.json"):
         if not (run_dir / name).exists():
             raise InputError(f"{run_dir}: not a morpho run folder (no {name})")
     run = read_run_info(run_dir, required=True)
-    best = read_json(run_dir / "best.json")
     try:
-        morphology = from_data(run["morphology"], str(run_dir / "run.json"))
-        params = load_parameters(run_dir / "best.json", morphology)
-        scoring = scoring or TrialSettings.from_json(run["trial"])
+        return from_data(run["morphology"], str(run_dir / "run.json"))
     except (KeyError, TypeError, ValueError) as e:
         raise InputError(f"{run_dir}: not a morpho run folder ({e})") from None
+
+
+def load_run(run_dir: Path, scoring: TrialSettings | None = None) -> Replay:
+    """The champion of a run folder (run.json + best.json), re-simulated with the run's trial
+    settings (`report.run_physics`: engine, numerics, trial time, sampling), or with `scoring`
+    when given."""
+    run_dir = Path(run_dir)
+    morphology = run_morphology(run_dir)
+    best = read_json(run_dir / "best.json")
+    scoring = scoring or run_physics(run_dir / "best.json").trial
+    params = load_parameters(run_dir / "best.json", morphology)
     title = f"{morphology.name}, run {run_dir.name}, generation {best.get('generation')}"
     recorded = best.get("fitness")
     return Replay.run(
