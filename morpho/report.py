@@ -211,13 +211,14 @@ class RunPhysics:
 
     trial: engine, numerics (dt, substeps, reference_max_step, ...), sampling and the trial time
     [s]; reference_step: the cross-check's reference step [s] (None: not recorded, the
-    default); experiment: the paper experiment the run applied (None: none or not recorded);
-    source: the file they were read from ("" for the defaults).
+    default); environment: the run's morphology's environment as JSON (gravity, floor,
+    fitness terms, ...; None: not recorded); source: the file they were read from ("" for the
+    defaults).
     """
 
     trial: TrialSettings
     reference_step: float | None = None
-    experiment: int | None = None
+    environment: dict[str, Any] | None = None
     source: str = ""
 
 
@@ -228,9 +229,10 @@ def run_physics(genome: Path) -> RunPhysics:
     record is there but does not read."""
     genome = Path(genome)
     best = read_json(genome)
-    experiment = _experiment_of(genome.parent / "run.json")
-    if isinstance(best, dict) and "physics" in best:
-        return _physics_from(best["physics"], genome, "$.physics", experiment)
+    best = best if isinstance(best, dict) else {}
+    environment = _environment_of(best)
+    if "physics" in best:
+        return _physics_from(best["physics"], genome, "$.physics", environment)
     run_json = genome.parent / "run.json"
     if run_json.is_file():
         run = read_run_info(genome.parent, required=True)
@@ -238,7 +240,7 @@ def run_physics(genome: Path) -> RunPhysics:
             "trial": run.get("trial"),
             "reference_step": (run.get("crosscheck") or {}).get("reference_step"),
         }
-        return _physics_from(record, run_json, "$", experiment)
+        return _physics_from(record, run_json, "$", environment or _environment_of(run))
     warnings.warn(
         f"{genome} holds no run settings and no run.json is beside it: replaying on the "
         "default engine, step and trial time, which may not be the run's",
@@ -248,18 +250,16 @@ def run_physics(genome: Path) -> RunPhysics:
     return RunPhysics(TrialSettings())
 
 
-def _experiment_of(run_json: Path) -> int | None:
-    """The experiment a run.json records (None: none, or no readable run.json)."""
-    if not run_json.is_file():
-        return None
-    try:
-        value = read_run_info(run_json.parent, required=True).get("experiment")
-    except InputError:
-        return None
-    return value if isinstance(value, int) else None
+def _environment_of(record: dict[str, Any]) -> dict[str, Any] | None:
+    """The environment of the morphology a best.json or run.json `record` stores (None: none)."""
+    morphology = record.get("morphology")
+    environment = morphology.get("environment") if isinstance(morphology, dict) else None
+    return environment if isinstance(environment, dict) else None
 
 
-def _physics_from(record: Any, path: Path, where: str, experiment: int | None) -> RunPhysics:
+def _physics_from(
+    record: Any, path: Path, where: str, environment: dict[str, Any] | None
+) -> RunPhysics:
     """`RunPhysics` from a physics record (`where` is its JSON path in `path`)."""
     if not isinstance(record, dict) or not isinstance(record.get("trial"), dict):
         raise InputError(f"{path}: {where}.trial: expected the trial settings of a run")
@@ -270,4 +270,4 @@ def _physics_from(record: Any, path: Path, where: str, experiment: int | None) -
             EvolutionSettings(crosscheck_step=step)  # the same check as the run's
     except SettingsError as e:
         raise InputError(f"{path}: {where}: {e}") from None
-    return RunPhysics(trial, step, experiment, str(path))
+    return RunPhysics(trial, step, environment, str(path))

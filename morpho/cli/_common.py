@@ -39,7 +39,7 @@ from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
 from ..genome import GenomeLayout, Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
-from ..report import run_physics
+from ..report import RunPhysics, run_physics
 from ..trial import MIN_DT, TrialSettings, trial_steps
 
 __all__ = [
@@ -207,6 +207,19 @@ OPTION_OF_FIELD = {
     "EvolutionSettings.crosscheck_every": "--crosscheck-every",
     "EvolutionSettings.crosscheck_step": "--reference-step",
     "EvolutionSettings.gap_tolerance": "--gap-tolerance",
+    "ExploreSettings.iterations": "--iterations",
+    "ExploreSettings.batch": "--batch",
+    "ExploreSettings.cells": "--cells",
+    "ExploreSettings.seed": "--seed",
+    "ExploreSettings.workers": "--workers",
+    "ExploreSettings.crosscheck_every": "--crosscheck-every",
+    "ExploreSettings.gap_tolerance": "--gap-tolerance",
+    "ReproduceSettings.experiments": "--experiments",
+    "ReproduceSettings.seeds": "--seeds",
+    "ReproduceSettings.generations": "--generations",
+    "ReproduceSettings.population": "--population",
+    "ReproduceSettings.trial_time": "--trial-time",
+    "ReproduceSettings.workers": "--workers",
     "TrialSettings.engine": "--engine",
     "TrialSettings.trial_time": "--trial-time",
     "TrialSettings.numerics.dt": "--dt",
@@ -363,13 +376,12 @@ def replay_settings(
     dt: float | None = None,
     trial_time: float | None = None,
     reference_step: float | None = None,
-    experiment: int | None = None,
 ) -> ReplaySettings:
     """The settings to replay `genome` (a run's best.json) on `robot` with: the run's engine,
     numerics, trial time and reference step, each option given replacing its value with a
     warning naming both (`warning: --dt 0.01 overrides the run's 0.02 s`). Without a genome,
-    the options given over the library's defaults. `experiment`: the --experiment given, which
-    is compared with the run's (a warning when it differs)."""
+    the options given over the library's defaults. A robot whose environment is not the run's
+    gets a warning too."""
     if genome is None:
         return ReplaySettings(
             trial_settings(engine, dt, trial_time, reference_step), reference_step
@@ -404,14 +416,27 @@ def replay_settings(
                     f" ({physics.source})",
                     err=True,
                 )
-        if physics.experiment is not None and experiment != physics.experiment:
-            given_text = f"--experiment {experiment}" if experiment else "no --experiment"
-            typer.echo(
-                f"warning: the run was evolved with --experiment {physics.experiment}; "
-                f"{given_text} scores it with other genes or fitness terms",
-                err=True,
-            )
+        _warn_other_environment(robot, physics)
     return ReplaySettings(settings, reference_step if reference_step is not None else run_step)
+
+
+def _warn_other_environment(robot: Morphology, physics: RunPhysics) -> None:
+    """A warning when `robot`'s environment (fitness terms, gravity, floor, ...; the trial time
+    aside) is not the run's: the replay then scores the genome in another world or task."""
+    if physics.environment is None:
+        return
+    mine = robot.environment.model_dump(mode="json")
+    differ = [
+        key
+        for key, theirs in physics.environment.items()
+        if key != "trial_time" and key in mine and mine[key] != theirs
+    ]
+    if differ:
+        typer.echo(
+            f"warning: {robot.name}'s environment differs from the run's in "
+            f"{', '.join(differ)} ({physics.source}): did the run use an --experiment?",
+            err=True,
+        )
 
 
 def _shown(value: object) -> str:

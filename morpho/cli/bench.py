@@ -34,6 +34,7 @@ from ._common import (
     guard,
     prepare_out_folder,
     progress_bar,
+    seconds_parser,
 )
 
 __all__ = ["register"]
@@ -233,7 +234,11 @@ def experiment(
     population: Annotated[int, typer.Option(min=2, help="Population (paper: 100).")] = 100,
     trial_time: Annotated[
         float,
-        typer.Option(min=0.01, max=1000.0, help="Trial time [s] (paper: 100)."),
+        typer.Option(
+            parser=seconds_parser(0.01, 1000.0),
+            metavar="SECONDS",
+            help="Trial time [s] (paper: 100).",
+        ),
     ] = 100.0,
     repeats: Annotated[int, typer.Option(min=1, help="Runs of each code path (medians).")] = 1,
     engine: EngineOpt = None,

@@ -97,10 +97,9 @@ def crosscheck(
         return
     if morphology is None:
         raise UserError("Missing argument 'MORPHOLOGY' (or --analytic for the closed-form cases).")
-    number = experiment_number(experiment)
-    robot = load(morphology, number)
+    robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    replay = replay_settings(genome, robot, engine_id, dt, trial_time, reference_step, number)
+    replay = replay_settings(genome, robot, engine_id, dt, trial_time, reference_step)
     settings = replay.trial
     steps = given(reference_max_step=replay.reference_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)

@@ -52,10 +52,9 @@ def simulate(
 
     Example: morpho simulate quadruped.json --genome runs/try/best.json
     """
-    number = experiment_number(experiment)
-    robot = load(morphology, number)
+    robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    replay = replay_settings(genome, robot, engine, dt, trial_time, experiment=number)
+    replay = replay_settings(genome, robot, engine, dt, trial_time)
     result = run_trial(robot, params, replay.trial)
     total, values = score(result, robot.environment.fitness)
     if as_json:

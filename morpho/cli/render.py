@@ -124,10 +124,9 @@ def render(
         replay = rendering.load_run(run_dir, scoring)
         paths = {f: out or run_dir / rendering.RUN_FILES[f] for f in chosen}
     else:
-        number = experiment_number(experiment)
-        robot = load(target, number)
+        robot = load(target, experiment_number(experiment))
         params = read_genome(genome, robot)
-        scoring = replay_settings(genome, robot, engine, dt, trial_time, experiment=number).trial
+        scoring = replay_settings(genome, robot, engine, dt, trial_time).trial
         replay = rendering.Replay.run(robot, params, scoring=scoring)
         stem = Path(target).name.removesuffix(".json")
         paths = {
