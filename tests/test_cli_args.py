@@ -231,8 +231,9 @@ def test_crosscheck_analytic_needs_no_robot(capsys):
     status, out, err = cli(capsys, "crosscheck", "--analytic", "--json")
     assert status == 0, err
     assert {row["case"] for row in json.loads(out)}  # the closed-form cases ran
-    status, _, err = cli(capsys, "crosscheck", "quadruped", "--analytic")
-    assert_one_line_error(status, err, "--analytic", "no morphology")
+    status, out, err = cli(capsys, "crosscheck", "quadruped", "--analytic", "--json")
+    assert status == 0 and json.loads(out)
+    assert err == "warning: --analytic runs the closed-form cases; it does not use quadruped\n"
 
 
 # C2: `morpho new` makes the folder ---------------------------------------------------------------
@@ -311,7 +312,8 @@ def test_every_step_option_parses_fractions_with_one_parser(command, robot, opti
 
 def test_a_fraction_below_the_bound_names_the_bound(capsys):
     status, _, err = cli(capsys, "simulate", "quadruped", "--dt", "1/1e9")
-    assert_one_line_error(status, err, f"--dt: must be >= {MIN_DT:g}, got 1/1e9")
+    assert_one_line_error(status, err, "--dt: must be >= 0.00001, got 1/1e9")
+    assert MIN_DT == 1e-5
 
 
 def test_a_trial_shorter_than_one_step_is_refused(capsys):

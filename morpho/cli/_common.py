@@ -463,15 +463,20 @@ def parse_seconds(text: str) -> float:
     return value
 
 
+def _decimal(value: float) -> str:
+    """A bound as a plain decimal (`0.00001`, `1000`), as the other range errors print it."""
+    return f"{value:.12f}".rstrip("0").rstrip(".") if 1e-12 <= abs(value) < 1e15 else f"{value:g}"
+
+
 def seconds_parser(low: float, high: float = math.inf) -> Callable[[str], float]:
     """`parse_seconds` refusing a value outside [low, high] (`must be >= 1e-06, got 1e-9`)."""
 
     def parse(text: str) -> float:
         value = parse_seconds(text)
         if value < low:
-            raise ValueError(f"must be >= {low:g}, got {text}")
+            raise ValueError(f"must be >= {_decimal(low)}, got {text}")
         if value > high:
-            raise ValueError(f"must be <= {high:g}, got {text}")
+            raise ValueError(f"must be <= {_decimal(high)}, got {text}")
         return value
 
     return parse

@@ -90,8 +90,13 @@ def crosscheck(
     engine_id = engine_name(engine)
     tolerance = gap_tolerance(tolerance, old_tolerance)
     if analytic:
-        if morphology is not None or genome is not None or experiment is not None:
-            raise UserError("--analytic runs the closed-form cases: give no morphology or genome")
+        ignored = [str(x) for x in (morphology, genome) if x is not None]
+        if ignored or experiment is not None:
+            typer.echo(
+                f"warning: --analytic runs the closed-form cases; it does not use "
+                f"{', '.join(ignored) or 'the experiment'}",
+                err=True,
+            )
         if not _analytic(engine_id, dt, as_json):
             raise typer.Exit(EXIT_GAP)
         return
