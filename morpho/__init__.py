@@ -7,6 +7,10 @@ Library API (the CLI is a thin layer over it)::
     trial = morpho.run_trial(robot)                   # one trial with the file's parameters
     run = morpho.evolve(morpho.apply_experiment(robot, 3), morpho.EvolutionSettings(generations=5))
     print(run.best.fitness, run.best.terms)
+    # A run's champion replayed with the physics it was evolved with (engine, step, trial time):
+    robot3 = morpho.apply_experiment(robot, 3)
+    params = morpho.genome.load_parameters("runs/try/best.json", robot3)
+    trial = morpho.run_trial(robot3, params, morpho.run_physics("runs/try/best.json").trial)
 
 The names below are imported on first use, so `import morpho.render` (or any one module) loads
 only what that module needs; submodules are reachable as attributes too (`morpho.fitness`).
@@ -16,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import os
 import subprocess
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,6 +48,7 @@ _API = {
     "bundled_morphologies": "bundled",
     "evolve": "evolution",
     "load": "bundled",
+    "run_physics": "report",
     "run_trial": "trial",
 }
 
@@ -65,9 +71,16 @@ if TYPE_CHECKING:
     from .genome import GenomeLayout as GenomeLayout
     from .genome import Parameters as Parameters
     from .morphology import Morphology as Morphology
+    from .report import run_physics as run_physics
     from .trial import TrialResult as TrialResult
     from .trial import TrialSettings as TrialSettings
     from .trial import run_trial as run_trial
+
+
+if os.environ.get("MORPHO_WARNING_LINES") == "1":  # a worker of the command line
+    from . import _warning_lines
+
+    _warning_lines.install()
 
 
 @functools.cache

@@ -6,6 +6,7 @@ as real processes where the process matters (warnings, the version)."""
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 import morpho
+from morpho import _warning_lines
 from morpho.bundled import bundled_morphologies
 from morpho.cli import main
 from morpho.cli._common import as_typed, parse_seconds
@@ -95,6 +97,17 @@ def test_simulate_replays_a_genome_with_its_runs_physics(run_dir, capsys):
     assert result["trial"]["duration"] == RUN_TIME
     assert result["trial"]["steps"] == round(RUN_TIME / RUN_DT)
     assert "overrides" not in err
+
+
+def test_the_python_api_replays_a_genome_with_its_runs_physics(run_dir, quadruped):
+    best = run_dir / "best.json"
+    robot = morpho.apply_experiment(quadruped, 3)
+    params = morpho.genome.load_parameters(best, robot)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # box2d's damping notice at 0.02 s
+        trial = morpho.run_trial(robot, params, morpho.run_physics(best).trial)
+    fitness, _ = morpho.fitness.score(trial, robot.environment.fitness)
+    assert fitness == json.loads(best.read_text())["fitness"]
 
 
 def test_an_override_warns_naming_both_values(run_dir, capsys):
@@ -359,6 +372,21 @@ def test_a_library_warning_is_one_warning_line():
     assert lines and all(line.startswith("warning: ") for line in lines), proc.stderr
     assert "numerical damping" in proc.stderr
     assert "NumericalDampingWarning" not in proc.stderr and "self._add" not in proc.stderr
+
+
+def test_the_worker_processes_of_a_command_show_warnings_as_lines_too():
+    # What a spawned worker of `evolve` or `explore` does: import morpho with the environment
+    # the command line's runner set (`_warning_lines.one_line`), then warn.
+    code = "import warnings, morpho; warnings.warn('damping\\n  and more', UserWarning)"
+    env = {**os.environ, _warning_lines.ENV: "1"}
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env
+    )
+    assert proc.stderr == "warning: damping and more\n"
+    before = os.environ.get(_warning_lines.ENV)
+    with _warning_lines.one_line():
+        assert os.environ[_warning_lines.ENV] == "1"
+    assert os.environ.get(_warning_lines.ENV) == before  # the caller's environment is back
 
 
 # C15: a real version, with the commit -------------------------------------------------------------

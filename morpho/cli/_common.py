@@ -19,7 +19,6 @@ import re
 import signal
 import sys
 import tempfile
-import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import MISSING, dataclass, field, fields, replace
 from enum import Enum
@@ -31,6 +30,7 @@ from pydantic import ValidationError
 
 from .. import bundled
 from .._files import atomic_write, lock_folder, model_lines, read_json, remove_stale_temps
+from .._warning_lines import one_line
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
 from ..errors import MorphoError, SettingsError, UnreadableFile
@@ -161,9 +161,14 @@ class StopRequest:
 def run_app(app: Any) -> int:
     """Run the typer `app` on the command line; its exit status. A usage error (an unknown
     option, a value out of range) is one line `error: --workers: must be >= 1, got 0`, exit
-    status 2; Ctrl-C is exit status 130 (one line from `guard`); never a traceback."""
+    status 2; Ctrl-C is exit status 130 (one line from `guard`); never a traceback. Every
+    warning is one `warning: ...` line, in this process and in its workers (`_warning_lines`)."""
+    with one_line():
+        return _run(app)
+
+
+def _run(app: Any) -> int:
     click = _click_exceptions()
-    warnings.showwarning = show_warning
     try:
         status = app(standalone_mode=False)
     except click.UsageError as e:
@@ -177,20 +182,6 @@ def run_app(app: Any) -> int:
     except typer.Abort:
         return 130
     return status if isinstance(status, int) else 0
-
-
-def show_warning(
-    message: Warning | str,
-    category: type[Warning],
-    filename: str,
-    lineno: int,
-    file: Any = None,
-    line: str | None = None,
-) -> None:
-    """`warnings.showwarning` for the command line: one `warning: ...` line on stderr per
-    warning (Python's own shows the file, line and source line of where it was raised)."""
-    text = " ".join(str(message).split())
-    typer.echo(f"warning: {as_typed(text)}", err=True)
 
 
 #: Settings fields -> the option that sets them, for errors about an option to name it as typed
