@@ -439,9 +439,10 @@ def _shown(value: object) -> str:
 _FRACTION = re.compile(r"\s*([^/\s]+)\s*/\s*([^/\s]+)\s*")
 
 
-def parse_seconds(text: str) -> float:
+def parse_seconds(text: str | float) -> float:
     """A duration [s] as typed: a number (`0.02`) or a fraction `a/b` (`1/240`); ValueError
-    with a one-line message otherwise (typer prints it after the option's name)."""
+    with a one-line message otherwise (typer prints it after the option's name). A number
+    (an option's default) is itself."""
     if isinstance(text, float | int):
         return float(text)
     fraction = _FRACTION.fullmatch(text)
@@ -459,10 +460,10 @@ def _decimal(value: float) -> str:
     return f"{value:.12f}".rstrip("0").rstrip(".") if 1e-12 <= abs(value) < 1e15 else f"{value:g}"
 
 
-def seconds_parser(low: float, high: float = math.inf) -> Callable[[str], float]:
-    """`parse_seconds` refusing a value outside [low, high] (`must be >= 1e-06, got 1e-9`)."""
+def seconds_parser(low: float, high: float = math.inf) -> Callable[[str | float], float]:
+    """`parse_seconds` refusing a value outside [low, high] (`must be >= 0.00001, got 1e-9`)."""
 
-    def parse(text: str) -> float:
+    def parse(text: str | float) -> float:
         value = parse_seconds(text)
         if value < low:
             raise ValueError(f"must be >= {_decimal(low)}, got {text}")
