@@ -258,26 +258,12 @@ def test_new_makes_the_folder(tmp_path, monkeypatch, capsys):
 
 
 def test_new_leaves_no_folder_when_it_cannot_write(tmp_path, capsys):
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    locked.chmod(0o500)
-    try:
-        if _can_write(locked):
-            pytest.skip("running as a user who writes through read-only folders (root)")
-        status, _, err = cli(capsys, "new", "quadruped", locked / "a" / "b" / "mine.json")
-        assert_one_line_error(status, err, "cannot write there")
-        assert list(locked.iterdir()) == []
-    finally:
-        locked.chmod(0o700)
-
-
-def _can_write(folder: Path) -> bool:
-    try:
-        (folder / ".probe").mkdir()
-    except OSError:
-        return False
-    (folder / ".probe").rmdir()
-    return True
+    # The folders can be made, the file cannot (a name longer than the file system's 255
+    # bytes): the folders made for it are removed again.
+    file = tmp_path / "deep" / "er" / ("x" * 300 + ".json")
+    status, _, err = cli(capsys, "new", "quadruped", file)
+    assert_one_line_error(status, err, "cannot write there", "File name too long")
+    assert list(tmp_path.iterdir()) == []
 
 
 # C3: `a/b` wherever a step or a time is asked for ------------------------------------------------
