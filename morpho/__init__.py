@@ -18,12 +18,15 @@ only what that module needs; submodules are reachable as attributes too (`morpho
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
 import os
-import subprocess
+import sys
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 #: The release (PEP 440; the same as pyproject.toml's). `version_label()` adds the commit.
 __version__ = "0.2.0.dev0"
@@ -77,16 +80,58 @@ if TYPE_CHECKING:
     from .trial import run_trial as run_trial
 
 
-if os.environ.get("MORPHO_WARNING_LINES") == "1":  # a worker of the command line
-    from . import _warning_lines
+#: The environment variable that asks a process for one-line warnings (`one_line_warnings`
+#: sets it for the worker processes a command spawns; their `import morpho` reads it).
+WARNING_LINES_ENV = "MORPHO_WARNING_LINES"
 
-    _warning_lines.install()
+
+def _show_warning(
+    message: Warning | str,
+    category: type[Warning],
+    filename: str,
+    lineno: int,
+    file: TextIO | None = None,
+    line: str | None = None,
+) -> None:
+    """`warnings.showwarning` as one line, `warning: MESSAGE`, on `file` (default stderr);
+    Python's own display adds the file, the line number and the source line."""
+    text = " ".join(str(message).split())
+    stream: Any = file or sys.stderr
+    try:
+        stream.write(f"warning: {text}\n")
+        stream.flush()
+    except (OSError, ValueError):
+        pass  # stderr closed: a warning is never worth a crash
+
+
+@contextlib.contextmanager
+def one_line_warnings() -> Iterator[None]:
+    """Inside: every warning of this process and of the processes it spawns is one line
+    `warning: MESSAGE` (the command line runs every command inside); Python's own display and
+    the environment are back afterwards."""
+    previous, env = warnings.showwarning, os.environ.get(WARNING_LINES_ENV)
+    warnings.showwarning = _show_warning
+    os.environ[WARNING_LINES_ENV] = "1"
+    try:
+        yield
+    finally:
+        warnings.showwarning = previous
+        if env is None:
+            os.environ.pop(WARNING_LINES_ENV, None)
+        else:
+            os.environ[WARNING_LINES_ENV] = env
+
+
+if os.environ.get(WARNING_LINES_ENV) == "1":  # a worker process of a command
+    warnings.showwarning = _show_warning
 
 
 @functools.cache
 def version_label() -> str:
     """The version as `morpho -V` and run.json state it: `0.2.0.dev0 (git 1802e8c)` when this
     package runs from a git checkout (the commit checked out), else just `__version__`."""
+    import subprocess
+
     root = Path(__file__).resolve().parent.parent
     if not (root / ".git").exists() or not (root / "pyproject.toml").is_file():
         return __version__  # an installed package, not a checkout

@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho import _warning_lines
 from morpho.bundled import bundled_morphologies
 from morpho.cli import main
 from morpho.cli._common import as_typed, parse_seconds
@@ -362,17 +361,17 @@ def test_a_library_warning_is_one_warning_line():
 
 def test_the_worker_processes_of_a_command_show_warnings_as_lines_too():
     # What a spawned worker of `evolve` or `explore` does: import morpho with the environment
-    # the command line's runner set (`_warning_lines.one_line`), then warn.
+    # the command line's runner set (`morpho.one_line_warnings`), then warn.
     code = "import warnings, morpho; warnings.warn('damping\\n  and more', UserWarning)"
-    env = {**os.environ, _warning_lines.ENV: "1"}
+    env = {**os.environ, morpho.WARNING_LINES_ENV: "1"}
     proc = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, env=env
     )
     assert proc.stderr == "warning: damping and more\n"
-    before = os.environ.get(_warning_lines.ENV)
-    with _warning_lines.one_line():
-        assert os.environ[_warning_lines.ENV] == "1"
-    assert os.environ.get(_warning_lines.ENV) == before  # the caller's environment is back
+    before = os.environ.get(morpho.WARNING_LINES_ENV)
+    with morpho.one_line_warnings():
+        assert os.environ[morpho.WARNING_LINES_ENV] == "1"
+    assert os.environ.get(morpho.WARNING_LINES_ENV) == before  # the caller's environment is back
 
 
 # C15: a real version, with the commit -------------------------------------------------------------

@@ -28,9 +28,8 @@ from typing import Annotated, Any, TypeVar
 import typer
 from pydantic import ValidationError
 
-from .. import bundled
+from .. import bundled, one_line_warnings
 from .._files import atomic_write, lock_folder, model_lines, read_json, remove_stale_temps
-from .._warning_lines import one_line
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
 from ..errors import MorphoError, SettingsError, UnreadableFile
@@ -162,8 +161,9 @@ def run_app(app: Any) -> int:
     """Run the typer `app` on the command line; its exit status. A usage error (an unknown
     option, a value out of range) is one line `error: --workers: must be >= 1, got 0`, exit
     status 2; Ctrl-C is exit status 130 (one line from `guard`); never a traceback. Every
-    warning is one `warning: ...` line, in this process and in its workers (`_warning_lines`)."""
-    with one_line():
+    warning is one `warning: ...` line, in this process and in its workers
+    (`morpho.one_line_warnings`)."""
+    with one_line_warnings():
         return _run(app)
 
 
