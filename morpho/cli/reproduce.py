@@ -11,6 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
+from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
 from ..reproduce import Cell, OnRunDone, ReproduceSettings, check_folders
@@ -23,6 +24,7 @@ from ._common import (
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
+    check_trial_time,
     default_of,
     default_text,
     engine_name,
@@ -134,6 +136,7 @@ def reproduce(
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
     """
+    check_trial_time(trial_time, Numerics().dt)
     settings = ReproduceSettings(
         generations=generations,
         population=population,
