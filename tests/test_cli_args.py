@@ -424,3 +424,13 @@ def test_dir_of_the_package_lists_its_api():
         names
     )
     assert set(morpho.__all__) <= set(names)
+
+
+def test_reproduce_takes_evolves_spelling_of_the_experiment(capsys, tmp_path, monkeypatch):
+    """C17: `-e 3` and `--experiment 3`, as evolve spells them, are reproduce's --experiments
+    (refused here by the malformed list, before anything runs, naming the value)."""
+    monkeypatch.chdir(tmp_path)
+    for spelling in ("-e", "--experiment", "--experiments"):
+        status, _, err = cli(capsys, "reproduce", spelling, "3,,4", "--out", "never")
+        assert status == 2 and "3,,4" in err and len(err.splitlines()) == 1, (spelling, err)
+    assert not (tmp_path / "never").exists()

@@ -90,8 +90,12 @@ def reproduce(
     experiments: Annotated[
         str | None,
         typer.Option(
-            help="Comma-separated experiments.  "
-            + default_text(",".join(map(str, default_of(ReproduceSettings, "experiments"))))
+            "--experiments",
+            "--experiment",
+            "-e",
+            help="Comma-separated experiments (also -e/--experiment, as evolve spells it: "
+            "-e 3 or -e 3,4).  "
+            + default_text(",".join(map(str, default_of(ReproduceSettings, "experiments")))),
         ),
     ] = None,
     seeds: Annotated[
