@@ -14,8 +14,23 @@ only what that module needs; submodules are reachable as attributes too (`morpho
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+import _signal  # type: ignore[import-not-found]  # built in: `signal` imports enum
+import sys as _sys
+
+#: SIGINTs received while the command line (`python -m morpho`, `morpho`) starts, before
+#: `__main__.main` takes over: recorded, not raised mid-import (main exits 130 for them).
+_STARTUP_SIGNALS: list[int] = []
+
+
+def _record_startup_signal(signum: int, frame: object) -> None:
+    _STARTUP_SIGNALS.append(signum)
+
+
+if _sys.argv[:1] == ["-m"] or _sys.argv[0].rsplit("/", 1)[-1] == "morpho":
+    _signal.signal(_signal.SIGINT, _record_startup_signal)
+
+import importlib  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
 
 __version__ = "0.1.0"
 

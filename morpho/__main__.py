@@ -11,8 +11,22 @@ import sys
 import warnings
 
 
+def _interrupt_once(signum: int, frame: object) -> None:
+    """SIGINT: KeyboardInterrupt once (one line, exit 130); later ones are ignored, so that a
+    second Ctrl-C while the first is being handled is never a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     """The `morpho` command."""
+    signal.signal(signal.SIGINT, _interrupt_once)
+    from . import _STARTUP_SIGNALS
+
+    if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        print("\ninterrupted", file=sys.stderr)
+        sys.exit(130)
     # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
     warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
     try:

@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+from collections.abc import Callable
 from dataclasses import MISSING, asdict, fields
 from pathlib import Path
-from typing import Annotated, Any, Literal, get_type_hints
+from typing import Annotated, Any, Literal, TypeVar, get_type_hints
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
@@ -38,7 +40,7 @@ from .evaluate import Evaluation
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .genome import GenomeLayout
 from .morphology import Morphology
-from .trial import TrialResult
+from .trial import MAX_TRIAL_STEPS, MIN_DT, TrialResult, TrialSettings, trial_steps
 
 __all__ = [
     "CHECKPOINT",
@@ -46,7 +48,10 @@ __all__ = [
     "digest",
     "fingerprint",
     "from_json",
+    "check_limits",
+    "open_envelope",
     "read_checkpoint",
+    "read_data",
     "to_json",
     "write_checkpoint",
 ]
@@ -55,9 +60,12 @@ __all__ = [
 CHECKPOINT = "checkpoint.json"
 #: The format tag this module writes; it also reads morpho 0.1's "morpho-checkpoint-1".
 FORMAT = "morpho-checkpoint-2"
-FORMATS = ("morpho-checkpoint-1", FORMAT)
+FORMAT_1 = "morpho-checkpoint-1"
+FORMATS = (FORMAT_1, FORMAT)
 #: Most generations a checkpoint may ask for (the CLI's bound too).
 MAX_GENERATIONS = 1_000_000
+
+S = TypeVar("S")
 
 
 def fingerprint(morphology: Any, settings: Any) -> str:
@@ -95,40 +103,152 @@ def digest(content: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def from_json(data: Any, source: str = "") -> tuple[EvolutionState, Morphology, EvolutionSettings]:
-    """The state, morphology and settings of a checkpoint object; CheckpointError (one line
-    per problem, `source: $.path: message`) if it is not a consistent checkpoint."""
+def open_envelope(
+    data: Any,
+    source: str,
+    models: dict[str, type[BaseModel]],
+    settings_of: Callable[[Any], S],
+) -> tuple[Any, Morphology, S]:
+    """The validated content, morphology and settings of a checkpoint object of one of the
+    formats `models` (format tag -> strict pydantic model of the whole file), evolve's or
+    explore's: the one envelope check both share. `settings_of(stored)` builds the settings
+    from the validated content (SettingsError when malformed). Checked in order: the format,
+    the digest (required but in format 1, which had none), format 1's fields, the strict
+    model, the fingerprint, the morphology, the settings and the limits the command line
+    holds them to (`check_limits`). CheckpointError, one line per problem
+    `source: $.path: message`."""
     where = f"{source}: " if source else ""
-    if not isinstance(data, dict) or data.get("format") not in FORMATS:
-        raise CheckpointError(f"{where}not a morpho checkpoint (no format {FORMAT!r})")
-    if data["format"] == FORMAT and data.get("digest") != digest(data):
+    if not isinstance(data, dict) or data.get("format") not in models:
+        raise CheckpointError(f"{where}not a morpho checkpoint (no format {', '.join(models)})")
+    if data["format"] == FORMAT_1:
+        _check_format_1(data, where)
+    elif data.get("digest") != digest(data):
         raise CheckpointError(
             f"{where}$.digest: the content does not match its digest (edited or corrupt)"
         )
     try:
-        stored = _Checkpoint.model_validate(data)
+        stored = models[data["format"]].model_validate(data)
     except ValidationError as e:
         raise CheckpointError("\n".join(model_lines(source or "checkpoint", e))) from None
-    if fingerprint(data["morphology"], data["settings"]) != stored.fingerprint:
+    if fingerprint(data["morphology"], data["settings"]) != data["fingerprint"]:
         raise CheckpointError(
             f"{where}$.fingerprint: the morphology and settings do not match the fingerprint"
         )
     try:
-        morphology = Morphology.model_validate(stored.morphology)
+        morphology = Morphology.model_validate(data["morphology"])
     except ValidationError as e:
         lines = model_lines(source or "checkpoint", e, at=("morphology",))
         raise CheckpointError("\n".join(lines)) from None
     try:
-        settings = EvolutionSettings.from_determining(
-            stored.settings, generations=stored.generations
-        )
+        settings = settings_of(stored)
+        trial = settings.trial  # type: ignore[attr-defined]
+        check_limits(trial, trial.time_for(morphology), getattr(settings, "crosscheck_step", None))
     except SettingsError as e:
         raise CheckpointError(f"{where}$.settings: {e}") from None
+    return stored, morphology, settings
+
+
+#: The most sub-steps and solver iterations per step a checkpoint may ask for (morpho's
+#: defaults are 4, 8 and 3; no option sets them).
+MAX_SOLVER_ROUNDS = 100
+
+
+def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float | None) -> None:
+    """Hold stored settings to the command line's bounds: every step the reference takes
+    (`reference_max_step`, the cross-check's `crosscheck_step`) at least `MIN_DT` as
+    --reference-step, at most `MAX_TRIAL_STEPS` internal steps of any integrator per trial
+    of `trial_time` [s], sub-steps and solver iterations at most `MAX_SOLVER_ROUNDS`.
+    SettingsError naming the field."""
+    numerics = trial.numerics
+    steps = trial_steps(trial_time, numerics.dt)
+    for name in ("substeps", "velocity_iterations", "position_iterations"):
+        value = getattr(numerics, name)
+        if value > MAX_SOLVER_ROUNDS:
+            raise SettingsError(
+                f"TrialSettings.numerics.{name}: must be <= {MAX_SOLVER_ROUNDS}, got {value}"
+            )
+    steps_of = {"TrialSettings.numerics.reference_max_step": numerics.reference_max_step}
+    if crosscheck_step is not None:
+        steps_of["EvolutionSettings.crosscheck_step"] = crosscheck_step
+    for name, step in steps_of.items():
+        if step < MIN_DT:
+            raise SettingsError(
+                f"{name}: must be >= {MIN_DT:g} s (as --reference-step), got {step!r}"
+            )
+        inner = steps * math.ceil(numerics.dt / step - 1e-9)
+        if inner > MAX_TRIAL_STEPS:
+            raise SettingsError(
+                f"{name}: {step!r} s takes {inner:.3g} reference steps per trial, more than "
+                f"{MAX_TRIAL_STEPS:.0e}"
+            )
+
+
+#: The fields format 1 (morpho 0.1, tests/data/checkpoint_v0.1/) had, by where they sit.
+_FORMAT_1_FIELDS = {
+    "$": {
+        "format", "fingerprint", "morphology", "settings", "generations", "history",
+        "population", "evaluated", "fitness", "best_genome", "best", "best_generation",
+        "checks", "behaviours",
+    },
+    "$.settings": {"seed", "ga", "trial", "crosscheck_every", "gap_tolerance"},
+    "$.history[]": {
+        "generation", "best", "mean", "std", "median", "worst", "blowups", "reached_goal",
+        "aliased", "best_terms", "best_genome", "elapsed", "best_class",
+    },
+    "$.checks{}": {
+        "fitness", "reference_fitness", "terms", "reference_terms", "fitness_gap", "rms_gap",
+        "horizon", "tolerance", "flags",
+    },
+}  # fmt: skip
+
+
+def _check_format_1(data: dict[str, Any], where: str) -> None:
+    """A format-1 checkpoint holds only the fields format 1 had (so a later checkpoint
+    relabelled as format 1 to skip its digest is refused); CheckpointError otherwise."""
+    settings = data.get("settings")
+    history = data.get("history")
+    checks = data.get("checks")
+    parts: list[tuple[str, Any]] = [("$", data), ("$.settings", settings)]
+    parts += [("$.history[]", r) for r in (history if isinstance(history, list) else [])]
+    parts += [("$.checks{}", c) for c in (checks.values() if isinstance(checks, dict) else [])]
+    for at, value in parts:
+        extra = sorted(set(value) - _FORMAT_1_FIELDS[at]) if isinstance(value, dict) else []
+        if extra:
+            name = at.replace("[]", "[i]").replace("{}", ".KEY")
+            raise CheckpointError(
+                f"{where}{name}: {', '.join(extra)}: not a field of format {FORMAT_1!r}; "
+                f"a checkpoint of a later format relabelled as format 1 is refused"
+            )
+
+
+def from_json(data: Any, source: str = "") -> tuple[EvolutionState, Morphology, EvolutionSettings]:
+    """The state, morphology and settings of a checkpoint object; CheckpointError (one line
+    per problem, `source: $.path: message`) if it is not a consistent checkpoint."""
+    where = f"{source}: " if source else ""
+    stored, morphology, settings = open_envelope(
+        data,
+        source,
+        {FORMAT_1: _Checkpoint, FORMAT: _Checkpoint},
+        lambda c: EvolutionSettings.from_determining(c.settings, generations=c.generations),
+    )
     try:
         state = _state(stored, data, GenomeLayout.of(morphology), settings)
     except (SettingsError, TypeError, ValueError) as e:
         raise CheckpointError(f"{where}{e}") from None
     return state, morphology, settings
+
+
+def read_data(path: Path, kind: str = "") -> Any:
+    """The JSON of checkpoint file `path` (bounded reader); CheckpointError naming it when it
+    is missing or unreadable (`kind`: "explore " for explore's messages)."""
+    try:
+        return read_json(path)
+    except UnreadableFile as e:
+        if e.reason == "no such file":
+            raise CheckpointError(
+                f"{path}: no checkpoint (not a morpho {kind}run folder?)"
+            ) from None
+        raise CheckpointError(f"{path}: unreadable checkpoint: {e.reason}") from None
 
 
 def _state(
@@ -183,13 +303,7 @@ def read_checkpoint(out: Path) -> tuple[EvolutionState, Morphology, EvolutionSet
     """The state, morphology and settings saved in run folder `out`; CheckpointError (one-line
     messages naming the file) if it is missing, unreadable, corrupt or inconsistent."""
     path = Path(out) / CHECKPOINT
-    try:
-        data = read_json(path)
-    except UnreadableFile as e:
-        if e.reason == "no such file":
-            raise CheckpointError(f"{path}: no checkpoint (not a morpho run folder?)") from None
-        raise CheckpointError(f"{path}: unreadable checkpoint: {e.reason}") from None
-    return from_json(data, str(path))
+    return from_json(read_data(path), str(path))
 
 
 def _record_to_json(r: GenerationRecord) -> dict[str, Any]:
@@ -221,7 +335,7 @@ def _evaluation_from_json(data: dict[str, Any]) -> Evaluation:
 
 
 # The strict model of a checkpoint's content (no coercion: JSON types as written by to_json).
-_STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
+STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
 _OPEN = ConfigDict(strict=True, extra="allow", frozen=True)  # later fields welcome
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Fitness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
@@ -247,7 +361,7 @@ class TrialRecord(BaseModel):
 
 
 class EvaluationRecord(BaseModel):
-    model_config = _STRICT
+    model_config = STRICT
     fitness: Fitness
     terms: dict[str, Fitness]
     trial: TrialRecord | None
@@ -305,11 +419,11 @@ def _record_model() -> type[BaseModel]:
     own |= {name: (Fitness, ...) for name in ("best", "mean", "median", "worst")}
     own |= {"std": (Annotated[float, Field(ge=0, allow_inf_nan=False)], ...)}
     own |= {"elapsed": (Annotated[float, Field(ge=0, allow_inf_nan=False)], ...)}
-    return create_model("HistoryRecord", __config__=_STRICT, **own)
+    return create_model("HistoryRecord", __config__=STRICT, **own)
 
 
 class _Checkpoint(BaseModel):
-    model_config = _STRICT
+    model_config = STRICT
     format: Literal[FORMATS]  # type: ignore[valid-type]
     fingerprint: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
     digest: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")] | None = None

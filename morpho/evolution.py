@@ -23,6 +23,7 @@ from .behaviour import champion_behaviour
 from .crosscheck import (
     CROSSCHECK_STEP,
     DEFAULT_TOLERANCE,
+    PERTURBATIONS,
     REFERENCE_MAX_STEP,
     CrossCheck,
     Mapper,
@@ -50,6 +51,7 @@ __all__ = [
     "genome_key",
     "held_up",
     "is_crosscheck",
+    "result_of",
 ]
 
 
@@ -445,13 +447,17 @@ def evolve(
     on_generation: Callable[[GenerationRecord, EvolutionState], None] | None = None,
     resume: EvolutionState | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_stage: Callable[[str], None] | None = None,
 ) -> EvolutionResult:
     """Evolve the behaviour parameters of `morphology` (its genes, fitness and trial time).
 
     on_generation(record, state): called after each generation (progress, checkpoints).
     resume: continue from a state (see `checkpoint.read_checkpoint`).
     should_stop(): polled after each generation; True ends the run early (`complete=False`).
+    on_stage(text): called with one line before each long step that is not a generation's
+    evaluation (the champions' cross-checks and chaos tests, the result's perturbations).
     """
+    stage = on_stage or (lambda text: None)
     settings = settings or EvolutionSettings()
     layout = GenomeLayout.of(morphology)
     if layout.size == 0:
@@ -511,6 +517,9 @@ def evolve(
             last = ga.generation >= settings.generations
             due = last or ga.generation % max(settings.crosscheck_every, 1) == 0
             if settings.chaos_testing and (due or (should_stop is not None and should_stop())):
+                unchecked = len(state.unchecked())
+                if unchecked:
+                    stage(f"generation {g}: {_checks_text(settings, unchecked)}")
                 state = _crosscheck_champions(morphology, layout, settings, state, evaluator.map)
             if on_generation:
                 on_generation(record, state)
@@ -521,12 +530,41 @@ def evolve(
             chosen_evaluation = evaluate_genome(
                 morphology, layout, chosen.best_genome, settings.trial, terms
             )
+        stage(
+            f"result (generation {chosen.generation}'s champion): {len(PERTURBATIONS) + 1} "
+            "trials with the time step, k and floor friction nudged"
+        )
         spread = perturbation_spread(
             morphology, layout.decode(chosen.best_genome), settings.trial, evaluator.map
         )
+    return result_of(
+        morphology, settings, state, offset + time.perf_counter() - t0, spread, chosen_evaluation
+    )
+
+
+def _checks_text(settings: EvolutionSettings, champions: int) -> str:
+    """'cross-checking 3 new champions on the reference (with the chaos test)'."""
+    what = "cross-checking" if settings.crosschecking else "chaos-testing"
+    where = " on the reference (with the chaos test)" if settings.crosschecking else ""
+    return f"{what} {champions} new champion{'s' if champions != 1 else ''}{where}"
+
+
+def result_of(
+    morphology: Morphology,
+    settings: EvolutionSettings,
+    state: EvolutionState,
+    wall_time: float,
+    spread: Spread | None = None,
+    chosen: Evaluation | None = None,
+) -> EvolutionResult:
+    """The result a run's `state` stands for after `wall_time` [s]: complete when every
+    generation of `settings` was evaluated; the champion it holds up (`held_up`) with its
+    evaluation `chosen` (default: what the state keeps of it) and perturbation `spread` (None
+    while running)."""
+    held = held_up(state.history, state.checks)
     return EvolutionResult(
         morphology=morphology,
-        layout=layout,
+        layout=GenomeLayout.of(morphology),
         settings=settings,
         history=list(state.history),
         best_genome=state.best_genome,
@@ -534,14 +572,14 @@ def evolve(
         best_generation=state.best_generation,
         final_population=state.evaluated,
         final_fitness=state.fitness,
-        wall_time=offset + time.perf_counter() - t0,
+        wall_time=wall_time,
         complete=len(state.history) >= settings.generations,
         checks=state.checks,
         behaviours=state.behaviours,
         spread=spread,
-        chosen_genome=chosen.best_genome,
-        chosen=chosen_evaluation,
-        chosen_generation=chosen.generation,
+        chosen_genome=held.best_genome,
+        chosen=chosen if chosen is not None else state.evaluation_of(held),
+        chosen_generation=held.generation,
     )
 
 

@@ -30,18 +30,31 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, Field
 
-from ._files import atomic_write, csv_text, read_json
+from ._files import atomic_write, csv_text
 from ._settings import from_json_fields, is_number, is_whole
 from .behaviour import classify, describe
-from .checkpoint import digest, fingerprint
+from .checkpoint import (
+    STRICT,
+    CheckRecord,
+    Count,
+    Finite,
+    Fitness,
+    Key,
+    digest,
+    fingerprint,
+    open_envelope,
+    read_data,
+)
 from .crosscheck import DEFAULT_TOLERANCE, Mapper, crosscheck_many
-from .errors import CheckpointError, DependencyMissing, SettingsError, UnreadableFile
+from .errors import CheckpointError, DependencyMissing, SettingsError
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, chunked
 from .evolution import champion_check, genome_key
+from .ga import MAX_POPULATION
 from .genome import GenomeLayout, Parameters
 from .morphology import Morphology
 from .trial import TrialSettings
@@ -65,6 +78,12 @@ __all__ = [
 CHECKPOINT = "checkpoint.json"
 FORMAT = "morpho-explore-checkpoint-1"
 INSTALL = "morpho explore needs pyribs: pip install 'morpho[explore]'"
+#: Bounds on an exploration's size (the options' and a checkpoint's): iterations as evolve's
+#: generations; a batch of two emitters as evolve's population (`ga.MAX_POPULATION`); cells
+#: per axis so that the grid has at most 10^6 cells (archive.html draws every one).
+MAX_ITERATIONS = 1_000_000
+MAX_BATCH = MAX_POPULATION // 2
+MAX_CELLS = 1000
 
 
 @dataclass(frozen=True)
@@ -139,6 +158,15 @@ class ExploreSettings:
             if not is_whole(value) or value < low:
                 raise SettingsError(
                     f"ExploreSettings.{name}: must be a whole number >= {low}, got {value!r}"
+                )
+        for name, high in (
+            ("iterations", MAX_ITERATIONS),
+            ("batch", MAX_BATCH),
+            ("cells", MAX_CELLS),
+        ):
+            if getattr(self, name) > high:
+                raise SettingsError(
+                    f"ExploreSettings.{name}: must be <= {high:,}, got {getattr(self, name)!r}"
                 )
         for name in ("iso_sigma", "line_sigma", "sigma", "gap_tolerance", "scheduler_timeout"):
             value = getattr(self, name)
@@ -385,12 +413,14 @@ def explore(
     on_iteration: Callable[[IterationRecord, ExploreState], None] | None = None,
     resume: ExploreState | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_stage: Callable[[str], None] | None = None,
 ) -> ExploreResult:
     """Fill a MAP-Elites archive of `morphology`'s genes (its fitness and trial time).
 
     on_iteration(record, state): after each iteration (progress, checkpoints); resume: continue
     from a state (`read_checkpoint`); should_stop(): polled after each iteration, True ends the
-    run early (`complete=False`). DependencyMissing without pyribs.
+    run early (`complete=False`); on_stage(text): one line before the elites' cross-check.
+    DependencyMissing without pyribs.
     """
     settings = settings or ExploreSettings()
     require_ribs()
@@ -445,6 +475,11 @@ def explore(
             last = it + 1 >= settings.iterations
             due = last or (it + 1) % max(settings.crosscheck_every, 1) == 0
             if settings.crosschecking and (due or (should_stop is not None and should_stop())):
+                unchecked = len(state.unchecked())
+                if on_stage is not None and unchecked:
+                    on_stage(
+                        f"iteration {it}: cross-checking {unchecked} new elites on the reference"
+                    )
                 state = _crosscheck_elites(morphology, layout, settings, state, evaluator.map)
             if on_iteration:
                 on_iteration(record, state)
@@ -517,36 +552,109 @@ def write_checkpoint(
 
 
 def read_checkpoint(out: Path) -> tuple[ExploreState, Morphology, ExploreSettings]:
-    """State, morphology and settings of explore folder `out`; CheckpointError (one line naming
-    the file) when it is missing, corrupt, tampered with or not an explore checkpoint."""
+    """State, morphology and settings of explore folder `out`; CheckpointError (one line per
+    problem, naming the file and the field) when it is missing, corrupt, tampered with, not an
+    explore checkpoint or not consistent (the envelope and limits of `checkpoint.open_envelope`,
+    evolve's own)."""
     path = Path(out) / CHECKPOINT
-    if not path.exists():
-        raise CheckpointError(f"{path}: no checkpoint (not a morpho explore folder?)")
+    return from_json(read_data(path, "explore "), str(path))
+
+
+def from_json(data: Any, source: str = "") -> tuple[ExploreState, Morphology, ExploreSettings]:
+    """The state, morphology and settings of an explore checkpoint object (see
+    `read_checkpoint`)."""
+    stored, morphology, settings = open_envelope(
+        data,
+        source,
+        {FORMAT: _ExploreCheckpoint},
+        lambda c: ExploreSettings.from_determining(c.settings, iterations=c.iterations),
+    )
     try:
-        data = read_json(path)  # regular files only, size and depth bounded
-    except UnreadableFile as e:
-        raise CheckpointError(str(e)) from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a morpho explore checkpoint")
-    if data.get("digest") != digest(data):
-        raise CheckpointError(
-            f"{path}: $.digest: the content does not match its digest (edited or corrupt)"
-        )
-    try:
-        if fingerprint(data["morphology"], data["settings"]) != data["fingerprint"]:
-            raise CheckpointError(f"{path}: its content does not match its fingerprint")
-        morphology = Morphology.model_validate(data["morphology"])
-        settings = ExploreSettings.from_determining(
-            data["settings"], iterations=int(data["iterations"])
-        )
-        state = ExploreState.from_json(data["state"], GenomeLayout.of(morphology).size)
-    except CheckpointError:
-        raise
-    except SettingsError as e:
-        raise CheckpointError(f"{path}: settings not readable by this morpho ({e})") from None
-    except (KeyError, TypeError, ValueError) as e:
-        raise CheckpointError(f"{path}: corrupt checkpoint ({type(e).__name__}: {e})") from None
+        state = _state(data["state"], GenomeLayout.of(morphology).size, settings)
+    except ValueError as e:
+        raise CheckpointError(f"{source or 'checkpoint'}: {e}") from None
     return state, morphology, settings
+
+
+def _state(data: dict[str, Any], genes: int, settings: ExploreSettings) -> ExploreState:
+    """The state of a validated checkpoint's `state`, checked against the genes and the
+    settings; ValueError `$.state.path: message` otherwise."""
+    for i, record in enumerate(data["history"]):
+        if record["iteration"] != i:
+            raise ValueError(f"$.state.history[{i}].iteration: {record['iteration']}, expected {i}")
+    if len(data["history"]) > settings.iterations:
+        raise ValueError(
+            f"$.state.history: {len(data['history'])} iterations, more than the "
+            f"{settings.iterations} asked for"
+        )
+    n = len(data["index"])
+    for name, width in (("solutions", genes), ("fitness", None), ("measures", 2)):
+        value = data[name]
+        if len(value) != n:
+            raise ValueError(f"$.state.{name}: {len(value)} elites, expected {n} (the index's)")
+        if width is not None and any(len(row) != width for row in value):
+            raise ValueError(f"$.state.{name}: rows of {width} values expected")
+    index = data["index"]
+    if any(b <= a for a, b in zip(index, index[1:], strict=False)):
+        raise ValueError("$.state.index: cells not in increasing order")
+    if index and index[-1] >= settings.cells**2:
+        raise ValueError(
+            f"$.state.index: cell {index[-1]} outside the {settings.cells}x{settings.cells} grid"
+        )
+    state = ExploreState.from_json(data, genes)
+    if set(state.keys()) != set(state.info):
+        raise ValueError("$.state.info: the elites and their info disagree")
+    if not set(state.checks) <= set(state.info):
+        raise ValueError("$.state.checks: a cross-check of a genome that is not an elite")
+    return state
+
+
+# The strict model of an explore checkpoint (no coercion: JSON types as `to_json` writes them).
+Unit = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
+
+
+class _Iteration(BaseModel):
+    model_config = STRICT
+    iteration: Count
+    evaluations: Count
+    elites: Count
+    coverage: Unit
+    qd_score: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+    best: Fitness
+    mean: Fitness
+    new: Count
+    improved: Count
+    blowups: Count
+    elapsed: Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+
+class _EliteInfo(BaseModel):
+    model_config = STRICT
+    terms: dict[str, Fitness]
+    class_: Annotated[str, Field(alias="class")]
+    descriptors: dict[str, float | int | str | None]
+
+
+class _State(BaseModel):
+    model_config = STRICT
+    history: Annotated[list[_Iteration], Field(min_length=1, max_length=MAX_ITERATIONS)]
+    index: list[Annotated[int, Field(ge=0, lt=MAX_CELLS**2)]]
+    solutions: list[list[Unit]]
+    fitness: list[Fitness]
+    measures: list[list[Finite]]
+    info: dict[Key, _EliteInfo]
+    checks: dict[Key, CheckRecord]
+
+
+class _ExploreCheckpoint(BaseModel):
+    model_config = STRICT
+    format: Literal["morpho-explore-checkpoint-1"]
+    fingerprint: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    digest: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    morphology: dict[str, Any]
+    settings: dict[str, Any]
+    iterations: Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
+    state: _State
 
 
 def write_tables(result: ExploreResult, out: Path) -> None:

@@ -10,16 +10,14 @@ and formats are choices (`Enum`s), so that the help lists them and the shell com
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import json
 import os
 import re
 import signal
 import sys
 import tempfile
-from collections.abc import Callable, Iterable, Iterator
-from dataclasses import MISSING, dataclass, field, fields
+from collections.abc import Callable, Iterable
+from dataclasses import MISSING, fields
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -28,10 +26,10 @@ import typer
 from pydantic import ValidationError
 
 from .. import bundled
-from .._files import atomic_write, lock_folder, model_lines, read_json, remove_stale_temps
+from .._files import model_lines
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
-from ..errors import MorphoError, SettingsError, UnreadableFile
+from ..errors import MorphoError, SettingsError
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
@@ -41,10 +39,9 @@ from ..trial import MIN_DT, TrialSettings, trial_steps
 
 __all__ = [
     "EXIT_BAD_INPUT",
-    "RUN_MARKER",
-    "RunFolder",
     "StopRequest",
     "UserError",
+    "available_memory",
     "check_genes",
     "check_out_file",
     "check_work",
@@ -125,13 +122,17 @@ class StopRequest:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.writing = False  # the final files are being written
+        self.abandoned = False  # a second signal came: the handlers stay ignoring
         self._previous: dict[int, Any] = {}
 
     def __call__(self) -> bool:
         return self.signum is not None
 
     def _handle(self, signum: int, frame: object) -> None:
-        if self.signum is not None:
+        if self.signum is not None:  # abandon: later signals are ignored (no traceback)
+            self.abandoned = True
+            for sig in self.EXIT:
+                signal.signal(sig, signal.SIG_IGN)
             raise KeyboardInterrupt
         self.signum = signum
         what = "the run's files are written" if self.writing else "this generation"
@@ -143,6 +144,8 @@ class StopRequest:
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self.abandoned:
+            return
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
 
@@ -166,7 +169,8 @@ def run_app(app: Any) -> int:
     except click.ClickException as e:
         typer.echo(f"error: {e.format_message()}", err=True)
         return int(e.exit_code)
-    except typer.Abort:
+    except typer.Abort:  # Ctrl-C while click parsed the command line (it printed a newline)
+        typer.echo("interrupted", err=True)
         return 130
     return status if isinstance(status, int) else 0
 
@@ -297,207 +301,12 @@ def prepare_out_folder(
         raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
 
 
-#: The marker of a run folder: a JSON object {"morpho": "run", "fingerprint": <checkpoint
-#: fingerprint of the robot and settings>} written before anything else of the run.
-RUN_MARKER = ".morpho-run"
-#: What `evolve` writes into a run folder (and `--force` replaces).
-RUN_FILES = (
-    "checkpoint.json",
-    "history.csv",
-    "best.json",
-    "fitness.png",
-    "run.json",
-    "champion_strip.png",
-    "champion.gif",
-    "champion.html",
-    "champion.mp4",
-)
-
-
 def slug(name: str, limit: int = 64) -> str:
     """A folder name from a morphology name: letters, digits, `-` and `_` only (every other run
     of characters one `-`), at most `limit` characters, "robot" when nothing is left."""
     text = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", name)).strip("-")
     text = text[:limit].strip("-")
     return text or "robot"
-
-
-@dataclass
-class RunFolder:
-    """A run folder claimed by this process: it exists, holds morpho's marker and is locked
-    (flock, until `until_saved` ends or the process does) so that a second writer is refused.
-
-    `created`: the folders this process made, the run folder last (`abandon` removes them
-    again while no generation was saved).
-    """
-
-    path: Path
-    created: list[Path]
-    lock: int = field(repr=False)
-
-    @classmethod
-    def claim(cls, out: Path, fingerprint: str, force: bool = False) -> RunFolder:
-        """The folder for a new run of the robot and settings `fingerprint` identifies. An
-        existing folder is accepted if empty; with `force`, whatever it holds (morpho's own
-        files in it are replaced). UserError (one line) otherwise."""
-        try:
-            if out.exists() and not out.is_dir():
-                raise UserError(f"--out {out}: exists and is not a folder")
-            created = _make_folders(out)
-        except OSError as e:
-            raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
-        folder = cls(out, created, _lock(out))
-        try:
-            if not created and any(out.iterdir()) and not force:
-                raise UserError(f"--out {out}: {_refusal(out, fingerprint)}")
-            if force:
-                for name in (*RUN_FILES, RUN_MARKER):
-                    (out / name).unlink(missing_ok=True)
-            remove_stale_temps(out)
-            folder.mark(fingerprint)
-        except (OSError, UserError) as e:
-            folder.abandon()  # a disk full at the start: no empty folder left behind
-            folder.release()
-            if isinstance(e, UserError):
-                raise
-            raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
-        return folder
-
-    @classmethod
-    def reopen(cls, out: Path) -> RunFolder:
-        """A run folder to resume: locked, and cleaned of what a killed writer left. Read its
-        checkpoint after this (under the lock), inside `held`."""
-        if not out.is_dir():
-            raise UserError(f"--resume {out}: no such folder")
-        folder = cls(out, [], _lock(out))
-        try:
-            remove_stale_temps(out)
-        except OSError as e:
-            folder.release()
-            raise UserError(f"--resume {out}: cannot write there ({e.strerror})") from None
-        return folder
-
-    @contextlib.contextmanager
-    def held(self) -> Iterator[None]:
-        """Around what follows `claim` or `reopen` before `until_saved`: an exception there
-        releases the lock (an in-process caller may run another command on the folder)."""
-        try:
-            yield
-        except BaseException:
-            self.release()
-            raise
-
-    def release(self) -> None:
-        """Give up the folder's lock (once; a second call does nothing)."""
-        if self.lock >= 0:
-            os.close(self.lock)
-            self.lock = -1
-
-    def mark(self, fingerprint: str, resumed: str | None = None) -> None:
-        """Write the marker of a run of `fingerprint` (refused if it marks another run). A
-        resumed run passes its checkpoint's stored fingerprint as `resumed`: a marker (or a
-        pre-marker folder's checkpoint) naming it is the same run, whose settings this morpho
-        stores with more fields (so its fingerprint changes), and is re-marked."""
-        theirs = marked_fingerprint(self.path)
-        if theirs not in (None, fingerprint, resumed):
-            raise UserError(f"{self.path / RUN_MARKER}: marks a run of another robot or settings")
-        if theirs != fingerprint:
-            record = {"morpho": "run", "fingerprint": fingerprint}
-            atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
-
-    @contextlib.contextmanager
-    def until_saved(self, saved: list[bool]) -> Iterator[None]:
-        """Around a run: while `saved[0]` is false (nothing of the run stored yet) any exception
-        removes the folder again (no stub folder); an OSError becomes one line, which names the
-        last checkpoint as valid once one was saved."""
-        try:
-            yield
-        except OSError as e:
-            if not saved[0]:
-                self.abandon()
-            hint = f"; the last checkpoint in {self.path}/ is valid" if saved[0] else ""
-            raise UserError(f"{os_message(e)}{hint}") from None
-        except BaseException:
-            if not saved[0]:
-                self.abandon()  # a check that failed at the start, or Ctrl-C
-            raise
-        finally:
-            self.release()  # the command is over (an in-process caller may run another)
-
-    def abandon(self) -> None:
-        """Remove the folder again if this process created it and it holds only the marker
-        (nothing of the run was saved)."""
-        if not self.created:
-            return
-        try:
-            (self.path / RUN_MARKER).unlink(missing_ok=True)
-            remove_stale_temps(self.path)
-            for made in reversed(self.created):
-                made.rmdir()
-        except OSError:
-            pass  # something else is in it now: leave it
-
-
-def _make_folders(out: Path) -> list[Path]:
-    """Create folder `out` and its missing parents; the folders made, outermost first. If one
-    cannot be made (a name too long, a read-only parent), those made are removed again."""
-    missing = [p for p in (out, *out.parents) if not p.exists()][::-1]
-    made: list[Path] = []
-    try:
-        for folder in missing:
-            folder.mkdir()
-            made.append(folder)
-    except OSError:
-        for folder in reversed(made):
-            folder.rmdir()
-        raise
-    return made
-
-
-def _lock(out: Path) -> int:
-    try:
-        return lock_folder(out)
-    except BlockingIOError:
-        raise UserError(
-            f"{out}: another morpho process is writing to this run folder; wait for it to end"
-        ) from None
-
-
-def marked_fingerprint(out: Path) -> str | None:
-    """The fingerprint in run folder `out`'s marker (or, for a folder written before markers,
-    in its checkpoint); None when there is neither."""
-    for name, key in ((RUN_MARKER, "fingerprint"), ("checkpoint.json", "fingerprint")):
-        if not (out / name).exists():
-            continue
-        try:
-            data = read_json(out / name)
-        except UnreadableFile:
-            return "?"  # a marker or checkpoint we cannot read: not a folder to reuse
-        value = data.get(key) if isinstance(data, dict) else None
-        return value if isinstance(value, str) else "?"
-    return None
-
-
-def checkpoint_fingerprint(out: Path) -> str | None:
-    """The fingerprint stored in run folder `out`'s checkpoint (None: no readable one)."""
-    try:
-        data = read_json(out / "checkpoint.json")
-    except UnreadableFile:
-        return None
-    value = data.get("fingerprint") if isinstance(data, dict) else None
-    return value if isinstance(value, str) else None
-
-
-def _refusal(out: Path, fingerprint: str) -> str:
-    theirs = marked_fingerprint(out)
-    if theirs == fingerprint:
-        return (
-            f"holds a morpho run of this robot and settings; continue it with "
-            f"--resume {out}, or start it over with --force"
-        )
-    if theirs is not None:
-        return "holds a morpho run of another robot or settings; choose another --out (or --force)"
-    return "folder is not empty and is not a morpho run folder; choose another --out (or --force)"
 
 
 def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> GenomeLayout:
@@ -524,7 +333,7 @@ def check_work(
     layout = check_genes(robot, source, field)
     trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
     need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
-    have = _available_memory() if available is None else available
+    have = available_memory() if available is None else available
     if have is not None and need > have / 2:
         raise UserError(
             f"--population {settings.ga.population}: a generation needs about "
@@ -539,7 +348,7 @@ def check_work(
 BYTES_PER_INDIVIDUAL = 4 * 1024
 
 
-def _available_memory() -> int | None:
+def available_memory() -> int | None:
     """Bytes of memory available (Linux's MemAvailable), None if unknown."""
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():

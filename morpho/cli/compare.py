@@ -10,9 +10,13 @@ import typer
 
 from ..compare import compare as compare_runs
 from ..compare import read_runs
+from ..runfolder import check_kind, check_output
 from ._common import UserError, guard, prepare_out_folder
 
 __all__ = ["register"]
+
+#: What `compare` writes into its folder (the rule of `runfolder.check_output` applies to each).
+COMPARE_FILES = ("compare.md", "compare_fitness.png", "compare_classes.png")
 
 
 def compare(
@@ -21,6 +25,10 @@ def compare(
         Path | None,
         typer.Option("--out", "-o", help="Folder for the pictures (default: runs/compare-DATE)."),
     ] = None,
+    force: Annotated[
+        bool,
+        typer.Option(help="Replace the comparison in --out, or write it inside a run folder."),
+    ] = False,
 ) -> None:
     """Compare runs: fitness curves overlaid, the champion's behaviour class per generation,
     and the final figures side by side (printed, and in OUT/compare.md).
@@ -30,8 +38,12 @@ def compare(
     missing = [str(r) for r in runs if not r.is_dir()]
     if missing:
         raise UserError(f"not a folder: {', '.join(missing)}")
+    for run in runs:
+        check_kind(run, "evolve", "morpho compare")
     summaries = read_runs(runs)  # before the output folder: bad input writes nothing
     out = out or Path("runs") / f"compare-{datetime.now():%Y%m%d-%H%M%S}"
+    for name in COMPARE_FILES:
+        check_output(out / name, force)
     prepare_out_folder(out)
     rows = compare_runs(summaries, out)
     widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]

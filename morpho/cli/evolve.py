@@ -33,8 +33,8 @@ from ..evolution import (
     EvolutionSettings,
     EvolutionState,
     GenerationRecord,
-    held_up,
     is_crosscheck,
+    result_of,
 )
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
@@ -42,6 +42,7 @@ from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render import render_run
 from ..report import best_record, choice, history_csv, plot_fitness, read_run_info, write_run
+from ..runfolder import RunFolder, checkpoint_fingerprint, stop_message
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -51,14 +52,12 @@ from ._common import (
     PopulationOpt,
     QuietOpt,
     ReferenceStepOpt,
-    RunFolder,
     SchedulerOpt,
     StopRequest,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
     check_work,
-    checkpoint_fingerprint,
     default_of,
     default_text,
     engine_name,
@@ -113,6 +112,13 @@ def _resolve_resume(
                 f"--resume {resume}: the run was made with --{name.replace('_', '-')} "
                 f"{stored[name]}, not {value}"
             )
+    done = state.generations_done
+    if generations is not None and generations < done:
+        raise UserError(
+            f"--resume {resume}: --generations {generations} is fewer than the {done} "
+            f"generations the run has evolved (0 to {done - 1}); give --generations "
+            f"{done + 1} or more to extend it"
+        )
     if generations is not None:
         settings = replace(settings, generations=generations)
     return state, robot, settings
@@ -228,7 +234,7 @@ def evolve(
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         if force:
             raise UserError("--force starts a run over; it does not go with --resume")
-        folder = RunFolder.reopen(resume)
+        folder = RunFolder.reopen(resume, "evolve")
         with folder.held():  # the checkpoint is read under the lock: no writer is saving it
             state, robot, settings = _resolve_resume(
                 resume, morphology, experiment, options, generations
@@ -241,6 +247,10 @@ def evolve(
                 resumed=checkpoint_fingerprint(resume),
             )
             previous = read_run_info(resume)
+            if previous.get("complete") and state.generations_done >= settings.generations:
+                folder.release()
+                _nothing_to_do(resume, state.generations_done)
+                return
         out = resume
         source = previous.get("morphology_source", "")
         experiment = previous.get("experiment", experiment)
@@ -272,7 +282,7 @@ def evolve(
         check_work(robot, settings, source=source_name(morphology, experiment))
         out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
         stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-        folder = RunFolder.claim(out, stored, force)
+        folder = RunFolder.claim(out, "evolve", stored, force)
     started = datetime.now().isoformat(timespec="seconds")
     info = {
         "command": sys.argv,
@@ -301,22 +311,11 @@ def evolve(
                 robot, settings, mode, log_every or 1, state, checkpoint, stop
             )
             stop.writing = True
+            if mode != "quiet":
+                typer.echo(f"writing the run's files ({_files_text(render)}) into {out}/")
             _write_outputs(result, out, info, render)
         except KeyboardInterrupt:
-            if not saved[0]:
-                typer.echo("abandoned before the first generation was saved", err=True)
-            elif stop.writing:
-                typer.echo(
-                    f"abandoned writing the run's files; the checkpoint in {out}/ is valid: "
-                    f"morpho evolve --resume {out} writes them",
-                    err=True,
-                )
-            else:
-                typer.echo(
-                    f"abandoned the current generation; the checkpoint in {out}/ is valid. "
-                    f"Resume with: morpho evolve --resume {out}",
-                    err=True,
-                )
+            typer.echo(stop_message("evolve", out, saved[0], stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     last = result.history[-1]
     chaotic = " (chaotic: its fitness is not a property of the model)"
@@ -329,7 +328,7 @@ def evolve(
     if result.chosen_generation != result.best_generation or result.is_flagged(
         result.chosen_genome
     ):
-        typer.echo(f"note: the result is {choice(result)}", err=True)
+        typer.echo(f"note: result chosen: {choice(result)}", err=True)
     _report_crosscheck(result, out)
     if result.complete:
         if render:
@@ -346,6 +345,21 @@ def evolve(
     if stop.signum is not None:
         typer.echo("interrupted while writing the run's files; they are complete", err=True)
         raise typer.Exit(stop.exit_code)
+
+
+def _nothing_to_do(out: Path, done: int) -> None:
+    """Say that a resumed run is already complete (exit status 0)."""
+    typer.echo(
+        f"nothing to do: {out} holds a complete run of {done} generations (0 to {done - 1}) "
+        f"and its files; give --generations {done + 1} or more to extend it",
+        err=True,
+    )
+
+
+def _files_text(render: bool) -> str:
+    """The files `_write_outputs` writes, for the line before it starts."""
+    files = "history.csv, best.json, fitness.png, run.json, the film strip"
+    return files + (", GIF, player and MP4" if render else "")
 
 
 def _write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], render: bool) -> None:
@@ -413,7 +427,7 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
         )
 
 
-def _duration(seconds: float) -> str:
+def duration_text(seconds: float) -> str:
     """'40 s', '8 min', '2.5 h'."""
     if seconds < 90:
         return f"{seconds:.0f} s"
@@ -457,12 +471,19 @@ def _start_line(
     """What the run is, where it writes and about how long it takes."""
     layout = GenomeLayout.of(robot)
     what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
-    done = f", from generation {state.generations_done + 1}" if state else ""
+    done = ""
+    if state is not None:
+        d = state.generations_done
+        done = (
+            f", generations 0 to {d - 1} done, continuing from generation {d}"
+            if d < settings.generations
+            else f", all {d} done (writing the run's files)"
+        )
     where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
     on_reference = settings.trial.engine == "reference"
     inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
     try:
-        about = f"about {_duration(_estimate(robot, settings, state))}"
+        about = f"about {duration_text(_estimate(robot, settings, state))}"
     except MorphoError:
         about = "time unknown"
     return (
@@ -506,26 +527,7 @@ def _refresh_outputs(
     """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
     from .._files import atomic_write
 
-    chosen = held_up(state.history, state.checks)
-    result = EvolutionResult(
-        morphology=robot,
-        layout=GenomeLayout.of(robot),
-        settings=settings,
-        history=list(state.history),
-        best_genome=state.best_genome,
-        best=state.best,
-        best_generation=state.best_generation,
-        final_population=state.evaluated,
-        final_fitness=state.fitness,
-        wall_time=state.history[-1].elapsed,
-        complete=False,
-        checks=state.checks,
-        behaviours=state.behaviours,
-        spread=None,
-        chosen_genome=chosen.best_genome,
-        chosen=state.evaluation_of(chosen),
-        chosen_generation=chosen.generation,
-    )
+    result = result_of(robot, settings, state, state.history[-1].elapsed)
     atomic_write(out / "history.csv", history_csv(result))
     atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
     if pacer.due():
@@ -544,7 +546,7 @@ def _generation_line(record: GenerationRecord, st: EvolutionState, total: int) -
         f"generation {st.best_generation})  mean {record.mean:.4f}"
         + (f"  {check}" if check else "")
         + f"  {record.elapsed:.1f} s"
-        + (f", about {_duration(left)} left" if done < total else "")
+        + (f", about {duration_text(left)} left" if done < total else "")
     )
 
 
@@ -569,7 +571,7 @@ def _run_with_progress(
             if done % log_every == 0 or done == settings.generations:
                 typer.echo(_generation_line(record, st, settings.generations))
 
-        return run_evolution(robot, settings, log, state, stop)
+        return run_evolution(robot, settings, log, state, stop, on_stage=typer.echo)
     done = state.generations_done if state else 0
     fields = "best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"
     with progress_bar("generation", fields) as progress:
@@ -587,7 +589,7 @@ def _run_with_progress(
                 check=_check_text(st),
             )
 
-        return run_evolution(robot, settings, update, state, stop)
+        return run_evolution(robot, settings, update, state, stop, on_stage=progress.console.print)
 
 
 def register(app: typer.Typer) -> None:

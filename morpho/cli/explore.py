@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from dataclasses import replace
 from datetime import datetime
 from pathlib import Path
@@ -18,6 +19,9 @@ from ..checkpoint import fingerprint
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..evaluate import default_workers
 from ..explore import (
+    MAX_BATCH,
+    MAX_CELLS,
+    MAX_ITERATIONS,
     MEASURES,
     ExploreResult,
     ExploreSettings,
@@ -29,20 +33,24 @@ from ..explore import (
     write_tables,
 )
 from ..explore import explore as run_explore
+from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..report import read_run_info
+from ..runfolder import RunFolder, checkpoint_fingerprint, stop_message
+from ..trial import trial_steps
 from ._common import (
+    BYTES_PER_INDIVIDUAL,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
-    RunFolder,
+    QuietOpt,
     SchedulerOpt,
     StopRequest,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
+    available_memory,
     check_genes,
-    checkpoint_fingerprint,
     default_of,
     default_text,
     experiment_number,
@@ -54,6 +62,7 @@ from ._common import (
     source_name,
     trial_settings,
 )
+from .evolve import duration_text as _duration
 
 __all__ = ["register"]
 
@@ -98,6 +107,32 @@ def _resolve_resume(
     return state, robot, settings
 
 
+def check_explore_work(
+    robot: Morphology, settings: ExploreSettings, source: str, available: int | None = None
+) -> None:
+    """Refuse, before anything is written, an exploration that cannot work: no genes (named
+    as in `source`), a trial of too many steps, an iteration's genomes and recorded trials or
+    the archive's grid needing more than half the `available` memory [bytes] (default: what
+    the system says). UserError/SettingsError, one line."""
+    layout = check_genes(robot, source)
+    trial_time = settings.trial.time_for(robot)
+    trial_steps(trial_time, settings.trial.numerics.dt)
+    samples = trial_time / settings.trial.sample_interval + 2
+    per_genome = BYTES_PER_INDIVIDUAL + 64 * layout.size + samples * (16 * len(robot.masses) + 8)
+    genomes = 2 * settings.batch * per_genome
+    grid = settings.cells**2 * (layout.size + 8) * 8  # a solution, objective, measures, index
+    have = available_memory() if available is None else available
+    for option, value, need in (
+        ("--batch", settings.batch, genomes),
+        ("--cells", settings.cells, grid),
+    ):
+        if have is not None and need > have / 2:
+            raise UserError(
+                f"{option} {value}: needs about {need / 1e9:.3g} GB of memory, more than half "
+                f"of the {have / 1e9:.3g} GB available"
+            )
+
+
 def explore(
     morphology: Annotated[
         str | None, typer.Argument(help="Morphology file, or a bundled name.")
@@ -107,6 +142,7 @@ def explore(
         int | None,
         typer.Option(
             min=1,
+            max=MAX_ITERATIONS,
             help="Iterations.  " + default_text(default_of(ExploreSettings, "iterations")),
         ),
     ] = None,
@@ -114,6 +150,7 @@ def explore(
         int | None,
         typer.Option(
             min=1,
+            max=MAX_BATCH,
             help="Genomes per emitter per iteration; two emitters.  "
             + default_text(default_of(ExploreSettings, "batch")),
         ),
@@ -122,6 +159,7 @@ def explore(
         int | None,
         typer.Option(
             min=1,
+            max=MAX_CELLS,
             help="Cells per descriptor axis.  "
             + default_text(default_of(ExploreSettings, "cells")),
         ),
@@ -179,7 +217,7 @@ def explore(
     players: Annotated[
         bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
     ] = True,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress display.")] = False,
+    quiet: QuietOpt = False,
 ) -> None:
     """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
     behaviour descriptors, each cell holding the fittest genome found with that behaviour.
@@ -193,6 +231,7 @@ def explore(
     Example: morpho explore quadruped.json --experiment 3 --iterations 5 --batch 10 --out
     runs/map
     """
+    started = time.perf_counter()
     require_ribs()  # before anything is written
     experiment_n = experiment_number(experiment)
     options = {
@@ -215,15 +254,32 @@ def explore(
             raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
         if force:
             raise UserError("--force starts a run over; it does not go with --resume")
-        folder = RunFolder.reopen(resume)
+        folder = RunFolder.reopen(resume, "explore")
         with folder.held():  # the checkpoint is read under the lock: no writer is saving it
             state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
+            done = state.iterations_done
+            if iterations is not None and iterations < done:
+                raise UserError(
+                    f"--resume {resume}: --iterations {iterations} is fewer than the {done} "
+                    f"iterations the exploration has run (0 to {done - 1}); give --iterations "
+                    f"{done + 1} or more to extend it"
+                )
             settings = replace(settings, **place, **given(iterations=iterations))
+            check_explore_work(robot, settings, f"{resume}/checkpoint.json")
             folder.mark(
                 fingerprint(robot.model_dump(mode="json"), settings.determining()),
                 resumed=checkpoint_fingerprint(resume),
             )
             previous = read_run_info(resume)
+            if previous.get("complete") and done >= settings.iterations:
+                folder.release()
+                typer.echo(
+                    f"nothing to do: {resume} holds a complete exploration of {done} iterations "
+                    f"(0 to {done - 1}) and its files; give --iterations {done + 1} or more to "
+                    "extend it",
+                    err=True,
+                )
+                return
         out = resume
         source = previous.get("morphology_source", "")
         experiment_n = previous.get("experiment", experiment_n)
@@ -231,7 +287,6 @@ def explore(
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
         robot = load(morphology, experiment_n)
-        check_genes(robot, source_name(morphology, experiment_n))
         source = str(bundled.resolve(morphology))
         settings = ExploreSettings(
             trial=trial_settings(engine, dt, trial_time),
@@ -246,9 +301,10 @@ def explore(
                 gap_tolerance=gap_tolerance,
             ),
         )
+        check_explore_work(robot, settings, source_name(morphology, experiment_n))
         out = out or Path("runs") / f"{slug(robot.name)}-explore-{datetime.now():%Y%m%d-%H%M%S}"
         stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-        folder = RunFolder.claim(out, stored, force)  # after every check: no stub folders
+        folder = RunFolder.claim(out, "explore", stored, force)  # after every check
     info = {
         "command": sys.argv,
         "morphology_source": source,
@@ -263,30 +319,31 @@ def explore(
             atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
             saved[0] = True
 
+    mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     stop = StopRequest()
     with stop, folder.until_saved(saved):
         try:
-            result = _run_with_progress(robot, settings, quiet, state, checkpoint, stop)
+            if not quiet:
+                typer.echo(_start_line(robot, settings, experiment_n, out, state))
+            result = _run_with_progress(robot, settings, mode, state, checkpoint, stop)
             stop.writing = True  # a signal now exits once the files are written
+            if not quiet:
+                elites = f" and {len(result.state.index)} elite players" if players else ""
+                typer.echo(
+                    f"writing archive.csv, progress.csv, the pictures, archive.html{elites} "
+                    f"into {out}/"
+                )
             _write_outputs(result, out, info, players)
         except KeyboardInterrupt:
-            if not saved[0]:
-                typer.echo("abandoned before the first iteration was saved", err=True)
-                raise typer.Exit(stop.exit_code) from None
-            done = "writing the files" if stop.writing else "the current iteration"
-            typer.echo(
-                f"abandoned {done}; the checkpoint in {out}/ is valid. "
-                f"Resume with: morpho explore --resume {out}",
-                err=True,
-            )
+            typer.echo(stop_message("explore", out, saved[0], stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     last = result.state.history[-1]
     checked = result.state.checks.values()
     flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
     typer.echo(
         f"{last.elites} elites, coverage {last.coverage:.1%}, QD-score {last.qd_score:.2f}, "
-        f"best {last.best:.4f} after {last.evaluations} trials; {result.wall_time:.1f} s; "
-        f"wrote {out}/"
+        f"best {last.best:.4f} after {last.evaluations} trials; "
+        f"{_wall_text(time.perf_counter() - started, state)}; wrote {out}/"
     )
     if flagged:
         typer.echo(
@@ -332,16 +389,72 @@ def _write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], playe
     atomic_write(out / "run.json", json.dumps(run, indent=2) + "\n")
 
 
+def _wall_text(seconds: float, resumed: ExploreState | None) -> str:
+    """This command's wall time [s], start-up and files included."""
+    return f"{seconds:.1f} s" + (" this session" if resumed is not None else "")
+
+
+def _start_line(
+    robot: Morphology,
+    settings: ExploreSettings,
+    experiment: int | None,
+    out: Path,
+    state: ExploreState | None,
+) -> str:
+    """What the exploration is and where it writes (as evolve's start line)."""
+    what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
+    done = ""
+    if state is not None:
+        d = state.iterations_done
+        done = (
+            f", iterations 0 to {d - 1} done, continuing from iteration {d}"
+            if d < settings.iterations
+            else f", all {d} done (writing the files)"
+        )
+    where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
+    return (
+        f"exploring {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, 2 x "
+        f"{settings.batch} genomes x {settings.iterations} iterations{done}, "
+        f"{settings.cells}x{settings.cells} cells of {' x '.join(settings.measures)}, trial "
+        f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
+        f"{settings.trial.numerics.dt:.3g} s), {where}; writing {out}/"
+    )
+
+
+def _iteration_line(record: IterationRecord, total: int, first: int, offset: float) -> str:
+    """One plain line for a log: iteration, the archive's figures, time and time left
+    (`first`: the first iteration of this session, `offset`: the time of earlier ones [s])."""
+    done = record.iteration + 1
+    per_iteration = (record.elapsed - offset) / max(done - first, 1)
+    left = f", about {_duration(per_iteration * (total - done))} left" if done < total else ""
+    return (
+        f"iteration {record.iteration} ({done}/{total})  elites {record.elites}  coverage "
+        f"{record.coverage:.1%}  QD {record.qd_score:.2f}  best {record.best:.4f}  "
+        f"{record.elapsed:.1f} s{left}"
+    )
+
+
 def _run_with_progress(
     robot: Morphology,
     settings: ExploreSettings,
-    quiet: bool,
+    mode: str,
     state: ExploreState | None,
     checkpoint: Any,
     stop: StopRequest,
 ) -> ExploreResult:
-    if quiet:
+    """Run the exploration with `mode` "quiet" (no output), "lines" (a plain line per
+    iteration) or "bar" (a rich progress bar)."""
+    if mode == "quiet":
         return run_explore(robot, settings, checkpoint, state, stop)
+    if mode == "lines":
+        first = state.iterations_done if state else 0
+        offset = state.history[-1].elapsed if state else 0.0
+
+        def log(record: IterationRecord, st: ExploreState) -> None:
+            checkpoint(record, st)
+            typer.echo(_iteration_line(record, settings.iterations, first, offset))
+
+        return run_explore(robot, settings, log, state, stop, on_stage=typer.echo)
     done = state.iterations_done if state else 0
     fields = "cov {task.fields[cov]}  QD {task.fields[qd]}  best {task.fields[best]}"
     with progress_bar("iteration", fields) as progress:
@@ -359,7 +472,7 @@ def _run_with_progress(
                 best=f"{record.best:.3f}",
             )
 
-        return run_explore(robot, settings, update, state, stop)
+        return run_explore(robot, settings, update, state, stop, on_stage=progress.console.print)
 
 
 def register(app: typer.Typer) -> None:

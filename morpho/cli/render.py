@@ -13,6 +13,7 @@ import typer
 
 from .. import render as rendering
 from ..render import video
+from ..runfolder import check_kind, check_output
 from ..trial import TrialSettings
 from ._common import (
     DtOpt,
@@ -36,6 +37,10 @@ from ._common import (
 __all__ = ["register"]
 
 OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(help="Replace --out if it exists, or write it inside a run folder."),
+]
 #: The choices of --format.
 FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)  # type: ignore[misc]
 
@@ -45,6 +50,7 @@ def show(
     out: OutOpt = None,
     genome: GenomeOpt = None,
     experiment: ExperimentOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Draw a morphology: numbered masses, springs, muscles, floor, field and goal.
 
@@ -56,8 +62,11 @@ def show(
     """
     robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
+    out_given = out is not None
     out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
     check_out_file(out, (".png",))
+    if out_given:
+        check_output(out, force)
     if params is None:
         rendering.pictures.show(robot, out, params)
     else:
@@ -136,6 +145,7 @@ def render(
         ),
     ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    force: ForceOpt = False,
 ) -> None:
     """Render a trial: animated GIF and MP4, film strip, HTML player.
 
@@ -153,9 +163,11 @@ def render(
         if fmt is None:
             raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
         check_out_file(out, (formats[fmt],))
+        check_output(out, force)
     chosen = (fmt,) if fmt else tuple(rendering.RUN_FILES)
     run_dir = Path(target)
     if run_dir.is_dir():
+        check_kind(run_dir, "evolve", "morpho render")
         if genome or experiment:
             raise UserError("--genome and --experiment apply to a morphology, not a run folder")
         base = rendering.run_trial_settings(run_dir)

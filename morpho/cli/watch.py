@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from .. import watch as live
+from ..runfolder import check_kind
 from ._common import UserError, guard
 
 __all__ = ["register"]
@@ -33,6 +34,8 @@ def watch(
     """
     if run.exists() and not run.is_dir():
         raise UserError(f"{run}: is not a folder (give the run folder, e.g. runs/try)")
+    if run.is_dir():
+        check_kind(run, "evolve", "morpho watch")
     try:
         server = live.serve(run, port)
     except OSError as e:

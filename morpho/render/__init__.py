@@ -15,6 +15,7 @@ from pathlib import Path
 
 from .. import behaviour
 from ..errors import SettingsError
+from ..runfolder import CHAMPION_FILES
 from . import gait, pictures, player, video
 from .replay import Replay, View, load_run, run_trial_settings
 
@@ -32,14 +33,8 @@ __all__ = [
 #: Output formats of `render`, with their file suffix ("gait" before "strip": an output file
 #: named *.png is a film strip unless the format is given).
 FORMATS = {"gif": ".gif", "mp4": ".mp4", "html": ".html", "gait": ".png", "strip": ".png"}
-#: The file `render_run` writes for each format.
-RUN_FILES = {
-    "gif": "champion.gif",
-    "mp4": "champion.mp4",
-    "html": "champion.html",
-    "strip": "champion_strip.png",
-    "gait": "champion_gait.png",
-}
+#: The file `render_run` writes for each format (the run folder's list: `runfolder.RUN_FILES`).
+RUN_FILES = CHAMPION_FILES
 
 
 def render(
