@@ -274,7 +274,8 @@ class ExploreState:
 
     @classmethod
     def from_json(cls, data: dict[str, Any], genes: int) -> ExploreState:
-        state = cls(
+        """The state of `to_json`'s object (validated by `read_checkpoint`'s `_state`)."""
+        return cls(
             history=tuple(IterationRecord(**r) for r in data["history"]),
             index=np.array(data["index"], dtype=np.int64).reshape(-1),
             solutions=np.array(data["solutions"], dtype=float).reshape(-1, genes),
@@ -283,12 +284,6 @@ class ExploreState:
             info=dict(data["info"]),
             checks=dict(data["checks"]),
         )
-        n = len(state.index)
-        if not (len(state.solutions) == len(state.fitness) == len(state.measures) == n):
-            raise ValueError("elite arrays of different lengths")
-        if set(state.keys()) != set(state.info) or not state.history:
-            raise ValueError("elites and their info or the history disagree")
-        return state
 
 
 @dataclass(frozen=True)

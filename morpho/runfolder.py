@@ -160,8 +160,7 @@ def folder_kind(folder: Path) -> str | None:
 #: What to do with a folder of each kind, for `check_kind`'s message.
 _INSTEAD = {
     "evolve": "open {path}/best.json, or morpho render {path}",
-    "explore": "open {path}/archive.html (its elites play there), or morpho explore --resume "
-    "{path} to continue it",
+    "explore": "open {path}/archive.html (its elites play there)",
     "reproduce": "open {path}/report.md, or give one of its runs ({path}/ENGINE/expN/seedS)",
 }
 

@@ -4,9 +4,12 @@ resumption; bad input exits 2; the archive page plays the clicked elite in headl
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
+import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -18,8 +21,13 @@ import numpy as np
 import pytest
 
 import morpho
+from morpho import checkpoint as ck
 from morpho.behaviour import classify, describe
+from morpho.cli import app
+from morpho.cli._common import UserError, run_app
+from morpho.cli.explore import check_explore_work
 from morpho.crosscheck import crosscheck
+from morpho.errors import CheckpointError
 from morpho.evaluate import evaluate_genome
 from morpho.explore import (
     INSTALL,
@@ -28,6 +36,7 @@ from morpho.explore import (
     ExploreState,
     explore,
     read_checkpoint,
+    to_json,
     write_checkpoint,
 )
 from morpho.genome import GenomeLayout
@@ -136,6 +145,121 @@ def test_settings_are_checked():
     assert set(ExploreSettings().measures) <= set(MEASURES)
 
 
+# The checkpoint: evolve's envelope and strict validation ------------------------------------
+def resealed_file(folder: Path, data: dict, fingerprint: bool = False) -> Path:
+    """`data` written as `folder`'s checkpoint with its digest (and with `fingerprint`, its
+    fingerprint) recomputed, as a determined editor would."""
+    if fingerprint:
+        data["fingerprint"] = ck.fingerprint(data["morphology"], data["settings"])
+    data["digest"] = ck.digest(data)
+    folder.mkdir(exist_ok=True)
+    (folder / "checkpoint.json").write_text(json.dumps(data))
+    return folder
+
+
+def edited(data: dict, path: tuple, value) -> dict:
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = value(node[path[-1]]) if callable(value) else value
+    return data
+
+
+#: (where, new value, the message) in an explore checkpoint resealed after the edit: each was
+#: a traceback or accepted before explore's checkpoint had evolve's validation.
+HOSTILE_EXPLORE = [
+    (("state", "fitness", 0), math.nan, "$.state.fitness[0]: Input should be a finite number"),
+    (("state", "fitness", 0), 5.0, "$.state.fitness[0]: Input should be less than or equal to 1"),
+    (("iterations",), math.inf, "$.iterations: Input should be a valid integer"),
+    (("iterations",), "5", "$.iterations: Input should be a valid integer"),
+    (("iterations",), 2.7, "$.iterations: Input should be a valid integer"),
+    (("state", "index", 0), 10**400, "$.state.index[0]: Input should be less than"),
+    (("state", "index", 0), -1, "$.state.index[0]: Input should be greater than or equal to 0"),
+    (("state", "index"), lambda i: i[::-1], "$.state.index: cells not in increasing order"),
+    (("state", "index", -1), 100, "$.state.index: cell 100 outside the 10x10 grid"),
+    (("state", "checks"), [1], "$.state.checks: Input should be a valid dictionary"),
+    (("state", "checks"), {"ab": {"x": 1}}, "$.state.checks.ab.fitness: Field required"),
+    (("state", "info"), {}, "$.state.info: the elites and their info disagree"),
+    (("state", "solutions", 0, 0), 1.5, "$.state.solutions[0][0]: Input should be less than"),
+    (("state", "fitness"), lambda f: f[:1], "$.state.fitness: 1 elites, expected"),
+    (("state", "history", 0, "iteration"), 4, "$.state.history[0].iteration: 4, expected 0"),
+    (("state", "history", 0, "elapsed"), "3", "$.state.history[0].elapsed: Input should be"),
+    (("extra",), 1, "$.extra: unknown field"),
+]
+#: The same for settings, with the fingerprint recomputed too: the command line's bounds hold.
+RESEALED_EXPLORE = [
+    (("settings", "trial", "numerics", "substeps"), 10**6, "numerics.substeps: must be <= 100"),
+    (
+        ("settings", "trial", "numerics", "reference_max_step"),
+        1e-9,
+        "reference_max_step: must be >= 1e-05 s",
+    ),
+    (("settings", "cells"), 10**6, "ExploreSettings.cells: must be <= 1,000"),
+    (("settings", "trial", "trial_time"), 1e300, "$.settings: TrialSettings.trial_time"),
+]
+
+
+@pytest.fixture(scope="module")
+def stored(small, robot) -> dict:
+    """`small`'s archive as a checkpoint object."""
+    return to_json(small.state, robot, SMALL)
+
+
+def test_an_explore_checkpoint_round_trips(stored, small, tmp_path):
+    state, _, settings = read_checkpoint(resealed_file(tmp_path, copy.deepcopy(stored)))
+    same_state(state, small.state)
+    assert settings == replace(SMALL, workers=1)
+
+
+@pytest.mark.parametrize("where, value, message", HOSTILE_EXPLORE)
+def test_a_resealed_explore_checkpoint_of_wrong_content_is_refused(
+    stored, tmp_path, where, value, message
+):
+    folder = resealed_file(tmp_path, edited(copy.deepcopy(stored), where, value))
+    with pytest.raises(CheckpointError) as info:
+        read_checkpoint(folder)
+    assert f"{folder / 'checkpoint.json'}: {message}" in str(info.value)
+
+
+@pytest.mark.parametrize("where, value, message", RESEALED_EXPLORE)
+def test_an_explore_checkpoint_keeps_the_command_lines_limits(
+    stored, tmp_path, where, value, message
+):
+    data = edited(copy.deepcopy(stored), where, value)
+    with pytest.raises(CheckpointError, match=re.escape(message)):
+        read_checkpoint(resealed_file(tmp_path, data, fingerprint=True))
+
+
+def test_an_explore_checkpoint_without_its_digest_is_refused(stored, tmp_path):
+    data = copy.deepcopy(stored)
+    (tmp_path / "checkpoint.json").write_text(json.dumps({**data, "digest": None}))
+    with pytest.raises(CheckpointError, match=r"\$\.digest: the content does not match"):
+        read_checkpoint(tmp_path)
+
+
+# Bounded work ------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "option, value",
+    [("--batch", "1000000000"), ("--cells", "100000"), ("--iterations", "10000001")],
+)
+def test_explore_refuses_unbounded_work_in_one_line(tmp_path, monkeypatch, capsys, option, value):
+    """Before anything is written (these allocated 238 and 37 GiB, or ran on)."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "argv", ["morpho", "explore", "quadruped", option, value, "-o", "x"])
+    assert run_app(app) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {option}: ") and len(err.splitlines()) == 1, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_explore_refuses_work_beyond_the_memory(robot):
+    with pytest.raises(UserError, match=r"--batch 400000: needs about .* GB of memory"):
+        check_explore_work(robot, ExploreSettings(batch=400_000), "q", available=10**9)
+    with pytest.raises(UserError, match=r"--cells 1000: needs about .* GB of memory"):
+        check_explore_work(robot, ExploreSettings(cells=1000), "q", available=10**8)
+    check_explore_work(robot, ExploreSettings(), "q", available=10**9)  # the default fits
+
+
 # The command -------------------------------------------------------------------------------
 
 ARGS = [
@@ -195,6 +319,37 @@ def test_command_writes_the_archive_and_its_pictures(folder):
     assert len(players) == len(rows) and page.count("data-player=") == len(rows)
     for r in rows:
         assert f'data-player="elites/cell_{r["cell_0"]}_{r["cell_1"]}.html"' in page
+
+
+def test_the_folder_holds_only_what_the_run_folder_list_names(folder):
+    """One file list (`runfolder.RUN_FILES`): what --force replaces is what explore writes."""
+    from morpho.runfolder import ELITES_FOLDER, RUN_FILES, RUN_MARKER, folder_kind
+
+    names = {p.name for p in folder.iterdir()} - {RUN_MARKER, ELITES_FOLDER}
+    assert names <= set(RUN_FILES["explore"]), names - set(RUN_FILES["explore"])
+    assert folder_kind(folder) == "explore"
+
+
+def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path):
+    """C5/C6: a start line, a line per iteration and one before the elites' cross-check and
+    the files, all on a pipe; the time reported is the command's wall time (it was the loop's:
+    28.8 s of 55)."""
+    out = tmp_path / "map"
+    args = ["explore", "quadruped", "-e", "3", "--iterations", "2", "--batch", "2", "--cells"]
+    args += ["5", "--trial-time", "1", "--crosscheck-every", "1", "--workers", "1", "-o", out]
+    started = time.perf_counter()
+    proc = cli(*args)
+    wall = time.perf_counter() - started
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("exploring quadruped (experiment 3): 16 genes, 2 x 2 genomes")
+    assert any(line.startswith("iteration 0 (1/2)  elites ") for line in lines)
+    assert any(line.startswith("iteration 1 (2/2)  elites ") for line in lines)
+    assert any("cross-checking" in line for line in lines)
+    assert any(line.startswith("writing archive.csv") for line in lines)
+    reported = float(re.search(r"; ([0-9.]+) s; wrote", lines[-1])[1])
+    loop = json.loads((out / "run.json").read_text())["wall_time"]
+    assert loop < reported <= wall  # the files, start-up and imports included
 
 
 @pytest.mark.slow

@@ -347,6 +347,22 @@ RESEALED_SETTINGS = [
         10**9,
         "$.settings: GASettings.population: must be in [2, 1,000,000]",
     ),
+    # The command line's bounds hold a checkpoint too (these ran until killed, or were taken).
+    (
+        ("settings", "crosscheck_step"),
+        1e-9,
+        "$.settings: EvolutionSettings.crosscheck_step: must be >= 1e-05 s",
+    ),
+    (
+        ("settings", "trial", "numerics", "substeps"),
+        10**6,
+        "$.settings: TrialSettings.numerics.substeps: must be <= 100",
+    ),
+    (
+        ("settings", "trial", "numerics", "reference_max_step"),
+        1e-9,
+        "$.settings: TrialSettings.numerics.reference_max_step: must be >= 1e-05 s",
+    ),
 ]
 
 
@@ -366,6 +382,23 @@ def test_a_checkpoint_with_a_recomputed_fingerprint_keeps_the_limits(
     with pytest.raises(CheckpointError) as info:
         ck.from_json(resealed(data, fingerprint=True), "checkpoint.json")
     assert f"checkpoint.json: {message}" in str(info.value)
+
+
+def test_a_later_checkpoint_relabelled_as_format_1_is_refused(v2_checkpoint):
+    """Format 1 had no digest: a format-2 checkpoint relabelled "morpho-checkpoint-1" with its
+    digest deleted (to have an edited value resumed) is refused for the fields format 1 did
+    not have; morpho 0.1's own checkpoint still loads."""
+    data = copy.deepcopy(v2_checkpoint)
+    data["format"] = "morpho-checkpoint-1"
+    del data["digest"]
+    data["history"][0]["mean"] += 0.01
+    with pytest.raises(CheckpointError, match="not a field of format 'morpho-checkpoint-1'"):
+        ck.from_json(data, "checkpoint.json")
+    data = copy.deepcopy(v2_checkpoint)
+    data["format"] = "morpho-checkpoint-1"  # with its digest: format 1 had none
+    with pytest.raises(CheckpointError, match=r"\$: digest: not a field of format"):
+        ck.from_json(data, "checkpoint.json")
+    assert ck.read_checkpoint(V01)[0].generations_done == 2
 
 
 def test_cli_refuses_a_hostile_checkpoint_in_one_line_and_writes_nothing(tmp_path, v2_checkpoint):
