@@ -130,7 +130,7 @@ def test_a_genome_from_a_run_is_replayed_with_the_runs_settings(run_dir, tmp_pat
     assert "warning" not in result.output
     assert _player_fitness(out) == pytest.approx(best["fitness"], abs=1e-12)
     # Asked for another step: a warning naming both, and the trial really uses the new step.
-    result = runner.invoke(app, [*args, "--dt", str(1 / 60), "--engine", "box2d"])
+    result = runner.invoke(app, [*args, "--dt", str(1 / 60), "--engine", "box2d", "--force"])
     assert result.exit_code == 0, result.output
     assert re.search(
         r"warning: rendering with --dt 0.0166667; run .* evolved with 0.0111111", result.output

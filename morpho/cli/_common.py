@@ -122,15 +122,13 @@ class StopRequest:
     def __init__(self) -> None:
         self.signum: int | None = None
         self.writing = False  # the final files are being written
-        self.abandoned = False  # a second signal came: the handlers stay ignoring
         self._previous: dict[int, Any] = {}
 
     def __call__(self) -> bool:
         return self.signum is not None
 
     def _handle(self, signum: int, frame: object) -> None:
-        if self.signum is not None:  # abandon: later signals are ignored (no traceback)
-            self.abandoned = True
+        if self.signum is not None:  # abandon; later signals, until __exit__, are ignored
             for sig in self.EXIT:
                 signal.signal(sig, signal.SIG_IGN)
             raise KeyboardInterrupt
@@ -144,8 +142,6 @@ class StopRequest:
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self.abandoned:
-            return
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
 
