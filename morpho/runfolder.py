@@ -9,9 +9,10 @@ marker and is locked (flock) until the command ends, so that a second writer is 
 
 Lifecycle: `RunFolder.claim` (a fresh run; `force` replaces a finished one) or
 `RunFolder.reopen` (`--resume`), then `held` around the checks that read the folder, then
-`until_saved` around the run: until its first checkpoint is saved any failure removes what
-this process made, so no stub folder is left; a folder holding only a marker (a run killed
-before its first checkpoint) is taken again by a fresh claim. `stop_message` is what a
+`running` around the run, calling `checkpoint_saved` after each checkpoint: until the first is
+saved any failure removes what this process made, so no stub folder is left; a folder
+holding only a marker (a run killed before its first checkpoint) is taken again by a fresh
+claim. `stop_message` is what a
 command says when a signal ends it. `check_kind` is what a command that reads a run folder
 (render, watch, compare) calls first: a folder of another kind is one line saying what it
 is and what to run instead. `check_output` is the rule for a single output file.
@@ -26,6 +27,7 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from ._files import atomic_write, lock_folder, read_json, remove_stale_temps
 from .errors import MorphoError, UnreadableFile
@@ -217,17 +219,19 @@ def stop_message(kind: str, out: Path, saved: bool, writing: bool) -> str:
 @dataclass
 class RunFolder:
     """A run folder of `kind` claimed by this process: it exists, holds morpho's marker and is
-    locked (flock, until `until_saved` ends or the process does) so that a second writer is
+    locked (flock, until `running` ends or the process does) so that a second writer is
     refused.
 
     `created`: the folders this process made, the run folder last (`abandon` removes them
-    again while no checkpoint was saved).
+    again while no checkpoint was saved); `saved`: a checkpoint of the run is in the folder
+    (a resumed one, or `checkpoint_saved` was called).
     """
 
     path: Path
     kind: str
     created: list[Path]
     lock: int = field(repr=False)
+    saved: bool = False
 
     @classmethod
     def claim(cls, out: Path, kind: str, fingerprint: str, force: bool = False) -> RunFolder:
@@ -272,7 +276,7 @@ class RunFolder:
                 f"--resume {out}: is {_a(found)} folder, not {_a(kind)} run; run {KINDS[found]} "
                 f"{'--resume ' if found != 'reproduce' else '--out '}{out} {what}"
             )
-        folder = cls(out, kind, [], _lock(out))
+        folder = cls(out, kind, [], _lock(out), saved=True)
         try:
             remove_stale_temps(out)
             marker = read_marker(out)
@@ -316,7 +320,7 @@ class RunFolder:
 
     @contextlib.contextmanager
     def held(self) -> Iterator[None]:
-        """Around what follows `claim` or `reopen` before `until_saved`: an exception there
+        """Around what follows `claim` or `reopen` before `running`: an exception there
         releases the lock (an in-process caller may run another command on the folder)."""
         try:
             yield
@@ -347,21 +351,30 @@ class RunFolder:
             record = {"morpho": "run", "kind": self.kind, "fingerprint": fingerprint}
             atomic_write(self.path / RUN_MARKER, json.dumps(record) + "\n")
 
+    def checkpoint_saved(self, info: dict[str, Any]) -> None:
+        """Call after each checkpoint is written: the first time, run.json (`info` marked
+        `"complete": false`) is written too, so that a run killed before its end can be resumed
+        with its information, and from then on the folder is kept whatever happens."""
+        if not self.saved:
+            record = {**info, "complete": False}
+            atomic_write(self.path / "run.json", json.dumps(record, indent=2) + "\n")
+            self.saved = True
+
     @contextlib.contextmanager
-    def until_saved(self, saved: list[bool]) -> Iterator[None]:
-        """Around a run: while `saved[0]` is false (nothing of the run stored yet) any exception
-        removes the folder again (no stub folder); an OSError becomes one line, which names the
-        last checkpoint as valid once one was saved."""
+    def running(self) -> Iterator[None]:
+        """Around a run: while nothing of it is saved (`saved`) any exception removes the folder
+        again (no stub folder); an OSError becomes one line, which names the last checkpoint as
+        valid once one was saved. The lock is released at the end."""
         try:
             yield
         except OSError as e:
-            if not saved[0]:
+            if not self.saved:
                 self.abandon()
-            hint = f"; the last checkpoint in {self.path}/ is valid" if saved[0] else ""
+            hint = f"; the last checkpoint in {self.path}/ is valid" if self.saved else ""
             where = f"{e.filename}: " if e.filename else ""
             raise RunFolderError(f"{where}{e.strerror or e}{hint}") from None
         except BaseException:
-            if not saved[0]:
+            if not self.saved:
                 self.abandon()  # a check that failed at the start, or Ctrl-C
             raise
         finally:

@@ -330,6 +330,18 @@ def test_the_folder_holds_only_what_the_run_folder_list_names(folder):
     assert folder_kind(folder) == "explore"
 
 
+def test_a_resume_with_nothing_to_do_says_so(folder):
+    """C11 for explore: fewer iterations than were run is refused naming what to pass; a
+    complete exploration is left untouched with "nothing to do"."""
+    before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    proc = cli("explore", "--resume", folder, "--iterations", "2")
+    assert proc.returncode == 2 and len(proc.stderr.splitlines()) == 1, proc.stderr
+    assert "fewer than the 4 iterations" in proc.stderr and "--iterations 5 or more" in proc.stderr
+    proc = cli("explore", "--resume", folder)
+    assert proc.returncode == 0 and "nothing to do" in proc.stderr, proc.stderr
+    assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+
+
 def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path):
     """C5/C6: a start line, a line per iteration and one before the elites' cross-check and
     the files, all on a pipe; the time reported is the command's wall time (it was the loop's:

@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+import morpho
 from morpho import render
 from morpho.cli import app
 from morpho.runfolder import (
@@ -31,6 +32,7 @@ from morpho.runfolder import (
 )
 
 runner = CliRunner()
+PACKAGE = Path(morpho.__file__).parent
 #: A tiny evolve run: every champion cross-checked at once, and with a gap tolerance of 0 each
 #: is flagged (Box2D and the reference never agree to the last digit).
 TINY = [
@@ -329,7 +331,9 @@ def test_a_second_ctrl_c_while_the_first_is_handled_is_ignored():
 def test_two_quick_ctrl_cs_at_start_up_never_give_a_traceback_from_morpho(tmp_path):
     """Two SIGINTs 2 ms apart at 10 moments of start-up: exit 130 (or killed by SIGINT before
     Python installed its handler), and no traceback through morpho's code. (CPython's own
-    start-up, before the package's first statement, can still print one: out of its reach.)"""
+    start-up, before the package's first statement, can still print one, exit 1: out of its
+    reach. In 60 tries at load ~10, 30-330 ms after the start, a traceback came from CPython's
+    start-up 12 times before the fix and 18 after, from morpho's code 5 times before, 0 after.)"""
     for i in range(10):
         out = tmp_path / f"r{i}"
         proc = subprocess.Popen(
@@ -346,5 +350,6 @@ def test_two_quick_ctrl_cs_at_start_up_never_give_a_traceback_from_morpho(tmp_pa
             except subprocess.TimeoutExpired:
                 proc.send_signal(signal.SIGINT)
         stderr = proc.communicate(timeout=120)[1]
-        assert proc.returncode in (0, 130, -signal.SIGINT), (i, proc.returncode, stderr)
-        assert "/morpho/" not in stderr, (i, stderr)
+        assert f"{PACKAGE}/" not in stderr, (i, stderr)  # no traceback through morpho's code
+        if "Traceback" not in stderr:  # else CPython's own start-up (site, runpy) was hit
+            assert proc.returncode in (0, 130, -signal.SIGINT), (i, proc.returncode, stderr)

@@ -290,20 +290,16 @@ def evolve(
         "experiment": experiment,
         "started": started,
     }
-    saved = [state is not None]
-
     pacer = _PlotPacer()
 
     def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
         write_checkpoint(out, st, robot, settings)
-        if not saved[0]:  # so that a run killed before its end can be resumed with its info
-            atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
-            saved[0] = True
+        folder.checkpoint_saved(info)
         _refresh_outputs(robot, settings, st, out, pacer)
 
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
     stop = StopRequest()
-    with stop, folder.until_saved(saved):
+    with stop, folder.running():
         try:
             if not quiet:
                 typer.echo(_start_line(robot, settings, experiment, out, state))
@@ -315,7 +311,7 @@ def evolve(
                 typer.echo(f"writing the run's files ({_files_text(render)}) into {out}/")
             _write_outputs(result, out, info, render)
         except KeyboardInterrupt:
-            typer.echo(stop_message("evolve", out, saved[0], stop.writing), err=True)
+            typer.echo(stop_message("evolve", out, folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     last = result.history[-1]
     chaotic = " (chaotic: its fitness is not a property of the model)"
@@ -525,7 +521,6 @@ def _refresh_outputs(
     pacer: _PlotPacer,
 ) -> None:
     """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
-    from .._files import atomic_write
 
     result = result_of(robot, settings, state, state.history[-1].elapsed)
     atomic_write(out / "history.csv", history_csv(result))

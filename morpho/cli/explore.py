@@ -311,17 +311,14 @@ def explore(
         "experiment": experiment_n,
         "started": datetime.now().isoformat(timespec="seconds"),
     }
-    saved = [state is not None]
 
     def checkpoint(record: IterationRecord, st: ExploreState) -> None:
         write_checkpoint(out, st, robot, settings)
-        if not saved[0]:  # so that a run killed before its end can be resumed with its info
-            atomic_write(out / "run.json", json.dumps({**info, "complete": False}, indent=2) + "\n")
-            saved[0] = True
+        folder.checkpoint_saved(info)
 
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     stop = StopRequest()
-    with stop, folder.until_saved(saved):
+    with stop, folder.running():
         try:
             if not quiet:
                 typer.echo(_start_line(robot, settings, experiment_n, out, state))
@@ -335,7 +332,7 @@ def explore(
                 )
             _write_outputs(result, out, info, players)
         except KeyboardInterrupt:
-            typer.echo(stop_message("explore", out, saved[0], stop.writing), err=True)
+            typer.echo(stop_message("explore", out, folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     last = result.state.history[-1]
     checked = result.state.checks.values()
