@@ -12,10 +12,10 @@ Lifecycle: `RunFolder.claim` (a fresh run; `force` replaces a finished one) or
 `running` around the run, calling `checkpoint_saved` after each checkpoint: until the first is
 saved any failure removes what this process made, so no stub folder is left; a folder
 holding only a marker (a run killed before its first checkpoint) is taken again by a fresh
-claim. `stop_message` is what a
-command says when a signal ends it. `check_kind` is what a command that reads a run folder
-(render, watch, compare) calls first: a folder of another kind is one line saying what it
-is and what to run instead. `check_output` is the rule for a single output file.
+claim. `stop_message` is what a command says when a signal ends it. `check_kind` is what a
+command that reads a run folder (render, watch, compare) calls first: a folder of another
+kind is one line saying what it is and what to run instead. `check_output` is the rule for a
+single output file.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ from .errors import MorphoError, UnreadableFile
 
 __all__ = [
     "CHAMPION_FILES",
+    "ELITES_FOLDER",
     "KINDS",
     "RUN_FILES",
     "RUN_MARKER",
@@ -121,7 +122,7 @@ def read_marker(folder: Path) -> Marker:
     if not (isinstance(data, dict) and data.get("morpho") == "run"):
         return Marker(exists=True, problem='not a morpho marker (no "morpho": "run")')
     kind, fingerprint = data.get("kind"), data.get("fingerprint")
-    if kind is not None and kind not in KINDS:
+    if kind is not None and (not isinstance(kind, str) or kind not in KINDS):
         return Marker(exists=True, problem=f"unknown kind {kind!r}")
     if not isinstance(fingerprint, str):
         return Marker(exists=True, problem="no fingerprint")

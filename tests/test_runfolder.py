@@ -229,8 +229,9 @@ def _dev_zero(path: Path) -> None:
         (lambda p: p.write_text("{nope"), "invalid JSON"),
         (lambda p: p.write_text('{"morpho": "run", "kind": "mine", "fingerprint": "x"}'), "kind"),
         (lambda p: p.write_text("[1, 2]"), "not a morpho marker"),
+        (lambda p: p.write_text('{"morpho": "run", "kind": [1], "fingerprint": "x"}'), "kind"),
     ],
-    ids=["fifo", "dev-zero", "binary", "bad-json", "unknown-kind", "not-a-marker"],
+    ids=["fifo", "dev-zero", "binary", "bad-json", "unknown-kind", "not-a-marker", "list-kind"],
 )
 def test_a_hostile_marker_is_reported_as_what_it_is(tmp_path, make, said):
     """Read through the bounded reader: never a hang, never "a run of another robot"."""
