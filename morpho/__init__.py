@@ -18,15 +18,29 @@ only what that module needs; submodules are reachable as attributes too (`morpho
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import importlib
-import os
+import _signal  # type: ignore[import-not-found]  # built in: `signal` imports enum
 import sys
-import warnings
-from collections.abc import Iterator
-from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+
+#: SIGINTs received while the command line (`python -m morpho`, `morpho`) starts, before
+#: `__main__.main` takes over: recorded, not raised mid-import (main exits 130 for them).
+_STARTUP_SIGNALS: list[int] = []
+
+
+def _record_startup_signal(signum: int, frame: object) -> None:
+    _STARTUP_SIGNALS.append(signum)
+
+
+if sys.argv[:1] == ["-m"] or sys.argv[0].rsplit("/", 1)[-1] == "morpho":
+    _signal.signal(_signal.SIGINT, _record_startup_signal)
+
+import contextlib  # noqa: E402
+import functools  # noqa: E402
+import importlib  # noqa: E402
+import os  # noqa: E402
+import warnings  # noqa: E402
+from collections.abc import Iterator  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import TYPE_CHECKING, Any, TextIO  # noqa: E402
 
 #: The release (PEP 440; the same as pyproject.toml's). `version_label()` adds the commit.
 __version__ = "0.2.0.dev0"
