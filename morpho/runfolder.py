@@ -420,6 +420,17 @@ def _make_folders(out: Path) -> list[Path]:
     return made
 
 
+@contextlib.contextmanager
+def locked(out: Path) -> Iterator[None]:
+    """Folder `out` locked (flock) for what follows, for the commands that write many runs into
+    one folder (reproduce, study); a second command on it meanwhile is refused, one line."""
+    fd = _lock(out)
+    try:
+        yield
+    finally:
+        os.close(fd)
+
+
 def _lock(out: Path) -> int:
     try:
         return lock_folder(out)

@@ -434,3 +434,28 @@ def test_reproduce_takes_evolves_spelling_of_the_experiment(capsys, tmp_path, mo
         status, _, err = cli(capsys, "reproduce", spelling, "3,,4", "--out", "never")
         assert status == 2 and "3,,4" in err and len(err.splitlines()) == 1, (spelling, err)
     assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.parametrize("command", ["reproduce", "study"])
+def test_a_folder_another_reproduce_or_study_is_writing_is_refused(capsys, tmp_path, command):
+    """reproduce and study hold their --out locked while they run, as evolve does: a second
+    command on the same folder is one line, and writes nothing."""
+    from morpho._files import lock_folder
+
+    out = tmp_path / "busy"
+    out.mkdir()
+    args = ["--seeds", "1", "--generations", "1", "--population", "4", "--trial-time", "1"]
+    if command == "study":
+        plan = tmp_path / "plan.toml"
+        plan.write_text(
+            'name = "tiny"\nexperiments = [3]\nseeds = 1\n'
+            "[size]\ngenerations = 1\npopulation = 4\ntrial_time = 1.0\n"
+        )
+        args = [str(plan)]
+    fd = lock_folder(out)
+    try:
+        status, _, err = cli(capsys, command, *args, "--out", str(out), "-q")
+    finally:
+        os.close(fd)
+    assert_one_line_error(status, err, "another morpho process is writing to this run folder")
+    assert list(out.iterdir()) == []

@@ -16,6 +16,7 @@ from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
 from ..reproduce import Cell, OnRunDone, ReproduceSettings, check_folders
 from ..reproduce import reproduce as run_reproduce
+from ..runfolder import folder_kind, locked
 from ._common import (
     EngineOpt,
     GenerationsOpt,
@@ -78,12 +79,9 @@ def _bar(total: int) -> Iterator[OnRunDone]:
 
 
 def _holds_a_reproduction(out: Path) -> bool:
-    """A folder of morpho's reproductions (runs of any engine, or of morpho <= 0.2's layout)."""
-    return (
-        (out / "summary.json").exists()
-        or any(out.glob("*/exp*/seed*/result.json"))
-        or any(out.glob("exp*/seed*/result.json"))
-    )
+    """A folder of morpho's reproductions (`runfolder.folder_kind`), or of the layout before
+    runs were grouped by engine (OUT/expN/seedS)."""
+    return folder_kind(out) == "reproduce" or any(out.glob("exp*/seed*/result.json"))
 
 
 def reproduce(
@@ -169,7 +167,7 @@ def reproduce(
             )
             + f"; writing {out}/"
         )
-    with report_runs(total, quiet) as on_done:
+    with locked(out), report_runs(total, quiet) as on_done:
         report = run_reproduce(settings, out, on_done)
     typer.echo(f"wrote {report}")
 

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from ..evaluate import default_workers
+from ..runfolder import locked
 from ..study import finished_runs as count_finished
 from ..study import holds_a_study, load_plan, plan_schema, total_runs
 from ..study import study as run_study
@@ -76,7 +77,7 @@ def study(
             f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seed(s) = {total} runs "
             f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
         )
-    with report_runs(total, quiet or report_only) as on_done:
+    with locked(out), report_runs(total, quiet or report_only) as on_done:
         report = run_study(
             sp,
             out,
