@@ -202,7 +202,7 @@ def test_evolve_talks_when_piped(tmp_path):
         "16 genes",
         "population 4 x 3 generations",
         "trial 3 s on box2d",
-        "1 workers",
+        "1 worker;",
         f"writing {out}/",
         "about ",
     ):

@@ -51,6 +51,7 @@ __all__ = [
     "default_of",
     "default_text",
     "engine_name",
+    "evaluated_on",
     "experiment_number",
     "gap_tolerance",
     "fail",
@@ -491,6 +492,13 @@ def prepare_out_folder(
         os.unlink(probe)
     except OSError as e:
         raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
+
+
+def evaluated_on(scheduler: str | None, workers: int) -> str:
+    """Where a run evaluates, for its start line: "on tcp://HEAD:8786", "1 worker", "2 workers"."""
+    if scheduler:
+        return f"on {scheduler}"
+    return f"{workers} worker{'' if workers == 1 else 's'}"
 
 
 def slug(name: str, limit: int = 64) -> str:

@@ -61,6 +61,7 @@ from ._common import (
     default_of,
     default_text,
     engine_name,
+    evaluated_on,
     experiment_number,
     given,
     guard,
@@ -475,7 +476,7 @@ def _start_line(
             if d < settings.generations
             else f", all {d} done (writing the run's files)"
         )
-    where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
+    where = evaluated_on(settings.scheduler, settings.workers)
     on_reference = settings.trial.engine == "reference"
     inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
     try:

@@ -53,6 +53,7 @@ from ._common import (
     check_genes,
     default_of,
     default_text,
+    evaluated_on,
     experiment_number,
     given,
     guard,
@@ -408,7 +409,7 @@ def _start_line(
             if d < settings.iterations
             else f", all {d} done (writing the files)"
         )
-    where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
+    where = evaluated_on(settings.scheduler, settings.workers)
     return (
         f"exploring {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, 2 x "
         f"{settings.batch} genomes x {settings.iterations} iterations{done}, "
