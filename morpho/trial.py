@@ -27,6 +27,8 @@ import numpy as np
 
 from ._settings import from_json_fields, is_number
 from .engines import DEFAULT_ENGINE, Numerics, World, check_engine_name, get_engine
+from .engines.base import WatchedWorld
+from .engines.monitoring import BLOWUPS, Watch
 from .errors import SettingsError
 from .genome import Parameters
 from .morphology import MAX_TRIAL_TIME, Morphology
@@ -267,6 +269,23 @@ class TrialMonitor:
         if dist == 0.0:
             self.goal_time, self.running = t, False
 
+    def take(self, watch: Watch, b: int, every: int, n_steps: int) -> None:
+        """Take robot b's outcome from a `Watch` that a compiled kernel filled (the samples
+        after every `every` steps of `n_steps`, as `sampled_steps` takes them)."""
+        self.steps = int(watch.steps[b])
+        if self.record:
+            n_frames = int(watch.n_frames[b])
+            self.times.extend(min(k * every, n_steps) * self.dt for k in range(1, n_frames + 1))
+            self.frames.extend(watch.frames[:n_frames, b])
+        cx, cy = watch.com[b].tolist()
+        self.com = (cx, cy)
+        self.max_height = float(watch.max_height[b])
+        self.min_distance = float(watch.min_distance[b])
+        if watch.goal_step[b] >= 0:
+            self.goal_time, self.running = int(watch.goal_step[b]) * self.dt, False
+        if watch.blowup[b]:
+            self._stop_blown_up(BLOWUPS[int(watch.blowup[b])])
+
     def fail(self, step: int | None = None) -> None:
         """The engine raised (after `step` steps, if known): a blow-up, never an exception."""
         if step is not None:
@@ -347,6 +366,13 @@ def run_batch(
     step = 0
     try:
         world = engine.build(scenes, settings.numerics, velocities)
+        if isinstance(world, WatchedWorld):  # the monitor inside the engine's kernel
+            frames = -(-n_steps // every) if settings.record else 0
+            watch = _watch(monitors, frames)
+            world.run_watched(n_steps, every, watch)
+            for b, monitor in enumerate(monitors):
+                monitor.take(watch, b, every, n_steps)
+            return [monitor.result() for monitor in monitors]
         for step in sampled_steps(world, scenes, dt, n_steps, every):
             if not sample(step, world.positions()):
                 break
@@ -355,6 +381,32 @@ def run_batch(
             if monitor.running:
                 monitor.fail(step)
     return [monitor.result() for monitor in monitors]
+
+
+def _watch(monitors: list[TrialMonitor], frames: int) -> Watch:
+    """The monitors of a batch as a `Watch` at the start of their trials, with room for
+    `frames` recorded samples per robot."""
+    scene = monitors[0].scene
+    B, n = len(monitors), scene.n_masses
+    goals = [m.scene.goal for m in monitors]
+    return Watch(
+        weights=np.stack([m.masses for m in monitors]),
+        bounds=np.array([[m.lo_x, m.lo_y, m.hi_x, m.hi_y] for m in monitors], dtype=float),
+        goal=np.array([[g.x_min, g.x_max, g.y_min, g.y_max] for g in goals], dtype=float),
+        edge_i=np.ascontiguousarray(scene.edges[:, 0], dtype=np.int64),
+        edge_j=np.ascontiguousarray(scene.edges[:, 1], dtype=np.int64),
+        stretch_sq=np.stack([m.stretch_sq for m in monitors]).astype(float),
+        box_limit_sq=np.array([m.box_limit_sq for m in monitors], dtype=float),
+        running=np.ones(B, dtype=np.bool_),
+        steps=np.zeros(B, dtype=np.int64),
+        com=np.array([m.com for m in monitors], dtype=float),
+        max_height=np.array([m.max_height for m in monitors], dtype=float),
+        min_distance=np.array([m.min_distance for m in monitors], dtype=float),
+        goal_step=np.full(B, -1, dtype=np.int64),
+        blowup=np.zeros(B, dtype=np.int64),
+        frames=np.zeros((frames, B, n, 2)),
+        n_frames=np.zeros(B, dtype=np.int64),
+    )
 
 
 def trial_steps(trial_time: float, dt: float) -> int:
@@ -413,9 +465,7 @@ def sampled_steps(
     steps taken after each chunk, for the caller to sample the state (stop iterating to end)."""
     # A world that follows eq. 3 itself (the reference: `rest_lengths_from_eq3`) ignores the
     # rows; computing them cost 28 % of its batched trial (benchmarks/results/speed_ablation.csv).
-    driven = any(len(s.active) for s in scenes) and not getattr(
-        world, "rest_lengths_from_eq3", False
-    )
+    driven = any(len(s.active) for s in scenes) and not world.rest_lengths_from_eq3
     step, table, table_start = 0, None, 0
     # The muscle table is computed in blocks and listed one chunk at a time (by the engine): 10^4
     # live row lists would be promoted to the GC's oldest generation and set off full

@@ -303,7 +303,7 @@ def _loop(scenes: list[Scene], trial_time: float, settings: TrialSettings, varia
     n_steps, every = round(trial_time / dt), round(settings.sample_interval / dt)
     world = get_engine(settings.engine).build(scenes, numerics)
     if variant == "muscle table":
-        world.rest_lengths_from_eq3 = False  # type: ignore[attr-defined]
+        world.rest_lengths_from_eq3 = False
     monitors = [TrialMonitor(s, trial_time, settings) for s in scenes]
     sampler = _BatchSampler(monitors)
     for step in sampled_steps(world, scenes, dt, n_steps, every):

@@ -51,6 +51,7 @@ ENGINES: dict[str, Registration] = {
     "box2d": Registration("morpho.engines.box2d23", "pip install Box2D==2.3.10"),
     "reference": Registration("morpho.engines.reference", "pip install numpy", "check"),
     "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1"),
+    "euler": Registration("morpho.engines.euler", "pip install numba"),
     "pymunk": Registration("morpho.engines.pymunk_engine", "pip install 'morpho[bench]'", "peer"),
 }
 

@@ -21,22 +21,36 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Any, NamedTuple
+from typing import NamedTuple
+
+from .compile import JIT_OPTIONS, choose_cache_dir
 
 # GNU OpenMP threads spin while they wait: on a machine whose cores are busy with other work that
 # made the parallel kernel 3x slower than the serial one (docs/reference.md). Set before numba
 # loads its OpenMP threading layer; an explicit setting wins.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+choose_cache_dir()  # before numba reads its configuration
 
 import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
-__all__ = ["LANES", "Model", "State", "advance_parallel", "advance_serial", "workspace"]
+from ._monitor_kernel import sample  # noqa: E402
+
+__all__ = [
+    "LANES",
+    "Model",
+    "State",
+    "advance_parallel",
+    "advance_serial",
+    "contact_events",
+    "floor_force",
+    "run_parallel",
+    "run_serial",
+    "workspace",
+]
 
 TWO_PI = 2.0 * np.pi
-# error_model="numpy": x / 0 is inf as in numpy (not ZeroDivisionError); nogil: batches on
-# different Python threads (a threaded Dask worker) run at the same time.
-_JIT: dict[str, Any] = {"cache": True, "error_model": "numpy", "nogil": True}
+_JIT = JIT_OPTIONS
 
 #: Rows (each (2, n_masses, W): x and y components) of a group's workspace; see `_advance_group`.
 N_ROWS = 14
@@ -151,8 +165,24 @@ def _rest_lengths(L0, RA, phi, n_springs, T, t, b0, nb, out, row) -> None:
             out[row, e, j] = L0[e, b] * (1.0 + RA[m, b] * math.sin(theta - phi[m, b]))
 
 
+@njit(inline="always", **_JIT)  # no call: the loops that use it vectorise
+def floor_force(Fx: float, Fy: float, slide: float, mu: float) -> tuple[float, float]:
+    """The force (Fx, Fy) [N] on a mass in contact with the floor plus the floor's rigid
+    Coulomb reaction: the normal force N = max(0, -Fy) (the mass neither sinks nor sticks),
+    friction -mu N slide when sliding in direction `slide` (-1 / +1), else the force that holds
+    it, -clip(Fx, -mu N, mu N). Every compiled engine calls this one function (and
+    `contact_events`): one contact model."""
+    N = _maximum(-Fy, 0.0)
+    cone = mu * N
+    if slide != 0.0:
+        Fx += -cone * slide
+    else:
+        Fx += -_clip(Fx, -cone, cone)
+    return Fx, Fy + N
+
+
 @njit(inline="always", **_JIT)  # inlined into the step: no call, no reference counts
-def _contact_events(
+def contact_events(
     h, radii, floor, fixed, mu, restitution, threshold, b0, nb, x0, v0, x1, v1, contact, slide
 ) -> None:
     """Update the contact modes (n, W) of robots b0 .. b0 + nb - 1 at the end of a step from
@@ -290,13 +320,7 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
                     Fx = F[0, i, j] + weight[0, i, b] - drag[b] * w[VS + s, 0, i, j]
                     Fy = F[1, i, j] + weight[1, i, b] - drag[b] * w[VS + s, 1, i, j]
                     if contact[i, j]:
-                        N = _maximum(-Fy, 0.0)
-                        cone = mu[b] * N
-                        if slide[i, j] != 0.0:
-                            Fx += -cone * slide[i, j]
-                        else:
-                            Fx += -_clip(Fx, -cone, cone)
-                        Fy += N
+                        Fx, Fy = floor_force(Fx, Fy, slide[i, j], mu[b])
                     if fixed[i, b]:
                         w[A + s, 0, i, j] = 0.0
                         w[A + s, 1, i, j] = 0.0
@@ -310,7 +334,7 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
             wf[V1, q] = wf[V, q] + sixth * (
                 wf[A + 0, q] + 2.0 * (wf[A + 1, q] + wf[A + 2, q]) + wf[A + 3, q]
             )
-        _contact_events(
+        contact_events(
             h, radii, floor, fixed, mu, restitution, threshold, b0, nb, x, v, x1, v1, contact, slide
         )
         for q in range(size):
@@ -339,3 +363,39 @@ def advance_parallel(model: Model, state: State, step0: int, n_steps: int, h: fl
     """n_steps internal steps of every robot, the groups split over numba's threads."""
     for g in prange(state.work.shape[0]):
         _advance_group(model, state, g, step0, n_steps, h)
+
+
+@njit(**_JIT)
+def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
+    """Group g's trials: n_steps outer steps of n_sub internal steps of h [s] from the start,
+    sampled every `every` outer steps (`_monitor_kernel.sample`), until each of the group's
+    robots has ended."""
+    width = state.work.shape[-1]
+    b0 = g * width
+    nb = min(width, state.x.shape[0] - b0)
+    step = 0
+    while step < n_steps:
+        chunk = min(every, n_steps - step)
+        _advance_group(model, state, g, step * n_sub, chunk * n_sub, h)
+        step += chunk
+        running = False
+        for b in range(b0, b0 + nb):
+            if watch.running[b]:
+                sample(watch, b, step, state.x)
+                running |= watch.running[b]
+        if not running:
+            return
+
+
+@njit(**_JIT)
+def run_serial(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
+    """Every robot's whole trial (`_run_group`), one group after the other."""
+    for g in range(state.work.shape[0]):
+        _run_group(model, state, watch, g, n_sub, n_steps, every, h)
+
+
+@njit(parallel=True, **_JIT)
+def run_parallel(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
+    """Every robot's whole trial (`_run_group`), the groups split over numba's threads."""
+    for g in prange(state.work.shape[0]):
+        _run_group(model, state, watch, g, n_sub, n_steps, every, h)

@@ -14,18 +14,24 @@ muscles of the robots before it (`morpho.scene.muscle_table` builds such rows).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..scene import Scene
+from .monitoring import Watch
 from .numerics import Numerics
 
-__all__ = ["BatchWorld", "Engine", "World"]
+__all__ = ["BatchWorld", "Engine", "WatchedWorld", "World"]
 
 
 class World(Protocol):
-    """A built batch of scenes that can be stepped."""
+    """A built batch of scenes that can be stepped.
+
+    `rest_lengths_from_eq3`: the world evaluates eq. 3 itself at its own times, so `advance`
+    ignores the rows (the trial loop then does not compute them)."""
+
+    rest_lengths_from_eq3: bool
 
     @property
     def n_robots(self) -> int:
@@ -53,6 +59,20 @@ class World(Protocol):
 
     def velocities(self) -> np.ndarray:
         """Mass velocities [m/s], shape (n_robots, n_masses, 2), float64."""
+        ...
+
+
+@runtime_checkable
+class WatchedWorld(Protocol):
+    """A world that also runs a whole trial with the trial monitor inside its own loop (a
+    compiled kernel: no Python per step or per sample); `morpho.trial.run_batch` uses it when
+    the world has it."""
+
+    def run_watched(self, n_steps: int, every: int, watch: Watch) -> None:
+        """Take up to `n_steps` steps from the start, sampling every `every` steps (and after
+        the last) each robot whose `watch.running` is set, as `_monitor_kernel.sample` does,
+        until every trial has ended. The world's state is then undefined (robots may stop at
+        different steps): this is the world's last call."""
         ...
 
 
@@ -91,6 +111,7 @@ class BatchWorld:
     handle has a settable `length` [m], `_hold` and its own `advance`.
     """
 
+    rest_lengths_from_eq3 = False
     bodies: list[Any]
     joints: list[Any]
     _driven: list[Any]

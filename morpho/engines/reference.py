@@ -37,6 +37,8 @@ from types import ModuleType
 import numpy as np
 
 from ..scene import Scene, check_batch
+from .compile import compiled
+from .monitoring import Watch
 from .numerics import Numerics
 
 __all__ = [
@@ -50,12 +52,6 @@ __all__ = [
 #: Approach speed [m/s] below which an impact is perfectly plastic whatever the restitution
 #: (the same rule as Box2D's b2_velocityThreshold, so e means the same thing in both).
 RESTITUTION_THRESHOLD = 1.0
-
-
-def _kernel() -> ModuleType:
-    """The compiled integrator (importing it imports numba; each function compiles, or loads
-    from numba's cache, on its first call)."""
-    return importlib.import_module("morpho.engines._reference_kernel")
 
 
 _threads = 1  # see set_threads
@@ -101,6 +97,10 @@ class ReferenceBatch:
 
     #: `advance` evaluates eq. 3 at its own stage times: the trial loop passes it no rows.
     rest_lengths_from_eq3 = True
+    #: The compiled module (`_reference_kernel` or another with the same functions).
+    kernel_module = "morpho.engines._reference_kernel"
+    #: Name of the engine in the first-use compile message.
+    label = "reference"
 
     def __init__(
         self,
@@ -123,10 +123,10 @@ class ReferenceBatch:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
         B, n, e = len(scenes), s0.n_masses, len(s0.edges)
         self.n_robots = B
-        self.n_sub = max(1, math.ceil(numerics.dt / numerics.reference_max_step - 1e-9))
+        self.n_sub = self._internal_steps(numerics)
         self.h = numerics.dt / self.n_sub  # internal step [s]
         self._steps = 0  # internal steps taken; time = _steps * h
-        kernel = self._kernel = _kernel()
+        kernel = self._kernel = self._load_kernel()
         if lanes is None:  # the whole batch in one group, or one group per thread
             lanes = min(kernel.LANES, -(-B // self.threads))
         lanes = int(lanes)
@@ -173,12 +173,25 @@ class ReferenceBatch:
         y[contact] = radii[contact]
         vy[contact] = 0.0
         slide = np.where(contact, np.sign(v[..., 0]), 0.0)
-        self._state = kernel.State(
-            x=x, v=v, contact=contact, slide=slide, **kernel.workspace(B, n, e, lanes)
-        )
+        self._state = self._start_state(x, v, contact, slide, lanes)
         # One group of robots, or one thread: no thread pool at all.
-        serial = min(self.threads, len(self._state.work)) == 1
-        self._advance = kernel.advance_serial if serial else kernel.advance_parallel
+        self._serial = min(self.threads, len(self._state.work)) == 1
+        self._advance = kernel.advance_serial if self._serial else kernel.advance_parallel
+
+    def _internal_steps(self, numerics: Numerics) -> int:
+        """Internal steps per step of `numerics.dt`."""
+        return max(1, math.ceil(numerics.dt / numerics.reference_max_step - 1e-9))
+
+    def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
+        """The kernel's `State` from the start state (B, n, 2), (B, n) and the lanes."""
+        B, n, _ = x.shape
+        return self._kernel.State(
+            x=x,
+            v=v,
+            contact=contact,
+            slide=slide,
+            **self._kernel.workspace(B, n, len(self._model.edge_i), lanes),
+        )
 
     @property
     def time(self) -> float:
@@ -214,17 +227,36 @@ class ReferenceBatch:
         total = n_steps * self.n_sub
         if total <= 0:
             return
-        if self._advance is self._kernel.advance_parallel:
-            numba = importlib.import_module("numba")
-            previous = numba.get_num_threads()
-            numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
-            try:
-                self._advance(self._model, self._state, self._steps, total, self.h)
-            finally:
-                numba.set_num_threads(previous)
-        else:
-            self._advance(self._model, self._state, self._steps, total, self.h)
+        self._call(self._advance, self._model, self._state, self._steps, total, self.h)
         self._steps += total
+
+    def run_watched(self, n_steps: int, every: int, watch: Watch) -> None:
+        """A whole trial with the monitor inside the kernel (`base.WatchedWorld`)."""
+        kernel = self._kernel
+        run = kernel.run_serial if self._serial else kernel.run_parallel
+        self._call(run, self._model, self._state, watch, self.n_sub, n_steps, every, self.h)
+        self._steps = -1  # the robots stopped at different steps: no further call
+
+    def _call(self, function, *args) -> None:  # noqa: ANN001
+        """Call a kernel function with this batch's threads (compiling it on first use)."""
+        if self._steps < 0:
+            raise RuntimeError("this batch ran a whole trial (run_watched): build a new one")
+        compiled(self.label, function, args)
+        if self._serial:
+            function(*args)
+            return
+        numba = importlib.import_module("numba")
+        previous = numba.get_num_threads()
+        numba.set_num_threads(min(self.threads, numba.config.NUMBA_NUM_THREADS))
+        try:
+            function(*args)
+        finally:
+            numba.set_num_threads(previous)
+
+    def _load_kernel(self) -> ModuleType:
+        """The compiled module (importing it imports numba; each function compiles, or loads
+        from numba's cache, before its first call: `compile.compiled`)."""
+        return importlib.import_module(self.kernel_module)
 
     def set_rest_lengths(self, lengths: Sequence[float]) -> None:
         """Ignored: the reference follows eq. 3 continuously."""

@@ -1,0 +1,231 @@
+"""The euler engine's integrator, compiled with numba (imported only by `euler.py`).
+
+Semi-implicit (symplectic) Euler with one force evaluation per step, on the reference's model
+and its contact model (`_reference_kernel.floor_force` and `contact_events`, the same compiled
+functions). Layout as in `_reference_kernel`: robots in lanes (the robot index last and
+contiguous in every array of a group, so the innermost loops vectorise), groups of up to
+`LANES` robots run one after the other (`advance_serial`, `run_serial`) or over numba's threads
+(`advance_parallel`, `run_parallel`), and nothing is allocated per step.
+
+One step of h from t_n = n h (docs/reference.md, "The euler engine"):
+
+    L_e = L0_e (1 + R_e A sin psi_e(t_n))         muscles, from the wave (sin, cos) of psi_e
+    a_n = F(x_n, v_n, L) / m                      edges + weight - drag + floor (one evaluation)
+    v_{n+1} = v_n + h a_n,   x_{n+1} = x_n + h v_{n+1}
+    contact events on (x_n, v_n) -> (x_{n+1}, v_{n+1})        as the reference
+    (sin, cos) psi_e(t_{n+1}) = rotation of (sin, cos) psi_e(t_n) by 2 pi h / T
+
+The wave is set from sin and cos of psi = 2 pi fmod(t, T) / T - phi at every step that is a
+multiple of `ANCHOR` (so its rounding drift is bounded, and a robot's arithmetic does not
+depend on how its steps are split into calls) and rotated in between: no `sin` per step.
+`run_serial`/`run_parallel` run whole trials with the monitor (`_monitor_kernel.sample`)
+inside.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from ._monitor_kernel import sample
+from ._reference_kernel import _JIT, LANES, TWO_PI, Model, contact_events, floor_force
+
+__all__ = [
+    "ANCHOR",
+    "LANES",
+    "Model",
+    "State",
+    "advance_parallel",
+    "advance_serial",
+    "run_parallel",
+    "run_serial",
+    "workspace",
+]
+
+#: Steps between two exact evaluations of the muscles' (sin, cos); measured drift of the
+#: rotation over this many steps in docs/reference.md.
+ANCHOR = 1024
+#: Rows (each (2, n, W): x and y components) of a group's workspace.
+N_ROWS = 5
+X, V, X0, V0, F_ROW = 0, 1, 2, 3, 4
+
+
+class State(NamedTuple):
+    """What changes, as `_reference_kernel.State`, plus the muscles' wave and its rotation."""
+
+    x: np.ndarray  # (B, n, 2) positions [m]
+    v: np.ndarray  # (B, n, 2) velocities [m/s]
+    contact: np.ndarray  # (B, n) bool
+    slide: np.ndarray  # (B, n) -1 / +1 sliding, 0 sticking or free
+    work: np.ndarray  # (G, N_ROWS, 2, n, W) scratch
+    lengths: np.ndarray  # (G, e, W) rest lengths of the step
+    lane_contact: np.ndarray  # (G, n, W)
+    lane_slide: np.ndarray  # (G, n, W)
+    wave: np.ndarray  # (G, 2, n_muscles, W): sin, cos of psi at the next step (kept)
+    turn: np.ndarray  # (2, B): cos, sin of the angle 2 pi h / T of one step (1, 0 if T <= 0)
+
+
+def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes: int) -> dict:
+    """Zeroed scratch arrays of `State` for n_robots in groups of min(lanes, n_robots)."""
+    w = max(1, min(lanes, n_robots))
+    g = -(-n_robots // w)
+    return {
+        "work": np.zeros((g, N_ROWS, 2, n_masses, w)),
+        "lengths": np.zeros((g, n_edges, w)),
+        "lane_contact": np.zeros((g, n_masses, w), dtype=np.bool_),
+        "lane_slide": np.zeros((g, n_masses, w)),
+        "wave": np.zeros((g, 2, n_muscles, w)),
+    }
+
+
+@njit(inline="always", **_JIT)
+def _anchor(phi, T, t, b0, nb, wave) -> None:
+    """wave[:, m, j] = sin, cos of psi_m(t) = 2 pi fmod(t, T) / T - phi_m of robots b0 + j
+    (0, 1 when T <= 0: the muscle is held at L0)."""
+    for j in range(nb):
+        b = b0 + j
+        period = T[b]
+        theta = TWO_PI * (np.fmod(t, period) / period) if period > 0.0 else 0.0
+        for m in range(phi.shape[0]):
+            if period > 0.0:
+                wave[0, m, j] = math.sin(theta - phi[m, b])
+                wave[1, m, j] = math.cos(theta - phi[m, b])
+            else:
+                wave[0, m, j], wave[1, m, j] = 0.0, 1.0
+
+
+@njit(**_JIT)
+def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int, h: float) -> None:
+    """Group g: n_steps semi-implicit Euler steps of h [s] from step number step0."""
+    w = state.work[g]
+    x, v, x0, v0, F = w[X], w[V], w[X0], w[V0], w[F_ROW]
+    L, wave = state.lengths[g], state.wave[g]
+    contact, slide = state.lane_contact[g], state.lane_slide[g]
+    n_robots, width = state.x.shape[0], w.shape[-1]
+    b0 = np.uint64(g * width)
+    nb = np.uint64(min(width, n_robots - g * width))
+    edge_i, edge_j, ns = model.edge_i, model.edge_j, model.n_springs
+    L0, RA, phi, T = model.rest_lengths, model.muscle_RA, model.muscle_phi, model.period
+    k, c, drag, mu = model.stiffness, model.damping, model.drag, model.friction
+    m, weight, fixed = model.masses, model.weight, model.fixed
+    radii, floor, restitution = model.radii, model.floor, model.restitution
+    threshold = model.restitution_threshold
+    turn = state.turn
+    n, n_edges, n_muscles = m.shape[0], edge_i.shape[0], RA.shape[0]
+    wf = w.reshape(N_ROWS, 2 * n * width)
+    size = np.uint64(wf.shape[1])
+    for i in range(n):
+        for j in range(nb):
+            b = b0 + j
+            x[0, i, j], x[1, i, j] = state.x[b, i, 0], state.x[b, i, 1]
+            v[0, i, j], v[1, i, j] = state.v[b, i, 0], state.v[b, i, 1]
+            contact[i, j], slide[i, j] = state.contact[b, i], state.slide[b, i]
+    for e in range(ns):
+        for j in range(nb):
+            L[e, j] = L0[e, b0 + j]
+    for step in range(step0, step0 + n_steps):
+        if step % ANCHOR == 0:
+            _anchor(phi, T, step * h, b0, nb, wave)
+        for q in range(n_muscles):
+            e = ns + q
+            for j in range(nb):
+                L[e, j] = L0[e, b0 + j] * (1.0 + RA[q, b0 + j] * wave[0, q, j])
+        for q in range(size):
+            wf[F_ROW, q] = 0.0
+            wf[X0, q] = wf[X, q]
+            wf[V0, q] = wf[V, q]
+        for e in range(n_edges):
+            mi, mj = edge_i[e], edge_j[e]
+            for j in range(nb):
+                dx = x[0, mj, j] - x[0, mi, j]
+                dy = x[1, mj, j] - x[1, mi, j]
+                length = math.sqrt(dx * dx + dy * dy)
+                ux = dx / length
+                uy = dy / length
+                rate = (v[0, mj, j] - v[0, mi, j]) * ux + (v[1, mj, j] - v[1, mi, j]) * uy
+                tension = k[b0 + j] * (length - L[e, j]) + c[e, b0 + j] * rate
+                pull_x = tension * ux
+                pull_y = tension * uy
+                F[0, mi, j] += pull_x
+                F[1, mi, j] += pull_y
+                F[0, mj, j] -= pull_x
+                F[1, mj, j] -= pull_y
+        for i in range(n):
+            for j in range(nb):
+                b = b0 + j
+                Fx = F[0, i, j] + weight[0, i, b] - drag[b] * v[0, i, j]
+                Fy = F[1, i, j] + weight[1, i, b] - drag[b] * v[1, i, j]
+                if contact[i, j]:
+                    Fx, Fy = floor_force(Fx, Fy, slide[i, j], mu[b])
+                if not fixed[i, b]:
+                    v[0, i, j] += h * (Fx / m[i, b])
+                    v[1, i, j] += h * (Fy / m[i, b])
+                    x[0, i, j] += h * v[0, i, j]
+                    x[1, i, j] += h * v[1, i, j]
+        contact_events(
+            h, radii, floor, fixed, mu, restitution, threshold, b0, nb, x0, v0, x, v, contact, slide
+        )
+        for q in range(n_muscles):
+            for j in range(nb):
+                cos_turn, sin_turn = turn[0, b0 + j], turn[1, b0 + j]
+                s, co = wave[0, q, j], wave[1, q, j]
+                wave[0, q, j] = s * cos_turn + co * sin_turn
+                wave[1, q, j] = co * cos_turn - s * sin_turn
+    for i in range(n):
+        for j in range(nb):
+            b = b0 + j
+            state.x[b, i, 0], state.x[b, i, 1] = x[0, i, j], x[1, i, j]
+            state.v[b, i, 0], state.v[b, i, 1] = v[0, i, j], v[1, i, j]
+            state.contact[b, i], state.slide[b, i] = contact[i, j], slide[i, j]
+
+
+@njit(**_JIT)
+def advance_serial(model: Model, state: State, step0: int, n_steps: int, h: float) -> None:
+    """n_steps steps of every robot, one group after the other on the calling thread."""
+    for g in range(state.work.shape[0]):
+        _advance_group(model, state, g, step0, n_steps, h)
+
+
+@njit(parallel=True, **_JIT)
+def advance_parallel(model: Model, state: State, step0: int, n_steps: int, h: float) -> None:
+    """n_steps steps of every robot, the groups split over numba's threads."""
+    for g in prange(state.work.shape[0]):
+        _advance_group(model, state, g, step0, n_steps, h)
+
+
+@njit(**_JIT)
+def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
+    """Group g's trials: n_steps outer steps of n_sub internal steps of h [s] from the start,
+    sampled every `every` outer steps, until each of the group's robots has ended."""
+    width = state.work.shape[-1]
+    b0 = g * width
+    nb = min(width, state.x.shape[0] - b0)
+    step = 0
+    while step < n_steps:
+        chunk = min(every, n_steps - step)
+        _advance_group(model, state, g, step * n_sub, chunk * n_sub, h)
+        step += chunk
+        running = False
+        for b in range(b0, b0 + nb):
+            if watch.running[b]:
+                sample(watch, b, step, state.x)
+                running |= watch.running[b]
+        if not running:
+            return
+
+
+@njit(**_JIT)
+def run_serial(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
+    """Every robot's whole trial (`_run_group`), one group after the other."""
+    for g in range(state.work.shape[0]):
+        _run_group(model, state, watch, g, n_sub, n_steps, every, h)
+
+
+@njit(parallel=True, **_JIT)
+def run_parallel(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
+    """Every robot's whole trial (`_run_group`), the groups split over numba's threads."""
+    for g in prange(state.work.shape[0]):
+        _run_group(model, state, watch, g, n_sub, n_steps, every, h)

@@ -1,0 +1,66 @@
+"""The euler engine: the reference's model (equations of motion, floor contact and friction)
+integrated by semi-implicit (symplectic) Euler, one force evaluation per step, compiled with
+numba and run a whole trial of a whole batch per call (`_euler_kernel`; equations and order of
+operations in docs/reference.md, "The euler engine").
+
+Its accuracy knob is `Numerics.substeps`: it takes that many internal steps h = dt / substeps
+per step dt (the default 4 at 1/120 s: h = 1/480 s, chosen on `morpho bench fitness`). Eq. 3 is
+evaluated at every internal step (the trial's zero-order-hold rows are ignored), from an exact
+recurrence of the muscles' sines. First order on smooth motion, like Box2D; its individuals are
+cross-checked on the RK4 reference like Box2D's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..scene import Scene, check_batch
+from .numerics import Numerics
+from .reference import ReferenceBatch
+
+__all__ = ["ENGINE", "EulerBatch"]
+
+
+class EulerBatch(ReferenceBatch):
+    """A batch of B scenes of one topology integrated by the euler kernel (a `base.World` and a
+    `base.WatchedWorld`); arguments, arrays and threads as `ReferenceBatch`."""
+
+    kernel_module = "morpho.engines._euler_kernel"
+    label = "euler"
+
+    def _internal_steps(self, numerics: Numerics) -> int:
+        return numerics.substeps
+
+    def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
+        kernel, model = self._kernel, self._model
+        B, n, _ = x.shape
+        angle = np.where(model.period > 0, 2.0 * math.pi * self.h / model.period, 0.0)
+        return kernel.State(
+            x=x,
+            v=v,
+            contact=contact,
+            slide=slide,
+            turn=np.ascontiguousarray(np.stack([np.cos(angle), np.sin(angle)])),
+            **kernel.workspace(B, n, len(model.edge_i), len(model.muscle_phi), lanes),
+        )
+
+
+class _Euler:
+    name = "euler"
+    version = "1"
+    order = 1  # semi-implicit Euler
+
+    def knobs(self, dt: float) -> dict[str, Numerics]:
+        """Internal steps per step (h = dt / substeps), the engine's accuracy knob."""
+        return {f"h=dt/{n}": Numerics(dt=dt, substeps=n) for n in (4, 2, 8, 16)}
+
+    def build(
+        self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None
+    ) -> EulerBatch:
+        return EulerBatch(scenes, numerics, check_batch(scenes, velocities))
+
+
+ENGINE = _Euler()
