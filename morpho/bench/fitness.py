@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .. import bundled
-from ..engines import DEFAULT_ENGINE, Numerics, available
+from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, available, get_engine
 from ..errors import InputError, SettingsError
 from ..evaluate import evaluate_genome
 from ..experiments import apply_experiment
@@ -305,14 +305,14 @@ def _parsed(morphology: str, experiment: int | None) -> tuple[Morphology, Genome
 
 def _score_chunk(task: tuple) -> tuple[int, list[float], list[float], list[str]]:
     """Score genomes[start:] of one set on one setting: (start, fitness, CPU s per trial,
-    blow-up reasons). The reference runs the chunk as one batch (its CPU time shared evenly);
-    the other engines one trial at a time, as `morpho evolve` does."""
+    blow-up reasons). A compiled engine (the reference, euler) runs the chunk as one batch (its
+    CPU time shared evenly); the other engines one trial at a time."""
     morphology, experiment, trial_time, engine, numerics, start, genomes = task
     robot, layout = _parsed(morphology, experiment)
     settings = TrialSettings(engine=engine, numerics=numerics, trial_time=trial_time)
     terms = tuple(robot.environment.fitness)
-    if engine == "reference":
-        _warm_reference(robot, settings)
+    if ENGINES[engine].compiled:
+        _warm(robot, settings)
         t0 = time.process_time()
         scenes = [build_scene(robot, layout.decode(g)) for g in genomes]
         results = run_batch(scenes, settings.time_for(robot), settings)
@@ -336,12 +336,12 @@ def _score_chunk(task: tuple) -> tuple[int, list[float], list[float], list[str]]
 _WARM: set[str] = set()
 
 
-def _warm_reference(robot: Morphology, settings: TrialSettings) -> None:
-    """Compile (or load from numba's cache) the reference kernel in this process before the
-    first timed batch: a 0.1 s trial, untimed."""
-    if "reference" not in _WARM:
+def _warm(robot: Morphology, settings: TrialSettings) -> None:
+    """Compile (or load from numba's cache) a compiled engine's kernel in this process before
+    the first timed batch: a 0.1 s trial, untimed."""
+    if settings.engine not in _WARM:
         run_batch([build_scene(robot)], 0.1, replace(settings, trial_time=None))
-        _WARM.add("reference")
+        _WARM.add(settings.engine)
 
 
 def _tasks(gset: GenomeSet, config: Config, trial_time: float | None) -> Iterator[tuple]:
@@ -562,23 +562,42 @@ BOX2D3_GRID = (
 )
 
 
-def settings(quick: bool = False) -> list[Config]:
+#: Engines whose settings are the measured grid below; every other registered engine is
+#: swept over its own `knobs` at `KNOB_DT`.
+GRID_ENGINES = ("box2d", "box2d3", "pymunk", "reference")
+KNOB_DT = 1 / 120
+
+
+def settings(quick: bool = False, only: Sequence[str] = ()) -> list[Config]:
     """The settings swept, labelled "ENGINE KNOB @ 1/N" ("reference h=1/N" for the reference);
-    engines whose binding is missing are left out. The truth steps' reference rows come from
-    the truth itself (`truth`), so they are not listed here."""
+    engines whose binding is missing are left out, and with `only` every setting whose label
+    starts with none of its prefixes. The truth steps' reference rows come from the truth
+    itself (`truth`), so they are not listed here."""
     out: list[Config] = []
 
     def add(engine: str, knob: str, numerics: Numerics) -> None:
         if available(engine):
             out.append(Config(f"{engine} {knob} @ {fraction(numerics.dt)}", engine, numerics))
 
+    for name in ENGINES:
+        if name not in GRID_ENGINES and available(name):
+            knobs = get_engine(name).knobs(KNOB_DT)
+            for knob in list(knobs)[: 1 if quick else None]:
+                add(name, knob, knobs[knob])
+    _grid(quick, add, out)
+    return [c for c in out if not only or c.label.startswith(tuple(only))]
+
+
+def _grid(quick: bool, add, out: list[Config]) -> None:  # noqa: ANN001
+    """Append the measured grid of the Box2D engines, Chipmunk and the reference to `out`
+    (`settings`'s `add` appends to it too)."""
     if quick:
         for dt in (1 / 60, 1 / 120, 1 / 240):
             add("box2d3", "2 sub", Numerics(dt=dt, substeps=2))
         add("box2d3", "4 sub", Numerics(dt=1 / 120, substeps=4))  # the default
         add("box2d", "8/3", Numerics(dt=1 / 120))
         out.append(reference_config(1 / 120))
-        return out
+        return
     for dt in (1 / 60, 1 / 120, 1 / 240, 1 / 480):
         add("box2d", "8/3", Numerics(dt=dt, velocity_iterations=8, position_iterations=3))
     for dt in (1 / 120, 1 / 240):
@@ -588,7 +607,6 @@ def settings(quick: bool = False) -> list[Config]:
     for dt in (1 / 60, 1 / 120, 1 / 240):
         add("pymunk", "10 it", Numerics(dt=dt, velocity_iterations=10))
     out += [reference_config(h) for h in (1 / 120, 1 / 240)]
-    return out
 
 
 def default_label() -> str:
@@ -597,6 +615,7 @@ def default_label() -> str:
     knob = {
         "box2d3": f"{n.substeps} sub",
         "box2d": f"{n.velocity_iterations}/{n.position_iterations}",
+        "euler": f"h=dt/{n.substeps}",
     }
     return f"{DEFAULT_ENGINE} {knob.get(DEFAULT_ENGINE, '')} @ {fraction(n.dt)}"
 
@@ -756,7 +775,7 @@ def plot(summary: list[dict], path: Path, pool: str = "all", label: str = "") ->
     plt = pyplot()
     rows = [r for r in summary if r["set"] == pool and np.isfinite(r["median_abs_gap"])]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
-    markers = {"box2d": "o", "box2d3": "s", "pymunk": "^", "reference": "D"}
+    markers = {"box2d": "o", "box2d3": "s", "pymunk": "^", "reference": "D", "euler": "v"}
     engines = list(dict.fromkeys(r["engine"] for r in rows))
     for ax, (metric, goal, title) in zip(
         axes,
@@ -904,6 +923,7 @@ def run(
     label: str = "",
     cache: Path = CACHE,
     progress: Progress = None,
+    only: Sequence[str] = (),
 ) -> list[Path]:
     """Run the benchmark on the sets of data/sets; write fitness<label>.csv (the table),
     fitness<label>_default.csv (`choose_default` on the pools "all", "random", "evolved"),
@@ -911,7 +931,8 @@ def run(
     per-set scores are kept in cache/<code fingerprint>/ (a stopped run continues from them).
 
     `quick`: the first `QUICK_GENOMES` genomes of `QUICK_SETS`, `QUICK_TRIAL_TIME` s trials,
-    four settings, truth computed afresh (never cached). `limit`: genomes per set."""
+    four settings, truth computed afresh (never cached). `limit`: genomes per set. `only`:
+    the settings whose label starts with one of these (`settings`)."""
     if not 1 <= workers <= 2:
         raise SettingsError(f"--workers: 1 or 2 (the machine's cores), got {workers}")
     chosen = load_sets(data, list(sets) if sets else (QUICK_SETS if quick else None))
@@ -929,7 +950,7 @@ def run(
         workers,
         progress,
     )
-    configs = settings(quick)
+    configs = settings(quick, only)
     stem = f"fitness{('_' + label) if label else ''}"
     scored: dict[tuple[str, str], dict[str, np.ndarray]] = {}
     for gset in chosen:

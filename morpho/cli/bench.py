@@ -192,6 +192,13 @@ def fitness(
         list[Path] | None,
         typer.Option(help="A finished `morpho evolve` run folder for --make-sets (repeatable)."),
     ] = None,
+    setting: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Only the settings whose label starts with this, e.g. 'euler' or "
+            "'box2d3 4 sub @ 1/120' (repeatable).  " + default_text("all")
+        ),
+    ] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Fitness work-precision on the real task: every engine setting against the converged
@@ -209,7 +216,7 @@ def fitness(
         return
     if out is None:
         out = default_out("fitness")
-    options = given(sets=sets or None, limit=limit)
+    options = given(sets=sets or None, limit=limit, only=setting or None)
     _run(
         fitness_bench.run,
         out,

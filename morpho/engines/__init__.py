@@ -27,6 +27,7 @@ __all__ = [
     "World",
     "available",
     "available_engines",
+    "check_engine",
     "check_engine_name",
     "get_engine",
 ]
@@ -34,13 +35,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Registration:
-    """Where an engine lives: its module, the command that installs its binding, and its role:
+    """Where an engine lives: its module, the command that installs its binding, its role:
     "evolve" (an engine to evolve with), "check" (the yardstick of cross-checks) or "peer" (a
-    benchmark-only comparison)."""
+    benchmark-only comparison), and whether it is `compiled` (a numba kernel: compiled on
+    first use in a process, a whole batch per call, so benchmarks warm it and time batches)."""
 
     module: str
     install: str
     role: str = "evolve"
+    compiled: bool = False
 
 
 #: The engine used when none is named (chosen from `morpho bench`: see benchmarks/README.md).
@@ -49,11 +52,16 @@ DEFAULT_ENGINE = "box2d3"
 #: Engine name -> registration.
 ENGINES: dict[str, Registration] = {
     "box2d": Registration("morpho.engines.box2d23", "pip install Box2D==2.3.10"),
-    "reference": Registration("morpho.engines.reference", "pip install numpy", "check"),
+    "reference": Registration("morpho.engines.reference", "pip install numba", "check", True),
     "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1"),
-    "euler": Registration("morpho.engines.euler", "pip install numba"),
+    "euler": Registration("morpho.engines.euler", "pip install numba", compiled=True),
     "pymunk": Registration("morpho.engines.pymunk_engine", "pip install 'morpho[bench]'", "peer"),
 }
+
+
+def check_engine() -> str:
+    """The name of the engine whose role is "check" (the cross-checks' yardstick)."""
+    return next(n for n, r in ENGINES.items() if r.role == "check")
 
 
 def check_engine_name(name: str, field: str = "engine") -> str:

@@ -25,13 +25,24 @@ inside.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
 
 from ._monitor_kernel import sample
-from ._reference_kernel import _JIT, LANES, TWO_PI, Model, contact_events, floor_force
+from ._reference_kernel import (
+    _JIT,
+    ANCHOR,
+    LANES,
+    Model,
+    State,
+    anchor,
+    contact_events,
+    floor_force,
+    muscle_lengths,
+    rotate,
+    turn,
+)
 
 __all__ = [
     "ANCHOR",
@@ -42,59 +53,27 @@ __all__ = [
     "advance_serial",
     "run_parallel",
     "run_serial",
+    "turn",
     "workspace",
 ]
 
-#: Steps between two exact evaluations of the muscles' (sin, cos); measured drift of the
-#: rotation over this many steps in docs/reference.md.
-ANCHOR = 1024
 #: Rows (each (2, n, W): x and y components) of a group's workspace.
 N_ROWS = 5
 X, V, X0, V0, F_ROW = 0, 1, 2, 3, 4
 
 
-class State(NamedTuple):
-    """What changes, as `_reference_kernel.State`, plus the muscles' wave and its rotation."""
-
-    x: np.ndarray  # (B, n, 2) positions [m]
-    v: np.ndarray  # (B, n, 2) velocities [m/s]
-    contact: np.ndarray  # (B, n) bool
-    slide: np.ndarray  # (B, n) -1 / +1 sliding, 0 sticking or free
-    work: np.ndarray  # (G, N_ROWS, 2, n, W) scratch
-    lengths: np.ndarray  # (G, e, W) rest lengths of the step
-    lane_contact: np.ndarray  # (G, n, W)
-    lane_slide: np.ndarray  # (G, n, W)
-    wave: np.ndarray  # (G, 2, n_muscles, W): sin, cos of psi at the next step (kept)
-    turn: np.ndarray  # (2, B): cos, sin of the angle 2 pi h / T of one step (1, 0 if T <= 0)
-
-
 def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes: int) -> dict:
-    """Zeroed scratch arrays of `State` for n_robots in groups of min(lanes, n_robots)."""
+    """Zeroed scratch arrays of `State` for n_robots in groups of min(lanes, n_robots) (the
+    rest-length rows: one per group, (1, e, W))."""
     w = max(1, min(lanes, n_robots))
     g = -(-n_robots // w)
     return {
         "work": np.zeros((g, N_ROWS, 2, n_masses, w)),
-        "lengths": np.zeros((g, n_edges, w)),
+        "lengths": np.zeros((g, 1, n_edges, w)),
         "lane_contact": np.zeros((g, n_masses, w), dtype=np.bool_),
         "lane_slide": np.zeros((g, n_masses, w)),
         "wave": np.zeros((g, 2, n_muscles, w)),
     }
-
-
-@njit(inline="always", **_JIT)
-def _anchor(phi, T, t, b0, nb, wave) -> None:
-    """wave[:, m, j] = sin, cos of psi_m(t) = 2 pi fmod(t, T) / T - phi_m of robots b0 + j
-    (0, 1 when T <= 0: the muscle is held at L0)."""
-    for j in range(nb):
-        b = b0 + j
-        period = T[b]
-        theta = TWO_PI * (np.fmod(t, period) / period) if period > 0.0 else 0.0
-        for m in range(phi.shape[0]):
-            if period > 0.0:
-                wave[0, m, j] = math.sin(theta - phi[m, b])
-                wave[1, m, j] = math.cos(theta - phi[m, b])
-            else:
-                wave[0, m, j], wave[1, m, j] = 0.0, 1.0
 
 
 @njit(**_JIT)
@@ -102,7 +81,7 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
     """Group g: n_steps semi-implicit Euler steps of h [s] from step number step0."""
     w = state.work[g]
     x, v, x0, v0, F = w[X], w[V], w[X0], w[V0], w[F_ROW]
-    L, wave = state.lengths[g], state.wave[g]
+    L, wave = state.lengths[g, 0], state.wave[g]
     contact, slide = state.lane_contact[g], state.lane_slide[g]
     n_robots, width = state.x.shape[0], w.shape[-1]
     b0 = np.uint64(g * width)
@@ -113,8 +92,7 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
     m, weight, fixed = model.masses, model.weight, model.fixed
     radii, floor, restitution = model.radii, model.floor, model.restitution
     threshold = model.restitution_threshold
-    turn = state.turn
-    n, n_edges, n_muscles = m.shape[0], edge_i.shape[0], RA.shape[0]
+    n, n_edges = m.shape[0], edge_i.shape[0]
     wf = w.reshape(N_ROWS, 2 * n * width)
     size = np.uint64(wf.shape[1])
     for i in range(n):
@@ -128,11 +106,8 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
             L[e, j] = L0[e, b0 + j]
     for step in range(step0, step0 + n_steps):
         if step % ANCHOR == 0:
-            _anchor(phi, T, step * h, b0, nb, wave)
-        for q in range(n_muscles):
-            e = ns + q
-            for j in range(nb):
-                L[e, j] = L0[e, b0 + j] * (1.0 + RA[q, b0 + j] * wave[0, q, j])
+            anchor(phi, T, step * h, b0, nb, wave)
+        muscle_lengths(L0, RA, ns, b0, nb, wave, L)
         for q in range(size):
             wf[F_ROW, q] = 0.0
             wf[X0, q] = wf[X, q]
@@ -168,12 +143,7 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
         contact_events(
             h, radii, floor, fixed, mu, restitution, threshold, b0, nb, x0, v0, x, v, contact, slide
         )
-        for q in range(n_muscles):
-            for j in range(nb):
-                cos_turn, sin_turn = turn[0, b0 + j], turn[1, b0 + j]
-                s, co = wave[0, q, j], wave[1, q, j]
-                wave[0, q, j] = s * cos_turn + co * sin_turn
-                wave[1, q, j] = co * cos_turn - s * sin_turn
+        rotate(state.turn, b0, nb, wave)
     for i in range(n):
         for j in range(nb):
             b = b0 + j

@@ -37,15 +37,20 @@ from numba import njit, prange  # noqa: E402
 from ._monitor_kernel import sample  # noqa: E402
 
 __all__ = [
+    "ANCHOR",
     "LANES",
     "Model",
     "State",
     "advance_parallel",
     "advance_serial",
+    "anchor",
     "contact_events",
     "floor_force",
+    "muscle_lengths",
+    "rotate",
     "run_parallel",
     "run_serial",
+    "turn",
     "workspace",
 ]
 
@@ -100,9 +105,11 @@ class State(NamedTuple):
     lengths: np.ndarray  # (G, 3, e, W) scratch: L at t, t + h/2, t + h
     lane_contact: np.ndarray  # (G, n, W) bool: contact of the group's robots
     lane_slide: np.ndarray  # (G, n, W) slide of the group's robots
+    wave: np.ndarray  # (G, 2, n_muscles, W): sin, cos of psi at the next step (kept)
+    turn: np.ndarray  # (2, B): cos, sin of the angle pi h / T of half a step (1, 0 if T <= 0)
 
 
-def workspace(n_robots: int, n_masses: int, n_edges: int, lanes: int = LANES) -> dict:
+def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes: int) -> dict:
     """Zeroed scratch arrays of `State` for n_robots in groups of min(lanes, n_robots)."""
     w = max(1, min(lanes, n_robots))
     g = -(-n_robots // w)
@@ -111,7 +118,15 @@ def workspace(n_robots: int, n_masses: int, n_edges: int, lanes: int = LANES) ->
         "lengths": np.zeros((g, 3, n_edges, w)),
         "lane_contact": np.zeros((g, n_masses, w), dtype=np.bool_),
         "lane_slide": np.zeros((g, n_masses, w)),
+        "wave": np.zeros((g, 2, n_muscles, w)),
     }
+
+
+def turn(period: np.ndarray, angle_step: float) -> np.ndarray:
+    """(2, B) cos and sin of the wave's rotation 2 pi angle_step / T per robot (angle_step [s]
+    of time per rotation; no rotation where T <= 0), as `State.turn`."""
+    angle = np.where(period > 0, TWO_PI * angle_step / np.where(period > 0, period, 1.0), 0.0)
+    return np.ascontiguousarray(np.stack([np.cos(angle), np.sin(angle)]))
 
 
 @njit(inline="always", **_JIT)  # no call: the loops that use it vectorise
@@ -146,23 +161,48 @@ def _clip(a: float, low: float, high: float) -> float:
     return _minimum(_maximum(a, low), high)
 
 
-@njit(inline="always", **_JIT)  # inlined into the step: no call, no reference counts
-def _rest_lengths(L0, RA, phi, n_springs, T, t, b0, nb, out, row) -> None:
-    """Muscle rest lengths at time t [s] of robots b0 .. b0 + nb - 1 into out[row, n_springs:, :nb]
-    (out has shape (3, e, W)): eq. 3 with L0 (e, B), R * A and phi (n_muscles, B), T (B,), as
-    `morpho.oscillator.rest_lengths` computes it (fmod keeps t / T exact; T <= 0 holds every
-    muscle at L0)."""
+#: Steps between two exact evaluations of the muscles' (sin, cos) (`anchor`); in between the
+#: wave is rotated (`rotate`). Measured drift over this many steps: docs/reference.md.
+ANCHOR = 1024
+
+
+@njit(inline="always", **_JIT)
+def anchor(phi, T, t, b0, nb, wave) -> None:
+    """wave[:, m, j] = sin, cos of psi_m(t) = 2 pi fmod(t, T) / T - phi_m of robots b0 + j at
+    time t [s], as `morpho.oscillator.rest_lengths` takes the sine (0, 1 when T <= 0: the
+    muscle is held at L0)."""
     for j in range(nb):
         b = b0 + j
         period = T[b]
-        if period <= 0.0:
-            for e in range(n_springs, L0.shape[0]):
-                out[row, e, j] = L0[e, b]
-            continue
-        theta = TWO_PI * (np.fmod(t, period) / period)
-        for m in range(RA.shape[0]):
-            e = n_springs + m
-            out[row, e, j] = L0[e, b] * (1.0 + RA[m, b] * math.sin(theta - phi[m, b]))
+        theta = TWO_PI * (np.fmod(t, period) / period) if period > 0.0 else 0.0
+        for m in range(phi.shape[0]):
+            if period > 0.0:
+                wave[0, m, j] = math.sin(theta - phi[m, b])
+                wave[1, m, j] = math.cos(theta - phi[m, b])
+            else:
+                wave[0, m, j], wave[1, m, j] = 0.0, 1.0
+
+
+@njit(inline="always", **_JIT)
+def rotate(turn, b0, nb, wave) -> None:
+    """Advance the wave (sin, cos) of robots b0 + j by their angle (turn (2, B): its cos, sin):
+    sin(a + d) = sin a cos d + cos a sin d, cos(a + d) = cos a cos d - sin a sin d."""
+    for q in range(wave.shape[1]):
+        for j in range(nb):
+            cos_turn, sin_turn = turn[0, b0 + j], turn[1, b0 + j]
+            s, co = wave[0, q, j], wave[1, q, j]
+            wave[0, q, j] = s * cos_turn + co * sin_turn
+            wave[1, q, j] = co * cos_turn - s * sin_turn
+
+
+@njit(inline="always", **_JIT)
+def muscle_lengths(L0, RA, n_springs, b0, nb, wave, out) -> None:
+    """Eq. 3 from the wave: out[n_springs + m, j] = L0 (1 + R A sin psi_m) of robots b0 + j
+    (out (e, W), L0 (e, B), R A (n_muscles, B))."""
+    for m in range(RA.shape[0]):
+        e = n_springs + m
+        for j in range(nb):
+            out[e, j] = L0[e, b0 + j] * (1.0 + RA[m, b0 + j] * wave[0, m, j])
 
 
 @njit(inline="always", **_JIT)  # no call: the loops that use it vectorise
@@ -271,13 +311,19 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
     for e in range(ns):
         for j in range(nb):
             L[0, e, j] = L[1, e, j] = L[2, e, j] = L0[e, b0 + j]
-    _rest_lengths(L0, RA, phi, ns, T, step0 * h, b0, nb, L, 0)
+    wave, turn = state.wave[g], state.turn  # the muscles' (sin, cos) at the step's start
+    muscle_lengths(L0, RA, ns, b0, nb, wave, L[0])
     half, sixth = 0.5 * h, h / 6.0
     coefficient = (0.0, half, half, h)  # stage s starts from x + c_s v_{s-1}, v + c_s a_{s-1}
     lengths_row = (0, 1, 1, 2)  # and uses the rest lengths at t, t + h/2, t + h/2, t + h
     for step in range(step0, step0 + n_steps):
-        _rest_lengths(L0, RA, phi, ns, T, (step + 0.5) * h, b0, nb, L, 1)
-        _rest_lengths(L0, RA, phi, ns, T, (step + 1.0) * h, b0, nb, L, 2)
+        if step % ANCHOR == 0:
+            anchor(phi, T, step * h, b0, nb, wave)
+            muscle_lengths(L0, RA, ns, b0, nb, wave, L[0])
+        rotate(turn, b0, nb, wave)  # to t + h/2
+        muscle_lengths(L0, RA, ns, b0, nb, wave, L[1])
+        rotate(turn, b0, nb, wave)  # to t + h
+        muscle_lengths(L0, RA, ns, b0, nb, wave, L[2])
         # Inside the step only scalars are indexed: a view made here would cost two atomic
         # reference-count updates. p is the stage's positions.
         for s in range(4):

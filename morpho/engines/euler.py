@@ -12,7 +12,6 @@ cross-checked on the RK4 reference like Box2D's.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -34,18 +33,9 @@ class EulerBatch(ReferenceBatch):
     def _internal_steps(self, numerics: Numerics) -> int:
         return numerics.substeps
 
-    def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
-        kernel, model = self._kernel, self._model
-        B, n, _ = x.shape
-        angle = np.where(model.period > 0, 2.0 * math.pi * self.h / model.period, 0.0)
-        return kernel.State(
-            x=x,
-            v=v,
-            contact=contact,
-            slide=slide,
-            turn=np.ascontiguousarray(np.stack([np.cos(angle), np.sin(angle)])),
-            **kernel.workspace(B, n, len(model.edge_i), len(model.muscle_phi), lanes),
-        )
+    def _turn_time(self) -> float:
+        """Eq. 3 is evaluated once per step, at its start."""
+        return self.h
 
 
 class _Euler:

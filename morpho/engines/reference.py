@@ -184,14 +184,21 @@ class ReferenceBatch:
 
     def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
         """The kernel's `State` from the start state (B, n, 2), (B, n) and the lanes."""
+        kernel, model = self._kernel, self._model
         B, n, _ = x.shape
-        return self._kernel.State(
+        return kernel.State(
             x=x,
             v=v,
             contact=contact,
             slide=slide,
-            **self._kernel.workspace(B, n, len(self._model.edge_i), lanes),
+            turn=kernel.turn(model.period, self._turn_time()),
+            **kernel.workspace(B, n, len(model.edge_i), len(model.muscle_phi), lanes),
         )
+
+    def _turn_time(self) -> float:
+        """Time [s] between two evaluations of eq. 3 (the wave's rotation): RK4 takes it at
+        t, t + h/2 and t + h."""
+        return 0.5 * self.h
 
     @property
     def time(self) -> float:
