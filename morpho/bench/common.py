@@ -18,6 +18,7 @@ __all__ = [
     "median_spread",
     "pyplot",
     "save_figure",
+    "simd_level",
     "timed",
     "write_csv",
 ]
@@ -51,6 +52,27 @@ def load_average() -> float:
         return os.getloadavg()[0]
     except OSError:  # pragma: no cover - not Unix
         return float("nan")
+
+
+def simd_level() -> str:
+    """The widest SIMD instruction set of this CPU that numba's compiler targets, detected at
+    run time: "AVX-512" (8 float64 lanes), "AVX2" (4), "AVX" (4) or "SSE2" (2)."""
+    try:
+        from llvmlite import binding
+
+        features = set(binding.get_host_cpu_features().flatten().split(","))
+    except (ImportError, RuntimeError):
+        features = set()
+    if not features:
+        try:
+            flags = Path("/proc/cpuinfo").read_text().split()
+        except OSError:
+            flags = []
+        features = {"+" + f for f in flags}
+    for name, flag in (("AVX-512", "+avx512f"), ("AVX2", "+avx2"), ("AVX", "+avx")):
+        if flag in features:
+            return name
+    return "SSE2"
 
 
 def write_csv(path: Path, rows: list[dict]) -> Path:
