@@ -58,7 +58,7 @@ def simd_level() -> str:
     """The widest SIMD instruction set of this CPU that numba's compiler targets, detected at
     run time: "AVX-512" (8 float64 lanes), "AVX2" (4), "AVX" (4) or "SSE2" (2)."""
     try:
-        from llvmlite import binding
+        from llvmlite import binding  # type: ignore[import-untyped]
 
         features = set(binding.get_host_cpu_features().flatten().split(","))
     except (ImportError, RuntimeError):

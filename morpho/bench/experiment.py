@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import resource
 import statistics
 import subprocess
@@ -26,8 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from ..engines import DEFAULT_ENGINE, ENGINES
 from ..errors import SettingsError
-from .common import Progress, load_average, write_csv
+from .common import Progress, load_average, simd_level, write_csv
+from .fitness import default_label
 
 __all__ = ["PREVIOUS_RELEASE", "check_commits", "run"]
 
@@ -172,6 +175,7 @@ def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str
         text=True,
     ).stdout.strip()
     return {
+        "stderr": stderr,
         "package": package,  # the morpho that ran (which code path)
         "wall_s": round(wall, 2),
         "cpu_s": round(cpu, 2),
@@ -186,6 +190,15 @@ def _one_run(pythonpath: Path | None, args: list[str], folder: Path) -> dict[str
     }
 
 
+#: A first-use compile line of a compiled engine (`morpho.engines.compile.compiled`).
+_COMPILE_LINE = re.compile(r"^compiling the .* kernel .* \.\.\. ([0-9.]+) s$", re.MULTILINE)
+
+
+def compile_seconds(stderr: str) -> float:
+    """Seconds of the first-use compile lines in a run's stderr (0 when nothing compiled)."""
+    return round(sum(float(s) for s in _COMPILE_LINE.findall(stderr)), 2)
+
+
 def run(
     out: Path,
     progress: Progress = None,
@@ -194,30 +207,40 @@ def run(
     population: int = 100,
     trial_time: float = 100.0,
     repeats: int = 1,
-    engine: str | None = None,
+    engines: tuple[str, ...] = (),
     previous: str | None = PREVIOUS_RELEASE,
     workers: tuple[int, ...] | None = None,
     reference_step: float | None = None,
     also: tuple[str, ...] = (),
+    fitness: Path | None = None,
 ) -> list[Path]:
     """Time experiment 3 (`generations` x `population`, `trial_time` s trials; `quick`: 2 x 8,
-    2 s) on each of `workers` (default 1 and all cores), for this code (at `engine`, default
-    the default engine, and `reference_step`, evolve's --reference-step), for each commit of
-    `also` (this checkout's history, with the same options) and for the `previous` release at
-    its own defaults (None: skipped), `repeats` times each. Writes experiment.csv (one row per
-    run) and experiment_summary.csv (medians; the efficiencies when 1 worker is timed)."""
+    2 s) on each of `workers` (default 1 and all cores), for this code on each of `engines`
+    (default: the default engine; with `reference_step`, evolve's --reference-step), for each
+    commit of `also` (this checkout's history, with the same options) and for the `previous`
+    release at its own defaults (None: skipped), `repeats` times each, the code paths
+    alternated. Before its timed runs, each code path runs a tiny untimed experiment that
+    compiles its kernels (or loads them from numba's cache): its first-use compile seconds are
+    the rows' `compile_s`, never in `wall_s`. With `fitness` (a `bench fitness` table), each
+    row carries its engine's default setting's accuracy (p90 |gap|, share above 0.1, pool
+    "all"). Writes experiment.csv (one row per run) and experiment_summary.csv (medians; the
+    efficiencies when 1 worker is timed)."""
     if quick:
         generations, population, trial_time = 2, 8, 2.0
     cores = os.cpu_count() or 1
     worker_counts = sorted(set(workers or (1, cores)))
     args = ["quadruped", "-e", "3", "--seed", "0", "--generations", str(generations)]
     args += ["--population", str(population), "--trial-time", f"{trial_time:g}"]
-    options = ["--engine", engine] if engine else []
-    if reference_step is not None:
-        options += ["--reference-step", repr(reference_step)]
+    step = ["--reference-step", repr(reference_step)] if reference_step is not None else []
+    accuracy = _accuracy(fitness)
+    simd = simd_level()
     rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="morpho-bench-experiment-") as tmp:
-        paths: dict[str, tuple[Path | None, list[str]]] = {"this code": (None, options)}
+        paths: dict[str, tuple[Path | None, list[str]]] = {}
+        for engine in engines or (None,):
+            label = f"this code, {engine}" if engines else "this code"
+            paths[label] = (None, (["--engine", engine] if engine else []) + step)
+        options = (["--engine", engines[0]] if len(engines) == 1 else []) + step
         notes = []
         for i, commit in enumerate(also):
             tree, why = _previous_release(commit, Path(tmp) / f"commit-{i}")
@@ -230,19 +253,31 @@ def run(
             if tree is not None:
                 paths[f"v0.1 ({previous})"] = (tree, [])
         note = "; ".join(n for n in notes if n)
+        tiny = ["quadruped", "-e", "3", "--seed", "0", "--generations", "1"]
+        tiny += ["--population", "4", "--trial-time", "0.2", "--workers", str(max(worker_counts))]
+        compile_s: dict[str, float] = {}
+        for code, (tree, extra) in paths.items():
+            if progress:
+                progress(0, 1, f"{code}: compiling (untimed)")
+            warm = _one_run(tree, [*tiny, *extra], Path(tmp) / f"warm-{len(compile_s)}")
+            compile_s[code] = compile_seconds(str(warm["stderr"]))
         total, done = repeats * len(paths) * len(worker_counts), 0
         for repeat in range(repeats):
             for code, (tree, extra) in paths.items():
+                engine = extra[extra.index("--engine") + 1] if "--engine" in extra else None
                 for count in worker_counts:
                     if progress:
                         progress(done, total, f"{code}, {count} worker(s), repeat {repeat + 1}")
                     folder = Path(tmp) / f"run-{done}"
                     measured = _one_run(tree, [*args, "--workers", str(count), *extra], folder)
                     wall = float(measured["wall_s"])
+                    stderr = str(measured.pop("stderr"))
+                    name = engine or "default"
+                    mine = engine or DEFAULT_ENGINE if tree is None else ""
                     rows.append(
                         {
                             "code": code,
-                            "engine": engine if (engine and extra) else "default",
+                            "engine": name,
                             "reference_step": reference_step if extra else "",
                             "workers": count,
                             "generations": generations,
@@ -251,9 +286,15 @@ def run(
                             "repeat": repeat + 1,
                             **measured,
                             "trials_per_s": round(generations * population / wall, 1),
+                            "compile_s": compile_s[code],
+                            "compile_s_in_timed_run": compile_seconds(stderr),
+                            **accuracy.get(mine, NO_ACCURACY),
+                            "simd": simd,
                         }
                     )
                     done += 1
+                    if progress:
+                        progress(done, total, f"{code}, {count} worker(s): {wall:.1f} s wall")
     if progress:
         progress(total, total, "done")
     summary = _summary(rows, worker_counts, note)
@@ -261,6 +302,32 @@ def run(
         write_csv(out / "experiment.csv", rows),
         write_csv(out / "experiment_summary.csv", summary),
     ]
+
+
+NO_ACCURACY = {"fitness_setting": "", "fitness_p90_abs_gap": "", "fitness_share_gt_0.1": ""}
+
+
+def _accuracy(fitness: Path | None) -> dict[str, dict[str, object]]:
+    """Engine -> p90 |gap| and share of |gap| above 0.1 of its default setting on the pool
+    "all" of a `bench fitness` table (empty without one)."""
+    if fitness is None:
+        return {}
+    try:
+        with fitness.open() as f:
+            rows = list(csv.DictReader(f))
+    except OSError as e:
+        raise SettingsError(f"--fitness {fitness}: cannot read it ({e.strerror})") from None
+    out: dict[str, dict[str, object]] = {}
+    for engine in ENGINES:
+        label = default_label(engine)
+        row = next((r for r in rows if r.get("set") == "all" and r.get("setting") == label), None)
+        if row is not None:
+            out[engine] = {
+                "fitness_setting": label,
+                "fitness_p90_abs_gap": float(row["p90_abs_gap"]),
+                "fitness_share_gt_0.1": float(row["share_gt_0.1"]),
+            }
+    return out
 
 
 def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict]:
@@ -311,6 +378,10 @@ def _summary(rows: list[dict], worker_counts: list[int], note: str) -> list[dict
                     ),
                     "load_1min_range": f"{min(r['load_1min_start'] for r in mine)}-"
                     f"{max(r['load_1min_end'] for r in mine)}",
+                    "compile_s": mine[0]["compile_s"],
+                    "fitness_p90_abs_gap": mine[0].get("fitness_p90_abs_gap", ""),
+                    "fitness_share_gt_0.1": mine[0].get("fitness_share_gt_0.1", ""),
+                    "simd": mine[0]["simd"],
                     "note": note,
                 }
             )

@@ -609,15 +609,24 @@ def _grid(quick: bool, add, out: list[Config]) -> None:  # noqa: ANN001
     out += [reference_config(h) for h in (1 / 120, 1 / 240)]
 
 
-def default_label() -> str:
-    """The label of today's default setting (engine and `Numerics()`)."""
+def default_label(engine: str = DEFAULT_ENGINE) -> str:
+    """The label of `engine`'s default setting (`Numerics()`; the default engine's unless
+    named): the label of its knob whose settings are `Numerics()`'s at the default step."""
     n = Numerics()
-    knob = {
-        "box2d3": f"{n.substeps} sub",
-        "box2d": f"{n.velocity_iterations}/{n.position_iterations}",
-        "euler": f"h=dt/{n.substeps}",
+    if engine == "reference":
+        return reference_config(n.reference_max_step).label
+    knobs = get_engine(engine).knobs(n.dt) if available(engine) else {}
+    knob = next((k for k, v in knobs.items() if _same_knob(engine, v, n)), "")
+    return f"{engine} {knob} @ {fraction(n.dt)}"
+
+
+def _same_knob(engine: str, a: Numerics, b: Numerics) -> bool:
+    """Whether `a` and `b` set the knob the engine reads alike (the fields its `knobs` vary)."""
+    fields = {
+        "box2d": ("velocity_iterations", "position_iterations"),
+        "pymunk": ("velocity_iterations",),
     }
-    return f"{DEFAULT_ENGINE} {knob.get(DEFAULT_ENGINE, '')} @ {fraction(n.dt)}"
+    return all(getattr(a, f) == getattr(b, f) for f in fields.get(engine, ("substeps",)))
 
 
 def summarise(gaps: np.ndarray, cpu: np.ndarray, n_chaotic: int) -> dict[str, Any]:

@@ -11,6 +11,7 @@ signatures).
 from __future__ import annotations
 
 import inspect
+import sys
 from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
@@ -23,7 +24,9 @@ from ..bench import experiment as experiment_bench
 from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
+from ..engines import DEFAULT_ENGINE
 from ._common import (
+    EngineChoice,
     EngineOpt,
     QuietOpt,
     ReferenceStepOpt,
@@ -71,6 +74,12 @@ def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: An
     prepare_out_folder(out)
     if quiet:
         paths = job(out, progress=None, **kw)
+    elif not sys.stderr.isatty():  # piped or logged: one plain line per finished cell
+
+        def line(done: int, total: int, what: str) -> None:
+            print(f"[{done}/{total}] {what}", file=sys.stderr, flush=True)
+
+        paths = job(out, progress=line, **kw)
     else:
         with progress_bar("{task.description:<48}", transient=True) as bar:
             task = bar.add_task("starting", total=None)
@@ -243,7 +252,19 @@ def experiment(
         typer.Option(min=0.01, max=1000.0, help="Trial time [s] (paper: 100)."),
     ] = 100.0,
     repeats: Annotated[int, typer.Option(min=1, help="Runs of each code path (medians).")] = 1,
-    engine: EngineOpt = None,
+    engine: Annotated[
+        list[EngineChoice] | None,
+        typer.Option(
+            help="Physics engine, repeatable: one row per engine, side by side.  "
+            + default_text(DEFAULT_ENGINE)
+        ),
+    ] = None,
+    fitness: Annotated[
+        Path | None,
+        typer.Option(
+            help="A `bench fitness` table (fitness.csv): each engine's accuracy beside its time."
+        ),
+    ] = None,
     previous: Annotated[
         bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
     ] = True,
@@ -262,11 +283,13 @@ def experiment(
     ] = None,
     quiet: QuietOpt = False,
 ) -> None:
-    """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code beside
-    v0.1 and any --also commit.
+    """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code on each
+    --engine beside v0.1 and any --also commit.
 
     Writes experiment.csv (wall and CPU seconds, trials/s, peak and growth of RSS per worker,
-    one row per run) and experiment_summary.csv (medians, parallel and CPU efficiency).
+    first-use compile seconds apart, the SIMD level, the engine's fitness accuracy from
+    --fitness; one row per run) and experiment_summary.csv (medians, parallel and CPU
+    efficiency).
 
     Example: morpho bench experiment --quick
     """
@@ -280,7 +303,8 @@ def experiment(
             counts = ()
         if not counts or min(counts) < 1:
             raise UserError(f"--workers {workers!r}: expected worker counts like 1,2")
-    given_options = {"--engine": engine, "--reference-step": reference_step}
+    engines = tuple(dict.fromkeys(n for n in (engine_name(e) for e in engine or []) if n))
+    given_options = {"--engine": engines or None, "--reference-step": reference_step}
     passed = tuple(name for name, value in given_options.items() if value is not None)
     experiment_bench.check_commits(tuple(also or ()), passed)  # before --out is made
     _run(
@@ -292,7 +316,8 @@ def experiment(
         population=population,
         trial_time=trial_time,
         repeats=repeats,
-        engine=engine_name(engine),
+        engines=engines,
+        fitness=fitness,
         previous=experiment_bench.PREVIOUS_RELEASE if previous else None,
         workers=counts,
         reference_step=reference_step,
