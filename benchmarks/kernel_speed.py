@@ -5,7 +5,8 @@ git), the trimmed RK4 reference, and the euler engine, in one process on the sam
     writes benchmarks/results/
         kernel_speed.csv     CPU us per robot-step and per robot-simulated-second of whole
                              trials (the trimmed kernels with the monitor inside, the old one
-                             with the Python trial loop) and of bare steps, per implementation
+                             with the Python trial loop; per step the trials really took) and
+                             of 1200 bare steps in calls of 12, per implementation
         kernel_fitness.csv   per genome of `bench fitness`'s sets: fitness of the old and the
                              trimmed RK4 reference at h = 1/480 s and their difference
 
@@ -92,10 +93,11 @@ def old_trials(scenes, trial_time: float, settings: TrialSettings):
     return [m.result() for m in monitors]
 
 
-def cpu(fn) -> float:  # noqa: ANN001
+def cpu(fn):  # noqa: ANN001, ANN201
+    """(CPU seconds of this thread, return value) of fn()."""
     t0 = time.thread_time()
-    fn()
-    return time.thread_time() - t0
+    out = fn()
+    return time.thread_time() - t0, out
 
 
 def speed(robots: int, rounds: int) -> list[dict]:
@@ -121,30 +123,35 @@ def speed(robots: int, rounds: int) -> list[dict]:
     for fn, _ in runs.values():  # compile / load from the cache, untimed
         fn()
     times: dict[tuple[str, str], list[float]] = {}
+    outer: dict[tuple[str, str], int] = {}  # outer steps of all robots (sampled trial lengths)
     loads = []
     for _ in range(rounds):
         for name, (fn, _sub) in runs.items():
-            times.setdefault((name, "trial"), []).append(cpu(fn))
+            t, results = cpu(fn)
+            times.setdefault((name, "trial"), []).append(t)
+            outer[(name, "trial")] = sum(r.steps for r in results)
             world = bare[name]()
-            times.setdefault((name, "bare"), []).append(cpu(lambda w=world: _bare(w)))
+            t, _ = cpu(lambda w=world: _bare(w))
+            times.setdefault((name, "bare"), []).append(t)
+            outer[(name, "bare")] = robots * BARE_STEPS
         loads.append(load_average())
     rows = []
     simd = simd_level()
-    outer = round(trial_time * 120)
     for (name, kind), ts in times.items():
         n_sub = runs[name][1]
-        robot_steps = robots * outer * n_sub
+        robot_steps = outer[(name, kind)] * n_sub
+        simulated = outer[(name, kind)] / 120  # robot-seconds
         rows.append(
             {
                 "implementation": name,
-                "what": "whole trial" if kind == "trial" else "bare steps, 12 per call",
+                "what": "whole trials" if kind == "trial" else f"bare, {BARE_STEPS} steps of 12",
                 "robots": robots,
                 "trial_s": trial_time,
                 "internal_steps_per_dt": n_sub,
                 "cpu_s_median": float(np.median(ts)),
                 "cpu_s_min": float(min(ts)),
                 "us_per_robot_step": 1e6 * float(np.median(ts)) / robot_steps,
-                "us_per_robot_sim_second": 1e6 * float(np.median(ts)) / (robots * trial_time),
+                "us_per_robot_sim_second": 1e6 * float(np.median(ts)) / simulated,
                 "rounds": rounds,
                 "load_min": round(min(loads), 2),
                 "load_max": round(max(loads), 2),
@@ -154,8 +161,11 @@ def speed(robots: int, rounds: int) -> list[dict]:
     return rows
 
 
+BARE_STEPS = 1200
+
+
 def _bare(world) -> None:  # noqa: ANN001
-    for _ in range(100):
+    for _ in range(BARE_STEPS // 12):
         world.advance(12)
 
 
@@ -201,17 +211,19 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--before", default=BEFORE)
     parser.add_argument("--skip-fitness", action="store_true")
+    parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args()
     old_kernel(args.before)
-    rows = speed(args.robots, args.rounds)
+    rows = [] if args.skip_speed else speed(args.robots, args.rounds)
     for r in rows:
         print(
             f"{r['implementation']:24s} {r['what']:24s} {r['us_per_robot_step']:.3f} us/robot-step"
             f"  {r['us_per_robot_sim_second']:.1f} us/robot-sim-s  (load {r['load_min']}-"
             f"{r['load_max']}, {r['simd']})"
         )
-    write_csv(args.out / "kernel_speed.csv", rows)
+    if rows:
+        write_csv(args.out / "kernel_speed.csv", rows)
     if not args.skip_fitness:
         changes = fitness_change()
         write_csv(args.out / "kernel_fitness.csv", changes)

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .engines import check_engine
 from .fitness import score
 from .genome import Parameters
 from .morphology import Morphology
@@ -192,12 +193,12 @@ def crosscheck_many(
     t_engine = (time.perf_counter() - t0) / max(len(scenes), 1)
     t0 = time.perf_counter()
     ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
-    ref_settings = replace(settings, engine="reference", numerics=ref_numerics)
+    ref_settings = replace(settings, engine=check_engine(), numerics=ref_numerics)
     ref_runs = run_batch(scenes, trial_time, ref_settings)
     t_ref = (time.perf_counter() - t0) / max(len(scenes), 1)
     names = morphology.environment.fitness
     return [
-        _record(a, b, (settings.engine, "reference"), names, tolerance, (t_engine, t_ref))
+        _record(a, b, (settings.engine, check_engine()), names, tolerance, (t_engine, t_ref))
         for a, b in zip(engine_runs, ref_runs, strict=True)
     ]
 

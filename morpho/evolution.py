@@ -32,6 +32,7 @@ from .crosscheck import (
     perturbation_spread,
     population_gaps,
 )
+from .engines import check_engine
 from .errors import SettingsError
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, evaluate_genome
 from .experiments import EXPERIMENTS
@@ -145,7 +146,7 @@ class EvolutionSettings:
         return (
             self.crosscheck != "off"
             and self.crosscheck_every > 0
-            and self.trial.engine != "reference"
+            and self.trial.engine != check_engine()
         )
 
     @property
@@ -157,12 +158,12 @@ class EvolutionSettings:
     @property
     def population_checked(self) -> bool:
         """Every individual is also scored on the reference."""
-        return self.crosscheck == "all" and self.trial.engine != "reference"
+        return self.crosscheck == "all" and self.trial.engine != check_engine()
 
     def reference_trial(self) -> TrialSettings:
         """The cross-check's trial settings: the run's, on the reference at `crosscheck_step`."""
         numerics = replace(self.trial.numerics, reference_max_step=self.crosscheck_step)
-        return replace(self.trial, engine="reference", numerics=numerics)
+        return replace(self.trial, engine=check_engine(), numerics=numerics)
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the history (not generations, workers or scheduler), as

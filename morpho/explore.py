@@ -39,6 +39,7 @@ from ._settings import from_json_fields, is_number, is_whole
 from .behaviour import classify, describe
 from .checkpoint import digest, fingerprint
 from .crosscheck import DEFAULT_TOLERANCE, Mapper, crosscheck_many
+from .engines import check_engine
 from .errors import CheckpointError, DependencyMissing, SettingsError, UnreadableFile
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, chunked
 from .evolution import champion_check, genome_key
@@ -160,7 +161,7 @@ class ExploreSettings:
 
     @property
     def crosschecking(self) -> bool:
-        return self.crosscheck_every > 0 and self.trial.engine != "reference"
+        return self.crosscheck_every > 0 and self.trial.engine != check_engine()
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the archive, as a JSON object (what a checkpoint

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import __version__
 from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
+from .engines import check_engine
 from .errors import InputError
 from .evolution import EvolutionResult, is_crosscheck
 from .genome import apply, parameters_record
@@ -138,7 +139,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
         "workers": s.workers,
         "scheduler": s.scheduler,
         "crosscheck": {
-            "level": s.crosscheck if s.trial.engine != "reference" else "off",
+            "level": s.crosscheck if s.trial.engine != check_engine() else "off",
             "every": s.crosscheck_every if s.crosschecking else 0,
             "chaos_every": s.crosscheck_every if s.chaos_testing else 0,
             "reference_step": s.crosscheck_step,

@@ -24,7 +24,7 @@ from .. import bundled
 from .._files import atomic_write
 from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
-from ..engines import DEFAULT_ENGINE
+from ..engines import DEFAULT_ENGINE, check_engine
 from ..errors import MorphoError
 from ..evaluate import default_workers
 from ..evolution import (
@@ -78,7 +78,7 @@ __all__ = ["register"]
 def reference_step_of(settings: EvolutionSettings) -> float:
     """The reference's internal step [s] in a run: the engine's on the reference engine, else
     the cross-check's (what --reference-step sets)."""
-    if settings.trial.engine == "reference":
+    if settings.trial.engine == check_engine():
         return settings.trial.numerics.reference_max_step
     return settings.crosscheck_step
 
@@ -249,7 +249,7 @@ def evolve(
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
         robot = load(morphology, experiment)
         source = str(bundled.resolve(morphology))
-        on_reference = (engine_id or DEFAULT_ENGINE) == "reference"
+        on_reference = (engine_id or DEFAULT_ENGINE) == check_engine()
         settings = EvolutionSettings.of(
             experiment,
             generations=generations,
@@ -459,7 +459,7 @@ def _start_line(
     what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
     done = f", from generation {state.generations_done + 1}" if state else ""
     where = f"on {settings.scheduler}" if settings.scheduler else f"{settings.workers} workers"
-    on_reference = settings.trial.engine == "reference"
+    on_reference = settings.trial.engine == check_engine()
     inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
     try:
         about = f"about {_duration(_estimate(robot, settings, state))}"
