@@ -53,9 +53,11 @@ def old_kernel(commit: str):
         capture_output=True,
         text=True,
     ).stdout
-    folder = Path(tempfile.mkdtemp(prefix="old-kernel-"))
+    folder = Path(tempfile.gettempdir()) / f"morpho-old-kernel-{commit}"  # fixed: numba caches
+    folder.mkdir(exist_ok=True)
     path = folder / "old_reference_kernel.py"
-    path.write_text(source)
+    if not path.exists() or path.read_text() != source:
+        path.write_text(source)
     spec = importlib.util.spec_from_file_location("old_reference_kernel", path)
     assert spec and spec.loader
     module = importlib.util.module_from_spec(spec)
@@ -198,11 +200,13 @@ def fitness_change() -> list[dict]:
     return rows
 
 
-def _chaotic(gset) -> list[bool]:  # noqa: ANN001
+def _chaotic(gset) -> list[str]:  # noqa: ANN001
+    """Per genome of the set: "True"/"False" from its cached truth, "" where it has none."""
     import csv
 
     with truth_path(DATA, gset).open() as f:
-        return [r["chaotic"] == "True" for r in csv.DictReader(f)]
+        known = {int(r["index"]): r["chaotic"] for r in csv.DictReader(f)}
+    return [known.get(i, "") for i in range(len(gset.genomes))]
 
 
 def main() -> None:
@@ -227,9 +231,13 @@ def main() -> None:
     if not args.skip_fitness:
         changes = fitness_change()
         write_csv(args.out / "kernel_fitness.csv", changes)
-        for chaotic in (False, True):
+        for chaotic in ("False", "True", ""):
             d = [abs(r["difference"]) for r in changes if r["chaotic"] == chaotic]
-            print(f"chaotic={chaotic}: {len(d)} genomes, largest |change| {max(d):.3g}")
+            if d:
+                print(
+                    f"chaotic={chaotic or 'unknown'}: {len(d)} genomes, largest |change| "
+                    f"{max(d):.3g}, median {np.median(d):.3g}"
+                )
 
 
 if __name__ == "__main__":

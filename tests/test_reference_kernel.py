@@ -115,10 +115,11 @@ def test_matches_the_numpy_reference_of_v01(name):
 
 
 def test_rest_lengths_follow_eq3_as_the_oscillator_computes_it():
-    """The kernel's eq. 3 against `morpho.oscillator.rest_lengths` over 0 .. 1000 s (fmod
-    matters late), genomes from the whole experiment-1 box (T down to 0): within 1e-12 m
-    (measured: equal to the last bit)."""
-    from morpho.engines._reference_kernel import _rest_lengths
+    """The kernels' eq. 3 from an anchored wave (`anchor` then `muscle_lengths`) against
+    `morpho.oscillator.rest_lengths` over 0 .. 1000 s (fmod matters late), genomes from the
+    whole experiment-1 box (T down to 0): within 1e-12 m (measured: equal to the last bit; the
+    recurrence between anchors is tests/test_euler.py's)."""
+    from morpho.engines._reference_kernel import anchor, muscle_lengths
 
     robot = morpho.apply_experiment(morpho.load("quadruped"), 1)
     layout = GenomeLayout.of(robot)
@@ -128,14 +129,16 @@ def test_rest_lengths_follow_eq3_as_the_oscillator_computes_it():
         s = build_scene(robot, layout.decode(genome))
         ns = s.n_springs
         expected = rest_lengths(s.rest_lengths[ns:], s.muscle_R, s.muscle_phi, s.A, s.T, times)
-        # one robot (the last axis) and one row; the springs' part is never written
+        # one robot (the last axis); the springs' part is never written
         L0 = s.rest_lengths[:, None]
-        out = L0.copy()[None]
+        out = L0.copy()
         RA, phi, T = (s.muscle_R * s.A)[:, None], s.muscle_phi[:, None], np.array([s.T])
+        wave = np.zeros((2, len(phi), 1))
         for t, row in zip(times, expected, strict=True):
-            _rest_lengths(L0, RA, phi, ns, T, t, np.uint64(0), np.uint64(1), out, 0)
-            np.testing.assert_allclose(out[0, ns:, 0], row, rtol=0, atol=1e-12)
-            np.testing.assert_array_equal(out[0, :ns, 0], s.rest_lengths[:ns])
+            anchor(phi, T, t, np.uint64(0), np.uint64(1), wave)
+            muscle_lengths(L0, RA, ns, np.uint64(0), np.uint64(1), wave, out)
+            np.testing.assert_allclose(out[ns:, 0], row, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(out[:ns, 0], s.rest_lengths[:ns])
 
 
 def quadruped_batch(n: int, seed: int = 3) -> list[Scene]:

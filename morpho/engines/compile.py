@@ -54,7 +54,7 @@ def compiled(label: str, function: Any, args: tuple) -> None:
     the first time in a process that it compiles, print one line on stderr with how long it
     took (`label` names the kernel)."""
     key = id(function)
-    if key in _ready:
+    if key in _ready or not hasattr(function, "overloads"):  # NUMBA_DISABLE_JIT: plain Python
         return
     import numba
 
