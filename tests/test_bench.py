@@ -228,6 +228,39 @@ def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
     assert result.exit_code == 2 and "--workers '0,x'" in result.output
 
 
+@pytest.mark.slow
+def test_bench_experiment_times_engines_side_by_side(tmp_path) -> None:
+    """--engine twice: one row per engine in one run, each with its compile seconds apart
+    (measured in an untimed warm-up; 0 when numba's cache held the kernels), the SIMD level,
+    and the accuracy of its default setting from a --fitness table."""
+    table = tmp_path / "fitness.csv"
+    rows = [
+        {
+            "set": "all",
+            "setting": "euler h=dt/4 @ 1/120",
+            "p90_abs_gap": 0.01,
+            "share_gt_0.1": 0.02,
+        },
+        {"set": "all", "setting": "box2d3 4 sub @ 1/120", "p90_abs_gap": 0.1, "share_gt_0.1": 0.1},
+    ]
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--workers", "1"]
+    args += ["--engine", "euler", "--engine", "box2d3", "--fitness", str(table)]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "out" / "experiment.csv").open() as f:
+        got = list(csv.DictReader(f))
+    assert [(r["code"], r["engine"]) for r in got] == [
+        ("this code, euler", "euler"),
+        ("this code, box2d3", "box2d3"),
+    ]
+    assert all(float(r["compile_s"]) >= 0 and r["simd"] for r in got)
+    assert [float(r["fitness_p90_abs_gap"]) for r in got] == [0.01, 0.1]
+
+
 def test_bench_experiment_refuses_a_commit_without_the_options(tmp_path) -> None:
     """A commit whose evolve has no --reference-step is refused before anything runs or any
     folder is made (f3bcde4: the last commit before the option)."""

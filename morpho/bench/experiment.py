@@ -238,7 +238,7 @@ def run(
     with tempfile.TemporaryDirectory(prefix="morpho-bench-experiment-") as tmp:
         paths: dict[str, tuple[Path | None, list[str]]] = {}
         for engine in engines or (None,):
-            label = f"this code, {engine}" if engines else "this code"
+            label = f"this code, {engine}" if len(engines) > 1 else "this code"
             paths[label] = (None, (["--engine", engine] if engine else []) + step)
         options = (["--engine", engines[0]] if len(engines) == 1 else []) + step
         notes = []
