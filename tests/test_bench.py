@@ -313,3 +313,18 @@ def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
     assert [r["index"] for r in rows] == [0, 1, 2]
     assert len(F.truth([gset.head(1)], data, workers=1)[name]) == 1
     assert (data / "truth" / f"{name}.csv").read_text().count("\n") == 4
+
+
+def test_bench_fitness_sweeps_an_engine_over_its_own_knobs() -> None:
+    """An engine outside the measured grid (euler) is swept over its `knobs(1/120)`, and its
+    default row is the knob equal to `Numerics()`; `only` keeps the settings by label prefix."""
+    from morpho.bench import fitness
+    from morpho.engines import get_engine
+
+    labels = [c.label for c in fitness.settings(only=["euler"])]
+    assert labels == [f"euler {k} @ 1/120" for k in get_engine("euler").knobs(1 / 120)]
+    assert fitness.default_label("euler") == "euler h=dt/4 @ 1/120"
+    assert fitness.default_label() == "box2d3 4 sub @ 1/120"
+    assert [c.label for c in fitness.settings(only=["box2d3 4 sub @ 1/120"])] == [
+        "box2d3 4 sub @ 1/120"
+    ]
