@@ -6,13 +6,13 @@ git), the trimmed RK4 reference, and the euler engine, in one process on the sam
         kernel_speed.csv     CPU us per robot-step and per robot-simulated-second of whole
                              trials (the trimmed kernels with the monitor inside, the old one
                              with the Python trial loop; per step the trials really took) and
-                             of 1200 bare steps in calls of 12, per implementation
+                             of 1200 bare steps in one call from t = 10 s, per implementation
         kernel_fitness.csv   per genome of `bench fitness`'s sets: fitness of the old and the
                              trimmed RK4 reference at h = 1/480 s and their difference
 
 Workload: the first --robots genomes of the fitness benchmark's quadruped-exp3-random set (10
-masses, 22 edges, floor), one batch, 1 thread, the morphology's 10 s trial sampled every 0.1 s;
-RK4 at h = 1/240 s (dt 1/120 s, 2 internal steps), euler at h = 1/480 s (dt 1/120 s, 4
+masses, 22 edges, floor), one batch, 1 thread, the morphology's 100 s trial sampled every 0.1 s;
+RK4 at h = 1/240 s (dt 1/120 s, 2 internal steps), euler at h = 1/480 s (dt 1/120 s, 2
 substeps). A robot-step is one internal step of one robot. Rounds alternate the
 implementations; the CSV gives the median and minimum CPU time of the thread over the rounds, the
 load average and the SIMD level detected at run time in every row (the machine is shared: use
@@ -109,7 +109,7 @@ def speed(robots: int, rounds: int) -> list[dict]:
     scenes = [build_scene(robot, layout.decode(g)) for g in gset.genomes[:robots]]
     trial_time = robot.environment.trial_time
     rk4 = TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 240))
-    euler = TrialSettings(engine="euler", numerics=Numerics(substeps=4))
+    euler = TrialSettings(engine="euler", numerics=Numerics(substeps=2))  # h = 1/480 s
     runs = {
         "rk4 before (1/240 s)": (lambda: old_trials(scenes, trial_time, rk4), 2),
         "rk4 trimmed (1/240 s)": (lambda: run_batch(scenes, trial_time, rk4), 2),
@@ -133,7 +133,8 @@ def speed(robots: int, rounds: int) -> list[dict]:
             times.setdefault((name, "trial"), []).append(t)
             outer[(name, "trial")] = sum(r.steps for r in results)
             world = bare[name]()
-            t, _ = cpu(lambda w=world: _bare(w))
+            world.advance(BARE_STEPS)  # past the start (falls, first impacts), untimed
+            t, _ = cpu(lambda w=world: w.advance(BARE_STEPS))
             times.setdefault((name, "bare"), []).append(t)
             outer[(name, "bare")] = robots * BARE_STEPS
         loads.append(load_average())
@@ -146,7 +147,7 @@ def speed(robots: int, rounds: int) -> list[dict]:
         rows.append(
             {
                 "implementation": name,
-                "what": "whole trials" if kind == "trial" else f"bare, {BARE_STEPS} steps of 12",
+                "what": "whole trials" if kind == "trial" else f"bare, {BARE_STEPS} from 10 s",
                 "robots": robots,
                 "trial_s": trial_time,
                 "internal_steps_per_dt": n_sub,
@@ -163,12 +164,8 @@ def speed(robots: int, rounds: int) -> list[dict]:
     return rows
 
 
+#: Outer steps (10 s) of the bare timing, in one call after as many untimed ones.
 BARE_STEPS = 1200
-
-
-def _bare(world) -> None:  # noqa: ANN001
-    for _ in range(BARE_STEPS // 12):
-        world.advance(12)
 
 
 def fitness_change() -> list[dict]:
@@ -212,7 +209,7 @@ def _chaotic(gset) -> list[str]:  # noqa: ANN001
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--robots", type=int, default=100)
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--before", default=BEFORE)
     parser.add_argument("--skip-fitness", action="store_true")
     parser.add_argument("--skip-speed", action="store_true")

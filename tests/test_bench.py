@@ -89,10 +89,11 @@ def test_skipping_gives_the_same_fitness(engine) -> None:
     """Every skip expected to be exact (no floor, no gravity, no recording) gives bit-identical
     fitness to the same scene without it. Still muscles (R*A = 0) skip their per-step update:
     exact on box2d, where re-setting a joint's length to its value changes nothing; box2d3's
-    setter zeroes the joint's warm-start impulse, so there it is only measured."""
+    setter zeroes the joint's warm-start impulse, so there it is only measured. A float64
+    engine (euler) feels the 1e-12 m/s^2 gravity of "no gravity"'s comparison: only measured."""
     rows = speed.ablation(engine, trial_time=2.0, repeats=1)
     exact = [r for r in rows if r["same_expected"]]
-    assert len(exact) >= 3
+    assert len(exact) >= 2
     for row in exact:
         assert row["same_fitness"], row
     still = next(r for r in rows if r["skip"].startswith("R*A = 0"))
@@ -237,7 +238,7 @@ def test_bench_experiment_times_engines_side_by_side(tmp_path) -> None:
     rows = [
         {
             "set": "all",
-            "setting": "euler h=dt/4 @ 1/120",
+            "setting": "euler h=dt/8 @ 1/120",
             "p90_abs_gap": 0.01,
             "share_gt_0.1": 0.02,
         },
@@ -323,7 +324,7 @@ def test_bench_fitness_sweeps_an_engine_over_its_own_knobs() -> None:
 
     labels = [c.label for c in fitness.settings(only=["euler"])]
     assert labels == [f"euler {k} @ 1/120" for k in get_engine("euler").knobs(1 / 120)]
-    assert fitness.default_label("euler") == "euler h=dt/4 @ 1/120"
+    assert fitness.default_label("euler") == "euler h=dt/8 @ 1/120"
     assert fitness.default_label() == "box2d3 4 sub @ 1/120"
     assert [c.label for c in fitness.settings(only=["box2d3 4 sub @ 1/120"])] == [
         "box2d3 4 sub @ 1/120"

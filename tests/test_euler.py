@@ -115,7 +115,7 @@ def test_euler_converges_to_the_reference_on_walking_trials():
             )
         )
 
-    coarse, fine = error(4), error(16)
+    coarse, fine = error(2), error(8)  # h = dt / (2 substeps): 1/480 and 1/1920 s
     assert coarse < 0.005, coarse
     assert fine < coarse, (coarse, fine)
 

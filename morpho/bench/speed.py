@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from ..engines import Numerics, available_engines, get_engine
+from ..engines import ENGINES, Numerics, available_engines, get_engine
 from ..evaluate import Evaluator, default_workers
 from ..evolution import EvolutionSettings, evolve
 from ..fitness import score
@@ -243,7 +243,8 @@ def ablation(engine: str, trial_time: float, repeats: int) -> list[dict]:
             plain,
             replace(floating, gravity=np.array([0.0, -1e-12])),
             plain,
-            True,
+            # a float64 engine (the compiled ones) feels 1e-12 m/s^2: measured, not promised
+            "" if ENGINES[engine].compiled else True,
         ),
         # Whether re-setting an unchanged rest length changes the state is the engine's
         # business (Box2D 3.1 zeroes the joint's warm-start impulse): measured, not promised.

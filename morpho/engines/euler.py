@@ -3,8 +3,9 @@ integrated by semi-implicit (symplectic) Euler, one force evaluation per step, c
 numba and run a whole trial of a whole batch per call (`_euler_kernel`; equations and order of
 operations in docs/reference.md, "The euler engine").
 
-Its accuracy knob is `Numerics.substeps`: it takes that many internal steps h = dt / substeps
-per step dt (the default 4 at 1/120 s: h = 1/480 s, chosen on `morpho bench fitness`). Eq. 3 is
+Its accuracy knob is `Numerics.substeps`: it takes 2 substeps internal steps of
+h = dt / (2 substeps) per step dt (the default 4 at 1/120 s: h = 1/960 s, chosen on `morpho
+bench fitness`). Eq. 3 is
 evaluated at every internal step (the trial's zero-order-hold rows are ignored), from an exact
 recurrence of the muscles' sines. First order on smooth motion, like Box2D; its individuals are
 cross-checked on the RK4 reference like Box2D's.
@@ -20,7 +21,13 @@ from ..scene import Scene, check_batch
 from .numerics import Numerics
 from .reference import ReferenceBatch
 
-__all__ = ["ENGINE", "EulerBatch"]
+__all__ = ["ENGINE", "STEPS_PER_SUBSTEP", "EulerBatch"]
+
+#: Internal steps per `Numerics.substeps`: h = dt / (2 substeps), 1/960 s at the default (dt
+#: 1/120 s, 4 substeps), the cheapest step at least as accurate as Box2D's default on `bench
+#: fitness`'s pools (docs/reference.md, "The euler engine"; `Numerics` keeps one shape for every
+#: engine, so euler reads its step from the shared knob).
+STEPS_PER_SUBSTEP = 2
 
 
 class EulerBatch(ReferenceBatch):
@@ -31,7 +38,7 @@ class EulerBatch(ReferenceBatch):
     label = "euler"
 
     def _internal_steps(self, numerics: Numerics) -> int:
-        return numerics.substeps
+        return STEPS_PER_SUBSTEP * numerics.substeps
 
     def _turn_time(self) -> float:
         """Eq. 3 is evaluated once per step, at its start."""
@@ -44,8 +51,8 @@ class _Euler:
     order = 1  # semi-implicit Euler
 
     def knobs(self, dt: float) -> dict[str, Numerics]:
-        """Internal steps per step (h = dt / substeps), the engine's accuracy knob."""
-        return {f"h=dt/{n}": Numerics(dt=dt, substeps=n) for n in (4, 2, 8, 16)}
+        """Internal steps per step (h = dt / (2 substeps)), the engine's accuracy knob."""
+        return {f"h=dt/{STEPS_PER_SUBSTEP * n}": Numerics(dt=dt, substeps=n) for n in (4, 2, 1, 8)}
 
     def build(
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None
