@@ -290,8 +290,10 @@ def test_bench_experiment_extracts_the_previous_release(tmp_path) -> None:
 
 def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
     """The committed truth of the caterpillar's random set, cut to 2 rows: asking for 3 genomes
-    computes only the third, which reproduces the committed row to the bit; asking for 1 then
-    reads the cache and leaves its 3 rows."""
+    computes only the third (the first two stay the committed bits), which reproduces the
+    committed row to 1e-12 (it was computed by the RK4 kernel before issue 21's sine
+    recurrence: measured 4.4e-16 apart); asking for 1 then reads the cache and leaves its 3
+    rows."""
     from morpho.bench import fitness as F
 
     data = tmp_path / "data"
@@ -308,9 +310,13 @@ def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
     with (F.DATA / "truth" / f"{name}.csv").open() as f:
         expected = list(csv.DictReader(f))[:3]
     strip = ("cpu_s_h480", "cpu_s_h1920", "cpu_s_h7680")
-    assert [{k: v for k, v in r.items() if k not in strip} for r in cached] == [
-        {k: v for k, v in r.items() if k not in strip} for r in expected
+    values = ("fitness_h480", "fitness_h1920", "fitness_h7680", "truth")
+    assert [{k: v for k, v in r.items() if k not in strip + values} for r in cached] == [
+        {k: v for k, v in r.items() if k not in strip + values} for r in expected
     ]
+    assert cached[:2] == expected[:2]  # read from the cache, not recomputed
+    for key in values:
+        assert float(cached[2][key]) == pytest.approx(float(expected[2][key]), rel=0, abs=1e-12)
     assert [r["index"] for r in rows] == [0, 1, 2]
     assert len(F.truth([gset.head(1)], data, workers=1)[name]) == 1
     assert (data / "truth" / f"{name}.csv").read_text().count("\n") == 4

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import morpho
+from morpho.engines import ENGINES
 from morpho.genome import Parameters
 from morpho.morphology import from_data
 from morpho.scene import build_scene
@@ -160,19 +161,26 @@ def test_blowups_end_the_trial_with_a_flag(engine, case, reason):
     elif case == "overstretch":  # 1 kg on k = 0.1 N/m: equilibrium 98 m below, > 10 x 0.5 m
         robot = anchored(k=0.1, m=1.0, zeta=0.0)
         trial_time = 10.0
-    else:  # a spring 1e21 m long: its squared length overflows float32 -> NaN state
+    else:  # a spring 1e21 m long: its squared length overflows float32 -> NaN state (1e161 m
+        # for a float64 engine, the compiled ones)
+        half = 5e160 if ENGINES[engine].compiled else 5e20
         robot = from_data(
             {
                 "masses": [
-                    {"id": 1, "position": [-5e20, 0], "mass": 1.0},
-                    {"id": 2, "position": [5e20, 0], "mass": 1.0},
+                    {"id": 1, "position": [-half, 0], "mass": 1.0},
+                    {"id": 2, "position": [half, 0], "mass": 1.0},
                 ],
                 "springs": [{"a": 1, "b": 2}],
                 "environment": {
                     "gravity": [0, 0],
                     "floor": {"enabled": False},
-                    "field": {"x_min": -1e21, "x_max": 1e21, "y_min": -1e21, "y_max": 1e21},
-                    "goal": {"x_min": 9e20, "x_max": 1e21, "y_min": -1, "y_max": 1},
+                    "field": {
+                        "x_min": -2 * half,
+                        "x_max": 2 * half,
+                        "y_min": -2 * half,
+                        "y_max": 2 * half,
+                    },
+                    "goal": {"x_min": 1.8 * half, "x_max": 2 * half, "y_min": -1, "y_max": 1},
                     "fitness": ["distance"],
                 },
             }
