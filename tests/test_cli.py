@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 import morpho
+from morpho.engines import ENGINES
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -288,7 +289,7 @@ def test_help_keeps_units_and_shows_defaults_one_way():
         "--gap-tolerance",
         "[default: 0.00833333]",
         "[default: the experiment's, else 100 (Table 3)]",
-        "<box2d|reference|box2d3|pymunk>",
+        f"<{'|'.join(ENGINES)}>",  # every registered engine, in registry order
         "-e, --experiment <1|2|3|4>",
         "--log-every",
     ):
