@@ -51,6 +51,7 @@ from .checkpoint import (
     read_data,
 )
 from .crosscheck import DEFAULT_TOLERANCE, Mapper, crosscheck_many
+from .engines import check_engine
 from .errors import CheckpointError, DependencyMissing, SettingsError
 from .evaluate import DASK_CONNECT_TIMEOUT, Evaluation, Evaluator, chunked
 from .evolution import champion_check, genome_key
@@ -188,7 +189,7 @@ class ExploreSettings:
 
     @property
     def crosschecking(self) -> bool:
-        return self.crosscheck_every > 0 and self.trial.engine != "reference"
+        return self.crosscheck_every > 0 and self.trial.engine != check_engine()
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the archive, as a JSON object (what a checkpoint

@@ -89,10 +89,11 @@ def test_skipping_gives_the_same_fitness(engine) -> None:
     """Every skip expected to be exact (no floor, no gravity, no recording) gives bit-identical
     fitness to the same scene without it. Still muscles (R*A = 0) skip their per-step update:
     exact on box2d, where re-setting a joint's length to its value changes nothing; box2d3's
-    setter zeroes the joint's warm-start impulse, so there it is only measured."""
+    setter zeroes the joint's warm-start impulse, so there it is only measured. A float64
+    engine (euler) feels the 1e-12 m/s^2 gravity of "no gravity"'s comparison: only measured."""
     rows = speed.ablation(engine, trial_time=2.0, repeats=1)
     exact = [r for r in rows if r["same_expected"]]
-    assert len(exact) >= 3
+    assert len(exact) >= 2
     for row in exact:
         assert row["same_fitness"], row
     still = next(r for r in rows if r["skip"].startswith("R*A = 0"))
@@ -228,6 +229,39 @@ def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
     assert result.exit_code == 2 and "--workers '0,x'" in result.output
 
 
+@pytest.mark.slow
+def test_bench_experiment_times_engines_side_by_side(tmp_path) -> None:
+    """--engine twice: one row per engine in one run, each with its compile seconds apart
+    (measured in an untimed warm-up; 0 when numba's cache held the kernels), the SIMD level,
+    and the accuracy of its default setting from a --fitness table."""
+    table = tmp_path / "fitness.csv"
+    rows = [
+        {
+            "set": "all",
+            "setting": "euler h=dt/8 @ 1/120",
+            "p90_abs_gap": 0.01,
+            "share_gt_0.1": 0.02,
+        },
+        {"set": "all", "setting": "box2d3 4 sub @ 1/120", "p90_abs_gap": 0.1, "share_gt_0.1": 0.1},
+    ]
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--workers", "1"]
+    args += ["--engine", "euler", "--engine", "box2d3", "--fitness", str(table)]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    with (tmp_path / "out" / "experiment.csv").open() as f:
+        got = list(csv.DictReader(f))
+    assert [(r["code"], r["engine"]) for r in got] == [
+        ("this code, euler", "euler"),
+        ("this code, box2d3", "box2d3"),
+    ]
+    assert all(float(r["compile_s"]) >= 0 and r["simd"] for r in got)
+    assert [float(r["fitness_p90_abs_gap"]) for r in got] == [0.01, 0.1]
+
+
 def test_bench_experiment_refuses_a_commit_without_the_options(tmp_path) -> None:
     """A commit whose evolve has no --reference-step is refused before anything runs or any
     folder is made (f3bcde4: the last commit before the option)."""
@@ -256,8 +290,10 @@ def test_bench_experiment_extracts_the_previous_release(tmp_path) -> None:
 
 def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
     """The committed truth of the caterpillar's random set, cut to 2 rows: asking for 3 genomes
-    computes only the third, which reproduces the committed row to the bit; asking for 1 then
-    reads the cache and leaves its 3 rows."""
+    computes only the third (the first two stay the committed bits), which reproduces the
+    committed row to 1e-12 (it was computed by the RK4 kernel before issue 21's sine
+    recurrence: measured 4.4e-16 apart); asking for 1 then reads the cache and leaves its 3
+    rows."""
     from morpho.bench import fitness as F
 
     data = tmp_path / "data"
@@ -274,9 +310,28 @@ def test_fitness_truth_cache_is_extended_never_shrunk(tmp_path) -> None:
     with (F.DATA / "truth" / f"{name}.csv").open() as f:
         expected = list(csv.DictReader(f))[:3]
     strip = ("cpu_s_h480", "cpu_s_h1920", "cpu_s_h7680")
-    assert [{k: v for k, v in r.items() if k not in strip} for r in cached] == [
-        {k: v for k, v in r.items() if k not in strip} for r in expected
+    values = ("fitness_h480", "fitness_h1920", "fitness_h7680", "truth")
+    assert [{k: v for k, v in r.items() if k not in strip + values} for r in cached] == [
+        {k: v for k, v in r.items() if k not in strip + values} for r in expected
     ]
+    assert cached[:2] == expected[:2]  # read from the cache, not recomputed
+    for key in values:
+        assert float(cached[2][key]) == pytest.approx(float(expected[2][key]), rel=0, abs=1e-12)
     assert [r["index"] for r in rows] == [0, 1, 2]
     assert len(F.truth([gset.head(1)], data, workers=1)[name]) == 1
     assert (data / "truth" / f"{name}.csv").read_text().count("\n") == 4
+
+
+def test_bench_fitness_sweeps_an_engine_over_its_own_knobs() -> None:
+    """An engine outside the measured grid (euler) is swept over its `knobs(1/120)`, and its
+    default row is the knob equal to `Numerics()`; `only` keeps the settings by label prefix."""
+    from morpho.bench import fitness
+    from morpho.engines import get_engine
+
+    labels = [c.label for c in fitness.settings(only=["euler"])]
+    assert labels == [f"euler {k} @ 1/120" for k in get_engine("euler").knobs(1 / 120)]
+    assert fitness.default_label("euler") == "euler h=dt/8 @ 1/120"
+    assert fitness.default_label() == "box2d3 4 sub @ 1/120"
+    assert [c.label for c in fitness.settings(only=["box2d3 4 sub @ 1/120"])] == [
+        "box2d3 4 sub @ 1/120"
+    ]

@@ -29,7 +29,7 @@ from pydantic import ValidationError
 from .. import bundled, one_line_warnings
 from .._files import model_lines
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
+from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine, check_engine_name
 from ..errors import MorphoError, SettingsError
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS, apply_experiment
@@ -388,7 +388,7 @@ def replay_settings(
         trial_time=trial_time or base.time_for(robot),
     )
     run_step = physics.reference_step
-    if settings.engine == "reference" and reference_step is not None:
+    if settings.engine == check_engine() and reference_step is not None:
         run_step = base.numerics.reference_max_step
         settings = replace(
             settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
