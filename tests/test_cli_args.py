@@ -178,8 +178,9 @@ def test_crosscheck_replays_a_genome_with_its_runs_physics(run_dir, capsys):
 
 def test_render_of_the_run_folder_and_of_its_genome_agree(run_dir, tmp_path, capsys):
     best = json.loads((run_dir / "best.json").read_text())
-    for target in ([run_dir], ["quadruped", "-e", "3", "--genome", run_dir / "best.json"]):
-        out = tmp_path / "p.html"
+    targets = ([run_dir], ["quadruped", "-e", "3", "--genome", run_dir / "best.json"])
+    for k, target in enumerate(targets):
+        out = tmp_path / f"p{k}.html"
         status, _, err = cli(capsys, "render", *target, "-o", out, "-q")
         assert status == 0, err
         data = re.search(r'type="application/json">(.*?)</script>', out.read_text(), re.S)
