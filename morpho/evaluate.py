@@ -228,6 +228,14 @@ def worker_pool(workers: int) -> ProcessPoolExecutor:
         )
 
 
+def kill_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill `pool`'s worker processes (SIGKILL: they ignore SIGINT and SIGTERM), abandoning the
+    tasks they run; shut the pool down after."""
+    # ProcessPoolExecutor has no public way to stop running tasks.
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.kill()
+
+
 @contextlib.contextmanager
 def stop_signals_blocked() -> Iterator[None]:
     """SIGINT and SIGTERM held back in this thread (and in every process it starts: the mask is
@@ -386,9 +394,7 @@ class Evaluator:
         of finishing their tasks (Ctrl-C twice: stop at once)."""
         if self._pool is not None:
             if abandon:
-                # ProcessPoolExecutor has no public way to stop running tasks.
-                for process in list(getattr(self._pool, "_processes", {}).values()):
-                    process.kill()
+                kill_workers(self._pool)
             self._pool.shutdown(cancel_futures=True)
             self._pool = None
         if self._client is not None:

@@ -47,7 +47,7 @@ from ._files import atomic_write, pyplot, read_json, save_figure
 from .crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from .engines import DEFAULT_ENGINE, check_engine_name
 from .errors import SettingsError, UnreadableFile
-from .evaluate import stop_signals_blocked, worker_pool
+from .evaluate import kill_workers, stop_signals_blocked, worker_pool
 from .evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
 from .experiments import EXPERIMENTS, apply_experiment
 from .genome import GenomeLayout
@@ -291,11 +291,20 @@ def run_cells(
         else:
             todo.append((cell, folder))
     if workers > 1 and len(todo) > 1:
-        with worker_pool(min(workers, len(todo))) as pool:  # workers ignore Ctrl-C
+        pool = worker_pool(min(workers, len(todo)))  # its workers ignore Ctrl-C and SIGTERM
+        try:
             with stop_signals_blocked():  # the workers start as the tasks are submitted
                 futures = {pool.submit(_run_job, c, str(f)): c for c, f in todo}
             for future in as_completed(futures):
                 done(futures[future], future.result())
+        except BaseException:
+            # Ctrl-C or SIGTERM here (or a run that failed): the runs in flight are abandoned
+            # at once, not waited for (a finished run's result.json is written last, so an
+            # abandoned one leaves nothing that reads as finished).
+            kill_workers(pool)
+            pool.shutdown(cancel_futures=True)
+            raise
+        pool.shutdown()
     else:
         for cell, folder in todo:
             done(cell, run_cell(cell, folder))

@@ -364,3 +364,26 @@ def test_a_full_disk_is_one_line_and_the_checkpoint_stays_valid(small_disk):
         assert json.loads((out / "checkpoint.json").read_text())["format"] == "morpho-checkpoint-2"
     else:
         assert not out.exists()  # nothing saved: no empty folder left behind
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_reproduce_at_once_keeping_what_finished(tmp_path, sig, code):
+    """Ctrl-C or SIGTERM to reproduce's whole group while two runs are in flight: the runs are
+    abandoned, not waited for (before, Ctrl-C waited for every run in flight, and SIGTERM
+    killed the parent with no line and left a semaphore warning); one line, 130 or 143, no
+    worker left, and nothing that reads as a finished run."""
+    out = tmp_path / "repro"
+    proc = start(
+        "reproduce", "-e", "3", "--seeds", "2", "--generations", "100", "--population", "40",
+        "--trial-time", "30", "--parallel-runs", "2", "--out", out, "-q",
+    )  # fmt: skip
+    # Both runs are under way once their processes run (a run writes its files at its end).
+    wait_for(lambda: len(alive_in_session(proc.pid)) >= 3)
+    time.sleep(3.0)
+    os.killpg(proc.pid, sig)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert_no_traceback(stderr)
+    assert len(stderr.strip().splitlines()) == 1, stderr
+    wait_for(lambda: not alive_in_session(proc.pid), timeout=30)
+    assert not list(out.glob("*/exp3/seed*/result.json"))

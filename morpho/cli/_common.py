@@ -10,6 +10,7 @@ and formats are choices (`Enum`s), so that the help lists them and the shell com
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import os
@@ -17,7 +18,7 @@ import re
 import signal
 import sys
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import MISSING, dataclass, fields, replace
 from enum import Enum
 from pathlib import Path
@@ -100,11 +101,34 @@ def guard(fn: F) -> F:
             fail(map(as_typed, str(e).splitlines()))
         except OSError as e:
             fail([os_message(e)])
+        except Terminated:
+            typer.echo("\nterminated", err=True)
+            raise typer.Exit(143) from None
         except KeyboardInterrupt:
             typer.echo("\ninterrupted", err=True)
             raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt by `sigterm_interrupts` (exit 143)."""
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises `Terminated` here, as Ctrl-C raises KeyboardInterrupt, for the commands
+    that stop by unwinding (reproduce, study: the runs finished so far are kept, the one in
+    flight is abandoned); evolve and explore stop after a generation instead (`StopRequest`)."""
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def os_message(e: OSError) -> str:

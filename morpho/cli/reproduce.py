@@ -33,6 +33,7 @@ from ._common import (
     guard,
     prepare_out_folder,
     progress_bar,
+    sigterm_interrupts,
 )
 
 __all__ = ["register"]
@@ -167,7 +168,7 @@ def reproduce(
             )
             + f"; writing {out}/"
         )
-    with locked(out), report_runs(total, quiet) as on_done:
+    with locked(out), sigterm_interrupts(), report_runs(total, quiet) as on_done:
         report = run_reproduce(settings, out, on_done)
     typer.echo(f"wrote {report}")
 

@@ -13,7 +13,14 @@ from ..runfolder import locked
 from ..study import finished_runs as count_finished
 from ..study import holds_a_study, load_plan, plan_schema, total_runs
 from ..study import study as run_study
-from ._common import QuietOpt, SchedulerOpt, UserError, guard, prepare_out_folder
+from ._common import (
+    QuietOpt,
+    SchedulerOpt,
+    UserError,
+    guard,
+    prepare_out_folder,
+    sigterm_interrupts,
+)
 from .reproduce import report_runs
 
 __all__ = ["register"]
@@ -77,7 +84,7 @@ def study(
             f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seed(s) = {total} runs "
             f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
         )
-    with locked(out), report_runs(total, quiet or report_only) as on_done:
+    with locked(out), sigterm_interrupts(), report_runs(total, quiet or report_only) as on_done:
         report = run_study(
             sp,
             out,
