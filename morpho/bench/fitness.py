@@ -2,9 +2,12 @@
 
 Genome sets (JSON under `benchmarks/data/fitness/sets/`): genomes drawn uniformly over the
 whole gene box of the bundled quadruped's experiments 1-4 and of the caterpillar, and the
-champions (one per generation, distinct) and final populations of evolved runs. Each genome is
-scored as `morpho evolve` scores it (one trial of the morphology's trial time, fitness terms of
-the experiment, state sampled every 0.1 s).
+champions (one per generation, distinct) and final populations of evolved runs, and
+`quadruped-exp3-contact-floors`, the experiment-3 genomes on which box2d3 and the reference were
+each converged yet differed by more than 0.05 (benchmarks/contact_floors.py; a set of its own,
+kept out of the pooled statistics: `PICKED_KINDS`). Each genome is scored as `morpho evolve`
+scores it (one trial of the morphology's trial time, fitness terms of the experiment, state
+sampled every 0.1 s).
 
 Ground truth: the reference engine (RK4, float64) at internal steps h = `TRUTH_STEPS` (1/480,
 1/1920, 1/7680 s; outer step 1/120 s). A genome's truth is its fitness at 1/7680 s when that
@@ -85,12 +88,17 @@ GOAL = {"median": 0.005, "p90": 0.02, "share_gt_0.1": 0.01}
 CACHE = Path("runs/bench-fitness-cache")
 #: Genomes per task of the worker pool (a batch for the reference, one by one for the others).
 CHUNK = 10
+#: Kinds of hand-picked sets, reported on their own and kept out of the pools ("all", "evolved"),
+#: whose statistics stand for the genomes a run meets: "floor", the genomes on which box2d3 and
+#: the reference were each converged yet differed (benchmarks/contact_floors.py, issue 21).
+PICKED_KINDS = ("floor",)
 
 
 @dataclass(frozen=True)
 class GenomeSet:
     """Genomes of one morphology set-up: `morphology` a bundled name, `experiment` a paper
-    preset (None: the file's own genes and fitness), `kind` "random", "champions" or "final",
+    preset (None: the file's own genes and fitness), `kind` "random", "champions", "final" or
+    "floor" (`PICKED_KINDS`),
     `genomes` shape (n, genes) in the order of `gene_names`, `source` how they were made."""
 
     name: str
@@ -675,8 +683,8 @@ def table(
                 )
     pools: dict[str, list[str]] = {gset.name: [gset.name] for gset in sets}
     pools["random"] = [s.name for s in sets if s.kind == "random"]
-    pools["evolved"] = [s.name for s in sets if s.kind != "random"]
-    pools["all"] = [s.name for s in sets]
+    pools["evolved"] = [s.name for s in sets if s.kind in ("champions", "final")]
+    pools["all"] = [s.name for s in sets if s.kind not in PICKED_KINDS]
     kinds = {s.name: s.kind for s in sets}
     load = round(load_average(), 2)
     default = default_label()

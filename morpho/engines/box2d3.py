@@ -22,6 +22,13 @@ Mapping of the model onto Box2D 3.1 (derivations and measurements in docs/engine
   per-substep factor 1 / (1 + h linear_damping) is the exact decay e^(-h c / m);
 - masses collide with the floor only (collision filter), never with another robot of the batch
   (a batch shares one world and one floor); sleeping is off (world and bodies);
+- the floor is the model's rigid contact in the limit: Box2D 3.1's soft contact is given the
+  stiffest tuning Box2D accepts, contact hertz = CONTACT_HERTZ_SHARE x the substep rate (a
+  contact with the static floor is solved at twice that: a quarter of the substep rate), so
+  that its stiffness grows as 1 / h^2 and the contact converges to the rigid one as h -> 0.
+  Box2D's default, a fixed 30 Hz (60 Hz against the floor), is a soft floor whatever the step:
+  it changed converged fitnesses by up to 0.08 (docs/engines.md, "The floor: rigid in the
+  limit");
 - `Numerics.substeps` is the number of substeps per step, the engine's accuracy knob; the
   solver iteration counts of Box2D 2.3 do not exist in 3.1 and are ignored.
 Positions and velocities are read for all bodies in one call through the batch body API
@@ -42,13 +49,29 @@ from ..scene import Scene, check_batch
 from .base import BatchWorld
 from .numerics import Numerics, fastest_mode, warn_numerical_damping
 
-__all__ = ["ENGINE", "MOTOR_SPEED", "Box2D3World", "compensable_share", "soft_damping_ratio"]
+__all__ = [
+    "CONTACT_HERTZ_SHARE",
+    "ENGINE",
+    "MOTOR_SPEED",
+    "Box2D3World",
+    "compensable_share",
+    "contact_hertz",
+    "soft_damping_ratio",
+]
 
 #: Motor target speed [m/s] of a driven muscle: far beyond any joint speed, so that the motor
 #: always acts at its force limit (its force is the muscle's k (L(t) - L_min)).
 MOTOR_SPEED = 1.0e6
 #: Safety factor on the fastest mode's omega h when bounding the compensation.
 MODE_MARGIN = 1.5
+#: Contact hertz as a share of the substep rate 1/h: Box2D 3.1 caps it there
+#: (`b2PrepareStagesTask`: min(contactHertz, 0.125 / h)) and solves a contact with a static body
+#: at twice it. A step-proportional stiffness makes the floor rigid in the limit h -> 0.
+CONTACT_HERTZ_SHARE = 0.125
+#: Box2D 3.1's own contact damping ratio and push-out speed [m/s] (b2DefaultWorldDef), kept:
+#: measured, neither moves a fitness on the floor cases by more than 0.003 at the stiff tuning.
+CONTACT_DAMPING_RATIO = 10.0
+CONTACT_PUSH_SPEED = 3.0
 
 
 def compensable_share(omega_h: float) -> float:
@@ -98,6 +121,12 @@ def soft_damping_ratio(
     return zeta_b, represented
 
 
+def contact_hertz(h: float) -> float:
+    """The contact hertz [1/s] morpho gives Box2D 3.1 at substep `h` [s]: CONTACT_HERTZ_SHARE / h
+    (against the static floor Box2D solves at twice it, omega h = pi / 2)."""
+    return CONTACT_HERTZ_SHARE / h
+
+
 _FLOOR_CATEGORY = 0x0001
 _MASS_CATEGORY = 0x0002
 
@@ -132,6 +161,8 @@ class Box2D3World(BatchWorld):
         first = scenes[0]
         world = b2d.World(gravity=tuple(float(g) for g in first.gravity))
         world.sleeping_enabled = False
+        h = numerics.dt / numerics.substeps
+        world.set_contact_tuning(contact_hertz(h), CONTACT_DAMPING_RATIO, CONTACT_PUSH_SPEED)
         if first.floor:
             f = first.field
             margin = 1.0 + f.x_max - f.x_min
@@ -142,7 +173,7 @@ class Box2D3World(BatchWorld):
             )
         self.world = world
         self._step_call, self._step_args = world.step, (numerics.dt, numerics.substeps)
-        self._h = numerics.dt / numerics.substeps
+        self._h = h
         self._batch = b2d.Bodies()
         self._shortest: list[float] = []  # L_min [m] of each driven muscle, as _driven
         self._stiffness: list[float] = []  # k [N/m] of each driven muscle's robot, as _driven
