@@ -100,14 +100,19 @@ def settings() -> list[tuple[str, TrialSettings]]:
     return out
 
 
-def score_genomes(gset: GenomeSet, trial: TrialSettings, genomes: np.ndarray) -> list[float]:
-    """Fitness of `genomes` of `gset` under `trial`, CHUNK robots per world or batch."""
+def score_genomes(
+    gset: GenomeSet, trial: TrialSettings, genomes: np.ndarray, lift: float = 0.0
+) -> list[float]:
+    """Fitness of `genomes` of `gset` under `trial`, CHUNK robots per world or batch; `lift` [m]
+    raises every mass's start position (the robot dropped from that height)."""
     robot = gset.robot()
     layout = GenomeLayout.of(robot)
     terms = tuple(robot.environment.fitness)
     out: list[float] = []
     for start in range(0, len(genomes), CHUNK):
         scenes = [build_scene(robot, layout.decode(g)) for g in genomes[start : start + CHUNK]]
+        if lift:
+            scenes = [replace(sc, positions=sc.positions + [0.0, lift]) for sc in scenes]
         out += [score(r, terms)[0] for r in run_batch(scenes, trial.time_for(robot), trial)]
     return out
 
@@ -427,7 +432,9 @@ _VARIANT: list = []
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("command", choices=("search", "write-set", "ablate", "trace", "default"))
+    parser.add_argument(
+        "command", choices=("search", "write-set", "ablate", "trace", "default", "after")
+    )
     parser.add_argument("--sets", nargs="*", help="only these sets (names)")
     parser.add_argument("--label", default="before", help="results file label (before, after)")
     parser.add_argument("--backwards", action="store_true", help="main sets in reverse order")
@@ -443,6 +450,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "write-set":
         gset, picked = floor_cases(args.label)
         print(write_set(DATA / "sets", gset), len(picked), "genomes")
+        return 0
+    if args.command == "after":
+        rows = after(tag)
+        write_csv(RESULTS / "contact_floors_after.csv", rows)
+        for r in rows:
+            print(r["set"], r["index"], round(r["gap_before"], 4), round(r["gap_after"], 4))
         return 0
     if args.command == "default":
         write_csv(RESULTS / "contact_default.csv", default_step())
@@ -488,14 +501,12 @@ def _use_variant(engine: _VariantEngine) -> str:
 
 
 @contextlib.contextmanager
-def box2d3_switch(tuning: tuple | None = None, radius_delta: float = 0.0) -> Iterator[None]:
+def box2d3_switch(tuning: tuple | None = None) -> Iterator[None]:
     """box2d3 with Box2D's contact tuning (hertz, damping ratio, push speed [m/s]) set on every
-    world, and/or every circle `radius_delta` [m] larger."""
-    import pyb2d3
-
+    world (None: morpho's own)."""
     from morpho.engines import box2d3
 
-    init, circle = box2d3.Box2D3World.__init__, pyb2d3.circle
+    init = box2d3.Box2D3World.__init__
 
     def tuned_init(self, *a, **kw):
         init(self, *a, **kw)
@@ -503,13 +514,10 @@ def box2d3_switch(tuning: tuple | None = None, radius_delta: float = 0.0) -> Ite
             self.world.set_contact_tuning(*tuning)
 
     box2d3.Box2D3World.__init__ = tuned_init  # type: ignore[method-assign]
-    if radius_delta:
-        pyb2d3.circle = lambda radius, **kw: circle(radius=radius + radius_delta, **kw)
     try:
         yield
     finally:
         box2d3.Box2D3World.__init__ = init  # type: ignore[method-assign]
-        pyb2d3.circle = circle
 
 
 #: Box2D 3.1's contact defaults (b2DefaultWorldDef): hertz, damping ratio, push speed [m/s].
@@ -517,43 +525,63 @@ BOX2D_TUNING = (30.0, 10.0, 3.0)
 #: Box2D's speculative distance (4 b2_linearSlop) [m].
 SPECULATIVE = 0.02
 #: The ablation's runs: (label, engine, step [s], box2d3 switches or variant switches).
+#: box2d3 at dt 1/480 s (4 substeps: substep 1/1920 s, contact hertz 240 as shipped); the
+#: variant (`VariantBatch`, switches (hertz, zeta, push, relax, margin)) and the reference at
+#: 1/1920 s.
+_STIFF = 0.125 * 1920.0
 ABLATION: tuple[tuple[str, str, float, dict], ...] = (
-    ("box2d3 as shipped (contact hertz 1/8 of the substep rate)", "box2d3", 1 / 480, {}),
+    ("box2d3 as shipped: contact hertz 1/(8h)", "box2d3", 1 / 480, {}),
     (
-        "box2d3 Box2D's default contact (30 Hz, zeta 10, 3 m/s)",
+        "box2d3 Box2D's default contact: 30 Hz, zeta 10, push 3 m/s",
         "box2d3",
         1 / 480,
         {"tuning": BOX2D_TUNING},
     ),
-    (
-        "box2d3 contact hertz 1e4 (capped 1/8 substep rate)",
-        "box2d3",
-        1 / 480,
-        {"tuning": (1e4, 10.0, 3.0)},
-    ),
-    ("box2d3 contact damping ratio 1", "box2d3", 1 / 480, {"tuning": (30.0, 1.0, 3.0)}),
-    ("box2d3 contact push speed 100 m/s", "box2d3", 1 / 480, {"tuning": (30.0, 10.0, 100.0)}),
-    ("box2d3 circles +0.2 mm", "box2d3", 1 / 480, {"radius_delta": 2e-4}),
+    ("box2d3 30 Hz, zeta 1", "box2d3", 1 / 480, {"tuning": (30.0, 1.0, 3.0)}),
+    ("box2d3 30 Hz, push 100 m/s", "box2d3", 1 / 480, {"tuning": (30.0, 10.0, 100.0)}),
+    ("box2d3 30 Hz, started 0.2 mm up", "box2d3", 1 / 480, {"tuning": BOX2D_TUNING, "lift": 2e-4}),
+    ("box2d3 120 Hz", "box2d3", 1 / 480, {"tuning": (120.0, 10.0, 3.0)}),
+    ("box2d3 1/(8h), zeta 1", "box2d3", 1 / 480, {"tuning": (_STIFF, 1.0, 3.0)}),
+    ("box2d3 1/(8h), push 100 m/s", "box2d3", 1 / 480, {"tuning": (_STIFF, 10.0, 100.0)}),
+    ("box2d3 1/(8h), started 0.2 mm up", "box2d3", 1 / 480, {"lift": 2e-4}),
+    ("box2d3 as shipped, dt 1/120 (the default)", "box2d3", 1 / 120, {}),
+    ("box2d3 Box2D's default contact, dt 1/120", "box2d3", 1 / 120, {"tuning": BOX2D_TUNING}),
     ("reference as shipped", "reference", 1 / 1920, {}),
-    ("variant rigid, no margin", "variant", 1 / 1920, {"switches": (0, 0, 0, 0, 0.0)}),
-    ("variant rigid, margin 0.02", "variant", 1 / 1920, {"switches": (0, 0, 0, 0, SPECULATIVE)}),
+    ("reference started 0.2 mm up", "reference", 1 / 1920, {"lift": 2e-4}),
+    ("variant rigid (margin 0.02 m)", "variant", 1 / 1920, {"switches": (0, 0, 0, 0, SPECULATIVE)}),
+    ("variant rigid, h 1/3840", "variant", 1 / 3840, {"switches": (0, 0, 0, 0, SPECULATIVE)}),
     (
-        "variant soft 60 Hz zeta 10, relax, margin",
+        "variant rigid, no margin (push-out leaves velocity)",
         "variant",
         1 / 1920,
-        {"switches": (60.0, 10.0, 3.0, 1, SPECULATIVE)},
+        {"switches": (0, 0, 0, 0, 0.0)},
+    ),
+    *(
+        (
+            f"variant soft floor {hz} Hz, zeta 10",
+            "variant",
+            1 / 1920,
+            {"switches": (hz, 10.0, 3.0, 0, SPECULATIVE)},
+        )
+        for hz in (60, 120, 240, 480, 960)
     ),
     (
-        "variant soft, no relax",
-        "variant",
-        1 / 1920,
-        {"switches": (60.0, 10.0, 3.0, 0, SPECULATIVE)},
-    ),
-    (
-        "variant rigid, margin, h=1/3840",
+        "variant soft floor 60 Hz, zeta 10, h 1/3840",
         "variant",
         1 / 3840,
-        {"switches": (0, 0, 0, 0, SPECULATIVE)},
+        {"switches": (60, 10.0, 3.0, 0, SPECULATIVE)},
+    ),
+    (
+        "variant soft floor 60 Hz, zeta 1",
+        "variant",
+        1 / 1920,
+        {"switches": (60, 1.0, 3.0, 0, SPECULATIVE)},
+    ),
+    (
+        "variant soft floor 60 Hz, zeta 10, relax",
+        "variant",
+        1 / 1920,
+        {"switches": (60, 10.0, 3.0, 1, SPECULATIVE)},
     ),
 )
 
@@ -565,14 +593,13 @@ def run_ablation(cases: GenomeSet, runs=ABLATION) -> list[dict]:
         t0 = time.process_time()
         if engine == "box2d3":
             trial = TrialSettings("box2d3", Numerics(dt=step, substeps=SUBSTEPS))
-            with box2d3_switch(opts.get("tuning"), opts.get("radius_delta", 0.0)):
-                values = score_genomes(cases, trial, cases.genomes)
         elif engine == "reference":
             trial = TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=step))
-            values = score_genomes(cases, trial, cases.genomes)
         else:
             name = _use_variant(_VariantEngine(opts["switches"], step))
-            values = score_genomes(cases, TrialSettings(name, Numerics(dt=1 / 120)), cases.genomes)
+            trial = TrialSettings(name, Numerics(dt=1 / 120))
+        with box2d3_switch(opts.get("tuning")):
+            values = score_genomes(cases, trial, cases.genomes, opts.get("lift", 0.0))
         cpu = time.process_time() - t0
         print(f"{label}: {np.round(values, 3).tolist()} ({cpu:.0f} CPU s)", flush=True)
         rows += [
@@ -589,59 +616,56 @@ ON_FLOOR = 1e-3
 
 
 def trace(cases: GenomeSet, i: int) -> tuple[dict, list[dict]]:
-    """Genome i of `cases` on box2d3 (dt 1/480 s) and the reference (h 1/1920 s), sampled every
-    TRACE_DT: (summary, per-sample rows). The summary: when the centres of mass first part by
-    more than 0.01 m and 0.05 m, and per engine the share of samples each mass is on the floor,
-    its mean height above r [m] while on it, and its mean |x velocity| on the floor [m/s]."""
+    """Genome i of `cases` on box2d3 (dt 1/480 s) with morpho's contact and with Box2D's 30 Hz,
+    and on the reference (h 1/1920 s), sampled every TRACE_DT: (summary, per-sample rows). The
+    summary: when each box2d3 centre of mass first parts from the reference's by more than 0.01
+    and 0.05 m, and per run the share of samples each mass is on the floor, its mean height
+    above r [mm] while on it, and its mean |x velocity| on the floor [m/s] (from the samples)."""
     robot = cases.robot()
     scene = build_scene(robot, GenomeLayout.of(robot).decode(cases.genomes[i]))
+    b2 = TrialSettings("box2d3", Numerics(dt=1 / 480, substeps=SUBSTEPS))
     runs = {
-        "box2d3": TrialSettings("box2d3", Numerics(dt=1 / 480, substeps=SUBSTEPS)),
-        "reference": TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=1 / 1920)),
+        "reference": (
+            TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=1 / 1920)),
+            None,
+        ),
+        "box2d3": (b2, None),
+        "box2d3_30Hz": (b2, BOX2D_TUNING),
     }
     traj = {}
-    for name, trial in runs.items():
+    for name, (trial, tuning) in runs.items():
         trial = replace(trial, record=True, sample_interval=TRACE_DT)
-        r = run_batch([scene], trial.time_for(robot), trial)[0]
+        with box2d3_switch(tuning):
+            r = run_batch([scene], trial.time_for(robot), trial)[0]
         traj[name] = r.recording(finite=True)[1]
     n = min(len(t) for t in traj.values())
     w = scene.weights
     com = {k: np.einsum("n,snd->sd", w, t[:n]) for k, t in traj.items()}
-    apart = np.linalg.norm(com["box2d3"] - com["reference"], axis=1)
     summary: dict = {"genome": i}
-    for d in (0.01, 0.05):
-        hit = np.nonzero(apart > d)[0]
-        summary[f"t_apart_{d}"] = float(hit[0] * TRACE_DT) if len(hit) else math.nan
+    for k in ("box2d3", "box2d3_30Hz"):
+        apart = np.linalg.norm(com[k] - com["reference"], axis=1)
+        for d in (0.01, 0.05):
+            hit = np.nonzero(apart > d)[0]
+            summary[f"{k}_t_apart_{d}"] = float(hit[0] * TRACE_DT) if len(hit) else math.nan
     rows = []
     for k, t in traj.items():
         y = t[:n, :, 1] - scene.radii
         vx = np.gradient(t[:n, :, 0], TRACE_DT, axis=0)
         on = y < ON_FLOOR
+        masses = range(y.shape[1])
         summary[f"{k}_on_floor_share"] = np.round(on.mean(axis=0), 3).tolist()
-        summary[f"{k}_height_on_floor_mm"] = np.round(
-            [
-                1e3 * y[on[:, m], m].mean() if on[:, m].any() else math.nan
-                for m in range(y.shape[1])
-            ],
-            3,
-        ).tolist()
-        summary[f"{k}_slip_on_floor"] = np.round(
-            [
-                np.abs(vx[on[:, m], m]).mean() if on[:, m].any() else math.nan
-                for m in range(y.shape[1])
-            ],
-            4,
-        ).tolist()
+        summary[f"{k}_height_on_floor_mm"] = [
+            round(1e3 * float(y[on[:, m], m].mean()), 4) if on[:, m].any() else None for m in masses
+        ]
+        summary[f"{k}_slip_on_floor"] = [
+            round(float(np.abs(vx[on[:, m], m]).mean()), 4) if on[:, m].any() else None
+            for m in masses
+        ]
         for s_ in range(0, n, 10):
             rows.append(
-                {
-                    "engine": k,
-                    "genome": i,
-                    "t": s_ * TRACE_DT,
-                    "com_x": com[k][s_, 0],
-                    "com_y": com[k][s_, 1],
-                }
-                | {f"y{m + 1}": y[s_, m] for m in range(y.shape[1])}
+                {"run": k, "genome": i, "t": s_ * TRACE_DT}
+                | {"com_x": com[k][s_, 0], "com_y": com[k][s_, 1]}
+                | {f"y{m + 1}": y[s_, m] for m in masses}
             )
     return summary, rows
 
@@ -691,6 +715,51 @@ def _gap_row(name: str, contact: str, gaps: Sequence[float]) -> dict:
         "share_gt_0.1": float((a > 0.1).mean()),
         "max_abs_gap": float(a.max()),
     }
+
+
+#: Smallest |gap| of a both-stable genome of the before search that the after run re-scores.
+NEAR = 0.02
+
+
+def after(tag: str) -> list[dict]:
+    """box2d3's three steps, with this code's contact, on the genomes the before search found
+    both-stable with |gap| > NEAR (the floor cases among them); the reference's values are the
+    before search's (its kernel is unchanged). One row per genome, before and after side by
+    side."""
+    runs = settings()[:3]
+    picked = [
+        r
+        for r in search_rows("before")
+        if r["both_stable"] == "True" and abs(float(r["gap"])) > NEAR
+    ]
+    by_name = {s.name: s for s in search_sets()}
+    rows = []
+    for name in dict.fromkeys(r["set"] for r in picked):
+        mine = [r for r in picked if r["set"] == name]
+        indices = [int(r["index"]) for r in mine]
+        values = {
+            label: cached_scores(by_name[name], label, trial, tag, indices) for label, trial in runs
+        }
+        for r in mine:
+            i = int(r["index"])
+            b2 = [values[label][i] for label, _ in runs]
+            ref = [float(r[label]) for label, _ in settings()[3:]]
+            verdict = classify(b2, ref)
+            rows.append(
+                {
+                    "set": name,
+                    "index": i,
+                    "floor_case_before": r["floor_case"] == "True",
+                    "gap_before": float(r["gap"]),
+                    "gap_after": verdict["gap"],
+                    "box2d3_spread_after": verdict["box2d3_spread"],
+                    "floor_case_after": verdict["floor_case"],
+                    **{f"{label} before": float(r[label]) for label, _ in runs},
+                    **{f"{label} after": values[label][i] for label, _ in runs},
+                    **{label: float(r[label]) for label, _ in settings()[3:]},
+                }
+            )
+    return rows
 
 
 def ablate_main(label: str) -> int:

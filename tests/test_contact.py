@@ -6,6 +6,7 @@ converged fitnesses differ from the reference's (benchmarks/contact_floors.py).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -108,3 +109,37 @@ def test_a_floor_case_genome_agrees_with_the_reference_only_with_the_rigid_limit
     assert reference == pytest.approx(0.4716, abs=1e-3)
     assert abs(tuned - reference) < 0.03
     assert abs(soft - reference) > 0.04
+
+
+def test_the_floor_set_is_reported_alone_and_kept_out_of_the_pools() -> None:
+    """`bench fitness` reports the floor cases as their own set; the pools ("all", "evolved")
+    describe the genomes a run meets, so the hand-picked set stays out of them."""
+    from morpho.bench import fitness as F
+    from morpho.bench.scenes import Config
+
+    floor = F.load_set(FLOOR_SET).head(1)
+    assert floor.kind in F.PICKED_KINDS
+    sets = [
+        dataclasses.replace(floor, name="a-random", kind="random"),
+        dataclasses.replace(floor, name="a-final", kind="final"),
+        floor,
+    ]
+    steps = F.TRUTH_STEPS
+    row = {"truth": 0.5, "truth_step": steps[-1], "chaotic": False, "coarse_only": False}
+    for h in steps:
+        row |= {f"fitness_h{round(1 / h)}": 0.5, f"cpu_s_h{round(1 / h)}": 0.1}
+    config = Config("box2d3 4 sub @ 1/120", "box2d3", Numerics())
+    gaps = {"a-random": 0.01, "a-final": 0.02, floor.name: 0.3}
+    scored = {
+        (name, config.label): {
+            "fitness": np.array([0.5 + gap]),
+            "cpu": np.array([0.1]),
+            "blowup": np.array([""], dtype=object),
+        }
+        for name, gap in gaps.items()
+    }
+    summary, _ = F.table(sets, {s.name: [dict(row)] for s in sets}, scored, [config])
+    max_gap = {r["set"]: r["max_abs_gap"] for r in summary if r["setting"] == config.label}
+    assert max_gap[floor.name] == pytest.approx(0.3)
+    assert max_gap["all"] == pytest.approx(0.02)
+    assert max_gap["evolved"] == pytest.approx(0.02)
