@@ -21,8 +21,21 @@ Sub-commands:
             ratio, push speed, shape radius, friction) and an experimental copy of the reference's
             contact (`variant_advance`), benchmarks/results/contact_ablation.csv.
 
-Run from the repository root, one process (at most one core): the machine is shared.
-    python benchmarks/contact_floors.py search
+  trace     the floor cases' trajectories on both box2d3 contacts and the reference,
+            benchmarks/results/contact_trace.csv;
+  after     box2d3 re-run with this code on the before search's converged genomes with
+            |gap| > NEAR, benchmarks/results/contact_floors_after.csv;
+  default   box2d3 at the default step, both contacts, against bench fitness's truth,
+            benchmarks/results/contact_default.csv.
+
+Run from the repository root, one process (at most one core): the machine is shared. As run for
+issue 21 (the search in two processes sharing the cache, at load 10-14 on 2 cores):
+    python benchmarks/contact_floors.py search --label before            # Box2D's 30 Hz contact
+    python benchmarks/contact_floors.py search --label before --backwards
+    python benchmarks/contact_floors.py write-set; ... ablate; ... after; ... trace; ... default
+    python benchmarks/contact_floors.py search --label after-search --sets quadruped-exp3-random \
+        quadruped-exp3-s1-g100p100-champions quadruped-exp3-s1-g100p100-final \
+        quadruped-exp3-s1-g40p40-champions                               # the stiff floor
 The cache (runs/contact-floors-cache/) is keyed by the genome set's fingerprint, the setting and a
 hash of the engine sources, so a changed contact model recomputes.
 """

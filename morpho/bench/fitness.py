@@ -684,7 +684,8 @@ def table(
     pools: dict[str, list[str]] = {gset.name: [gset.name] for gset in sets}
     pools["random"] = [s.name for s in sets if s.kind == "random"]
     pools["evolved"] = [s.name for s in sets if s.kind in ("champions", "final")]
-    pools["all"] = [s.name for s in sets if s.kind not in PICKED_KINDS]
+    # only picked sets asked for: "all" is them (the default's rule needs a pool)
+    pools["all"] = [s.name for s in sets if s.kind not in PICKED_KINDS] or [s.name for s in sets]
     kinds = {s.name: s.kind for s in sets}
     load = round(load_average(), 2)
     default = default_label()
