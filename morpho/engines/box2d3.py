@@ -27,8 +27,7 @@ Mapping of the model onto Box2D 3.1 (derivations and measurements in docs/engine
   contact with the static floor is solved at twice that: a quarter of the substep rate), so
   that its stiffness grows as 1 / h^2 and the contact converges to the rigid one as h -> 0.
   Box2D's default, a fixed 30 Hz (60 Hz against the floor), is a soft floor whatever the step:
-  it changed converged fitnesses by up to 0.08 (docs/engines.md, "The floor: rigid in the
-  limit");
+  it moved converged fitnesses by 0.06 (docs/engines.md, "The floor: rigid in the limit");
 - `Numerics.substeps` is the number of substeps per step, the engine's accuracy knob; the
   solver iteration counts of Box2D 2.3 do not exist in 3.1 and are ignored.
 Positions and velocities are read for all bodies in one call through the batch body API
@@ -65,11 +64,12 @@ MOTOR_SPEED = 1.0e6
 #: Safety factor on the fastest mode's omega h when bounding the compensation.
 MODE_MARGIN = 1.5
 #: Contact hertz as a share of the substep rate 1/h: Box2D 3.1 caps it there
-#: (`b2PrepareStagesTask`: min(contactHertz, 0.125 / h)) and solves a contact with a static body
+#: (`b2World_Step`, world.c: min(contactHertz, 0.125 / h)) and solves a contact with a static body
 #: at twice it. A step-proportional stiffness makes the floor rigid in the limit h -> 0.
 CONTACT_HERTZ_SHARE = 0.125
 #: Box2D 3.1's own contact damping ratio and push-out speed [m/s] (b2DefaultWorldDef), kept:
-#: measured, neither moves a fitness on the floor cases by more than 0.003 at the stiff tuning.
+#: measured at the stiff tuning, neither moves the fitness of the two floor cases that are the
+#: soft floor by more than 0.001 (docs/engines.md, "The floor: rigid in the limit").
 CONTACT_DAMPING_RATIO = 10.0
 CONTACT_PUSH_SPEED = 3.0
 
