@@ -22,7 +22,7 @@ Sub-commands:
             contact (`variant_advance`), benchmarks/results/contact_ablation.csv.
 
   trace     the floor cases' trajectories on both box2d3 contacts and the reference,
-            benchmarks/results/contact_trace.csv;
+            benchmarks/results/contact_trace.csv.gz;
   after     box2d3 re-run with this code on the before search's converged genomes with
             |gap| > NEAR, benchmarks/results/contact_floors_after.csv;
   default   box2d3 at the default step, both contacts, against bench fitness's truth,
@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from morpho.bench.common import load_average, write_csv
-from morpho.bench.fitness import DATA, GenomeSet, load_sets, random_set, write_set
+from morpho.bench.fitness import DATA, GenomeSet, _write_gzip_csv, load_sets, random_set, write_set
 from morpho.engines import Numerics
 from morpho.fitness import score
 from morpho.genome import GenomeLayout
@@ -480,7 +480,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             summary, part = trace(cases, i)
             print(json.dumps(summary), flush=True)
             rows += part
-        write_csv(RESULTS / "contact_trace.csv", rows)
+        _write_gzip_csv(RESULTS / "contact_trace.csv.gz", rows)
         return 0
     return ablate_main(args.label)
 
@@ -677,8 +677,8 @@ def trace(cases: GenomeSet, i: int) -> tuple[dict, list[dict]]:
         for s_ in range(0, n, 10):
             rows.append(
                 {"run": k, "genome": i, "t": s_ * TRACE_DT}
-                | {"com_x": com[k][s_, 0], "com_y": com[k][s_, 1]}
-                | {f"y{m + 1}": y[s_, m] for m in masses}
+                | {"com_x": round(com[k][s_, 0], 5), "com_y": round(com[k][s_, 1], 5)}
+                | {f"y{m + 1}": round(y[s_, m], 7) for m in masses}  # [m] above r
             )
     return summary, rows
 
