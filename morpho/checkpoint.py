@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Callable
 from dataclasses import MISSING, asdict, fields
 from pathlib import Path
@@ -40,7 +39,7 @@ from .evaluate import Evaluation
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .genome import GenomeLayout
 from .morphology import Morphology
-from .trial import MAX_TRIAL_STEPS, MIN_DT, TrialResult, TrialSettings, trial_steps
+from .trial import TrialResult, check_limits
 
 __all__ = [
     "CHECKPOINT",
@@ -48,7 +47,6 @@ __all__ = [
     "digest",
     "fingerprint",
     "from_json",
-    "check_limits",
     "open_envelope",
     "read_checkpoint",
     "read_data",
@@ -146,41 +144,6 @@ def open_envelope(
     except SettingsError as e:
         raise CheckpointError(f"{where}$.settings: {e}") from None
     return stored, morphology, settings
-
-
-#: The most sub-steps and solver iterations per step a checkpoint may ask for (morpho's
-#: defaults are 4, 8 and 3; no option sets them).
-MAX_SOLVER_ROUNDS = 100
-
-
-def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float | None) -> None:
-    """Hold stored settings to the command line's bounds: every step the reference takes
-    (`reference_max_step`, the cross-check's `crosscheck_step`) at least `MIN_DT` as
-    --reference-step, at most `MAX_TRIAL_STEPS` internal steps of any integrator per trial
-    of `trial_time` [s], sub-steps and solver iterations at most `MAX_SOLVER_ROUNDS`.
-    SettingsError naming the field."""
-    numerics = trial.numerics
-    steps = trial_steps(trial_time, numerics.dt)
-    for name in ("substeps", "velocity_iterations", "position_iterations"):
-        value = getattr(numerics, name)
-        if value > MAX_SOLVER_ROUNDS:
-            raise SettingsError(
-                f"TrialSettings.numerics.{name}: must be <= {MAX_SOLVER_ROUNDS}, got {value}"
-            )
-    steps_of = {"TrialSettings.numerics.reference_max_step": numerics.reference_max_step}
-    if crosscheck_step is not None:
-        steps_of["EvolutionSettings.crosscheck_step"] = crosscheck_step
-    for name, step in steps_of.items():
-        if step < MIN_DT:
-            raise SettingsError(
-                f"{name}: must be >= {MIN_DT:g} s (as --reference-step), got {step!r}"
-            )
-        inner = steps * math.ceil(numerics.dt / step - 1e-9)
-        if inner > MAX_TRIAL_STEPS:
-            raise SettingsError(
-                f"{name}: {step!r} s takes {inner:.3g} reference steps per trial, more than "
-                f"{MAX_TRIAL_STEPS:.0e}"
-            )
 
 
 #: The fields format 1 (morpho 0.1, tests/data/checkpoint_v0.1/) had, by where they sit.

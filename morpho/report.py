@@ -22,8 +22,8 @@ from .engines import check_engine
 from .errors import InputError, SettingsError
 from .evolution import EvolutionResult, EvolutionSettings, is_crosscheck
 from .genome import apply, parameters_record
-from .morphology import Morphology
-from .trial import TrialSettings
+from .morphology import MAX_TRIAL_TIME, Morphology
+from .trial import TrialSettings, check_limits
 
 __all__ = [
     "RunPhysics",
@@ -239,7 +239,7 @@ def run_physics(genome: Path) -> RunPhysics:
         run = read_run_info(genome.parent, required=True)
         record = {
             "trial": run.get("trial"),
-            "reference_step": (run.get("crosscheck") or {}).get("reference_step"),
+            "reference_step": _reference_step_of(run_json, run.get("crosscheck")),
         }
         return _physics_from(record, run_json, "$", environment or _environment_of(run))
     warnings.warn(
@@ -258,6 +258,15 @@ def _environment_of(record: dict[str, Any]) -> dict[str, Any] | None:
     return environment if isinstance(environment, dict) else None
 
 
+def _reference_step_of(run_json: Path, crosscheck: Any) -> Any:
+    """run.json's `crosscheck.reference_step` (None when the run had no cross-check)."""
+    if crosscheck is None:
+        return None
+    if not isinstance(crosscheck, dict):
+        raise InputError(f"{run_json}: $.crosscheck: expected an object, got {crosscheck!r}")
+    return crosscheck.get("reference_step")
+
+
 def _physics_from(
     record: Any, path: Path, where: str, environment: dict[str, Any] | None
 ) -> RunPhysics:
@@ -269,6 +278,8 @@ def _physics_from(
         trial = TrialSettings.from_json(record["trial"])
         if step is not None:
             EvolutionSettings(crosscheck_step=step)  # the same check as the run's
+        # The command line's bounds (a replay of a hand-edited record never runs for ever).
+        check_limits(trial, trial.trial_time or MAX_TRIAL_TIME, step)
     except SettingsError as e:
         raise InputError(f"{path}: {where}: {e}") from None
     return RunPhysics(trial, step, environment, str(path))

@@ -40,6 +40,7 @@ __all__ = [
     "TrialMonitor",
     "TrialResult",
     "TrialSettings",
+    "check_limits",
     "record_trial",
     "run_batch",
     "run_scene",
@@ -407,6 +408,47 @@ def _watch(monitors: list[TrialMonitor], frames: int) -> Watch:
         frames=np.zeros((frames, B, n, 2)),
         n_frames=np.zeros(B, dtype=np.int64),
     )
+
+
+#: The most sub-steps and solver iterations per step a stored setting (a checkpoint, best.json's
+#: physics) may ask for (morpho's defaults are 4, 8 and 3; no option sets them).
+MAX_SOLVER_ROUNDS = 100
+
+
+def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float | None) -> None:
+    """Hold stored settings (a checkpoint's, best.json's physics) to the command line's bounds:
+    every step the reference takes (`reference_max_step`, the cross-check's `crosscheck_step`)
+    at least `MIN_DT` as
+    --reference-step, at most `MAX_TRIAL_STEPS` internal steps of any integrator per trial
+    of `trial_time` [s], sub-steps and solver iterations at most `MAX_SOLVER_ROUNDS`.
+    SettingsError naming the field."""
+    numerics = trial.numerics
+    steps = trial_steps(trial_time, numerics.dt)
+    if trial.sample_interval > trial_time:
+        raise SettingsError(
+            f"TrialSettings.sample_interval: must be at most the trial time ({trial_time:g} s), "
+            f"got {trial.sample_interval!r}"
+        )
+    for name in ("substeps", "velocity_iterations", "position_iterations"):
+        value = getattr(numerics, name)
+        if value > MAX_SOLVER_ROUNDS:
+            raise SettingsError(
+                f"TrialSettings.numerics.{name}: must be <= {MAX_SOLVER_ROUNDS}, got {value}"
+            )
+    steps_of = {"TrialSettings.numerics.reference_max_step": numerics.reference_max_step}
+    if crosscheck_step is not None:
+        steps_of["EvolutionSettings.crosscheck_step"] = crosscheck_step
+    for name, step in steps_of.items():
+        if step < MIN_DT:
+            raise SettingsError(
+                f"{name}: must be >= {MIN_DT:g} s (as --reference-step), got {step!r}"
+            )
+        inner = steps * math.ceil(numerics.dt / step - 1e-9)
+        if inner > MAX_TRIAL_STEPS:
+            raise SettingsError(
+                f"{name}: {step!r} s takes {inner:.3g} reference steps per trial, more than "
+                f"{MAX_TRIAL_STEPS:.0e}"
+            )
 
 
 def trial_steps(trial_time: float, dt: float) -> int:

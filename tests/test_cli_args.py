@@ -164,6 +164,45 @@ def test_a_broken_physics_record_is_one_line_naming_the_field(run_dir, tmp_path,
     assert_one_line_error(status, err, f"{bad}: $.physics: ", "dt")
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "needle"),
+    [
+        (("numerics", "substeps"), 10**6, "substeps: must be <= 100"),
+        (("numerics", "velocity_iterations"), 10**9, "velocity_iterations: must be <= 100"),
+        (("numerics", "reference_max_step"), 1e-12, "reference_max_step: must be >= 1e-05"),
+        (("sample_interval",), 1e300, "sample_interval: must be at most the trial time"),
+    ],
+)
+@pytest.mark.parametrize("command", ["simulate", "crosscheck"])
+def test_a_physics_record_beyond_the_command_lines_bounds_is_refused(
+    run_dir, tmp_path, capsys, field, value, needle, command
+):
+    """A hand-edited best.json cannot ask for what the command line refuses (before, a
+    replay ran until killed, or scored with no sample at all): one line, at once."""
+    best = json.loads((run_dir / "best.json").read_text())
+    record = best["physics"]["trial"]
+    for key in field[:-1]:
+        record = record[key]
+    record[field[-1]] = value
+    bad = tmp_path / "best.json"
+    bad.write_text(json.dumps(best))
+    status, _, err = cli(capsys, command, "quadruped", "-e", "3", "--genome", bad)
+    assert_one_line_error(status, err, f"{bad}: $.physics: ", needle)
+
+
+def test_a_run_json_whose_crosscheck_is_not_an_object_is_one_line(run_dir, tmp_path, capsys):
+    best = json.loads((run_dir / "best.json").read_text())
+    del best["physics"]  # an older best.json: the physics comes from the run.json beside it
+    run = json.loads((run_dir / "run.json").read_text())
+    run["crosscheck"] = 5
+    (tmp_path / "best.json").write_text(json.dumps(best))
+    (tmp_path / "run.json").write_text(json.dumps(run))
+    status, _, err = cli(
+        capsys, "simulate", "quadruped", "-e", "3", "--genome", tmp_path / "best.json"
+    )
+    assert_one_line_error(status, err, "run.json: $.crosscheck: expected an object")
+
+
 def test_crosscheck_replays_a_genome_with_its_runs_physics(run_dir, capsys):
     best = json.loads((run_dir / "best.json").read_text())
     status, out, err = cli(
