@@ -96,6 +96,8 @@ TOLERANCE_3 = 0.05  # |final mean - 0.97| allowed for "about 0.97"
 TOLERANCE_4 = 0.10  # |final mean - 0.6| allowed for "near 0.6"
 #: The paper's run size (Table 3): generations, population, trial time [s].
 PAPER_SIZE = {"generations": 100, "population": 100, "trial_time": 100.0}
+#: Most seeds per experiment (reproduce --seeds, a study plan's seeds): bounds the cells built.
+MAX_SEEDS = 1000
 
 
 @dataclass(frozen=True)

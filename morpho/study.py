@@ -39,6 +39,7 @@ from .morphology import MAX_TRIAL_TIME, Morphology
 from .morphology import load as load_morphology
 from .morphology import loads as parse_morphology
 from .reproduce import (
+    MAX_SEEDS,
     PAPER,
     Cell,
     OnRunDone,
@@ -83,7 +84,6 @@ ALTITUDE_TERMS = tuple(t for t in TERMS if t.startswith("altitude"))
 AltitudeTerm = Literal[*ALTITUDE_TERMS]  # type: ignore[valid-type]
 Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
-MAX_SEEDS = 1000
 MAX_GENERATIONS = 100_000
 MAX_POPULATION = 100_000
 

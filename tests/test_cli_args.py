@@ -314,7 +314,9 @@ def test_seconds_are_numbers_or_fractions(text, value):
     assert parse_seconds(text) == value
 
 
-@pytest.mark.parametrize("text", ["x", "1/0", "1/2/3", "inf", "nan", "1/", "/2", ""])
+@pytest.mark.parametrize(
+    "text", ["x", "1/0", "1/2/3", "inf", "nan", "1/", "/2", "", "１/２４０", "1_0/2400", "0x10"]
+)
 def test_other_seconds_are_refused(text):
     with pytest.raises(ValueError, match="such as 0.02 or 1/240"):
         parse_seconds(text)
@@ -499,3 +501,12 @@ def test_a_folder_another_reproduce_or_study_is_writing_is_refused(capsys, tmp_p
         os.close(fd)
     assert_one_line_error(status, err, "another morpho process is writing to this run folder")
     assert list(out.iterdir()) == []
+
+
+def test_reproduce_seeds_are_bounded(capsys, tmp_path, monkeypatch):
+    """--seeds 10^6 built a million cells before its start line (25 s, 740 MB; 10^8 ran until
+    killed): refused at once, naming the bound."""
+    monkeypatch.chdir(tmp_path)
+    status, _, err = cli(capsys, "reproduce", "--seeds", "1000000", "--out", "never")
+    assert_one_line_error(status, err, "--seeds: must be <= 1000")
+    assert not (tmp_path / "never").exists()

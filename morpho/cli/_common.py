@@ -461,7 +461,9 @@ def _shown(value: object) -> str:
 
 
 #: `a/b` or a plain number: how steps and times are written (`1/240`, `0.02`, `2e-3`).
-_FRACTION = re.compile(r"\s*([^/\s]+)\s*/\s*([^/\s]+)\s*")
+#: A number as typed: ASCII digits, a point, an exponent (no `1_000`, no fullwidth `１`).
+_NUMBER = r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?"
+_SECONDS = re.compile(rf"\s*({_NUMBER})\s*(?:/\s*({_NUMBER})\s*)?")
 
 
 def parse_seconds(text: str | float) -> float:
@@ -470,10 +472,10 @@ def parse_seconds(text: str | float) -> float:
     (an option's default) is itself."""
     if isinstance(text, float | int):
         return float(text)
-    fraction = _FRACTION.fullmatch(text)
+    typed = _SECONDS.fullmatch(text)
     try:
-        value = float(fraction[1]) / float(fraction[2]) if fraction else float(text)
-    except (ValueError, ZeroDivisionError):
+        value = float(typed[1]) / float(typed[2] or 1) if typed else math.nan
+    except ZeroDivisionError:
         value = math.nan
     if not math.isfinite(value):
         raise ValueError(f"expected a number of seconds such as 0.02 or 1/240, got {text!r}")

@@ -14,7 +14,7 @@ import typer
 from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
-from ..reproduce import Cell, OnRunDone, ReproduceSettings, check_folders
+from ..reproduce import MAX_SEEDS, Cell, OnRunDone, ReproduceSettings, check_folders
 from ..reproduce import reproduce as run_reproduce
 from ..runfolder import folder_kind, locked
 from ._common import (
@@ -101,6 +101,7 @@ def reproduce(
         int | None,
         typer.Option(
             min=1,
+            max=MAX_SEEDS,
             help="Runs (seeds 0..N-1) per experiment.  "
             + default_text(default_of(ReproduceSettings, "seeds")),
         ),

@@ -17,7 +17,7 @@ from .. import behaviour
 from ..errors import SettingsError
 from ..runfolder import CHAMPION_FILES
 from . import gait, pictures, player, video
-from .replay import Replay, View, load_run, run_trial_settings
+from .replay import Replay, View, load_run
 
 __all__ = [
     "FORMATS",
@@ -27,7 +27,6 @@ __all__ = [
     "load_run",
     "render",
     "render_run",
-    "run_trial_settings",
 ]
 
 #: Output formats of `render`, with their file suffix ("gait" before "strip": an output file

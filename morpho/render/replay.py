@@ -26,7 +26,6 @@ __all__ = [
     "load_run",
     "record_scored",
     "run_morphology",
-    "run_trial_settings",
 ]
 
 
@@ -102,16 +101,6 @@ def record_scored(
 
 #: A goal no robot reaches (the empty box at infinity): its distance is always infinite.
 _UNREACHABLE = Box.model_construct(x_min=math.inf, x_max=math.inf, y_min=-math.inf, y_max=math.inf)
-
-
-def run_trial_settings(run_dir: Path) -> TrialSettings:
-    """The trial settings a run folder's champion evolved with (`report.run_physics` of its
-    best.json: engine, numerics, trial time, sampling); InputError naming the file if the
-    folder holds no run or they do not read."""
-    path = Path(run_dir) / "best.json"
-    if not (Path(run_dir) / "run.json").exists() or not path.exists():
-        raise InputError(f"{run_dir}: not a morpho run folder (no run.json and best.json)")
-    return run_physics(path).trial
 
 
 def run_morphology(run_dir: Path) -> Morphology:
