@@ -310,6 +310,11 @@ def readings(plan: Plan, path: Path) -> list[Reading]:
             first = str(e).splitlines()[0]
             raise PlanError(f"{path}: {where}: makes an invalid robot: {first}") from None
         name = ".".join(variants.values()) or plan.name
+        if "." in name and name.rsplit(".", 1)[-1] in OUTPUT_SUFFIXES:
+            raise PlanError(
+                f"{path}: {where}: the reading's folder {name!r} would look like one of the "
+                f"study's own files (*.{name.rsplit('.', 1)[-1]}); rename the last axis's variant"
+            )
         out.append(Reading(name, variants, robot, altitude, trial_time))
     return out
 
@@ -593,9 +598,28 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
     return out / "report.md"
 
 
+#: The suffixes of the files a study writes into its folder: no reading's folder ends so.
+OUTPUT_SUFFIXES = ("md", "json", "png", "csv", "html", "gif", "mp4")
+
+
 def holds_a_study(out: Path) -> bool:
     """A folder written by `morpho study` (its study.json)."""
     return (Path(out) / "study.json").is_file()
+
+
+def check_study_folder(out: Path, plan: str) -> None:
+    """SettingsError if folder `out` holds a study of another plan than `plan` (its report
+    would be replaced by this one's)."""
+    if not holds_a_study(out):
+        return
+    try:
+        held = json.loads(read_bytes(Path(out) / "study.json")).get("plan")
+    except (UnreadableFile, ValueError, AttributeError):
+        held = None
+    if held != plan:
+        raise SettingsError(
+            f"--out {out}: holds the study {held!r}, not {plan!r}; give another --out"
+        )
 
 
 def total_runs(sp: StudyPlan) -> int:

@@ -215,6 +215,10 @@ BAD_PLANS = {
         "plan.toml: axes.more: overrides drag, which axis drag already does",
     ),
     "invalid TOML": (TINY + "[size\n", "plan.toml: invalid TOML: "),
+    "a reading named like the study's own files": (
+        TINY + "[axes.format.md]\n",
+        "would look like one of the study's own files (*.md)",
+    ),
 }
 
 
@@ -291,3 +295,14 @@ def test_the_same_plan_gives_the_same_runs_on_a_pool_and_on_dask(tiny, tmp_path)
     ) as cluster:
         study(sp, tmp_path / "dask", 1, scheduler=cluster.scheduler_address)
     assert _results(tmp_path / "dask") == serial
+
+
+def test_a_study_into_another_plans_folder_is_refused(tiny, tmp_path):
+    """The folder of plan "tiny" is not replaced by a plan of another name's report."""
+    _, out, _ = tiny
+    before = (out / "report.md").read_bytes()
+    other = _plan(tmp_path, TINY.replace('name = "tiny"', 'name = "other"'))
+    result = _invoke(other, "--out", out)
+    assert result.exit_code == 2, result.output
+    assert "holds the study 'tiny', not 'other'" in result.output
+    assert (out / "report.md").read_bytes() == before

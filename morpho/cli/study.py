@@ -10,8 +10,8 @@ import typer
 
 from ..evaluate import default_workers
 from ..runfolder import locked
+from ..study import check_study_folder, holds_a_study, load_plan, plan_schema, total_runs
 from ..study import finished_runs as count_finished
-from ..study import holds_a_study, load_plan, plan_schema, total_runs
 from ..study import study as run_study
 from ._common import (
     QuietOpt,
@@ -64,6 +64,7 @@ def study(
     sp = load_plan(plan)
     out = out or Path("runs") / f"study-{sp.plan.name}"
     prepare_out_folder(out, "study", holds_a_study)
+    check_study_folder(out, sp.plan.name)
     total = total_runs(sp)
     if not quiet:
         done = count_finished(sp, out) if out.is_dir() else 0
