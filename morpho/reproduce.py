@@ -50,6 +50,7 @@ from .errors import SettingsError, UnreadableFile
 from .evaluate import kill_workers, stop_signals_blocked, worker_pool
 from .evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
 from .experiments import EXPERIMENTS, apply_experiment
+from .ga import GASettings
 from .genome import GenomeLayout
 from .morphology import Morphology
 from .render.pictures import film_strip
@@ -392,6 +393,17 @@ class ReproduceSettings:
         if self.seeds < 1 or self.workers < 1:
             raise SettingsError("seeds and workers: must be >= 1")
         check_engine_name(self.engine, "engine")
+        try:  # the runs' own settings, refused here rather than in the first run
+            EvolutionSettings.of(
+                self.experiments[0], generations=self.generations, population=self.population
+            )
+        except SettingsError as e:
+            if "GASettings.elite" in str(e):
+                raise SettingsError(
+                    f"ReproduceSettings.population: must be more than the GA's "
+                    f"{GASettings().elite} elites, got {self.population}"
+                ) from None
+            raise
 
     @property
     def run_size(self) -> RunSize:

@@ -510,3 +510,14 @@ def test_reproduce_seeds_are_bounded(capsys, tmp_path, monkeypatch):
     status, _, err = cli(capsys, "reproduce", "--seeds", "1000000", "--out", "never")
     assert_one_line_error(status, err, "--seeds: must be <= 1000")
     assert not (tmp_path / "never").exists()
+
+
+def test_reproduce_refuses_a_population_the_ga_cannot_hold_before_it_starts(
+    capsys, tmp_path, monkeypatch
+):
+    """--population 2 was refused inside the first run, after the start line, naming --elite
+    (which reproduce does not have) and leaving an empty --out: now before anything."""
+    monkeypatch.chdir(tmp_path)
+    status, out, err = cli(capsys, "reproduce", "--population", "2", "--out", "never")
+    assert_one_line_error(status, err, "--population: must be more than the GA's 2 elites")
+    assert out == "" and not (tmp_path / "never").exists()

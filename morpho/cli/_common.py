@@ -235,7 +235,7 @@ OPTION_OF_FIELD = {
     "ReproduceSettings.generations": "--generations",
     "ReproduceSettings.population": "--population",
     "ReproduceSettings.trial_time": "--trial-time",
-    "ReproduceSettings.workers": "--workers",
+    "ReproduceSettings.workers": "--parallel-runs",
     "TrialSettings.engine": "--engine",
     "TrialSettings.trial_time": "--trial-time",
     "TrialSettings.numerics.dt": "--dt",
