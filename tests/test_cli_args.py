@@ -521,3 +521,9 @@ def test_reproduce_refuses_a_population_the_ga_cannot_hold_before_it_starts(
     status, out, err = cli(capsys, "reproduce", "--population", "2", "--out", "never")
     assert_one_line_error(status, err, "--population: must be more than the GA's 2 elites")
     assert out == "" and not (tmp_path / "never").exists()
+
+
+def test_a_step_longer_than_the_files_trial_is_refused(capsys):
+    """--dt 150 on the 100 s file ran one 150 s step (and --dt 300 'simulated 0.00 s')."""
+    status, _, err = cli(capsys, "simulate", "quadruped", "--dt", "150")
+    assert_one_line_error(status, err, "--dt 150: longer than the trial (100 s)")

@@ -375,6 +375,15 @@ def check_trial_time(trial_time: float | None, dt: float) -> None:
         )
 
 
+def check_step_fits(dt: float | None, trial_time: float) -> None:
+    """UserError if --dt `dt` [s] is longer than the trial it steps (`trial_time` [s], the
+    file's when no --trial-time is given)."""
+    if dt is not None and dt > trial_time:
+        raise UserError(
+            f"--dt {dt:g}: longer than the trial ({trial_time:g} s); give a smaller step"
+        )
+
+
 @dataclass(frozen=True)
 class ReplaySettings:
     """The physics to replay a genome with: its run's (`report.run_physics`) with the options
@@ -399,9 +408,9 @@ def replay_settings(
     the options given over the library's defaults. A robot whose environment is not the run's
     gets a warning too."""
     if genome is None:
-        return ReplaySettings(
-            trial_settings(engine, dt, trial_time, reference_step), reference_step
-        )
+        trial = trial_settings(engine, dt, trial_time, reference_step)
+        check_step_fits(dt, trial.time_for(robot))
+        return ReplaySettings(trial, reference_step)
     physics = run_physics(genome)
     base = physics.trial
     engine_id = engine_name(engine)
@@ -418,6 +427,7 @@ def replay_settings(
             settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
         )
     check_trial_time(trial_time, settings.numerics.dt)
+    check_step_fits(dt, settings.time_for(robot))
     trial_steps(settings.time_for(robot), settings.numerics.dt)
     if physics.source:
         for option, mine, theirs, unit in (
