@@ -58,8 +58,10 @@ __all__ = [
 ]
 
 #: Rows (each (2, n, W): x and y components) of a group's workspace.
-N_ROWS = 5
-X, V, X0, V0, F_ROW = 0, 1, 2, 3, 4
+N_ROWS = 6
+# x, v and x1, v1 (the state at the start and the end of a step, alternately), the forces on
+# the masses, 1.0 where a mass is fixed (else 0.0)
+X, V, X1, V1, F_ROW, FIXED = 0, 1, 2, 3, 4, 5
 
 
 def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes: int) -> dict:
@@ -76,23 +78,87 @@ def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes:
     }
 
 
+@njit(inline="always", **_JIT)
+def _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1) -> None:
+    """One step of h [s] of the group's lanes from x, v to x1, v1 (2, n, W), F (2, n, W) zero
+    on entry, L the rest lengths (e, W), still (2, n, W) 1.0 where a mass is fixed."""
+    edge_i, edge_j = model.edge_i, model.edge_j
+    k, c, drag, mu, m, weight = (
+        model.stiffness,
+        model.damping,
+        model.drag,
+        model.friction,
+        model.masses,
+        model.weight,
+    )
+    n, n_edges = m.shape[0], edge_i.shape[0]
+    for e in range(n_edges):
+        mi, mj = edge_i[e], edge_j[e]
+        for j in range(nb):
+            dx = x[0, mj, j] - x[0, mi, j]
+            dy = x[1, mj, j] - x[1, mi, j]
+            length = math.sqrt(dx * dx + dy * dy)
+            ux = dx / length
+            uy = dy / length
+            rate = (v[0, mj, j] - v[0, mi, j]) * ux + (v[1, mj, j] - v[1, mi, j]) * uy
+            tension = k[b0 + j] * (length - L[e, j]) + c[e, b0 + j] * rate
+            pull_x = tension * ux
+            pull_y = tension * uy
+            F[0, mi, j] += pull_x
+            F[1, mi, j] += pull_y
+            F[0, mj, j] -= pull_x
+            F[1, mj, j] -= pull_y
+    # the accelerations a = F / m (in F), then the update: two loops, each with few enough
+    # arrays that the compiler's run-time overlap checks let it vectorise
+    for i in range(n):
+        for j in range(nb):
+            b = b0 + j
+            Fx = F[0, i, j] + weight[0, i, b] - drag[b] * v[0, i, j]
+            Fy = F[1, i, j] + weight[1, i, b] - drag[b] * v[1, i, j]
+            if contact[i, j]:
+                Fx, Fy = floor_force(Fx, Fy, slide[i, j], mu[b])
+            F[0, i, j] = Fx / m[i, b]
+            F[1, i, j] = Fy / m[i, b]
+    # a fixed mass keeps its x and v (a select: every lane stores, no masked store)
+    for d in range(2):
+        for i in range(n):
+            for j in range(nb):
+                velocity = v[d, i, j] + h * F[d, i, j]
+                fixed = still[d, i, j] != 0.0
+                v1[d, i, j] = v[d, i, j] if fixed else velocity
+                x1[d, i, j] = x[d, i, j] if fixed else x[d, i, j] + h * velocity
+    contact_events(
+        h,
+        model.radii,
+        model.floor,
+        model.fixed,
+        mu,
+        model.restitution,
+        model.restitution_threshold,
+        b0,
+        nb,
+        x,
+        v,
+        x1,
+        v1,
+        contact,
+        slide,
+    )
+
+
 @njit(**_JIT)
 def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int, h: float) -> None:
     """Group g: n_steps semi-implicit Euler steps of h [s] from step number step0."""
     w = state.work[g]
-    x, v, x0, v0, F = w[X], w[V], w[X0], w[V0], w[F_ROW]
+    x, v, x1, v1, F, still = w[X], w[V], w[X1], w[V1], w[F_ROW], w[FIXED]
     L, wave = state.lengths[g, 0], state.wave[g]
     contact, slide = state.lane_contact[g], state.lane_slide[g]
     n_robots, width = state.x.shape[0], w.shape[-1]
     b0 = np.uint64(g * width)
     nb = np.uint64(min(width, n_robots - g * width))
-    edge_i, edge_j, ns = model.edge_i, model.edge_j, model.n_springs
+    ns, fixed = model.n_springs, model.fixed
     L0, RA, phi, T = model.rest_lengths, model.muscle_RA, model.muscle_phi, model.period
-    k, c, drag, mu = model.stiffness, model.damping, model.drag, model.friction
-    m, weight, fixed = model.masses, model.weight, model.fixed
-    radii, floor, restitution = model.radii, model.floor, model.restitution
-    threshold = model.restitution_threshold
-    n, n_edges = m.shape[0], edge_i.shape[0]
+    n = fixed.shape[0]
     wf = w.reshape(N_ROWS, 2 * n * width)
     size = np.uint64(wf.shape[1])
     for i in range(n):
@@ -101,49 +167,27 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
             x[0, i, j], x[1, i, j] = state.x[b, i, 0], state.x[b, i, 1]
             v[0, i, j], v[1, i, j] = state.v[b, i, 0], state.v[b, i, 1]
             contact[i, j], slide[i, j] = state.contact[b, i], state.slide[b, i]
+            w[FIXED, 0, i, j] = w[FIXED, 1, i, j] = 1.0 if fixed[i, b] else 0.0
     for e in range(ns):
         for j in range(nb):
             L[e, j] = L0[e, b0 + j]
+    flip = False
     for step in range(step0, step0 + n_steps):
         if step % ANCHOR == 0:
             anchor(phi, T, step * h, b0, nb, wave)
         muscle_lengths(L0, RA, ns, b0, nb, wave, L)
         for q in range(size):
             wf[F_ROW, q] = 0.0
-            wf[X0, q] = wf[X, q]
-            wf[V0, q] = wf[V, q]
-        for e in range(n_edges):
-            mi, mj = edge_i[e], edge_j[e]
-            for j in range(nb):
-                dx = x[0, mj, j] - x[0, mi, j]
-                dy = x[1, mj, j] - x[1, mi, j]
-                length = math.sqrt(dx * dx + dy * dy)
-                ux = dx / length
-                uy = dy / length
-                rate = (v[0, mj, j] - v[0, mi, j]) * ux + (v[1, mj, j] - v[1, mi, j]) * uy
-                tension = k[b0 + j] * (length - L[e, j]) + c[e, b0 + j] * rate
-                pull_x = tension * ux
-                pull_y = tension * uy
-                F[0, mi, j] += pull_x
-                F[1, mi, j] += pull_y
-                F[0, mj, j] -= pull_x
-                F[1, mj, j] -= pull_y
-        for i in range(n):
-            for j in range(nb):
-                b = b0 + j
-                Fx = F[0, i, j] + weight[0, i, b] - drag[b] * v[0, i, j]
-                Fy = F[1, i, j] + weight[1, i, b] - drag[b] * v[1, i, j]
-                if contact[i, j]:
-                    Fx, Fy = floor_force(Fx, Fy, slide[i, j], mu[b])
-                if not fixed[i, b]:
-                    v[0, i, j] += h * (Fx / m[i, b])
-                    v[1, i, j] += h * (Fy / m[i, b])
-                    x[0, i, j] += h * v[0, i, j]
-                    x[1, i, j] += h * v[1, i, j]
-        contact_events(
-            h, radii, floor, fixed, mu, restitution, threshold, b0, nb, x0, v0, x, v, contact, slide
-        )
+        # the state is in rows X, V at even steps of this call, in X1, V1 at odd ones: each
+        # step reads one pair and writes the other (no copy of the step's start)
+        if flip:
+            _step(h, model, b0, nb, L, contact, slide, still, F, x1, v1, x, v)
+        else:
+            _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1)
+        flip = not flip
         rotate(state.turn, b0, nb, wave)
+    if flip:
+        x, v = x1, v1
     for i in range(n):
         for j in range(nb):
             b = b0 + j
