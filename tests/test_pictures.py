@@ -163,7 +163,7 @@ def test_compare_draws_each_class_in_the_tables_colour(tmp_path):
 def test_reproduce_draws_each_class_in_the_tables_colour(tmp_path):
     dist = {("box2d3", 3): collections.Counter(walk=3, jump=2, stand=1)}
     path = tmp_path / "behaviours.png"
-    reproduce._plot_behaviours(dist, ["box2d3"], path)
+    reproduce.behaviour_figure(dist, path)
     for name in ("walk", "jump", "stand"):
         assert _pixels_of(path, behaviour.CLASS_COLOURS[name]) > 1000, name
 
