@@ -6,6 +6,7 @@ as real processes where the process matters (warnings, the version)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -527,3 +528,12 @@ def test_a_step_longer_than_the_files_trial_is_refused(capsys):
     """--dt 150 on the 100 s file ran one 150 s step (and --dt 300 'simulated 0.00 s')."""
     status, _, err = cli(capsys, "simulate", "quadruped", "--dt", "150")
     assert_one_line_error(status, err, "--dt 150: longer than the trial (100 s)")
+
+
+def test_an_undefined_rank_correlation_is_said_so_not_nan():
+    """evolve's population cross-check line printed 'Spearman nan' when one engine's fitnesses
+    were all equal."""
+    from morpho.cli.evolve import _rank_text
+
+    assert _rank_text(math.nan) == "n/a (constant fitness)"
+    assert _rank_text(0.8125) == "0.812"

@@ -380,6 +380,11 @@ def _check_text(state: EvolutionState) -> str:
     return text + (f" [red]{flagged} flagged[/red]" if flagged else "")
 
 
+def _rank_text(rho: float) -> str:
+    """Spearman's rho for a line; undefined (NaN) when one engine's fitnesses are all equal."""
+    return "n/a (constant fitness)" if math.isnan(rho) else f"{rho:.3f}"
+
+
 def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
     """The champion's perturbation spread and reference cross-check, and flagged champions."""
     if result.spread:
@@ -390,7 +395,7 @@ def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
         typer.echo(
             f"population cross-check, generation {last.generation}: median |gap| "
             f"{last.gap_median:.4f}, p90 {last.gap_p90:.4f}, {last.gap_over:.0%} above "
-            f"{result.settings.gap_tolerance}, Spearman {last.rank_correlation:.3f}"
+            f"{result.settings.gap_tolerance}, Spearman {_rank_text(last.rank_correlation)}"
         )
     if not result.checks:
         return
