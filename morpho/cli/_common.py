@@ -60,6 +60,8 @@ __all__ = [
     "guard",
     "load",
     "prepare_out_folder",
+    "renamed_option",
+    "resumed_text",
     "progress_bar",
     "parse_seconds",
     "read_genome",
@@ -729,11 +731,26 @@ GapToleranceOpt = Annotated[
 OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
 
 
-def gap_tolerance(value: float | None, old: float | None) -> float | None:
-    """--gap-tolerance, or the deprecated --tolerance (with a warning on stderr)."""
+def renamed_option(value: Any, old: Any, name: str, old_name: str, where: str = "") -> Any:
+    """Option `name`'s `value`, or that of its deprecated old spelling `old_name` (with a warning
+    line naming both, `where` the command when the old name means something else elsewhere);
+    UserError if both are given and disagree."""
     if old is None:
         return value
-    typer.echo("warning: --tolerance is deprecated; use --gap-tolerance", err=True)
+    typer.echo(f"warning: {where}{old_name} is deprecated; use {name}", err=True)
     if value is not None and value != old:
-        raise UserError("--tolerance and --gap-tolerance disagree; give only --gap-tolerance")
+        raise UserError(f"{old_name} and {name} disagree; give only {name}")
     return old
+
+
+def gap_tolerance(value: float | None, old: float | None) -> float | None:
+    """--gap-tolerance, or the deprecated --tolerance (with a warning on stderr)."""
+    return renamed_option(value, old, "--gap-tolerance", "--tolerance")
+
+
+def resumed_text(done: int, total: int, unit: str, files: str) -> str:
+    """The start line's part for a resumed run of `total` `unit`s ("generation") with `done`
+    of them done, counted from 0; `files` names what a finished one still writes."""
+    if done < total:
+        return f", {unit}s 0 to {done - 1} done, continuing from {unit} {done}"
+    return f", all {done} done (writing {files})"

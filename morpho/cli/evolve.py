@@ -67,6 +67,7 @@ from ._common import (
     guard,
     load,
     progress_bar,
+    resumed_text,
     slug,
     source_name,
     trial_settings,
@@ -473,14 +474,13 @@ def _start_line(
     """What the run is, where it writes and about how long it takes."""
     layout = GenomeLayout.of(robot)
     what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
-    done = ""
-    if state is not None:
-        d = state.generations_done
-        done = (
-            f", generations 0 to {d - 1} done, continuing from generation {d}"
-            if d < settings.generations
-            else f", all {d} done (writing the run's files)"
+    done = (
+        ""
+        if state is None
+        else resumed_text(
+            state.generations_done, settings.generations, "generation", "the run's files"
         )
+    )
     where = evaluated_on(settings.scheduler, settings.workers)
     on_reference = settings.trial.engine == check_engine()
     inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""

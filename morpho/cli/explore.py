@@ -59,6 +59,7 @@ from ._common import (
     guard,
     load,
     progress_bar,
+    resumed_text,
     slug,
     source_name,
     trial_settings,
@@ -401,14 +402,11 @@ def _start_line(
 ) -> str:
     """What the exploration is and where it writes (as evolve's start line)."""
     what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
-    done = ""
-    if state is not None:
-        d = state.iterations_done
-        done = (
-            f", iterations 0 to {d - 1} done, continuing from iteration {d}"
-            if d < settings.iterations
-            else f", all {d} done (writing the files)"
-        )
+    done = (
+        ""
+        if state is None
+        else resumed_text(state.iterations_done, settings.iterations, "iteration", "the files")
+    )
     where = evaluated_on(settings.scheduler, settings.workers)
     return (
         f"exploring {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, 2 x "

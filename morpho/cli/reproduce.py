@@ -33,6 +33,7 @@ from ._common import (
     guard,
     prepare_out_folder,
     progress_bar,
+    renamed_option,
     sigterm_interrupts,
 )
 
@@ -176,12 +177,10 @@ def reproduce(
 
 def parallel_runs_of(parallel_runs: int | None, workers: int | None) -> int | None:
     """--parallel-runs, or the deprecated --workers (with a warning line)."""
-    if workers is None:
-        return parallel_runs
-    typer.echo("warning: reproduce --workers is deprecated; use --parallel-runs", err=True)
-    if parallel_runs is not None and parallel_runs != workers:
-        raise UserError("--workers and --parallel-runs disagree; give only --parallel-runs")
-    return workers
+    result: int | None = renamed_option(
+        parallel_runs, workers, "--parallel-runs", "--workers", "reproduce "
+    )
+    return result
 
 
 def register(app: typer.Typer) -> None:
