@@ -408,16 +408,60 @@ def parse_xml(
     its link's restlength, as sodaconstructor's springs are at rest at `restlength`;
     "positions" keeps the file's positions (morpho's rest lengths are the start distances).
     Raises `SodaError` naming the element/attribute on any problem.
+
+    One parser per element, called in the file format's order (so that the first problem of
+    a file is always the same one): `_elements` (the structure), `_container`,
+    `_environment`, `_collisions`, `_wave`, `_settings`, `_masses` (`_mass` each), `_link`
+    each; then `_rest_shape` and `_spec` (SI).
     """
     units = units or Units()
     if rest_lengths not in ("relax", "positions"):
         raise ValueError(f"rest_lengths: {rest_lengths!r} is not relax or positions")
     root, paths = _parse_tree(data, source)
     r = _Reader(source, paths)
+    found = _elements(root, r)
+    width, height = _container(found.sections.get("container"), r)
+    gravity, friction, springyness = _environment(found.sections["environment"], r)
+    surface_friction, restitution = _collisions(found.sections.get("collisions"), r)
+    wave = _wave(found.sections["wave"], r)
+    gravity_sign, direction = _settings(found.sections.get("settings"), gravity, r)
+    masses = _masses(found.masses, height, units, r)
+    links = [_link(element, masses.index, wave.phase, direction, r) for element in found.links]
+    xy = _rest_shape(masses.xy, masses.fixed, links, height, rest_lengths, r)
+    world = _World(
+        width=width,
+        height=height,
+        gravity=gravity_sign * gravity,
+        friction=friction,
+        springyness=springyness,
+        surface_friction=surface_friction,
+        restitution=restitution,
+        wave_amplitude=wave.amplitude,
+        period=_period(wave.speed, units.frame_rate, r.where(wave.element, "speed"), r),
+    )
+    spec = _spec(name, source, units, world, masses.ids, xy, masses.fixed, links)
+    return ImportResult(_validated(spec, source, r, found.masses, links), r.all_warnings())
+
+
+@dataclass(frozen=True)
+class _Elements:
+    """A model's elements by role: `sections` the top-level elements by tag (each of `_TOP`
+    at most once, <environment> and <wave> always), `masses` the <mass> and `links` the
+    <spring>/<muscle> elements in file order (inside <nodes>/<links> or directly in <model>,
+    the unwrapped variant; at least one mass)."""
+
+    sections: dict[str, Element]
+    masses: list[Element]
+    links: list[Element]
+
+
+def _elements(root: Element, r: _Reader) -> _Elements:
+    """The elements of the model `root` by role; warnings for unknown elements and
+    attributes, child elements and text content that are ignored; SodaError for a root other
+    than <model>, a section given twice, a missing <environment> or <wave>, or no mass."""
     if root.tag != "model":
         raise r.fail(f"/{_clean(root.tag)}", "the root element must be <model>")
     r.unknown_attributes(root, ())
-
     sections: dict[str, Element] = {}
     masses: list[Element] = []
     links: list[Element] = []
@@ -446,20 +490,24 @@ def parse_xml(
     for element in (root, *sections.values(), *masses, *links):
         if element.text and element.text.strip():
             r.warn(r.where(element), "text content ignored")
-
     for required in ("environment", "wave"):
         if required not in sections:
             raise r.fail("/model", f"missing element <{required}>")
     if not masses:
         raise r.fail("/model", "no <mass> elements")
+    return _Elements(sections, masses, links)
 
-    # Container and floor: y grows downwards in the file, the floor is the container's bottom.
-    if "container" in sections:
-        c = sections["container"]
-        width = r.number(c, "width", low=0.0)
-        height = r.number(c, "height", low=0.0)
+
+def _container(element: Element | None, r: _Reader) -> tuple[float, float]:
+    """<container width height>: the model area's width and height [px], both positive (the
+    classic area `DEFAULT_CONTAINER` without one, with a warning). y grows downwards in the
+    file and the floor is the container's bottom; its walls and ceiling are not represented
+    (a warning says so)."""
+    if element is not None:
+        width = r.number(element, "width", low=0.0)
+        height = r.number(element, "height", low=0.0)
         if width <= 0 or height <= 0:
-            raise r.fail(r.where(c), "width and height must be positive")
+            raise r.fail(r.where(element), "width and height must be positive")
     else:
         width, height = DEFAULT_CONTAINER
         r.warn("/model", f"no <container>: the classic model area {width:g} x {height:g} px")
@@ -469,23 +517,33 @@ def parse_xml(
         f"reaches {FIELD_MARGIN:g} container width beyond each wall and {FIELD_HEIGHT:g} "
         "container heights up; leaving it ends a trial as a blow-up",
     )
+    return width, height
 
-    env = sections["environment"]
-    g = r.number(env, "gravity", low=0.0)
-    f = r.number(env, "friction", low=0.0, below=1.0)
-    k = r.number(env, "springyness", low=0.0)
 
-    if "collisions" in sections:
-        col = sections["collisions"]
-        surface_friction = r.number(col, "surface_friction", low=0.0, high=1.0)
-        reflection = r.number(col, "surface_reflection")
+def _environment(element: Element, r: _Reader) -> tuple[float, float, float]:
+    """<environment gravity friction springyness>: gravity [px/frame^2] (>= 0), friction
+    (the fraction of its speed a mass loses per frame, in [0, 1)) and springyness (k / m
+    [1/frame^2], >= 0)."""
+    gravity = r.number(element, "gravity", low=0.0)
+    friction = r.number(element, "friction", low=0.0, below=1.0)
+    springyness = r.number(element, "springyness", low=0.0)
+    return gravity, friction, springyness
+
+
+def _collisions(element: Element | None, r: _Reader) -> tuple[float, float]:
+    """<collisions surface_friction surface_reflection>: the floor's Coulomb friction
+    coefficient (in [0, 1]) and restitution (-surface_reflection, clipped to [0, 1] with a
+    warning); OpenConstructor's `DEFAULT_COLLISIONS` without one, with a warning."""
+    if element is not None:
+        surface_friction = r.number(element, "surface_friction", low=0.0, high=1.0)
+        reflection = r.number(element, "surface_reflection")
     else:
         surface_friction = DEFAULT_COLLISIONS["surface_friction"]
         reflection = DEFAULT_COLLISIONS["surface_reflection"]
         r.warn("/model", "no <collisions>: surface_friction 0.7, surface_reflection -0.75")
-    col_where = "/model/collisions"
+    where = "/model/collisions"
     r.warn(
-        f"{col_where}/@surface_friction",
+        f"{where}/@surface_friction",
         f"read as the Coulomb friction coefficient mu = {surface_friction:g} (sodaconstructor "
         "removes a fraction of the sliding speed per contact step, which has no exact "
         "Coulomb equivalent)",
@@ -494,62 +552,118 @@ def parse_xml(
     if not 0.0 <= restitution <= 1.0:
         clipped = min(max(restitution, 0.0), 1.0)
         r.warn(
-            f"{col_where}/@surface_reflection",
+            f"{where}/@surface_reflection",
             f"{reflection:g} gives a restitution outside [0, 1]; clipped to {clipped:g}",
         )
         restitution = clipped
+    return surface_friction, restitution
 
-    wave = sections["wave"]
-    wave_amplitude = r.number(wave, "amplitude", low=0.0, high=1.0)
-    wave_phase = r.number(wave, "phase")
-    speed = r.number(wave, "speed", low=0.0)
 
+@dataclass(frozen=True)
+class _Wave:
+    """<wave>: the oscillator's amplitude (a fraction of the rest length, in [0, 1]), its phase
+    [cycles] and speed [cycles per frame, >= 0; 0: off]; `element` for error locations."""
+
+    element: Element
+    amplitude: float
+    phase: float
+    speed: float
+
+
+def _wave(element: Element, r: _Reader) -> _Wave:
+    """<wave amplitude phase speed>."""
+    amplitude = r.number(element, "amplitude", low=0.0, high=1.0)
+    phase = r.number(element, "phase")
+    speed = r.number(element, "speed", low=0.0)
+    return _Wave(element, amplitude, phase, speed)
+
+
+def _settings(element: Element | None, gravity: float, r: _Reader) -> tuple[float, int]:
+    """<settings gravitydirection wavedirection autoreverse>: the sign of gravity along y up
+    (-1 down, +1 up, 0 off) and the wave's direction (+1 forward, -1 backward); what morpho
+    cannot represent (autoreverse on, gravity up, a `gravity` [px/frame^2] that is off) is a
+    warning. `DEFAULT_SETTINGS` without one, with a warning."""
     settings = dict(DEFAULT_SETTINGS)
-    if "settings" in sections:
-        s = sections["settings"]
-        settings["gravitydirection"] = r.choice(s, "gravitydirection", GRAVITY_DIRECTIONS, "down")
-        settings["wavedirection"] = r.choice(s, "wavedirection", tuple(WAVE_DIRECTIONS), "forward")
-        settings["autoreverse"] = r.choice(s, "autoreverse", SWITCH, "off")
+    if element is not None:
+        settings["gravitydirection"] = r.choice(
+            element, "gravitydirection", GRAVITY_DIRECTIONS, "down"
+        )
+        settings["wavedirection"] = r.choice(
+            element, "wavedirection", tuple(WAVE_DIRECTIONS), "forward"
+        )
+        settings["autoreverse"] = r.choice(element, "autoreverse", SWITCH, "off")
     else:
         r.warn("/model", "no <settings>: gravity down, wave forward, autoreverse off")
-    set_where = "/model/settings"
+    where = "/model/settings"
     if settings["autoreverse"] == "on":
         r.warn(
-            f"{set_where}/@autoreverse",
+            f"{where}/@autoreverse",
             "not represented: the wave reverses when a mass touches a side wall, and morpho "
             "has no walls (its wave never reverses)",
         )
-    gravity_sign = {"down": -1.0, "up": 1.0, "off": 0.0}[settings["gravitydirection"]]
+    sign = {"down": -1.0, "up": 1.0, "off": 0.0}[settings["gravitydirection"]]
     if settings["gravitydirection"] == "up":
-        r.warn(f"{set_where}/@gravitydirection", "up: morpho has no ceiling to fall onto")
-    if settings["gravitydirection"] == "off" and g:
-        r.warn(f"{set_where}/@gravitydirection", f"off: the gravity value {g:g} is not kept")
-    direction = WAVE_DIRECTIONS[settings["wavedirection"]]
+        r.warn(f"{where}/@gravitydirection", "up: morpho has no ceiling to fall onto")
+    if settings["gravitydirection"] == "off" and gravity:
+        r.warn(f"{where}/@gravitydirection", f"off: the gravity value {gravity:g} is not kept")
+    return sign, WAVE_DIRECTIONS[settings["wavedirection"]]
 
-    # Masses.
-    ids: list[str] = []
+
+@dataclass(frozen=True)
+class _Mass:
+    """One <mass>: its id, position [px] (y down), speed |v| [px/frame] and whether fixed."""
+
+    id: str
+    x: float
+    y: float
+    speed: float
+    fixed: bool
+
+
+def _mass(element: Element, index: dict[str, int], height: float, r: _Reader) -> _Mass:
+    """<mass id x y vx vy fixed>: a non-empty id not in `index` (the ids so far), a position
+    not below the floor (y <= `height` [px])."""
+    r.unknown_attributes(element, _ATTRIBUTES["mass"])
+    mid = r.text(element, "id")
+    if not mid:
+        raise r.fail(r.where(element, "id"), "empty id")
+    if mid in index:
+        raise r.fail(r.where(element, "id"), f"duplicate id {mid!r}")
+    x, y = r.number(element, "x"), r.number(element, "y")
+    if y > height:
+        raise r.fail(
+            r.where(element, "y"), f"{y:g} is below the floor (container height {height:g})"
+        )
+    vx, vy = r.number(element, "vx", default=0.0), r.number(element, "vy", default=0.0)
+    fixed = r.choice(element, "fixed", ("true", "false"), "false") == "true"
+    return _Mass(mid, x, y, math.hypot(vx, vy), fixed)
+
+
+@dataclass(frozen=True)
+class _Masses:
+    """The model's masses: `ids` in file order, `index` id -> row, `xy` (n, 2) positions [px]
+    (y down), `fixed` (n,) bool."""
+
+    ids: list[str]
+    index: dict[str, int]
+    xy: np.ndarray
+    fixed: np.ndarray
+
+
+def _masses(elements: list[Element], height: float, units: Units, r: _Reader) -> _Masses:
+    """Every <mass> (`_mass`), with one warning for initial velocities (morpho starts at rest)
+    and one for fixed masses."""
     index: dict[str, int] = {}
-    xy = np.zeros((len(masses), 2))
-    fixed = np.zeros(len(masses), dtype=bool)
+    xy = np.zeros((len(elements), 2))
+    fixed = np.zeros(len(elements), dtype=bool)
     moving: list[tuple[Element, float]] = []
-    for i, m in enumerate(masses):
-        r.unknown_attributes(m, _ATTRIBUTES["mass"])
-        mid = r.text(m, "id")
-        if not mid:
-            raise r.fail(r.where(m, "id"), "empty id")
-        if mid in index:
-            raise r.fail(r.where(m, "id"), f"duplicate id {mid!r}")
-        index[mid] = i
-        ids.append(mid)
-        xy[i] = r.number(m, "x"), r.number(m, "y")
-        if xy[i, 1] > height:
-            raise r.fail(
-                r.where(m, "y"), f"{xy[i, 1]:g} is below the floor (container height {height:g})"
-            )
-        vx, vy = r.number(m, "vx", default=0.0), r.number(m, "vy", default=0.0)
-        if vx or vy:
-            moving.append((m, math.hypot(vx, vy)))
-        fixed[i] = r.choice(m, "fixed", ("true", "false"), "false") == "true"
+    for i, element in enumerate(elements):
+        mass = _mass(element, index, height, r)
+        index[mass.id] = i
+        xy[i] = mass.x, mass.y
+        fixed[i] = mass.fixed
+        if mass.speed:
+            moving.append((element, mass.speed))
     if moving:
         speed_max = max(v for _, v in moving) * units.metre * units.frame_rate
         others = _more(len(moving) - 1, "mass", "masses")
@@ -560,46 +674,81 @@ def parse_xml(
         )
     if fixed.any():
         r.warn(
-            r.where(masses[int(np.flatnonzero(fixed)[0])], "fixed"),
+            r.where(elements[int(np.flatnonzero(fixed)[0])], "fixed"),
             "fixed masses are not in any documented sodaconstructor file; read as anchors",
         )
+    return _Masses(list(index), index, xy, fixed)
 
-    # Links.
-    parsed: list[_Link] = []
-    for element in links:
-        r.unknown_attributes(element, _ATTRIBUTES[element.tag])
-        ends = []
-        for end in ("a", "b"):
-            ref = r.text(element, end)
-            if ref not in index:
-                raise r.fail(r.where(element, end), f"no mass with id {ref!r}")
-            ends.append(index[ref])
-        rest = r.number(element, "restlength", low=0.0)
-        amplitude, phi = None, 0.0
-        if element.tag == "muscle":
-            amplitude = r.number(element, "amplitude", low=-1.0, high=1.0)
-            phase = r.number(element, "phase")
-            # fold the wave's phase, the sign of the amplitude and the direction into phi
-            angle = 2 * math.pi * (wave_phase + phase) + (math.pi if amplitude >= 0 else 0.0)
-            phi = (-angle if direction > 0 else angle - math.pi) % (2 * math.pi)
-        parsed.append(_Link(element, ends[0], ends[1], rest, amplitude, phi))
 
-    xy = _rest_shape(xy, fixed, parsed, height, rest_lengths, r)
+def _link(
+    element: Element, index: dict[str, int], wave_phase: float, direction: int, r: _Reader
+) -> _Link:
+    """<spring a b restlength> or <muscle a b restlength amplitude phase>: its ends (ids in
+    `index`), rest length [px] and, for a muscle, its amplitude (in [-1, 1]) and morpho's phase
+    phi [rad] with the wave's phase [cycles], the amplitude's sign and the wave's `direction`
+    (+1 forward, -1 backward) folded in."""
+    r.unknown_attributes(element, _ATTRIBUTES[element.tag])
+    ends = []
+    for end in ("a", "b"):
+        ref = r.text(element, end)
+        if ref not in index:
+            raise r.fail(r.where(element, end), f"no mass with id {ref!r}")
+        ends.append(index[ref])
+    rest = r.number(element, "restlength", low=0.0)
+    amplitude, phi = None, 0.0
+    if element.tag == "muscle":
+        amplitude = r.number(element, "amplitude", low=-1.0, high=1.0)
+        phase = r.number(element, "phase")
+        angle = 2 * math.pi * (wave_phase + phase) + (math.pi if amplitude >= 0 else 0.0)
+        phi = (-angle if direction > 0 else angle - math.pi) % (2 * math.pi)
+    return _Link(element, ends[0], ends[1], rest, amplitude, phi)
 
-    # SI: x right, y up, the floor at y = 0 touched by a mass's contact circle; the field is
-    # the container widened by FIELD_MARGIN container widths beyond each wall and raised to
-    # FIELD_HEIGHT container heights.
+
+@dataclass(frozen=True)
+class _World:
+    """The model's world in file units: container `width`, `height` [px]; `gravity` along y up
+    [px/frame^2] (signed); `friction` (per frame) and `springyness` [1/frame^2] of
+    <environment>; the floor's `surface_friction` and `restitution`; the oscillator's
+    `wave_amplitude` and `period` [s] (0: off)."""
+
+    width: float
+    height: float
+    gravity: float
+    friction: float
+    springyness: float
+    surface_friction: float
+    restitution: float
+    wave_amplitude: float
+    period: float
+
+
+def _spec(
+    name: str,
+    source: str,
+    units: Units,
+    world: _World,
+    ids: list[str],
+    xy: np.ndarray,
+    fixed: np.ndarray,
+    links: list[_Link],
+) -> dict[str, Any]:
+    """The morphology file's data (SI: x right, y up, the floor at y = 0 touched by a mass's
+    contact circle) of masses at `xy` [px] (n, 2) with `ids` and `links`. The field is the
+    container widened by FIELD_MARGIN container widths beyond each wall and raised to
+    FIELD_HEIGHT container heights; the goal is the field's part from halfway between the
+    start and the container's right wall."""
     metre, rad = units.metre, units.radius
-    positions = np.column_stack([xy[:, 0] * metre, (height - xy[:, 1]) * metre + rad])
+    positions = np.column_stack([xy[:, 0] * metre, (world.height - xy[:, 1]) * metre + rad])
     mass_ids = _mass_ids(ids)
     h2 = units.frame_rate**2
-    wall = width * metre
+    wall = world.width * metre
     x_lo = min(-FIELD_MARGIN * wall, float(positions[:, 0].min()))
     x_hi = max((1 + FIELD_MARGIN) * wall, float(positions[:, 0].max()))
-    y_hi = max(FIELD_HEIGHT * height * metre + rad, float(positions[:, 1].max()))
+    y_hi = max(FIELD_HEIGHT * world.height * metre + rad, float(positions[:, 1].max()))
     com_x = float(positions[:, 0].mean())
     goal_x = com_x + ((wall if com_x < wall else x_hi) - com_x) / 2
-    spec: dict[str, Any] = {
+    floor = {"enabled": True, "friction": world.surface_friction, "restitution": world.restitution}
+    return {
         "name": name,
         "description": f"Imported from sodaconstructor XML {_printable(Path(source).name)} "
         f"({units.scale:g} px/m, {units.frame_rate:g} frames/s, {units.mass:g} kg masses).",
@@ -611,41 +760,25 @@ def parse_xml(
                 "radius": rad,
                 "fixed": bool(fixed[i]),
             }
-            for i in range(len(masses))
+            for i in range(len(ids))
         ],
-        "springs": [
-            {"a": mass_ids[x.a], "b": mass_ids[x.b]} for x in parsed if x.amplitude is None
-        ],
+        "springs": [{"a": mass_ids[x.a], "b": mass_ids[x.b]} for x in links if x.amplitude is None],
         "muscles": [
-            {
-                "a": mass_ids[x.a],
-                "b": mass_ids[x.b],
-                "phase": x.phi,
-                "amplitude": abs(x.amplitude),
-            }
-            for x in parsed
+            {"a": mass_ids[x.a], "b": mass_ids[x.b], "phase": x.phi, "amplitude": abs(x.amplitude)}
+            for x in links
             if x.amplitude is not None
         ],
-        "oscillator": {
-            "amplitude": wave_amplitude,
-            "period": _period(speed, units.frame_rate, r.where(wave, "speed"), r),
-        },
-        "spring_constant": k * units.mass * h2,
+        "oscillator": {"amplitude": world.wave_amplitude, "period": world.period},
+        "spring_constant": world.springyness * units.mass * h2,
         "damping_ratio": 0.0,
         "environment": {
-            "gravity": [0.0, gravity_sign * g * metre * h2],
-            "drag": -units.mass * math.log1p(-f) * units.frame_rate,
-            "floor": {"enabled": True, "friction": surface_friction, "restitution": restitution},
+            "gravity": [0.0, world.gravity * metre * h2],
+            "drag": -units.mass * math.log1p(-world.friction) * units.frame_rate,
+            "floor": floor,
             "field": {"x_min": x_lo, "x_max": x_hi, "y_min": -1.0, "y_max": y_hi},
-            "goal": {
-                "x_min": goal_x,
-                "x_max": x_hi,
-                "y_min": -1.0,
-                "y_max": y_hi,
-            },
+            "goal": {"x_min": goal_x, "x_max": x_hi, "y_min": -1.0, "y_max": y_hi},
         },
     }
-    return ImportResult(_validated(spec, source, r, masses, parsed), r.all_warnings())
 
 
 def _period(speed: float, frame_rate: float, location: str, r: _Reader) -> float:

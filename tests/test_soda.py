@@ -426,3 +426,143 @@ def test_imported_models_evolve(imported, name, tmp_path):
     best = [float(r["best"]) for r in rows]
     assert len(best) == 2 and all(math.isfinite(b) and 0 <= b <= 1 for b in best)
     assert best[1] >= best[0]  # elitism: the best never gets worse
+
+
+# --- one parser per element ------------------------------------------------------------------
+def _read(snippet: str):
+    """The root of a small real XML snippet and a reader whose errors name `snippet.xml`."""
+    from morpho.soda import _parse_tree, _Reader
+
+    root, paths = _parse_tree(snippet, "snippet.xml")
+    return root, _Reader("snippet.xml", paths)
+
+
+def _error(call) -> str:
+    """The one error line of a parser that refuses its element."""
+    from morpho.soda import SodaError
+
+    with pytest.raises(SodaError) as e:
+        call()
+    return str(e.value)
+
+
+def test_elements_sorts_the_model_and_refuses_what_it_lacks():
+    from morpho.soda import _elements
+
+    root, r = _read(
+        '<model><environment/><wave/><mass id="1"/><links><spring/><hinge/></links></model>'
+    )
+    found = _elements(root, r)
+    assert sorted(found.sections) == ["environment", "links", "wave"]
+    assert [e.tag for e in found.masses] == ["mass"]  # the unwrapped variant
+    assert [e.tag for e in found.links] == ["spring"]
+    assert [str(w) for w in r.warnings] == [
+        "/model/links[1]/hinge[1]: unknown element in <links>, ignored"
+    ]
+    root, r = _read("<model><wave/><mass/></model>")
+    assert (
+        _error(lambda: _elements(root, r)) == "snippet.xml: /model: missing element <environment>"
+    )
+    root, r = _read("<model><wave/><wave/></model>")
+    assert _error(lambda: _elements(root, r)) == (
+        "snippet.xml: /model/wave[2]: <wave> appears more than once"
+    )
+
+
+def test_container_reads_the_area_or_takes_the_classic_one():
+    from morpho.soda import DEFAULT_CONTAINER, _container
+
+    root, r = _read('<model><container width="600" height="400"/></model>')
+    assert _container(root[0], r) == (600.0, 400.0)
+    assert [w.location for w in r.warnings] == ["/model/container"]  # no walls in morpho
+    root, r = _read("<model/>")
+    assert _container(None, r) == DEFAULT_CONTAINER
+    root, r = _read('<model><container width="0" height="400"/></model>')
+    assert _error(lambda: _container(root[0], r)) == (
+        "snippet.xml: /model/container[1]: width and height must be positive"
+    )
+
+
+def test_environment_bounds_its_friction_below_one():
+    from morpho.soda import _environment
+
+    root, r = _read(
+        '<model><environment gravity="0.25" friction="0.04" springyness="0.3"/></model>'
+    )
+    assert _environment(root[0], r) == (0.25, 0.04, 0.3)
+    root, r = _read('<model><environment gravity="0.25" friction="1" springyness="0.3"/></model>')
+    assert _error(lambda: _environment(root[0], r)) == (
+        "snippet.xml: /model/environment[1]/@friction: 1 must be below 1"
+    )
+
+
+def test_collisions_clip_the_restitution_with_a_warning():
+    from morpho.soda import _collisions
+
+    root, r = _read('<model><collisions surface_friction="0.5" surface_reflection="0.5"/></model>')
+    assert _collisions(root[0], r) == (0.5, 0.0)  # a reflection of +0.5: restitution -0.5
+    assert "clipped to 0" in str(r.warnings[-1])
+    root, r = _read('<model><collisions surface_friction="2" surface_reflection="-0.5"/></model>')
+    assert _error(lambda: _collisions(root[0], r)) == (
+        "snippet.xml: /model/collisions[1]/@surface_friction: 2 is above 1"
+    )
+
+
+def test_wave_and_settings():
+    from morpho.soda import _settings, _wave
+
+    root, r = _read('<model><wave amplitude="0.4" phase="0.1" speed="0.01"/></model>')
+    wave = _wave(root[0], r)
+    assert (wave.amplitude, wave.phase, wave.speed) == (0.4, 0.1, 0.01)
+    root, r = _read('<model><wave amplitude="0.4" phase="0.1"/></model>')
+    assert _error(lambda: _wave(root[0], r)) == (
+        "snippet.xml: /model/wave[1]: missing attribute 'speed'"
+    )
+    root, r = _read('<model><settings gravitydirection="off" wavedirection="backward"/></model>')
+    assert _settings(root[0], 0.25, r) == (0.0, -1)
+    assert "the gravity value 0.25 is not kept" in str(r.warnings[-1])
+    root, r = _read('<model><settings wavedirection="sideways"/></model>')
+    assert _error(lambda: _settings(root[0], 0.25, r)).startswith(
+        "snippet.xml: /model/settings[1]/@wavedirection: 'sideways' is not one of forward"
+    )
+
+
+def test_masses_keep_the_file_order_and_refuse_a_duplicate_id():
+    from morpho.soda import _masses
+
+    units = Units()
+    root, r = _read(
+        '<model><mass id="m1" x="1" y="2" vx="3" vy="4"/><mass id="m0" x="5" y="6"/></model>'
+    )
+    masses = _masses(list(root), 400.0, units, r)
+    assert masses.ids == ["m1", "m0"] and masses.index == {"m1": 0, "m0": 1}
+    np.testing.assert_array_equal(masses.xy, [[1, 2], [5, 6]])
+    assert not masses.fixed.any()
+    assert str(r.warnings[-1]).startswith("/model/mass[1]/@vx: initial velocities")
+    assert "largest |v| 2.5 m/s" in str(r.warnings[-1])  # 5 px/frame at 120 px/m, 60 frames/s
+    root, r = _read('<model><mass id="m1" x="1" y="2"/><mass id="m1" x="5" y="6"/></model>')
+    assert _error(lambda: _masses(list(root), 400.0, units, r)) == (
+        "snippet.xml: /model/mass[2]/@id: duplicate id 'm1'"
+    )
+    root, r = _read('<model><mass id="m1" x="1" y="401"/></model>')
+    assert _error(lambda: _masses(list(root), 400.0, units, r)) == (
+        "snippet.xml: /model/mass[1]/@y: 401 is below the floor (container height 400)"
+    )
+
+
+def test_link_folds_the_wave_into_a_muscles_phase():
+    from morpho.soda import _link
+
+    root, r = _read(
+        '<model><spring a="m0" b="m1" restlength="100"/>'
+        '<muscle a="m1" b="m0" restlength="80" amplitude="0.5" phase="0.25"/></model>'
+    )
+    index = {"m0": 0, "m1": 1}
+    spring = _link(root[0], index, 0.0, 1, r)
+    assert (spring.a, spring.b, spring.rest, spring.amplitude) == (0, 1, 100.0, None)
+    muscle = _link(root[1], index, 0.1, 1, r)
+    assert (muscle.a, muscle.b, muscle.amplitude) == (1, 0, 0.5)
+    assert muscle.phi == pytest.approx((-(2 * math.pi * 0.35 + math.pi)) % (2 * math.pi))
+    assert _error(lambda: _link(root[0], {"m0": 0}, 0.0, 1, r)) == (
+        "snippet.xml: /model/spring[1]/@b: no mass with id 'm1'"
+    )
