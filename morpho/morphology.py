@@ -313,7 +313,9 @@ Loc = tuple[str | int, ...]
 def _semantic_problems(
     m: Morphology, unvalidated_ids: frozenset[int] = frozenset()
 ) -> Iterator[tuple[Loc, str]]:
-    """Cross-field checks that single-field validation cannot express.
+    """Cross-field checks that single-field validation cannot express, in the file's order:
+    the masses (`_mass_problems`), the environment's boxes, where the masses start, the links,
+    the gene ranges and the start centre of mass.
 
     List entries may be None (an entry that failed structural validation): they are skipped,
     and links to the ids in `unvalidated_ids` (of such entries) are not reported as dangling.
@@ -326,8 +328,18 @@ def _semantic_problems(
             f"{MAX_CONNECTIONS} together",
         )
         return
+    yield from _mass_problems(m)
+    yield from _box_problems(m.environment)
+    yield from _placement_problems(m)
+    yield from _coincident_masses(m)
+    yield from _link_problems(m, unvalidated_ids)
+    yield from _gene_problems(m.genes)
+    yield from _start_problems(m)
+
+
+def _mass_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
+    """A mass id used twice (at its second use), and a body whose every mass is fixed."""
     seen: dict[int, int] = {}
-    valid_masses = [mass for mass in m.masses if mass is not None]
     for i, mass in enumerate(m.masses):
         if mass is None:
             continue
@@ -335,16 +347,23 @@ def _semantic_problems(
             yield ("masses", i, "id"), f"duplicate mass id {mass.id} (also masses[{seen[mass.id]}])"
         else:
             seen[mass.id] = i
-    positions = {mass.id: mass.position for mass in valid_masses}
-    fixed = {mass.id: mass.fixed for mass in valid_masses}
+    fixed = {mass.id: mass.fixed for mass in m.masses if mass is not None}
     if fixed and all(fixed.values()):
         yield ("masses",), "every mass is fixed: nothing can move"
 
-    env = m.environment
+
+def _box_problems(env: Environment) -> Iterator[tuple[Loc, str]]:
+    """A field or goal box whose low edge is not below its high edge (x and y)."""
     for name, box in (("field", env.field), ("goal", env.goal)):
         for lo, hi in (("x_min", "x_max"), ("y_min", "y_max")):
             if getattr(box, lo) >= getattr(box, hi):
                 yield ("environment", name, lo), f"{lo} must be below {hi}"
+
+
+def _placement_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
+    """A mass that starts below an enabled floor (its contact circle, 1 nm of slack) or
+    outside the field."""
+    env = m.environment
     for i, mass in enumerate(m.masses):
         if mass is None:
             continue
@@ -356,7 +375,11 @@ def _semantic_problems(
             )
         if not env.field.contains(x, y):
             yield ("masses", i, "position"), f"mass {mass.id} starts outside the field"
-    # Coincident masses: sort by x so the check stays near-linear for large files.
+
+
+def _coincident_masses(m: Morphology) -> Iterator[tuple[Loc, str]]:
+    """Masses within `COINCIDENT_DISTANCE` [m] of an earlier one, each reported at the later of
+    the pair; sorted by x so that the check stays near-linear for large files."""
     present = [i for i, mass in enumerate(m.masses) if mass is not None]
     order = sorted(present, key=lambda i: m.masses[i].position[0])
     for n, i in enumerate(order):
@@ -369,6 +392,16 @@ def _semantic_problems(
                 a, b = sorted((i, j))
                 yield ("masses", b, "position"), f"coincides with masses[{a}]"
 
+
+def _link_problems(
+    m: Morphology, unvalidated_ids: frozenset[int] = frozenset()
+) -> Iterator[tuple[Loc, str]]:
+    """Springs, then muscles: an end naming no mass (unless it names one of `unvalidated_ids`),
+    a link from a mass to itself, a second link between the same two masses (springs and
+    muscles together), a zero rest length, a link between two fixed masses."""
+    valid_masses = [mass for mass in m.masses if mass is not None]
+    positions = {mass.id: mass.position for mass in valid_masses}
+    fixed = {mass.id: mass.fixed for mass in valid_masses}
     pairs: dict[frozenset[int], str] = {}
     groups: tuple[tuple[str, Sequence[Link | None]], ...] = (
         ("springs", m.springs),
@@ -401,30 +434,43 @@ def _semantic_problems(
             if fixed[link.a] and fixed[link.b]:
                 yield (kind, i), "joins two fixed masses"
 
+
+#: The domain of each gene's range: (lowest low, highest high; None: unbounded).
+_GENE_BOUNDS: dict[str, tuple[float, float | None]] = {
+    "phi": (0.0, TWO_PI),
+    "R": (0.0, 1.0),
+    "k": (0.0, None),
+    "T": (0.0, None),
+    "A": (0.0, 1.0),
+}
+
+
+def _gene_problems(genes: Genes) -> Iterator[tuple[Loc, str]]:
+    """A gene range whose low is above its high, or that leaves its gene's domain
+    (`_GENE_BOUNDS`; the high edge with 1e-12 of slack for a 2 pi written in decimals)."""
     for name in Genes.model_fields:
-        rng: GeneRange | None = getattr(m.genes, name)
+        rng: GeneRange | None = getattr(genes, name)
         if rng is None:
             continue
         if rng.low > rng.high:
             yield ("genes", name), f"low {rng.low} is above high {rng.high}"
-        bounds = {
-            "phi": (0.0, TWO_PI),
-            "R": (0.0, 1.0),
-            "k": (0.0, None),
-            "T": (0.0, None),
-            "A": (0.0, 1.0),
-        }[name]
-        if rng.low < bounds[0]:
-            yield ("genes", name, "low"), f"must be >= {bounds[0]:g}"
-        if bounds[1] is not None and rng.high > bounds[1] + 1e-12:
-            yield ("genes", name, "high"), f"must be <= {bounds[1]:.6g}"
+        low, high = _GENE_BOUNDS[name]
+        if rng.low < low:
+            yield ("genes", name, "low"), f"must be >= {low:g}"
+        if high is not None and rng.high > high + 1e-12:
+            yield ("genes", name, "high"), f"must be <= {high:.6g}"
 
+
+def _start_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
+    """A start centre of mass [m] at or below y = 0 with the altitude term, or inside the goal;
+    nothing for a partly broken file (its centre of mass means nothing)."""
+    valid_masses = [mass for mass in m.masses if mass is not None]
     if len(valid_masses) < len(m.masses) or not valid_masses:
-        return  # the centre of mass of a partly broken file means nothing
+        return
     cx, cy = m.start_com()
-    if "altitude" in env.fitness and cy <= 0:
+    if "altitude" in m.environment.fitness and cy <= 0:
         yield ("environment", "fitness"), "the altitude term needs a start centre of mass above y=0"
-    if env.goal.contains(cx, cy):
+    if m.environment.goal.contains(cx, cy):
         yield ("environment", "goal"), "the centre of mass starts inside the goal"
 
 
