@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 from importlib import resources
 from pathlib import Path
 
 from . import morphology
-from ._files import read_bytes, read_json
-from .errors import MorphoError
+from ._files import atomic_write, read_bytes, read_json
+from .errors import MorphoError, OptionError
 from .morphology import Morphology, MorphologyError, Problem
 
-__all__ = ["bundled_morphologies", "has_folder_part", "load", "resolve", "run_file_kind"]
+__all__ = [
+    "bundled_morphologies",
+    "has_folder_part",
+    "load",
+    "resolve",
+    "run_file_kind",
+    "write_copy",
+]
 
 
 def _bundled_dir() -> Path:
@@ -98,3 +107,36 @@ def run_file_kind(path: Path) -> str | None:
     if str(data.get("format", "")).startswith("morpho-checkpoint"):
         return "checkpoint.json"
     return None
+
+
+def write_copy(robot: str, file: Path, force: bool = False) -> None:
+    """Write an editable copy of the bundled `robot` to `file` (a .json; its missing folders
+    are made, and removed again if it cannot be written), named after the file's stem when
+    that is a valid name, in the compact layout with a "$schema" for editors. OptionError (one
+    line naming the file) for another robot, suffix, a folder, an existing file without
+    `force`, or a file that cannot be written."""
+    bundled_files = bundled_morphologies()
+    if robot not in bundled_files:
+        raise OptionError(
+            f"{robot!r} is not a bundled robot; choose one of {', '.join(bundled_files)}"
+        )
+    if file.suffix.lower() != ".json":
+        raise OptionError(f"{file}: expected a file ending in .json")
+    if file.is_dir() or (file.exists() and not force):
+        raise OptionError(
+            f"{file}: {'is a folder' if file.is_dir() else 'exists; add --force to replace it'}"
+        )
+    data = json.loads(bundled_files[robot].read_text())
+    data.pop("$schema", None)
+    name = robot if morphology.name_problem(file.stem) else file.stem
+    copy = {"$schema": morphology.SCHEMA_ID, **data, "name": name}
+    morphology.from_data(copy, str(file))  # a valid file (a name from FILE could be too long)
+    missing = [folder for folder in (file.parent, *file.parent.parents) if not folder.exists()]
+    try:
+        file.parent.mkdir(parents=True, exist_ok=True)  # `robots/mine.json` makes robots/
+        atomic_write(file, morphology.compact_json(copy))
+    except OSError as e:
+        for folder in missing:  # innermost first: no empty folder left behind
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise OptionError(f"{file}: cannot write there ({e.strerror})") from None

@@ -25,6 +25,7 @@ from .behaviour import CLASS_COLOURS
 from .errors import InputError
 
 __all__ = [
+    "FILES",
     "ROWS",
     "RunSummary",
     "class_figure",
@@ -36,6 +37,8 @@ __all__ = [
     "table",
 ]
 
+#: What `compare` writes into its folder (the rule of `runfolder.check_output` applies to each).
+FILES = ("compare.md", "compare_fitness.png", "compare_classes.png")
 #: Classes in the class picture, in its legend's order ("blowup": no finite samples).
 CLASS_ORDER = tuple(CLASS_COLOURS)
 

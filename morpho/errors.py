@@ -23,6 +23,7 @@ __all__ = [
     "MorphoError",
     "MorphologyError",
     "NumericalDampingWarning",
+    "OptionError",
     "SettingsError",
     "UnreadableFile",
 ]
@@ -48,6 +49,12 @@ class SettingsError(MorphoError, ValueError):
 
 class CheckpointError(MorphoError, ValueError):
     """A checkpoint that cannot be used: missing, corrupt, or of another morphology/settings."""
+
+
+class OptionError(MorphoError):
+    """What was asked for cannot be done as given (a resume that disagrees with its
+    checkpoint, a run too large for the memory): the message names the option as typed. The
+    command line's `UserError` is this class."""
 
 
 class InputError(MorphoError, ValueError):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import platform
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -18,12 +18,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import version_label
 from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
-from .engines import check_engine
-from .errors import InputError, SettingsError
+from .engines import Numerics, check_engine
+from .errors import InputError, OptionError, SettingsError
 from .evolution import EvolutionResult, EvolutionSettings, is_crosscheck
 from .genome import apply, parameters_record
 from .morphology import MAX_TRIAL_TIME, Morphology
-from .trial import TrialSettings, check_limits
+from .trial import TrialSettings, check_limits, trial_steps
 
 __all__ = [
     "RunPhysics",
@@ -283,3 +283,117 @@ def _physics_from(
     except SettingsError as e:
         raise InputError(f"{path}: {where}: {e}") from None
     return RunPhysics(trial, step, environment, str(path))
+
+
+def check_trial_time(trial_time: float | None, dt: float) -> None:
+    """OptionError if --trial-time `trial_time` [s] is shorter than one step `dt` [s]."""
+    if trial_time is not None and trial_time < dt:
+        raise OptionError(
+            f"--trial-time {trial_time:g}: shorter than one time step ({dt:.6g} s); "
+            "give at least one step"
+        )
+
+
+def check_step_fits(dt: float | None, trial_time: float) -> None:
+    """OptionError if --dt `dt` [s] is longer than the trial it steps (`trial_time` [s], the
+    file's when no --trial-time is given)."""
+    if dt is not None and dt > trial_time:
+        raise OptionError(
+            f"--dt {dt:g}: longer than the trial ({trial_time:g} s); give a smaller step"
+        )
+
+
+@dataclass(frozen=True)
+class ReplaySettings:
+    """The physics to replay a genome with: its run's (`run_physics`) with the options given
+    on top. trial: the trial settings; reference_step: the cross-check's reference step [s]
+    (None: the library's default); warnings: one line each (without "warning: ") for every
+    option that overrides the run's value and for a robot in another environment."""
+
+    trial: TrialSettings
+    reference_step: float | None
+    warnings: tuple[str, ...] = ()
+
+
+def replay_settings(
+    genome: Path | None,
+    robot: Morphology,
+    engine: str | None = None,
+    dt: float | None = None,
+    trial_time: float | None = None,
+    reference_step: float | None = None,
+) -> ReplaySettings:
+    """The settings to replay `genome` (a run's best.json) on `robot` with: the run's engine,
+    numerics, trial time and reference step, each option given (not None; `engine` a
+    registered name) replacing its value with a warning naming both (`--dt 0.01 overrides the
+    run's 0.02 s`). Without a genome, the options given over the library's defaults. A robot
+    whose environment is not the run's gets a warning too. OptionError for a trial shorter
+    than a step or a step longer than the trial."""
+    if genome is None:
+        numerics = Numerics(**_given(dt=dt, reference_max_step=reference_step))
+        check_trial_time(trial_time, numerics.dt)
+        trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
+        check_step_fits(dt, trial.time_for(robot))
+        return ReplaySettings(trial, reference_step)
+    physics = run_physics(genome)
+    base = physics.trial
+    settings = replace(
+        base,
+        engine=engine or base.engine,
+        numerics=replace(base.numerics, dt=dt) if dt is not None else base.numerics,
+        trial_time=trial_time or base.time_for(robot),
+    )
+    run_step = physics.reference_step
+    if settings.engine == check_engine() and reference_step is not None:
+        run_step = base.numerics.reference_max_step
+        settings = replace(
+            settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
+        )
+    check_trial_time(trial_time, settings.numerics.dt)
+    check_step_fits(dt, settings.time_for(robot))
+    trial_steps(settings.time_for(robot), settings.numerics.dt)
+    warned: list[str] = []
+    if physics.source:
+        for option, mine, theirs, unit in (
+            ("--engine", engine, base.engine, ""),
+            ("--dt", dt, base.numerics.dt, " s"),
+            ("--trial-time", trial_time, base.time_for(robot), " s"),
+            ("--reference-step", reference_step, run_step, " s"),
+        ):
+            if mine is not None and theirs is not None and mine != theirs:
+                warned.append(
+                    f"{option} {_shown(mine)} overrides the run's {_shown(theirs)}{unit}"
+                    f" ({physics.source})"
+                )
+        warned += _other_environment(robot, physics)
+    step = reference_step if reference_step is not None else run_step
+    return ReplaySettings(settings, step, tuple(warned))
+
+
+def _given(**options: Any) -> dict[str, Any]:
+    """The options given (not None)."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
+def _other_environment(robot: Morphology, physics: RunPhysics) -> list[str]:
+    """A warning when `robot`'s environment (fitness terms, gravity, floor, ...; the trial time
+    aside) is not the run's: the replay then scores the genome in another world or task."""
+    if physics.environment is None:
+        return []
+    mine = robot.environment.model_dump(mode="json")
+    differ = [
+        key
+        for key, theirs in physics.environment.items()
+        if key != "trial_time" and key in mine and mine[key] != theirs
+    ]
+    if not differ:
+        return []
+    return [
+        f"{robot.name}'s environment differs from the run's in "
+        f"{', '.join(differ)} ({physics.source}): did the run use an --experiment?"
+    ]
+
+
+def _shown(value: object) -> str:
+    """A setting's value in a message: floats to 6 significant digits."""
+    return f"{value:.6g}" if isinstance(value, float) else str(value)

@@ -55,6 +55,7 @@ from .genome import GenomeLayout
 from .morphology import Morphology
 from .render.pictures import film_strip
 from .report import write_run
+from .runfolder import folder_kind
 from .trial import TrialSettings, record_trial
 
 __all__ = [
@@ -70,6 +71,7 @@ __all__ = [
     "check_folders",
     "finished_runs",
     "fitness_figure",
+    "holds_a_reproduction",
     "markdown",
     "mean_sd",
     "other_sizes",
@@ -201,6 +203,12 @@ def _differences(held: dict[str, Any], wanted: dict[str, Any]) -> str:
     """'generations 4 (this run: 5), trial_time 30.0 (this run: 100)': where two keys differ."""
     names = [k for k in {**held, **wanted} if held.get(k) != wanted.get(k)]
     return ", ".join(f"{k} {held.get(k)} (this run: {wanted.get(k)})" for k in names)
+
+
+def holds_a_reproduction(out: Path) -> bool:
+    """A folder of morpho's reproductions (`runfolder.folder_kind`), or of the layout before
+    runs were grouped by engine (OUT/expN/seedS)."""
+    return folder_kind(out) == "reproduce" or any(Path(out).glob("exp*/seed*/result.json"))
 
 
 def check_folders(jobs: Iterable[tuple[Cell, Path]]) -> None:

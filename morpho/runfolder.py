@@ -12,10 +12,13 @@ Lifecycle: `RunFolder.claim` (a fresh run; `force` replaces a finished one) or
 `running` around the run, calling `checkpoint_saved` after each checkpoint: until the first is
 saved any failure removes what this process made, so no stub folder is left; a folder
 holding only a marker (a run killed before its first checkpoint) is taken again by a fresh
-claim. `stop_message` is what a command says when a signal ends it. `check_kind` is what a
-command that reads a run folder (render, watch, compare) calls first: a folder of another
-kind is one line saying what it is and what to run instead. `check_output` is the rule for a
-single output file.
+claim. `StopRequest` is the signal handler around a run (the first signal stops it after the
+generation, a second abandons it) and `stop_message` what a command says when a signal ends
+it; `default_folder` (of a robot's `slug`) is where a run goes without --out. `check_kind` is
+what a command that reads a run folder (render, watch, compare) calls first: a folder of
+another kind is one line saying what it is and what to run instead. `check_output` is the rule
+for a single output file and `check_out_file` for its suffix and folder; `prepare_out_folder`
+the rule for a folder of outputs that is not a run folder (reproduce, study, compare, bench).
 """
 
 from __future__ import annotations
@@ -24,8 +27,12 @@ import contextlib
 import json
 import os
 import re
-from collections.abc import Iterator
+import signal
+import sys
+import tempfile
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -41,11 +48,16 @@ __all__ = [
     "Marker",
     "RunFolder",
     "RunFolderError",
+    "StopRequest",
     "check_kind",
+    "check_out_file",
     "check_output",
     "checkpoint_fingerprint",
+    "default_folder",
     "folder_kind",
+    "prepare_out_folder",
     "read_marker",
+    "slug",
     "stop_message",
 ]
 
@@ -200,6 +212,93 @@ def check_output(path: Path, force: bool, option: str = "--out") -> None:
         raise RunFolderError(
             f"{option} {path}: is inside the run folder {parent}/; add --force to write there"
         )
+
+
+class StopRequest:
+    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
+    the first signal asks the run to stop after the current generation (or, once the final
+    files are being written, to exit when they are), with a line on stderr; a second one
+    abandons at once (KeyboardInterrupt). Called, it says whether a stop was asked for (the
+    `stop` of `evolution.evolve` and `explore.explore`); `exit_code` is 130 for SIGINT, 143
+    for SIGTERM."""
+
+    EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        self.writing = False  # the final files are being written
+        self._previous: dict[int, Any] = {}
+
+    def __call__(self) -> bool:
+        return self.signum is not None
+
+    def _handle(self, signum: int, frame: object) -> None:
+        if self.signum is not None:  # abandon; later signals, until __exit__, are ignored
+            for sig in self.EXIT:
+                signal.signal(sig, signal.SIG_IGN)
+            raise KeyboardInterrupt
+        self.signum = signum
+        what = "the run's files are written" if self.writing else "this generation"
+        line = f"\nstopping after {what} (signal again to abandon at once)"
+        print(line, file=sys.stderr, flush=True)
+
+    def __enter__(self) -> StopRequest:
+        for sig in self.EXIT:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    @property
+    def exit_code(self) -> int:
+        return self.EXIT.get(self.signum or signal.SIGINT, 130)
+
+
+def slug(name: str, limit: int = 64) -> str:
+    """A folder name from a morphology name: letters, digits, `-` and `_` only (every other run
+    of characters one `-`), at most `limit` characters, "robot" when nothing is left."""
+    text = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", name)).strip("-")
+    text = text[:limit].strip("-")
+    return text or "robot"
+
+
+def default_folder(name: str, suffix: str = "") -> Path:
+    """The default run folder of a run of the robot `name`: runs/NAME{suffix}-YYYYmmdd-HHMMSS
+    (NAME its `slug`; `suffix` e.g. "-explore")."""
+    return Path("runs") / f"{slug(name)}{suffix}-{datetime.now():%Y%m%d-%H%M%S}"
+
+
+def prepare_out_folder(
+    out: Path, kind: str = "", holds_ours: Callable[[Path], bool] | None = None
+) -> None:
+    """Create the output folder `out` and check it is writable. With `holds_ours`, a non-empty
+    folder is accepted only if `holds_ours(out)` says it holds morpho's own `kind` of output."""
+    try:
+        if out.exists() and not out.is_dir():
+            raise RunFolderError(f"--out {out}: exists and is not a folder")
+        if holds_ours and out.is_dir() and any(out.iterdir()) and not holds_ours(out):
+            raise RunFolderError(
+                f"--out {out}: folder is not empty and holds no {kind}; choose another"
+            )
+        out.mkdir(parents=True, exist_ok=True)
+        # The probe is created with O_EXCL | O_NOFOLLOW: a planted symlink is never followed.
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".morpho-write-test.", suffix=".tmp")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise RunFolderError(f"--out {out}: cannot write there ({e.strerror})") from None
+
+
+def check_out_file(out: Path, suffixes: tuple[str, ...]) -> None:
+    """Refuse an output file with another suffix, a folder, or one in a missing folder."""
+    if out.suffix.lower() not in suffixes:
+        raise RunFolderError(f"--out {out}: expected a file ending in {' or '.join(suffixes)}")
+    if out.is_dir():
+        raise RunFolderError(f"--out {out}: is a folder")
+    if not out.parent.is_dir():
+        raise RunFolderError(f"--out {out}: folder {out.parent} does not exist")
 
 
 def stop_message(kind: str, out: Path, saved: bool, writing: bool) -> str:

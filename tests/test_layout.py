@@ -1,9 +1,12 @@
 """The package's shape: every module imports alone in a fresh interpreter (no import cycle), its
-imports point down the README's layout table, and that table lists exactly the modules there are.
+imports point down the README's layout table, and that table lists exactly the modules there are;
+no function in morpho/ is longer than `MAX_FUNCTION_LINES` and cli/ stays thin (issue 23; the
+cyclomatic complexity is ruff's C901, configured in pyproject.toml).
 """
 
 from __future__ import annotations
 
+import ast
 import json
 import re
 import subprocess
@@ -82,3 +85,69 @@ def test_every_module_imports_alone_and_only_what_is_above_it():
             theirs = row_of(dep, rows)
             if own is not None and theirs is not None:
                 assert theirs <= own, f"{module} (row {own}) loads {dep} (row {theirs}) below it"
+
+
+#: Issue 23: around a hundred lines is where a reader stops holding a function in mind.
+MAX_FUNCTION_LINES = 120
+#: Issue 23: cli/ is argument parsing, messages and calls into the library.
+MAX_CLI_LINES = 1800
+#: Issue 23: files reserved to the explore/settings split in progress, exempt until it is merged
+#: (the lead removes them then; pyproject.toml's C901 per-file-ignores list the same files); a
+#: folder entry (explore as a package) covers its files. cli/explore.py's `explore` command is
+#: 223 lines today.
+RESERVED = (
+    "morpho/explore.py",
+    "morpho/explore/",
+    "morpho/_settings.py",
+    "morpho/engines/numerics.py",
+    "morpho/checkpoint.py",
+    "morpho/cli/explore.py",
+)
+
+
+def reserved(path: str) -> bool:
+    return any(
+        path == entry or (entry.endswith("/") and path.startswith(entry)) for entry in RESERVED
+    )
+
+
+def function_lengths() -> list[tuple[int, str]]:
+    """(lines, "file:line name") of every function and method in morpho/, decorators aside."""
+    out = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                assert node.end_lineno is not None
+                where = f"{path.relative_to(ROOT).as_posix()}:{node.lineno} {node.name}"
+                out.append((node.end_lineno - node.lineno + 1, where))
+    return out
+
+
+def test_no_function_in_the_package_is_over_120_lines():
+    long = [
+        f"{where} ({n} lines)"
+        for n, where in function_lengths()
+        if n > MAX_FUNCTION_LINES and not reserved(where.split(":")[0])
+    ]
+    assert not long, f"longer than {MAX_FUNCTION_LINES} lines: split them by job: {long}"
+
+
+def cli_lines() -> int:
+    return sum(len(p.read_text().splitlines()) for p in (PACKAGE / "cli").glob("*.py"))
+
+
+#: What cli/ has today, so that it cannot grow while it is above MAX_CLI_LINES.
+CLI_LINES_TODAY = 3088
+
+
+def test_the_command_line_does_not_grow():
+    assert cli_lines() <= CLI_LINES_TODAY, (
+        "cli/ grew: put what is not parsing or talking in the library"
+    )
+
+
+@pytest.mark.xfail(
+    strict=True, reason="issue 23: cli/ is still above 1,800 lines (cli/explore.py is reserved)"
+)
+def test_the_command_line_is_thin():
+    assert cli_lines() <= MAX_CLI_LINES

@@ -1,5 +1,6 @@
-"""What the command modules share: the error guard, the shared options, loading, output checks
-and the progress bar.
+"""What the command modules share: the error guard, the shared options, loading, the
+settings as given and the progress bar (the output rules are `runfolder`'s, re-exported here,
+and the replay physics `report.replay_settings`).
 
 Options default to None and only what the user gave is passed on (`given`), so that every
 default is the library's; the help texts quote the library's values, always as click shows a
@@ -13,13 +14,11 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-import os
 import re
 import signal
 import sys
-import tempfile
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import MISSING, dataclass, fields, replace
+from dataclasses import MISSING, fields
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -27,20 +26,23 @@ from typing import Annotated, Any, TypeVar
 import typer
 from pydantic import ValidationError
 
-from .. import bundled, one_line_warnings
+from .. import bundled, one_line_warnings, report
 from .._files import model_lines
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine, check_engine_name
-from ..errors import MorphoError, SettingsError
+from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
+from ..errors import MorphoError, OptionError, SettingsError
 from ..evolution import EvolutionSettings
+from ..evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes, check_work
 from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
-from ..genome import GenomeLayout, Parameters, load_parameters
+from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
-from ..report import RunPhysics, run_physics
-from ..trial import MIN_DT, TrialSettings, trial_steps
+from ..report import ReplaySettings, check_trial_time
+from ..runfolder import StopRequest, check_out_file, prepare_out_folder, slug
+from ..trial import MIN_DT, TrialSettings
 
 __all__ = [
+    "BYTES_PER_INDIVIDUAL",
     "EXIT_BAD_INPUT",
     "StopRequest",
     "UserError",
@@ -78,8 +80,9 @@ EXIT_BAD_INPUT = 2
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-class UserError(MorphoError):
-    """A problem with the options as given (printed as one line, exit status 2)."""
+#: A problem with the options as given (printed as one line, exit status 2): the library's
+#: `OptionError`, which the run modules raise too.
+UserError = OptionError
 
 
 def fail(lines: Iterable[str]) -> None:
@@ -143,44 +146,6 @@ def _click_exceptions() -> Any:
     """The module of the click exceptions typer raises (click's, or the copy of click that
     recent typers carry)."""
     return sys.modules[typer.BadParameter.__module__]
-
-
-class StopRequest:
-    """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
-    the first signal asks the run to stop after the current generation (or, once the final
-    files are being written, to exit when they are); a second one abandons at once."""
-
-    EXIT: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self.writing = False  # the final files are being written
-        self._previous: dict[int, Any] = {}
-
-    def __call__(self) -> bool:
-        return self.signum is not None
-
-    def _handle(self, signum: int, frame: object) -> None:
-        if self.signum is not None:  # abandon; later signals, until __exit__, are ignored
-            for sig in self.EXIT:
-                signal.signal(sig, signal.SIG_IGN)
-            raise KeyboardInterrupt
-        self.signum = signum
-        what = "the run's files are written" if self.writing else "this generation"
-        typer.echo(f"\nstopping after {what} (signal again to abandon at once)", err=True)
-
-    def __enter__(self) -> StopRequest:
-        for sig in self.EXIT:
-            self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-    @property
-    def exit_code(self) -> int:
-        return self.EXIT.get(self.signum or signal.SIGINT, 130)
 
 
 def run_app(app: Any) -> int:
@@ -368,34 +333,6 @@ def trial_settings(
     )
 
 
-def check_trial_time(trial_time: float | None, dt: float) -> None:
-    """UserError if --trial-time `trial_time` [s] is shorter than one step `dt` [s]."""
-    if trial_time is not None and trial_time < dt:
-        raise UserError(
-            f"--trial-time {trial_time:g}: shorter than one time step ({dt:.6g} s); "
-            "give at least one step"
-        )
-
-
-def check_step_fits(dt: float | None, trial_time: float) -> None:
-    """UserError if --dt `dt` [s] is longer than the trial it steps (`trial_time` [s], the
-    file's when no --trial-time is given)."""
-    if dt is not None and dt > trial_time:
-        raise UserError(
-            f"--dt {dt:g}: longer than the trial ({trial_time:g} s); give a smaller step"
-        )
-
-
-@dataclass(frozen=True)
-class ReplaySettings:
-    """The physics to replay a genome with: its run's (`report.run_physics`) with the options
-    given on top. trial: the trial settings; reference_step: the cross-check's reference step
-    [s] (None: the library's default)."""
-
-    trial: TrialSettings
-    reference_step: float | None
-
-
 def replay_settings(
     genome: Path | None,
     robot: Morphology,
@@ -404,72 +341,14 @@ def replay_settings(
     trial_time: float | None = None,
     reference_step: float | None = None,
 ) -> ReplaySettings:
-    """The settings to replay `genome` (a run's best.json) on `robot` with: the run's engine,
-    numerics, trial time and reference step, each option given replacing its value with a
-    warning naming both (`warning: --dt 0.01 overrides the run's 0.02 s`). Without a genome,
-    the options given over the library's defaults. A robot whose environment is not the run's
-    gets a warning too."""
-    if genome is None:
-        trial = trial_settings(engine, dt, trial_time, reference_step)
-        check_step_fits(dt, trial.time_for(robot))
-        return ReplaySettings(trial, reference_step)
-    physics = run_physics(genome)
-    base = physics.trial
+    """`report.replay_settings` for the options as given (`engine` a name or an --engine
+    choice), its warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02
+    s`)."""
     engine_id = engine_name(engine)
-    settings = replace(
-        base,
-        engine=engine_id or base.engine,
-        numerics=replace(base.numerics, dt=dt) if dt is not None else base.numerics,
-        trial_time=trial_time or base.time_for(robot),
-    )
-    run_step = physics.reference_step
-    if settings.engine == check_engine() and reference_step is not None:
-        run_step = base.numerics.reference_max_step
-        settings = replace(
-            settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
-        )
-    check_trial_time(trial_time, settings.numerics.dt)
-    check_step_fits(dt, settings.time_for(robot))
-    trial_steps(settings.time_for(robot), settings.numerics.dt)
-    if physics.source:
-        for option, mine, theirs, unit in (
-            ("--engine", engine_id, base.engine, ""),
-            ("--dt", dt, base.numerics.dt, " s"),
-            ("--trial-time", trial_time, base.time_for(robot), " s"),
-            ("--reference-step", reference_step, run_step, " s"),
-        ):
-            if mine is not None and theirs is not None and mine != theirs:
-                typer.echo(
-                    f"warning: {option} {_shown(mine)} overrides the run's {_shown(theirs)}{unit}"
-                    f" ({physics.source})",
-                    err=True,
-                )
-        _warn_other_environment(robot, physics)
-    return ReplaySettings(settings, reference_step if reference_step is not None else run_step)
-
-
-def _warn_other_environment(robot: Morphology, physics: RunPhysics) -> None:
-    """A warning when `robot`'s environment (fitness terms, gravity, floor, ...; the trial time
-    aside) is not the run's: the replay then scores the genome in another world or task."""
-    if physics.environment is None:
-        return
-    mine = robot.environment.model_dump(mode="json")
-    differ = [
-        key
-        for key, theirs in physics.environment.items()
-        if key != "trial_time" and key in mine and mine[key] != theirs
-    ]
-    if differ:
-        typer.echo(
-            f"warning: {robot.name}'s environment differs from the run's in "
-            f"{', '.join(differ)} ({physics.source}): did the run use an --experiment?",
-            err=True,
-        )
-
-
-def _shown(value: object) -> str:
-    """A setting's value in a message: floats to 6 significant digits."""
-    return f"{value:.6g}" if isinstance(value, float) else str(value)
+    replay = report.replay_settings(genome, robot, engine_id, dt, trial_time, reference_step)
+    for line in replay.warnings:
+        typer.echo(f"warning: {line}", err=True)
+    return replay
 
 
 #: `a/b` or a plain number: how steps and times are written (`1/240`, `0.02`, `2e-3`).
@@ -513,98 +392,11 @@ def seconds_parser(low: float, high: float = math.inf) -> Callable[[str | float]
     return parse
 
 
-def prepare_out_folder(
-    out: Path, kind: str = "", holds_ours: Callable[[Path], bool] | None = None
-) -> None:
-    """Create the output folder `out` and check it is writable. With `holds_ours`, a non-empty
-    folder is accepted only if `holds_ours(out)` says it holds morpho's own `kind` of output."""
-    try:
-        if out.exists() and not out.is_dir():
-            raise UserError(f"--out {out}: exists and is not a folder")
-        if holds_ours and out.is_dir() and any(out.iterdir()) and not holds_ours(out):
-            raise UserError(f"--out {out}: folder is not empty and holds no {kind}; choose another")
-        out.mkdir(parents=True, exist_ok=True)
-        # The probe is created with O_EXCL | O_NOFOLLOW: a planted symlink is never followed.
-        fd, probe = tempfile.mkstemp(dir=out, prefix=".morpho-write-test.", suffix=".tmp")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
-
-
 def evaluated_on(scheduler: str | None, workers: int) -> str:
     """Where a run evaluates, for its start line: "on tcp://HEAD:8786", "1 worker", "2 workers"."""
     if scheduler:
         return f"on {scheduler}"
     return f"{workers} worker{'' if workers == 1 else 's'}"
-
-
-def slug(name: str, limit: int = 64) -> str:
-    """A folder name from a morphology name: letters, digits, `-` and `_` only (every other run
-    of characters one `-`), at most `limit` characters, "robot" when nothing is left."""
-    text = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", name)).strip("-")
-    text = text[:limit].strip("-")
-    return text or "robot"
-
-
-def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> GenomeLayout:
-    """The robot's genome layout; UserError naming `source` (e.g. `robot.json (--experiment
-    3)`) and the genes' `field` in it if it has no gene to evolve."""
-    layout = GenomeLayout.of(robot)
-    if layout.size == 0:
-        why = "every gene is fixed, or the robot has no muscles for phi and R"
-        raise UserError(f"{source}: {field}: leaves nothing to evolve ({why})")
-    return layout
-
-
-def check_work(
-    robot: Morphology,
-    settings: EvolutionSettings,
-    available: int | None = None,
-    source: str = "the morphology",
-    field: str = "$.genes",
-) -> None:
-    """Refuse, before anything is written, a run that cannot work: no genes to evolve (named
-    as in `source`, e.g. `robot.json (--experiment 3)`), a trial of too many steps, a
-    population needing more than half the `available` memory [bytes] (default: what the
-    system says is available). UserError/SettingsError."""
-    layout = check_genes(robot, source, field)
-    trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
-    need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
-    have = available_memory() if available is None else available
-    if have is not None and need > have / 2:
-        raise UserError(
-            f"--population {settings.ga.population}: a generation needs about "
-            f"{need / 1e9:.3g} GB of memory ({BYTES_PER_INDIVIDUAL // 1024} KiB per individual), "
-            f"more than half of the {have / 1e9:.3g} GB available"
-        )
-
-
-#: Memory a generation holds per individual [bytes], besides 64 bytes per gene (its genome's
-#: copies): its evaluation record and trial summary, measured at 1.4 KiB retained and 1.7 KiB
-#: at the peak for the quadruped (CPython 3.11, tracemalloc), with room to spare.
-BYTES_PER_INDIVIDUAL = 4 * 1024
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available (Linux's MemAvailable), None if unknown."""
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def check_out_file(out: Path, suffixes: tuple[str, ...]) -> None:
-    """Refuse an output file with another suffix, a folder, or one in a missing folder."""
-    if out.suffix.lower() not in suffixes:
-        raise UserError(f"--out {out}: expected a file ending in {' or '.join(suffixes)}")
-    if out.is_dir():
-        raise UserError(f"--out {out}: is a folder")
-    if not out.parent.is_dir():
-        raise UserError(f"--out {out}: folder {out.parent} does not exist")
 
 
 def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:

@@ -8,15 +8,12 @@ from typing import Annotated
 
 import typer
 
+from ..compare import FILES, read_runs
 from ..compare import compare as compare_runs
-from ..compare import read_runs
 from ..runfolder import check_kind, check_output
 from ._common import UserError, guard, prepare_out_folder
 
 __all__ = ["register"]
-
-#: What `compare` writes into its folder (the rule of `runfolder.check_output` applies to each).
-COMPARE_FILES = ("compare.md", "compare_fitness.png", "compare_classes.png")
 
 
 def compare(
@@ -42,7 +39,7 @@ def compare(
         check_kind(run, "evolve", "morpho compare")
     summaries = read_runs(runs)  # before the output folder: bad input writes nothing
     out = out or Path("runs") / f"compare-{datetime.now():%Y%m%d-%H%M%S}"
-    for name in COMPARE_FILES:
+    for name in FILES:
         check_output(out / name, force)
     prepare_out_folder(out)
     rows = compare_runs(summaries, out)

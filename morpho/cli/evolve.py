@@ -2,27 +2,22 @@
 
 It talks: a start line (robot, experiment, genes, engine, workers, folder, estimated time), then
 a progress bar on a terminal or one plain line per generation (every `--log-every`) when stdout
-is a pipe or a log file, and a closing line with the next command. history.csv and best.json are
-rewritten (atomically) after every generation, fitness.png too unless drawing it would cost more
-than a fifth of the run (`_PlotPacer`), so a running evolution can be watched in its folder.
+is a pipe or a log file, and a closing line with the next command. What the run does in its
+folder (start or resume, checks, the files after every generation and at the end, the time
+estimate) is `morpho.evolve_run`'s; this module parses the options and prints.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import sys
-import time
-from dataclasses import replace
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from .. import bundled
-from .._files import atomic_write
-from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from .. import evolve_run as runs
 from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from ..engines import DEFAULT_ENGINE, check_engine
 from ..errors import MorphoError
@@ -34,15 +29,13 @@ from ..evolution import (
     EvolutionState,
     GenerationRecord,
     is_crosscheck,
-    result_of,
 )
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..render import render_run
-from ..report import best_record, choice, history_csv, plot_fitness, read_run_info, write_run
-from ..runfolder import RunFolder, checkpoint_fingerprint, stop_message
+from ..report import choice
+from ..runfolder import stop_message
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -57,7 +50,6 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     WorkersOpt,
-    check_work,
     default_of,
     default_text,
     engine_name,
@@ -68,62 +60,67 @@ from ._common import (
     load,
     progress_bar,
     resumed_text,
-    slug,
     source_name,
     trial_settings,
 )
 
 __all__ = ["register"]
 
+#: The reference's internal step [s] in a run (kept here for callers of the old name).
+reference_step_of = runs.reference_step_of
 
-def reference_step_of(settings: EvolutionSettings) -> float:
-    """The reference's internal step [s] in a run: the engine's on the reference engine, else
-    the cross-check's (what --reference-step sets)."""
-    if settings.trial.engine == check_engine():
-        return settings.trial.numerics.reference_max_step
-    return settings.crosscheck_step
-
-
-def _resolve_resume(
-    resume: Path,
-    morphology: str | None,
-    experiment: int | None,
-    options: dict[str, Any],
-    generations: int | None,
-) -> tuple[EvolutionState, Morphology, EvolutionSettings]:
-    """State, morphology and settings of the run folder `resume`, checked against what the
-    user typed (every explicitly given option must agree with the checkpoint)."""
-    state, robot, settings = read_checkpoint(resume)
-    if morphology is not None and load(morphology, experiment) != robot:
-        raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
-    stored = {
-        "crosscheck": settings.crosscheck,
-        "crosscheck_every": settings.crosscheck_every,
-        "gap_tolerance": settings.gap_tolerance,
-        "population": settings.ga.population,
-        "elite": settings.ga.elite,
-        "seed": settings.seed,
-        "trial_time": settings.trial.time_for(robot),
-        "engine": settings.trial.engine,
-        "dt": settings.trial.numerics.dt,
-        "reference_step": reference_step_of(settings),
-    }
-    for name, value in given(**options).items():
-        if value != stored[name]:
-            raise UserError(
-                f"--resume {resume}: the run was made with --{name.replace('_', '-')} "
-                f"{stored[name]}, not {value}"
-            )
-    done = state.generations_done
-    if generations is not None and generations < done:
-        raise UserError(
-            f"--resume {resume}: --generations {generations} is fewer than the {done} "
-            f"generations the run has evolved (0 to {done - 1}); give --generations "
-            f"{done + 1} or more to extend it"
-        )
-    if generations is not None:
-        settings = replace(settings, generations=generations)
-    return state, robot, settings
+SeedOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=0, help="Random seed.  " + default_text(default_of(EvolutionSettings, "seed"))
+    ),
+]
+EliteOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=0, help="Elites copied unchanged.  " + default_text(default_of(GASettings, "elite"))
+    ),
+]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option("--out", "-o", help="Run folder.  " + default_text("runs/NAME-YYYYmmdd-HHMMSS")),
+]
+ResumeOpt = Annotated[
+    Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
+]
+CrosscheckOpt = Annotated[
+    str | None,
+    typer.Option(
+        help="What is also scored on the reference engine: all (every individual, and the "
+        "champions), champions, off.  " + default_text(default_of(EvolutionSettings, "crosscheck")),
+    ),
+]
+CrosscheckEveryOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=0,
+        help="Re-run new champions on the reference engine every N generations and at the "
+        "end (0 = never).  " + default_text(default_of(EvolutionSettings, "crosscheck_every")),
+    ),
+]
+RenderOpt = Annotated[
+    bool, typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4.")
+]
+LogEveryOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=1,
+        help="Print a plain line every N generations (instead of the progress bar).  "
+        + default_text("1 when stdout is not a terminal; the bar on a terminal"),
+    ),
+]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        help="Start the run in --out even if the folder is not empty (morpho's files "
+        "there are replaced)."
+    ),
+]
 
 
 def evolve(
@@ -134,70 +131,22 @@ def evolve(
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
-    seed: Annotated[
-        int | None,
-        typer.Option(
-            min=0, help="Random seed.  " + default_text(default_of(EvolutionSettings, "seed"))
-        ),
-    ] = None,
+    seed: SeedOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
-    elite: Annotated[
-        int | None,
-        typer.Option(
-            min=0, help="Elites copied unchanged.  " + default_text(default_of(GASettings, "elite"))
-        ),
-    ] = None,
+    elite: EliteOpt = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
     reference_step: ReferenceStepOpt = None,
-    out: Annotated[
-        Path | None,
-        typer.Option(
-            "--out", "-o", help="Run folder.  " + default_text("runs/NAME-YYYYmmdd-HHMMSS")
-        ),
-    ] = None,
-    resume: Annotated[
-        Path | None,
-        typer.Option(help="Continue the run in this folder from its checkpoint."),
-    ] = None,
-    crosscheck: Annotated[
-        str | None,
-        typer.Option(
-            help="What is also scored on the reference engine: all (every individual, and the "
-            "champions), champions, off.  "
-            + default_text(default_of(EvolutionSettings, "crosscheck")),
-        ),
-    ] = None,
-    crosscheck_every: Annotated[
-        int | None,
-        typer.Option(
-            min=0,
-            help="Re-run new champions on the reference engine every N generations and at the "
-            "end (0 = never).  " + default_text(default_of(EvolutionSettings, "crosscheck_every")),
-        ),
-    ] = None,
+    out: OutOpt = None,
+    resume: ResumeOpt = None,
+    crosscheck: CrosscheckOpt = None,
+    crosscheck_every: CrosscheckEveryOpt = None,
     gap_tolerance: GapToleranceOpt = None,
-    render: Annotated[
-        bool,
-        typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4."),
-    ] = False,
+    render: RenderOpt = False,
     quiet: QuietOpt = False,
-    log_every: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Print a plain line every N generations (instead of the progress bar).  "
-            + default_text("1 when stdout is not a terminal; the bar on a terminal"),
-        ),
-    ] = None,
-    force: Annotated[
-        bool,
-        typer.Option(
-            help="Start the run in --out even if the folder is not empty (morpho's files "
-            "there are replaced)."
-        ),
-    ] = False,
+    log_every: LogEveryOpt = None,
+    force: ForceOpt = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 
@@ -211,13 +160,12 @@ def evolve(
     -o runs/try
     """
     experiment = experiment_number(experiment_choice)
-    engine_id = engine_name(engine)
     options = {
         "population": population,
         "elite": elite,
         "seed": seed,
         "trial_time": trial_time,
-        "engine": engine_id,
+        "engine": engine_name(engine),
         "dt": dt,
         "reference_step": reference_step,
         "crosscheck": crosscheck,
@@ -228,93 +176,91 @@ def evolve(
         raise UserError(
             f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
         )
-    state = None
     if resume is not None:
-        if out is not None and out != resume:
-            raise UserError("--out and --resume name different folders; give only --resume")
-        if experiment is not None and morphology is None:
-            raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
-        if force:
-            raise UserError("--force starts a run over; it does not go with --resume")
-        folder = RunFolder.reopen(resume, "evolve")
-        with folder.held():  # the checkpoint is read under the lock: no writer is saving it
-            state, robot, settings = _resolve_resume(
-                resume, morphology, experiment, options, generations
-            )
-            settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-            source_of = f"{resume}/checkpoint.json"
-            check_work(robot, settings, source=source_of, field="$.morphology.genes")
-            folder.mark(
-                fingerprint(robot.model_dump(mode="json"), settings.determining()),
-                resumed=checkpoint_fingerprint(resume),
-            )
-            previous = read_run_info(resume)
-            if previous.get("complete") and state.generations_done >= settings.generations:
-                folder.release()
-                _nothing_to_do(resume, state.generations_done)
-                return
-        out = resume
-        source = previous.get("morphology_source", "")
-        experiment = previous.get("experiment", experiment)
+        _check_resume_options(morphology, experiment, out, resume, force)
+        expected = None if morphology is None else (lambda: load(morphology, experiment))
+        run = runs.resume(
+            resume, sys.argv, expected, options, experiment, generations, workers, scheduler
+        )
+        if run.finished:
+            _nothing_to_do(resume, run.state.generations_done if run.state else 0)
+            return
     else:
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
         robot = load(morphology, experiment)
-        source = str(bundled.resolve(morphology))
-        on_reference = (engine_id or DEFAULT_ENGINE) == check_engine()
-        settings = EvolutionSettings.of(
-            experiment,
-            generations=generations,
-            population=population,
-            elite=elite,
-            trial=trial_settings(
-                engine_id, dt, trial_time, reference_step if on_reference else None
-            ),
-            workers=workers or default_workers(),
-            **given(
-                crosscheck_step=None if on_reference else reference_step,
-                seed=seed,
-                scheduler=scheduler,
-                crosscheck=crosscheck,
-                crosscheck_every=crosscheck_every,
-                gap_tolerance=gap_tolerance,
-            ),
-        )
-        # every check before anything is written
-        check_work(robot, settings, source=source_name(morphology, experiment))
-        out = out or Path("runs") / f"{slug(robot.name)}-{datetime.now():%Y%m%d-%H%M%S}"
-        stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-        folder = RunFolder.claim(out, "evolve", stored, force)
-    started = datetime.now().isoformat(timespec="seconds")
-    info = {
-        "command": sys.argv,
-        "morphology_source": source,
-        "experiment": experiment,
-        "started": started,
-    }
-    pacer = _PlotPacer()
-
-    def checkpoint(record: GenerationRecord, st: EvolutionState) -> None:
-        write_checkpoint(out, st, robot, settings)
-        folder.checkpoint_saved(info)
-        _refresh_outputs(robot, settings, st, out, pacer)
-
+        settings = _settings(experiment, generations, workers, scheduler, options)
+        source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
+        run = runs.start(robot, settings, sys.argv, source, experiment, named, out, force)
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
     stop = StopRequest()
-    with stop, folder.running():
+    with stop, run.folder.running():
         try:
             if not quiet:
-                typer.echo(_start_line(robot, settings, experiment, out, state))
+                typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
             result = _run_with_progress(
-                robot, settings, mode, log_every or 1, state, checkpoint, stop
+                run.robot, run.settings, mode, log_every or 1, run.state, run.saved, stop
             )
             stop.writing = True
             if mode != "quiet":
-                typer.echo(f"writing the run's files ({_files_text(render)}) into {out}/")
-            _write_outputs(result, out, info, render)
+                typer.echo(f"writing the run's files ({runs.final_files(render)}) into {run.out}/")
+            runs.write_outputs(result, run.out, run.info, render)
         except KeyboardInterrupt:
-            typer.echo(stop_message("evolve", out, folder.saved, stop.writing), err=True)
+            typer.echo(stop_message("evolve", run.out, run.folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
+    _report_result(result, run.out, render, stop)
+
+
+def _check_resume_options(
+    morphology: str | None, experiment: int | None, out: Path | None, resume: Path, force: bool
+) -> None:
+    """The options that do not go with --resume, refused before the folder is touched."""
+    if out is not None and out != resume:
+        raise UserError("--out and --resume name different folders; give only --resume")
+    if experiment is not None and morphology is None:
+        raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+    if force:
+        raise UserError("--force starts a run over; it does not go with --resume")
+
+
+def _settings(
+    experiment: int | None,
+    generations: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    options: dict[str, Any],
+) -> EvolutionSettings:
+    """A fresh run's settings from the options given (the experiment's and the library's
+    defaults for the others); --reference-step is the engine's internal step on the reference
+    engine, else the cross-check's."""
+    engine_id, reference_step = options["engine"], options["reference_step"]
+    on_reference = (engine_id or DEFAULT_ENGINE) == check_engine()
+    return EvolutionSettings.of(
+        experiment,
+        generations=generations,
+        population=options["population"],
+        elite=options["elite"],
+        trial=trial_settings(
+            engine_id,
+            options["dt"],
+            options["trial_time"],
+            reference_step if on_reference else None,
+        ),
+        workers=workers or default_workers(),
+        **given(
+            crosscheck_step=None if on_reference else reference_step,
+            seed=options["seed"],
+            scheduler=scheduler,
+            crosscheck=options["crosscheck"],
+            crosscheck_every=options["crosscheck_every"],
+            gap_tolerance=options["gap_tolerance"],
+        ),
+    )
+
+
+def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopRequest) -> None:
+    """The closing lines: the result, its cross-check, what to do next or how to resume (exit
+    status 130/143 when a signal stopped the run)."""
     last = result.history[-1]
     chaotic = " (chaotic: its fitness is not a property of the model)"
     typer.echo(
@@ -352,22 +298,6 @@ def _nothing_to_do(out: Path, done: int) -> None:
         f"and its files; give --generations {done + 1} or more to extend it",
         err=True,
     )
-
-
-def _files_text(render: bool) -> str:
-    """The files `_write_outputs` writes, for the line before it starts."""
-    files = "history.csv, best.json, fitness.png, run.json, the film strip"
-    return files + (", GIF, player and MP4" if render else "")
-
-
-def _write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], render: bool) -> None:
-    """history.csv, best.json, fitness.png, run.json, the film strip (and with `render` the
-    GIF, HTML player and MP4)."""
-    write_run(result, out, info)
-    formats: tuple[str, ...] = ("strip",)
-    if render:
-        formats += ("gif", "html", "mp4")
-    render_run(out, formats)
 
 
 def _check_text(state: EvolutionState) -> str:
@@ -439,31 +369,6 @@ def duration_text(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-#: Simulated seconds of the probe trial that times one trial for the start line's estimate.
-_PROBE_TIME = 2.0
-
-
-def _estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionState | None):
-    """Seconds the run should take: from the generations already run (a resume), else from a
-    short probe trial scaled to the trial time, the population and the workers. A rough guide:
-    trials that reach the goal or blow up end early, and engines batch trials faster."""
-    from ..trial import run_trial
-
-    left = settings.generations - (state.generations_done if state else 0)
-    if state is not None and state.history:
-        return state.history[-1].elapsed / state.generations_done * left
-    trial_time = settings.trial.time_for(robot)
-    probe = replace(settings.trial, trial_time=min(trial_time, _PROBE_TIME))
-    run_trial(robot, None, probe)  # the first trial pays the engine's start-up
-    t0 = time.perf_counter()
-    run_trial(robot, None, probe)
-    per_trial = (time.perf_counter() - t0) * trial_time / probe.time_for(robot)
-    parallel = min(settings.workers, default_workers()) if settings.scheduler is None else 1
-    trials = max(settings.ga.population - settings.ga.elite, 1)
-    # Each generation: its new genomes on the workers, then its champion's behaviour here.
-    return left * (trials / max(parallel, 1) + 1) * per_trial
-
-
 def _start_line(
     robot: Morphology,
     settings: EvolutionSettings,
@@ -483,9 +388,9 @@ def _start_line(
     )
     where = evaluated_on(settings.scheduler, settings.workers)
     on_reference = settings.trial.engine == check_engine()
-    inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
+    inner = f", internal step {runs.reference_step_of(settings):.3g} s" if on_reference else ""
     try:
-        about = f"about {duration_text(_estimate(robot, settings, state))}"
+        about = f"about {duration_text(runs.estimate(robot, settings, state))}"
     except MorphoError:
         about = "time unknown"
     return (
@@ -494,47 +399,6 @@ def _start_line(
         f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
         f"{settings.trial.numerics.dt:.3g} s{inner}), {where}; writing {out}/; {about}"
     )
-
-
-class _PlotPacer:
-    """When to redraw fitness.png during a run: after the first generation, then only when the
-    time since the last drawing is at least `RATIO` times the drawing's own time, so drawing
-    costs at most 1/(RATIO+1) of the run (a drawing took 2-3 s on a loaded 2-core machine,
-    against generations of about 2 s). The final drawing is `write_run`'s."""
-
-    RATIO = 4.0
-
-    def __init__(self) -> None:
-        self._last_end: float | None = None
-        self._cost = 0.0
-
-    def due(self) -> bool:
-        return (
-            self._last_end is None
-            or time.perf_counter() - self._last_end >= self.RATIO * self._cost
-        )
-
-    def drew(self, started: float) -> None:
-        self._last_end = time.perf_counter()
-        self._cost = self._last_end - started
-
-
-def _refresh_outputs(
-    robot: Morphology,
-    settings: EvolutionSettings,
-    state: EvolutionState,
-    out: Path,
-    pacer: _PlotPacer,
-) -> None:
-    """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
-
-    result = result_of(robot, settings, state, state.history[-1].elapsed)
-    atomic_write(out / "history.csv", history_csv(result))
-    atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
-    if pacer.due():
-        started = time.perf_counter()
-        plot_fitness(result, out / "fitness.png")
-        pacer.drew(started)
 
 
 def _generation_line(record: GenerationRecord, st: EvolutionState, total: int) -> str:

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import textwrap
 from importlib import resources
@@ -15,7 +14,6 @@ import typer
 from .. import bundled
 from ..errors import MorphologyError
 from ..fitness import score
-from ..morphology import SCHEMA_ID, compact_json, from_data, name_problem
 from ..trial import run_trial
 from ._common import (
     EXIT_BAD_INPUT,
@@ -25,7 +23,6 @@ from ._common import (
     GenomeOpt,
     MorphologyArg,
     TrialTimeOpt,
-    UserError,
     experiment_number,
     guard,
     load,
@@ -132,38 +129,8 @@ def new(
 
     Example: morpho new quadruped robots/mine.json
     """
-    bundled_files = bundled.bundled_morphologies()
-    if robot not in bundled_files:
-        raise UserError(
-            f"{robot!r} is not a bundled robot; choose one of {', '.join(bundled_files)}"
-        )
-    if file.suffix.lower() != ".json":
-        raise UserError(f"{file}: expected a file ending in .json")
-    if file.is_dir() or (file.exists() and not force):
-        raise UserError(
-            f"{file}: {'is a folder' if file.is_dir() else 'exists; add --force to replace it'}"
-        )
-    data = json.loads(bundled_files[robot].read_text())
-    data.pop("$schema", None)
-    copy = {"$schema": SCHEMA_ID, **data, "name": _name_of(file, robot)}
-    from_data(copy, str(file))  # the copy is a valid file (a name from FILE could be too long)
-    from .._files import atomic_write
-
-    missing = [folder for folder in (file.parent, *file.parent.parents) if not folder.exists()]
-    try:
-        file.parent.mkdir(parents=True, exist_ok=True)  # `robots/mine.json` makes robots/
-        atomic_write(file, compact_json(copy))
-    except OSError as e:
-        for folder in missing:  # innermost first: no empty folder left behind
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        raise UserError(f"{file}: cannot write there ({e.strerror})") from None
+    bundled.write_copy(robot, file, force)
     typer.echo(f"wrote {file} (a copy of {robot}); check it with: morpho validate {file}")
-
-
-def _name_of(file: Path, fallback: str) -> str:
-    """The robot name for FILE: its stem when that is a valid name, else `fallback`."""
-    return fallback if name_problem(file.stem) else file.stem
 
 
 def register(app: typer.Typer) -> None:

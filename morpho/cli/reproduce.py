@@ -14,9 +14,16 @@ import typer
 from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
-from ..reproduce import MAX_SEEDS, Cell, OnRunDone, ReproduceSettings, check_folders
+from ..reproduce import (
+    MAX_SEEDS,
+    Cell,
+    OnRunDone,
+    ReproduceSettings,
+    check_folders,
+    holds_a_reproduction,
+)
 from ..reproduce import reproduce as run_reproduce
-from ..runfolder import folder_kind, locked
+from ..runfolder import locked
 from ._common import (
     EngineOpt,
     GenerationsOpt,
@@ -78,12 +85,6 @@ def _bar(total: int) -> Iterator[OnRunDone]:
     with progress_bar("runs") as progress:
         task = progress.add_task("runs", total=total)
         yield lambda cell, result, cached, done, total: progress.update(task, completed=done)
-
-
-def _holds_a_reproduction(out: Path) -> bool:
-    """A folder of morpho's reproductions (`runfolder.folder_kind`), or of the layout before
-    runs were grouped by engine (OUT/expN/seedS)."""
-    return folder_kind(out) == "reproduce" or any(out.glob("exp*/seed*/result.json"))
 
 
 def reproduce(
@@ -155,7 +156,7 @@ def reproduce(
         ),
     )
     out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
-    prepare_out_folder(out, "reproduction", _holds_a_reproduction)
+    prepare_out_folder(out, "reproduction", holds_a_reproduction)
     check_folders(settings.jobs(out))  # a finished run of another size: refused, not replaced
     total = len(settings.experiments) * settings.seeds
     if not quiet:

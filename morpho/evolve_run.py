@@ -1,0 +1,335 @@
+"""An evolve run in its run folder: what `morpho evolve` does besides parsing and talking.
+
+`start` claims the folder of a fresh run and `resume` reopens one (every option the user gave
+checked against its checkpoint); both first refuse a run that cannot work (`check_work`: no
+genes, too many steps, too little memory). The `EvolveRun` they return saves a checkpoint and
+refreshes history.csv, best.json and fitness.png after every generation (`EvolveRun.saved`,
+fitness.png paced by `PlotPacer`), and `write_outputs` writes the final files. `estimate` is the
+start line's time guess. The folder's lifecycle (marker, lock, `--force`, no stub left behind)
+is `runfolder.RunFolder`'s (docs/runs.md).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from ._files import atomic_write
+from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from .engines import check_engine
+from .errors import OptionError
+from .evaluate import default_workers
+from .evolution import (
+    EvolutionResult,
+    EvolutionSettings,
+    EvolutionState,
+    GenerationRecord,
+    result_of,
+)
+from .genome import GenomeLayout
+from .morphology import Morphology
+from .render import render_run
+from .report import best_record, history_csv, plot_fitness, read_run_info, write_run
+from .runfolder import RunFolder, checkpoint_fingerprint, default_folder
+from .trial import trial_steps
+
+__all__ = [
+    "BYTES_PER_INDIVIDUAL",
+    "EvolveRun",
+    "PlotPacer",
+    "available_memory",
+    "check_genes",
+    "check_work",
+    "estimate",
+    "final_files",
+    "reference_step_of",
+    "resume",
+    "start",
+    "write_outputs",
+]
+
+#: Memory a generation holds per individual [bytes], besides 64 bytes per gene (its genome's
+#: copies): its evaluation record and trial summary, measured at 1.4 KiB retained and 1.7 KiB
+#: at the peak for the quadruped (CPython 3.11, tracemalloc), with room to spare.
+BYTES_PER_INDIVIDUAL = 4 * 1024
+#: Simulated seconds of the probe trial that times one trial for the start line's estimate.
+PROBE_TIME = 2.0
+
+
+def reference_step_of(settings: EvolutionSettings) -> float:
+    """The reference's internal step [s] in a run: the engine's on the reference engine, else
+    the cross-check's (what --reference-step sets)."""
+    if settings.trial.engine == check_engine():
+        return settings.trial.numerics.reference_max_step
+    return settings.crosscheck_step
+
+
+def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> GenomeLayout:
+    """The robot's genome layout; OptionError naming `source` (e.g. `robot.json (--experiment
+    3)`) and the genes' `field` in it if it has no gene to evolve."""
+    layout = GenomeLayout.of(robot)
+    if layout.size == 0:
+        why = "every gene is fixed, or the robot has no muscles for phi and R"
+        raise OptionError(f"{source}: {field}: leaves nothing to evolve ({why})")
+    return layout
+
+
+def check_work(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    available: int | None = None,
+    source: str = "the morphology",
+    field: str = "$.genes",
+) -> None:
+    """Refuse, before anything is written, a run that cannot work: no genes to evolve (named
+    as in `source`, e.g. `robot.json (--experiment 3)`), a trial of too many steps, a
+    population needing more than half the `available` memory [bytes] (default: what the
+    system says is available). OptionError/SettingsError."""
+    layout = check_genes(robot, source, field)
+    trial_steps(settings.trial.time_for(robot), settings.trial.numerics.dt)
+    need = settings.ga.population * (BYTES_PER_INDIVIDUAL + 64 * layout.size)
+    have = available_memory() if available is None else available
+    if have is not None and need > have / 2:
+        raise OptionError(
+            f"--population {settings.ga.population}: a generation needs about "
+            f"{need / 1e9:.3g} GB of memory ({BYTES_PER_INDIVIDUAL // 1024} KiB per individual), "
+            f"more than half of the {have / 1e9:.3g} GB available"
+        )
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available (Linux's MemAvailable), None if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+class PlotPacer:
+    """When to redraw fitness.png during a run: after the first generation, then only when the
+    time since the last drawing is at least `RATIO` times the drawing's own time, so drawing
+    costs at most 1/(RATIO+1) of the run (a drawing took 2-3 s on a loaded 2-core machine,
+    against generations of about 2 s). The final drawing is `write_run`'s."""
+
+    RATIO = 4.0
+
+    def __init__(self) -> None:
+        self._last_end: float | None = None
+        self._cost = 0.0
+
+    def due(self) -> bool:
+        return (
+            self._last_end is None
+            or time.perf_counter() - self._last_end >= self.RATIO * self._cost
+        )
+
+    def drew(self, started: float) -> None:
+        self._last_end = time.perf_counter()
+        self._cost = self._last_end - started
+
+
+@dataclass
+class EvolveRun:
+    """A run claimed in its folder and ready to evolve: `state` None for a fresh run, else the
+    checkpoint's; `info` run.json's header (command, morphology_source, experiment, started);
+    `finished` a resumed run that already holds all its generations and files (its folder is
+    released: there is nothing to do)."""
+
+    robot: Morphology
+    settings: EvolutionSettings
+    state: EvolutionState | None
+    folder: RunFolder
+    info: dict[str, Any]
+    finished: bool = False
+    pacer: PlotPacer = field(default_factory=PlotPacer)
+
+    @property
+    def out(self) -> Path:
+        return self.folder.path
+
+    @property
+    def experiment(self) -> int | None:
+        experiment: int | None = self.info["experiment"]
+        return experiment
+
+    def saved(self, record: GenerationRecord, state: EvolutionState) -> None:
+        """After each generation: the checkpoint (and run.json the first time), history.csv and
+        best.json, and fitness.png when the pacer says it is due."""
+        write_checkpoint(self.out, state, self.robot, self.settings)
+        self.folder.checkpoint_saved(self.info)
+        refresh_outputs(self.robot, self.settings, state, self.out, self.pacer)
+
+
+def _info(command: list[str], source: str, experiment: int | None) -> dict[str, Any]:
+    """run.json's header: how the run was started, from which file, and when."""
+    return {
+        "command": command,
+        "morphology_source": source,
+        "experiment": experiment,
+        "started": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def start(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    command: list[str],
+    source: str,
+    experiment: int | None,
+    named: str,
+    out: Path | None = None,
+    force: bool = False,
+) -> EvolveRun:
+    """A fresh run of `robot` (from file `source`, named in messages as `named`) claimed in
+    `out` (default: runs/NAME-DATE), after every check (`check_work`)."""
+    check_work(robot, settings, source=named)
+    out = out or default_folder(robot.name)
+    stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+    folder = RunFolder.claim(out, "evolve", stored, force)
+    return EvolveRun(robot, settings, None, folder, _info(command, source, experiment))
+
+
+def resume(
+    out: Path,
+    command: list[str],
+    expected: Callable[[], Morphology] | None,
+    options: dict[str, Any],
+    experiment: int | None = None,
+    generations: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> EvolveRun:
+    """The run in folder `out`, reopened (locked) with its checkpoint read under the lock.
+    `expected` loads the morphology the user named (None: none), which must be the
+    checkpoint's; every option in `options` (by `_stored` name, as given) must agree with the
+    checkpoint; `experiment` is the one given, kept when run.json does not say; `generations`
+    may extend the run, never shorten it; `workers` (default: all cores) and `scheduler` are
+    this session's. OptionError naming the option otherwise."""
+    folder = RunFolder.reopen(out, "evolve")
+    with folder.held():  # the checkpoint is read under the lock: no writer is saving it
+        state, robot, settings = read_checkpoint(out)
+        if expected is not None and expected() != robot:
+            raise OptionError(
+                f"--resume {out}: the checkpoint is of another morphology or experiment"
+            )
+        _check_agrees(out, _stored(robot, settings), options)
+        settings = _extended(out, settings, state.generations_done, generations)
+        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
+        check_work(robot, settings, source=f"{out}/checkpoint.json", field="$.morphology.genes")
+        folder.mark(
+            fingerprint(robot.model_dump(mode="json"), settings.determining()),
+            resumed=checkpoint_fingerprint(out),
+        )
+        previous = read_run_info(out)
+        finished = bool(previous.get("complete")) and state.generations_done >= settings.generations
+        if finished:
+            folder.release()
+    info = _info(
+        command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
+    )
+    return EvolveRun(robot, settings, state, folder, info, finished)
+
+
+def _stored(robot: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
+    """A checkpoint's settings by the name of the option that sets each."""
+    return {
+        "crosscheck": settings.crosscheck,
+        "crosscheck_every": settings.crosscheck_every,
+        "gap_tolerance": settings.gap_tolerance,
+        "population": settings.ga.population,
+        "elite": settings.ga.elite,
+        "seed": settings.seed,
+        "trial_time": settings.trial.time_for(robot),
+        "engine": settings.trial.engine,
+        "dt": settings.trial.numerics.dt,
+        "reference_step": reference_step_of(settings),
+    }
+
+
+def _check_agrees(out: Path, stored: dict[str, Any], options: dict[str, Any]) -> None:
+    """OptionError for the first option given (not None) that is not the stored value."""
+    for name, value in options.items():
+        if value is not None and value != stored[name]:
+            raise OptionError(
+                f"--resume {out}: the run was made with --{name.replace('_', '-')} "
+                f"{stored[name]}, not {value}"
+            )
+
+
+def _extended(
+    out: Path, settings: EvolutionSettings, done: int, generations: int | None
+) -> EvolutionSettings:
+    """`settings` with `generations` (None: as they are), which must not be fewer than the
+    `done` generations the run has evolved."""
+    if generations is None:
+        return settings
+    if generations < done:
+        raise OptionError(
+            f"--resume {out}: --generations {generations} is fewer than the {done} "
+            f"generations the run has evolved (0 to {done - 1}); give --generations "
+            f"{done + 1} or more to extend it"
+        )
+    return replace(settings, generations=generations)
+
+
+def refresh_outputs(
+    robot: Morphology,
+    settings: EvolutionSettings,
+    state: EvolutionState,
+    out: Path,
+    pacer: PlotPacer,
+) -> None:
+    """Rewrite history.csv and best.json (and fitness.png when due) from a running state."""
+    result = result_of(robot, settings, state, state.history[-1].elapsed)
+    atomic_write(out / "history.csv", history_csv(result))
+    atomic_write(out / "best.json", json.dumps(best_record(result), indent=2) + "\n")
+    if pacer.due():
+        started = time.perf_counter()
+        plot_fitness(result, out / "fitness.png")
+        pacer.drew(started)
+
+
+def final_files(render: bool) -> str:
+    """The files `write_outputs` writes, for the line before it starts."""
+    files = "history.csv, best.json, fitness.png, run.json, the film strip"
+    return files + (", GIF, player and MP4" if render else "")
+
+
+def write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], render: bool) -> None:
+    """history.csv, best.json, fitness.png, run.json, the film strip (and with `render` the
+    GIF, HTML player and MP4)."""
+    write_run(result, out, info)
+    formats: tuple[str, ...] = ("strip",)
+    if render:
+        formats += ("gif", "html", "mp4")
+    render_run(out, formats)
+
+
+def estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionState | None) -> float:
+    """Seconds the run should take: from the generations already run (a resume), else from a
+    short probe trial (`PROBE_TIME`) scaled to the trial time, the population and the workers.
+    A rough guide: trials that reach the goal or blow up end early, and engines batch trials
+    faster."""
+    from .trial import run_trial
+
+    left = settings.generations - (state.generations_done if state else 0)
+    if state is not None and state.history:
+        return state.history[-1].elapsed / state.generations_done * left
+    trial_time = settings.trial.time_for(robot)
+    probe = replace(settings.trial, trial_time=min(trial_time, PROBE_TIME))
+    run_trial(robot, None, probe)  # the first trial pays the engine's start-up
+    t0 = time.perf_counter()
+    run_trial(robot, None, probe)
+    per_trial = (time.perf_counter() - t0) * trial_time / probe.time_for(robot)
+    parallel = min(settings.workers, default_workers()) if settings.scheduler is None else 1
+    trials = max(settings.ga.population - settings.ga.elite, 1)
+    # Each generation: its new genomes on the workers, then its champion's behaviour here.
+    return left * (trials / max(parallel, 1) + 1) * per_trial
