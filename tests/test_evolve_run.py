@@ -106,3 +106,19 @@ def test_the_default_folder_is_under_runs_with_the_date(tmp_path):
     (tmp_path / "exp1" / "seed0").mkdir(parents=True)
     (tmp_path / "exp1" / "seed0" / "result.json").write_text("{}")
     assert holds_a_reproduction(tmp_path)  # the layout before runs were grouped by engine
+
+
+def test_render_names_its_outputs_by_format():
+    from morpho import render
+
+    assert render.format_of(Path("a.PNG")) == "strip" and render.format_of(Path("a.txt")) is None
+    assert render.output_paths(Path("robots/q.json"), ("gif", "gait")) == {
+        "gif": Path("q.gif"),
+        "gait": Path("q_gait.png"),
+    }
+    assert render.output_paths(Path("runs/try"), ("strip",), run=True) == {
+        "strip": Path("runs/try/champion_strip.png")
+    }
+    assert render.output_paths(Path("runs/try"), ("html",), Path("x.html"), run=True) == {
+        "html": Path("x.html")
+    }

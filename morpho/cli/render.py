@@ -120,31 +120,27 @@ def render(
     formats = rendering.FORMATS
     fmt = None if fmt_choice is None else fmt_choice.value
     if out is not None:
-        fmt = fmt or {v: k for k, v in formats.items()}.get(out.suffix.lower())
+        fmt = fmt or rendering.format_of(out)
         if fmt is None:
             raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
         check_out_file(out, (formats[fmt],))
         check_output(out, force)
     chosen = (fmt,) if fmt else tuple(rendering.RUN_FILES)
     run_dir = Path(target)
-    if run_dir.is_dir():
+    is_run = run_dir.is_dir()
+    if is_run:
         check_kind(run_dir, "evolve", "morpho render")
         if genome or experiment:
             raise UserError("--genome and --experiment apply to a morphology, not a run folder")
         robot = run_morphology(run_dir)
         scoring = replay_settings(run_dir / "best.json", robot, engine, dt, trial_time).trial
         replay = rendering.load_run(run_dir, scoring)
-        paths = {f: out or run_dir / rendering.RUN_FILES[f] for f in chosen}
     else:
         robot = load(target, experiment_number(experiment))
         params = read_genome(genome, robot)
         scoring = replay_settings(genome, robot, engine, dt, trial_time).trial
         replay = rendering.Replay.run(robot, params, scoring=scoring)
-        stem = Path(target).name.removesuffix(".json")
-        paths = {
-            f: out or Path(f"{stem}{'_' + f if f in ('strip', 'gait') else ''}{formats[f]}")
-            for f in chosen
-        }
+    paths = rendering.output_paths(run_dir, chosen, out, run=is_run)
     with _progress(quiet) as progress:
         for f, path in paths.items():
             task = progress.add_task(path.name, total=None) if progress else None

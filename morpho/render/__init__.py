@@ -24,7 +24,9 @@ __all__ = [
     "RUN_FILES",
     "Replay",
     "View",
+    "format_of",
     "load_run",
+    "output_paths",
     "render",
     "render_run",
 ]
@@ -34,6 +36,27 @@ __all__ = [
 FORMATS = {"gif": ".gif", "mp4": ".mp4", "html": ".html", "gait": ".png", "strip": ".png"}
 #: The file `render_run` writes for each format (the run folder's list: `runfolder.RUN_FILES`).
 RUN_FILES = CHAMPION_FILES
+
+
+def format_of(path: Path) -> str | None:
+    """The format a file named `path` is written in, by its suffix (`.png`: a film strip);
+    None for a suffix of no format."""
+    return {suffix: fmt for fmt, suffix in FORMATS.items()}.get(Path(path).suffix.lower())
+
+
+def output_paths(
+    target: Path, formats: tuple[str, ...], out: Path | None = None, run: bool = False
+) -> dict[str, Path]:
+    """Where each of `formats` is written: `out` when given; else into the run folder `target`
+    (`run`) as its champion files (`RUN_FILES`), or for the morphology file `target` as
+    NAME.gif, NAME.mp4, NAME.html, NAME_strip.png and NAME_gait.png in the working folder."""
+    if run:
+        return {f: out or Path(target) / RUN_FILES[f] for f in formats}
+    stem = Path(target).name.removesuffix(".json")
+    return {
+        f: out or Path(f"{stem}{'_' + f if f in ('strip', 'gait') else ''}{FORMATS[f]}")
+        for f in formats
+    }
 
 
 def render(
