@@ -1,12 +1,14 @@
 """An evolve run in its run folder: what `morpho evolve` does besides parsing and talking.
 
-`start` claims the folder of a fresh run and `resume` reopens one (every option the user gave
-checked against its checkpoint); both first refuse a run that cannot work (`check_work`: no
-genes, too many steps, too little memory). The `EvolveRun` they return saves a checkpoint and
-refreshes history.csv, best.json and fitness.png after every generation (`EvolveRun.saved`,
-fitness.png paced by `PlotPacer`), and `write_outputs` writes the final files. `estimate` is the
-start line's time guess. The folder's lifecycle (marker, lock, `--force`, no stub left behind)
-is `runfolder.RunFolder`'s (docs/runs.md).
+`settings_of` builds a fresh run's settings from the options as given (the inverse of
+`reference_step_of` and of `_stored`, a checkpoint's settings by option). `start` claims the
+folder of a fresh run and `resume` reopens one (every option the user gave checked against its
+checkpoint); both first refuse a run that cannot work (`check_work`: no genes, too many steps,
+too little memory). The `EvolveRun` they return saves a checkpoint and refreshes history.csv,
+best.json and fitness.png after every generation (`EvolveRun.saved`, fitness.png paced by
+`PlotPacer`), and `write_outputs` writes the final files. `estimate` is the start line's time
+guess. The folder's lifecycle (marker, lock, `--force`, no stub left behind) is
+`runfolder.RunFolder`'s (docs/runs.md).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Any
 
 from ._files import atomic_write
 from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
-from .engines import check_engine
+from .engines import DEFAULT_ENGINE, Numerics, check_engine
 from .errors import OptionError
 from .evaluate import default_workers
 from .evolution import (
@@ -34,9 +36,16 @@ from .evolution import (
 from .genome import GenomeLayout
 from .morphology import Morphology
 from .render import render_run
-from .report import best_record, history_csv, plot_fitness, read_run_info, write_run
+from .report import (
+    best_record,
+    check_trial_time,
+    history_csv,
+    plot_fitness,
+    read_run_info,
+    write_run,
+)
 from .runfolder import RunFolder, checkpoint_fingerprint, default_folder
-from .trial import trial_steps
+from .trial import TrialSettings, trial_steps
 
 __all__ = [
     "BYTES_PER_INDIVIDUAL",
@@ -49,6 +58,7 @@ __all__ = [
     "final_files",
     "reference_step_of",
     "resume",
+    "settings_of",
     "start",
     "write_outputs",
 ]
@@ -67,6 +77,49 @@ def reference_step_of(settings: EvolutionSettings) -> float:
     if settings.trial.engine == check_engine():
         return settings.trial.numerics.reference_max_step
     return settings.crosscheck_step
+
+
+def settings_of(
+    experiment: int | None,
+    options: dict[str, Any],
+    generations: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> EvolutionSettings:
+    """A fresh run's settings from the options given (`options` by the option's name, as
+    `_stored` names a checkpoint's: None for one not given, which takes the experiment's
+    preset or the library's default). --reference-step is the engine's internal step on the
+    reference engine, else the cross-check's (the inverse of `reference_step_of`); `workers`
+    defaults to all cores. OptionError for a trial shorter than one step."""
+    engine, reference_step = options.get("engine"), options.get("reference_step")
+    on_reference = (engine or DEFAULT_ENGINE) == check_engine()
+    numerics = Numerics(
+        **_given(dt=options.get("dt"), reference_max_step=reference_step if on_reference else None)
+    )
+    trial_time = options.get("trial_time")
+    check_trial_time(trial_time, numerics.dt)
+    trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
+    return EvolutionSettings.of(
+        experiment,
+        generations=generations,
+        population=options.get("population"),
+        elite=options.get("elite"),
+        trial=trial,
+        workers=workers or default_workers(),
+        **_given(
+            crosscheck_step=None if on_reference else reference_step,
+            seed=options.get("seed"),
+            scheduler=scheduler,
+            crosscheck=options.get("crosscheck"),
+            crosscheck_every=options.get("crosscheck_every"),
+            gap_tolerance=options.get("gap_tolerance"),
+        ),
+    )
+
+
+def _given(**options: Any) -> dict[str, Any]:
+    """The options given (not None)."""
+    return {k: v for k, v in options.items() if v is not None}
 
 
 def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> GenomeLayout:

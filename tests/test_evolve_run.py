@@ -56,6 +56,19 @@ def test_the_reference_step_of_a_run_is_its_engines_or_its_crosschecks():
     assert evolve_run.reference_step_of(on_reference) == step
 
 
+def test_settings_of_sets_the_reference_step_its_option_means():
+    on_reference = evolve_run.settings_of(None, {"engine": "reference", "reference_step": 0.01})
+    assert on_reference.trial.numerics.reference_max_step == 0.01
+    assert on_reference.crosscheck_step == EvolutionSettings().crosscheck_step
+    crosschecked = evolve_run.settings_of(3, {"reference_step": 0.01, "population": 6})
+    assert crosschecked.crosscheck_step == 0.01 and crosschecked.ga.population == 6
+    assert crosschecked.generations == 100  # experiment 3's preset (Table 3)
+    for settings in (on_reference, crosschecked):  # the inverse: what --reference-step set
+        assert evolve_run.reference_step_of(settings) == 0.01
+    with pytest.raises(OptionError, match="--trial-time 1e-06: shorter than one time step"):
+        evolve_run.settings_of(None, {"trial_time": 1e-6})
+
+
 def test_the_plot_pacer_draws_first_then_only_a_fifth_of_the_time():
     pacer = evolve_run.PlotPacer()
     assert pacer.due()

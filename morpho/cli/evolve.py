@@ -19,9 +19,8 @@ import typer
 from .. import bundled
 from .. import evolve_run as runs
 from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
-from ..engines import DEFAULT_ENGINE, check_engine
+from ..engines import check_engine
 from ..errors import MorphoError
-from ..evaluate import default_workers
 from ..evolution import (
     CROSSCHECK_LEVELS,
     EvolutionResult,
@@ -55,13 +54,11 @@ from ._common import (
     engine_name,
     evaluated_on,
     experiment_number,
-    given,
     guard,
     load,
     progress_bar,
     resumed_text,
     source_name,
-    trial_settings,
 )
 
 __all__ = ["register"]
@@ -189,7 +186,7 @@ def evolve(
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
         robot = load(morphology, experiment)
-        settings = _settings(experiment, generations, workers, scheduler, options)
+        settings = runs.settings_of(experiment, options, generations, workers, scheduler)
         source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
         run = runs.start(robot, settings, sys.argv, source, experiment, named, out, force)
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
@@ -221,41 +218,6 @@ def _check_resume_options(
         raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
     if force:
         raise UserError("--force starts a run over; it does not go with --resume")
-
-
-def _settings(
-    experiment: int | None,
-    generations: int | None,
-    workers: int | None,
-    scheduler: str | None,
-    options: dict[str, Any],
-) -> EvolutionSettings:
-    """A fresh run's settings from the options given (the experiment's and the library's
-    defaults for the others); --reference-step is the engine's internal step on the reference
-    engine, else the cross-check's."""
-    engine_id, reference_step = options["engine"], options["reference_step"]
-    on_reference = (engine_id or DEFAULT_ENGINE) == check_engine()
-    return EvolutionSettings.of(
-        experiment,
-        generations=generations,
-        population=options["population"],
-        elite=options["elite"],
-        trial=trial_settings(
-            engine_id,
-            options["dt"],
-            options["trial_time"],
-            reference_step if on_reference else None,
-        ),
-        workers=workers or default_workers(),
-        **given(
-            crosscheck_step=None if on_reference else reference_step,
-            seed=options["seed"],
-            scheduler=scheduler,
-            crosscheck=options["crosscheck"],
-            crosscheck_every=options["crosscheck_every"],
-            gap_tolerance=options["gap_tolerance"],
-        ),
-    )
 
 
 def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopRequest) -> None:
