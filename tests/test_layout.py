@@ -137,7 +137,7 @@ def cli_lines() -> int:
 
 
 #: What cli/ has today, so that it cannot grow while it is above MAX_CLI_LINES.
-CLI_LINES_TODAY = 3088
+CLI_LINES_TODAY = 2858
 
 
 def test_the_command_line_does_not_grow():
@@ -147,7 +147,7 @@ def test_the_command_line_does_not_grow():
 
 
 @pytest.mark.xfail(
-    strict=True, reason="issue 23: cli/ is still above 1,800 lines (cli/explore.py is reserved)"
+    strict=True, reason="issue 23: cli/ is 2,858 lines, 476 of them cli/explore.py (reserved)"
 )
 def test_the_command_line_is_thin():
     assert cli_lines() <= MAX_CLI_LINES
