@@ -202,89 +202,6 @@ def read_run_info(out: Path, required: bool = False) -> dict[str, Any]:
     return data
 
 
-class RunSettingsWarning(UserWarning):
-    """A genome replayed without the settings of the run that evolved it (none were found)."""
-
-
-@dataclass(frozen=True)
-class RunPhysics:
-    """The physics a run's genome was evolved with, to replay it with.
-
-    trial: engine, numerics (dt, substeps, reference_max_step, ...), sampling and the trial time
-    [s]; reference_step: the cross-check's reference step [s] (None: not recorded, the
-    default); environment: the run's morphology's environment as JSON (gravity, floor,
-    fitness terms, ...; None: not recorded); source: the file they were read from ("" for the
-    defaults).
-    """
-
-    trial: TrialSettings
-    reference_step: float | None = None
-    environment: dict[str, Any] | None = None
-    source: str = ""
-
-
-def run_physics(genome: Path) -> RunPhysics:
-    """The physics the genome file `genome` (a run's best.json) was evolved with: its own
-    "physics" record, else (a best.json older than the record) the run.json beside it, else the
-    defaults with a `RunSettingsWarning` saying so. InputError naming the file and field if the
-    record is there but does not read."""
-    genome = Path(genome)
-    best = read_json(genome)
-    best = best if isinstance(best, dict) else {}
-    environment = _environment_of(best)
-    if "physics" in best:
-        return _physics_from(best["physics"], genome, "$.physics", environment)
-    run_json = genome.parent / "run.json"
-    if run_json.is_file():
-        run = read_run_info(genome.parent, required=True)
-        record = {
-            "trial": run.get("trial"),
-            "reference_step": _reference_step_of(run_json, run.get("crosscheck")),
-        }
-        return _physics_from(record, run_json, "$", environment or _environment_of(run))
-    warnings.warn(
-        f"{genome} holds no run settings and no run.json is beside it: replaying on the "
-        "default engine, step and trial time, which may not be the run's",
-        RunSettingsWarning,
-        stacklevel=2,
-    )
-    return RunPhysics(TrialSettings())
-
-
-def _environment_of(record: dict[str, Any]) -> dict[str, Any] | None:
-    """The environment of the morphology a best.json or run.json `record` stores (None: none)."""
-    morphology = record.get("morphology")
-    environment = morphology.get("environment") if isinstance(morphology, dict) else None
-    return environment if isinstance(environment, dict) else None
-
-
-def _reference_step_of(run_json: Path, crosscheck: Any) -> Any:
-    """run.json's `crosscheck.reference_step` (None when the run had no cross-check)."""
-    if crosscheck is None:
-        return None
-    if not isinstance(crosscheck, dict):
-        raise InputError(f"{run_json}: $.crosscheck: expected an object, got {crosscheck!r}")
-    return crosscheck.get("reference_step")
-
-
-def _physics_from(
-    record: Any, path: Path, where: str, environment: dict[str, Any] | None
-) -> RunPhysics:
-    """`RunPhysics` from a physics record (`where` is its JSON path in `path`)."""
-    if not isinstance(record, dict) or not isinstance(record.get("trial"), dict):
-        raise InputError(f"{path}: {where}.trial: expected the trial settings of a run")
-    step = record.get("reference_step")
-    try:
-        trial = TrialSettings.from_json(record["trial"])
-        if step is not None:
-            EvolutionSettings(crosscheck_step=step)  # the same check as the run's
-        # The command line's bounds (a replay of a hand-edited record never runs for ever).
-        check_limits(trial, trial.trial_time or MAX_TRIAL_TIME, step)
-    except SettingsError as e:
-        raise InputError(f"{path}: {where}: {e}") from None
-    return RunPhysics(trial, step, environment, str(path))
-
-
 def check_trial_time(trial_time: float | None, dt: float) -> None:
     """OptionError if --trial-time `trial_time` [s] is shorter than one step `dt` [s]."""
     if trial_time is not None and trial_time < dt:
@@ -397,3 +314,86 @@ def _other_environment(robot: Morphology, physics: RunPhysics) -> list[str]:
 def _shown(value: object) -> str:
     """A setting's value in a message: floats to 6 significant digits."""
     return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+class RunSettingsWarning(UserWarning):
+    """A genome replayed without the settings of the run that evolved it (none were found)."""
+
+
+@dataclass(frozen=True)
+class RunPhysics:
+    """The physics a run's genome was evolved with, to replay it with.
+
+    trial: engine, numerics (dt, substeps, reference_max_step, ...), sampling and the trial time
+    [s]; reference_step: the cross-check's reference step [s] (None: not recorded, the
+    default); environment: the run's morphology's environment as JSON (gravity, floor,
+    fitness terms, ...; None: not recorded); source: the file they were read from ("" for the
+    defaults).
+    """
+
+    trial: TrialSettings
+    reference_step: float | None = None
+    environment: dict[str, Any] | None = None
+    source: str = ""
+
+
+def run_physics(genome: Path) -> RunPhysics:
+    """The physics the genome file `genome` (a run's best.json) was evolved with: its own
+    "physics" record, else (a best.json older than the record) the run.json beside it, else the
+    defaults with a `RunSettingsWarning` saying so. InputError naming the file and field if the
+    record is there but does not read."""
+    genome = Path(genome)
+    best = read_json(genome)
+    best = best if isinstance(best, dict) else {}
+    environment = _environment_of(best)
+    if "physics" in best:
+        return _physics_from(best["physics"], genome, "$.physics", environment)
+    run_json = genome.parent / "run.json"
+    if run_json.is_file():
+        run = read_run_info(genome.parent, required=True)
+        record = {
+            "trial": run.get("trial"),
+            "reference_step": _reference_step_of(run_json, run.get("crosscheck")),
+        }
+        return _physics_from(record, run_json, "$", environment or _environment_of(run))
+    warnings.warn(
+        f"{genome} holds no run settings and no run.json is beside it: replaying on the "
+        "default engine, step and trial time, which may not be the run's",
+        RunSettingsWarning,
+        stacklevel=2,
+    )
+    return RunPhysics(TrialSettings())
+
+
+def _environment_of(record: dict[str, Any]) -> dict[str, Any] | None:
+    """The environment of the morphology a best.json or run.json `record` stores (None: none)."""
+    morphology = record.get("morphology")
+    environment = morphology.get("environment") if isinstance(morphology, dict) else None
+    return environment if isinstance(environment, dict) else None
+
+
+def _reference_step_of(run_json: Path, crosscheck: Any) -> Any:
+    """run.json's `crosscheck.reference_step` (None when the run had no cross-check)."""
+    if crosscheck is None:
+        return None
+    if not isinstance(crosscheck, dict):
+        raise InputError(f"{run_json}: $.crosscheck: expected an object, got {crosscheck!r}")
+    return crosscheck.get("reference_step")
+
+
+def _physics_from(
+    record: Any, path: Path, where: str, environment: dict[str, Any] | None
+) -> RunPhysics:
+    """`RunPhysics` from a physics record (`where` is its JSON path in `path`)."""
+    if not isinstance(record, dict) or not isinstance(record.get("trial"), dict):
+        raise InputError(f"{path}: {where}.trial: expected the trial settings of a run")
+    step = record.get("reference_step")
+    try:
+        trial = TrialSettings.from_json(record["trial"])
+        if step is not None:
+            EvolutionSettings(crosscheck_step=step)  # the same check as the run's
+        # The command line's bounds (a replay of a hand-edited record never runs for ever).
+        check_limits(trial, trial.trial_time or MAX_TRIAL_TIME, step)
+    except SettingsError as e:
+        raise InputError(f"{path}: {where}: {e}") from None
+    return RunPhysics(trial, step, environment, str(path))
