@@ -14,6 +14,7 @@ guess. The folder's lifecycle (marker, lock, `--force`, no stub left behind) is
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -21,11 +22,13 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ._files import atomic_write
 from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from .engines import DEFAULT_ENGINE, Numerics, check_engine
 from .errors import OptionError
-from .evaluate import default_workers
+from .evaluate import CHUNKS_PER_WORKER, default_workers, evaluate_batch
 from .evolution import (
     EvolutionResult,
     EvolutionSettings,
@@ -67,8 +70,11 @@ __all__ = [
 #: copies): its evaluation record and trial summary, measured at 1.4 KiB retained and 1.7 KiB
 #: at the peak for the quadruped (CPython 3.11, tracemalloc), with room to spare.
 BYTES_PER_INDIVIDUAL = 4 * 1024
-#: Simulated seconds of the probe trial that times one trial for the start line's estimate.
+#: Simulated seconds of the probe batch that times a trial for the start line's estimate.
 PROBE_TIME = 2.0
+#: Trials of a run's end besides its generations, for the estimate: the result's perturbation
+#: spread (7) and the last champions' chaos tests (a few).
+FINAL_TRIALS = 10
 
 
 def reference_step_of(settings: EvolutionSettings) -> float:
@@ -368,21 +374,30 @@ def write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], rend
 
 def estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionState | None) -> float:
     """Seconds the run should take: from the generations already run (a resume), else from a
-    short probe trial (`PROBE_TIME`) scaled to the trial time, the population and the workers.
-    A rough guide: trials that reach the goal or blow up end early, and engines batch trials
-    faster."""
-    from .trial import run_trial
-
+    probe: one evaluation batch of the size a worker gets (`CHUNKS_PER_WORKER` per worker) of
+    random genomes over the gene box, evaluated as a worker does (with the cross-check of every
+    individual when the run has it) for `PROBE_TIME` simulated seconds, scaled to the trial
+    time, the population and the workers, plus the run's final checks (`FINAL_TRIALS`). An
+    upper bound more than a forecast: trials that reach the goal, blow up or repeat a period
+    end early, more so as the population evolves."""
     left = settings.generations - (state.generations_done if state else 0)
     if state is not None and state.history:
         return state.history[-1].elapsed / state.generations_done * left
-    trial_time = settings.trial.time_for(robot)
-    probe = replace(settings.trial, trial_time=min(trial_time, PROBE_TIME))
-    run_trial(robot, None, probe)  # the first trial pays the engine's start-up
-    t0 = time.perf_counter()
-    run_trial(robot, None, probe)
-    per_trial = (time.perf_counter() - t0) * trial_time / probe.time_for(robot)
+    layout = GenomeLayout.of(robot)
     parallel = min(settings.workers, default_workers()) if settings.scheduler is None else 1
     trials = max(settings.ga.population - settings.ga.elite, 1)
+    batch = max(1, min(trials, math.ceil(trials / (CHUNKS_PER_WORKER * parallel))))
+    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (batch, layout.size))
+    trial_time = settings.trial.time_for(robot)
+    probe = replace(settings.trial, trial_time=min(trial_time, PROBE_TIME))
+    reference = None
+    if settings.population_checked:
+        reference = replace(settings.reference_trial(), trial_time=probe.trial_time)
+    terms = robot.environment.fitness
+    # the first call pays the engine's start-up (a compiled kernel's first use compiles it)
+    evaluate_batch(robot, layout, genomes[:1], probe, terms, reference)
+    t0 = time.perf_counter()
+    evaluate_batch(robot, layout, genomes, probe, terms, reference)
+    per_trial = (time.perf_counter() - t0) / batch * trial_time / probe.time_for(robot)
     # Each generation: its new genomes on the workers, then its champion's behaviour here.
-    return left * (trials / max(parallel, 1) + 1) * per_trial
+    return (left * (trials / parallel + 1) + FINAL_TRIALS) * per_trial
