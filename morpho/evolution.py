@@ -14,11 +14,12 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, TypeGuard
+from typing import Annotated, Any, Literal, TypeGuard, get_args
 
 import numpy as np
+from pydantic import Field
 
-from ._settings import from_json_fields, is_number, is_whole
+from ._settings import NUMPY, Positive, Settings, settings
 from .behaviour import champion_behaviour
 from .crosscheck import (
     CROSSCHECK_STEP,
@@ -58,13 +59,14 @@ __all__ = [
 
 #: `EvolutionSettings.crosscheck` levels: every individual and the champions, the champions
 #: only, nothing.
-CROSSCHECK_LEVELS = ("all", "champions", "off")
+CrosscheckLevel = Literal["all", "champions", "off"]
+CROSSCHECK_LEVELS: tuple[str, ...] = get_args(CrosscheckLevel)
 #: What a stored settings record without the cross-check fields was run with (morpho <= 0.2).
 _LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": REFERENCE_MAX_STEP}
 
 
-@dataclass(frozen=True)
-class EvolutionSettings:
+@settings
+class EvolutionSettings(Settings):
     """Everything that determines a run besides the morphology (defaults: Table 3).
 
     `workers` and `scheduler` (a Dask scheduler address, given up on after `scheduler_timeout`
@@ -80,43 +82,17 @@ class EvolutionSettings:
     not of an engine.
     """
 
-    generations: int = 100
+    generations: Annotated[int, Field(ge=1), NUMPY] = 100
     ga: GASettings = field(default_factory=GASettings)
     trial: TrialSettings = field(default_factory=TrialSettings)
-    seed: int = 0
-    workers: int = 1
+    seed: Annotated[int, Field(ge=0), NUMPY] = 0
+    workers: Annotated[int, Field(ge=1), NUMPY] = 1
     scheduler: str | None = None
-    crosscheck_every: int = 10
-    gap_tolerance: float = DEFAULT_TOLERANCE
-    scheduler_timeout: float = DASK_CONNECT_TIMEOUT
-    crosscheck: str = "all"
-    crosscheck_step: float = CROSSCHECK_STEP
-
-    def __post_init__(self) -> None:
-        for name, low in (("generations", 1), ("seed", 0), ("workers", 1), ("crosscheck_every", 0)):
-            value = getattr(self, name)
-            if not is_whole(value) or value < low:
-                raise SettingsError(
-                    f"EvolutionSettings.{name}: must be a whole number >= {low}, got {value!r}"
-                )
-        for name, cls in (("ga", GASettings), ("trial", TrialSettings)):
-            if not isinstance(getattr(self, name), cls):
-                raise SettingsError(f"EvolutionSettings.{name}: expected a {cls.__name__}")
-        for name in ("gap_tolerance", "scheduler_timeout"):
-            value = getattr(self, name)
-            if not (is_number(value) and value >= 0):
-                raise SettingsError(f"EvolutionSettings.{name}: must be >= 0, got {value!r}")
-        if self.crosscheck not in CROSSCHECK_LEVELS:
-            raise SettingsError(
-                f"EvolutionSettings.crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, "
-                f"got {self.crosscheck!r}"
-            )
-        step = self.crosscheck_step
-        if not (is_number(step) and 0 < step < math.inf):
-            raise SettingsError(
-                f"EvolutionSettings.crosscheck_step: must be a positive number of seconds, got "
-                f"{step!r}"
-            )
+    crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
+    gap_tolerance: Annotated[float, Field(ge=0), NUMPY] = DEFAULT_TOLERANCE
+    scheduler_timeout: Annotated[float, Field(ge=0), NUMPY] = DASK_CONNECT_TIMEOUT
+    crosscheck: CrosscheckLevel = "all"
+    crosscheck_step: Positive = CROSSCHECK_STEP
 
     @classmethod
     def of(
@@ -188,14 +164,11 @@ class EvolutionSettings:
         SettingsError if malformed."""
         if not isinstance(data, dict):
             raise SettingsError("settings: expected an object")
-        ga = GASettings.from_json(data.get("ga", {}))
-        trial = TrialSettings.from_json(data.get("trial", {}))
         determining = {"seed", "ga", "trial", "crosscheck_every", "gap_tolerance"}
         determining |= set(_LEGACY_CROSSCHECK)
         if set(data) - determining:
             raise SettingsError(f"settings: unknown field {sorted(set(data) - determining)}")
-        data = {**_LEGACY_CROSSCHECK, **data, **kw}
-        return from_json_fields(cls, data, "settings", ga=ga, trial=trial)
+        return cls.from_json({**_LEGACY_CROSSCHECK, **data, **kw})
 
 
 @dataclass(frozen=True)

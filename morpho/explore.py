@@ -33,10 +33,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, BeforeValidator, Field
 
 from ._files import atomic_write, csv_text
-from ._settings import from_json_fields, is_number, is_whole
+from ._settings import NUMPY, NonNegative, Settings, settings
 from .behaviour import classify, describe
 from .checkpoint import (
     STRICT,
@@ -125,8 +125,12 @@ def require_ribs() -> Any:
     return ribs
 
 
-@dataclass(frozen=True)
-class ExploreSettings:
+def _as_tuple(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+@settings
+class ExploreSettings(Settings):
     """Everything that determines an archive besides the morphology.
 
     iterations: scheduler rounds; batch: genomes per emitter per round (two emitters);
@@ -137,51 +141,28 @@ class ExploreSettings:
     run and do not change the result.
     """
 
-    iterations: int = 60
-    batch: int = 25
-    cells: int = 20
-    measures: tuple[str, str] = DEFAULT_MEASURES
-    iso_sigma: float = 0.01
-    line_sigma: float = 0.2
-    sigma: float = 0.1
+    iterations: Annotated[int, Field(ge=1, le=MAX_ITERATIONS), NUMPY] = 60
+    batch: Annotated[int, Field(ge=1, le=MAX_BATCH), NUMPY] = 25
+    cells: Annotated[int, Field(ge=1, le=MAX_CELLS), NUMPY] = 20
+    measures: Annotated[tuple[str, ...], BeforeValidator(_as_tuple)] = DEFAULT_MEASURES
+    iso_sigma: NonNegative = 0.01
+    line_sigma: NonNegative = 0.2
+    sigma: NonNegative = 0.1
     trial: TrialSettings = field(default_factory=TrialSettings)
-    seed: int = 0
-    crosscheck_every: int = 10
-    gap_tolerance: float = DEFAULT_TOLERANCE
-    workers: int = 1
+    seed: Annotated[int, Field(ge=0), NUMPY] = 0
+    crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
+    gap_tolerance: NonNegative = DEFAULT_TOLERANCE
+    workers: Annotated[int, Field(ge=1), NUMPY] = 1
     scheduler: str | None = None
-    scheduler_timeout: float = DASK_CONNECT_TIMEOUT
+    scheduler_timeout: NonNegative = DASK_CONNECT_TIMEOUT
 
     def __post_init__(self) -> None:
-        wholes = (("iterations", 1), ("batch", 1), ("cells", 1), ("seed", 0))
-        for name, low in (*wholes, ("crosscheck_every", 0), ("workers", 1)):
-            value = getattr(self, name)
-            if not is_whole(value) or value < low:
-                raise SettingsError(
-                    f"ExploreSettings.{name}: must be a whole number >= {low}, got {value!r}"
-                )
-        for name, high in (
-            ("iterations", MAX_ITERATIONS),
-            ("batch", MAX_BATCH),
-            ("cells", MAX_CELLS),
-        ):
-            if getattr(self, name) > high:
-                raise SettingsError(
-                    f"ExploreSettings.{name}: must be <= {high:,}, got {getattr(self, name)!r}"
-                )
-        for name in ("iso_sigma", "line_sigma", "sigma", "gap_tolerance", "scheduler_timeout"):
-            value = getattr(self, name)
-            if not (is_number(value) and 0 <= value < math.inf):
-                raise SettingsError(f"ExploreSettings.{name}: must be >= 0, got {value!r}")
-        measures = tuple(self.measures)
+        measures = self.measures
         if len(measures) != 2 or len(set(measures)) != 2 or not set(measures) <= set(MEASURES):
             raise SettingsError(
                 f"ExploreSettings.measures: expected two different names of {', '.join(MEASURES)}"
                 f", got {list(measures)}"
             )
-        object.__setattr__(self, "measures", measures)
-        if not isinstance(self.trial, TrialSettings):
-            raise SettingsError("ExploreSettings.trial: expected a TrialSettings")
 
     @property
     def axes(self) -> tuple[Measure, Measure]:
@@ -194,17 +175,15 @@ class ExploreSettings:
     def determining(self) -> dict[str, Any]:
         """The settings that determine the archive, as a JSON object (what a checkpoint
         stores): everything but iterations, workers and scheduler."""
-        out = {k: v for k, v in asdict(self).items() if k not in _NOT_DETERMINING}
-        return {**out, "measures": list(self.measures), "trial": self.trial.to_json()}
+        out = {k: v for k, v in self.to_json().items() if k not in _NOT_DETERMINING}
+        return {**out, "trial": self.trial.to_json()}
 
     @classmethod
     def from_determining(cls, data: Any, **kw: Any) -> ExploreSettings:
         """Inverse of `determining` (`kw`: the other fields); SettingsError if malformed."""
         if not isinstance(data, dict):
             raise SettingsError("settings: expected an object")
-        trial = TrialSettings.from_json(data.get("trial", {}))
-        measures = tuple(data.get("measures", DEFAULT_MEASURES))
-        return from_json_fields(cls, {**data, **kw}, "settings", trial=trial, measures=measures)
+        return cls.from_json({**data, **kw})
 
 
 _NOT_DETERMINING = {"iterations", "workers", "scheduler", "scheduler_timeout"}

@@ -17,11 +17,12 @@ whole state is (generation, population) and a run is reproducible bit for bit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
-from ._settings import JsonSettings, is_number, is_whole
+from ._settings import NUMPY, Fraction, Settings, settings
 from .errors import SettingsError
 
 __all__ = [
@@ -40,40 +41,21 @@ __all__ = [
 MAX_POPULATION = 1_000_000
 
 
-@dataclass(frozen=True)
-class GASettings(JsonSettings):
+@settings
+class GASettings(Settings):
     """Table 3: population size, crossover rate, tournament win probability, BLX alpha, elites."""
 
-    population: int = 100
-    crossover_rate: float = 0.5
-    p_win: float = 0.75
-    alpha: float = 0.5
-    elite: int = 2
+    population: Annotated[int, Field(ge=2, le=MAX_POPULATION), NUMPY] = 100
+    crossover_rate: Fraction = 0.5
+    p_win: Fraction = 0.75
+    alpha: Annotated[float, Field(ge=0), NUMPY] = 0.5
+    elite: Annotated[int, Field(ge=0), NUMPY] = 2
 
     json_name = "ga"
 
     def __post_init__(self) -> None:
-        for name in ("population", "elite"):
-            value = getattr(self, name)
-            if not is_whole(value):
-                raise SettingsError(f"GASettings.{name}: must be a whole number, got {value!r}")
-        for name in ("crossover_rate", "p_win", "alpha"):
-            value = getattr(self, name)
-            if not is_number(value):
-                raise SettingsError(f"GASettings.{name}: must be a number, got {value!r}")
-        if not 2 <= self.population <= MAX_POPULATION:
-            raise SettingsError(
-                f"GASettings.population: must be in [2, {MAX_POPULATION:,}], got {self.population}"
-            )
-        if not 0 <= self.elite < self.population:
+        if not self.elite < self.population:
             raise SettingsError(f"GASettings.elite: must be in [0, population), got {self.elite}")
-        for name in ("crossover_rate", "p_win"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise SettingsError(
-                    f"GASettings.{name}: must be in [0, 1], got {getattr(self, name)}"
-                )
-        if not self.alpha >= 0:
-            raise SettingsError(f"GASettings.alpha: must be >= 0, got {self.alpha}")
 
 
 def generation_rng(seed: int, generation: int) -> np.random.Generator:

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field, replace
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
-from ._settings import from_json_fields, is_number
+from ._settings import NUMPY, Positive, Settings, is_number, settings
 from .engines import DEFAULT_ENGINE, Numerics, World, check_engine_name, get_engine
 from .engines.base import WatchedWorld
 from .engines.monitoring import BLOWUPS, Watch
@@ -62,8 +63,8 @@ MIN_DT = 1e-5
 MAX_TRIAL_STEPS = 10**8
 
 
-@dataclass(frozen=True)
-class TrialSettings:
+@settings
+class TrialSettings(Settings):
     """How a trial is simulated.
 
     engine: engine name; numerics: step size and solver knobs; trial_time: None = the file's;
@@ -73,32 +74,15 @@ class TrialSettings:
 
     engine: str = DEFAULT_ENGINE
     numerics: Numerics = field(default_factory=Numerics)
-    trial_time: float | None = None
-    sample_interval: float = 0.1
-    stretch_limit: float = 10.0
+    trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME), NUMPY] | None = None
+    sample_interval: Positive = 0.1
+    stretch_limit: Positive = 10.0
     record: bool = False
+
+    json_name = "trial"
 
     def __post_init__(self) -> None:
         check_engine_name(self.engine, "TrialSettings.engine")
-        if not isinstance(self.numerics, Numerics):
-            raise SettingsError(
-                f"TrialSettings.numerics: expected a Numerics, got {type(self.numerics).__name__}"
-            )
-        if self.trial_time is not None and not (
-            is_number(self.trial_time) and 0 < self.trial_time <= MAX_TRIAL_TIME
-        ):
-            raise SettingsError(
-                f"TrialSettings.trial_time: must be None (the file's) or a number of seconds in "
-                f"(0, {MAX_TRIAL_TIME:g}], got {self.trial_time!r}"
-            )
-        for name in ("sample_interval", "stretch_limit"):
-            value = getattr(self, name)
-            if not (is_number(value) and 0 < value < math.inf):
-                raise SettingsError(
-                    f"TrialSettings.{name}: must be a positive number, got {value!r}"
-                )
-        if not isinstance(self.record, bool):
-            raise SettingsError(f"TrialSettings.record: must be True or False, got {self.record!r}")
         if self.numerics.dt < MIN_DT:
             raise SettingsError(
                 f"TrialSettings.numerics.dt: must be >= {MIN_DT:g} s (at most "
@@ -113,14 +97,9 @@ class TrialSettings:
 
     def to_json(self) -> dict[str, Any]:
         """Everything but `record` (what a caller keeps, not how the trial is simulated)."""
-        out = asdict(self)
+        out = super().to_json()
         out.pop("record")
         return out
-
-    @classmethod
-    def from_json(cls, data: Any) -> TrialSettings:
-        numerics = Numerics.from_json(data.get("numerics", {}) if isinstance(data, dict) else {})
-        return from_json_fields(cls, data, "trial", numerics=numerics)
 
 
 @dataclass(frozen=True)

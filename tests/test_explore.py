@@ -194,7 +194,7 @@ RESEALED_EXPLORE = [
         1e-9,
         "reference_max_step: must be >= 1e-05 s",
     ),
-    (("settings", "cells"), 10**6, "ExploreSettings.cells: must be <= 1,000"),
+    (("settings", "cells"), 10**6, "ExploreSettings.cells: must be in [1, 1,000]"),
     (("settings", "trial", "trial_time"), 1e300, "$.settings: TrialSettings.trial_time"),
 ]
 

@@ -6,19 +6,20 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import Field
 
-from .._settings import JsonSettings, is_number, is_whole
-from ..errors import NumericalDampingWarning, SettingsError
+from .._settings import NUMPY, Positive, Settings, settings
+from ..errors import NumericalDampingWarning
 from ..scene import Scene
 
 __all__ = ["Numerics", "fastest_mode", "warn_numerical_damping"]
 
 
-@dataclass(frozen=True)
-class Numerics(JsonSettings):
+@settings
+class Numerics(Settings):
     """Integration settings. Each engine reads the knobs it has and ignores the others.
 
     dt: time step [s]; velocity_iterations, position_iterations: Box2D 2.3 solver iterations
@@ -28,25 +29,13 @@ class Numerics(JsonSettings):
     reference engine (it takes ceil(dt / reference_max_step) per step).
     """
 
-    dt: float = 1.0 / 120.0
-    velocity_iterations: int = 8
-    position_iterations: int = 3
-    substeps: int = 4
-    reference_max_step: float = 1.0 / 480.0
+    dt: Positive = 1.0 / 120.0
+    velocity_iterations: Annotated[int, Field(ge=1), NUMPY] = 8
+    position_iterations: Annotated[int, Field(ge=1), NUMPY] = 3
+    substeps: Annotated[int, Field(ge=1), NUMPY] = 4
+    reference_max_step: Positive = 1.0 / 480.0
 
     json_name = "numerics"
-
-    def __post_init__(self) -> None:
-        for name in ("dt", "reference_max_step"):
-            value = getattr(self, name)
-            if not (is_number(value) and value > 0 and math.isfinite(value)):
-                raise SettingsError(
-                    f"Numerics.{name}: must be a positive number of seconds, got {value!r}"
-                )
-        for name in ("velocity_iterations", "position_iterations", "substeps"):
-            value = getattr(self, name)
-            if not (is_whole(value) and value >= 1):
-                raise SettingsError(f"Numerics.{name}: must be a whole number >= 1, got {value!r}")
 
 
 def fastest_mode(scene: Scene) -> float:
