@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+from collections.abc import Iterator, Mapping
 from typing import (
     Annotated,
     Any,
@@ -38,14 +39,17 @@ from .errors import SettingsError
 
 __all__ = [
     "NUMPY",
+    "Fitness",
     "Fraction",
     "NonNegative",
     "Number",
     "Positive",
+    "Record",
     "Settings",
     "Whole",
     "is_number",
     "is_whole",
+    "record",
     "settings",
     "settings_error",
 ]
@@ -77,6 +81,8 @@ Positive = Annotated[float, Field(gt=0, allow_inf_nan=False), NUMPY]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False), NUMPY]
 #: A number in [0, 1].
 Fraction = Annotated[float, Field(ge=0, le=1), NUMPY]
+#: A fitness (or a fitness term): a finite number in [0, 1].
+Fitness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False), NUMPY]
 
 
 class Settings:
@@ -138,6 +144,52 @@ def settings(cls: type[T]) -> type[T]:
 
     made.__init__ = __init__  # type: ignore[method-assign]
     return cast(type[T], made)
+
+
+class Record(Mapping[str, Any]):
+    """What every `@record` has: `to_json` (its fields but those that are None, in declaration
+    order, nested records as objects) and, for code written when these records were JSON
+    objects, read-only `record["field"]` access to the same object."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            if isinstance(value, Record):
+                value = value.to_json()
+            elif isinstance(value, tuple):
+                value = list(value)
+            elif isinstance(value, dict):
+                value = dict(value)
+            out[f.name] = value
+        return out
+
+    def __getitem__(self, key: str) -> Any:
+        return self.to_json()[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.to_json())
+
+    def __len__(self) -> int:
+        return len(self.to_json())
+
+
+#: The configuration of every record: as a setting's, and keyword-only fields.
+RECORD_CONFIG = CONFIG
+
+
+@dataclass_transform(
+    frozen_default=True, kw_only_default=True, field_specifiers=(dataclasses.field, Field)
+)
+def record(cls: type[T]) -> type[T]:
+    """Make `cls` (a `Record` subclass with annotated fields) a frozen strict pydantic dataclass
+    with keyword-only fields: a record morpho writes and reads back (a checkpoint validates it
+    from its JSON with the same declaration: `TypeAdapter(cls).validate_json`)."""
+    return cast(type[T], pydantic_dataclass(frozen=True, kw_only=True, config=RECORD_CONFIG)(cls))
 
 
 def settings_error(cls: type, e: ValidationError) -> SettingsError:

@@ -34,6 +34,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
 
 from ._files import atomic_write, json_path, model_lines, read_json
+from ._settings import Fitness
+from .crosscheck import ChampionCheck
 from .errors import CheckpointError, SettingsError, UnreadableFile
 from .evaluate import Evaluation
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
@@ -89,7 +91,7 @@ def to_json(state: EvolutionState, morphology: Morphology, settings: EvolutionSe
         "best_genome": state.best_genome.tolist(),
         "best": _evaluation_to_json(state.best),
         "best_generation": state.best_generation,
-        "checks": state.checks,
+        "checks": {k: c.to_json() for k, c in state.checks.items()},
         "behaviours": state.behaviours,
     }
     return {**content, "digest": digest(content)}
@@ -125,7 +127,8 @@ def open_envelope(
             f"{where}$.digest: the content does not match its digest (edited or corrupt)"
         )
     try:
-        stored = models[data["format"]].model_validate(data)
+        # JSON mode: nested records (`@record` dataclasses) validate from their objects
+        stored = models[data["format"]].model_validate_json(json.dumps(data))
     except ValidationError as e:
         raise CheckpointError("\n".join(model_lines(source or "checkpoint", e))) from None
     if fingerprint(data["morphology"], data["settings"]) != data["fingerprint"]:
@@ -250,7 +253,7 @@ def _state(
         best_genome=genomes("best_genome", stored.best_genome, None),
         best=_evaluation_from_json(data["best"]),
         best_generation=stored.best_generation,
-        checks=dict(data["checks"]),
+        checks=dict(stored.checks),
         behaviours=dict(data["behaviours"]),
     )
 
@@ -301,7 +304,6 @@ def _evaluation_from_json(data: dict[str, Any]) -> Evaluation:
 STRICT = ConfigDict(strict=True, extra="forbid", frozen=True)
 _OPEN = ConfigDict(strict=True, extra="allow", frozen=True)  # later fields welcome
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-Fitness = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 Count = Annotated[int, Field(ge=0)]
 Key = Annotated[str, Field(pattern=r"^[0-9a-f]*$", max_length=16 * 20000)]
 Real = float | None  # a trial's or a descriptor's value: NaN/inf when the physics blew up
@@ -329,30 +331,6 @@ class EvaluationRecord(BaseModel):
     terms: dict[str, Fitness]
     trial: TrialRecord | None
     error: str | None
-
-
-class CheckRecord(BaseModel):
-    model_config = _OPEN
-    fitness: Fitness
-    reference_fitness: Fitness
-    terms: dict[str, Fitness]
-    reference_terms: dict[str, Fitness]
-    fitness_gap: float
-    rms_gap: float
-    horizon: float
-    tolerance: float
-    flags: list[str]
-
-
-class ChaosRecord(BaseModel):
-    """A champion of a run on the reference engine: its fitness and chaos test, no
-    cross-check (`evolution.chaos_check`)."""
-
-    model_config = _OPEN
-    fitness: Fitness
-    terms: dict[str, Fitness]
-    flags: Annotated[list[str], Field(max_length=0)]
-    chaos: dict[str, float | bool]
 
 
 class BehaviourRecord(BaseModel):
@@ -400,5 +378,5 @@ class _Checkpoint(BaseModel):
     best_genome: list[Finite]
     best: EvaluationRecord
     best_generation: Count
-    checks: dict[Key, CheckRecord | ChaosRecord]
+    checks: dict[Key, ChampionCheck]
     behaviours: dict[Key, BehaviourRecord]

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ._settings import Fitness, Record, record
 from .engines import check_engine
 from .fitness import score
 from .genome import Parameters
@@ -27,6 +28,8 @@ from .trial import TrialResult, TrialSettings, run_batch, run_scene
 __all__ = [
     "CHAOS_SHIFT",
     "CHAOS_TOLERANCE",
+    "ChampionCheck",
+    "ChaosTest",
     "CROSSCHECK_STEP",
     "DEFAULT_TOLERANCE",
     "Mapper",
@@ -104,6 +107,70 @@ class CrossCheck:
             "wall_time": dict(self.wall_time),
             "flags": list(self.flags),
         }
+
+
+@record
+class ChaosTest(Record):
+    """A result's `chaos_test`: its fitness, with the start positions shifted and at half the
+    step; `change` the larger move, `chaotic` when it exceeds CHAOS_TOLERANCE."""
+
+    fitness: Fitness
+    shifted_fitness: Fitness
+    half_step_fitness: Fitness
+    change: float
+    chaotic: bool
+
+
+@record
+class ChampionCheck(Record):
+    """What a run keeps of a champion's (or an elite's) checks: the deterministic part of its
+    `CrossCheck` (no wall times) and its `ChaosTest`, the one declaration of the record that
+    history.csv, best.json and the checkpoints (evolve's and explore's) store and read back.
+
+    A champion of a run on the reference engine has no cross-check: only `fitness`, `terms`,
+    no flags and its chaos test (`is_crosscheck` False). Records of morpho 0.1 have no chaos
+    test.
+    """
+
+    fitness: Fitness
+    reference_fitness: Fitness | None = None
+    terms: dict[str, Fitness]
+    reference_terms: dict[str, Fitness] | None = None
+    fitness_gap: float | None = None
+    rms_gap: float | None = None
+    horizon: float | None = None
+    tolerance: float | None = None
+    flags: tuple[str, ...] = ()
+    chaos: ChaosTest | None = None
+
+    def __post_init__(self) -> None:
+        crosscheck = (
+            self.reference_fitness,
+            self.reference_terms,
+            self.fitness_gap,
+            self.rms_gap,
+            self.horizon,
+            self.tolerance,
+        )
+        if any(v is None for v in crosscheck) and any(v is not None for v in crosscheck):
+            raise ValueError("a cross-check has every reference field or none")
+        if not self.is_crosscheck and self.flags:
+            raise ValueError("flags without a cross-check")
+
+    @property
+    def is_crosscheck(self) -> bool:
+        """The record holds a cross-check against the reference (not only a chaos test)."""
+        return self.reference_fitness is not None
+
+    @property
+    def flagged(self) -> bool:
+        """The cross-check's fitness gap exceeded its tolerance."""
+        return "fitness_gap" in self.flags
+
+    @property
+    def chaotic(self) -> bool | None:
+        """The chaos test found the result chaotic (None: not tested)."""
+        return None if self.chaos is None else self.chaos.chaotic
 
 
 def trajectory_gap(a: TrialResult, b: TrialResult) -> tuple[float, float]:
@@ -304,7 +371,7 @@ def chaos_test(
     params: Parameters | None,
     settings: TrialSettings,
     fitness: float | None = None,
-) -> dict[str, float | bool]:
+) -> ChaosTest:
     """Re-score `params` (None: the file's) on `settings.engine` with every mass's start
     position moved horizontally by +-CHAOS_SHIFT (signs from a fixed seeded stream), and at half
     the step (and half the reference's internal step):
@@ -325,10 +392,10 @@ def chaos_test(
     f_shift = score(run_scene(shifted, trial_time, settings), names)[0]
     f_half = score(run_scene(scene, trial_time, half), names)[0]
     change = max(abs(f_shift - f), abs(f_half - f))
-    return {
-        "fitness": f,
-        "shifted_fitness": f_shift,
-        "half_step_fitness": f_half,
-        "change": change,
-        "chaotic": bool(change > CHAOS_TOLERANCE),
-    }
+    return ChaosTest(
+        fitness=f,
+        shifted_fitness=f_shift,
+        half_step_fitness=f_half,
+        change=change,
+        chaotic=bool(change > CHAOS_TOLERANCE),
+    )

@@ -26,6 +26,8 @@ from .crosscheck import (
     DEFAULT_TOLERANCE,
     PERTURBATIONS,
     REFERENCE_MAX_STEP,
+    ChampionCheck,
+    ChaosTest,
     CrossCheck,
     Mapper,
     Spread,
@@ -195,7 +197,7 @@ class GenerationRecord:
     gap_over: float = math.nan
     rank_correlation: float = math.nan
 
-    def row(self, check: dict[str, Any] | None = None) -> dict[str, float | int | str]:
+    def row(self, check: ChampionCheck | None = None) -> dict[str, float | int | str]:
         """The history.csv row (everything but the wall time, so that reruns compare equal),
         with the champion's cross-check `check` (a `champion_check` record) if there is one."""
         nan = math.nan
@@ -213,11 +215,11 @@ class GenerationRecord:
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
         out.update(
             best_class=self.best_class,
-            reference_fitness=check.get("reference_fitness", nan) if check else nan,
-            fitness_gap=check.get("fitness_gap", nan) if check else nan,
-            rms_gap=check.get("rms_gap", nan) if check else nan,
-            gap_flagged=int("fitness_gap" in check["flags"]) if check else 0,
-            chaotic=int(bool(check.get("chaos", {}).get("chaotic"))) if check else 0,
+            reference_fitness=_or_nan(check.reference_fitness) if check else nan,
+            fitness_gap=_or_nan(check.fitness_gap) if check else nan,
+            rms_gap=_or_nan(check.rms_gap) if check else nan,
+            gap_flagged=int(check.flagged) if check else 0,
+            chaotic=int(bool(check.chaotic)) if check else 0,
             gap_median=self.gap_median,
             gap_p90=self.gap_p90,
             gap_over_tolerance=self.gap_over,
@@ -226,40 +228,37 @@ class GenerationRecord:
         return out
 
 
-def champion_check(c: CrossCheck, chaos: dict[str, Any] | None = None) -> dict[str, Any]:
+def _or_nan(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def champion_check(c: CrossCheck, chaos: ChaosTest | None = None) -> ChampionCheck:
     """The deterministic part of a cross-check (no wall times), as stored in history, with the
-    champion's `crosscheck.chaos_test` record (records of morpho <= 0.2 have none). A run on
-    the reference engine stores `chaos_check` records instead (see `is_crosscheck`)."""
-    out = {
-        "fitness": c.fitness,
-        "reference_fitness": c.reference_fitness,
-        "terms": dict(c.terms),
-        "reference_terms": dict(c.reference_terms),
-        "fitness_gap": c.fitness_gap,
-        "rms_gap": c.rms_gap,
-        "horizon": c.horizon,
-        "tolerance": c.tolerance,
-        "flags": list(c.flags),
-    }
-    if chaos is not None:
-        out["chaos"] = chaos
-    return out
+    champion's `crosscheck.chaos_test` (records of morpho 0.1 have none). A run on the
+    reference engine stores `chaos_check` records instead (see `is_crosscheck`)."""
+    return ChampionCheck(
+        fitness=c.fitness,
+        reference_fitness=c.reference_fitness,
+        terms=dict(c.terms),
+        reference_terms=dict(c.reference_terms),
+        fitness_gap=c.fitness_gap,
+        rms_gap=c.rms_gap,
+        horizon=c.horizon,
+        tolerance=c.tolerance,
+        flags=tuple(c.flags),
+        chaos=chaos,
+    )
 
 
-def chaos_check(evaluation: Evaluation, chaos: dict[str, Any]) -> dict[str, Any]:
+def chaos_check(evaluation: Evaluation, chaos: ChaosTest) -> ChampionCheck:
     """A champion's record on the reference engine: its fitness and the chaos test, no
     cross-check (no reference fields, never flagged)."""
-    return {
-        "fitness": evaluation.fitness,
-        "terms": dict(evaluation.terms),
-        "flags": [],
-        "chaos": chaos,
-    }
+    return ChampionCheck(fitness=evaluation.fitness, terms=dict(evaluation.terms), chaos=chaos)
 
 
-def is_crosscheck(check: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
+def is_crosscheck(check: ChampionCheck | None) -> TypeGuard[ChampionCheck]:
     """The champion record holds a cross-check against the reference (not only a chaos test)."""
-    return check is not None and "reference_fitness" in check
+    return check is not None and check.is_crosscheck
 
 
 def genome_key(genome: np.ndarray) -> str:
@@ -283,14 +282,14 @@ class EvolutionState:
     best_genome: np.ndarray
     best: Evaluation
     best_generation: int
-    checks: dict[str, dict[str, Any]] = field(default_factory=dict)
+    checks: dict[str, ChampionCheck] = field(default_factory=dict)
     behaviours: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def generations_done(self) -> int:
         return len(self.history)
 
-    def check_of(self, record: GenerationRecord) -> dict[str, Any] | None:
+    def check_of(self, record: GenerationRecord) -> ChampionCheck | None:
         return self.checks.get(genome_key(record.best_genome))
 
     def evaluation_of(self, record: GenerationRecord) -> Evaluation:
@@ -324,7 +323,7 @@ class EvolutionResult:
     final_fitness: np.ndarray
     wall_time: float
     complete: bool  # False when stopped early (interrupt); resume to finish
-    checks: dict[str, dict[str, Any]]
+    checks: dict[str, ChampionCheck]
     behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
     spread: Spread | None  # the held-up champion re-scored with dt, k and friction nudged
     # The result the run holds up (`held_up`): the fittest champion the cross-check did not flag.
@@ -346,14 +345,14 @@ class EvolutionResult:
 
     def is_chaotic(self, genome: np.ndarray) -> bool | None:
         """The champion's chaos test found it chaotic (None: not tested)."""
-        chaos = (self.check_of(genome) or {}).get("chaos")
-        return None if chaos is None else bool(chaos["chaotic"])
+        check = self.check_of(genome)
+        return None if check is None else check.chaotic
 
     def chaotic(self) -> list[GenerationRecord]:
         """Generations whose champion the chaos test found chaotic."""
         return [r for r in self.history if self.is_chaotic(r.best_genome)]
 
-    def check_of(self, genome: np.ndarray) -> dict[str, Any] | None:
+    def check_of(self, genome: np.ndarray) -> ChampionCheck | None:
         """The cross-check of a champion genome, if it was checked."""
         return self.checks.get(genome_key(genome))
 
@@ -366,13 +365,14 @@ class EvolutionResult:
         return [r for r in self.history if self.is_flagged(r.best_genome)]
 
 
-def _is_flagged(checks: dict[str, dict[str, Any]], genome: np.ndarray) -> bool:
-    return "fitness_gap" in checks.get(genome_key(genome), {"flags": ()})["flags"]
+def _is_flagged(checks: dict[str, ChampionCheck], genome: np.ndarray) -> bool:
+    check = checks.get(genome_key(genome))
+    return check is not None and check.flagged
 
 
 def held_up(
     history: tuple[GenerationRecord, ...] | list[GenerationRecord],
-    checks: dict[str, dict[str, Any]],
+    checks: dict[str, ChampionCheck],
 ) -> GenerationRecord:
     """The generation whose champion a run holds up as its result: the fittest champion whose
     cross-check did not flag it (an unchecked one counts as not flagged; the first of equals),
@@ -582,7 +582,7 @@ def _crosscheck_champions(
 
 def _check_champion(
     morphology: Morphology, settings: EvolutionSettings, params: Parameters
-) -> dict[str, Any]:
+) -> ChampionCheck:
     """The `champion_check` record of one champion: its cross-check and chaos test."""
     (check,) = crosscheck_many(
         morphology,
@@ -596,7 +596,7 @@ def _check_champion(
 
 def _chaos_champion(
     morphology: Morphology, trial: TrialSettings, champion: tuple[Parameters, Evaluation]
-) -> dict[str, Any]:
+) -> ChampionCheck:
     """The `chaos_check` record of one champion of a run on the reference engine."""
     params, evaluation = champion
     return chaos_check(evaluation, chaos_test(morphology, params, trial, evaluation.fitness))

@@ -80,7 +80,7 @@ def best_record(result: EvolutionResult) -> dict[str, Any]:
         "flags": list(result.chosen.flags),
         "choice": choice(result),
         "chaotic": result.is_chaotic(genome),
-        "crosscheck": result.check_of(genome),
+        "crosscheck": _json_or_none(result.check_of(genome)),
         "perturbation": vars(result.spread) if result.spread else None,
         "behaviour": result.behaviour_of(genome),
         "physics": physics_record(result.settings, result.morphology),
@@ -162,7 +162,7 @@ def write_run(result: EvolutionResult, out: Path, run_info: dict[str, Any]) -> N
             "reference_step": s.crosscheck_step,
             "gap_tolerance": s.gap_tolerance,
             "champions_checked": sum(map(is_crosscheck, result.checks.values())),
-            "champions_chaos_tested": sum("chaos" in c for c in result.checks.values()),
+            "champions_chaos_tested": sum(c.chaos is not None for c in result.checks.values()),
             "flagged_generations": [r.generation for r in result.flagged()],
             "chaotic_generations": [r.generation for r in result.chaotic()],
             "result_generation": result.chosen_generation,
@@ -283,3 +283,8 @@ def _physics_from(
     except SettingsError as e:
         raise InputError(f"{path}: {where}: {e}") from None
     return RunPhysics(trial, step, environment, str(path))
+
+
+def _json_or_none(record: Any) -> Any:
+    """A record's JSON object, or None."""
+    return None if record is None else record.to_json()

@@ -232,14 +232,21 @@ def record(generation: int, best: float, gene: float):
 
 
 def test_a_flagged_champion_is_never_held_up():
+    from morpho.crosscheck import ChampionCheck
     from morpho.evolution import genome_key, held_up
 
+    def check(flags):
+        gaps = dict(fitness_gap=0.2 if flags else 0.0, rms_gap=0.0, horizon=1.0, tolerance=0.1)
+        return ChampionCheck(
+            fitness=0.5, reference_fitness=0.5, terms={}, reference_terms={}, flags=flags, **gaps
+        )
+
     history = [record(0, 0.3, 1.0), record(1, 0.5, 2.0), record(2, 0.9, 3.0), record(3, 0.9, 4.0)]
-    flags = {1.0: [], 2.0: [], 3.0: ["fitness_gap"], 4.0: ["fitness_gap"]}
-    checks = {genome_key(np.array([g])): {"flags": f} for g, f in flags.items()}
+    flags = {1.0: (), 2.0: (), 3.0: ("fitness_gap",), 4.0: ("fitness_gap",)}
+    checks = {genome_key(np.array([g])): check(f) for g, f in flags.items()}
     assert held_up(history, checks).generation == 1  # the fittest unflagged
     assert held_up(history, {}).generation == 2  # unchecked: the fittest, the first of equals
-    all_flagged = {k: {"flags": ["fitness_gap"]} for k in checks}
+    all_flagged = {k: check(("fitness_gap",)) for k in checks}
     assert held_up(history, all_flagged).generation == 2  # nothing confirmed: the fittest
 
 

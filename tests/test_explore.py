@@ -177,7 +177,7 @@ HOSTILE_EXPLORE = [
     (("state", "index", 0), -1, "$.state.index[0]: Input should be greater than or equal to 0"),
     (("state", "index"), lambda i: i[::-1], "$.state.index: cells not in increasing order"),
     (("state", "index", -1), 100, "$.state.index: cell 100 outside the 10x10 grid"),
-    (("state", "checks"), [1], "$.state.checks: Input should be a valid dictionary"),
+    (("state", "checks"), [1], "$.state.checks: Input should be an object"),
     (("state", "checks"), {"ab": {"x": 1}}, "$.state.checks.ab.fitness: Field required"),
     (("state", "info"), {}, "$.state.info: the elites and their info disagree"),
     (("state", "solutions", 0, 0), 1.5, "$.state.solutions[0][0]: Input should be less than"),

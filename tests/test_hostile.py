@@ -317,8 +317,8 @@ HOSTILE_CHECKPOINTS = [
     (("best_generation",), math.inf, "$.best_generation: Input should be a valid integer"),
     (("fitness", 0), "0.5", "$.fitness[0]: Input should be a valid number"),
     (("history", 0, "elapsed"), "3", "$.history[0].elapsed: Input should be a valid number"),
-    (("behaviours",), {"ab": 3}, "$.behaviours.ab: Input should be a valid dictionary"),
-    (("checks",), [1], "$.checks: Input should be a valid dictionary"),
+    (("behaviours",), {"ab": 3}, "$.behaviours.ab: Input should be an object"),
+    (("checks",), [1], "$.checks: Input should be an object"),
     (("population", 0, 0), math.nan, "$.population[0][0]: Input should be a finite number"),
     (("population", 0, 0), 1e9, "$.population: genes outside their ranges"),
     (
