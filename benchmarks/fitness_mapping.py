@@ -176,7 +176,7 @@ def _ablate(names: str) -> None:
     """Undo one fix of this tree's mappings (to measure what it does)."""
     import math
 
-    from morpho.engines import box2d3, box2d23
+    from morpho.engines import box2d, box2d3
 
     for name in filter(None, names.split(",")):
         if name == "b3-nocomp":  # 3.1: the file's damping ratio as it is
@@ -193,14 +193,14 @@ def _ablate(names: str) -> None:
             box2d3.Box2D3World.advance = advance
         elif name == "b23-clip":  # 2.3: compensation clipped at c' >= 0 (version 0.1)
 
-            def clipped(k, c, m, dt, alpha=1.0, old=box2d23.soft_joint):
+            def clipped(k, c, m, dt, alpha=1.0, old=box2d.soft_joint):
                 p, _ = old(k, c, m, dt, alpha)
                 p["dampingRatio"] = max(p["dampingRatio"], 0.0)
                 return p, 0.0
 
-            box2d23.soft_joint = clipped
+            box2d.soft_joint = clipped
         elif name == "b23-noskin":  # 2.3: circles of the model radius
-            box2d23.CONTACT_SKIN = 0.0
+            box2d.CONTACT_SKIN = 0.0
         else:
             raise SystemExit(f"unknown ablation {name}")
     del math

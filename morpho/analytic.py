@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .engines import Numerics
+from .engines import Numerics, check_engine
 from .morphology import Morphology, from_data
 from .scene import Scene, build_scene
 from .trial import TrialSettings, run_batch
@@ -335,12 +335,13 @@ class Comparison:
 
 
 def compare(engine: str, numerics: Numerics | None = None) -> list[Comparison]:
-    """Every case on the reference and on `engine`, with the same numerics."""
+    """Every case on the reference (the registry's engine of role "check") and on `engine`,
+    with the same numerics."""
     return [
         Comparison(
             case.name,
             case.description,
-            run_case(case, "reference", numerics).error,
+            run_case(case, check_engine(), numerics).error,
             run_case(case, engine, numerics).error,
         )
         for case in cases()

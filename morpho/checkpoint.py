@@ -28,7 +28,7 @@ import json
 from collections.abc import Callable
 from dataclasses import MISSING, asdict, fields
 from pathlib import Path
-from typing import Annotated, Any, Literal, TypeVar, get_type_hints
+from typing import Annotated, Any, Literal, Protocol, TypeVar, get_type_hints
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, create_model
@@ -41,7 +41,7 @@ from .evaluate import Evaluation
 from .evolution import EvolutionSettings, EvolutionState, GenerationRecord
 from .genome import GenomeLayout
 from .morphology import Morphology
-from .trial import TrialResult, check_limits
+from .trial import TrialResult, TrialSettings, check_limits
 
 __all__ = [
     "CHECKPOINT",
@@ -65,7 +65,19 @@ FORMATS = (FORMAT_1, FORMAT)
 #: Most generations a checkpoint may ask for (the CLI's bound too).
 MAX_GENERATIONS = 1_000_000
 
-S = TypeVar("S")
+
+class RunSettings(Protocol):
+    """What `open_envelope` holds a checkpoint's settings to: evolve's and explore's both
+    declare the trial and the cross-check's reference step."""
+
+    @property
+    def trial(self) -> TrialSettings: ...
+
+    @property
+    def crosscheck_step(self) -> float: ...
+
+
+S = TypeVar("S", bound=RunSettings)
 
 
 def fingerprint(morphology: Any, settings: Any) -> str:
@@ -142,8 +154,8 @@ def open_envelope(
         raise CheckpointError("\n".join(lines)) from None
     try:
         settings = settings_of(stored)
-        trial = settings.trial  # type: ignore[attr-defined]
-        check_limits(trial, trial.time_for(morphology), getattr(settings, "crosscheck_step", None))
+        trial = settings.trial
+        check_limits(trial, trial.time_for(morphology), settings.crosscheck_step)
     except SettingsError as e:
         raise CheckpointError(f"{where}$.settings: {e}") from None
     return stored, morphology, settings

@@ -34,7 +34,6 @@ __all__ = [
     "DEFAULT_TOLERANCE",
     "Mapper",
     "PERTURBATIONS",
-    "REFERENCE_MAX_STEP",
     "CrossCheck",
     "Spread",
     "average_ranks",
@@ -50,12 +49,10 @@ __all__ = [
 #: Default largest fitness gap |f_reference - f_engine| accepted (fitness is in [0, 1]);
 #: chosen from random experiment-3 genomes (docs/reference.md, "Fitness gap").
 DEFAULT_TOLERANCE = 0.1
-#: Internal step [s] of the reference in a cross-check (`crosscheck`, `crosscheck_many`; an
-#: evolution run's is `EvolutionSettings.crosscheck_step`).
-REFERENCE_MAX_STEP = 1.0 / 120.0
-#: Default internal step [s] of the reference when an evolution run cross-checks its individuals
-#: and champions (`EvolutionSettings.crosscheck_step`): the cost/convergence trade-off of
-#: docs/reference.md, "Cross-check of every individual".
+#: The cross-check's step: the default internal step [s] of the reference when it checks another
+#: engine's result (`crosscheck`, `crosscheck_many`, `EvolutionSettings.crosscheck_step`): the
+#: cost/convergence trade-off of docs/reference.md, "Cross-check of every individual". The
+#: reference as a run's own engine has its own step, `Numerics.reference_max_step` (1/480 s).
 CROSSCHECK_STEP = 1.0 / 120.0
 #: Start-position shift [m] of the chaos test: every mass moved horizontally by +-CHAOS_SHIFT.
 CHAOS_SHIFT = 1e-6
@@ -220,16 +217,18 @@ def crosscheck(
     morphology: Morphology,
     params: Parameters | None = None,
     settings: TrialSettings | None = None,
-    reference: str = "reference",
-    reference_max_step: float = REFERENCE_MAX_STEP,
+    reference: str | None = None,
+    crosscheck_step: float = CROSSCHECK_STEP,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> CrossCheck:
-    """Run `morphology` with `params` on `settings.engine` and on `reference` (same step,
-    trial time and sampling; the reference with internal step `reference_max_step` [s])."""
+    """Run `morphology` with `params` on `settings.engine` and on `reference` (None: the
+    registry's engine of role "check"; same step, trial time and sampling; the reference with
+    internal step `crosscheck_step` [s])."""
+    reference = reference or check_engine()
     settings = replace(settings or TrialSettings(), record=True)
     trial_time = settings.time_for(morphology)
     scene = build_scene(morphology, params)
-    ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
+    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
     runs = []
     for engine, numerics in ((settings.engine, settings.numerics), (reference, ref_numerics)):
         t0 = time.perf_counter()
@@ -244,7 +243,7 @@ def crosscheck_many(
     morphology: Morphology,
     params: Sequence[Parameters],
     settings: TrialSettings | None = None,
-    reference_max_step: float = REFERENCE_MAX_STEP,
+    crosscheck_step: float = CROSSCHECK_STEP,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> list[CrossCheck]:
     """`crosscheck` of many parameter sets of one morphology, the reference trials integrated
@@ -259,7 +258,7 @@ def crosscheck_many(
     engine_runs = [run_scene(s, trial_time, settings) for s in scenes]
     t_engine = (time.perf_counter() - t0) / max(len(scenes), 1)
     t0 = time.perf_counter()
-    ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
+    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
     ref_settings = replace(settings, engine=check_engine(), numerics=ref_numerics)
     ref_runs = run_batch(scenes, trial_time, ref_settings)
     t_ref = (time.perf_counter() - t0) / max(len(scenes), 1)

@@ -25,7 +25,6 @@ from .crosscheck import (
     CROSSCHECK_STEP,
     DEFAULT_TOLERANCE,
     PERTURBATIONS,
-    REFERENCE_MAX_STEP,
     ChampionCheck,
     ChaosTest,
     CrossCheck,
@@ -53,7 +52,7 @@ __all__ = [
     "GenerationRecord",
     "evolve",
     "genome_key",
-    "held_up",
+    "chosen_record",
     "is_crosscheck",
     "result_of",
 ]
@@ -63,8 +62,9 @@ __all__ = [
 #: only, nothing.
 CrosscheckLevel = Literal["all", "champions", "off"]
 CROSSCHECK_LEVELS: tuple[str, ...] = get_args(CrosscheckLevel)
-#: What a stored settings record without the cross-check fields was run with (morpho <= 0.2).
-_LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": REFERENCE_MAX_STEP}
+#: What a stored settings record without the cross-check fields was run with (morpho 0.1:
+#: the champions only, at 1/120 s; a value of its own, whatever today's CROSSCHECK_STEP).
+_LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": 1.0 / 120.0}
 
 
 @settings
@@ -326,7 +326,8 @@ class EvolutionResult:
     checks: dict[str, ChampionCheck]
     behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
     spread: Spread | None  # the held-up champion re-scored with dt, k and friction nudged
-    # The result the run holds up (`held_up`): the fittest champion the cross-check did not flag.
+    # The run's chosen result (`chosen_record`): the fittest champion the cross-check did not
+    # flag (best.json's "choice" says why it was chosen).
     chosen_genome: np.ndarray
     chosen: Evaluation
     chosen_generation: int
@@ -370,11 +371,11 @@ def _is_flagged(checks: dict[str, ChampionCheck], genome: np.ndarray) -> bool:
     return check is not None and check.flagged
 
 
-def held_up(
+def chosen_record(
     history: tuple[GenerationRecord, ...] | list[GenerationRecord],
     checks: dict[str, ChampionCheck],
 ) -> GenerationRecord:
-    """The generation whose champion a run holds up as its result: the fittest champion whose
+    """The generation whose champion is the run's chosen result: the fittest champion whose
     cross-check did not flag it (an unchecked one counts as not flagged; the first of equals),
     or the fittest of all when every champion was flagged."""
     unflagged = [r for r in history if not _is_flagged(checks, r.best_genome)]
@@ -498,7 +499,7 @@ def evolve(
             if on_generation:
                 on_generation(record, state)
         assert state is not None, "a fresh run evaluates at least one generation"
-        chosen = held_up(state.history, state.checks)
+        chosen = chosen_record(state.history, state.checks)
         chosen_evaluation = state.evaluation_of(chosen)
         if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
             chosen_evaluation = evaluate_genome(
@@ -532,10 +533,10 @@ def result_of(
     chosen: Evaluation | None = None,
 ) -> EvolutionResult:
     """The result a run's `state` stands for after `wall_time` [s]: complete when every
-    generation of `settings` was evaluated; the champion it holds up (`held_up`) with its
+    generation of `settings` was evaluated; its chosen champion (`chosen_record`) with its
     evaluation `chosen` (default: what the state keeps of it) and perturbation `spread` (None
     while running)."""
-    held = held_up(state.history, state.checks)
+    held = chosen_record(state.history, state.checks)
     return EvolutionResult(
         morphology=morphology,
         layout=GenomeLayout.of(morphology),
@@ -588,7 +589,7 @@ def _check_champion(
         morphology,
         [params],
         replace(settings.trial, record=True),
-        reference_max_step=settings.crosscheck_step,
+        crosscheck_step=settings.crosscheck_step,
         tolerance=settings.gap_tolerance,
     )
     return champion_check(check, chaos_test(morphology, params, settings.trial, check.fitness))

@@ -64,7 +64,7 @@ def history_csv(result: EvolutionResult) -> str:
 
 
 def best_record(result: EvolutionResult) -> dict[str, Any]:
-    """best.json: the result the run holds up (`evolution.held_up`: the fittest champion the
+    """best.json: the run's chosen result (`evolution.chosen_record`: the fittest champion the
     cross-check did not flag), with its cross-check, chaos test and perturbations, and what was
     passed over for it."""
     params = result.chosen_parameters

@@ -1,7 +1,7 @@
 """Box2D 2.3 against the float64 reference engine, with tolerances measured on this machine.
 
 Every tolerance is the measured value with a margin of about 1.5x, so a change of the Box2D
-mapping (morpho/engines/box2d23.py `soft_joint`, `CONTACT_SKIN`) or of the reference shows up
+mapping (morpho/engines/box2d.py `soft_joint`, `CONTACT_SKIN`) or of the reference shows up
 here. How the figures were measured is in docs/reference.md and docs/engines.md.
 """
 

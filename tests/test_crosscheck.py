@@ -73,7 +73,7 @@ def test_record_holds_both_engines(artefact):
 
 def test_same_engine_twice_has_no_gap():
     settings = TrialSettings(engine="reference", trial_time=2.0, numerics=Numerics(dt=1 / 60))
-    c = crosscheck(exp3(), artefact_genome(), settings, reference_max_step=1 / 480)
+    c = crosscheck(exp3(), artefact_genome(), settings, crosscheck_step=1 / 480)
     assert c.fitness_gap == 0.0 and c.rms_gap == 0.0 and c.ok
 
 

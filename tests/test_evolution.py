@@ -109,9 +109,7 @@ def test_every_champion_is_crosschecked_against_the_reference(exp3):
     assert check["fitness"] == record.best  # the engine side re-ran the same trial
     # The batch gives the same record as a single cross-check of that champion.
     step = result.settings.crosscheck_step
-    single = crosscheck(
-        exp3, result.layout.decode(record.best_genome), SHORT, reference_max_step=step
-    )
+    single = crosscheck(exp3, result.layout.decode(record.best_genome), SHORT, crosscheck_step=step)
     assert check["reference_fitness"] == single.reference_fitness
     assert check["fitness_gap"] == pytest.approx(abs(single.reference_fitness - record.best))
     header = history_csv(result).splitlines()[0].split(",")
@@ -177,7 +175,7 @@ def test_the_reference_fitness_of_a_batch_is_the_crosschecks(exp3):
     plain = evaluate_batch(exp3, layout, genomes, SHORT, terms)
     for genome, c, p in zip(genomes, checked, plain, strict=True):
         assert c.fitness == p.fitness and np.isnan(p.reference_fitness)
-        single = crosscheck(exp3, layout.decode(genome), SHORT, reference_max_step=step)
+        single = crosscheck(exp3, layout.decode(genome), SHORT, crosscheck_step=step)
         assert c.reference_fitness == single.reference_fitness
 
 
@@ -191,7 +189,7 @@ def test_every_individual_is_crosschecked_in_its_batch(exp3):
     full = morpho.evolve(exp3, base)
     last = full.history[-1]
     params = [full.layout.decode(g) for g in full.final_population]
-    checks = crosscheck_many(exp3, params, SHORT, reference_max_step=base.crosscheck_step)
+    checks = crosscheck_many(exp3, params, SHORT, crosscheck_step=base.crosscheck_step)
     expected = population_gaps(
         np.array([c.fitness for c in checks]),
         np.array([c.reference_fitness for c in checks]),
@@ -231,9 +229,9 @@ def record(generation: int, best: float, gene: float):
     )
 
 
-def test_a_flagged_champion_is_never_held_up():
+def test_a_flagged_champion_is_never_chosen():
     from morpho.crosscheck import ChampionCheck
-    from morpho.evolution import genome_key, held_up
+    from morpho.evolution import chosen_record, genome_key
 
     def check(flags):
         gaps = dict(fitness_gap=0.2 if flags else 0.0, rms_gap=0.0, horizon=1.0, tolerance=0.1)
@@ -244,10 +242,10 @@ def test_a_flagged_champion_is_never_held_up():
     history = [record(0, 0.3, 1.0), record(1, 0.5, 2.0), record(2, 0.9, 3.0), record(3, 0.9, 4.0)]
     flags = {1.0: (), 2.0: (), 3.0: ("fitness_gap",), 4.0: ("fitness_gap",)}
     checks = {genome_key(np.array([g])): check(f) for g, f in flags.items()}
-    assert held_up(history, checks).generation == 1  # the fittest unflagged
-    assert held_up(history, {}).generation == 2  # unchecked: the fittest, the first of equals
+    assert chosen_record(history, checks).generation == 1  # the fittest unflagged
+    assert chosen_record(history, {}).generation == 2  # unchecked: the fittest, the first of equals
     all_flagged = {k: check(("fitness_gap",)) for k in checks}
-    assert held_up(history, all_flagged).generation == 2  # nothing confirmed: the fittest
+    assert chosen_record(history, all_flagged).generation == 2  # nothing confirmed: the fittest
 
 
 def test_an_unknown_crosscheck_level_is_one_line_and_exit_2(tmp_path):

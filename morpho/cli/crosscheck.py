@@ -106,7 +106,7 @@ def crosscheck(
     params = read_genome(genome, robot)
     replay = replay_settings(genome, robot, engine_id, dt, trial_time, reference_step)
     settings = replay.trial
-    steps = given(reference_max_step=replay.reference_step, tolerance=tolerance)
+    steps = given(crosscheck_step=replay.reference_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)
     spread = perturbation_spread(robot, params, settings)
     engine_used = settings.engine

@@ -222,6 +222,10 @@ def _crosscheck_part(
 ) -> list[ChampionCheck]:
     """The `champion_check` records of some elites, their reference trials as one batch."""
     checks = crosscheck_many(
-        morphology, params, replace(settings.trial, record=True), tolerance=settings.gap_tolerance
+        morphology,
+        params,
+        replace(settings.trial, record=True),
+        crosscheck_step=settings.crosscheck_step,
+        tolerance=settings.gap_tolerance,
     )
     return [champion_check(c) for c in checks]

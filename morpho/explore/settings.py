@@ -11,7 +11,7 @@ from typing import Annotated, Any
 from pydantic import BeforeValidator, Field
 
 from .._settings import NUMPY, NonNegative, Settings, settings
-from ..crosscheck import DEFAULT_TOLERANCE
+from ..crosscheck import CROSSCHECK_STEP, DEFAULT_TOLERANCE
 from ..engines import check_engine
 from ..errors import DependencyMissing, SettingsError
 from ..evaluate import DASK_CONNECT_TIMEOUT
@@ -123,6 +123,12 @@ class ExploreSettings(Settings):
     @property
     def crosschecking(self) -> bool:
         return self.crosscheck_every > 0 and self.trial.engine != check_engine()
+
+    @property
+    def crosscheck_step(self) -> float:
+        """The reference's internal step [s] in the elites' cross-check: the cross-check's
+        default (`crosscheck.CROSSCHECK_STEP`; explore has no option for it)."""
+        return CROSSCHECK_STEP
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the archive, as a JSON object (what a checkpoint

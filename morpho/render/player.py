@@ -23,14 +23,15 @@ from typing import Any
 import numpy as np
 
 from .._files import atomic_write
-from ..engines import ENGINES
+from ..engines import ENGINES, check_engine
 from ..trial import TrialSettings, record_trial
 from . import pictures
 from .replay import Replay, View
 
 __all__ = ["REFERENCE_COLOUR", "REFERENCE_ENGINE", "data", "html", "write"]
 
-REFERENCE_ENGINE = "reference"
+#: The engine the player draws the reference run of (the registry's engine of role "check").
+REFERENCE_ENGINE = check_engine()
 REFERENCE_COLOUR = (240, 150, 30)
 #: Canvas size [px].
 WIDTH, HEIGHT = 960, 480
