@@ -408,8 +408,7 @@ def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float
             f"TrialSettings.sample_interval: must be at most the trial time ({trial_time:g} s), "
             f"got {trial.sample_interval!r}"
         )
-    for name in ("substeps", "velocity_iterations", "position_iterations"):
-        value = getattr(numerics, name)
+    for name, value in numerics.solver_rounds().items():
         if value > MAX_SOLVER_ROUNDS:
             raise SettingsError(
                 f"TrialSettings.numerics.{name}: must be <= {MAX_SOLVER_ROUNDS}, got {value}"

@@ -37,6 +37,15 @@ class Numerics(Settings):
 
     json_name = "numerics"
 
+    def solver_rounds(self) -> dict[str, int]:
+        """The knobs that count solver rounds per step (what bounds a trial's work besides dt),
+        by field name."""
+        return {
+            "substeps": self.substeps,
+            "velocity_iterations": self.velocity_iterations,
+            "position_iterations": self.position_iterations,
+        }
+
 
 def fastest_mode(scene: Scene) -> float:
     """The highest angular frequency [rad/s] of the scene's springs and muscles at their rest
