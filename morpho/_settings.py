@@ -1,7 +1,9 @@
 """Settings records declared once: `@settings` makes a class a frozen, strict pydantic dataclass
 whose one declaration gives its validation (at construction: `SettingsError` naming the class
-and the field), its JSON (`to_json` / `from_json`) and its JSON Schema (`schema`). A leaf: it
-imports only pydantic, numpy and `morpho.errors`.
+and the field), its JSON (`to_json` / `from_json`) and its JSON Schema (`schema`). `@record` does the same for a
+record morpho writes and reads back (a champion's checks, an explore iteration): a checkpoint's
+model validates it from its JSON with that declaration. A leaf: it imports only pydantic, numpy
+and `morpho.errors`.
 
 A field's type and bounds are declared on it (`Whole`, `Positive`, `Field(ge=...)`); a check
 across fields (elite < population) is a `__post_init__` raising `SettingsError`. No coercion:
@@ -48,7 +50,6 @@ __all__ = [
     "Settings",
     "Whole",
     "is_number",
-    "is_whole",
     "record",
     "settings",
     "settings_error",
@@ -178,10 +179,6 @@ class Record(Mapping[str, Any]):
         return len(self.to_json())
 
 
-#: The configuration of every record: as a setting's, and keyword-only fields.
-RECORD_CONFIG = CONFIG
-
-
 @dataclass_transform(
     frozen_default=True, kw_only_default=True, field_specifiers=(dataclasses.field, Field)
 )
@@ -189,7 +186,7 @@ def record(cls: type[T]) -> type[T]:
     """Make `cls` (a `Record` subclass with annotated fields) a frozen strict pydantic dataclass
     with keyword-only fields: a record morpho writes and reads back (a checkpoint validates it
     from its JSON with the same declaration: `TypeAdapter(cls).validate_json`)."""
-    return cast(type[T], pydantic_dataclass(frozen=True, kw_only=True, config=RECORD_CONFIG)(cls))
+    return cast(type[T], pydantic_dataclass(frozen=True, kw_only=True, config=CONFIG)(cls))
 
 
 def settings_error(cls: type, e: ValidationError) -> SettingsError:
@@ -299,13 +296,3 @@ def _message(error: Any, cause: Any, declared: str = "") -> str:
 def is_number(value: Any) -> bool:
     """A real number (Python or numpy), not a bool."""
     return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
-
-
-def is_whole(value: Any) -> bool:
-    """A whole number (Python or numpy integer), not a bool."""
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
-def field_names(cls: type) -> tuple[str, ...]:
-    """The fields of a settings record, in declaration order."""
-    return tuple(f.name for f in dataclasses.fields(cls))
