@@ -1,9 +1,9 @@
 """Settings records declared once: `@settings` makes a class a frozen, strict pydantic dataclass
 whose one declaration gives its validation (at construction: `SettingsError` naming the class
-and the field), its JSON (`to_json` / `from_json`) and its JSON Schema (`schema`). `@record` does the same for a
-record morpho writes and reads back (a champion's checks, an explore iteration): a checkpoint's
-model validates it from its JSON with that declaration. A leaf: it imports only pydantic, numpy
-and `morpho.errors`.
+and the field), its JSON (`to_json` / `from_json`) and its JSON Schema (`schema`). `@record`
+does the same for a record morpho writes and reads back (a champion's checks, an explore
+iteration): a checkpoint's model validates it from its JSON with that declaration. A leaf: it
+imports only pydantic, numpy and `morpho.errors`.
 
 A field's type and bounds are declared on it (`Whole`, `Positive`, `Field(ge=...)`); a check
 across fields (elite < population) is a `__post_init__` raising `SettingsError`. No coercion:
