@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ._settings import Fitness, Record, record
 from .engines import check_engine
 from .fitness import score
 from .genome import Parameters
@@ -27,11 +28,12 @@ from .trial import TrialResult, TrialSettings, run_batch, run_scene
 __all__ = [
     "CHAOS_SHIFT",
     "CHAOS_TOLERANCE",
+    "ChampionCheck",
+    "ChaosTest",
     "CROSSCHECK_STEP",
     "DEFAULT_TOLERANCE",
     "Mapper",
     "PERTURBATIONS",
-    "REFERENCE_MAX_STEP",
     "CrossCheck",
     "Spread",
     "average_ranks",
@@ -47,12 +49,10 @@ __all__ = [
 #: Default largest fitness gap |f_reference - f_engine| accepted (fitness is in [0, 1]);
 #: chosen from random experiment-3 genomes (docs/reference.md, "Fitness gap").
 DEFAULT_TOLERANCE = 0.1
-#: Internal step [s] of the reference in a cross-check (`crosscheck`, `crosscheck_many`; an
-#: evolution run's is `EvolutionSettings.crosscheck_step`).
-REFERENCE_MAX_STEP = 1.0 / 120.0
-#: Default internal step [s] of the reference when an evolution run cross-checks its individuals
-#: and champions (`EvolutionSettings.crosscheck_step`): the cost/convergence trade-off of
-#: docs/reference.md, "Cross-check of every individual".
+#: The cross-check's step: the default internal step [s] of the reference when it checks another
+#: engine's result (`crosscheck`, `crosscheck_many`, `EvolutionSettings.crosscheck_step`): the
+#: cost/convergence trade-off of docs/reference.md, "Cross-check of every individual". The
+#: reference as a run's own engine has its own step, `Numerics.reference_max_step` (1/480 s).
 CROSSCHECK_STEP = 1.0 / 120.0
 #: Start-position shift [m] of the chaos test: every mass moved horizontally by +-CHAOS_SHIFT.
 CHAOS_SHIFT = 1e-6
@@ -106,6 +106,70 @@ class CrossCheck:
         }
 
 
+@record
+class ChaosTest(Record):
+    """A result's `chaos_test`: its fitness, with the start positions shifted and at half the
+    step; `change` the larger move, `chaotic` when it exceeds CHAOS_TOLERANCE."""
+
+    fitness: Fitness
+    shifted_fitness: Fitness
+    half_step_fitness: Fitness
+    change: float
+    chaotic: bool
+
+
+@record
+class ChampionCheck(Record):
+    """What a run keeps of a champion's (or an elite's) checks: the deterministic part of its
+    `CrossCheck` (no wall times) and its `ChaosTest`, the one declaration of the record that
+    history.csv, best.json and the checkpoints (evolve's and explore's) store and read back.
+
+    A champion of a run on the reference engine has no cross-check: only `fitness`, `terms`,
+    no flags and its chaos test (`is_crosscheck` False). Records of morpho 0.1 have no chaos
+    test.
+    """
+
+    fitness: Fitness
+    reference_fitness: Fitness | None = None
+    terms: dict[str, Fitness]
+    reference_terms: dict[str, Fitness] | None = None
+    fitness_gap: float | None = None
+    rms_gap: float | None = None
+    horizon: float | None = None
+    tolerance: float | None = None
+    flags: tuple[str, ...] = ()
+    chaos: ChaosTest | None = None
+
+    def __post_init__(self) -> None:
+        crosscheck = (
+            self.reference_fitness,
+            self.reference_terms,
+            self.fitness_gap,
+            self.rms_gap,
+            self.horizon,
+            self.tolerance,
+        )
+        if any(v is None for v in crosscheck) and any(v is not None for v in crosscheck):
+            raise ValueError("a cross-check has every reference field or none")
+        if not self.is_crosscheck and self.flags:
+            raise ValueError("flags without a cross-check")
+
+    @property
+    def is_crosscheck(self) -> bool:
+        """The record holds a cross-check against the reference (not only a chaos test)."""
+        return self.reference_fitness is not None
+
+    @property
+    def flagged(self) -> bool:
+        """The cross-check's fitness gap exceeded its tolerance."""
+        return "fitness_gap" in self.flags
+
+    @property
+    def chaotic(self) -> bool | None:
+        """The chaos test found the result chaotic (None: not tested)."""
+        return None if self.chaos is None else self.chaos.chaotic
+
+
 def trajectory_gap(a: TrialResult, b: TrialResult) -> tuple[float, float]:
     """(RMS position difference [m], common horizon [s]) of two recorded trials sampled at the
     same times; the samples after either trial ended are left out."""
@@ -153,16 +217,18 @@ def crosscheck(
     morphology: Morphology,
     params: Parameters | None = None,
     settings: TrialSettings | None = None,
-    reference: str = "reference",
-    reference_max_step: float = REFERENCE_MAX_STEP,
+    reference: str | None = None,
+    crosscheck_step: float = CROSSCHECK_STEP,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> CrossCheck:
-    """Run `morphology` with `params` on `settings.engine` and on `reference` (same step,
-    trial time and sampling; the reference with internal step `reference_max_step` [s])."""
+    """Run `morphology` with `params` on `settings.engine` and on `reference` (None: the
+    registry's engine of role "check"; same step, trial time and sampling; the reference with
+    internal step `crosscheck_step` [s])."""
+    reference = reference or check_engine()
     settings = replace(settings or TrialSettings(), record=True)
     trial_time = settings.time_for(morphology)
     scene = build_scene(morphology, params)
-    ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
+    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
     runs = []
     for engine, numerics in ((settings.engine, settings.numerics), (reference, ref_numerics)):
         t0 = time.perf_counter()
@@ -177,7 +243,7 @@ def crosscheck_many(
     morphology: Morphology,
     params: Sequence[Parameters],
     settings: TrialSettings | None = None,
-    reference_max_step: float = REFERENCE_MAX_STEP,
+    crosscheck_step: float = CROSSCHECK_STEP,
     tolerance: float = DEFAULT_TOLERANCE,
 ) -> list[CrossCheck]:
     """`crosscheck` of many parameter sets of one morphology, the reference trials integrated
@@ -192,7 +258,7 @@ def crosscheck_many(
     engine_runs = [run_scene(s, trial_time, settings) for s in scenes]
     t_engine = (time.perf_counter() - t0) / max(len(scenes), 1)
     t0 = time.perf_counter()
-    ref_numerics = replace(settings.numerics, reference_max_step=reference_max_step)
+    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
     ref_settings = replace(settings, engine=check_engine(), numerics=ref_numerics)
     ref_runs = run_batch(scenes, trial_time, ref_settings)
     t_ref = (time.perf_counter() - t0) / max(len(scenes), 1)
@@ -304,7 +370,7 @@ def chaos_test(
     params: Parameters | None,
     settings: TrialSettings,
     fitness: float | None = None,
-) -> dict[str, float | bool]:
+) -> ChaosTest:
     """Re-score `params` (None: the file's) on `settings.engine` with every mass's start
     position moved horizontally by +-CHAOS_SHIFT (signs from a fixed seeded stream), and at half
     the step (and half the reference's internal step):
@@ -325,10 +391,10 @@ def chaos_test(
     f_shift = score(run_scene(shifted, trial_time, settings), names)[0]
     f_half = score(run_scene(scene, trial_time, half), names)[0]
     change = max(abs(f_shift - f), abs(f_half - f))
-    return {
-        "fitness": f,
-        "shifted_fitness": f_shift,
-        "half_step_fitness": f_half,
-        "change": change,
-        "chaotic": bool(change > CHAOS_TOLERANCE),
-    }
+    return ChaosTest(
+        fitness=f,
+        shifted_fitness=f_shift,
+        half_step_fitness=f_half,
+        change=change,
+        chaotic=bool(change > CHAOS_TOLERANCE),
+    )

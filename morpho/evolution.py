@@ -14,17 +14,19 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Any, TypeGuard
+from typing import Annotated, Any, Literal, TypeGuard, get_args
 
 import numpy as np
+from pydantic import Field
 
-from ._settings import from_json_fields, is_number, is_whole
+from ._settings import NUMPY, Positive, Settings, settings
 from .behaviour import champion_behaviour
 from .crosscheck import (
     CROSSCHECK_STEP,
     DEFAULT_TOLERANCE,
     PERTURBATIONS,
-    REFERENCE_MAX_STEP,
+    ChampionCheck,
+    ChaosTest,
     CrossCheck,
     Mapper,
     Spread,
@@ -50,7 +52,7 @@ __all__ = [
     "GenerationRecord",
     "evolve",
     "genome_key",
-    "held_up",
+    "chosen_record",
     "is_crosscheck",
     "result_of",
 ]
@@ -58,13 +60,15 @@ __all__ = [
 
 #: `EvolutionSettings.crosscheck` levels: every individual and the champions, the champions
 #: only, nothing.
-CROSSCHECK_LEVELS = ("all", "champions", "off")
-#: What a stored settings record without the cross-check fields was run with (morpho <= 0.2).
-_LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": REFERENCE_MAX_STEP}
+CrosscheckLevel = Literal["all", "champions", "off"]
+CROSSCHECK_LEVELS: tuple[str, ...] = get_args(CrosscheckLevel)
+#: What a stored settings record without the cross-check fields was run with (morpho 0.1:
+#: the champions only, at 1/120 s; a value of its own, whatever today's CROSSCHECK_STEP).
+_LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": 1.0 / 120.0}
 
 
-@dataclass(frozen=True)
-class EvolutionSettings:
+@settings
+class EvolutionSettings(Settings):
     """Everything that determines a run besides the morphology (defaults: Table 3).
 
     `workers` and `scheduler` (a Dask scheduler address, given up on after `scheduler_timeout`
@@ -80,43 +84,17 @@ class EvolutionSettings:
     not of an engine.
     """
 
-    generations: int = 100
+    generations: Annotated[int, Field(ge=1), NUMPY] = 100
     ga: GASettings = field(default_factory=GASettings)
     trial: TrialSettings = field(default_factory=TrialSettings)
-    seed: int = 0
-    workers: int = 1
+    seed: Annotated[int, Field(ge=0), NUMPY] = 0
+    workers: Annotated[int, Field(ge=1), NUMPY] = 1
     scheduler: str | None = None
-    crosscheck_every: int = 10
-    gap_tolerance: float = DEFAULT_TOLERANCE
-    scheduler_timeout: float = DASK_CONNECT_TIMEOUT
-    crosscheck: str = "all"
-    crosscheck_step: float = CROSSCHECK_STEP
-
-    def __post_init__(self) -> None:
-        for name, low in (("generations", 1), ("seed", 0), ("workers", 1), ("crosscheck_every", 0)):
-            value = getattr(self, name)
-            if not is_whole(value) or value < low:
-                raise SettingsError(
-                    f"EvolutionSettings.{name}: must be a whole number >= {low}, got {value!r}"
-                )
-        for name, cls in (("ga", GASettings), ("trial", TrialSettings)):
-            if not isinstance(getattr(self, name), cls):
-                raise SettingsError(f"EvolutionSettings.{name}: expected a {cls.__name__}")
-        for name in ("gap_tolerance", "scheduler_timeout"):
-            value = getattr(self, name)
-            if not (is_number(value) and value >= 0):
-                raise SettingsError(f"EvolutionSettings.{name}: must be >= 0, got {value!r}")
-        if self.crosscheck not in CROSSCHECK_LEVELS:
-            raise SettingsError(
-                f"EvolutionSettings.crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, "
-                f"got {self.crosscheck!r}"
-            )
-        step = self.crosscheck_step
-        if not (is_number(step) and 0 < step < math.inf):
-            raise SettingsError(
-                f"EvolutionSettings.crosscheck_step: must be a positive number of seconds, got "
-                f"{step!r}"
-            )
+    crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
+    gap_tolerance: Annotated[float, Field(ge=0), NUMPY] = DEFAULT_TOLERANCE
+    scheduler_timeout: Annotated[float, Field(ge=0), NUMPY] = DASK_CONNECT_TIMEOUT
+    crosscheck: CrosscheckLevel = "all"
+    crosscheck_step: Positive = CROSSCHECK_STEP
 
     @classmethod
     def of(
@@ -188,14 +166,11 @@ class EvolutionSettings:
         SettingsError if malformed."""
         if not isinstance(data, dict):
             raise SettingsError("settings: expected an object")
-        ga = GASettings.from_json(data.get("ga", {}))
-        trial = TrialSettings.from_json(data.get("trial", {}))
         determining = {"seed", "ga", "trial", "crosscheck_every", "gap_tolerance"}
         determining |= set(_LEGACY_CROSSCHECK)
         if set(data) - determining:
             raise SettingsError(f"settings: unknown field {sorted(set(data) - determining)}")
-        data = {**_LEGACY_CROSSCHECK, **data, **kw}
-        return from_json_fields(cls, data, "settings", ga=ga, trial=trial)
+        return cls.from_json({**_LEGACY_CROSSCHECK, **data, **kw})
 
 
 @dataclass(frozen=True)
@@ -222,7 +197,7 @@ class GenerationRecord:
     gap_over: float = math.nan
     rank_correlation: float = math.nan
 
-    def row(self, check: dict[str, Any] | None = None) -> dict[str, float | int | str]:
+    def row(self, check: ChampionCheck | None = None) -> dict[str, float | int | str]:
         """The history.csv row (everything but the wall time, so that reruns compare equal),
         with the champion's cross-check `check` (a `champion_check` record) if there is one."""
         nan = math.nan
@@ -240,11 +215,11 @@ class GenerationRecord:
         out.update({f"best_{k}": v for k, v in self.best_terms.items()})
         out.update(
             best_class=self.best_class,
-            reference_fitness=check.get("reference_fitness", nan) if check else nan,
-            fitness_gap=check.get("fitness_gap", nan) if check else nan,
-            rms_gap=check.get("rms_gap", nan) if check else nan,
-            gap_flagged=int("fitness_gap" in check["flags"]) if check else 0,
-            chaotic=int(bool(check.get("chaos", {}).get("chaotic"))) if check else 0,
+            reference_fitness=_or_nan(check.reference_fitness) if check else nan,
+            fitness_gap=_or_nan(check.fitness_gap) if check else nan,
+            rms_gap=_or_nan(check.rms_gap) if check else nan,
+            gap_flagged=int(check.flagged) if check else 0,
+            chaotic=int(bool(check.chaotic)) if check else 0,
             gap_median=self.gap_median,
             gap_p90=self.gap_p90,
             gap_over_tolerance=self.gap_over,
@@ -253,40 +228,37 @@ class GenerationRecord:
         return out
 
 
-def champion_check(c: CrossCheck, chaos: dict[str, Any] | None = None) -> dict[str, Any]:
+def _or_nan(value: float | None) -> float:
+    return math.nan if value is None else value
+
+
+def champion_check(c: CrossCheck, chaos: ChaosTest | None = None) -> ChampionCheck:
     """The deterministic part of a cross-check (no wall times), as stored in history, with the
-    champion's `crosscheck.chaos_test` record (records of morpho <= 0.2 have none). A run on
-    the reference engine stores `chaos_check` records instead (see `is_crosscheck`)."""
-    out = {
-        "fitness": c.fitness,
-        "reference_fitness": c.reference_fitness,
-        "terms": dict(c.terms),
-        "reference_terms": dict(c.reference_terms),
-        "fitness_gap": c.fitness_gap,
-        "rms_gap": c.rms_gap,
-        "horizon": c.horizon,
-        "tolerance": c.tolerance,
-        "flags": list(c.flags),
-    }
-    if chaos is not None:
-        out["chaos"] = chaos
-    return out
+    champion's `crosscheck.chaos_test` (records of morpho 0.1 have none). A run on the
+    reference engine stores `chaos_check` records instead (see `is_crosscheck`)."""
+    return ChampionCheck(
+        fitness=c.fitness,
+        reference_fitness=c.reference_fitness,
+        terms=dict(c.terms),
+        reference_terms=dict(c.reference_terms),
+        fitness_gap=c.fitness_gap,
+        rms_gap=c.rms_gap,
+        horizon=c.horizon,
+        tolerance=c.tolerance,
+        flags=tuple(c.flags),
+        chaos=chaos,
+    )
 
 
-def chaos_check(evaluation: Evaluation, chaos: dict[str, Any]) -> dict[str, Any]:
+def chaos_check(evaluation: Evaluation, chaos: ChaosTest) -> ChampionCheck:
     """A champion's record on the reference engine: its fitness and the chaos test, no
     cross-check (no reference fields, never flagged)."""
-    return {
-        "fitness": evaluation.fitness,
-        "terms": dict(evaluation.terms),
-        "flags": [],
-        "chaos": chaos,
-    }
+    return ChampionCheck(fitness=evaluation.fitness, terms=dict(evaluation.terms), chaos=chaos)
 
 
-def is_crosscheck(check: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
+def is_crosscheck(check: ChampionCheck | None) -> TypeGuard[ChampionCheck]:
     """The champion record holds a cross-check against the reference (not only a chaos test)."""
-    return check is not None and "reference_fitness" in check
+    return check is not None and check.is_crosscheck
 
 
 def genome_key(genome: np.ndarray) -> str:
@@ -310,14 +282,14 @@ class EvolutionState:
     best_genome: np.ndarray
     best: Evaluation
     best_generation: int
-    checks: dict[str, dict[str, Any]] = field(default_factory=dict)
+    checks: dict[str, ChampionCheck] = field(default_factory=dict)
     behaviours: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def generations_done(self) -> int:
         return len(self.history)
 
-    def check_of(self, record: GenerationRecord) -> dict[str, Any] | None:
+    def check_of(self, record: GenerationRecord) -> ChampionCheck | None:
         return self.checks.get(genome_key(record.best_genome))
 
     def evaluation_of(self, record: GenerationRecord) -> Evaluation:
@@ -351,10 +323,11 @@ class EvolutionResult:
     final_fitness: np.ndarray
     wall_time: float
     complete: bool  # False when stopped early (interrupt); resume to finish
-    checks: dict[str, dict[str, Any]]
+    checks: dict[str, ChampionCheck]
     behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
     spread: Spread | None  # the held-up champion re-scored with dt, k and friction nudged
-    # The result the run holds up (`held_up`): the fittest champion the cross-check did not flag.
+    # The run's chosen result (`chosen_record`): the fittest champion the cross-check did not
+    # flag (best.json's "choice" says why it was chosen).
     chosen_genome: np.ndarray
     chosen: Evaluation
     chosen_generation: int
@@ -373,14 +346,14 @@ class EvolutionResult:
 
     def is_chaotic(self, genome: np.ndarray) -> bool | None:
         """The champion's chaos test found it chaotic (None: not tested)."""
-        chaos = (self.check_of(genome) or {}).get("chaos")
-        return None if chaos is None else bool(chaos["chaotic"])
+        check = self.check_of(genome)
+        return None if check is None else check.chaotic
 
     def chaotic(self) -> list[GenerationRecord]:
         """Generations whose champion the chaos test found chaotic."""
         return [r for r in self.history if self.is_chaotic(r.best_genome)]
 
-    def check_of(self, genome: np.ndarray) -> dict[str, Any] | None:
+    def check_of(self, genome: np.ndarray) -> ChampionCheck | None:
         """The cross-check of a champion genome, if it was checked."""
         return self.checks.get(genome_key(genome))
 
@@ -393,15 +366,16 @@ class EvolutionResult:
         return [r for r in self.history if self.is_flagged(r.best_genome)]
 
 
-def _is_flagged(checks: dict[str, dict[str, Any]], genome: np.ndarray) -> bool:
-    return "fitness_gap" in checks.get(genome_key(genome), {"flags": ()})["flags"]
+def _is_flagged(checks: dict[str, ChampionCheck], genome: np.ndarray) -> bool:
+    check = checks.get(genome_key(genome))
+    return check is not None and check.flagged
 
 
-def held_up(
+def chosen_record(
     history: tuple[GenerationRecord, ...] | list[GenerationRecord],
-    checks: dict[str, dict[str, Any]],
+    checks: dict[str, ChampionCheck],
 ) -> GenerationRecord:
-    """The generation whose champion a run holds up as its result: the fittest champion whose
+    """The generation whose champion is the run's chosen result: the fittest champion whose
     cross-check did not flag it (an unchecked one counts as not flagged; the first of equals),
     or the fittest of all when every champion was flagged."""
     unflagged = [r for r in history if not _is_flagged(checks, r.best_genome)]
@@ -525,7 +499,7 @@ def evolve(
             if on_generation:
                 on_generation(record, state)
         assert state is not None, "a fresh run evaluates at least one generation"
-        chosen = held_up(state.history, state.checks)
+        chosen = chosen_record(state.history, state.checks)
         chosen_evaluation = state.evaluation_of(chosen)
         if chosen_evaluation.trial is None:  # the same trial the GA ran for it (deterministic)
             chosen_evaluation = evaluate_genome(
@@ -559,10 +533,10 @@ def result_of(
     chosen: Evaluation | None = None,
 ) -> EvolutionResult:
     """The result a run's `state` stands for after `wall_time` [s]: complete when every
-    generation of `settings` was evaluated; the champion it holds up (`held_up`) with its
+    generation of `settings` was evaluated; its chosen champion (`chosen_record`) with its
     evaluation `chosen` (default: what the state keeps of it) and perturbation `spread` (None
     while running)."""
-    held = held_up(state.history, state.checks)
+    held = chosen_record(state.history, state.checks)
     return EvolutionResult(
         morphology=morphology,
         layout=GenomeLayout.of(morphology),
@@ -609,13 +583,13 @@ def _crosscheck_champions(
 
 def _check_champion(
     morphology: Morphology, settings: EvolutionSettings, params: Parameters
-) -> dict[str, Any]:
+) -> ChampionCheck:
     """The `champion_check` record of one champion: its cross-check and chaos test."""
     (check,) = crosscheck_many(
         morphology,
         [params],
         replace(settings.trial, record=True),
-        reference_max_step=settings.crosscheck_step,
+        crosscheck_step=settings.crosscheck_step,
         tolerance=settings.gap_tolerance,
     )
     return champion_check(check, chaos_test(morphology, params, settings.trial, check.fitness))
@@ -623,7 +597,7 @@ def _check_champion(
 
 def _chaos_champion(
     morphology: Morphology, trial: TrialSettings, champion: tuple[Parameters, Evaluation]
-) -> dict[str, Any]:
+) -> ChampionCheck:
     """The `chaos_check` record of one champion of a run on the reference engine."""
     params, evaluation = champion
     return chaos_check(evaluation, chaos_test(morphology, params, trial, evaluation.fitness))
