@@ -91,18 +91,9 @@ def test_every_module_imports_alone_and_only_what_is_above_it():
 MAX_FUNCTION_LINES = 120
 #: Issue 23: cli/ is argument parsing, messages and calls into the library.
 MAX_CLI_LINES = 1800
-#: Issue 23: files reserved to the explore/settings split in progress, exempt until it is merged
-#: (the lead removes them then; pyproject.toml's C901 per-file-ignores list the same files); a
-#: folder entry (explore as a package) covers its files. cli/explore.py's `explore` command is
-#: 223 lines today.
-RESERVED = (
-    "morpho/explore.py",
-    "morpho/explore/",
-    "morpho/_settings.py",
-    "morpho/engines/numerics.py",
-    "morpho/checkpoint.py",
-    "morpho/cli/explore.py",
-)
+#: Issue 23: the one function still over MAX_FUNCTION_LINES, exempt until it is split:
+#: cli/explore.py's `explore` command (223 lines; evolve's was split into morpho/evolve_run.py).
+RESERVED = ("morpho/cli/explore.py",)
 
 
 def reserved(path: str) -> bool:
