@@ -14,12 +14,19 @@ raises out of a trial for what the physics does):
 - ``left_field``: a mass left the field box (or fell through the floor by more than 1 m);
 - ``stretch``: an edge with k > 0 grew beyond `stretch_limit` times its largest rest length;
 - ``engine_error``: the engine raised (e.g. a value beyond its float32 range).
+
+The periodic shortcut (`TrialSettings.periodic`; docs/physics.md, "The periodic shortcut"): at
+every whole oscillator period the state is compared with the state one period earlier; when it
+repeats (relative to a translation along x, within `PERIODIC_TOLERANCE`), the robot is no longer
+simulated and the rest of its trial is that period repeated (`Periodic.extrapolate`): the
+samples it would have taken follow from the period's sampled centre-of-mass path shifted by
+whole periods' translations. Such a trial says so (`TrialResult.periodic_from`).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -28,7 +35,8 @@ import numpy as np
 from ._settings import from_json_fields, is_number
 from .engines import DEFAULT_ENGINE, Numerics, World, check_engine_name, get_engine
 from .engines.base import WatchedWorld
-from .engines.monitoring import BLOWUPS, Watch
+from .engines import ENGINES
+from .engines.monitoring import BLOWUPS, KNOT_COLUMNS, Watch
 from .errors import SettingsError
 from .genome import Parameters
 from .morphology import MAX_TRIAL_TIME, Morphology
@@ -36,7 +44,10 @@ from .oscillator import is_aliased
 from .scene import Scene, build_scene, check_batch, muscle_table
 
 __all__ = [
+    "PERIODIC_CHECK_INTERVAL",
+    "PERIODIC_TOLERANCE",
     "RECORD_INTERVAL",
+    "Periodic",
     "TrialMonitor",
     "TrialResult",
     "TrialSettings",
@@ -60,6 +71,14 @@ TABLE_BLOCK = 8192
 MIN_DT = 1e-5
 #: Most steps one trial may take (trial_time / dt): 10^8 steps of the quadruped take hours.
 MAX_TRIAL_STEPS = 10**8
+#: Position [m] and velocity [m/s] within which the state at a whole oscillator period repeats
+#: the state one period earlier, for the periodic shortcut (docs/physics.md, "The periodic
+#: shortcut": a position error e moves the extrapolated distance by about e, 10^-4 m being
+#: 4e-5 of the bundled robots' 2.5 m start distance to the goal).
+PERIODIC_TOLERANCE = (1e-4, 1e-3)
+#: Seconds between two periodicity checks of a robot whose muscles do not move (no driven
+#: muscle, or T = 0: the motion is autonomous, any interval is a period).
+PERIODIC_CHECK_INTERVAL = 1.0
 
 
 @dataclass(frozen=True)
@@ -68,7 +87,9 @@ class TrialSettings:
 
     engine: engine name; numerics: step size and solver knobs; trial_time: None = the file's;
     sample_interval [s]: state sampling period; stretch_limit: blow-up stretch ratio;
-    record: keep the sampled trajectory.
+    record: keep the sampled trajectory; periodic: the periodic shortcut (extrapolate the rest of
+    a trial whose state repeats after a whole period), None: the engine's default
+    (`engines.Registration.periodic`); a recorded trial is never shortened.
     """
 
     engine: str = DEFAULT_ENGINE
@@ -77,6 +98,7 @@ class TrialSettings:
     sample_interval: float = 0.1
     stretch_limit: float = 10.0
     record: bool = False
+    periodic: bool | None = None
 
     def __post_init__(self) -> None:
         check_engine_name(self.engine, "TrialSettings.engine")
@@ -99,6 +121,11 @@ class TrialSettings:
                 )
         if not isinstance(self.record, bool):
             raise SettingsError(f"TrialSettings.record: must be True or False, got {self.record!r}")
+        if self.periodic is not None and not isinstance(self.periodic, bool):
+            raise SettingsError(
+                f"TrialSettings.periodic: must be True, False or None (the engine's default), "
+                f"got {self.periodic!r}"
+            )
         if self.numerics.dt < MIN_DT:
             raise SettingsError(
                 f"TrialSettings.numerics.dt: must be >= {MIN_DT:g} s (at most "
@@ -111,16 +138,25 @@ class TrialSettings:
         """The trial time [s] for `morphology`: this setting's, else the file's."""
         return self.trial_time or morphology.environment.trial_time
 
+    @property
+    def periodic_on(self) -> bool:
+        """Whether the periodic shortcut is on: `periodic`, else the engine's default."""
+        return ENGINES[self.engine].periodic if self.periodic is None else self.periodic
+
     def to_json(self) -> dict[str, Any]:
-        """Everything but `record` (what a caller keeps, not how the trial is simulated)."""
+        """Everything but `record` (what a caller keeps, not how the trial is simulated), with
+        `periodic` resolved (a replay uses the run's setting whatever the defaults become)."""
         out = asdict(self)
         out.pop("record")
+        out["periodic"] = self.periodic_on
         return out
 
     @classmethod
     def from_json(cls, data: Any) -> TrialSettings:
         numerics = Numerics.from_json(data.get("numerics", {}) if isinstance(data, dict) else {})
-        return from_json_fields(cls, data, "trial", numerics=numerics)
+        # A record without the field predates the shortcut: its trials ran in full.
+        periodic = data.get("periodic", False) if isinstance(data, dict) else None
+        return from_json_fields(cls, data, "trial", numerics=numerics, periodic=periodic)
 
 
 @dataclass(frozen=True)
@@ -128,7 +164,10 @@ class TrialResult:
     """What a trial produced. Positions in m, times in s.
 
     `times`/`trajectory` (shape (n_samples,), (n_samples, n_masses, 2)) are None unless recorded;
-    sample 0 is the start state.
+    sample 0 is the start state. A trial shortened by the periodic shortcut has `periodic_from`,
+    the simulated time [s] at which its state repeated, and `periodic_periods`, the periods
+    [-] of `periodic_period` [s] extrapolated after it (None, None, None for a trial simulated to
+    its end); its other fields are what the extrapolated trial gives.
     """
 
     trial_time: float
@@ -145,6 +184,9 @@ class TrialResult:
     aliased: bool
     times: np.ndarray | None = None
     trajectory: np.ndarray | None = None
+    periodic_from: float | None = None
+    periodic_period: float | None = None
+    periodic_periods: float | None = None
 
     @property
     def reached_goal(self) -> bool:
@@ -170,6 +212,8 @@ class TrialResult:
             out.append(f"blowup:{self.blowup}")
         if self.aliased:
             out.append("aliased")
+        if self.periodic_from is not None:
+            out.append(f"periodic:{self.periodic_from:g}s")
         return tuple(out)
 
     def summary(self) -> dict:
@@ -188,6 +232,9 @@ class TrialResult:
             "blowup": self.blowup,
             "blowup_time": self.blowup_time,
             "aliased": self.aliased,
+            "periodic_from": self.periodic_from,
+            "periodic_period": self.periodic_period,
+            "periodic_periods": self.periodic_periods,
         }
 
 
@@ -201,6 +248,7 @@ class TrialMonitor:
 
     def __init__(self, scene: Scene, trial_time: float, settings: TrialSettings):
         self.scene, self.trial_time, self.dt = scene, trial_time, settings.numerics.dt
+        self.every = max(1, round(settings.sample_interval / self.dt))
         self.record = settings.record
         self.masses = scene.weights
         f = scene.field
@@ -227,6 +275,8 @@ class TrialMonitor:
         self.running = True
         self.times: list[float] = [0.0]
         self.frames: list[np.ndarray] = [scene.positions]
+        period = check_period(scene, self.dt, settings)
+        self.periodic = Periodic(period, self.masses) if period else None
 
     def sample(self, step: int, pos: np.ndarray) -> None:
         """Look at the positions (n_masses, 2) [m] after `step` steps."""
@@ -269,6 +319,8 @@ class TrialMonitor:
         self.min_distance = min(self.min_distance, dist)
         if dist == 0.0:
             self.goal_time, self.running = t, False
+        elif self.periodic is not None and self.periodic.knots:
+            self.periodic.knot(float(step), pos)
 
     def take(self, watch: Watch, b: int, every: int, n_steps: int) -> None:
         """Take robot b's outcome from a `Watch` that a compiled kernel filled (the samples
@@ -286,6 +338,44 @@ class TrialMonitor:
             self.goal_time, self.running = int(watch.goal_step[b]) * self.dt, False
         if watch.blowup[b]:
             self._stop_blown_up(BLOWUPS[int(watch.blowup[b])])
+        if self.periodic is not None and watch.repeat_step[b] >= 0:
+            self.periodic.repeat_step = int(watch.repeat_step[b])
+            self.periodic.shift = float(watch.shift[b])
+            self.periodic.knots = [tuple(k) for k in watch.knots[b, : watch.n_knots[b]].tolist()]
+
+    def finish(self, n_steps: int, every: int) -> None:
+        """End a trial of `n_steps` steps sampled every `every`: extrapolate the rest of a
+        trial whose state repeated (`Periodic.extrapolate`)."""
+        periodic = self.periodic
+        if periodic is None or periodic.repeat_step < 0 or self.blowup or self.goal_time is not None:
+            return
+        samples = periodic.extrapolate(n_steps, every)
+        x0, y0, x1, y1 = samples["x0"], samples["y0"], samples["x1"], samples["y1"]
+        cx, cy = samples["cx"], samples["cy"]
+        ok = (x0 >= self.lo_x) & (y0 >= self.lo_y) & (x1 <= self.hi_x) & (y1 <= self.hi_y)
+        goal = self.scene.goal
+        dx = np.maximum(np.maximum(goal.x_min - cx, 0.0), cx - goal.x_max)
+        dy = np.maximum(np.maximum(goal.y_min - cy, 0.0), cy - goal.y_max)
+        dist = np.hypot(dx, dy)
+        ends = np.flatnonzero(~ok | (dist == 0.0))
+        last = int(ends[0]) if len(ends) else len(cx) - 1
+        steps = samples["step"]
+        self.steps = int(steps[last])
+        if not ok[last]:  # left the field box at this sample: the samples before it count
+            if last > 0:
+                self._take_path(cx[:last], cy[:last], dist[:last])
+            self._stop_blown_up("left_field")
+        else:
+            self._take_path(cx[: last + 1], cy[: last + 1], dist[: last + 1])
+            if dist[last] == 0.0:
+                self.goal_time, self.running = self.steps * self.dt, False
+        periodic.periods = (self.steps - periodic.knots[-1][0]) / periodic.period
+
+    def _take_path(self, cx: np.ndarray, cy: np.ndarray, dist: np.ndarray) -> None:
+        """The monitor's centre-of-mass bookkeeping over extrapolated samples (at least one)."""
+        self.com = (float(cx[-1]), float(cy[-1]))
+        self.max_height = max(self.max_height, float(cy.max()))
+        self.min_distance = min(self.min_distance, float(dist.min()))
 
     def fail(self, step: int | None = None) -> None:
         """The engine raised (after `step` steps, if known): a blow-up, never an exception."""
@@ -298,6 +388,8 @@ class TrialMonitor:
 
     def result(self) -> TrialResult:
         scene = self.scene
+        periodic = self.periodic
+        shortened = periodic is not None and periodic.repeat_step >= 0
         return TrialResult(
             trial_time=self.trial_time,
             duration=self.steps * self.dt,
@@ -313,7 +405,111 @@ class TrialMonitor:
             aliased=is_aliased(scene.T, self.dt) and len(scene.active) > 0,
             times=np.array(self.times) if self.record else None,
             trajectory=np.stack(self.frames) if self.record else None,
+            periodic_from=periodic.repeat_step * self.dt if shortened else None,  # type: ignore[union-attr]
+            periodic_period=periodic.period * self.dt if shortened else None,  # type: ignore[union-attr]
+            periodic_periods=periodic.periods if shortened else None,  # type: ignore[union-attr]
         )
+
+
+#: Fractions of a step below which a check time counts as a whole step (as
+#: `_monitor_kernel.WHOLE`).
+WHOLE = 1e-9
+
+
+def check_period(scene: Scene, dt: float, settings: TrialSettings) -> float:
+    """Outer steps between two periodicity checks of `scene` at step `dt` [s]: T / dt, or
+    `PERIODIC_CHECK_INTERVAL` / dt when its muscles do not move; 0 (no check) when the shortcut
+    is off, the trial is recorded, or the interval is shorter than two steps."""
+    if settings.record or not settings.periodic_on:
+        return 0.0
+    if len(scene.active) and scene.T > 0:
+        period = scene.T / dt
+    else:
+        period = float(round(PERIODIC_CHECK_INTERVAL / dt))
+    return period if period >= 2.0 else 0.0
+
+
+class Periodic:
+    """One robot's periodic shortcut: the checks at whole periods (`read`, the numpy twin of
+    `_monitor_kernel.check`, for the engines stepped from the trial loop), the period's path
+    (`knots`: the last check's state and the samples since, as `monitoring.KNOT_COLUMNS`), and
+    the extrapolation of the rest of the trial from it (`extrapolate`).
+
+    period: outer steps between checks (T / dt, not necessarily whole); weights (n,): the
+    centre-of-mass weights.
+    """
+
+    def __init__(self, period: float, weights: np.ndarray):
+        self.period, self.weights = period, weights
+        self.checks = 0
+        self.next_check = math.floor(period + WHOLE)
+        self.pre: tuple[np.ndarray, np.ndarray] | None = None
+        self.snap: tuple[np.ndarray, np.ndarray] | None = None
+        self.knots: list[tuple[float, ...]] = []
+        self.repeat_step = -1
+        self.shift = 0.0
+        self.periods = 0.0
+
+    def knot(self, time: float, pos: np.ndarray) -> None:
+        """Append the knot of positions `pos` (n, 2) [m] at `time` [outer steps]."""
+        (x0, y0), (x1, y1) = pos.min(axis=0).tolist(), pos.max(axis=0).tolist()
+        cx, cy = (self.weights @ pos).tolist()
+        self.knots.append((time, cx, cy, x0, y0, x1, y1))
+
+    def read(self, step: int, pos: np.ndarray, vel: np.ndarray) -> bool:
+        """The check after `step` steps, positions and velocities (n, 2) (no contact modes: the
+        Box2D engines keep theirs inside); True when the state repeats (the robot stops)."""
+        k = self.checks + 1
+        target = k * self.period
+        whole = math.floor(target + WHOLE)
+        frac = target - whole
+        if frac > WHOLE and step == whole:
+            self.pre = (pos, vel)
+            self.next_check = whole + 1
+            return False
+        if frac > WHOLE:
+            assert self.pre is not None
+            (x0, v0) = self.pre
+            pos, vel = x0 + frac * (pos - x0), v0 + frac * (vel - v0)
+        if self.snap is not None:
+            x_snap, v_snap = self.snap
+            shift = float(self.weights @ (pos[:, 0] - x_snap[:, 0]))
+            position, velocity = PERIODIC_TOLERANCE
+            d = pos - x_snap
+            d[:, 0] -= shift
+            if np.abs(d).max() <= position and np.abs(vel - v_snap).max() <= velocity:
+                self.knot(target, pos)
+                self.repeat_step, self.shift = step, shift
+                return True
+        self.snap = (pos, vel)
+        self.knots = []
+        self.knot(target, pos)
+        self.checks = k
+        self.next_check = math.floor((k + 1) * self.period + WHOLE)
+        return False
+
+    def extrapolate(self, n_steps: int, every: int) -> dict[str, np.ndarray]:
+        """The samples a trial of `n_steps` steps sampled every `every` would take from the
+        repeat on (steps >= `repeat_step`), by `KNOT_COLUMNS`: a sample at time t [steps] is
+        the path at t - m P (P the period, m the whole periods that bring it into the
+        recorded period), linearly interpolated between knots, moved by m times the period's
+        translation along x."""
+        knots = np.array(self.knots)
+        end = knots[-1, 0]  # the check that found the repeat
+        knots = knots[knots[:, 0] <= end]
+        times, first = np.unique(knots[:, 0], return_index=True)
+        knots = knots[first]
+        steps = np.arange(-(-self.repeat_step // every) * every, n_steps + 1, every)
+        if n_steps % every and n_steps >= self.repeat_step:
+            steps = np.append(steps, n_steps)
+        m = np.maximum(np.ceil((steps - end) / self.period - WHOLE), 0.0)
+        phase = np.clip(steps - m * self.period, times[0], end)
+        out = {"step": steps}
+        for c, name in enumerate(KNOT_COLUMNS[1:], start=1):
+            out[name] = np.interp(phase, times, knots[:, c])
+        for name in ("cx", "x0", "x1"):
+            out[name] = out[name] + m * self.shift
+        return out
 
 
 def run_trial(
@@ -373,15 +569,52 @@ def run_batch(
             world.run_watched(n_steps, every, watch)
             for b, monitor in enumerate(monitors):
                 monitor.take(watch, b, every, n_steps)
+                monitor.finish(n_steps, every)
             return [monitor.result() for monitor in monitors]
-        for step in sampled_steps(world, scenes, dt, n_steps, every):
-            if not sample(step, world.positions()):
+        checks = _Checks(monitors) if any(m.periodic for m in monitors) else None
+        stops = checks.next_stop if checks else None
+        for step in sampled_steps(world, scenes, dt, n_steps, every, stops):
+            if checks and not checks(step, world):
+                break
+            if (step % every == 0 or step == n_steps) and not sample(step, world.positions()):
                 break
     except Exception:  # noqa: BLE001 - an engine failure is a blow-up, never an exception
         for monitor in monitors:
             if monitor.running:
                 monitor.fail(step)
+    for monitor in monitors:
+        monitor.finish(n_steps, every)
     return [monitor.result() for monitor in monitors]
+
+
+class _Checks:
+    """The periodic shortcut's checks of a batch stepped from the trial loop: where the loop
+    stops between samples (`next_stop`), and the checks due at a stop (`__call__`, one read of
+    the batch's state)."""
+
+    def __init__(self, monitors: list[TrialMonitor]):
+        self.monitors = monitors
+
+    def next_stop(self, step: int) -> int | None:
+        """The first check after `step` of a running robot (None: none)."""
+        due = [
+            m.periodic.next_check
+            for m in self.monitors
+            if m.running and m.periodic and m.periodic.next_check > step
+        ]
+        return min(due) if due else None
+
+    def __call__(self, step: int, world: World) -> bool:
+        """Make the checks due after `step` steps; False when every trial has ended."""
+        due = [
+            m for m in self.monitors if m.running and m.periodic and m.periodic.next_check == step
+        ]
+        if due:
+            positions, velocities = world.positions(), world.velocities()
+            for b, m in enumerate(self.monitors):
+                if m in due and m.periodic.read(step, positions[b], velocities[b]):  # type: ignore[union-attr]
+                    m.running = False
+        return any(m.running for m in self.monitors)
 
 
 def _watch(monitors: list[TrialMonitor], frames: int) -> Watch:
@@ -407,7 +640,34 @@ def _watch(monitors: list[TrialMonitor], frames: int) -> Watch:
         blowup=np.zeros(B, dtype=np.int64),
         frames=np.zeros((frames, B, n, 2)),
         n_frames=np.zeros(B, dtype=np.int64),
+        **_periodic_watch(monitors),
     )
+
+
+def _periodic_watch(monitors: list[TrialMonitor]) -> dict[str, np.ndarray]:
+    """The periodic shortcut's fields of a batch's `Watch` (check_period 0 where it is off)."""
+    B, n = len(monitors), monitors[0].scene.n_masses
+    period = np.array([m.periodic.period if m.periodic else 0.0 for m in monitors])
+    every = monitors[0].every
+    room = int(math.ceil(period.max() / every)) + 4 if period.any() else 0
+    return {
+        "check_period": period,
+        "tolerance": np.array(PERIODIC_TOLERANCE, dtype=float),
+        "checks": np.zeros(B, dtype=np.int64),
+        "next_check": np.array(
+            [m.periodic.next_check if m.periodic else -1 for m in monitors], dtype=np.int64
+        ),
+        "pre_x": np.zeros((B, n, 2)),
+        "pre_v": np.zeros((B, n, 2)),
+        "snap_x": np.zeros((B, n, 2)),
+        "snap_v": np.zeros((B, n, 2)),
+        "snap_contact": np.zeros((B, n), dtype=np.bool_),
+        "snap_slide": np.zeros((B, n)),
+        "knots": np.zeros((B, room, len(KNOT_COLUMNS))),
+        "n_knots": np.zeros(B, dtype=np.int64),
+        "repeat_step": np.full(B, -1, dtype=np.int64),
+        "shift": np.zeros(B),
+    }
 
 
 #: The most sub-steps and solver iterations per step a stored setting (a checkpoint, best.json's
@@ -500,11 +760,18 @@ class _BatchSampler:
 
 
 def sampled_steps(
-    world: World, scenes: Sequence[Scene], dt: float, n_steps: int, every: int
+    world: World,
+    scenes: Sequence[Scene],
+    dt: float,
+    n_steps: int,
+    every: int,
+    stops: Callable[[int], int | None] | None = None,
 ) -> Iterator[int]:
     """Advance `world` (built from `scenes`) by `n_steps` steps of `dt` [s] in chunks of `every`
     steps, the driven muscles held at eq. 3's value at each step's midpoint; yield the number of
-    steps taken after each chunk, for the caller to sample the state (stop iterating to end)."""
+    steps taken after each chunk, for the caller to sample the state (stop iterating to end).
+    `stops(step)`, if given, is a step between two samples (None: none) at which to stop and
+    yield too (the periodic shortcut's checks)."""
     # A world that follows eq. 3 itself (the reference: `rest_lengths_from_eq3`) ignores the
     # rows; computing them cost 28 % of its batched trial (benchmarks/results/speed_ablation.csv).
     driven = any(len(s.active) for s in scenes) and not world.rest_lengths_from_eq3
@@ -513,7 +780,10 @@ def sampled_steps(
     # live row lists would be promoted to the GC's oldest generation and set off full
     # collections, and a whole long trial's table would not fit in memory.
     while step < n_steps:
-        end = min(step + every, n_steps)
+        end = min((step // every + 1) * every, n_steps)
+        stop = stops(step) if stops else None
+        if stop is not None and step < stop < end:
+            end = stop
         while step < end:  # a chunk longer than a table block advances block by block
             n = min(end - step, TABLE_BLOCK)
             rows = None

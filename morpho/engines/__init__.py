@@ -38,12 +38,15 @@ class Registration:
     """Where an engine lives: its module, the command that installs its binding, its role:
     "evolve" (an engine to evolve with), "check" (the yardstick of cross-checks) or "peer" (a
     benchmark-only comparison), and whether it is `compiled` (a numba kernel: compiled on
-    first use in a process, a whole batch per call, so benchmarks warm it and time batches)."""
+    first use in a process, a whole batch per call, so benchmarks warm it and time batches),
+    and whether the periodic shortcut is on by default for it (`periodic`: only where its p90
+    fitness error is <= 0.001, docs/speed.md, "The periodic shortcut")."""
 
     module: str
     install: str
     role: str = "evolve"
     compiled: bool = False
+    periodic: bool = False
 
 
 #: The engine used when none is named (chosen from `morpho bench`: see benchmarks/README.md).

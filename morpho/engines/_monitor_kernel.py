@@ -3,7 +3,9 @@
 `sample` does for one robot what `morpho.trial.TrialMonitor.update` does at a sample (the same
 tests in the same order: record, field box, stretch, centre of mass, highest centre of mass,
 goal), on the arrays of a `Watch` (`morpho.engines.monitoring`), so that a compiled engine can
-step and sample a whole batch with no Python per sample.
+step and sample a whole batch with no Python per sample. `check` is the periodic shortcut's
+state comparison (`morpho.trial.Periodic.read` in numpy; docs/physics.md, "The periodic
+shortcut"): the same tests in the same order.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ choose_cache_dir()  # before numba reads its configuration
 import numpy as np  # noqa: E402
 from numba import njit  # noqa: E402
 
-__all__ = ["sample"]
+__all__ = ["check", "sample"]
 
 # Blow-up codes (`morpho.engines.monitoring.BLOWUPS`): 0 none.
 NON_FINITE, LEFT_FIELD, STRETCH = 1, 2, 3
@@ -70,3 +72,104 @@ def sample(watch, b: int, step: int, x: np.ndarray) -> None:
     if distance == 0.0:
         watch.goal_step[b] = step
         watch.running[b] = False
+        return
+    if watch.n_knots[b] > 0:  # a check has been made: the period's sampled path
+        _knot(watch, b, float(step), x[b])
+
+
+@njit(**JIT_OPTIONS)
+def _knot(watch, b: int, time: float, x: np.ndarray) -> None:
+    """Append a knot (time [outer steps], centre of mass, bounding box of x (n, 2)) to robot
+    b's period path; a path that outgrows its room ends the robot's checks."""
+    k = watch.n_knots[b]
+    if k >= watch.knots.shape[1]:
+        watch.next_check[b] = -1
+        watch.n_knots[b] = 0
+        return
+    cx, cy = 0.0, 0.0
+    x0, y0, x1, y1 = math.inf, math.inf, -math.inf, -math.inf
+    for i in range(x.shape[0]):
+        px, py = x[i, 0], x[i, 1]
+        cx += watch.weights[b, i] * px
+        cy += watch.weights[b, i] * py
+        x0, x1 = min(x0, px), max(x1, px)
+        y0, y1 = min(y0, py), max(y1, py)
+    row = watch.knots[b, k]
+    row[0], row[1], row[2], row[3], row[4], row[5], row[6] = time, cx, cy, x0, y0, x1, y1
+    watch.n_knots[b] = k + 1
+
+
+#: Fractions of a step below which a check time counts as a whole step.
+WHOLE = 1e-9
+
+
+@njit(**JIT_OPTIONS)
+def check(watch, b: int, step: int, x, v, contact, slide) -> None:
+    """Robot b's periodicity check after `step` outer steps (x, v (B, n, 2), contact, slide
+    (B, n): the state). Check k is at time k P (P = check_period outer steps); when k P is not
+    a whole step, the state at it is interpolated linearly between the steps floor(k P) (kept
+    in pre_x, pre_v at the first of the two reads) and floor(k P) + 1. The state repeats when
+    the contact modes are those of check k - 1 and every position (x relative to the centre
+    of mass's translation) and velocity is within `tolerance` of check k - 1's: the robot then
+    stops (running False, repeat_step, shift); otherwise the state becomes the new snapshot."""
+    P = watch.check_period[b]
+    k = watch.checks[b] + 1
+    target = k * P
+    whole = math.floor(target + WHOLE)
+    frac = target - whole
+    n = x.shape[1]
+    if frac > WHOLE and step == whole:  # the step before the check time: keep it
+        for i in range(n):
+            for d in range(2):
+                watch.pre_x[b, i, d] = x[b, i, d]
+                watch.pre_v[b, i, d] = v[b, i, d]
+        watch.next_check[b] = whole + 1
+        return
+    xi, vi = watch.pre_x[b], watch.pre_v[b]  # the state at k P, in place of the kept step
+    if frac > WHOLE:
+        for i in range(n):
+            for d in range(2):
+                xi[i, d] += frac * (x[b, i, d] - xi[i, d])
+                vi[i, d] += frac * (v[b, i, d] - vi[i, d])
+    else:
+        for i in range(n):
+            for d in range(2):
+                xi[i, d], vi[i, d] = x[b, i, d], v[b, i, d]
+    if watch.n_knots[b] > 0 and _repeats(watch, b, xi, vi, contact[b], slide[b]):
+        _knot(watch, b, target, xi)
+        watch.repeat_step[b] = step
+        watch.running[b] = False
+        return
+    for i in range(n):
+        watch.snap_contact[b, i], watch.snap_slide[b, i] = contact[b, i], slide[b, i]
+        for d in range(2):
+            watch.snap_x[b, i, d], watch.snap_v[b, i, d] = xi[i, d], vi[i, d]
+    watch.n_knots[b] = 0
+    _knot(watch, b, target, xi)
+    watch.checks[b] = k
+    watch.next_check[b] = math.floor((k + 1) * P + WHOLE)
+
+
+@njit(**JIT_OPTIONS)
+def _repeats(watch, b: int, xi, vi, contact, slide) -> bool:
+    """Whether the state (xi, vi (n, 2), contact, slide (n,)) repeats robot b's snapshot
+    within `tolerance`, relative to the translation of the centre of mass along x (stored in
+    shift[b])."""
+    n = xi.shape[0]
+    for i in range(n):
+        if contact[i] != watch.snap_contact[b, i] or slide[i] != watch.snap_slide[b, i]:
+            return False
+    shift = 0.0
+    for i in range(n):
+        shift += watch.weights[b, i] * (xi[i, 0] - watch.snap_x[b, i, 0])
+    position, velocity = watch.tolerance[0], watch.tolerance[1]
+    for i in range(n):
+        if not (
+            abs(xi[i, 0] - watch.snap_x[b, i, 0] - shift) <= position
+            and abs(xi[i, 1] - watch.snap_x[b, i, 1]) <= position
+            and abs(vi[i, 0] - watch.snap_v[b, i, 0]) <= velocity
+            and abs(vi[i, 1] - watch.snap_v[b, i, 1]) <= velocity
+        ):
+            return False
+    watch.shift[b] = shift
+    return True

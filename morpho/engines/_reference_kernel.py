@@ -34,7 +34,7 @@ choose_cache_dir()  # before numba reads its configuration
 import numpy as np  # noqa: E402
 from numba import njit, prange  # noqa: E402
 
-from ._monitor_kernel import sample  # noqa: E402
+from ._monitor_kernel import check, sample  # noqa: E402
 
 __all__ = [
     "ANCHOR",
@@ -421,14 +421,20 @@ def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
     nb = min(width, state.x.shape[0] - b0)
     step = 0
     while step < n_steps:
-        chunk = min(every, n_steps - step)
-        _advance_group(model, state, g, step * n_sub, chunk * n_sub, h)
-        step += chunk
+        end = min((step // every + 1) * every, n_steps)  # the next sample
+        stop = end  # or an earlier periodicity check (`_monitor_kernel.check`)
+        for b in range(b0, b0 + nb):
+            if watch.running[b] and step < watch.next_check[b] < stop:
+                stop = watch.next_check[b]
+        _advance_group(model, state, g, step * n_sub, (stop - step) * n_sub, h)
+        step = stop
         running = False
         for b in range(b0, b0 + nb):
-            if watch.running[b]:
+            if watch.running[b] and watch.next_check[b] == step:
+                check(watch, b, step, state.x, state.v, state.contact, state.slide)
+            if watch.running[b] and step == end:
                 sample(watch, b, step, state.x)
-                running |= watch.running[b]
+            running |= watch.running[b]
         if not running:
             return
 
