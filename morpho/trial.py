@@ -34,7 +34,7 @@ import numpy as np
 
 from ._settings import from_json_fields, is_number
 from .engines import DEFAULT_ENGINE, Numerics, World, check_engine_name, get_engine
-from .engines.base import WatchedWorld
+from .engines.base import RetiringWorld, WatchedWorld
 from .engines import ENGINES
 from .engines.monitoring import BLOWUPS, KNOT_COLUMNS, Watch
 from .errors import SettingsError
@@ -71,11 +71,12 @@ TABLE_BLOCK = 8192
 MIN_DT = 1e-5
 #: Most steps one trial may take (trial_time / dt): 10^8 steps of the quadruped take hours.
 MAX_TRIAL_STEPS = 10**8
-#: Position [m] and velocity [m/s] within which the state at a whole oscillator period repeats
-#: the state one period earlier, for the periodic shortcut (docs/physics.md, "The periodic
-#: shortcut": a position error e moves the extrapolated distance by about e, 10^-4 m being
-#: 4e-5 of the bundled robots' 2.5 m start distance to the goal).
-PERIODIC_TOLERANCE = (1e-4, 1e-3)
+#: The periodic shortcut's tolerances (docs/physics.md, "The periodic shortcut"): position [m]
+#: and velocity [m/s] within which the state at a whole oscillator period repeats the state one
+#: period earlier, and the most [m] by which the change of the period's translation from the
+#: period before, times the periods left, may move the extrapolated centre of mass (10^-3 m:
+#: 4e-4 of the bundled robots' 2.5 m start distance to the goal).
+PERIODIC_TOLERANCE = (1e-3, 1e-2, 1e-3)
 #: Seconds between two periodicity checks of a robot whose muscles do not move (no driven
 #: muscle, or T = 0: the motion is autonomous, any interval is a period).
 PERIODIC_CHECK_INTERVAL = 1.0
@@ -456,9 +457,10 @@ class Periodic:
         cx, cy = (self.weights @ pos).tolist()
         self.knots.append((time, cx, cy, x0, y0, x1, y1))
 
-    def read(self, step: int, pos: np.ndarray, vel: np.ndarray) -> bool:
-        """The check after `step` steps, positions and velocities (n, 2) (no contact modes: the
-        Box2D engines keep theirs inside); True when the state repeats (the robot stops)."""
+    def read(self, step: int, n_steps: int, pos: np.ndarray, vel: np.ndarray) -> bool:
+        """The check after `step` of `n_steps` steps, positions and velocities (n, 2) (no
+        contact modes: the Box2D engines keep theirs inside); True when the state repeats (the
+        robot stops)."""
         k = self.checks + 1
         target = k * self.period
         whole = math.floor(target + WHOLE)
@@ -474,12 +476,19 @@ class Periodic:
         if self.snap is not None:
             x_snap, v_snap = self.snap
             shift = float(self.weights @ (pos[:, 0] - x_snap[:, 0]))
-            position, velocity = PERIODIC_TOLERANCE
+            drift = abs(shift - self.shift) * (n_steps - step) / self.period
+            self.shift = shift
+            position, velocity, most = PERIODIC_TOLERANCE
             d = pos - x_snap
             d[:, 0] -= shift
-            if np.abs(d).max() <= position and np.abs(vel - v_snap).max() <= velocity:
+            if (
+                k >= 3
+                and drift <= most
+                and np.abs(d).max() <= position
+                and np.abs(vel - v_snap).max() <= velocity
+            ):
                 self.knot(target, pos)
-                self.repeat_step, self.shift = step, shift
+                self.repeat_step = step
                 return True
         self.snap = (pos, vel)
         self.knots = []
@@ -571,7 +580,7 @@ def run_batch(
                 monitor.take(watch, b, every, n_steps)
                 monitor.finish(n_steps, every)
             return [monitor.result() for monitor in monitors]
-        checks = _Checks(monitors) if any(m.periodic for m in monitors) else None
+        checks = _Checks(monitors, n_steps) if any(m.periodic for m in monitors) else None
         stops = checks.next_stop if checks else None
         for step in sampled_steps(world, scenes, dt, n_steps, every, stops):
             if checks and not checks(step, world):
@@ -592,8 +601,8 @@ class _Checks:
     stops between samples (`next_stop`), and the checks due at a stop (`__call__`, one read of
     the batch's state)."""
 
-    def __init__(self, monitors: list[TrialMonitor]):
-        self.monitors = monitors
+    def __init__(self, monitors: list[TrialMonitor], n_steps: int):
+        self.monitors, self.n_steps = monitors, n_steps
 
     def next_stop(self, step: int) -> int | None:
         """The first check after `step` of a running robot (None: none)."""
@@ -612,8 +621,10 @@ class _Checks:
         if due:
             positions, velocities = world.positions(), world.velocities()
             for b, m in enumerate(self.monitors):
-                if m in due and m.periodic.read(step, positions[b], velocities[b]):  # type: ignore[union-attr]
+                if m in due and m.periodic.read(step, self.n_steps, positions[b], velocities[b]):  # type: ignore[union-attr]
                     m.running = False
+                    if isinstance(world, RetiringWorld):
+                        world.retire(b)
         return any(m.running for m in self.monitors)
 
 

@@ -229,7 +229,7 @@ def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
         running = False
         for b in range(b0, b0 + nb):
             if watch.running[b] and watch.next_check[b] == step:
-                check(watch, b, step, state.x, state.v, state.contact, state.slide)
+                check(watch, b, step, n_steps, state.x, state.v, state.contact, state.slide)
             if watch.running[b] and step == end:
                 sample(watch, b, step, state.x)
             running |= watch.running[b]

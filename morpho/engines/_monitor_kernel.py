@@ -104,14 +104,16 @@ WHOLE = 1e-9
 
 
 @njit(**JIT_OPTIONS)
-def check(watch, b: int, step: int, x, v, contact, slide) -> None:
-    """Robot b's periodicity check after `step` outer steps (x, v (B, n, 2), contact, slide
-    (B, n): the state). Check k is at time k P (P = check_period outer steps); when k P is not
-    a whole step, the state at it is interpolated linearly between the steps floor(k P) (kept
-    in pre_x, pre_v at the first of the two reads) and floor(k P) + 1. The state repeats when
-    the contact modes are those of check k - 1 and every position (x relative to the centre
-    of mass's translation) and velocity is within `tolerance` of check k - 1's: the robot then
-    stops (running False, repeat_step, shift); otherwise the state becomes the new snapshot."""
+def check(watch, b: int, step: int, n_steps: int, x, v, contact, slide) -> None:
+    """Robot b's periodicity check after `step` of `n_steps` outer steps (x, v (B, n, 2),
+    contact, slide (B, n): the state). Check k is at time k P (P = check_period outer steps);
+    when k P is not a whole step, the state at it is interpolated linearly between the steps
+    floor(k P) (kept in pre_x, pre_v at the first of the two reads) and floor(k P) + 1. The
+    state repeats when the contact modes are those of check k - 1, every position (x relative
+    to the centre of mass's translation) and velocity is within `tolerance` of check k - 1's,
+    and the translation changed from the period before by so little that over the periods
+    left it adds up to at most `tolerance[2]`: the robot then stops (running False,
+    repeat_step, shift); otherwise the state becomes the new snapshot."""
     P = watch.check_period[b]
     k = watch.checks[b] + 1
     target = k * P
@@ -135,7 +137,8 @@ def check(watch, b: int, step: int, x, v, contact, slide) -> None:
         for i in range(n):
             for d in range(2):
                 xi[i, d], vi[i, d] = x[b, i, d], v[b, i, d]
-    if watch.n_knots[b] > 0 and _repeats(watch, b, xi, vi, contact[b], slide[b]):
+    left = (n_steps - step) / P  # periods left
+    if watch.n_knots[b] > 0 and _repeats(watch, b, xi, vi, contact[b], slide[b], k, left):
         _knot(watch, b, target, xi)
         watch.repeat_step[b] = step
         watch.running[b] = False
@@ -151,17 +154,21 @@ def check(watch, b: int, step: int, x, v, contact, slide) -> None:
 
 
 @njit(**JIT_OPTIONS)
-def _repeats(watch, b: int, xi, vi, contact, slide) -> bool:
-    """Whether the state (xi, vi (n, 2), contact, slide (n,)) repeats robot b's snapshot
-    within `tolerance`, relative to the translation of the centre of mass along x (stored in
-    shift[b])."""
+def _repeats(watch, b: int, xi, vi, contact, slide, k: int, left: float) -> bool:
+    """Whether the state (xi, vi (n, 2), contact, slide (n,)) at check k repeats robot b's
+    snapshot within `tolerance`, relative to the translation of the centre of mass along x
+    (shift[b]: kept for the next check), with `left` periods left."""
     n = xi.shape[0]
-    for i in range(n):
-        if contact[i] != watch.snap_contact[b, i] or slide[i] != watch.snap_slide[b, i]:
-            return False
     shift = 0.0
     for i in range(n):
         shift += watch.weights[b, i] * (xi[i, 0] - watch.snap_x[b, i, 0])
+    drift = abs(shift - watch.shift[b]) * left
+    watch.shift[b] = shift
+    if k < 3 or not drift <= watch.tolerance[2]:  # two translations are needed to compare
+        return False
+    for i in range(n):
+        if contact[i] != watch.snap_contact[b, i] or slide[i] != watch.snap_slide[b, i]:
+            return False
     position, velocity = watch.tolerance[0], watch.tolerance[1]
     for i in range(n):
         if not (
@@ -171,5 +178,4 @@ def _repeats(watch, b: int, xi, vi, contact, slide) -> bool:
             and abs(vi[i, 1] - watch.snap_v[b, i, 1]) <= velocity
         ):
             return False
-    watch.shift[b] = shift
     return True

@@ -22,7 +22,7 @@ from ..scene import Scene
 from .monitoring import Watch
 from .numerics import Numerics
 
-__all__ = ["BatchWorld", "Engine", "WatchedWorld", "World"]
+__all__ = ["BatchWorld", "Engine", "RetiringWorld", "WatchedWorld", "World"]
 
 
 class World(Protocol):
@@ -73,6 +73,17 @@ class WatchedWorld(Protocol):
         the last) each robot whose `watch.running` is set, as `_monitor_kernel.sample` does,
         until every trial has ended. The world's state is then undefined (robots may stop at
         different steps): this is the world's last call."""
+        ...
+
+
+@runtime_checkable
+class RetiringWorld(Protocol):
+    """A world whose robots can leave the simulation one by one (the periodic shortcut stops
+    a robot whose gait repeats, `morpho.trial`): a retired robot costs no more steps and its
+    state is no longer meaningful; the other robots' steps are unchanged."""
+
+    def retire(self, robot: int) -> None:
+        """Take robot `robot` (its index in the batch) out of the simulation."""
         ...
 
 
@@ -137,6 +148,17 @@ class BatchWorld:
 
     def _set_velocity(self, body: Any, vx: float, vy: float) -> None:
         raise NotImplementedError
+
+    def retire(self, robot: int) -> None:
+        """`RetiringWorld.retire`: disable the robot's bodies (`_disable`), their joints and
+        floor contacts with them."""
+        n = self._shape[1]
+        for body in self.bodies[robot * n : (robot + 1) * n]:
+            self._disable(body)
+
+    def _disable(self, body: Any) -> None:
+        """Take one body out of the simulation (a world that cannot keeps stepping it)."""
+        del body
 
     def _hold(self, handle: Any, length: float) -> None:
         handle.length = length

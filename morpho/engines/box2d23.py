@@ -112,6 +112,9 @@ class Box2D23World(BatchWorld):
     def _set_velocity(self, body: Any, vx: float, vy: float) -> None:
         body.linearVelocity = (vx, vy)
 
+    def _disable(self, body: Any) -> None:
+        body.active = False  # b2Body::SetActive(false): out of the world's step
+
     def _add(self, scene: Scene) -> None:
         """Create one robot's bodies and joints; masses collide with the floor only."""
         world = self.world

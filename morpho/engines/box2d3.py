@@ -184,6 +184,9 @@ class Box2D3World(BatchWorld):
     def _set_velocity(self, body: Any, vx: float, vy: float) -> None:
         body.linear_velocity = (vx, vy)
 
+    def _disable(self, body: Any) -> None:
+        body.enabled = False  # b2Body_Disable: out of the solver with its joints and contacts
+
     def _add(self, scene: Scene) -> None:
         """Create one robot's bodies and joints; masses collide with the floor only."""
         world, h = self.world, self._h

@@ -43,7 +43,7 @@ class Watch(NamedTuple):
     n_frames: np.ndarray  # (B,) int64: frames recorded per robot
     # The periodic shortcut (check_period 0: off for that robot).
     check_period: np.ndarray  # (B,) outer steps between two checks (T / dt), 0: no check
-    tolerance: np.ndarray  # (2,) position [m] and velocity [m/s] within which a state repeats
+    tolerance: np.ndarray  # (3,) position [m], velocity [m/s], translation drift [m] (check)
     checks: np.ndarray  # (B,) int64: checks done (k: the last one at k check_period)
     next_check: np.ndarray  # (B,) int64: outer step of the next state read, -1: none
     pre_x: np.ndarray  # (B, n, 2) positions [m] at the step before a check between steps
@@ -55,4 +55,4 @@ class Watch(NamedTuple):
     knots: np.ndarray  # (B, K, 7) the last check and the samples since (KNOT_COLUMNS)
     n_knots: np.ndarray  # (B,) int64: knots held
     repeat_step: np.ndarray  # (B,) int64: outer step of the check that found a repeat, -1
-    shift: np.ndarray  # (B,) translation along x [m] per check period of a repeating state
+    shift: np.ndarray  # (B,) translation along x [m] over the last check period
