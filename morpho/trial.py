@@ -33,9 +33,8 @@ from typing import Any
 import numpy as np
 
 from ._settings import from_json_fields, is_number
-from .engines import DEFAULT_ENGINE, Numerics, World, check_engine_name, get_engine
+from .engines import DEFAULT_ENGINE, ENGINES, Numerics, World, check_engine_name, get_engine
 from .engines.base import RetiringWorld, WatchedWorld
-from .engines import ENGINES
 from .engines.monitoring import BLOWUPS, KNOT_COLUMNS, Watch
 from .errors import SettingsError
 from .genome import Parameters
@@ -348,7 +347,9 @@ class TrialMonitor:
         """End a trial of `n_steps` steps sampled every `every`: extrapolate the rest of a
         trial whose state repeated (`Periodic.extrapolate`)."""
         periodic = self.periodic
-        if periodic is None or periodic.repeat_step < 0 or self.blowup or self.goal_time is not None:
+        if periodic is None or periodic.repeat_step < 0:
+            return
+        if self.blowup or self.goal_time is not None:  # ended before the repeat
             return
         samples = periodic.extrapolate(n_steps, every)
         x0, y0, x1, y1 = samples["x0"], samples["y0"], samples["x1"], samples["y1"]
@@ -389,8 +390,7 @@ class TrialMonitor:
 
     def result(self) -> TrialResult:
         scene = self.scene
-        periodic = self.periodic
-        shortened = periodic is not None and periodic.repeat_step >= 0
+        periodic = self.periodic if self.periodic and self.periodic.repeat_step >= 0 else None
         return TrialResult(
             trial_time=self.trial_time,
             duration=self.steps * self.dt,
@@ -406,9 +406,9 @@ class TrialMonitor:
             aliased=is_aliased(scene.T, self.dt) and len(scene.active) > 0,
             times=np.array(self.times) if self.record else None,
             trajectory=np.stack(self.frames) if self.record else None,
-            periodic_from=periodic.repeat_step * self.dt if shortened else None,  # type: ignore[union-attr]
-            periodic_period=periodic.period * self.dt if shortened else None,  # type: ignore[union-attr]
-            periodic_periods=periodic.periods if shortened else None,  # type: ignore[union-attr]
+            periodic_from=periodic.repeat_step * self.dt if periodic else None,
+            periodic_period=periodic.period * self.dt if periodic else None,
+            periodic_periods=periodic.periods if periodic else None,
         )
 
 
