@@ -163,9 +163,10 @@ class EvolutionSettings:
         return self.crosscheck == "all" and self.trial.engine != check_engine()
 
     def reference_trial(self) -> TrialSettings:
-        """The cross-check's trial settings: the run's, on the reference at `crosscheck_step`."""
+        """The cross-check's trial settings: the run's, on the reference at `crosscheck_step`,
+        every trial simulated to its end (the yardstick takes no periodic shortcut)."""
         numerics = replace(self.trial.numerics, reference_max_step=self.crosscheck_step)
-        return replace(self.trial, engine=check_engine(), numerics=numerics)
+        return replace(self.trial, engine=check_engine(), numerics=numerics, periodic=False)
 
     def determining(self) -> dict[str, Any]:
         """The settings that determine the history (not generations, workers or scheduler), as

@@ -501,8 +501,8 @@ class Periodic:
         """The samples a trial of `n_steps` steps sampled every `every` would take from the
         repeat on (steps >= `repeat_step`), by `KNOT_COLUMNS`: a sample at time t [steps] is
         the path at t - m P (P the period, m the whole periods that bring it into the
-        recorded period), linearly interpolated between knots, moved by m times the period's
-        translation along x."""
+        recorded period), interpolated between knots (the centre of mass by a cubic, the
+        bounding box linearly), moved by m times the period's translation along x."""
         knots = np.array(self.knots)
         end = knots[-1, 0]  # the check that found the repeat
         knots = knots[knots[:, 0] <= end]
@@ -515,10 +515,38 @@ class Periodic:
         phase = np.clip(steps - m * self.period, times[0], end)
         out = {"step": steps}
         for c, name in enumerate(KNOT_COLUMNS[1:], start=1):
-            out[name] = np.interp(phase, times, knots[:, c])
+            if name in ("cx", "cy"):  # smooth: cubic, so that a peak between samples counts
+                shift = self.shift if name == "cx" else 0.0
+                out[name] = _periodic_hermite(phase, times, knots[:, c], self.period, shift)
+            else:  # the bounding box has kinks (another mass becomes the extreme): linear
+                out[name] = np.interp(phase, times, knots[:, c])
         for name in ("cx", "x0", "x1"):
             out[name] = out[name] + m * self.shift
         return out
+
+
+def _periodic_hermite(
+    t: np.ndarray, times: np.ndarray, values: np.ndarray, period: float, shift: float
+) -> np.ndarray:
+    """The cubic Hermite interpolant at `t` of `values` at increasing `times` spanning one
+    period (times[-1] = times[0] + period, values[-1] = values[0] + shift), its slopes the
+    central differences of the periodic continuation (second order on uneven knots), exact at
+    the knots."""
+    if len(times) < 3:
+        return np.interp(t, times, values)
+    t_ext = np.concatenate([[times[-2] - period], times, [times[1] + period]])
+    v_ext = np.concatenate([[values[-2] - shift], values, [values[1] + shift]])
+    slopes = np.gradient(v_ext, t_ext)[1:-1]
+    i = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    h = times[i + 1] - times[i]
+    u = (t - times[i]) / h
+    u2, u3 = u * u, u * u * u
+    return (
+        (2 * u3 - 3 * u2 + 1) * values[i]
+        + (u3 - 2 * u2 + u) * h * slopes[i]
+        + (-2 * u3 + 3 * u2) * values[i + 1]
+        + (u3 - u2) * h * slopes[i + 1]
+    )
 
 
 def run_trial(

@@ -56,8 +56,10 @@ DEFAULT_ENGINE = "box2d3"
 ENGINES: dict[str, Registration] = {
     "box2d": Registration("morpho.engines.box2d23", "pip install Box2D==2.3.10"),
     "reference": Registration("morpho.engines.reference", "pip install numba", "check", True),
-    "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1"),
-    "euler": Registration("morpho.engines.euler", "pip install numba", compiled=True),
+    "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1", periodic=True),
+    "euler": Registration(
+        "morpho.engines.euler", "pip install numba", compiled=True, periodic=True
+    ),
     "pymunk": Registration("morpho.engines.pymunk_engine", "pip install 'morpho[bench]'", "peer"),
 }
 
