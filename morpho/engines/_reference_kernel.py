@@ -414,7 +414,8 @@ def advance_parallel(model: Model, state: State, step0: int, n_steps: int, h: fl
 @njit(**_JIT)
 def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
     """Group g's trials: n_steps outer steps of n_sub internal steps of h [s] from the start,
-    sampled every `every` outer steps (`_monitor_kernel.sample`), until each of the group's
+    sampled every `every` outer steps (`_monitor_kernel.sample`) and checked at each robot's
+    whole periods (the periodic shortcut, `_monitor_kernel.check`), until each of the group's
     robots has ended."""
     width = state.work.shape[-1]
     b0 = g * width
