@@ -54,7 +54,7 @@ DEFAULT_ENGINE = "box2d3"
 
 #: Engine name -> registration.
 ENGINES: dict[str, Registration] = {
-    "box2d": Registration("morpho.engines.box2d23", "pip install Box2D==2.3.10"),
+    "box2d": Registration("morpho.engines.box2d23", "pip install Box2D==2.3.10", periodic=True),
     "reference": Registration("morpho.engines.reference", "pip install numba", "check", True),
     "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1", periodic=True),
     "euler": Registration(
