@@ -21,8 +21,8 @@ from morpho.trial import TrialResult, TrialSettings, run_batch
 SETS = Path(__file__).parents[1] / "benchmarks/data/fitness/sets"
 ENGINES = ("euler", "reference", "box2d3", "box2d")
 #: Largest |shortcut - full| fitness error of the shortened genomes below on every engine: the
-#: measured largest is 7e-5 (box2d3, genome 1; benchmarks/results/periodic.csv has the error
-#: distribution over every set), the bound leaves room for another machine's rounding.
+#: rule's 0.001 (measured: 3.0e-4 on box2d, at most 7e-5 on the others, genome 1;
+#: benchmarks/results/periodic.csv has the error distribution over every set).
 FITNESS_TOLERANCE = 1e-3
 
 
