@@ -89,7 +89,8 @@ class TrialSettings:
     sample_interval [s]: state sampling period; stretch_limit: blow-up stretch ratio;
     record: keep the sampled trajectory; periodic: the periodic shortcut (extrapolate the rest of
     a trial whose state repeats after a whole period), None: the engine's default
-    (`engines.Registration.periodic`); a recorded trial is never shortened.
+    (`engines.Registration.periodic`), resolved at construction (so `replace` with another
+    engine keeps it); a recorded trial is never shortened.
     """
 
     engine: str = DEFAULT_ENGINE
@@ -121,7 +122,9 @@ class TrialSettings:
                 )
         if not isinstance(self.record, bool):
             raise SettingsError(f"TrialSettings.record: must be True or False, got {self.record!r}")
-        if self.periodic is not None and not isinstance(self.periodic, bool):
+        if self.periodic is None:  # the engine's default, resolved: what the record says ran
+            object.__setattr__(self, "periodic", ENGINES[self.engine].periodic)
+        if not isinstance(self.periodic, bool):
             raise SettingsError(
                 f"TrialSettings.periodic: must be True, False or None (the engine's default), "
                 f"got {self.periodic!r}"
@@ -140,15 +143,14 @@ class TrialSettings:
 
     @property
     def periodic_on(self) -> bool:
-        """Whether the periodic shortcut is on: `periodic`, else the engine's default."""
-        return ENGINES[self.engine].periodic if self.periodic is None else self.periodic
+        """Whether the periodic shortcut is on (`periodic`, resolved at construction)."""
+        return bool(self.periodic)
 
     def to_json(self) -> dict[str, Any]:
-        """Everything but `record` (what a caller keeps, not how the trial is simulated), with
-        `periodic` resolved (a replay uses the run's setting whatever the defaults become)."""
+        """Everything but `record` (what a caller keeps, not how the trial is simulated);
+        `periodic` as resolved (a replay uses the run's setting whatever the defaults become)."""
         out = asdict(self)
         out.pop("record")
-        out["periodic"] = self.periodic_on
         return out
 
     @classmethod
