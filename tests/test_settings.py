@@ -85,5 +85,7 @@ def test_replace_validates():
 
 
 def test_a_record_from_an_older_morpho_takes_the_defaults_of_its_missing_fields():
-    assert TrialSettings.from_json({"engine": "box2d"}) == TrialSettings(engine="box2d")
+    # periodic is the exception: a record without it predates the shortcut, its trials ran in full
+    old = TrialSettings(engine="box2d", periodic=False)
+    assert TrialSettings.from_json({"engine": "box2d"}) == old
     assert Numerics.from_json({}) == Numerics()
