@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+import subprocess
+import sys
+import warnings
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -38,3 +44,119 @@ def engine(request) -> str:
 @pytest.fixture(scope="session")
 def quadruped() -> morpho.Morphology:
     return morpho.load("quadruped")
+
+
+class Morpho:
+    """The `morpho` command, run two ways (the `cli` fixture).
+
+    `cli(*args)` runs it in this process through the command's own runner (`morpho.cli.main`,
+    what the `morpho` entry point calls: the same one-line errors, exit statuses and
+    `warning:` lines), with stdin, stdout and stderr swapped for pipes by typer's `CliRunner`
+    and `sys.argv` as typed; the warning filters are a fresh interpreter's plus the one
+    `morpho.__main__` adds, so that every invocation shows its warnings as a new process would.
+    It returns a `subprocess.CompletedProcess` (status, stdout, stderr) like a real process.
+
+    `cli.process(*args)` and `cli.start(*args)` run `python -m morpho` as a real process, for
+    tests where the process itself is the property: signals and exit statuses, start-up and
+    imports, the entry point, a hang bounded by a timeout.
+    """
+
+    def __call__(
+        self,
+        *args: object,
+        cwd: Path | str | None = None,
+        input: str | None = None,
+        env: dict[str, str] | None = None,
+        check: bool = False,
+        timeout: float | None = None,
+    ) -> subprocess.CompletedProcess:
+        """`morpho ARGS` in this process; `timeout` [s]: a command still running then is a
+        hang, and fails the test (SIGALRM interrupts even a blocking open or read)."""
+        from typer.testing import CliRunner
+
+        from morpho.cli import main
+
+        argv = ["morpho", *map(str, args)]
+        with contextlib.ExitStack() as stack:
+            if cwd is not None:
+                stack.enter_context(contextlib.chdir(cwd))
+            out, err, _ = stack.enter_context(CliRunner().isolation(input=input, env=env))
+            stack.enter_context(warnings.catch_warnings())
+            _fresh_interpreter_warning_filters()
+            if timeout is not None:
+                stack.enter_context(_hang_after(timeout, argv))
+            saved, sys.argv = sys.argv, argv
+            try:
+                status = main()
+            except SystemExit as e:  # a command that exits itself
+                status = e.code if isinstance(e.code, int) else 1
+            finally:
+                sys.argv = saved
+            sys.stdout.flush()
+            sys.stderr.flush()
+            stdout, stderr = out.getvalue().decode(), err.getvalue().decode("utf-8", "replace")
+        proc = subprocess.CompletedProcess(argv, status, stdout, stderr)
+        if check:
+            assert status == 0, stderr
+        return proc
+
+    @staticmethod
+    def process(
+        *args: object, timeout: float = 300, check: bool = False, **kw
+    ) -> subprocess.CompletedProcess:
+        """`python -m morpho ARGS` as a real process (`kw`: cwd, env, input ...)."""
+        proc = subprocess.run(
+            [sys.executable, "-m", "morpho", *map(str, args)],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            **kw,
+        )
+        if check:
+            assert proc.returncode == 0, proc.stderr
+        return proc
+
+    @staticmethod
+    def start(*args: object, **kw) -> subprocess.Popen:
+        """`python -m morpho ARGS` started as a real process, its output on pipes (`kw`:
+        start_new_session, env, stderr ...)."""
+        return subprocess.Popen(
+            [sys.executable, "-m", "morpho", *map(str, args)],
+            stdout=subprocess.PIPE,
+            stderr=kw.pop("stderr", subprocess.PIPE),
+            text=True,
+            **kw,
+        )
+
+
+@contextlib.contextmanager
+def _hang_after(seconds: float, argv: list[str]):
+    """TimeoutError in this (the main) thread once `seconds` have passed."""
+
+    def hang(signum: int, frame: object) -> None:
+        raise TimeoutError(f"{' '.join(argv)} still ran after {seconds} s: a hang")
+
+    previous = signal.signal(signal.SIGALRM, hang)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _fresh_interpreter_warning_filters() -> None:
+    """The warning filters of `python -m morpho`: Python's defaults (no -W, no
+    PYTHONWARNINGS), then what `morpho.__main__.main` adds."""
+    warnings.resetwarnings()
+    for category in (DeprecationWarning, PendingDeprecationWarning, ImportWarning, ResourceWarning):
+        warnings.simplefilter("ignore", category)
+    warnings.filterwarnings("default", category=DeprecationWarning, module="__main__")
+    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
+
+
+@pytest.fixture(scope="session")
+def cli() -> Morpho:
+    """The `morpho` command: in process (`cli(...)`), or as a real process (`cli.process`,
+    `cli.start`)."""
+    return Morpho()

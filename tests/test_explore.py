@@ -11,7 +11,6 @@ import math
 import os
 import re
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -23,8 +22,7 @@ import pytest
 import morpho
 from morpho import checkpoint as ck
 from morpho.behaviour import classify, describe
-from morpho.cli import app
-from morpho.cli._common import UserError, run_app
+from morpho.cli._common import UserError
 from morpho.cli.explore import check_explore_work
 from morpho.crosscheck import crosscheck
 from morpho.errors import CheckpointError
@@ -242,12 +240,11 @@ def test_an_explore_checkpoint_without_its_digest_is_refused(stored, tmp_path):
     "option, value",
     [("--batch", "1000000000"), ("--cells", "100000"), ("--iterations", "10000001")],
 )
-def test_explore_refuses_unbounded_work_in_one_line(tmp_path, monkeypatch, capsys, option, value):
+def test_explore_refuses_unbounded_work_in_one_line(tmp_path, cli, option, value):
     """Before anything is written (these allocated 238 and 37 GiB, or ran on)."""
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(sys, "argv", ["morpho", "explore", "quadruped", option, value, "-o", "x"])
-    assert run_app(app) == 2
-    err = capsys.readouterr().err
+    proc = cli("explore", "quadruped", option, value, "-o", "x", cwd=tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr
     assert err.startswith(f"error: {option}: ") and len(err.splitlines()) == 1, err
     assert list(tmp_path.iterdir()) == []
 
@@ -282,18 +279,8 @@ ARGS = [
 ]
 
 
-def cli(*args, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        **kw,
-    )
-
-
 @pytest.fixture(scope="module")
-def folder(tmp_path_factory) -> Path:
+def folder(tmp_path_factory, cli) -> Path:
     out = tmp_path_factory.mktemp("explore")
     proc = cli("explore", *ARGS, "--workers", "1", "--out", out)
     assert proc.returncode == 0, proc.stderr
@@ -330,7 +317,7 @@ def test_the_folder_holds_only_what_the_run_folder_list_names(folder):
     assert folder_kind(folder) == "explore"
 
 
-def test_a_resume_with_nothing_to_do_says_so(folder):
+def test_a_resume_with_nothing_to_do_says_so(folder, cli):
     """C11 for explore: fewer iterations than were run is refused naming what to pass; a
     complete exploration is left untouched with "nothing to do"."""
     before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
@@ -342,7 +329,7 @@ def test_a_resume_with_nothing_to_do_says_so(folder):
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
 
 
-def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path):
+def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path, cli):
     """C5/C6: a start line, a line per iteration and one before the elites' cross-check and
     the files, all on a pipe; the time reported is the command's wall time (it was the loop's:
     28.8 s of 55)."""
@@ -365,24 +352,9 @@ def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path):
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "morpho",
-            "explore",
-            *ARGS,
-            "--workers",
-            "2",
-            "--out",
-            str(tmp_path),
-            "--no-players",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path, cli):
+    # A real process: the signal and the exit status 130 are the property.
+    proc = cli.start("explore", *ARGS, "--workers", "2", "--out", tmp_path, "--no-players")
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
         try:
@@ -403,8 +375,8 @@ def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path):
         assert (tmp_path / name).read_bytes() == (folder / name).read_bytes(), name
 
 
-@pytest.mark.slow
-def test_bad_input_is_one_line_and_exit_2(folder, tmp_path):
+def test_bad_input_is_one_line_and_exit_2(folder, tmp_path, cli):
+    """In process: each refusal comes before pyribs is imported or anything is written."""
     checks = [
         (("explore", "quadruped", "--descriptors", "duty"), "--descriptors duty"),
         (("explore", "--resume", folder, "--seed", "9"), "the run was made with --seed 2"),
@@ -432,19 +404,17 @@ def test_bad_input_is_one_line_and_exit_2(folder, tmp_path):
     os.mkfifo(tmp_path / "f" / "checkpoint.json")  # read through the bounded reader: no hang
     checks.append((("explore", "--resume", tmp_path / "f"), "checkpoint.json: "))
     for args, message in checks:
-        proc = cli(*args)
+        proc = cli(*args, timeout=60)  # 60 s: a hang (the FIFO)
         assert proc.returncode == 2, (args, proc.stderr)
         assert message in proc.stderr and len(proc.stderr.splitlines()) == 1, proc.stderr
 
 
-def test_without_ribs_the_command_names_the_extra(tmp_path):
+def test_without_ribs_the_command_names_the_extra(tmp_path, cli, monkeypatch):
     """`import ribs` fails exactly as when it is not installed (a None entry in sys.modules
-    is how Python marks a module as unimportable)."""
-    code = (
-        "import sys; sys.modules['ribs'] = None; sys.argv = ['morpho', 'explore', 'quadruped', "
-        f"'--out', {str(tmp_path / 'x')!r}]; from morpho.cli import main; sys.exit(main())"
-    )
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    is how Python marks a module as unimportable; `import ribs.archives` imports `ribs`
+    first, so that an earlier test's import of it does not count)."""
+    monkeypatch.setitem(sys.modules, "ribs", None)
+    proc = cli("explore", "quadruped", "--out", tmp_path / "x")
     assert proc.returncode == 2
     assert proc.stderr.strip() == f"error: {INSTALL}" and "pip install 'morpho[explore]'" in INSTALL
     assert not (tmp_path / "x").exists()
@@ -510,7 +480,16 @@ def test_clicking_a_cell_plays_its_elite(folder, tmp_path_factory, robot):
             "(() => { const f = document.getElementById('player'); const r = "
             "f.getBoundingClientRect(); return [r.x + f.clientLeft, r.y + f.clientTop]; })()",
         )
-        time.sleep(0.5)  # the player draws on load; give it a frame
+        # The player has drawn the frame once its page says so (`body.dataset.frame`, set at
+        # the end of each drawing); its document is another origin (file://), so it is read
+        # in a world of its own in that frame.
+        child = browser.call("Page.getFrameTree", session)["frameTree"]["childFrames"][0]
+        world = browser.call("Page.createIsolatedWorld", session, frameId=child["frame"]["id"])
+        browser.wait_for(
+            session,
+            f"document.body && document.body.dataset.frame === '{frame}'",
+            contextId=world["executionContextId"],
+        )
         png = browser.call("Page.captureScreenshot", session, format="png")["data"]
     finally:
         browser.close()

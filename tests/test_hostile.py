@@ -7,8 +7,6 @@ exit status 2 with no traceback and no output folder from the CLI.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -23,16 +21,6 @@ BROKEN = sorted((DATA / "broken").glob("*.json"))
 QUAD = json.loads(morpho.bundled.resolve("quadruped").read_text())
 
 
-def cli(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=cwd,
-    )
-
-
 @pytest.mark.parametrize("path", BROKEN, ids=[p.name for p in BROKEN])
 def test_broken_file_is_refused_with_one_clear_error(path):
     with pytest.raises(mm.MorphologyError) as info:
@@ -42,7 +30,7 @@ def test_broken_file_is_refused_with_one_clear_error(path):
 
 
 @pytest.mark.parametrize("path", BROKEN[:6], ids=[p.name for p in BROKEN[:6]])
-def test_cli_refuses_broken_file_without_traceback_or_output(path, tmp_path):
+def test_cli_refuses_broken_file_without_traceback_or_output(path, tmp_path, cli):
     out = tmp_path / "run"
     proc = cli("evolve", path, "--generations", "1", "--population", "4", "--out", out)
     assert proc.returncode == 2
@@ -54,7 +42,7 @@ def test_a_byte_order_mark_is_tolerated():
     assert mm.load(DATA / "valid" / "bom_quadruped.json") == morpho.load("quadruped")
 
 
-def test_deeply_nested_junk(tmp_path):
+def test_deeply_nested_junk(tmp_path, cli):
     f = tmp_path / "deep.json"
     f.write_text('{"masses": ' + "[" * 200000 + "]" * 200000 + "}")
     with pytest.raises(
@@ -231,7 +219,7 @@ def test_a_5000_deep_valid_json_is_not_called_invalid(tmp_path):
     assert f"nested 5000 levels deep; morpho reads at most {MAX_JSON_DEPTH}" in str(info.value)
 
 
-def test_cli_never_blocks_on_a_fifo_or_reads_a_device(tmp_path):
+def test_cli_never_blocks_on_a_fifo_or_reads_a_device(tmp_path, cli):
     fifo = tmp_path / "fifo.json"
     os.mkfifo(fifo)
     for args in (
@@ -240,22 +228,24 @@ def test_cli_never_blocks_on_a_fifo_or_reads_a_device(tmp_path):
         ("simulate", "/dev/zero"),
         ("simulate", "quadruped", "--genome", "/dev/zero", "--trial-time", "0.1"),
     ):
-        assert_one_line_error(cli(*args), "not a regular file")
+        assert_one_line_error(cli(*args, timeout=60), "not a regular file")  # 60 s: a hang
 
 
-def test_a_fifo_checkpoint_or_run_json_is_refused(tmp_path, v2_checkpoint):
+def test_a_fifo_checkpoint_or_run_json_is_refused(tmp_path, v2_checkpoint, cli):
     run = tmp_path / "run"
     run.mkdir()
     os.mkfifo(run / "checkpoint.json")
-    assert_one_line_error(cli("evolve", "--resume", run), "not a regular file (a FIFO)")
+    assert_one_line_error(cli("evolve", "--resume", run, timeout=60), "not a regular file (a FIFO)")
     (run / "checkpoint.json").unlink()
     (run / "checkpoint.json").write_text(json.dumps(v2_checkpoint))
     os.mkfifo(run / "run.json")
-    assert_one_line_error(cli("evolve", "--resume", run), "run.json: not a regular file")
+    assert_one_line_error(
+        cli("evolve", "--resume", run, timeout=60), "run.json: not a regular file"
+    )
 
 
 @pytest.mark.parametrize("name", ["checkpoint.json", "run.json"])
-def test_deep_json_in_a_run_folder_is_one_line(tmp_path, v2_checkpoint, name):
+def test_deep_json_in_a_run_folder_is_one_line(tmp_path, v2_checkpoint, name, cli):
     run = tmp_path / "run"
     run.mkdir()
     (run / "checkpoint.json").write_text(json.dumps(v2_checkpoint))
@@ -264,7 +254,7 @@ def test_deep_json_in_a_run_folder_is_one_line(tmp_path, v2_checkpoint, name):
     assert_one_line_error(proc, f"{name}: ", "JSON nested 100000 levels deep")
 
 
-def test_a_run_json_of_the_wrong_type_is_one_line(tmp_path, v2_checkpoint):
+def test_a_run_json_of_the_wrong_type_is_one_line(tmp_path, v2_checkpoint, cli):
     run = tmp_path / "run"
     run.mkdir()
     (run / "checkpoint.json").write_text(json.dumps(v2_checkpoint))
@@ -272,7 +262,7 @@ def test_a_run_json_of_the_wrong_type_is_one_line(tmp_path, v2_checkpoint):
     assert_one_line_error(cli("evolve", "--resume", run), "run.json: $: Input should be")
 
 
-def test_long_names_and_symlink_loops_are_one_line(tmp_path):
+def test_long_names_and_symlink_loops_are_one_line(tmp_path, cli):
     long = "x" * 300
     assert_one_line_error(cli("validate", long), "no bundled morphology")
     out = tmp_path / "a" / long
@@ -401,7 +391,9 @@ def test_a_later_checkpoint_relabelled_as_format_1_is_refused(v2_checkpoint):
     assert ck.read_checkpoint(V01)[0].generations_done == 2
 
 
-def test_cli_refuses_a_hostile_checkpoint_in_one_line_and_writes_nothing(tmp_path, v2_checkpoint):
+def test_cli_refuses_a_hostile_checkpoint_in_one_line_and_writes_nothing(
+    tmp_path, v2_checkpoint, cli
+):
     run = tmp_path / "run"
     run.mkdir()
     data = copy.deepcopy(v2_checkpoint)
@@ -442,7 +434,7 @@ def test_a_hostile_genome_is_refused(name):
 
 
 @pytest.mark.parametrize("name", ["genome_2d_R.json", "genome_nan_k.json", "genome_deep.json"])
-def test_cli_refuses_a_hostile_genome_in_one_line(name):
+def test_cli_refuses_a_hostile_genome_in_one_line(name, cli):
     proc = cli("simulate", "quadruped", "--genome", HOSTILE / name, "--trial-time", "0.1")
     assert_one_line_error(proc, f"{name}: {HOSTILE_GENOMES[name]}")
 
@@ -471,7 +463,7 @@ def test_the_player_escapes_what_could_end_its_script():
     assert json.loads(safe) == {"name": "<!--<script></script>&"}
 
 
-def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path):
+def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path, cli):
     robot = copy.deepcopy(QUAD)
     robot["name"] = "$\\sqrt{" * 12 + " a $x^2$ robot"  # unbalanced mathtext, 98 characters
     f = tmp_path / "tex.json"
@@ -493,7 +485,7 @@ def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path):
         (["--bogus"], "error: No such option: --bogus"),
     ],
 )
-def test_option_errors_are_one_line_and_write_nothing(tmp_path, args, message):
+def test_option_errors_are_one_line_and_write_nothing(tmp_path, args, message, cli):
     out = tmp_path / "run"
     proc = cli("evolve", "quadruped", "--generations", "1", "--out", out, *args)
     assert_one_line_error(proc, message)

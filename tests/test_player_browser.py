@@ -116,12 +116,13 @@ class Browser:
         target = self.call("Target.createTarget", url=url)["targetId"]
         return self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
 
-    def wait_for(self, session: str, expression: str, timeout: float = 30.0):
-        """Poll a JavaScript expression until it is truthy; return its value."""
+    def wait_for(self, session: str, expression: str, timeout: float = 30.0, **params):
+        """Poll a JavaScript expression until it is truthy; return its value (`params`: more
+        of Runtime.evaluate's, e.g. contextId)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             value = self.call(
-                "Runtime.evaluate", session, expression=expression, returnByValue=True
+                "Runtime.evaluate", session, expression=expression, returnByValue=True, **params
             )["result"].get("value")
             if value:
                 return value

@@ -234,7 +234,6 @@ def explore(
     runs/map
     """
     started = time.perf_counter()
-    require_ribs()  # before anything is written
     experiment_n = experiment_number(experiment)
     options = {
         "batch": batch,
@@ -268,6 +267,7 @@ def explore(
                 )
             settings = replace(settings, **place, **given(iterations=iterations))
             check_explore_work(robot, settings, f"{resume}/checkpoint.json")
+            require_ribs()  # after the checks (a refusal never waits for it), before any write
             folder.mark(
                 fingerprint(robot.model_dump(mode="json"), settings.determining()),
                 resumed=checkpoint_fingerprint(resume),
@@ -306,6 +306,7 @@ def explore(
         check_explore_work(robot, settings, source_name(morphology, experiment_n))
         out = out or Path("runs") / f"{slug(robot.name)}-explore-{datetime.now():%Y%m%d-%H%M%S}"
         stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+        require_ribs()  # after the checks (a refusal never waits for it), before any write
         folder = RunFolder.claim(out, "explore", stored, force)  # after every check
     info = {
         "command": sys.argv,
