@@ -25,6 +25,32 @@ settings.register_profile("dev", print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
 
 
+#: Every compiled kernel's first use, in a fresh interpreter (`pytest_sessionstart`): advance
+#: and whole trials, on one robot (the serial kernels) and on four (the parallel ones).
+_COMPILE_KERNELS = """
+import morpho
+from morpho.engines import Numerics, get_engine
+from morpho.scene import build_scene
+from morpho.trial import TrialSettings, run_batch
+
+robot = morpho.load("quadruped")
+for engine in ("euler", "reference"):
+    for scenes in ([build_scene(robot)], [build_scene(robot)] * 4):
+        get_engine(engine).build(scenes, Numerics()).advance(1)
+        run_batch(scenes, 0.05, TrialSettings(engine=engine))
+"""
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Under pytest-xdist, compile the numba kernels once in the controller before the workers
+    start (a fresh clone has no cache): they and every process a test starts load them from
+    numba's cache, instead of two workers compiling the same kernels at once."""
+    config = session.config
+    if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
+        return  # a worker, or no xdist: the first test to use a kernel compiles it
+    subprocess.run([sys.executable, "-c", _COMPILE_KERNELS], check=True, timeout=1800)
+
+
 @pytest.fixture(params=list(ENGINES))
 def any_engine(request) -> str:
     """Every registered engine (skipped when its binding is not installed)."""

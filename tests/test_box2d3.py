@@ -171,10 +171,14 @@ def test_a_damped_spring_decays_at_its_damping_ratio(zeta: float, substeps: int)
     assert rate / 45.0 == pytest.approx(zeta, abs=0.01)
 
 
-def test_an_unrepresentable_damping_warns() -> None:
+def test_an_unrepresentable_damping_warns(monkeypatch) -> None:
     """A stiff spring at a coarse step: the fastest mode bounds the compensation, the damping
     ratio cannot be represented, and the engine says so (NumericalDampingWarning)."""
-    # A step no other test uses: the warning is given once per engine and step in a process.
+    # The warning is given once per engine and step in a process: a fresh record of what was
+    # warned, so that the test does not depend on what ran before it in this process.
+    from morpho.engines import numerics
+
+    monkeypatch.setattr(numerics, "_warned", set())
     with pytest.warns(NumericalDampingWarning, match="box2d3: at a .*substep"):
         get_engine("box2d3").build([_hanging(k=1e6, m=1.0)], Numerics(dt=1 / 37, substeps=1))
 

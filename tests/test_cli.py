@@ -1,11 +1,10 @@
-"""The command line, run as a real process on real files."""
+"""The command line on real files: in process through the command's own runner (the `cli`
+fixture), and as a real process where the process is the property (a run frozen mid-way)."""
 
 from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,19 +15,6 @@ from morpho.engines import ENGINES
 REPO = Path(__file__).resolve().parents[1]
 
 
-def morpho_cli(*args, cwd=None, check=False) -> subprocess.CompletedProcess:
-    proc = subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        timeout=300,
-    )
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
-
-
 def assert_clean_error(proc, *needles):
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
     assert "Traceback" not in proc.stderr + proc.stdout
@@ -36,6 +22,9 @@ def assert_clean_error(proc, *needles):
         assert needle in proc.stderr, proc.stderr
 
 
+#: The run's trial [s]: short (what the tests read does not depend on it), and what the
+#: replay of its champion must be given.
+TRIAL_TIME = "5"
 EVOLVE = [
     "--experiment",
     "3",
@@ -44,7 +33,7 @@ EVOLVE = [
     "--population",
     "10",
     "--trial-time",
-    "15",
+    TRIAL_TIME,
     "--seed",
     "1",
     "--workers",
@@ -54,10 +43,10 @@ EVOLVE = [
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
+def run_dir(tmp_path_factory, cli) -> Path:
     out = tmp_path_factory.mktemp("run")
     # From an unrelated folder, by bundled name: "must work exactly as typed, from any folder".
-    morpho_cli("evolve", "quadruped.json", *EVOLVE, "--out", out, cwd=out.parent, check=True)
+    cli("evolve", "quadruped.json", *EVOLVE, "--out", out, cwd=out.parent, check=True)
     return out
 
 
@@ -81,21 +70,19 @@ def test_evolve_writes_the_four_files(run_dir):
 
 
 @pytest.mark.slow
-def test_same_command_gives_identical_history(run_dir, tmp_path):
-    morpho_cli(
-        "evolve", REPO / "morphologies" / "quadruped.json", *EVOLVE, "--out", tmp_path, check=True
-    )
+def test_same_command_gives_identical_history(run_dir, tmp_path, cli):
+    cli("evolve", REPO / "morphologies" / "quadruped.json", *EVOLVE, "--out", tmp_path, check=True)
     assert (tmp_path / "history.csv").read_bytes() == (run_dir / "history.csv").read_bytes()
 
 
-def test_simulate_replays_the_best_genome(run_dir):
-    proc = morpho_cli(
+def test_simulate_replays_the_best_genome(run_dir, cli):
+    proc = cli(
         "simulate",
         "quadruped",
         "--experiment",
         "3",
         "--trial-time",
-        "15",
+        TRIAL_TIME,
         "--genome",
         run_dir / "best.json",
         "--json",
@@ -107,72 +94,69 @@ def test_simulate_replays_the_best_genome(run_dir):
     assert replay["terms"] == best["terms"]
 
 
-def test_validate_reports_every_problem_with_its_path(tmp_path):
+def test_validate_reports_every_problem_with_its_path(tmp_path, cli):
     data = json.loads(morpho.bundled.resolve("quadruped").read_text())
     data["springs"][0]["b"] = 99
     data["muscles"][0]["amplitude"] = 3
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(data))
-    proc = morpho_cli("validate", bad)
+    proc = cli("validate", bad)
     assert_clean_error(
         proc, f"{bad}: $.springs[0].b: no mass with id 99", f"{bad}: $.muscles[0].amplitude"
     )
-    assert morpho_cli("validate", "morphologies/quadruped.json", cwd=REPO).returncode == 0
+    assert cli("validate", "morphologies/quadruped.json", cwd=REPO).returncode == 0
 
 
 @pytest.mark.parametrize(
     "content, needle",
     [(b"{not json", "invalid JSON"), (b"\xff\xfe", "not UTF-8"), (b"", "invalid JSON")],
 )
-def test_unreadable_input_gets_one_line(tmp_path, content, needle):
+def test_unreadable_input_gets_one_line(tmp_path, content, needle, cli):
     f = tmp_path / "x.json"
     f.write_bytes(content)
     for command in ("validate", "simulate", "evolve"):
-        proc = morpho_cli(command, f)
+        proc = cli(command, f)
         assert_clean_error(proc, needle)
         assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_missing_file_and_directory(tmp_path):
-    assert_clean_error(morpho_cli("evolve", tmp_path / "nope.json"), "no such file")
-    assert_clean_error(morpho_cli("simulate", tmp_path), "is a directory")
+def test_missing_file_and_directory(tmp_path, cli):
+    assert_clean_error(cli("evolve", tmp_path / "nope.json"), "no such file")
+    assert_clean_error(cli("simulate", tmp_path), "is a directory")
 
 
-def test_unwritable_out_is_refused_before_any_work(tmp_path):
+def test_unwritable_out_is_refused_before_any_work(tmp_path, cli):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    proc = morpho_cli("evolve", "quadruped", *EVOLVE, "--out", blocker / "sub")
+    proc = cli("evolve", "quadruped", *EVOLVE, "--out", blocker / "sub")
     assert_clean_error(proc, "--out")
     stranger = tmp_path / "stranger"
     stranger.mkdir()
     (stranger / "thesis.tex").write_text("precious")
-    proc = morpho_cli("evolve", "quadruped", *EVOLVE, "--out", stranger)
+    proc = cli("evolve", "quadruped", *EVOLVE, "--out", stranger)
     assert_clean_error(proc, "not empty")
     assert sorted(os.listdir(stranger)) == ["thesis.tex"]
 
 
-def test_bad_genome_file(tmp_path):
+def test_bad_genome_file(tmp_path, cli):
     g = tmp_path / "g.json"
     g.write_text('{"parameters": {"phi": [1]}}')
     assert_clean_error(
-        morpho_cli("simulate", "quadruped", "--genome", g), "g.json: $.parameters.R: Field required"
+        cli("simulate", "quadruped", "--genome", g), "g.json: $.parameters.R: Field required"
     )
 
 
-def test_bad_engine_name():
-    assert_clean_error(
-        morpho_cli("simulate", "quadruped", "--engine", "bullet"), "'bullet' is not one of"
-    )
+def test_bad_engine_name(cli):
+    assert_clean_error(cli("simulate", "quadruped", "--engine", "bullet"), "'bullet' is not one of")
 
 
-@pytest.mark.slow
-def test_schema_list_help():
-    schema = json.loads(morpho_cli("schema", check=True).stdout)
+def test_schema_list_help(cli):
+    schema = json.loads(cli("schema", check=True).stdout)
     assert schema["title"] == "morpho morphology"
-    listing = morpho_cli("list", check=True).stdout
+    listing = cli("list", check=True).stdout
     assert "quadruped" in listing and "caterpillar" in listing
     for command in ("evolve", "simulate", "validate", "schema", "list"):
-        out = morpho_cli(command, "--help", check=True).stdout
+        out = cli(command, "--help", check=True).stdout
         assert "Example:" in out, command
 
 
@@ -181,9 +165,9 @@ SHORT = ["--experiment", "3", "--population", "4", "--trial-time", "3", "--seed"
 SHORT += ["--workers", "1", "--crosscheck-every", "0"]
 
 
-def test_evolve_talks_when_piped(tmp_path):
+def test_evolve_talks_when_piped(tmp_path, cli):
     out = tmp_path / "run"
-    proc = morpho_cli(
+    proc = cli(
         "evolve",
         "quadruped",
         *SHORT,
@@ -213,27 +197,12 @@ def test_evolve_talks_when_piped(tmp_path):
     assert lines[-1].startswith(f"next: morpho render {out}")
 
 
-def test_evolve_refreshes_its_outputs_after_every_generation(tmp_path):
+def test_evolve_refreshes_its_outputs_after_every_generation(tmp_path, cli):
     import signal
 
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "morpho",
-            "evolve",
-            "quadruped",
-            *map(str, SHORT),
-            "--generations",
-            "60",
-            "-o",
-            str(out),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
+    # A real process: frozen (SIGSTOP) mid-run, its files are what it has written so far.
+    proc = cli.start("evolve", "quadruped", *SHORT, "--generations", "60", "-o", out)
     try:
         assert proc.stdout.readline().startswith("evolving quadruped")
         assert proc.stdout.readline().startswith("generation 0 (1/60)")  # one line each
@@ -303,34 +272,15 @@ def test_help_keeps_units_and_shows_defaults_one_way():
     assert runner.invoke(app, ["-V"]).output == f"morpho {morpho.version_label()}\n"
 
 
-def invoke(*args, cwd=None, check=False) -> subprocess.CompletedProcess:
-    """The CLI run in this process by typer's CliRunner (for the quick commands), as a
-    CompletedProcess so that `assert_clean_error` reads it like a real process."""
-    import contextlib
-
-    from typer.testing import CliRunner
-
-    from morpho.cli import app
-
-    with contextlib.chdir(cwd or os.getcwd()):
-        result = CliRunner().invoke(app, list(map(str, args)))
-    proc = subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    if check:
-        assert proc.returncode == 0, proc.stderr
-    return proc
-
-
-def test_old_tolerance_name_still_works_with_a_warning():
-    proc = invoke("crosscheck", "quadruped", "--analytic", "--tolerance", "0.2", "--json")
+def test_old_tolerance_name_still_works_with_a_warning(cli):
+    proc = cli("crosscheck", "quadruped", "--analytic", "--tolerance", "0.2", "--json")
     assert "warning: --tolerance is deprecated; use --gap-tolerance" in proc.stderr
     assert proc.returncode in (0, 1) and json.loads(proc.stdout)
 
 
-def test_engine_and_format_are_choices():
-    assert_clean_error(invoke("render", "quadruped", "--format", "avi"), "'avi' is not one of")
-    assert_clean_error(invoke("simulate", "quadruped", "-e", "5"), "'5' is not one of")
+def test_engine_and_format_are_choices(cli):
+    assert_clean_error(cli("render", "quadruped", "--format", "avi"), "'avi' is not one of")
+    assert_clean_error(cli("simulate", "quadruped", "-e", "5"), "'5' is not one of")
 
 
 def _quadruped_text() -> str:
@@ -364,25 +314,25 @@ def _quadruped_text() -> str:
         ),
     ],
 )
-def test_validate_refuses_coerced_types_where_the_schema_does(tmp_path, old, new, needle):
+def test_validate_refuses_coerced_types_where_the_schema_does(tmp_path, old, new, needle, cli):
     jsonschema = pytest.importorskip("jsonschema")
     text = _quadruped_text().replace(old, new, 1)
     assert text != _quadruped_text()
     f = tmp_path / "robot.json"
     f.write_text(text)
-    proc = invoke("validate", f)
+    proc = cli("validate", f)
     assert_clean_error(proc, f"{f}: {needle}")
-    schema = json.loads(invoke("schema", check=True).stdout)
+    schema = json.loads(cli("schema", check=True).stdout)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(json.loads(text), schema)
 
 
-def test_validate_points_at_the_line_and_suggests_the_key(tmp_path):
+def test_validate_points_at_the_line_and_suggests_the_key(tmp_path, cli):
     text = _quadruped_text().replace('"position": [0.25, 0.05]', '"positon": [0.25, 0.05]')
     text = text.replace('{"a": 1, "b": 6, "phase": 0.0', '{"a": 1, "b": 6, "phase": 90.0')
     f = tmp_path / "robot.json"
     f.write_text(text)
-    proc = invoke("validate", f)
+    proc = cli("validate", f)
     assert_clean_error(proc)
     lines = proc.stderr.splitlines()
     typo_line = next(n for n, t in enumerate(text.splitlines(), 1) if "positon" in t)
@@ -394,41 +344,41 @@ def test_validate_points_at_the_line_and_suggests_the_key(tmp_path):
     assert len(lines) == 2  # no "Field required", no "no mass with id 2"
 
 
-def test_trailing_comma_is_named(tmp_path):
+def test_trailing_comma_is_named(tmp_path, cli):
     f = tmp_path / "robot.json"
     f.write_text(_quadruped_text().replace('"radius": 0.05}\n  ],', '"radius": 0.05},\n  ],', 1))
-    proc = invoke("validate", f)
+    proc = cli("validate", f)
     assert_clean_error(proc, "invalid JSON: a trailing comma before ']' (line 15, column")
 
 
-def test_new_writes_an_editable_compact_copy(tmp_path):
+def test_new_writes_an_editable_compact_copy(tmp_path, cli):
     f = tmp_path / "mine.json"
-    proc = invoke("new", "quadruped", f, check=True)
+    proc = cli("new", "quadruped", f, check=True)
     assert str(f) in proc.stdout
     text = f.read_text()
     data = json.loads(text)
     assert data["$schema"] == morpho.morphology.SCHEMA_ID and data["name"] == "mine"
     assert len(text.splitlines()) < 80  # one mass, spring or muscle per line
     assert '{"id": 1, "position": [0.55, 0.05], "mass": 0.1, "radius": 0.05}' in text
-    assert invoke("validate", f).returncode == 0
-    assert_clean_error(invoke("new", "quadruped", f), "exists; add --force")
-    assert invoke("new", "quadruped", f, "--force").returncode == 0
-    assert_clean_error(invoke("new", "hexapod", tmp_path / "h.json"), "not a bundled robot")
+    assert cli("validate", f).returncode == 0
+    assert_clean_error(cli("new", "quadruped", f), "exists; add --force")
+    assert cli("new", "quadruped", f, "--force").returncode == 0
+    assert_clean_error(cli("new", "hexapod", tmp_path / "h.json"), "not a bundled robot")
 
 
-def test_a_path_with_a_folder_is_never_the_bundled_robot(tmp_path):
-    proc = invoke("validate", "robot/quadruped.json", cwd=tmp_path)
+def test_a_path_with_a_folder_is_never_the_bundled_robot(tmp_path, cli):
+    proc = cli("validate", "robot/quadruped.json", cwd=tmp_path)
     assert_clean_error(proc, "robot/quadruped.json: no such file (the bundled one is plain")
-    assert invoke("validate", "quadruped.json", cwd=tmp_path).returncode == 0
+    assert cli("validate", "quadruped.json", cwd=tmp_path).returncode == 0
 
 
-def test_schema_is_shipped_with_an_id():
+def test_schema_is_shipped_with_an_id(cli):
     shipped = morpho.bundled.resolve("quadruped").parents[1] / "morphology.schema.json"
     assert json.loads(shipped.read_text()) == morpho.morphology.schema()
-    assert json.loads(invoke("schema", check=True).stdout)["$id"] == "urn:morpho:morphology-1"
+    assert json.loads(cli("schema", check=True).stdout)["$id"] == "urn:morpho:morphology-1"
 
 
-def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
+def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path, cli):
     eleven = json.loads(_quadruped_text())
     eleven["name"] = "eleven"
     eleven["masses"].append({"id": 11, "position": [0.0, 1.2], "mass": 0.1, "radius": 0.05})
@@ -437,7 +387,7 @@ def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
     robot.write_text(json.dumps(eleven))
     best = json.loads((run_dir / "best.json").read_text())
     assert best["parameters"]["robot"] == morpho.genome.body_fingerprint(morpho.load("quadruped"))
-    proc = invoke("simulate", robot, "-e", "3", "--genome", run_dir / "best.json")
+    proc = cli("simulate", robot, "-e", "3", "--genome", run_dir / "best.json")
     assert_clean_error(
         proc,
         "a genome of robot 'quadruped' (10 masses, 14 springs, 8 muscles), not of 'eleven' "
@@ -447,14 +397,14 @@ def test_a_genome_of_another_robot_is_refused(run_dir, tmp_path):
     del best["parameters"]["robot"]
     old = tmp_path / "old.json"
     old.write_text(json.dumps(best))
-    assert_clean_error(invoke("simulate", robot, "--genome", old), "a genome of robot")
+    assert_clean_error(cli("simulate", robot, "--genome", old), "a genome of robot")
     out = tmp_path / "g.png"
-    invoke("show", "quadruped", "-e", "3", "--genome", old, "-o", out, check=True)
+    cli("show", "quadruped", "-e", "3", "--genome", old, "-o", out, check=True)
     assert out.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_list_keeps_whole_words():
-    listing = invoke("list", check=True).stdout
+def test_list_keeps_whole_words(cli):
+    listing = cli("list", check=True).stdout
     assert "The quadruped of Fig. 2" in listing
 
 
@@ -501,12 +451,13 @@ def test_show_genome_takes_the_name_as_plain_text(tmp_path):
     "engine, expected",  # (the cross-check's step, the reference engine's step)
     [("reference", (1 / 120, 0.004)), ("box2d3", (0.004, 1 / 480))],
 )
-def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, expected):
+def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, expected, cli):
     """--reference-step is the engine's internal step on --engine reference and the
     cross-check's on Box2D; the checkpoint keeps it, and --resume holds the user to it."""
     out = tmp_path / "run"
     tiny = ["-e", "3", "--generations", "1", "--population", "4", "--trial-time", "1", "-q"]
-    invoke(
+    tiny += ["--workers", "1"]  # where the trials run does not change the steps
+    cli(
         "evolve",
         "quadruped",
         *tiny,
@@ -521,16 +472,15 @@ def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, expec
     settings = json.loads((out / "checkpoint.json").read_text())["settings"]
     steps = (settings["crosscheck_step"], settings["trial"]["numerics"]["reference_max_step"])
     assert steps == expected  # the other keeps its default
-    proc = invoke("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
+    proc = cli("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
     assert_clean_error(proc, "made with --reference-step 0.004, not 0.002")
-    invoke(
-        "evolve", "--resume", out, "--generations", "2", "--reference-step", 0.004, "-q", check=True
-    )
+    again = ["--generations", "2", "--reference-step", 0.004, "--workers", "1", "-q"]
+    cli("evolve", "--resume", out, *again, check=True)
 
 
 @pytest.mark.parametrize("command", ["evolve", "explore"])
-def test_resume_of_a_missing_folder_or_a_file_is_one_line(tmp_path, command):
+def test_resume_of_a_missing_folder_or_a_file_is_one_line(tmp_path, command, cli):
     """The folder is checked and locked before its checkpoint is read."""
     (tmp_path / "file").write_text("x")
     for path in (tmp_path / "nosuch", tmp_path / "file"):
-        assert_clean_error(invoke(command, "--resume", path), f"--resume {path}: no such folder")
+        assert_clean_error(cli(command, "--resume", path), f"--resume {path}: no such folder")

@@ -3,7 +3,9 @@ killed with SIGKILL leaves no worker; Ctrl-C at any moment is exit 130 without a
 writers on one run folder; folders that are not a new run's; nothing written before every check
 passed; stale temporary files; a champion that blew up.
 
-Every run is tiny (population 4, trials of 1 s) so that the file stays fast.
+Every run is tiny (population 4, trials of 1 s) so that the file stays fast. Signals and exit
+statuses are a real process's (`cli.start`, in a session of its own so that a signal can go to
+its whole group); refusals and the runs they need run in process (`cli`).
 """
 
 from __future__ import annotations
@@ -25,27 +27,6 @@ QUADRUPED = Path(__file__).parent.parent / "morpho" / "morphologies" / "quadrupe
 TINY = ["--generations", "2", "--population", "4", "--trial-time", "1", "--quiet"]
 #: Enough generations that a run is still going when the test acts on it.
 LONG = ["--generations", "200", "--population", "4", "--trial-time", "1", "--quiet"]
-
-
-def cli(*args, **kw) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        **kw,
-    )
-
-
-def start(*args) -> subprocess.Popen:
-    """`morpho ARGS` in its own session (so that a signal can go to its whole group)."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
 
 
 def wait_for(condition, timeout: float = 120.0) -> None:
@@ -76,9 +57,11 @@ def assert_no_traceback(stderr: str) -> None:
 
 
 # Processes ---------------------------------------------------------------------------------------
-def test_no_worker_survives_its_parent_killed_with_sigkill(tmp_path):
+def test_no_worker_survives_its_parent_killed_with_sigkill(tmp_path, cli):
     out = tmp_path / "run"
-    proc = start("evolve", "quadruped", *LONG, "--workers", "2", "--out", out)
+    proc = cli.start(
+        "evolve", "quadruped", *LONG, "--workers", "2", "--out", out, start_new_session=True
+    )
     wait_for(lambda: (out / "checkpoint.json").exists())  # the workers are running trials
     assert len(alive_in_session(proc.pid)) >= 3  # the parent and its two workers
     os.kill(proc.pid, signal.SIGKILL)
@@ -86,13 +69,15 @@ def test_no_worker_survives_its_parent_killed_with_sigkill(tmp_path):
     wait_for(lambda: not alive_in_session(proc.pid), timeout=30)  # PR_SET_PDEATHSIG
 
 
-def test_sigterm_to_the_whole_group_stops_the_run_cleanly(tmp_path):
+def test_sigterm_to_the_whole_group_stops_the_run_cleanly(tmp_path, cli):
     """SIGTERM to the process group (`kill -- -PGID`, systemd, Slurm, `timeout`) while the
     workers run trials: they ignore it, the parent finishes the generation, says how to resume
     and exits 143 (before the fix, the workers died and the parent's pool broke: a
     BrokenProcessPool traceback, exit 1)."""
     out = tmp_path / "run"
-    proc = start("evolve", "quadruped", *LONG, "--workers", "2", "--out", out)
+    proc = cli.start(
+        "evolve", "quadruped", *LONG, "--workers", "2", "--out", out, start_new_session=True
+    )
     wait_for(lambda: (out / "checkpoint.json").exists())  # the workers are running trials
     os.killpg(proc.pid, signal.SIGTERM)
     _, stderr = proc.communicate(timeout=120)
@@ -102,8 +87,17 @@ def test_sigterm_to_the_whole_group_stops_the_run_cleanly(tmp_path):
     wait_for(lambda: not alive_in_session(proc.pid), timeout=30)
 
 
-def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path):
-    proc = start("evolve", "quadruped", *TINY, "--workers", "2", "--out", tmp_path / "run")
+def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path, cli):
+    proc = cli.start(
+        "evolve",
+        "quadruped",
+        *TINY,
+        "--workers",
+        "2",
+        "--out",
+        tmp_path / "run",
+        start_new_session=True,
+    )
     maps = Path(f"/proc/{proc.pid}/maps")
     # numpy's compiled core is mapped while morpho's modules are being imported.
     wait_for(lambda: not maps.exists() or "_multiarray_umath" in maps.read_text())
@@ -115,12 +109,14 @@ def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path)
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
-def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, delay):
+def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, delay, cli):
     """SIGINT to the whole process group (what Ctrl-C sends) once the run folder is claimed, so
     while the start line's probe trial runs and the two workers start: the parent stops; the
     workers, which ignore SIGINT from their first instruction, never print a traceback."""
     out = tmp_path / "run"
-    proc = start("evolve", "quadruped", *TINY, "--workers", "2", "--out", out)
+    proc = cli.start(
+        "evolve", "quadruped", *TINY, "--workers", "2", "--out", out, start_new_session=True
+    )
     wait_for(lambda: (out / RUN_MARKER).exists() or proc.poll() is not None)
     time.sleep(delay)
     os.killpg(proc.pid, signal.SIGINT)
@@ -172,9 +168,19 @@ def test_sigint_stays_blocked_while_a_pool_starts(block, still_blocked):
     assert proc.stdout.strip() == still_blocked
 
 
-def test_a_signal_while_the_final_files_are_written_lets_them_finish(tmp_path):
+def test_a_signal_while_the_final_files_are_written_lets_them_finish(tmp_path, cli):
     out = tmp_path / "run"
-    proc = start("evolve", "quadruped", *TINY, "--workers", "1", "--render", "--out", out)
+    proc = cli.start(
+        "evolve",
+        "quadruped",
+        *TINY,
+        "--workers",
+        "1",
+        "--render",
+        "--out",
+        out,
+        start_new_session=True,
+    )
     wait_for(lambda: (out / "run.json").exists() and "generations_done" in _text(out / "run.json"))
     proc.send_signal(signal.SIGTERM)  # run.json is complete: the film strip and GIF are next
     _, stderr = proc.communicate(timeout=300)
@@ -192,9 +198,11 @@ def _text(path: Path) -> str:
 
 
 # The output boundary ------------------------------------------------------------------------------
-def test_a_second_writer_on_one_run_folder_is_refused(tmp_path):
+def test_a_second_writer_on_one_run_folder_is_refused(tmp_path, cli):
     out = tmp_path / "run"
-    first = start("evolve", "quadruped", *LONG, "--workers", "1", "--out", out)
+    first = cli.start(
+        "evolve", "quadruped", *LONG, "--workers", "1", "--out", out, start_new_session=True
+    )
     wait_for(lambda: (out / "checkpoint.json").exists())
     for args in (
         ("evolve", "quadruped", *TINY, "--out", out, "--force"),
@@ -213,14 +221,14 @@ def test_a_second_writer_on_one_run_folder_is_refused(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def finished(tmp_path_factory) -> Path:
+def finished(tmp_path_factory, cli) -> Path:
     out = tmp_path_factory.mktemp("finished") / "run"
     proc = cli("evolve", "quadruped", *TINY, "--workers", "1", "--out", out)
     assert proc.returncode == 0, proc.stderr
     return out
 
 
-def test_a_finished_run_is_never_overwritten_without_force(finished, tmp_path):
+def test_a_finished_run_is_never_overwritten_without_force(finished, tmp_path, cli):
     before = {p.name: p.read_bytes() for p in finished.iterdir()}
     same = cli("evolve", "quadruped", *TINY, "--out", finished)
     assert same.returncode == 2 and f"continue it with --resume {finished}" in same.stderr
@@ -236,7 +244,7 @@ def test_a_finished_run_is_never_overwritten_without_force(finished, tmp_path):
     assert json.loads((forced / "best.json").read_text())["morphology"]["name"] == "caterpillar"
 
 
-def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path):
+def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path, cli):
     out = tmp_path / "mine"
     out.mkdir()
     (out / "run.json").write_text("my own notes\n")
@@ -254,15 +262,18 @@ def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path):
         (["--population", "1000000000"], "--population: must be in [2, 1,000,000]"),
     ],
 )
-def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message):
+def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message, cli):
     out = tmp_path / "run"
-    proc = cli("evolve", "quadruped", *TINY, "--out", out, *args)
+    # A scheduler in a real process: an unreachable one leaves Dask's client threads behind,
+    # which only the process's exit ends (in process, a later test waited on them for ever).
+    run = cli.process if "--scheduler" in args else cli
+    proc = run("evolve", "quadruped", *TINY, "--out", out, *args)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not out.exists()
 
 
-def test_a_robot_without_genes_leaves_no_stub_folder(tmp_path):
+def test_a_robot_without_genes_leaves_no_stub_folder(tmp_path, cli):
     robot = json.loads(
         (Path(__file__).parent.parent / "morpho/morphologies/quadruped.json").read_text()
     )
@@ -276,7 +287,9 @@ def test_a_robot_without_genes_leaves_no_stub_folder(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
-def test_an_experiment_that_leaves_a_valid_file_nothing_to_evolve_names_file_and_option(tmp_path):
+def test_an_experiment_that_leaves_a_valid_file_nothing_to_evolve_names_file_and_option(
+    tmp_path, cli
+):
     """A robot without muscles evolves its own k, T and A; experiment 3 fixes those, leaving
     no gene: one line naming the file, the option and the field, no folder."""
     robot = json.loads(
@@ -285,7 +298,7 @@ def test_an_experiment_that_leaves_a_valid_file_nothing_to_evolve_names_file_and
     robot["muscles"] = []
     path = tmp_path / "nomuscles.json"
     path.write_text(json.dumps(robot))
-    alone = cli("evolve", path, *TINY, "--out", tmp_path / "alone")
+    alone = cli("evolve", path, *TINY, "--workers", "1", "--out", tmp_path / "alone")
     assert alone.returncode == 0, alone.stderr
     proc = cli("evolve", path, "--experiment", "3", *TINY, "--out", tmp_path / "run")
     assert proc.returncode == 2, proc.stderr
@@ -294,14 +307,14 @@ def test_an_experiment_that_leaves_a_valid_file_nothing_to_evolve_names_file_and
     assert not (tmp_path / "run").exists()
 
 
-def test_stale_temporary_files_are_cleaned_and_the_marker_kept(finished, tmp_path):
+def test_stale_temporary_files_are_cleaned_and_the_marker_kept(finished, tmp_path, cli):
     run = tmp_path / "run"
     run.mkdir()
     for p in finished.iterdir():
         (run / p.name).write_bytes(p.read_bytes())
     stale = run / ".checkpoint.json.a1b2c3d4.tmp"  # what a kill -9 during a write leaves
     stale.write_text("{")
-    proc = cli("evolve", "--resume", run, "--generations", "3", "--quiet")
+    proc = cli("evolve", "--resume", run, "--generations", "3", "--workers", "1", "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert not stale.exists()
     assert json.loads((run / RUN_MARKER).read_text())["morpho"] == "run"
@@ -317,14 +330,14 @@ def test_the_write_probe_never_follows_a_planted_symlink(tmp_path):
     assert target.read_text() == "keep me"
 
 
-def test_an_unwritable_folder_is_one_line_and_exit_2(tmp_path):
+def test_an_unwritable_folder_is_one_line_and_exit_2(tmp_path, cli):
     proc = cli("evolve", "quadruped", *TINY, "--out", "/proc/morpho-run")
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.startswith("error: --out /proc/morpho-run: cannot write there")
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
-def test_a_champion_that_blew_up_ends_with_exit_0_and_a_strip_that_says_so(tmp_path):
+def test_a_champion_that_blew_up_ends_with_exit_0_and_a_strip_that_says_so(tmp_path, cli):
     robot = json.loads(
         (Path(__file__).parent.parent / "morpho/morphologies/quadruped.json").read_text()
     )
@@ -353,7 +366,7 @@ def small_disk(tmp_path):
     subprocess.run(["umount", str(mount)], check=True)
 
 
-def test_a_full_disk_is_one_line_and_the_checkpoint_stays_valid(small_disk):
+def test_a_full_disk_is_one_line_and_the_checkpoint_stays_valid(small_disk, cli):
     out = small_disk / "run"
     proc = cli("evolve", "quadruped", *TINY, "--workers", "1", "--out", out)
     assert proc.returncode == 2, proc.stderr
@@ -367,15 +380,15 @@ def test_a_full_disk_is_one_line_and_the_checkpoint_stays_valid(small_disk):
 
 
 @pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_signal_stops_reproduce_at_once_keeping_what_finished(tmp_path, sig, code):
+def test_a_signal_stops_reproduce_at_once_keeping_what_finished(tmp_path, sig, code, cli):
     """Ctrl-C or SIGTERM to reproduce's whole group while two runs are in flight: the runs are
     abandoned, not waited for (before, Ctrl-C waited for every run in flight, and SIGTERM
     killed the parent with no line and left a semaphore warning); one line, 130 or 143, no
     worker left, and nothing that reads as a finished run."""
     out = tmp_path / "repro"
-    proc = start(
+    proc = cli.start(
         "reproduce", "-e", "3", "--seeds", "2", "--generations", "100", "--population", "40",
-        "--trial-time", "30", "--parallel-runs", "2", "--out", out, "-q",
+        "--trial-time", "30", "--parallel-runs", "2", "--out", out, "-q", start_new_session=True,
     )  # fmt: skip
     # Both runs are under way once their processes run (a run writes its files at its end).
     wait_for(lambda: len(alive_in_session(proc.pid)) >= 3)
