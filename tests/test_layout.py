@@ -8,7 +8,6 @@ import json
 import re
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -55,27 +54,67 @@ def test_the_layout_table_matches_the_tree():
         assert (ROOT / entry).exists(), f"the README lists {entry}, which does not exist"
 
 
-def _loaded_alone(module: str) -> list[str]:
-    code = (
-        f"import json, sys; import {module}; "
-        "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] == 'morpho')))"
-    )
+#: One fresh interpreter (no morpho module loaded) that forks a child per module: the child
+#: imports the module alone and reports the morpho modules it then holds. The third-party
+#: packages morpho imports at module level are loaded once before the forks: they hold no
+#: morpho module, so a child loads exactly what a fresh interpreter importing the module would.
+_IMPORT_EACH_ALONE = """
+import json, os, sys
+import numpy, pydantic, typer, rich  # morpho's module-level third-party imports, once
+assert not [m for m in sys.modules if m.split(".")[0] == "morpho"]
+names, running = sys.argv[1:], {}
+
+def start(module):
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: import the module alone, report, exit without clean-up
+        os.close(r)
+        try:
+            __import__(module)
+            report = {"loaded": sorted(m for m in sys.modules if m.split(".")[0] == "morpho")}
+        except BaseException as e:
+            report = {"error": f"{type(e).__name__}: {e}"}
+        os.write(w, json.dumps(report).encode())
+        os._exit(0)
+    os.close(w)
+    running[pid] = (module, r)
+
+results = {}
+while names or running:
+    while names and len(running) < 2:  # two at a time: the two cores
+        start(names.pop(0))
+    pid, _ = os.wait()
+    module, r = running.pop(pid)
+    with os.fdopen(r) as f:
+        results[module] = json.loads(f.read() or '{"error": "the child died"}')
+print(json.dumps(results))
+"""
+
+
+def _loaded_alone(names: list[str]) -> dict[str, list[str]]:
+    """Per module, the morpho modules loaded by importing it alone (a forked child each)."""
     proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, cwd=ROOT
+        [sys.executable, "-c", _IMPORT_EACH_ALONE, *names],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=ROOT,
     )
-    assert proc.returncode == 0, f"import {module} alone fails:\n{proc.stderr}"
-    return json.loads(proc.stdout.splitlines()[-1])
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads(proc.stdout.splitlines()[-1])
+    for module, report in results.items():
+        assert "error" not in report, f"import {module} alone fails: {report['error']}"
+    return {module: report["loaded"] for module, report in results.items()}
 
 
 @pytest.mark.slow
 def test_every_module_imports_alone_and_only_what_is_above_it():
-    """A fresh interpreter per module (about 20 s for all on two cores): a cycle shows as a
-    'partially initialized module' error; an import pointing up the table shows as a module of
-    a later row among those loaded."""
+    """A forked child of one fresh interpreter per module: a cycle
+    shows as a 'partially initialized module' error; an import pointing up the table shows as
+    a module of a later row among those loaded."""
     rows = layout_rows()
     names = [m for m in modules() if m != "morpho.__main__"]  # __main__ runs the CLI
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        loaded = dict(zip(names, pool.map(_loaded_alone, names), strict=True))
+    loaded = _loaded_alone(names)
     for module, deps in loaded.items():
         own = row_of(module, rows)
         for dep in deps:
