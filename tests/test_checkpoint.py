@@ -7,8 +7,6 @@ import csv
 import io
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,15 +16,6 @@ from morpho.engines import Numerics
 from morpho.errors import CheckpointError
 
 V01 = Path(__file__).parent / "data" / "checkpoint_v0.1"  # written by morpho 0.1: see its README.md
-
-
-def cli(*args) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
 
 
 def stored() -> dict:
@@ -44,7 +33,7 @@ def test_a_v01_checkpoint_loads():
 
 
 @pytest.mark.slow
-def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path):
+def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path, cli):
     """Resumed to 3 generations it keeps v0.1's two generations as stored and adds the third.
     (It used to equal an uninterrupted run of this morpho byte for byte; since the Box2D
     mappings changed (issue 11: damping compensation, motor-driven muscles) today's morpho

@@ -369,7 +369,7 @@ def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path, c
     assert f"Resume with: morpho explore --resume {tmp_path}" in stderr
     assert "Traceback" not in stderr
     assert json.loads((tmp_path / "run.json").read_text())["complete"] is False
-    resumed = cli("explore", "--resume", tmp_path, "--quiet", "--no-players")
+    resumed = cli("explore", "--resume", tmp_path, "--workers", "1", "--quiet", "--no-players")
     assert resumed.returncode == 0, resumed.stderr
     for name in ("archive.csv", "progress.csv"):
         assert (tmp_path / name).read_bytes() == (folder / name).read_bytes(), name

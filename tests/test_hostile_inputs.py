@@ -1,6 +1,7 @@
 """Hostile input to compare, import/export, show and watch (issue 20, item 6): each case is a
-real file given to the real command in its own process, and must end in one `error:` line naming
-the file or option, exit status 2, no traceback, no hang and nothing written."""
+real file given to the real command (in process, through the command's own runner: the `cli`
+fixture), and must end in one `error:` line naming the file or option, exit status 2, no
+traceback, no hang (a SIGALRM bound) and nothing written."""
 
 from __future__ import annotations
 
@@ -9,37 +10,13 @@ import json
 import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from morpho.cli import app
-
-#: Seconds a refusal may take; every refusal here is immediate (about a second of start-up on
-#: the loaded 2-core machine), so reaching this is a hang.
+#: Seconds a refusal may take; every refusal here is immediate (well under a second in process
+#: on the loaded 2-core machine), so reaching this is a hang.
 REFUSAL_TIMEOUT = 60
-runner = CliRunner()
-
-
-def cli(*args: object, cwd: Path | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "morpho", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=REFUSAL_TIMEOUT,
-        cwd=cwd,
-    )
-
-
-def invoke(*args: object) -> subprocess.CompletedProcess:
-    """The command run in this process (for cases where no process-level effect, a hang or
-    a signal, is at stake): its exit status and output as `cli` gives them."""
-    result = runner.invoke(app, [str(a) for a in args])
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception  # a traceback: the defect itself
-    return subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
 
 
 def refused(proc: subprocess.CompletedProcess, *needles: str) -> None:
@@ -69,10 +46,10 @@ def _run_folder(folder: Path) -> Path:
     return folder
 
 
-def test_compare_reads_a_well_formed_folder(tmp_path):
+def test_compare_reads_a_well_formed_folder(tmp_path, cli):
     """The folder the hostile cases below break is itself accepted."""
     run = _run_folder(tmp_path / "good")
-    proc = cli("compare", run, "-o", tmp_path / "cmp")
+    proc = cli("compare", run, "-o", tmp_path / "cmp", timeout=REFUSAL_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "cmp" / "compare.md").is_file()
 
@@ -118,20 +95,23 @@ def _sparse_100mb(path: Path) -> None:
     ],
     ids=lambda v: getattr(v, "__name__", str(v))[:24],
 )
-def test_compare_refuses_a_hostile_run_file_at_once(tmp_path, name, damage, reason):
+def test_compare_refuses_a_hostile_run_file_at_once(tmp_path, name, damage, reason, cli):
     """A FIFO (blocked for ever before), /dev/zero (MemoryError), a 100,000-deep run.json
     (RecursionError), 17 MiB and 100 MB files (read in full) are refused, naming the file."""
     run = _run_folder(tmp_path / "run")
     damage(run / name)
-    proc = cli("compare", run, "-o", tmp_path / "cmp")
+    proc = cli("compare", run, "-o", tmp_path / "cmp", timeout=REFUSAL_TIMEOUT)
     refused(proc, f"{run / name}: {reason}")
     assert not (tmp_path / "cmp").exists()
 
 
-def test_compare_refuses_a_history_that_is_not_utf8(tmp_path):
+def test_compare_refuses_a_history_that_is_not_utf8(tmp_path, cli):
     run = _run_folder(tmp_path / "run")
     (run / "history.csv").write_bytes(b"generation,best,mean\n0,\xff\xfe,0\n")
-    refused(cli("compare", run, "-o", tmp_path / "cmp"), f"{run / 'history.csv'}: not UTF-8")
+    refused(
+        cli("compare", run, "-o", tmp_path / "cmp", timeout=REFUSAL_TIMEOUT),
+        f"{run / 'history.csv'}: not UTF-8",
+    )
 
 
 # ------------------------------------------------------------------------ import and export
@@ -145,22 +125,28 @@ HEAD = (
 
 @pytest.mark.parametrize("value", ["inf", "1e300", "nan", "-1", "0"])
 @pytest.mark.parametrize("option", ["--scale", "--mass", "--radius", "--frame-rate"])
-def test_import_refuses_a_unit_out_of_its_range(tmp_path, option, value):
+def test_import_refuses_a_unit_out_of_its_range(tmp_path, option, value, cli):
     """inf and 1e300 were ValueError / OverflowError tracebacks with exit 1."""
     out = tmp_path / "w.json"
-    refused(invoke("import", SODA / "worm.xml", "-o", out, option, value), f"error: {option}: ")
+    refused(
+        cli("import", SODA / "worm.xml", "-o", out, option, value, timeout=REFUSAL_TIMEOUT),
+        f"error: {option}: ",
+    )
     assert not out.exists()
 
 
 @pytest.mark.parametrize("value", ["inf", "1e300"])
 @pytest.mark.parametrize("option", ["--scale", "--frame-rate"])
-def test_export_refuses_a_unit_out_of_its_range(tmp_path, option, value):
+def test_export_refuses_a_unit_out_of_its_range(tmp_path, option, value, cli):
     out = tmp_path / "q.xml"
-    refused(invoke("export", QUADRUPED, "-o", out, option, value), f"error: {option}: ")
+    refused(
+        cli("export", QUADRUPED, "-o", out, option, value, timeout=REFUSAL_TIMEOUT),
+        f"error: {option}: ",
+    )
     assert not out.exists()
 
 
-def test_import_refuses_fullwidth_digits(tmp_path):
+def test_import_refuses_fullwidth_digits(tmp_path, cli):
     """x="３００" was read as 300 (float() and `\\d` take every Unicode digit)."""
     path = tmp_path / "wide.xml"
     path.write_text(
@@ -168,32 +154,35 @@ def test_import_refuses_fullwidth_digits(tmp_path):
         '<links><spring a="m0" b="m1" restlength="200"/></links></model>',
         encoding="utf-8",
     )
-    refused(invoke("import", path, "-o", tmp_path / "o.json"), "@x: '３００' is not a number")
+    refused(
+        cli("import", path, "-o", tmp_path / "o.json", timeout=REFUSAL_TIMEOUT),
+        "@x: '３００' is not a number",
+    )
 
 
-def test_import_names_a_robot_after_a_long_stem_cut_to_the_name_limit(tmp_path):
+def test_import_names_a_robot_after_a_long_stem_cut_to_the_name_limit(tmp_path, cli):
     """A stem over 100 characters was refused for the name it would give."""
     path = tmp_path / ("w" * 150 + ".xml")
     path.write_bytes((SODA / "worm.xml").read_bytes())
     out = tmp_path / "long.json"
-    proc = invoke("import", path, "-o", out)
+    proc = cli("import", path, "-o", out, timeout=REFUSAL_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(out.read_text())["name"] == "w" * 100
-    assert invoke("validate", out).returncode == 0
+    assert cli("validate", out).returncode == 0
 
 
-def test_import_names_a_robot_after_a_stem_with_control_characters(tmp_path):
+def test_import_names_a_robot_after_a_stem_with_control_characters(tmp_path, cli):
     """A control character in the file's name was refused in the description it would give."""
     path = tmp_path / "a\x01b\nc.xml"
     path.write_bytes((SODA / "worm.xml").read_bytes())
     out = tmp_path / "ctrl.json"
-    proc = invoke("import", path, "-o", out)
+    proc = cli("import", path, "-o", out, timeout=REFUSAL_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert data["name"] == "a_b_c" and "a_b_c.xml" in data["description"]
 
 
-def test_import_refuses_more_links_than_a_morphology_at_once(tmp_path):
+def test_import_refuses_more_links_than_a_morphology_at_once(tmp_path, cli):
     """20,001 links took 80 s before the morphology's limit refused them; now counted as they
     are parsed. Bound: the refusal takes well under REFUSAL_TIMEOUT (about 3 s here)."""
     masses = "".join(
@@ -204,30 +193,39 @@ def test_import_refuses_more_links_than_a_morphology_at_once(tmp_path):
     )
     path = tmp_path / "links.xml"
     path.write_text(f"{HEAD}<nodes>{masses}</nodes><links>{links}</links></model>")
-    refused(cli("import", path, "-o", tmp_path / "o.json"), "more than 20000 <spring> and <muscle>")
+    refused(
+        cli("import", path, "-o", tmp_path / "o.json", timeout=REFUSAL_TIMEOUT),
+        "more than 20000 <spring> and <muscle>",
+    )
 
 
-def test_import_refuses_more_masses_than_a_morphology(tmp_path):
+def test_import_refuses_more_masses_than_a_morphology(tmp_path, cli):
     masses = "".join(f'<mass id="m{i}" x="{i % 50 * 5}" y="{i // 50 * 5}"/>' for i in range(2001))
     path = tmp_path / "masses.xml"
     path.write_text(f"{HEAD}<nodes>{masses}</nodes></model>")
-    refused(invoke("import", path, "-o", tmp_path / "o.json"), "more than 2000 <mass> elements")
+    refused(
+        cli("import", path, "-o", tmp_path / "o.json", timeout=REFUSAL_TIMEOUT),
+        "more than 2000 <mass> elements",
+    )
 
 
-def test_import_names_the_dialect_of_a_node_link_file(tmp_path):
+def test_import_names_the_dialect_of_a_node_link_file(tmp_path, cli):
     """A <node>/<link> file was refused one missing element at a time with no hint."""
     path = tmp_path / "other.xml"
     path.write_text(
         '<model><nodes><node id="1" x="0" y="0"/><node id="2" x="1" y="0"/></nodes>'
         '<links><link a="1" b="2"/></links></model>'
     )
-    refused(invoke("import", path, "-o", tmp_path / "o.json"), "another spring-mass XML dialect")
+    refused(
+        cli("import", path, "-o", tmp_path / "o.json", timeout=REFUSAL_TIMEOUT),
+        "another spring-mass XML dialect",
+    )
 
 
-def test_export_writes_the_shortest_decimals(tmp_path):
+def test_export_writes_the_shortest_decimals(tmp_path, cli):
     """36.00000000000001 and the like were written with their float noise."""
     out = tmp_path / "q.xml"
-    assert invoke("export", QUADRUPED, "-o", out).returncode == 0
+    assert cli("export", QUADRUPED, "-o", out, timeout=REFUSAL_TIMEOUT).returncode == 0
     text = out.read_text()
     assert 'restlength="36"' in text and 'width="640"' in text
     numbers = re.findall(r'="(-?[0-9.e+-]+)"', text)
@@ -235,12 +233,12 @@ def test_export_writes_the_shortest_decimals(tmp_path):
     assert numbers and max(len(d) for d in digits) <= 9
 
 
-def _near_dbl_max(tmp_path: Path, name: str, change) -> Path:
+def _near_dbl_max(tmp_path: Path, name: str, change, cli) -> Path:
     data = json.loads(QUADRUPED.read_text())
     change(data)
     path = tmp_path / f"{name}.json"
     path.write_text(json.dumps(data))
-    assert invoke("validate", path).returncode == 0  # valid, so it must export or be refused
+    assert cli("validate", path).returncode == 0  # valid, so it must export or be refused
     return path
 
 
@@ -253,14 +251,17 @@ NEAR_DBL_MAX = {
 
 
 @pytest.mark.parametrize("field", sorted(NEAR_DBL_MAX))
-def test_export_of_a_field_near_dbl_max_is_refused_naming_it(tmp_path, field):
+def test_export_of_a_field_near_dbl_max_is_refused_naming_it(tmp_path, field, cli):
     """width="inf" was written, which import refuses."""
-    path = _near_dbl_max(tmp_path, field, NEAR_DBL_MAX[field])
+    path = _near_dbl_max(tmp_path, field, NEAR_DBL_MAX[field], cli)
     out = tmp_path / "x.xml"
-    proc = invoke("export", path, "-o", out)
+    proc = cli("export", path, "-o", out, timeout=REFUSAL_TIMEOUT)
     if field == "spring_constant":  # 1.7e308 N/m / (0.1 kg * 3600 / s^2) is finite: written
         assert proc.returncode == 0, proc.stderr
-        assert invoke("import", out, "-o", tmp_path / "back.json").returncode == 0
+        assert (
+            cli("import", out, "-o", tmp_path / "back.json", timeout=REFUSAL_TIMEOUT).returncode
+            == 0
+        )
     else:
         refused(proc, f"{path}: $.environment.{field}: too large to export")
         assert not out.exists()

@@ -7,8 +7,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -266,15 +264,10 @@ def test_cli_import_export_and_refusals(tmp_path):
     assert bad.exit_code == 2 and "--rest-lengths" in bad.stderr
 
 
-def test_fifo_is_refused_without_hanging(tmp_path):
+def test_fifo_is_refused_without_hanging(tmp_path, cli):
     fifo = tmp_path / "model.xml"
     os.mkfifo(fifo)
-    proc = subprocess.run(
-        [sys.executable, "-m", "morpho", "import", str(fifo), "-o", str(tmp_path / "x.json")],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = cli("import", fifo, "-o", tmp_path / "x.json", timeout=60)  # 60 s: a hang
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert f"{fifo}: not a regular file" in proc.stderr
 
