@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -186,3 +187,14 @@ def cli() -> Morpho:
     """The `morpho` command: in process (`cli(...)`), or as a real process (`cli.process`,
     `cli.start`)."""
     return Morpho()
+
+
+@pytest.fixture(scope="session")
+def dask_scheduler() -> Iterator[str]:
+    """The address of a Dask LocalCluster of two worker processes (a thread each), started
+    once and shared by the tests that evaluate on Dask (skipped without distributed)."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        yield cluster.scheduler_address

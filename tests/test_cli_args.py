@@ -391,15 +391,13 @@ def test_a_checkpoint_given_as_a_morphology_says_what_it_is(tmp_path, capsys):
 
 
 # C12: a warning is one `warning:` line ------------------------------------------------------------
-def test_a_library_warning_is_one_warning_line():
-    # A real process: Python shows a warning once per process and place.
-    proc = subprocess.run(
-        [sys.executable, "-m", "morpho", "simulate", "quadruped", "--engine", "box2d"]
-        + ["--dt", "0.02", "--trial-time", "1"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+def test_a_library_warning_is_one_warning_line(cli, monkeypatch):
+    # In process as in a new one: the `cli` fixture shows every warning afresh (Python's own
+    # once-per-place record is reset), and morpho's once-per-step record starts empty.
+    from morpho.engines import numerics
+
+    monkeypatch.setattr(numerics, "_warned", set())
+    proc = cli("simulate", "quadruped", "--engine", "box2d", "--dt", "0.02", "--trial-time", "1")
     assert proc.returncode == 0, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert lines and all(line.startswith("warning: ") for line in lines), proc.stderr

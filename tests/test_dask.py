@@ -20,7 +20,7 @@ def history_hash(result) -> str:
 
 
 @pytest.mark.slow
-def test_history_is_identical_serial_pool_and_dask(quadruped):
+def test_history_is_identical_serial_pool_and_dask(quadruped, dask_scheduler):
     robot = morpho.apply_experiment(quadruped, 3)
 
     def run(**kw):
@@ -35,10 +35,7 @@ def test_history_is_identical_serial_pool_and_dask(quadruped):
 
     serial = history_hash(run(workers=1))
     assert history_hash(run(workers=2)) == serial
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        assert history_hash(run(scheduler=cluster.scheduler_address)) == serial
+    assert history_hash(run(scheduler=dask_scheduler)) == serial
 
 
 def test_unreachable_scheduler_is_a_clear_error(quadruped):

@@ -120,12 +120,8 @@ def test_result_does_not_depend_on_workers_or_resumption(small, robot, tmp_path)
 
 
 @pytest.mark.slow
-def test_dask_gives_the_same_archive(small, robot):
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        state = explore(robot, replace(SMALL, scheduler=cluster.scheduler_address)).state
+def test_dask_gives_the_same_archive(small, robot, dask_scheduler):
+    state = explore(robot, replace(SMALL, scheduler=dask_scheduler)).state
     same_state(state, small.state)
 
 

@@ -280,20 +280,16 @@ def _results(out: Path) -> dict[str, dict]:
 
 
 @pytest.mark.slow
-def test_the_same_plan_gives_the_same_runs_on_a_pool_and_on_dask(tiny, tmp_path):
+def test_the_same_plan_gives_the_same_runs_on_a_pool_and_on_dask(tiny, tmp_path, dask_scheduler):
     """Reproducible: the tiny plan's runs, made one after another (the fixture), two at once
     in worker processes, and on a Dask cluster, are the same to the bit."""
-    distributed = pytest.importorskip("distributed")
     plan, out, _ = tiny
     sp = load_plan(plan)
     serial = _results(out)
     assert len(serial) == 4
     study(sp, tmp_path / "pool", 2)
     assert _results(tmp_path / "pool") == serial
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
-    ) as cluster:
-        study(sp, tmp_path / "dask", 1, scheduler=cluster.scheduler_address)
+    study(sp, tmp_path / "dask", 1, scheduler=dask_scheduler)
     assert _results(tmp_path / "dask") == serial
 
 
