@@ -233,18 +233,13 @@ def _dev_zero(path: Path) -> None:
     ],
     ids=["fifo", "dev-zero", "binary", "bad-json", "unknown-kind", "not-a-marker", "list-kind"],
 )
-def test_a_hostile_marker_is_reported_as_what_it_is(tmp_path, make, said):
+def test_a_hostile_marker_is_reported_as_what_it_is(tmp_path, make, said, cli):
     """Read through the bounded reader: never a hang, never "a run of another robot"."""
     out = tmp_path / "run"
     out.mkdir()
     make(out / RUN_MARKER)
     assert said in read_marker(out).problem
-    proc = subprocess.run(
-        [sys.executable, "-m", "morpho", "evolve", *TINY, "--generations", "1", "--out", out],
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    proc = cli("evolve", *TINY, "--generations", "1", "--out", out, timeout=60)  # 60 s: a hang
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert said in proc.stderr and "another robot" not in proc.stderr, proc.stderr
     assert [p.name for p in out.iterdir()] == [RUN_MARKER]  # nothing written, nothing removed
