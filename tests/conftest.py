@@ -115,8 +115,8 @@ class Morpho:
             saved, sys.argv = sys.argv, argv
             try:
                 status = main()
-            except SystemExit as e:  # a command that exits itself
-                status = e.code if isinstance(e.code, int) else 1
+            except SystemExit as e:  # a command that exits itself: as the interpreter would
+                status = 0 if e.code is None else e.code if isinstance(e.code, int) else 1
             finally:
                 sys.argv = saved
             sys.stdout.flush()
