@@ -264,8 +264,9 @@ def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path, cli)
 )
 def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message, cli):
     out = tmp_path / "run"
-    # A scheduler in a real process: an unreachable one leaves Dask's client threads behind,
-    # which only the process's exit ends (in process, a later test waited on them for ever).
+    # A scheduler in a real process: exit 2 after Dask's 10-s connect timeout. In process the
+    # tcp:// refusal never returned (over 10 minutes, the main thread waiting on a lock, with
+    # Dask's threads running; cause not found), so this case stays a real process.
     run = cli.process if "--scheduler" in args else cli
     proc = run("evolve", "quadruped", *TINY, "--out", out, *args)
     assert proc.returncode == 2, proc.stderr
