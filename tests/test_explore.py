@@ -451,6 +451,15 @@ def test_clicking_a_cell_plays_its_elite(folder, tmp_path_factory, robot):
             f"(() => {{ const r = document.querySelector('[data-cell=\"{cell}\"]')"
             ".getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()",
         )
+        # Input events are hit-tested on the last frame the compositor drew, which under load
+        # can predate the metrics override and the layout measured above (elementFromPoint,
+        # below, reads the current layout): wait until two frames have been drawn since.
+        browser.call(
+            "Runtime.evaluate",
+            session,
+            expression="new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))",
+            awaitPromise=True,
+        )
         for kind in ("mousePressed", "mouseReleased"):
             browser.call(
                 "Input.dispatchMouseEvent",
