@@ -5,7 +5,9 @@ and its contact model (`_reference_kernel.floor_force` and `contact_events`, the
 functions). Layout as in `_reference_kernel`: robots in lanes (the robot index last and
 contiguous in every array of a group, so the innermost loops vectorise), groups of up to
 `LANES` robots run one after the other (`advance_serial`, `run_serial`) or over numba's threads
-(`advance_parallel`, `run_parallel`), and nothing is allocated per step.
+(`advance_parallel`, `run_parallel`), nothing is allocated per step, and each call steps only
+the robots of its lane map, copied with their parameters into the first lanes (lane
+compaction, `_reference_kernel.load_lanes`): in a whole trial, the robots still running.
 
 One step of h from t_n = n h (docs/reference.md, "The euler engine"):
 
@@ -36,11 +38,17 @@ from ._reference_kernel import (
     LANES,
     Model,
     State,
+    all_lanes,
     anchor,
     contact_events,
     floor_force,
+    lane_model,
+    lane_workspace,
+    load_lanes,
     muscle_lengths,
     rotate,
+    running_lanes,
+    store_lanes,
     turn,
 )
 
@@ -64,24 +72,17 @@ N_ROWS = 6
 X, V, X1, V1, F_ROW, FIXED = 0, 1, 2, 3, 4, 5
 
 
-def workspace(n_robots: int, n_masses: int, n_edges: int, n_muscles: int, lanes: int) -> dict:
-    """Zeroed scratch arrays of `State` for n_robots in groups of min(lanes, n_robots) (the
-    rest-length rows: one per group, (1, e, W))."""
-    w = max(1, min(lanes, n_robots))
-    g = -(-n_robots // w)
-    return {
-        "work": np.zeros((g, N_ROWS, 2, n_masses, w)),
-        "lengths": np.zeros((g, 1, n_edges, w)),
-        "lane_contact": np.zeros((g, n_masses, w), dtype=np.bool_),
-        "lane_slide": np.zeros((g, n_masses, w)),
-        "wave": np.zeros((g, 2, n_muscles, w)),
-    }
+def workspace(model: Model, n_robots: int, lanes: int) -> dict:
+    """`_reference_kernel.lane_workspace` of the euler kernel (`N_ROWS` rows, one row of rest
+    lengths (e, W) a group)."""
+    return lane_workspace(model, n_robots, lanes, N_ROWS, 1)
 
 
 @njit(inline="always", **_JIT)
 def _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1) -> None:
-    """One step of h [s] of the group's lanes from x, v to x1, v1 (2, n, W), F (2, n, W) zero
-    on entry, L the rest lengths (e, W), still (2, n, W) 1.0 where a mass is fixed."""
+    """One step of h [s] of the group's lanes from x, v to x1, v1 (2, n, na), F (2, n, na)
+    zero on entry, L the rest lengths (e, na), still (2, n, na) 1.0 where a mass is fixed;
+    `model` the lanes' parameters (`lane_model`, b0 = 0: lane j's in column j)."""
     edge_i, edge_j = model.edge_i, model.edge_j
     k, c, drag, mu, m, weight = (
         model.stiffness,
@@ -147,30 +148,32 @@ def _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1) -> None:
 
 
 @njit(**_JIT)
-def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int, h: float) -> None:
-    """Group g: n_steps semi-implicit Euler steps of h [s] from step number step0."""
-    w = state.work[g]
+def _advance_group(
+    model: Model, state: State, g: int, na: int, step0: int, n_steps: int, h: float
+) -> None:
+    """The na robots state.robots[g, :na] of group g, in lanes 0 .. na - 1: n_steps
+    semi-implicit Euler steps of h [s] from step number step0."""
+    n, n_edges = model.masses.shape[0], model.edge_i.shape[0]
+    n_muscles = model.muscle_phi.shape[0]
+    w = state.work[g, : N_ROWS * 2 * n * na].reshape(N_ROWS, 2, n, na)
     x, v, x1, v1, F, still = w[X], w[V], w[X1], w[V1], w[F_ROW], w[FIXED]
-    L, wave = state.lengths[g, 0], state.wave[g]
-    contact, slide = state.lane_contact[g], state.lane_slide[g]
-    n_robots, width = state.x.shape[0], w.shape[-1]
-    b0 = np.uint64(g * width)
-    nb = np.uint64(min(width, n_robots - g * width))
-    ns, fixed = model.n_springs, model.fixed
-    L0, RA, phi, T = model.rest_lengths, model.muscle_RA, model.muscle_phi, model.period
-    n = fixed.shape[0]
-    wf = w.reshape(N_ROWS, 2 * n * width)
+    L = state.lengths[g, : n_edges * na].reshape(n_edges, na)
+    contact = state.lane_contact[g, : n * na].reshape(n, na)
+    slide = state.lane_slide[g, : n * na].reshape(n, na)
+    wave = state.lane_wave[g, : 2 * n_muscles * na].reshape(2, n_muscles, na)
+    lane, turn = lane_model(model, state, g, na)
+    load_lanes(model, state, g, na, lane, turn, x, v, contact, slide, wave)
+    b0, nb = np.uint64(0), np.uint64(na)  # lane j's parameters are in column j
+    ns, fixed = lane.n_springs, lane.fixed
+    L0, RA, phi, T = lane.rest_lengths, lane.muscle_RA, lane.muscle_phi, lane.period
+    wf = w.reshape(N_ROWS, 2 * n * na)
     size = np.uint64(wf.shape[1])
     for i in range(n):
         for j in range(nb):
-            b = b0 + j
-            x[0, i, j], x[1, i, j] = state.x[b, i, 0], state.x[b, i, 1]
-            v[0, i, j], v[1, i, j] = state.v[b, i, 0], state.v[b, i, 1]
-            contact[i, j], slide[i, j] = state.contact[b, i], state.slide[b, i]
-            w[FIXED, 0, i, j] = w[FIXED, 1, i, j] = 1.0 if fixed[i, b] else 0.0
+            w[FIXED, 0, i, j] = w[FIXED, 1, i, j] = 1.0 if fixed[i, j] else 0.0
     for e in range(ns):
         for j in range(nb):
-            L[e, j] = L0[e, b0 + j]
+            L[e, j] = L0[e, j]
     flip = False
     for step in range(step0, step0 + n_steps):
         if step % ANCHOR == 0:
@@ -181,72 +184,72 @@ def _advance_group(model: Model, state: State, g: int, step0: int, n_steps: int,
         # the state is in rows X, V at even steps of this call, in X1, V1 at odd ones: each
         # step reads one pair and writes the other (no copy of the step's start)
         if flip:
-            _step(h, model, b0, nb, L, contact, slide, still, F, x1, v1, x, v)
+            _step(h, lane, b0, nb, L, contact, slide, still, F, x1, v1, x, v)
         else:
-            _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1)
+            _step(h, lane, b0, nb, L, contact, slide, still, F, x, v, x1, v1)
         flip = not flip
-        rotate(state.turn, b0, nb, wave)
+        rotate(turn, b0, nb, wave)
     if flip:
         x, v = x1, v1
-    for i in range(n):
-        for j in range(nb):
-            b = b0 + j
-            state.x[b, i, 0], state.x[b, i, 1] = x[0, i, j], x[1, i, j]
-            state.v[b, i, 0], state.v[b, i, 1] = v[0, i, j], v[1, i, j]
-            state.contact[b, i], state.slide[b, i] = contact[i, j], slide[i, j]
+    store_lanes(state, g, na, x, v, contact, slide, wave)
+
+
+@njit(**_JIT)
+def _advance_all(model: Model, state: State, g: int, step0: int, n_steps: int, h: float) -> None:
+    """`_advance_group` of every robot of group g (a function of its own: the parallel loop's
+    body is one call, as numba's parfors handle best)."""
+    _advance_group(model, state, g, all_lanes(state, g), step0, n_steps, h)
 
 
 @njit(**_JIT)
 def advance_serial(model: Model, state: State, step0: int, n_steps: int, h: float) -> None:
     """n_steps steps of every robot, one group after the other on the calling thread."""
-    for g in range(state.work.shape[0]):
-        _advance_group(model, state, g, step0, n_steps, h)
+    for g in range(state.robots.shape[0]):
+        _advance_all(model, state, g, step0, n_steps, h)
 
 
 @njit(parallel=True, **_JIT)
 def advance_parallel(model: Model, state: State, step0: int, n_steps: int, h: float) -> None:
     """n_steps steps of every robot, the groups split over numba's threads."""
-    for g in prange(state.work.shape[0]):
-        _advance_group(model, state, g, step0, n_steps, h)
+    for g in prange(state.robots.shape[0]):
+        _advance_all(model, state, g, step0, n_steps, h)
 
 
 @njit(**_JIT)
 def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
     """Group g's trials: n_steps outer steps of n_sub internal steps of h [s] from the start,
     sampled every `every` outer steps and checked at each robot's whole periods (the periodic
-    shortcut, `_monitor_kernel.check`), until each of the group's robots has ended."""
-    width = state.work.shape[-1]
-    b0 = g * width
-    nb = min(width, state.x.shape[0] - b0)
+    shortcut, `_monitor_kernel.check`), until each of the group's robots has ended. Each call
+    steps only the robots still running (`running_lanes`)."""
+    na = running_lanes(watch, state, g, all_lanes(state, g))
+    robots = state.robots[g]
     step = 0
-    while step < n_steps:
+    while step < n_steps and na > 0:
         end = min((step // every + 1) * every, n_steps)  # the next sample
         stop = end  # or an earlier periodicity check (`_monitor_kernel.check`)
-        for b in range(b0, b0 + nb):
-            if watch.running[b] and step < watch.next_check[b] < stop:
-                stop = watch.next_check[b]
-        _advance_group(model, state, g, step * n_sub, (stop - step) * n_sub, h)
+        for j in range(na):
+            if step < watch.next_check[robots[j]] < stop:
+                stop = watch.next_check[robots[j]]
+        _advance_group(model, state, g, na, step * n_sub, (stop - step) * n_sub, h)
         step = stop
-        running = False
-        for b in range(b0, b0 + nb):
-            if watch.running[b] and watch.next_check[b] == step:
+        for j in range(na):
+            b = robots[j]
+            if watch.next_check[b] == step:
                 check(watch, b, step, n_steps, state.x, state.v, state.contact, state.slide)
             if watch.running[b] and step == end:
                 sample(watch, b, step, state.x)
-            running |= watch.running[b]
-        if not running:
-            return
+        na = running_lanes(watch, state, g, na)
 
 
 @njit(**_JIT)
 def run_serial(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
     """Every robot's whole trial (`_run_group`), one group after the other."""
-    for g in range(state.work.shape[0]):
+    for g in range(state.robots.shape[0]):
         _run_group(model, state, watch, g, n_sub, n_steps, every, h)
 
 
 @njit(parallel=True, **_JIT)
 def run_parallel(model, state, watch, n_sub: int, n_steps: int, every: int, h: float) -> None:
     """Every robot's whole trial (`_run_group`), the groups split over numba's threads."""
-    for g in prange(state.work.shape[0]):
+    for g in prange(state.robots.shape[0]):
         _run_group(model, state, watch, g, n_sub, n_steps, every, h)

@@ -185,14 +185,13 @@ class ReferenceBatch:
     def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
         """The kernel's `State` from the start state (B, n, 2), (B, n) and the lanes."""
         kernel, model = self._kernel, self._model
-        B, n, _ = x.shape
         return kernel.State(
             x=x,
             v=v,
             contact=contact,
             slide=slide,
             turn=kernel.turn(model.period, self._turn_time()),
-            **kernel.workspace(B, n, len(model.edge_i), len(model.muscle_phi), lanes),
+            **kernel.workspace(model, x.shape[0], lanes),
         )
 
     def _turn_time(self) -> float:
