@@ -176,8 +176,6 @@ def test_the_command_line_does_not_grow():
     )
 
 
-@pytest.mark.xfail(
-    strict=True, reason="issue 23: cli/ is 2,859 lines, 477 of them cli/explore.py"
-)
+@pytest.mark.xfail(strict=True, reason="issue 23: cli/ is 2,859 lines, 477 of them cli/explore.py")
 def test_the_command_line_is_thin():
     assert cli_lines() <= MAX_CLI_LINES
