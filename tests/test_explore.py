@@ -23,7 +23,6 @@ import morpho
 from morpho import checkpoint as ck
 from morpho.behaviour import classify, describe
 from morpho.cli._common import UserError
-from morpho.cli.explore import check_explore_work
 from morpho.crosscheck import crosscheck
 from morpho.errors import CheckpointError
 from morpho.evaluate import evaluate_genome
@@ -37,6 +36,7 @@ from morpho.explore import (
     to_json,
     write_checkpoint,
 )
+from morpho.explore_run import check_work
 from morpho.genome import GenomeLayout
 from morpho.trial import TrialSettings
 
@@ -247,10 +247,10 @@ def test_explore_refuses_unbounded_work_in_one_line(tmp_path, cli, option, value
 
 def test_explore_refuses_work_beyond_the_memory(robot):
     with pytest.raises(UserError, match=r"--batch 400000: needs about .* GB of memory"):
-        check_explore_work(robot, ExploreSettings(batch=400_000), "q", available=10**9)
+        check_work(robot, ExploreSettings(batch=400_000), "q", available=10**9)
     with pytest.raises(UserError, match=r"--cells 1000: needs about .* GB of memory"):
-        check_explore_work(robot, ExploreSettings(cells=1000), "q", available=10**8)
-    check_explore_work(robot, ExploreSettings(), "q", available=10**9)  # the default fits
+        check_work(robot, ExploreSettings(cells=1000), "q", available=10**8)
+    check_work(robot, ExploreSettings(), "q", available=10**9)  # the default fits
 
 
 # The command -------------------------------------------------------------------------------

@@ -130,9 +130,10 @@ def test_every_module_imports_alone_and_only_what_is_above_it():
 MAX_FUNCTION_LINES = 120
 #: Issue 23: cli/ is argument parsing, messages and calls into the library.
 MAX_CLI_LINES = 1800
-#: Issue 23: the one function still over MAX_FUNCTION_LINES, exempt until it is split:
-#: cli/explore.py's `explore` command (223 lines; evolve's was split into morpho/evolve_run.py).
-RESERVED = ("morpho/cli/explore.py",)
+#: Issue 23: functions still over MAX_FUNCTION_LINES, exempt until they are split: none now
+#: (the `explore` command was the last, split into morpho/explore_run.py as evolve's was into
+#: morpho/evolve_run.py).
+RESERVED: tuple[str, ...] = ()
 
 
 def reserved(path: str) -> bool:
@@ -167,7 +168,7 @@ def cli_lines() -> int:
 
 
 #: What cli/ has today, so that it cannot grow while it is above MAX_CLI_LINES.
-CLI_LINES_TODAY = 2859
+CLI_LINES_TODAY = 2748
 
 
 def test_the_command_line_does_not_grow():
@@ -176,8 +177,6 @@ def test_the_command_line_does_not_grow():
     )
 
 
-@pytest.mark.xfail(
-    strict=True, reason="issue 23: cli/ is 2,859 lines, 477 of them cli/explore.py"
-)
+@pytest.mark.xfail(strict=True, reason="issue 23: cli/ is 2,748 lines, 366 of them cli/explore.py")
 def test_the_command_line_is_thin():
     assert cli_lines() <= MAX_CLI_LINES

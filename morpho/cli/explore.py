@@ -1,23 +1,20 @@
 """`morpho explore`: a MAP-Elites archive with progress, checkpoints, clean interruption and
-resume (the run-folder machinery of `morpho evolve`)."""
+resume (the run-folder machinery of `morpho evolve`). What the exploration does in its folder
+(start or resume, checks against the checkpoint, the checkpoint after every iteration, the files
+at the end) is `morpho.explore_run`'s; this module parses the options and prints."""
 
 from __future__ import annotations
 
-import json
 import sys
 import time
-from dataclasses import replace
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from .. import bundled
-from .._files import atomic_write
-from ..checkpoint import fingerprint
+from .. import explore_run as runs
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..evaluate import default_workers
 from ..explore import (
     MAX_BATCH,
     MAX_CELLS,
@@ -27,19 +24,12 @@ from ..explore import (
     ExploreSettings,
     ExploreState,
     IterationRecord,
-    read_checkpoint,
-    require_ribs,
-    write_checkpoint,
-    write_tables,
 )
 from ..explore import explore as run_explore
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..report import read_run_info
-from ..runfolder import RunFolder, checkpoint_fingerprint, stop_message
-from ..trial import trial_steps
+from ..runfolder import stop_message
 from ._common import (
-    BYTES_PER_INDIVIDUAL,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
@@ -49,18 +39,14 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     WorkersOpt,
-    available_memory,
-    check_genes,
     default_of,
     default_text,
     evaluated_on,
     experiment_number,
-    given,
     guard,
     load,
     progress_bar,
     resumed_text,
-    slug,
     source_name,
     trial_settings,
 )
@@ -81,58 +67,74 @@ def _measures(text: str | None) -> tuple[str, str] | None:
     return names[0], names[1]
 
 
-def _resolve_resume(
-    resume: Path, morphology: str | None, experiment: int | None, options: dict[str, Any]
-) -> tuple[ExploreState, Morphology, ExploreSettings]:
-    """State, morphology and settings of the folder `resume`; every option the user gave must
-    agree with the checkpoint."""
-    state, robot, settings = read_checkpoint(resume)
-    if morphology is not None and load(morphology, experiment) != robot:
-        raise UserError(f"--resume {resume}: the checkpoint is of another morphology or experiment")
-    stored: dict[str, Any] = {
-        "batch": settings.batch,
-        "cells": settings.cells,
-        "descriptors": settings.measures,
-        "seed": settings.seed,
-        "trial_time": settings.trial.time_for(robot),
-        "engine": settings.trial.engine,
-        "dt": settings.trial.numerics.dt,
-        "crosscheck_every": settings.crosscheck_every,
-        "gap_tolerance": settings.gap_tolerance,
-    }
-    for name, value in given(**options).items():
-        if value != stored[name]:
-            shown = ",".join(settings.measures) if name == "descriptors" else stored[name]
-            raise UserError(
-                f"--resume {resume}: the run was made with --{name.replace('_', '-')} {shown}"
-            )
-    return state, robot, settings
-
-
-def check_explore_work(
-    robot: Morphology, settings: ExploreSettings, source: str, available: int | None = None
-) -> None:
-    """Refuse, before anything is written, an exploration that cannot work: no genes (named
-    as in `source`), a trial of too many steps, an iteration's genomes and recorded trials or
-    the archive's grid needing more than half the `available` memory [bytes] (default: what
-    the system says). UserError/SettingsError, one line."""
-    layout = check_genes(robot, source)
-    trial_time = settings.trial.time_for(robot)
-    trial_steps(trial_time, settings.trial.numerics.dt)
-    samples = trial_time / settings.trial.sample_interval + 2
-    per_genome = BYTES_PER_INDIVIDUAL + 64 * layout.size + samples * (16 * len(robot.masses) + 8)
-    genomes = 2 * settings.batch * per_genome
-    grid = settings.cells**2 * (layout.size + 8) * 8  # a solution, objective, measures, index
-    have = available_memory() if available is None else available
-    for option, value, need in (
-        ("--batch", settings.batch, genomes),
-        ("--cells", settings.cells, grid),
-    ):
-        if have is not None and need > have / 2:
-            raise UserError(
-                f"{option} {value}: needs about {need / 1e9:.3g} GB of memory, more than half "
-                f"of the {have / 1e9:.3g} GB available"
-            )
+IterationsOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=1,
+        max=MAX_ITERATIONS,
+        help="Iterations.  " + default_text(default_of(ExploreSettings, "iterations")),
+    ),
+]
+BatchOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=1,
+        max=MAX_BATCH,
+        help="Genomes per emitter per iteration; two emitters.  "
+        + default_text(default_of(ExploreSettings, "batch")),
+    ),
+]
+CellsOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=1,
+        max=MAX_CELLS,
+        help="Cells per descriptor axis.  " + default_text(default_of(ExploreSettings, "cells")),
+    ),
+]
+DescriptorsOpt = Annotated[
+    str | None,
+    typer.Option(
+        help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
+        + default_text(",".join(default_of(ExploreSettings, "measures"))),
+    ),
+]
+SeedOpt = Annotated[
+    int | None,
+    typer.Option(min=0, help="Random seed.  " + default_text(default_of(ExploreSettings, "seed"))),
+]
+OutOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        "-o",
+        help="Output folder.  " + default_text("runs/NAME-explore-YYYYmmdd-HHMMSS"),
+    ),
+]
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        help="Start in --out even if the folder is not empty (morpho's files there are replaced)."
+    ),
+]
+ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
+CrosscheckEveryOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=0,
+        help="Re-run new elites on the reference engine every N iterations and at the end "
+        "(0 = never).  " + default_text(default_of(ExploreSettings, "crosscheck_every")),
+    ),
+]
+GapToleranceOpt = Annotated[
+    float | None,
+    typer.Option(
+        min=0.0, help="Fitness gap that flags an elite.  " + default_text(DEFAULT_TOLERANCE)
+    ),
+]
+PlayersOpt = Annotated[
+    bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
+]
 
 
 def explore(
@@ -140,85 +142,22 @@ def explore(
         str | None, typer.Argument(help="Morphology file, or a bundled name.")
     ] = None,
     experiment: ExperimentOpt = None,
-    iterations: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            max=MAX_ITERATIONS,
-            help="Iterations.  " + default_text(default_of(ExploreSettings, "iterations")),
-        ),
-    ] = None,
-    batch: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            max=MAX_BATCH,
-            help="Genomes per emitter per iteration; two emitters.  "
-            + default_text(default_of(ExploreSettings, "batch")),
-        ),
-    ] = None,
-    cells: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            max=MAX_CELLS,
-            help="Cells per descriptor axis.  "
-            + default_text(default_of(ExploreSettings, "cells")),
-        ),
-    ] = None,
-    descriptors: Annotated[
-        str | None,
-        typer.Option(
-            help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
-            + default_text(",".join(default_of(ExploreSettings, "measures"))),
-        ),
-    ] = None,
+    iterations: IterationsOpt = None,
+    batch: BatchOpt = None,
+    cells: CellsOpt = None,
+    descriptors: DescriptorsOpt = None,
     trial_time: TrialTimeOpt = None,
-    seed: Annotated[
-        int | None,
-        typer.Option(
-            min=0, help="Random seed.  " + default_text(default_of(ExploreSettings, "seed"))
-        ),
-    ] = None,
+    seed: SeedOpt = None,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
-    out: Annotated[
-        Path | None,
-        typer.Option(
-            "--out",
-            "-o",
-            help="Output folder.  " + default_text("runs/NAME-explore-YYYYmmdd-HHMMSS"),
-        ),
-    ] = None,
-    force: Annotated[
-        bool,
-        typer.Option(
-            help="Start in --out even if the folder is not empty (morpho's files there are "
-            "replaced)."
-        ),
-    ] = False,
-    resume: Annotated[
-        Path | None, typer.Option(help="Continue the exploration in this folder.")
-    ] = None,
-    crosscheck_every: Annotated[
-        int | None,
-        typer.Option(
-            min=0,
-            help="Re-run new elites on the reference engine every N iterations and at the end "
-            "(0 = never).  " + default_text(default_of(ExploreSettings, "crosscheck_every")),
-        ),
-    ] = None,
-    gap_tolerance: Annotated[
-        float | None,
-        typer.Option(
-            min=0.0, help="Fitness gap that flags an elite.  " + default_text(DEFAULT_TOLERANCE)
-        ),
-    ] = None,
-    players: Annotated[
-        bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
-    ] = True,
+    out: OutOpt = None,
+    force: ForceOpt = False,
+    resume: ResumeOpt = None,
+    crosscheck_every: CrosscheckEveryOpt = None,
+    gap_tolerance: GapToleranceOpt = None,
+    players: PlayersOpt = True,
     quiet: QuietOpt = False,
 ) -> None:
     """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
@@ -246,109 +185,87 @@ def explore(
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
-    state = None
-    place: dict[str, Any] = {"workers": workers or default_workers(), "scheduler": scheduler}
     if resume is not None:
-        if out is not None and out != resume:
-            raise UserError("--out and --resume name different folders; give only --resume")
-        if experiment is not None and morphology is None:
-            raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
-        if force:
-            raise UserError("--force starts a run over; it does not go with --resume")
-        folder = RunFolder.reopen(resume, "explore")
-        with folder.held():  # the checkpoint is read under the lock: no writer is saving it
-            state, robot, settings = _resolve_resume(resume, morphology, experiment_n, options)
-            done = state.iterations_done
-            if iterations is not None and iterations < done:
-                raise UserError(
-                    f"--resume {resume}: --iterations {iterations} is fewer than the {done} "
-                    f"iterations the exploration has run (0 to {done - 1}); give --iterations "
-                    f"{done + 1} or more to extend it"
-                )
-            settings = replace(settings, **place, **given(iterations=iterations))
-            check_explore_work(robot, settings, f"{resume}/checkpoint.json")
-            require_ribs()  # after the checks (a refusal never waits for it), before any write
-            folder.mark(
-                fingerprint(robot.model_dump(mode="json"), settings.determining()),
-                resumed=checkpoint_fingerprint(resume),
-            )
-            previous = read_run_info(resume)
-            if previous.get("complete") and done >= settings.iterations:
-                folder.release()
-                typer.echo(
-                    f"nothing to do: {resume} holds a complete exploration of {done} iterations "
-                    f"(0 to {done - 1}) and its files; give --iterations {done + 1} or more to "
-                    "extend it",
-                    err=True,
-                )
-                return
-        out = resume
-        source = previous.get("morphology_source", "")
-        experiment_n = previous.get("experiment", experiment_n)
+        _check_resume_options(morphology, experiment_n, out, resume, force)
+        expected = None if morphology is None else (lambda: load(morphology, experiment_n))
+        run = runs.resume(
+            resume, sys.argv, expected, options, experiment_n, iterations, workers, scheduler
+        )
+        if run.finished:
+            _nothing_to_do(resume, run.state.iterations_done if run.state else 0)
+            return
     else:
         if morphology is None:
             raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
         robot = load(morphology, experiment_n)
-        source = str(bundled.resolve(morphology))
-        settings = ExploreSettings(
-            trial=trial_settings(engine, dt, trial_time),
-            **place,
-            **given(
-                iterations=iterations,
-                batch=batch,
-                cells=cells,
-                measures=options["descriptors"],
-                seed=seed,
-                crosscheck_every=crosscheck_every,
-                gap_tolerance=gap_tolerance,
-            ),
-        )
-        check_explore_work(robot, settings, source_name(morphology, experiment_n))
-        out = out or Path("runs") / f"{slug(robot.name)}-explore-{datetime.now():%Y%m%d-%H%M%S}"
-        stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-        require_ribs()  # after the checks (a refusal never waits for it), before any write
-        folder = RunFolder.claim(out, "explore", stored, force)  # after every check
-    info = {
-        "command": sys.argv,
-        "morphology_source": source,
-        "experiment": experiment_n,
-        "started": datetime.now().isoformat(timespec="seconds"),
-    }
-
-    def checkpoint(record: IterationRecord, st: ExploreState) -> None:
-        write_checkpoint(out, st, robot, settings)
-        folder.checkpoint_saved(info)
-
+        trial = trial_settings(engine, dt, trial_time)
+        settings = runs.settings_of(trial, options, iterations, workers, scheduler)
+        source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment_n)
+        run = runs.start(robot, settings, sys.argv, source, experiment_n, named, out, force)
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     stop = StopRequest()
-    with stop, folder.running():
+    with stop, run.folder.running():
         try:
             if not quiet:
-                typer.echo(_start_line(robot, settings, experiment_n, out, state))
-            result = _run_with_progress(robot, settings, mode, state, checkpoint, stop)
+                typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
+            result = _run_with_progress(run.robot, run.settings, mode, run.state, run.saved, stop)
             stop.writing = True  # a signal now exits once the files are written
             if not quiet:
                 elites = f" and {len(result.state.index)} elite players" if players else ""
                 typer.echo(
                     f"writing archive.csv, progress.csv, the pictures, archive.html{elites} "
-                    f"into {out}/"
+                    f"into {run.out}/"
                 )
-            _write_outputs(result, out, info, players)
+            runs.write_outputs(result, run.out, run.info, players)
         except KeyboardInterrupt:
-            typer.echo(stop_message("explore", out, folder.saved, stop.writing), err=True)
+            typer.echo(stop_message("explore", run.out, run.folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
+    _report_result(result, run.out, time.perf_counter() - started, run.state, stop)
+
+
+def _check_resume_options(
+    morphology: str | None, experiment: int | None, out: Path | None, resume: Path, force: bool
+) -> None:
+    """The options that do not go with --resume, refused before the folder is touched."""
+    if out is not None and out != resume:
+        raise UserError("--out and --resume name different folders; give only --resume")
+    if experiment is not None and morphology is None:
+        raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+    if force:
+        raise UserError("--force starts a run over; it does not go with --resume")
+
+
+def _nothing_to_do(out: Path, done: int) -> None:
+    """Say that a resumed exploration is already complete (exit status 0)."""
+    typer.echo(
+        f"nothing to do: {out} holds a complete exploration of {done} iterations "
+        f"(0 to {done - 1}) and its files; give --iterations {done + 1} or more to "
+        "extend it",
+        err=True,
+    )
+
+
+def _report_result(
+    result: ExploreResult,
+    out: Path,
+    seconds: float,
+    resumed: ExploreState | None,
+    stop: StopRequest,
+) -> None:
+    """The closing lines: the archive's figures, flagged elites, how to resume (exit status
+    130/143 when a signal stopped the exploration)."""
     last = result.state.history[-1]
-    checked = result.state.checks.values()
-    flagged = sum(1 for c in checked if "fitness_gap" in c["flags"])
+    checked = len(result.state.checks)
+    flagged = runs.flagged(result.state)
     typer.echo(
         f"{last.elites} elites, coverage {last.coverage:.1%}, QD-score {last.qd_score:.2f}, "
         f"best {last.best:.4f} after {last.evaluations} trials; "
-        f"{_wall_text(time.perf_counter() - started, state)}; wrote {out}/"
+        f"{_wall_text(seconds, resumed)}; wrote {out}/"
     )
     if flagged:
         typer.echo(
-            f"warning: {flagged} of {len(checked)} cross-checked elites differ from the "
-            f"reference by more than {settings.gap_tolerance} in fitness (gap_flagged in "
+            f"warning: {flagged} of {checked} cross-checked elites differ from the "
+            f"reference by more than {result.settings.gap_tolerance} in fitness (gap_flagged in "
             f"{out}/archive.csv): their gait may be a numerical artefact of the engine",
             err=True,
         )
@@ -359,34 +276,6 @@ def explore(
             err=True,
         )
         raise typer.Exit(stop.exit_code)
-
-
-def _write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], players: bool) -> None:
-    """archive.csv, progress.csv, the figures, archive.html (+ elites/) and run.json."""
-    from ..render import archive
-
-    write_tables(result, out)
-    archive.heatmap(result, out / "archive.png")
-    archive.progress(result, out / "progress.png")
-    archive.page(result, out / "archive.html", players=players)
-    last = result.state.history[-1]
-    run = {
-        **info,
-        "complete": result.complete,
-        "settings": result.settings.determining(),
-        "iterations": result.settings.iterations,
-        "trials": last.evaluations,
-        "elites": last.elites,
-        "coverage": last.coverage,
-        "qd_score": last.qd_score,
-        "best": last.best,
-        "crosschecked": len(result.state.checks),
-        "flagged": sum(1 for c in result.state.checks.values() if "fitness_gap" in c["flags"]),
-        "wall_time": result.wall_time,
-        "morphology": result.morphology.model_dump(mode="json"),
-        "trial": result.settings.trial.to_json(),
-    }
-    atomic_write(out / "run.json", json.dumps(run, indent=2) + "\n")
 
 
 def _wall_text(seconds: float, resumed: ExploreState | None) -> str:

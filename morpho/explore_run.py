@@ -1,0 +1,280 @@
+"""An explore run in its run folder: what `morpho explore` does besides parsing and talking.
+
+`settings_of` builds a fresh exploration's settings from the options as given. `start` claims
+the folder of a fresh exploration and `resume` reopens one (every option the user gave checked
+against its checkpoint, `--iterations` extending it, never shortening it); both first refuse an
+exploration that cannot work (`check_work`: no genes, too many steps, too little memory) and
+only then import pyribs (`require_ribs`), before anything is written. The `ExploreRun` they
+return saves a checkpoint after every iteration (`ExploreRun.saved`), and `write_outputs`
+writes the final files. The folder's lifecycle (marker, lock, `--force`, no stub left behind)
+is `runfolder.RunFolder`'s (docs/runs.md), as for `evolve_run`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from ._files import atomic_write
+from .checkpoint import fingerprint
+from .errors import OptionError
+from .evaluate import default_workers
+from .evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes
+from .explore import (
+    ExploreResult,
+    ExploreSettings,
+    ExploreState,
+    IterationRecord,
+    read_checkpoint,
+    require_ribs,
+    write_checkpoint,
+    write_tables,
+)
+from .morphology import Morphology
+from .render import archive
+from .report import read_run_info
+from .runfolder import RunFolder, checkpoint_fingerprint, default_folder
+from .trial import TrialSettings, trial_steps
+
+__all__ = [
+    "ExploreRun",
+    "check_work",
+    "flagged",
+    "resume",
+    "settings_of",
+    "start",
+    "write_outputs",
+]
+
+
+def check_work(
+    robot: Morphology, settings: ExploreSettings, source: str, available: int | None = None
+) -> None:
+    """Refuse, before anything is written, an exploration that cannot work: no genes (named
+    as in `source`), a trial of too many steps, an iteration's genomes and recorded trials or
+    the archive's grid needing more than half the `available` memory [bytes] (default: what
+    the system says). OptionError/SettingsError, one line."""
+    layout = check_genes(robot, source)
+    trial_time = settings.trial.time_for(robot)
+    trial_steps(trial_time, settings.trial.numerics.dt)
+    samples = trial_time / settings.trial.sample_interval + 2
+    per_genome = BYTES_PER_INDIVIDUAL + 64 * layout.size + samples * (16 * len(robot.masses) + 8)
+    genomes = 2 * settings.batch * per_genome
+    grid = settings.cells**2 * (layout.size + 8) * 8  # a solution, objective, measures, index
+    have = available_memory() if available is None else available
+    for option, value, need in (
+        ("--batch", settings.batch, genomes),
+        ("--cells", settings.cells, grid),
+    ):
+        if have is not None and need > have / 2:
+            raise OptionError(
+                f"{option} {value}: needs about {need / 1e9:.3g} GB of memory, more than half "
+                f"of the {have / 1e9:.3g} GB available"
+            )
+
+
+def settings_of(
+    trial: TrialSettings,
+    options: dict[str, Any],
+    iterations: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> ExploreSettings:
+    """A fresh exploration's settings: `trial` as the options set it, `options` by the option's
+    name as `resume` takes them (None for one not given: the library's default), `workers`
+    defaulting to all cores."""
+    return ExploreSettings(
+        trial=trial,
+        workers=workers or default_workers(),
+        scheduler=scheduler,
+        **_given(
+            iterations=iterations,
+            batch=options.get("batch"),
+            cells=options.get("cells"),
+            measures=options.get("descriptors"),
+            seed=options.get("seed"),
+            crosscheck_every=options.get("crosscheck_every"),
+            gap_tolerance=options.get("gap_tolerance"),
+        ),
+    )
+
+
+def _given(**options: Any) -> dict[str, Any]:
+    """The options given (not None)."""
+    return {k: v for k, v in options.items() if v is not None}
+
+
+@dataclass
+class ExploreRun:
+    """An exploration claimed in its folder and ready to run: `state` None for a fresh one,
+    else the checkpoint's; `info` run.json's header (command, morphology_source, experiment,
+    started); `finished` a resumed exploration that already holds all its iterations and files
+    (its folder is released: there is nothing to do)."""
+
+    robot: Morphology
+    settings: ExploreSettings
+    state: ExploreState | None
+    folder: RunFolder
+    info: dict[str, Any]
+    finished: bool = False
+
+    @property
+    def out(self) -> Path:
+        return self.folder.path
+
+    @property
+    def experiment(self) -> int | None:
+        experiment: int | None = self.info["experiment"]
+        return experiment
+
+    def saved(self, record: IterationRecord, state: ExploreState) -> None:
+        """After each iteration: the checkpoint (and run.json the first time)."""
+        write_checkpoint(self.out, state, self.robot, self.settings)
+        self.folder.checkpoint_saved(self.info)
+
+
+def _info(command: list[str], source: str, experiment: int | None) -> dict[str, Any]:
+    """run.json's header: how the exploration was started, from which file, and when."""
+    return {
+        "command": command,
+        "morphology_source": source,
+        "experiment": experiment,
+        "started": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def start(
+    robot: Morphology,
+    settings: ExploreSettings,
+    command: list[str],
+    source: str,
+    experiment: int | None,
+    named: str,
+    out: Path | None = None,
+    force: bool = False,
+) -> ExploreRun:
+    """A fresh exploration of `robot` (from file `source`, named in messages as `named`)
+    claimed in `out` (default: runs/NAME-explore-DATE), after every check (`check_work`) and
+    pyribs' import."""
+    check_work(robot, settings, named)
+    out = out or default_folder(robot.name, "-explore")
+    stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
+    require_ribs()  # after the checks (a refusal never waits for it), before any write
+    folder = RunFolder.claim(out, "explore", stored, force)  # after every check
+    return ExploreRun(robot, settings, None, folder, _info(command, source, experiment))
+
+
+def resume(
+    out: Path,
+    command: list[str],
+    expected: Callable[[], Morphology] | None,
+    options: dict[str, Any],
+    experiment: int | None = None,
+    iterations: int | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> ExploreRun:
+    """The exploration in folder `out`, reopened (locked) with its checkpoint read under the
+    lock. `expected` loads the morphology the user named (None: none), which must be the
+    checkpoint's; every option in `options` (by `_stored` name, as given) must agree with the
+    checkpoint; `experiment` is the one given, kept when run.json does not say; `iterations`
+    may extend the exploration, never shorten it; `workers` (default: all cores) and
+    `scheduler` are this session's. OptionError naming the option otherwise."""
+    folder = RunFolder.reopen(out, "explore")
+    with folder.held():  # the checkpoint is read under the lock: no writer is saving it
+        state, robot, settings = read_checkpoint(out)
+        if expected is not None and expected() != robot:
+            raise OptionError(
+                f"--resume {out}: the checkpoint is of another morphology or experiment"
+            )
+        _check_agrees(out, robot, settings, options)
+        done = state.iterations_done
+        if iterations is not None and iterations < done:
+            raise OptionError(
+                f"--resume {out}: --iterations {iterations} is fewer than the {done} "
+                f"iterations the exploration has run (0 to {done - 1}); give --iterations "
+                f"{done + 1} or more to extend it"
+            )
+        settings = replace(
+            settings,
+            workers=workers or default_workers(),
+            scheduler=scheduler,
+            iterations=settings.iterations if iterations is None else iterations,
+        )
+        check_work(robot, settings, f"{out}/checkpoint.json")
+        require_ribs()  # after the checks (a refusal never waits for it), before any write
+        folder.mark(
+            fingerprint(robot.model_dump(mode="json"), settings.determining()),
+            resumed=checkpoint_fingerprint(out),
+        )
+        previous = read_run_info(out)
+        finished = bool(previous.get("complete")) and done >= settings.iterations
+        if finished:
+            folder.release()
+    info = _info(
+        command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
+    )
+    return ExploreRun(robot, settings, state, folder, info, finished)
+
+
+def _stored(robot: Morphology, settings: ExploreSettings) -> dict[str, Any]:
+    """A checkpoint's settings by the name of the option that sets each."""
+    return {
+        "batch": settings.batch,
+        "cells": settings.cells,
+        "descriptors": settings.measures,
+        "seed": settings.seed,
+        "trial_time": settings.trial.time_for(robot),
+        "engine": settings.trial.engine,
+        "dt": settings.trial.numerics.dt,
+        "crosscheck_every": settings.crosscheck_every,
+        "gap_tolerance": settings.gap_tolerance,
+    }
+
+
+def _check_agrees(
+    out: Path, robot: Morphology, settings: ExploreSettings, options: dict[str, Any]
+) -> None:
+    """OptionError for the first option given (not None) that is not the stored value."""
+    stored = _stored(robot, settings)
+    for name, value in _given(**options).items():
+        if value != stored[name]:
+            shown = ",".join(settings.measures) if name == "descriptors" else stored[name]
+            raise OptionError(
+                f"--resume {out}: the run was made with --{name.replace('_', '-')} {shown}"
+            )
+
+
+def flagged(state: ExploreState) -> int:
+    """How many cross-checked elites differ from the reference by more than the tolerance."""
+    return sum(1 for c in state.checks.values() if "fitness_gap" in c["flags"])
+
+
+def write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], players: bool) -> None:
+    """archive.csv, progress.csv, the figures, archive.html (+ elites/) and run.json."""
+    write_tables(result, out)
+    archive.heatmap(result, out / "archive.png")
+    archive.progress(result, out / "progress.png")
+    archive.page(result, out / "archive.html", players=players)
+    last = result.state.history[-1]
+    run = {
+        **info,
+        "complete": result.complete,
+        "settings": result.settings.determining(),
+        "iterations": result.settings.iterations,
+        "trials": last.evaluations,
+        "elites": last.elites,
+        "coverage": last.coverage,
+        "qd_score": last.qd_score,
+        "best": last.best,
+        "crosschecked": len(result.state.checks),
+        "flagged": flagged(result.state),
+        "wall_time": result.wall_time,
+        "morphology": result.morphology.model_dump(mode="json"),
+        "trial": result.settings.trial.to_json(),
+    }
+    atomic_write(out / "run.json", json.dumps(run, indent=2) + "\n")
