@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .engines import get_engine
+from .engines import ENGINES, get_engine
 from .errors import DependencyMissing, MorphoError, SettingsError
 from .fitness import score
 from .genome import GenomeLayout
@@ -46,6 +46,7 @@ __all__ = [
     "Evaluation",
     "Evaluator",
     "chunked",
+    "chunks_per_worker",
     "evaluate_batch",
     "evaluate_genome",
     "stop_signals_blocked",
@@ -63,6 +64,13 @@ DASK_CONNECT_TIMEOUT = 10.0
 #: 55-56 CPU-s at 2 against 59-60 at 4, with the same idle tail (1.5 s); at 1 chunk per worker
 #: one run's tail grew to 4.5 s (README, "Speed").
 CHUNKS_PER_WORKER = 2
+
+
+def chunks_per_worker(engine: str) -> int:
+    """Batches per worker and generation for `engine`: `CHUNKS_PER_WORKER`, or 1 for a compiled
+    engine, whose kernel runs a batch's robots in SIMD lanes and costs less per trial the larger
+    the batch (docs/speed.md, "Workers and clusters")."""
+    return 1 if ENGINES[engine].compiled else CHUNKS_PER_WORKER
 
 
 @dataclass(frozen=True)
@@ -273,10 +281,12 @@ def _evaluate_chunk_dask(genomes: np.ndarray, job: tuple[str, _Job]) -> list[Eva
     return evaluate_batch(morphology, layout, genomes, *trial_job)
 
 
-def chunked(items: np.ndarray, workers: int) -> list[np.ndarray]:
-    """`items` (at least one) split in order into `CHUNKS_PER_WORKER` batches per worker, or
-    one per item when there are fewer."""
-    return np.array_split(items, min(len(items), CHUNKS_PER_WORKER * workers))
+def chunked(
+    items: np.ndarray, workers: int, per_worker: int = CHUNKS_PER_WORKER
+) -> list[np.ndarray]:
+    """`items` (at least one) split in order into `per_worker` batches per worker, or one per
+    item when there are fewer."""
+    return np.array_split(items, min(len(items), per_worker * workers))
 
 
 def default_workers() -> int:
@@ -316,6 +326,7 @@ class Evaluator:
         self.reference = reference
         self._trial_job: _Job = (settings, terms, reference)
         self.workers = workers
+        self.chunks_per_worker = chunks_per_worker(settings.engine)
         self.connect_timeout = connect_timeout
         self._pool: ProcessPoolExecutor | None = None
         self._client: Any = None  # a distributed.Client when evaluating on a cluster
@@ -350,7 +361,8 @@ class Evaluator:
 
     def _call_dask(self, genomes: np.ndarray) -> list[Evaluation]:
         workers = max(1, sum(self._client.nthreads().values()))
-        parts = self._on_cluster(_evaluate_chunk_dask, chunked(genomes, workers), job=self._job)
+        batches = chunked(genomes, workers, self.chunks_per_worker)
+        parts = self._on_cluster(_evaluate_chunk_dask, batches, job=self._job)
         return [e for part in parts for e in part]
 
     def __call__(self, genomes: np.ndarray) -> list[Evaluation]:
@@ -361,7 +373,9 @@ class Evaluator:
             return self._call_dask(genomes)
         if self._pool is None:
             return evaluate_batch(self.morphology, self.layout, genomes, *self._trial_job)
-        parts = self._on_pool(_evaluate_chunk, chunked(genomes, self.workers))
+        parts = self._on_pool(
+            _evaluate_chunk, chunked(genomes, self.workers, self.chunks_per_worker)
+        )
         return [e for part in parts for e in part]
 
     def map(self, task: Callable[[Any], Any], items: Sequence[Any]) -> list[Any]:

@@ -28,7 +28,7 @@ from ._files import atomic_write
 from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from .engines import DEFAULT_ENGINE, Numerics, check_engine
 from .errors import OptionError
-from .evaluate import CHUNKS_PER_WORKER, default_workers, evaluate_batch
+from .evaluate import chunks_per_worker, default_workers, evaluate_batch
 from .evolution import (
     EvolutionResult,
     EvolutionSettings,
@@ -374,7 +374,7 @@ def write_outputs(result: EvolutionResult, out: Path, info: dict[str, Any], rend
 
 def estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionState | None) -> float:
     """Seconds the run should take: from the generations already run (a resume), else from a
-    probe: one evaluation batch of the size a worker gets (`CHUNKS_PER_WORKER` per worker) of
+    probe: one evaluation batch of the size a worker gets (`chunks_per_worker` per worker) of
     random genomes over the gene box, evaluated as a worker does (with the cross-check of every
     individual when the run has it) for `PROBE_TIME` simulated seconds, scaled to the trial
     time, the population and the workers, plus the run's final checks (`FINAL_TRIALS`). An
@@ -386,7 +386,8 @@ def estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionSta
     layout = GenomeLayout.of(robot)
     parallel = min(settings.workers, default_workers()) if settings.scheduler is None else 1
     trials = max(settings.ga.population - settings.ga.elite, 1)
-    batch = max(1, min(trials, math.ceil(trials / (CHUNKS_PER_WORKER * parallel))))
+    chunks = chunks_per_worker(settings.trial.engine) * parallel
+    batch = max(1, min(trials, math.ceil(trials / chunks)))
     genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (batch, layout.size))
     trial_time = settings.trial.time_for(robot)
     probe = replace(settings.trial, trial_time=min(trial_time, PROBE_TIME))
