@@ -18,7 +18,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +46,7 @@ from .report import (
     read_run_info,
     write_run,
 )
-from .runfolder import RunFolder, checkpoint_fingerprint, default_folder
+from .runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
 from .trial import TrialSettings, trial_steps
 
 __all__ = [
@@ -227,16 +226,6 @@ class EvolveRun:
         refresh_outputs(self.robot, self.settings, state, self.out, self.pacer)
 
 
-def _info(command: list[str], source: str, experiment: int | None) -> dict[str, Any]:
-    """run.json's header: how the run was started, from which file, and when."""
-    return {
-        "command": command,
-        "morphology_source": source,
-        "experiment": experiment,
-        "started": datetime.now().isoformat(timespec="seconds"),
-    }
-
-
 def start(
     robot: Morphology,
     settings: EvolutionSettings,
@@ -253,7 +242,7 @@ def start(
     out = out or default_folder(robot.name)
     stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
     folder = RunFolder.claim(out, "evolve", stored, force)
-    return EvolveRun(robot, settings, None, folder, _info(command, source, experiment))
+    return EvolveRun(robot, settings, None, folder, run_header(command, source, experiment))
 
 
 def resume(
@@ -291,7 +280,7 @@ def resume(
         finished = bool(previous.get("complete")) and state.generations_done >= settings.generations
         if finished:
             folder.release()
-    info = _info(
+    info = run_header(
         command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
     )
     return EvolveRun(robot, settings, state, folder, info, finished)

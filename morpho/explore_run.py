@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -37,7 +36,7 @@ from .explore import (
 from .morphology import Morphology
 from .render import archive
 from .report import read_run_info
-from .runfolder import RunFolder, checkpoint_fingerprint, default_folder
+from .runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
 from .trial import TrialSettings, trial_steps
 
 __all__ = [
@@ -137,16 +136,6 @@ class ExploreRun:
         self.folder.checkpoint_saved(self.info)
 
 
-def _info(command: list[str], source: str, experiment: int | None) -> dict[str, Any]:
-    """run.json's header: how the exploration was started, from which file, and when."""
-    return {
-        "command": command,
-        "morphology_source": source,
-        "experiment": experiment,
-        "started": datetime.now().isoformat(timespec="seconds"),
-    }
-
-
 def start(
     robot: Morphology,
     settings: ExploreSettings,
@@ -165,7 +154,7 @@ def start(
     stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
     require_ribs()  # after the checks (a refusal never waits for it), before any write
     folder = RunFolder.claim(out, "explore", stored, force)  # after every check
-    return ExploreRun(robot, settings, None, folder, _info(command, source, experiment))
+    return ExploreRun(robot, settings, None, folder, run_header(command, source, experiment))
 
 
 def resume(
@@ -215,7 +204,7 @@ def resume(
         finished = bool(previous.get("complete")) and done >= settings.iterations
         if finished:
             folder.release()
-    info = _info(
+    info = run_header(
         command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
     )
     return ExploreRun(robot, settings, state, folder, info, finished)

@@ -52,6 +52,7 @@ __all__ = [
     "check_kind",
     "check_out_file",
     "check_output",
+    "run_header",
     "checkpoint_fingerprint",
     "default_folder",
     "folder_kind",
@@ -262,6 +263,17 @@ def slug(name: str, limit: int = 64) -> str:
     text = re.sub(r"-{2,}", "-", re.sub(r"[^A-Za-z0-9_-]+", "-", name)).strip("-")
     text = text[:limit].strip("-")
     return text or "robot"
+
+
+def run_header(command: list[str], source: str, experiment: int | None) -> dict[str, Any]:
+    """run.json's header: how the run was started (`command` as typed), from which morphology
+    file (`source`), for which paper experiment, and when (local time, to the second)."""
+    return {
+        "command": command,
+        "morphology_source": source,
+        "experiment": experiment,
+        "started": datetime.now().isoformat(timespec="seconds"),
+    }
 
 
 def default_folder(name: str, suffix: str = "") -> Path:
