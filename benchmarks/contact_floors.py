@@ -58,7 +58,7 @@ import numpy as np
 
 from morpho.bench.common import load_average, write_csv
 from morpho.bench.fitness import DATA, GenomeSet, _write_gzip_csv, load_sets, random_set, write_set
-from morpho.engines import Numerics
+from morpho.engines import Box2D3Numerics, Numerics, ReferenceNumerics
 from morpho.fitness import score
 from morpho.genome import GenomeLayout
 from morpho.scene import build_scene
@@ -99,14 +99,14 @@ def settings() -> list[tuple[str, TrialSettings]]:
     out = [
         (
             f"box2d3 dt=1/{round(1 / dt)}",
-            TrialSettings("box2d3", Numerics(dt=dt, substeps=SUBSTEPS)),
+            TrialSettings("box2d3", Box2D3Numerics(dt=dt, substeps=SUBSTEPS)),
         )
         for dt in BOX2D3_STEPS
     ]
     out += [
         (
             f"reference h=1/{round(1 / h)}",
-            TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=h)),
+            TrialSettings("reference", ReferenceNumerics(dt=1 / 120, max_step=h)),
         )
         for h in REFERENCE_STEPS
     ]
@@ -415,7 +415,7 @@ class VariantBatch:
     def __init__(self, scenes, numerics: Numerics, switches: tuple, step: float):
         from morpho.engines.reference import ReferenceBatch
 
-        ref = ReferenceBatch(scenes, Numerics(dt=numerics.dt, reference_max_step=step))
+        ref = ReferenceBatch(scenes, ReferenceNumerics(dt=numerics.dt, max_step=step))
         self._model, self.h, self.n_sub = ref._model, ref.h, ref.n_sub
         self.x, self.v = ref.x.copy(), ref.v.copy()
         self._F = np.zeros((self.x.shape[1], 2))
@@ -605,9 +605,9 @@ def run_ablation(cases: GenomeSet, runs=ABLATION) -> list[dict]:
     for label, engine, step, opts in runs:
         t0 = time.process_time()
         if engine == "box2d3":
-            trial = TrialSettings("box2d3", Numerics(dt=step, substeps=SUBSTEPS))
+            trial = TrialSettings("box2d3", Box2D3Numerics(dt=step, substeps=SUBSTEPS))
         elif engine == "reference":
-            trial = TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=step))
+            trial = TrialSettings("reference", ReferenceNumerics(dt=1 / 120, max_step=step))
         else:
             name = _use_variant(_VariantEngine(opts["switches"], step))
             trial = TrialSettings(name, Numerics(dt=1 / 120))
@@ -636,10 +636,10 @@ def trace(cases: GenomeSet, i: int) -> tuple[dict, list[dict]]:
     above r [mm] while on it, and its mean |x velocity| on the floor [m/s] (from the samples)."""
     robot = cases.robot()
     scene = build_scene(robot, GenomeLayout.of(robot).decode(cases.genomes[i]))
-    b2 = TrialSettings("box2d3", Numerics(dt=1 / 480, substeps=SUBSTEPS))
+    b2 = TrialSettings("box2d3", Box2D3Numerics(dt=1 / 480, substeps=SUBSTEPS))
     runs = {
         "reference": (
-            TrialSettings("reference", Numerics(dt=1 / 120, reference_max_step=1 / 1920)),
+            TrialSettings("reference", ReferenceNumerics(dt=1 / 120, max_step=1 / 1920)),
             None,
         ),
         "box2d3": (b2, None),
@@ -696,7 +696,7 @@ def default_step(limit: int = DEFAULT_LIMIT) -> list[dict]:
     from morpho.bench.fitness import truth_path
 
     rows = []
-    trial = TrialSettings("box2d3", Numerics(dt=1 / 120, substeps=SUBSTEPS))
+    trial = TrialSettings("box2d3", Box2D3Numerics(dt=1 / 120, substeps=SUBSTEPS))
     pooled: dict[str, list[float]] = {"morpho": [], "Box2D default": []}
     for gset in load_sets(DATA):
         gset = gset.head(limit)

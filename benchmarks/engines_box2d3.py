@@ -32,7 +32,14 @@ from morpho.bench.scenes import (
     max_omega_h,
     quadruped_scene,
 )
-from morpho.engines import Numerics, available, get_engine
+from morpho.engines import (
+    Box2D3Numerics,
+    Box2DNumerics,
+    Numerics,
+    ReferenceNumerics,
+    available,
+    get_engine,
+)
 from morpho.scene import Scene, build_scene, muscle_table
 from morpho.trial import TrialSettings, run_scene
 
@@ -43,21 +50,21 @@ G = 9.81
 #: (label, engine, numerics): dt = 1/60 s unless the label says otherwise (stated explicitly:
 #: morpho's default step is 1/120 s since the benchmarks chose it, after these were measured)
 CONFIGS: list[tuple[str, str, Numerics]] = [
-    ("box2d 8/3", "box2d", Numerics(dt=DT, velocity_iterations=8, position_iterations=3)),
-    ("box2d 4/2", "box2d", Numerics(dt=DT, velocity_iterations=4, position_iterations=2)),
+    ("box2d 8/3", "box2d", Box2DNumerics(dt=DT, velocity_iterations=8, position_iterations=3)),
+    ("box2d 4/2", "box2d", Box2DNumerics(dt=DT, velocity_iterations=4, position_iterations=2)),
     ("box2d 8/3 dt/2", "box2d", Numerics(dt=DT / 2)),
     ("box2d 8/3 dt/4", "box2d", Numerics(dt=DT / 4)),
-    ("box2d3 1 sub", "box2d3", Numerics(dt=DT, substeps=1)),
-    ("box2d3 2 sub", "box2d3", Numerics(dt=DT, substeps=2)),
-    ("box2d3 4 sub", "box2d3", Numerics(dt=DT, substeps=4)),
-    ("box2d3 8 sub", "box2d3", Numerics(dt=DT, substeps=8)),
+    ("box2d3 1 sub", "box2d3", Box2D3Numerics(dt=DT, substeps=1)),
+    ("box2d3 2 sub", "box2d3", Box2D3Numerics(dt=DT, substeps=2)),
+    ("box2d3 4 sub", "box2d3", Box2D3Numerics(dt=DT, substeps=4)),
+    ("box2d3 8 sub", "box2d3", Box2D3Numerics(dt=DT, substeps=8)),
 ]
 #: Converged run of each engine: an effective step of dt/128 (Box2D 2.3 at dt/128; Box2D 3.1 at
 #: dt/32 with 4 substeps), and the reference engine's RK4 at an internal step of dt/32.
 CONVERGED: dict[str, Numerics] = {
     "box2d": Numerics(dt=DT / 128),
-    "box2d3": Numerics(dt=DT / 32, substeps=4),
-    "reference": Numerics(dt=DT, reference_max_step=DT / 32),
+    "box2d3": Box2D3Numerics(dt=DT / 32, substeps=4),
+    "reference": ReferenceNumerics(dt=DT, max_step=DT / 32),
 }
 
 

@@ -48,7 +48,7 @@ SETS = {
     "quadruped-e3": ("quadruped", 3),
     "caterpillar": ("caterpillar", None),
 }
-#: label -> (engine, dt, extra Numerics fields)
+#: label -> (engine, dt, the engine's other settings fields)
 SETTINGS = {
     "box2d3 1/120 2sub": ("box2d3", 1 / 120, {"substeps": 2}),
     "box2d3 1/120 4sub": ("box2d3", 1 / 120, {"substeps": 4}),
@@ -62,9 +62,9 @@ SETTINGS = {
     "box2d 1/120 4/2": ("box2d", 1 / 120, {"velocity_iterations": 4, "position_iterations": 2}),
     "box2d 1/240 8/3": ("box2d", 1 / 240, {}),
     "box2d 1/480 8/3": ("box2d", 1 / 480, {}),
-    "reference 1/120": ("reference", 1 / 120, {"reference_max_step": 1 / 120}),
-    "reference 1/240": ("reference", 1 / 120, {"reference_max_step": 1 / 240}),
-    "reference 1/480": ("reference", 1 / 120, {"reference_max_step": 1 / 480}),
+    "reference 1/120": ("reference", 1 / 120, {"max_step": 1 / 120}),
+    "reference 1/240": ("reference", 1 / 120, {"max_step": 1 / 240}),
+    "reference 1/480": ("reference", 1 / 120, {"max_step": 1 / 480}),
 }
 
 
@@ -120,16 +120,14 @@ def fitnesses(morphology, genomes: np.ndarray, engine: str, numerics) -> tuple[l
 
 def reference_batch(morphology, genomes: np.ndarray, h: float) -> list[float]:
     """Reference fitness at internal step h, genomes integrated as batches of 10 (cheaper)."""
-    from morpho.engines import Numerics
+    from morpho.engines import ReferenceNumerics
     from morpho.fitness import score
     from morpho.genome import GenomeLayout
     from morpho.scene import build_scene
     from morpho.trial import TrialSettings, run_batch
 
     layout = GenomeLayout.of(morphology)
-    settings = TrialSettings(
-        engine="reference", numerics=Numerics(dt=1 / 120, reference_max_step=h)
-    )
+    settings = TrialSettings(engine="reference", numerics=ReferenceNumerics(dt=1 / 120, max_step=h))
     terms = tuple(morphology.environment.fitness)
     out = []
     for i in range(0, len(genomes), 10):
@@ -214,7 +212,7 @@ def converged(truth: dict[str, list[float]]) -> np.ndarray:
 def worker(n: int, seed: int, label: str, sets: list[str]) -> None:
     """One setting on the converged genomes of `sets`, in this process's morpho: JSON on
     stdout (NaN for the chaotic genomes, which are not run)."""
-    from morpho.engines import Numerics
+    from morpho.engines import numerics_class
 
     _ablate(os.environ.get("MORPHO_ABLATE", ""))
     truth = ground_truth(n, seed)
@@ -226,7 +224,7 @@ def worker(n: int, seed: int, label: str, sets: list[str]) -> None:
         ok = converged(truth[name])
         if not ok.any():
             continue
-        f, cpu = fitnesses(m, genomes[ok], engine, Numerics(dt=dt, **extra))
+        f, cpu = fitnesses(m, genomes[ok], engine, numerics_class(engine)(dt=dt, **extra))
         full = np.full(len(genomes), np.nan)
         full[ok] = f
         out[name] = {"fitness": full.tolist(), "cpu": cpu}

@@ -33,7 +33,7 @@ import numpy as np
 
 from morpho.bench.common import load_average, simd_level, write_csv
 from morpho.bench.fitness import DATA, load_sets, truth_path
-from morpho.engines import Numerics
+from morpho.engines import EulerNumerics, ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
 from morpho.fitness import score
 from morpho.genome import GenomeLayout
@@ -108,8 +108,8 @@ def speed(robots: int, rounds: int) -> list[dict]:
     layout = GenomeLayout.of(robot)
     scenes = [build_scene(robot, layout.decode(g)) for g in gset.genomes[:robots]]
     trial_time = robot.environment.trial_time
-    rk4 = TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 240))
-    euler = TrialSettings(engine="euler", numerics=Numerics(substeps=2))  # h = 1/480 s
+    rk4 = TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 240))
+    euler = TrialSettings(engine="euler", numerics=EulerNumerics(max_step=1 / 480))
     runs = {
         "rk4 before (1/240 s)": (lambda: old_trials(scenes, trial_time, rk4), 2),
         "rk4 trimmed (1/240 s)": (lambda: run_batch(scenes, trial_time, rk4), 2),
@@ -171,7 +171,7 @@ BARE_STEPS = 1200
 def fitness_change() -> list[dict]:
     """Old vs trimmed RK4 at h = 1/480 s on every genome of the fitness benchmark."""
     rows = []
-    settings = TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 480))
+    settings = TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 480))
     for gset in load_sets(DATA):
         robot = gset.robot()
         layout = GenomeLayout.of(robot)

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 import morpho  # noqa: E402
 
 warnings.simplefilter("ignore")
-from morpho.engines import Numerics  # noqa: E402
+from morpho.engines import Box2D3Numerics  # noqa: E402
 from morpho.evaluate import evaluate_genome  # noqa: E402
 from morpho.genome import GenomeLayout  # noqa: E402
 from morpho.trial import TrialSettings  # noqa: E402
@@ -32,7 +32,7 @@ m = morpho.apply_experiment(morpho.load("quadruped"), 3)
 lay = GenomeLayout.of(m)
 G = np.random.default_rng(7).uniform(lay.low, lay.high, (8, lay.size))
 sub = int(sys.argv[1])
-st = TrialSettings(engine="box2d3", numerics=Numerics(dt=1 / 120, substeps=sub))
+st = TrialSettings(engine="box2d3", numerics=Box2D3Numerics(dt=1 / 120, substeps=sub))
 t0 = time.process_time()
 for g in G:
     evaluate_genome(m, lay, g, st, tuple(m.environment.fitness))

@@ -36,14 +36,14 @@ from pathlib import Path
 import numpy as np
 
 import morpho
-from morpho.engines import Numerics
+from morpho.engines import ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
 from morpho.genome import GenomeLayout
 from morpho.scene import Scene, build_scene
 
 RESULTS = Path(__file__).parent / "results"
 NUMPY_COMMIT = "5cd4789"  # v0.1: the last commit with the numpy reference engine
-NUMERICS = Numerics(dt=1 / 120, reference_max_step=1 / 120)
+NUMERICS = ReferenceNumerics(dt=1 / 120, max_step=1 / 120)
 CALL = 12  # steps per advance call (0.1 s)
 
 
@@ -155,7 +155,7 @@ def speed_rows(before: str | None, rounds: int = 5, repeats: int = 3) -> list[di
                     "implementation": name,
                     "threads": 1,
                     "batch": batch,
-                    "h_s": NUMERICS.reference_max_step,
+                    "h_s": NUMERICS.max_step,
                     "us_per_robot_step_median": statistics.median(t),
                     "us_per_robot_step_min": min(t),
                     "speedup_vs_numpy_median": numpy_median / statistics.median(t),

@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 
 from ._settings import Fitness, Record, record
-from .engines import check_engine
+from .engines import Numerics, ReferenceNumerics, check_engine
+from .engines.numerics import KernelNumerics
 from .fitness import score
 from .genome import Parameters
 from .morphology import Morphology
@@ -52,7 +53,7 @@ DEFAULT_TOLERANCE = 0.1
 #: The cross-check's step: the default internal step [s] of the reference when it checks another
 #: engine's result (`crosscheck`, `crosscheck_many`, `EvolutionSettings.crosscheck_step`): the
 #: cost/convergence trade-off of docs/reference.md, "Cross-check of every individual". The
-#: reference as a run's own engine has its own step, `Numerics.reference_max_step` (1/480 s).
+#: reference as a run's own engine has its own step, `ReferenceNumerics.max_step` (1/480 s).
 CROSSCHECK_STEP = 1.0 / 120.0
 #: Start-position shift [m] of the chaos test: every mass moved horizontally by +-CHAOS_SHIFT.
 CHAOS_SHIFT = 1e-6
@@ -228,7 +229,7 @@ def crosscheck(
     settings = replace(settings or TrialSettings(), record=True)
     trial_time = settings.time_for(morphology)
     scene = build_scene(morphology, params)
-    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
+    ref_numerics = reference_numerics(settings.numerics, crosscheck_step)
     runs = []
     for engine, numerics in ((settings.engine, settings.numerics), (reference, ref_numerics)):
         t0 = time.perf_counter()
@@ -237,6 +238,12 @@ def crosscheck(
     (a, ta), (b, tb) = runs
     names = morphology.environment.fitness
     return _record(a, b, (settings.engine, reference), names, tolerance, (ta, tb))
+
+
+def reference_numerics(numerics: Numerics, crosscheck_step: float) -> ReferenceNumerics:
+    """The reference's settings for cross-checking a trial of `numerics`: its step dt, the
+    internal step `crosscheck_step` [s]."""
+    return ReferenceNumerics(dt=numerics.dt, max_step=crosscheck_step)
 
 
 def crosscheck_many(
@@ -258,7 +265,7 @@ def crosscheck_many(
     engine_runs = [run_scene(s, trial_time, settings) for s in scenes]
     t_engine = (time.perf_counter() - t0) / max(len(scenes), 1)
     t0 = time.perf_counter()
-    ref_numerics = replace(settings.numerics, reference_max_step=crosscheck_step)
+    ref_numerics = reference_numerics(settings.numerics, crosscheck_step)
     ref_settings = replace(settings, engine=check_engine(), numerics=ref_numerics)
     ref_runs = run_batch(scenes, trial_time, ref_settings)
     t_ref = (time.perf_counter() - t0) / max(len(scenes), 1)
@@ -383,10 +390,9 @@ def chaos_test(
     scene = build_scene(morphology, params)
     signs = np.random.default_rng(0).choice([-1.0, 1.0], size=scene.n_masses)
     shifted = replace(scene, positions=scene.positions + np.outer(signs, [CHAOS_SHIFT, 0.0]))
-    n = settings.numerics  # half the step, and the reference's internal step with it
-    half = replace(
-        settings, numerics=replace(n, dt=n.dt / 2, reference_max_step=n.reference_max_step / 2)
-    )
+    n = settings.numerics  # half the step, and a kernel's internal step with it
+    inner = {"max_step": n.max_step / 2} if isinstance(n, KernelNumerics) else {}
+    half = replace(settings, numerics=replace(n, dt=n.dt / 2, **inner))
     f = score(run_scene(scene, trial_time, settings), names)[0] if fitness is None else fitness
     f_shift = score(run_scene(shifted, trial_time, settings), names)[0]
     f_half = score(run_scene(scene, trial_time, half), names)[0]

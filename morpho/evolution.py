@@ -34,6 +34,7 @@ from .crosscheck import (
     crosscheck_many,
     perturbation_spread,
     population_gaps,
+    reference_numerics,
 )
 from .engines import check_engine
 from .errors import SettingsError
@@ -143,7 +144,7 @@ class EvolutionSettings(Settings):
     def reference_trial(self) -> TrialSettings:
         """The cross-check's trial settings: the run's, on the reference at `crosscheck_step`,
         every trial simulated to its end (the yardstick takes no periodic shortcut)."""
-        numerics = replace(self.trial.numerics, reference_max_step=self.crosscheck_step)
+        numerics = reference_numerics(self.trial.numerics, self.crosscheck_step)
         return replace(self.trial, engine=check_engine(), numerics=numerics, periodic=False)
 
     def determining(self) -> dict[str, Any]:

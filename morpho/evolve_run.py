@@ -25,7 +25,7 @@ import numpy as np
 
 from ._files import atomic_write
 from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
-from .engines import DEFAULT_ENGINE, Numerics, check_engine
+from .engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
 from .errors import OptionError
 from .evaluate import chunks_per_worker, default_workers, evaluate_batch
 from .evolution import (
@@ -47,7 +47,7 @@ from .report import (
     write_run,
 )
 from .runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
-from .trial import TrialSettings, trial_steps
+from .trial import TrialSettings, numerics_of, trial_steps
 
 __all__ = [
     "BYTES_PER_INDIVIDUAL",
@@ -77,11 +77,28 @@ FINAL_TRIALS = 10
 
 
 def reference_step_of(settings: EvolutionSettings) -> float:
-    """The reference's internal step [s] in a run: the engine's on the reference engine, else
-    the cross-check's (what --reference-step sets)."""
+    """The reference's internal step [s] in a run: the engine's own on the reference engine
+    (what --reference-step sets), else the cross-check's (--crosscheck-step)."""
     if settings.trial.engine == check_engine():
-        return settings.trial.numerics.reference_max_step
+        return ReferenceNumerics.adopt(settings.trial.numerics).max_step
     return settings.crosscheck_step
+
+
+def check_steps(engine: str | None, reference_step: Any, crosscheck_step: Any) -> None:
+    """OptionError for a step option that means nothing on `engine` (None: the default):
+    --reference-step is the reference engine's own internal step, --crosscheck-step the
+    cross-check's of a run on another engine (one option per meaning)."""
+    on_reference = (engine or DEFAULT_ENGINE) == check_engine()
+    if reference_step is not None and not on_reference:
+        raise OptionError(
+            "--reference-step: the reference engine's own internal step, for --engine "
+            f"{check_engine()}; the cross-check's step is --crosscheck-step"
+        )
+    if crosscheck_step is not None and on_reference:
+        raise OptionError(
+            "--crosscheck-step: a run on the reference engine is not cross-checked; its own "
+            "internal step is --reference-step"
+        )
 
 
 def settings_of(
@@ -93,14 +110,11 @@ def settings_of(
 ) -> EvolutionSettings:
     """A fresh run's settings from the options given (`options` by the option's name, as
     `_stored` names a checkpoint's: None for one not given, which takes the experiment's
-    preset or the library's default). --reference-step is the engine's internal step on the
-    reference engine, else the cross-check's (the inverse of `reference_step_of`); `workers`
-    defaults to all cores. OptionError for a trial shorter than one step."""
+    preset or the library's default); `workers` defaults to all cores. OptionError for a trial
+    shorter than one step, or a step option of another engine (`check_steps`)."""
     engine, reference_step = options.get("engine"), options.get("reference_step")
-    on_reference = (engine or DEFAULT_ENGINE) == check_engine()
-    numerics = Numerics(
-        **_given(dt=options.get("dt"), reference_max_step=reference_step if on_reference else None)
-    )
+    check_steps(engine, reference_step, options.get("crosscheck_step"))
+    numerics = numerics_of(engine, options.get("dt"), reference_step)
     trial_time = options.get("trial_time")
     check_trial_time(trial_time, numerics.dt)
     trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
@@ -112,7 +126,7 @@ def settings_of(
         trial=trial,
         workers=workers or default_workers(),
         **_given(
-            crosscheck_step=None if on_reference else reference_step,
+            crosscheck_step=options.get("crosscheck_step"),
             seed=options.get("seed"),
             scheduler=scheduler,
             crosscheck=options.get("crosscheck"),
@@ -268,6 +282,9 @@ def resume(
             raise OptionError(
                 f"--resume {out}: the checkpoint is of another morphology or experiment"
             )
+        check_steps(
+            settings.trial.engine, options.get("reference_step"), options.get("crosscheck_step")
+        )
         _check_agrees(out, _stored(robot, settings), options)
         settings = _extended(out, settings, state.generations_done, generations)
         settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
@@ -299,6 +316,7 @@ def _stored(robot: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
         "engine": settings.trial.engine,
         "dt": settings.trial.numerics.dt,
         "reference_step": reference_step_of(settings),
+        "crosscheck_step": settings.crosscheck_step,
     }
 
 

@@ -7,6 +7,7 @@ matplotlib is imported only when a plot is drawn.
 from __future__ import annotations
 
 import json
+import math
 import platform
 import warnings
 from dataclasses import dataclass, replace
@@ -18,12 +19,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from . import version_label
 from ._files import atomic_write, csv_text, model_lines, pyplot, read_json, save_figure
+from .crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from .engines import Numerics, check_engine
 from .errors import InputError, OptionError, SettingsError
 from .evolution import EvolutionResult, EvolutionSettings, is_crosscheck
 from .genome import apply, parameters_record
 from .morphology import MAX_TRIAL_TIME, Morphology
-from .trial import TrialSettings, check_limits, trial_steps
+from .trial import TrialSettings, check_limits, numerics_of, trial_steps
 
 __all__ = [
     "RunPhysics",
@@ -223,12 +225,12 @@ def check_step_fits(dt: float | None, trial_time: float) -> None:
 @dataclass(frozen=True)
 class ReplaySettings:
     """The physics to replay a genome with: its run's (`run_physics`) with the options given
-    on top. trial: the trial settings; reference_step: the cross-check's reference step [s]
+    on top. trial: the trial settings; crosscheck_step: the cross-check's reference step [s]
     (None: the library's default); warnings: one line each (without "warning: ") for every
     option that overrides the run's value and for a robot in another environment."""
 
     trial: TrialSettings
-    reference_step: float | None
+    crosscheck_step: float | None
     warnings: tuple[str, ...] = ()
 
 
@@ -238,34 +240,31 @@ def replay_settings(
     engine: str | None = None,
     dt: float | None = None,
     trial_time: float | None = None,
-    reference_step: float | None = None,
+    crosscheck_step: float | None = None,
 ) -> ReplaySettings:
     """The settings to replay `genome` (a run's best.json) on `robot` with: the run's engine,
-    numerics, trial time and reference step, each option given (not None; `engine` a
+    numerics, trial time and cross-check step, each option given (not None; `engine` a
     registered name) replacing its value with a warning naming both (`--dt 0.01 overrides the
     run's 0.02 s`). Without a genome, the options given over the library's defaults. A robot
     whose environment is not the run's gets a warning too. OptionError for a trial shorter
     than a step or a step longer than the trial."""
     if genome is None:
-        numerics = Numerics(**_given(dt=dt, reference_max_step=reference_step))
+        numerics = numerics_of(engine, dt)
         check_trial_time(trial_time, numerics.dt)
         trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
         check_step_fits(dt, trial.time_for(robot))
-        return ReplaySettings(trial, reference_step)
+        return ReplaySettings(trial, crosscheck_step)
     physics = run_physics(genome)
     base = physics.trial
+    engine = engine or base.engine
+    # On another engine, that engine's defaults at the run's step (its knobs are not the run's).
+    numerics = base.numerics if engine == base.engine else Numerics(dt=base.numerics.dt)
     settings = replace(
         base,
-        engine=engine or base.engine,
-        numerics=replace(base.numerics, dt=dt) if dt is not None else base.numerics,
+        engine=engine,
+        numerics=replace(numerics, dt=dt) if dt is not None else numerics,
         trial_time=trial_time or base.time_for(robot),
     )
-    run_step = physics.reference_step
-    if settings.engine == check_engine() and reference_step is not None:
-        run_step = base.numerics.reference_max_step
-        settings = replace(
-            settings, numerics=replace(settings.numerics, reference_max_step=reference_step)
-        )
     check_trial_time(trial_time, settings.numerics.dt)
     check_step_fits(dt, settings.time_for(robot))
     trial_steps(settings.time_for(robot), settings.numerics.dt)
@@ -275,7 +274,7 @@ def replay_settings(
             ("--engine", engine, base.engine, ""),
             ("--dt", dt, base.numerics.dt, " s"),
             ("--trial-time", trial_time, base.time_for(robot), " s"),
-            ("--reference-step", reference_step, run_step, " s"),
+            ("--crosscheck-step", crosscheck_step, physics.reference_step, " s"),
         ):
             if mine is not None and theirs is not None and mine != theirs:
                 warned.append(
@@ -283,7 +282,7 @@ def replay_settings(
                     f" ({physics.source})"
                 )
         warned += _other_environment(robot, physics)
-    step = reference_step if reference_step is not None else run_step
+    step = crosscheck_step if crosscheck_step is not None else physics.reference_step
     return ReplaySettings(settings, step, tuple(warned))
 
 
@@ -402,3 +401,66 @@ def _physics_from(
 def _json_or_none(record: Any) -> Any:
     """A record's JSON object, or None."""
     return None if record is None else record.to_json()
+
+
+def check_lines(result: EvolutionResult, out: Path) -> list[tuple[str, bool]]:
+    """A run's closing lines about its checks, as (line, is a warning): the result's
+    perturbation spread, the last generation's population cross-check, the result's
+    cross-check, and warnings for flagged and chaotic champions (`out`: the run folder)."""
+    lines: list[tuple[str, bool]] = []
+    if result.spread:
+        moves = ", ".join(f"{k} {v:.4f}" for k, v in result.spread.fitness.items())
+        lines.append(
+            (f"result under perturbations (spread {result.spread.spread:.4f}): {moves}", False)
+        )
+    last = result.history[-1]
+    if not math.isnan(last.gap_median):
+        lines.append(
+            (
+                f"population cross-check, generation {last.generation}: median |gap| "
+                f"{last.gap_median:.4f}, p90 {last.gap_p90:.4f}, {last.gap_over:.0%} above "
+                f"{result.settings.gap_tolerance}, Spearman {rank_text(last.rank_correlation)}",
+                False,
+            )
+        )
+    if not result.checks:
+        return lines
+    check = result.check_of(result.chosen_genome)
+    if is_crosscheck(check):
+        lines.append(
+            (
+                f"cross-check: result's fitness {check.fitness:.4f} on "
+                f"{result.settings.trial.engine}, {check.reference_fitness:.4f} on the reference "
+                f"(gap {check.fitness_gap:.4f}, RMS trajectory gap {check.rms_gap:.3g} m)",
+                False,
+            )
+        )
+    if flagged := result.flagged():
+        distinct = sum(1 for c in result.checks.values() if "fitness_gap" in c.flags)
+        gens = ", ".join(str(r.generation) for r in flagged)
+        lines.append(
+            (
+                f"warning: {distinct} of {sum(map(is_crosscheck, result.checks.values()))} "
+                "distinct champions differ from the "
+                f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
+                f"generations {gens}): their gait may be a numerical artefact of the engine; see "
+                f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",
+                True,
+            )
+        )
+    if chaotic := result.chaotic():
+        gens = ", ".join(str(r.generation) for r in chaotic)
+        lines.append(
+            (
+                f"warning: the champions of generations {gens} are chaotic (fitness moves by more "
+                f"than {CHAOS_TOLERANCE} with the start positions moved by {CHAOS_SHIFT:g} m or at "
+                f"half the step): their fitness is not worth quoting to three digits",
+                True,
+            )
+        )
+    return lines
+
+
+def rank_text(rho: float) -> str:
+    """Spearman's rho for a line; undefined (NaN) when one engine's fitnesses are all equal."""
+    return "n/a (constant fitness)" if math.isnan(rho) else f"{rho:.3f}"

@@ -157,8 +157,25 @@ class Cell:
     def trial(self) -> TrialSettings:
         return TrialSettings(engine=self.engine, trial_time=self.size.trial_time)
 
+    def settings(self) -> EvolutionSettings:
+        """The run's settings: the experiment's preset at this size, on this engine's defaults."""
+        return EvolutionSettings.of(
+            self.experiment,
+            generations=self.size.generations,
+            population=self.size.population,
+            trial=self.trial(),
+            seed=self.seed,
+            scheduler=self.scheduler,
+        )
+
     def key(self) -> dict[str, Any]:
-        """What result.json is cached under: equal keys, equal runs."""
+        """What result.json is cached under: equal keys, equal runs. `settings` holds what
+        determines the history (`EvolutionSettings.determining`: the engine's settings, the
+        periodic shortcut, the cross-check), so that a changed default is a new run."""
+        return {**self._named(), "settings": self.settings().determining()}
+
+    def _named(self) -> dict[str, Any]:
+        """The key without `settings` (the whole key of results cached before it held them)."""
         key = {
             "experiment": self.experiment,
             "seed": self.seed,
@@ -170,6 +187,24 @@ class Cell:
             text = self.prepared().model_dump_json()
             key["robot_sha256"] = hashlib.sha256(text.encode()).hexdigest()
         return key
+
+    def ran_in(self, folder: Path, key: dict[str, Any]) -> bool:
+        """Whether `key`, read from `folder`'s result.json, is this cell's run. A key without
+        `settings` (cached before the key held them) is this cell's when the rest is equal and
+        the run.json beside it records this cell's trial settings, GA and seed (read as what
+        they ran: a default that changed since, such as euler's step, makes it another run; the
+        cross-check's settings are the defaults in every cell)."""
+        if "settings" in key:
+            return key == self.key()
+        if key != self._named():
+            return False
+        try:
+            run = read_json(Path(folder) / "run.json")
+            ran = (TrialSettings.from_json(run["trial"]), GASettings.from_json(run["ga"]))
+        except (UnreadableFile, SettingsError, TypeError, KeyError):
+            return False
+        settings = self.settings()
+        return ran == (settings.trial, settings.ga) and run.get("seed") == self.seed
 
     def describe(self) -> str:
         return f"{self.morphology} exp {self.experiment} seed {self.seed} on {self.engine}"
@@ -199,10 +234,22 @@ def _write_result(folder: Path, key: dict[str, Any], result: dict[str, Any]) -> 
     atomic_write(folder / "result.json", json.dumps({"key": key, "result": result}) + "\n")
 
 
-def _differences(held: dict[str, Any], wanted: dict[str, Any]) -> str:
-    """'generations 4 (this run: 5), trial_time 30.0 (this run: 100)': where two keys differ."""
-    names = [k for k in {**held, **wanted} if held.get(k) != wanted.get(k)]
-    return ", ".join(f"{k} {held.get(k)} (this run: {wanted.get(k)})" for k in names)
+def _differences(held: dict[str, Any], wanted: dict[str, Any], prefix: str = "") -> str:
+    """'generations 4 (this run: 5), settings.trial.numerics.max_step 0.001 (this run:
+    0.002)': where two keys differ, nested objects by their path (a key cached before it held
+    the settings: 'the settings its run.json records')."""
+    out = []
+    for k in {**held, **wanted}:
+        mine, theirs = held.get(k), wanted.get(k)
+        if mine == theirs:
+            continue
+        if isinstance(mine, dict) and isinstance(theirs, dict):
+            out.append(_differences(mine, theirs, f"{prefix}{k}."))
+        elif k == "settings" and not prefix and mine is None:
+            out.append("the settings its run.json records")
+        else:
+            out.append(f"{prefix}{k} {mine} (this run: {theirs})")
+    return ", ".join(out)
 
 
 def holds_a_reproduction(out: Path) -> bool:
@@ -216,7 +263,7 @@ def check_folders(jobs: Iterable[tuple[Cell, Path]]) -> None:
     (another size, robot or engine): it would be replaced. SettingsError, one line."""
     for cell, folder in jobs:
         held = read_result(folder)
-        if held is not None and held[0] != cell.key():
+        if held is not None and not cell.ran_in(folder, held[0]):
             raise SettingsError(
                 f"{folder}: holds a finished run of other settings "
                 f"({_differences(held[0], cell.key())}); it is kept: choose another --out, or "
@@ -229,23 +276,14 @@ def run_cell(cell: Cell, folder: Path) -> tuple[dict[str, Any], bool]:
     this key, else one evolution run into `folder` with the behaviour of its final population,
     cached in result.json (written last: a folder without it is an unfinished run)."""
     folder = Path(folder)
-    key = cell.key()
     cached = read_result(folder)
     if cached is not None:
-        if cached[0] != key:
+        if not cell.ran_in(folder, cached[0]):
             check_folders([(cell, folder)])  # raises: never replaced silently
         return cached[1], True
     robot = cell.prepared()
     trial = cell.trial()
-    settings = EvolutionSettings.of(
-        cell.experiment,
-        generations=cell.size.generations,
-        population=cell.size.population,
-        trial=trial,
-        seed=cell.seed,
-        scheduler=cell.scheduler,
-    )
-    result = evolve(robot, settings)
+    result = evolve(robot, cell.settings())
     folder.mkdir(parents=True, exist_ok=True)
     write_run(result, folder, {"experiment": cell.experiment, "morphology_source": cell.morphology})
     classes, descriptors = population_behaviour(robot, result.final_population, trial)
@@ -266,7 +304,7 @@ def run_cell(cell: Cell, folder: Path) -> tuple[dict[str, Any], bool]:
         "wall_time_s": result.wall_time,
         **population,
     }
-    _write_result(folder, key, summary)
+    _write_result(folder, cell.key(), summary)
     return summary, False
 
 

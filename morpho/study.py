@@ -402,8 +402,9 @@ def _reading_runs(sp: StudyPlan, out: Path) -> list[_ReadingRuns]:
         runs: dict[int, list[dict]] = {}
         cells = r.cells(sp.plan)
         for c in cells:
-            held = read_result(run_folder(out / r.name, c.engine, c.experiment, c.seed))
-            if held is not None and held[0] == c.key():
+            folder = run_folder(out / r.name, c.engine, c.experiment, c.seed)
+            held = read_result(folder)
+            if held is not None and c.ran_in(folder, held[0]):
                 runs.setdefault(c.experiment, []).append(held[1])
         done = sum(map(len, runs.values()))
         stats = statistics({sp.plan.engine: runs}) if runs else None
@@ -629,5 +630,5 @@ def total_runs(sp: StudyPlan) -> int:
 def finished_runs(sp: StudyPlan, out: Path) -> int:
     """How many of the plan's runs `out` holds finished."""
     return sum(
-        1 for c, f in sp.jobs(out) if (held := read_result(f)) is not None and held[0] == c.key()
+        1 for c, f in sp.jobs(out) if (held := read_result(f)) is not None and c.ran_in(f, held[0])
     )

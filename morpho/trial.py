@@ -31,12 +31,23 @@ from dataclasses import dataclass, field, replace
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from ._settings import NUMPY, Positive, Settings, is_number, settings
-from .engines import DEFAULT_ENGINE, ENGINES, Numerics, World, check_engine_name, get_engine
+from .engines import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    Numerics,
+    ReferenceNumerics,
+    World,
+    check_engine,
+    check_engine_name,
+    get_engine,
+    numerics_class,
+)
 from .engines.base import RetiringWorld, WatchedWorld
 from .engines.monitoring import BLOWUPS, KNOT_COLUMNS, Watch
+from .engines.numerics import KernelNumerics
 from .errors import SettingsError
 from .genome import Parameters
 from .morphology import MAX_TRIAL_TIME, Morphology
@@ -52,6 +63,7 @@ __all__ = [
     "TrialResult",
     "TrialSettings",
     "check_limits",
+    "numerics_of",
     "record_trial",
     "run_batch",
     "run_scene",
@@ -86,12 +98,19 @@ PERIODIC_CHECK_INTERVAL = 1.0
 class TrialSettings(Settings):
     """How a trial is simulated.
 
-    engine: engine name; numerics: step size and solver knobs; trial_time: None = the file's;
+    engine: engine name; numerics: the step and the engine's own knobs, an instance of the
+    engine's class (`engines.numerics_class`; the bare `Numerics` is converted to it at
+    construction: that engine's defaults at its dt); trial_time: None = the file's;
     sample_interval [s]: state sampling period; stretch_limit: blow-up stretch ratio;
     record: keep the sampled trajectory; periodic: the periodic shortcut (extrapolate the rest of
     a trial whose state repeats after a whole period), None: the engine's default
     (`engines.Registration.periodic`), resolved at construction (so `replace` with another
     engine keeps it); a recorded trial is never shortened.
+
+    Read from a stored JSON object (a run.json, a checkpoint, nested in another record or not),
+    a record without `periodic` predates the shortcut (its trials ran in full: False), and
+    `numerics` is read by its engine's class (`Numerics.from_record`: records of the shared
+    class before it read as what they ran).
     """
 
     engine: str = DEFAULT_ENGINE
@@ -104,8 +123,21 @@ class TrialSettings(Settings):
 
     json_name = "trial"
 
+    @model_validator(mode="before")
+    @classmethod
+    def _stored(cls, data: Any) -> Any:
+        """A stored record (a JSON object, not a constructor call) read as what it ran."""
+        if not isinstance(data, dict):
+            return data
+        data = {"periodic": False, **data}
+        engine, numerics = data.get("engine", DEFAULT_ENGINE), data.get("numerics")
+        if isinstance(engine, str) and engine in ENGINES and isinstance(numerics, dict):
+            data["numerics"] = numerics_class(engine).from_record(numerics)
+        return data
+
     def __post_init__(self) -> None:
         check_engine_name(self.engine, "TrialSettings.engine")
+        object.__setattr__(self, "numerics", numerics_class(self.engine).adopt(self.numerics))
         if self.periodic is None:  # the engine's default, resolved: what the record says ran
             object.__setattr__(self, "periodic", ENGINES[self.engine].periodic)
         if self.numerics.dt < MIN_DT:
@@ -127,18 +159,12 @@ class TrialSettings(Settings):
 
     def to_json(self) -> dict[str, Any]:
         """Everything but `record` (what a caller keeps, not how the trial is simulated);
-        `periodic` as resolved (a replay uses the run's setting whatever the defaults become)."""
+        `periodic` as resolved (a replay uses the run's setting whatever the defaults become);
+        `numerics` with its engine's fields."""
         out = super().to_json()
         out.pop("record")
+        out["numerics"] = self.numerics.to_json()
         return out
-
-    @classmethod
-    def from_json(cls, data: Any) -> TrialSettings:
-        """As `Settings.from_json`; a record without `periodic` predates the shortcut: its
-        trials ran in full (False, not the engine's default)."""
-        if isinstance(data, dict) and "periodic" not in data:
-            data = {**data, "periodic": False}
-        return super().from_json(data)
 
 
 @dataclass(frozen=True)
@@ -698,7 +724,7 @@ MAX_SOLVER_ROUNDS = 100
 
 def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float | None) -> None:
     """Hold stored settings (a checkpoint's, best.json's physics) to the command line's bounds:
-    every step the reference takes (`reference_max_step`, the cross-check's `crosscheck_step`)
+    every step a kernel takes (its `max_step`, the cross-check's `crosscheck_step`)
     at least `MIN_DT` as
     --reference-step, at most `MAX_TRIAL_STEPS` internal steps of any integrator per trial
     of `trial_time` [s], sub-steps and solver iterations at most `MAX_SOLVER_ROUNDS`.
@@ -715,7 +741,9 @@ def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float
             raise SettingsError(
                 f"TrialSettings.numerics.{name}: must be <= {MAX_SOLVER_ROUNDS}, got {value}"
             )
-    steps_of = {"TrialSettings.numerics.reference_max_step": numerics.reference_max_step}
+    steps_of = {}
+    if isinstance(numerics, KernelNumerics):
+        steps_of["TrialSettings.numerics.max_step"] = numerics.max_step
     if crosscheck_step is not None:
         steps_of["EvolutionSettings.crosscheck_step"] = crosscheck_step
     for name, step in steps_of.items():
@@ -729,6 +757,19 @@ def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float
                 f"{name}: {step!r} s takes {inner:.3g} reference steps per trial, more than "
                 f"{MAX_TRIAL_STEPS:.0e}"
             )
+
+
+def numerics_of(
+    engine: str | None, dt: float | None = None, reference_step: float | None = None
+) -> Numerics:
+    """The settings the options --engine, --dt and --reference-step ask for (None: not given):
+    on the reference engine its own internal step `reference_step` [s] (elsewhere the
+    cross-check's, not the engine's: ignored here); the bare `Numerics` otherwise, which
+    `TrialSettings` makes the engine's defaults at that step."""
+    step = {"dt": dt} if dt is not None else {}
+    if reference_step is not None and (engine or DEFAULT_ENGINE) == check_engine():
+        return ReferenceNumerics(**step, max_step=reference_step)
+    return Numerics(**step)
 
 
 def trial_steps(trial_time: float, dt: float) -> int:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from morpho.analytic import CASES, cases, linear_oscillator, run_case
-from morpho.engines import Numerics
+from morpho.engines import ReferenceNumerics
 
 BY_NAME = {c.name: c for c in cases()}
 
@@ -39,9 +39,7 @@ def test_reference_converges_at_fourth_order(name):
     damped_spring 4.00, muscle 4.00 over h = 1/60 .. 1/240 s; accept 3.8-4.2."""
     steps = [1 / 60, 1 / 120, 1 / 240]
     errors = [
-        run_case(
-            BY_NAME[name], "reference", Numerics(dt=1 / 60, substeps=4, reference_max_step=h)
-        ).error
+        run_case(BY_NAME[name], "reference", ReferenceNumerics(dt=1 / 60, max_step=h)).error
         for h in steps
     ]
     slope = np.polyfit(np.log(steps), np.log(errors), 1)[0]

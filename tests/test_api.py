@@ -36,7 +36,7 @@ def test_parameters_of_the_wrong_length_are_refused_with_the_expected_shape(exp3
         (lambda: morpho.TrialSettings(engine="nope"), "TrialSettings.engine: unknown engine"),
         (lambda: morpho.TrialSettings(sample_interval=0.0), "TrialSettings.sample_interval"),
         (lambda: morpho.Numerics(dt=-0.01), "Numerics.dt"),
-        (lambda: morpho.Numerics(substeps=2.5), "Numerics.substeps"),
+        (lambda: morpho.engines.Box2D3Numerics(substeps=2.5), "Box2D3Numerics.substeps"),
         (lambda: morpho.GASettings(population=1), "GASettings.population"),
         (lambda: morpho.GASettings(population=10.0), "GASettings.population"),
         (lambda: morpho.EvolutionSettings(workers=0), "EvolutionSettings.workers"),

@@ -12,7 +12,7 @@ import pytest
 
 import morpho
 from morpho import behaviour
-from morpho.engines import Numerics
+from morpho.engines import Box2D3Numerics
 from morpho.genome import Parameters
 from morpho.trial import TrialSettings, record_trial, run_trial
 
@@ -23,7 +23,7 @@ EXAMPLE_TIME = 20.0  # [s] trial time of every example
 #: Box2D gait, not one of the model (the reference runs it as a crawl; with the default's 4
 #: substeps Box2D 3.1 no longer runs it either), so its class depends on the setting. Measured
 #: here with the fixed Box2D mappings: every example as documented.
-EXAMPLE_NUMERICS = Numerics(dt=1 / 120, substeps=2)
+EXAMPLE_NUMERICS = Box2D3Numerics(dt=1 / 120, substeps=2)
 
 #: name -> (parameters, expected class). Sources in docs/behaviour.md.
 EXAMPLES = {

@@ -238,7 +238,7 @@ def test_bench_experiment_times_engines_side_by_side(tmp_path) -> None:
     rows = [
         {
             "set": "all",
-            "setting": "euler h=dt/8 @ 1/120",
+            "setting": "euler h=dt/4 @ 1/120",
             "p90_abs_gap": 0.01,
             "share_gt_0.1": 0.02,
         },
@@ -330,7 +330,7 @@ def test_bench_fitness_sweeps_an_engine_over_its_own_knobs() -> None:
 
     labels = [c.label for c in fitness.settings(only=["euler"])]
     assert labels == [f"euler {k} @ 1/120" for k in get_engine("euler").knobs(1 / 120)]
-    assert fitness.default_label("euler") == "euler h=dt/8 @ 1/120"
+    assert fitness.default_label("euler") == "euler h=dt/4 @ 1/120"
     assert fitness.default_label() == "box2d3 4 sub @ 1/120"
     assert [c.label for c in fitness.settings(only=["box2d3 4 sub @ 1/120"])] == [
         "box2d3 4 sub @ 1/120"

@@ -15,7 +15,7 @@ import pyb2d3
 import pytest
 
 import morpho
-from morpho.engines import Numerics, get_engine
+from morpho.engines import Box2D3Numerics, get_engine
 from morpho.engines.box2d3 import MOTOR_SPEED, compensable_share, soft_damping_ratio
 from morpho.engines.numerics import fastest_mode
 from morpho.errors import NumericalDampingWarning
@@ -33,7 +33,7 @@ _FIELD = {"x_min": -1e4, "x_max": 1e4, "y_min": -1e4, "y_max": 1e4}
 
 def _world(scene: Scene, substeps: int = 4):
     """One scene in a Box2D 3.1 world (a batch of one: positions() has shape (1, n, 2))."""
-    return get_engine("box2d3").build([scene], Numerics(dt=1 / 60, substeps=substeps))
+    return get_engine("box2d3").build([scene], Box2D3Numerics(dt=1 / 60, substeps=substeps))
 
 
 def _hanging(k: float = 100.0, m: float = 1.0, drag: float = 0.0) -> Scene:
@@ -159,7 +159,7 @@ def test_a_damped_spring_decays_at_its_damping_ratio(zeta: float, substeps: int)
         },
     }
     scene = dataclasses.replace(build_scene(from_data(data)), rest_lengths=np.array([1.0]))
-    world = get_engine("box2d3").build([scene], Numerics(dt=1 / 120, substeps=substeps))
+    world = get_engine("box2d3").build([scene], Box2D3Numerics(dt=1 / 120, substeps=substeps))
     x = []
     for _ in range(240):
         world.advance(1)
@@ -180,7 +180,7 @@ def test_an_unrepresentable_damping_warns(monkeypatch) -> None:
 
     monkeypatch.setattr(numerics, "_warned", set())
     with pytest.warns(NumericalDampingWarning, match="box2d3: at a .*substep"):
-        get_engine("box2d3").build([_hanging(k=1e6, m=1.0)], Numerics(dt=1 / 37, substeps=1))
+        get_engine("box2d3").build([_hanging(k=1e6, m=1.0)], Box2D3Numerics(dt=1 / 37, substeps=1))
 
 
 def test_fixed_mass_is_static_and_m_eff_is_the_moving_mass() -> None:

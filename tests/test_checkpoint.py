@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from morpho.checkpoint import CHECKPOINT, fingerprint, from_json, read_checkpoint
-from morpho.engines import Numerics
+from morpho.engines import Box2D3Numerics
 from morpho.errors import CheckpointError
 
 V01 = Path(__file__).parent / "data" / "checkpoint_v0.1"  # written by morpho 0.1: see its README.md
@@ -53,12 +53,16 @@ def test_a_v01_checkpoint_resumes_keeping_its_history(tmp_path, cli):
 
 def test_a_checkpoint_from_before_a_settings_field_loads_with_its_default():
     """An older morpho had no `reference_max_step`: its checkpoint lacks the field, and its
-    fingerprint covers the settings without it."""
+    fingerprint covers the settings without it (its engine never read it: it is dropped; the
+    fields it read keep their values)."""
     data = stored()
-    del data["settings"]["trial"]["numerics"]["reference_max_step"]
+    numerics = data["settings"]["trial"]["numerics"]
+    del numerics["reference_max_step"]
     data["fingerprint"] = fingerprint(data["morphology"], data["settings"])
     _, _, settings = from_json(data)
-    assert settings.trial.numerics.reference_max_step == Numerics().reference_max_step
+    assert settings.trial.numerics == Box2D3Numerics(
+        dt=numerics["dt"], substeps=numerics["substeps"]
+    )
 
 
 def test_a_field_this_morpho_does_not_know_is_refused():

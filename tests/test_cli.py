@@ -448,33 +448,29 @@ def test_show_genome_takes_the_name_as_plain_text(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "engine, expected",  # (the cross-check's step, the reference engine's step)
-    [("reference", (1 / 120, 0.004)), ("box2d3", (0.004, 1 / 480))],
+    "engine, option, expected",  # (the cross-check's step, the reference engine's step)
+    [
+        ("reference", "--reference-step", (1 / 120, 0.004)),
+        ("box2d3", "--crosscheck-step", (0.004, None)),
+    ],
 )
-def test_reference_step_sets_the_reference_where_it_runs(tmp_path, engine, expected, cli):
-    """--reference-step is the engine's internal step on --engine reference and the
-    cross-check's on Box2D; the checkpoint keeps it, and --resume holds the user to it."""
+def test_each_step_option_sets_its_step(tmp_path, engine, option, expected, cli):
+    """--reference-step is the reference engine's own internal step, --crosscheck-step the
+    cross-check's on Box2D; the checkpoint keeps it, --resume holds the user to it, and the
+    other option is refused (it means nothing on this engine)."""
     out = tmp_path / "run"
     tiny = ["-e", "3", "--generations", "1", "--population", "4", "--trial-time", "1", "-q"]
     tiny += ["--workers", "1"]  # where the trials run does not change the steps
-    cli(
-        "evolve",
-        "quadruped",
-        *tiny,
-        "--engine",
-        engine,
-        "--reference-step",
-        0.004,
-        "-o",
-        out,
-        check=True,
-    )
+    cli("evolve", "quadruped", *tiny, "--engine", engine, option, 0.004, "-o", out, check=True)
     settings = json.loads((out / "checkpoint.json").read_text())["settings"]
-    steps = (settings["crosscheck_step"], settings["trial"]["numerics"]["reference_max_step"])
-    assert steps == expected  # the other keeps its default
-    proc = cli("evolve", "--resume", out, "--generations", "2", "--reference-step", 0.002)
-    assert_clean_error(proc, "made with --reference-step 0.004, not 0.002")
-    again = ["--generations", "2", "--reference-step", 0.004, "--workers", "1", "-q"]
+    steps = (settings["crosscheck_step"], settings["trial"]["numerics"].get("max_step"))
+    assert steps == expected  # the other keeps its default; Box2D has no such step
+    proc = cli("evolve", "--resume", out, "--generations", "2", option, 0.002)
+    assert_clean_error(proc, f"made with {option} 0.004, not 0.002")
+    other = "--crosscheck-step" if option == "--reference-step" else "--reference-step"
+    proc = cli("evolve", "--resume", out, "--generations", "2", other, 0.004)
+    assert_clean_error(proc, f"{other}: ")
+    again = ["--generations", "2", option, 0.004, "--workers", "1", "-q"]
     cli("evolve", "--resume", out, *again, check=True)
 
 

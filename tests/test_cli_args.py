@@ -166,25 +166,29 @@ def test_a_broken_physics_record_is_one_line_naming_the_field(run_dir, tmp_path,
 
 
 @pytest.mark.parametrize(
-    ("field", "value", "needle"),
+    ("edits", "needle"),
     [
-        (("numerics", "substeps"), 10**6, "substeps: must be <= 100"),
-        (("numerics", "velocity_iterations"), 10**9, "velocity_iterations: must be <= 100"),
-        (("numerics", "reference_max_step"), 1e-12, "reference_max_step: must be >= 1e-05"),
-        (("sample_interval",), 1e300, "sample_interval: must be at most the trial time"),
+        ({("numerics", "velocity_iterations"): 10**6}, "velocity_iterations: must be <= 100"),
+        ({("numerics", "max_step"): 1e-12}, "unknown field 'max_step'"),  # not Box2D's knob
+        (
+            {("engine",): "reference", ("numerics",): {"dt": 1 / 120, "max_step": 1e-12}},
+            "max_step: must be >= 1e-05",
+        ),
+        ({("sample_interval",): 1e300}, "sample_interval: must be at most the trial time"),
     ],
 )
 @pytest.mark.parametrize("command", ["simulate", "crosscheck"])
 def test_a_physics_record_beyond_the_command_lines_bounds_is_refused(
-    run_dir, tmp_path, capsys, field, value, needle, command
+    run_dir, tmp_path, capsys, edits, needle, command
 ):
     """A hand-edited best.json cannot ask for what the command line refuses (before, a
     replay ran until killed, or scored with no sample at all): one line, at once."""
     best = json.loads((run_dir / "best.json").read_text())
-    record = best["physics"]["trial"]
-    for key in field[:-1]:
-        record = record[key]
-    record[field[-1]] = value
+    for field, value in edits.items():
+        record = best["physics"]["trial"]
+        for key in field[:-1]:
+            record = record[key]
+        record[field[-1]] = value
     bad = tmp_path / "best.json"
     bad.write_text(json.dumps(best))
     status, _, err = cli(capsys, command, "quadruped", "-e", "3", "--genome", bad)
@@ -331,9 +335,12 @@ def test_simulate_takes_fractions(capsys):
 #: Every command's step and time options: (command, its robot argument, option).
 STEP_OPTIONS = [
     *[(["simulate"], ["quadruped"], o) for o in ("--dt", "--trial-time")],
-    *[(["crosscheck"], ["quadruped"], o) for o in ("--dt", "--trial-time", "--reference-step")],
+    *[(["crosscheck"], ["quadruped"], o) for o in ("--dt", "--trial-time", "--crosscheck-step")],
     *[(["render"], ["quadruped"], o) for o in ("--dt", "--trial-time")],
-    *[(["evolve"], ["quadruped"], o) for o in ("--dt", "--trial-time", "--reference-step")],
+    *[
+        (["evolve"], ["quadruped"], o)
+        for o in ("--dt", "--trial-time", "--reference-step", "--crosscheck-step")
+    ],
     *[(["explore"], ["quadruped"], o) for o in ("--dt", "--trial-time")],
     (["reproduce"], [], "--trial-time"),
     (["bench", "experiment"], [], "--trial-time"),
@@ -531,7 +538,7 @@ def test_a_step_longer_than_the_files_trial_is_refused(capsys):
 def test_an_undefined_rank_correlation_is_said_so_not_nan():
     """evolve's population cross-check line printed 'Spearman nan' when one engine's fitnesses
     were all equal."""
-    from morpho.cli.evolve import _rank_text
+    from morpho.report import rank_text
 
-    assert _rank_text(math.nan) == "n/a (constant fitness)"
-    assert _rank_text(0.8125) == "0.812"
+    assert rank_text(math.nan) == "n/a (constant fitness)"
+    assert rank_text(0.8125) == "0.812"

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.engines import Numerics, get_engine
+from morpho.engines import Box2D3Numerics, Numerics, get_engine
 from morpho.engines.box2d3 import contact_hertz
 from morpho.experiments import apply_experiment
 from morpho.fitness import score
@@ -55,7 +55,7 @@ def test_box2d3_floor_stiffens_with_the_substep(dt: float, substeps: int) -> Non
     0.05 m round to 4e-9 m, 0.4 % of the smallest sink here). Box2D's own 30 Hz would sink
     6.9e-5 m at every step."""
     h = dt / substeps
-    world = get_engine("box2d3").build([_resting_mass()], Numerics(dt=dt, substeps=substeps))
+    world = get_engine("box2d3").build([_resting_mass()], Box2D3Numerics(dt=dt, substeps=substeps))
     world.advance(round(1.0 / dt))  # 1 s: the contact has settled (time constant 2 zeta/omega_c)
     sink = 0.05 - float(world.positions()[0, 0, 1])
     omega_c = 2 * math.pi * 2 * contact_hertz(h)
@@ -103,7 +103,7 @@ def test_a_floor_case_genome_agrees_with_the_reference_only_with_the_rigid_limit
     tolerance 0.03 is twice that; Box2D's default contact misses the reference by 0.058."""
     robot, genome = _floor_case("quadruped-exp3-random[35]")
     reference = _fitness(robot, genome, "reference", Numerics(dt=1 / 120))
-    default = Numerics(dt=1 / 120, substeps=4)
+    default = Box2D3Numerics(dt=1 / 120, substeps=4)
     tuned = _fitness(robot, genome, "box2d3", default)
     soft = _fitness(robot, genome, "box2d3", default, BOX2D_DEFAULT)
     assert reference == pytest.approx(0.4716, abs=1e-3)

@@ -162,7 +162,9 @@ def ghost(monkeypatch) -> str:
     """An engine registered with a module whose binding is not installed (a real failing
     import: the module does not exist)."""
     monkeypatch.setitem(
-        ENGINES, "ghost", Registration("ghost_binding_for_tests", "pip install ghost-binding")
+        ENGINES,
+        "ghost",
+        Registration("ghost_binding_for_tests", "pip install ghost-binding", Numerics),
     )
     return "ghost"
 
@@ -179,7 +181,9 @@ def test_the_cli_says_how_to_install_a_missing_engine(monkeypatch):
     # --engine is a choice among the engines registered at import, so the ghost binding takes
     # the place of a registered one.
     monkeypatch.setitem(
-        ENGINES, "pymunk", Registration("ghost_binding_for_tests", "pip install ghost-binding")
+        ENGINES,
+        "pymunk",
+        Registration("ghost_binding_for_tests", "pip install ghost-binding", Numerics),
     )
     result = CliRunner().invoke(app, ["simulate", "quadruped", "--engine", "pymunk"])
     assert result.exit_code == 2, result.output

@@ -21,7 +21,7 @@ from morpho.crosscheck import (
     population_gaps,
     trajectory_gap,
 )
-from morpho.engines import Numerics
+from morpho.engines import Box2D3Numerics, Numerics, ReferenceNumerics
 from morpho.genome import GenomeLayout
 from morpho.morphology import from_data
 from morpho.scene import build_scene
@@ -31,7 +31,7 @@ from morpho.trial import TrialSettings, run_batch, run_scene
 BOX2D_60 = {"engine": "box2d", "numerics": Numerics(dt=1 / 60)}
 #: The artefact below was measured on Box2D 3.1 at 1/120 s with 2 substeps (the default when it
 #: was measured); pinned whatever the defaults.
-BOX2D3_120 = {"engine": "box2d3", "numerics": Numerics(dt=1 / 120, substeps=2)}
+BOX2D3_120 = {"engine": "box2d3", "numerics": Box2D3Numerics(dt=1 / 120, substeps=2)}
 
 runner = CliRunner()
 
@@ -89,7 +89,7 @@ def test_batched_reference_trials_equal_single_trials():
     genomes = np.random.default_rng(5).uniform(layout.low, layout.high, (6, layout.size))
     scenes = [build_scene(robot, layout.decode(g)) for g in genomes]
     settings = TrialSettings(
-        engine="reference", record=True, numerics=Numerics(dt=1 / 60, reference_max_step=1 / 120)
+        engine="reference", record=True, numerics=ReferenceNumerics(dt=1 / 60, max_step=1 / 120)
     )
     batch = run_batch(scenes, 10.0, settings)
     assert {r.blowup for r in batch} == {None, "left_field"}
@@ -209,7 +209,7 @@ def test_chaos_test_names_fragile_gaits(seed, chaotic):
     shifted by 1e-6 m and 0.28 at half the step."""
     layout = GenomeLayout.of(exp3())
     params = layout.decode(np.random.default_rng(seed).uniform(layout.low, layout.high))
-    settings = TrialSettings(engine="box2d3", numerics=Numerics(dt=1 / 120, substeps=4))
+    settings = TrialSettings(engine="box2d3", numerics=Box2D3Numerics(dt=1 / 120, substeps=4))
     record = chaos_test(exp3(), params, settings)
     assert record["chaotic"] is chaotic
     assert (record["change"] > 0.15) if chaotic else (record["change"] < 0.02)

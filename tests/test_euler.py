@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.engines import Numerics, get_engine
+from morpho.engines import EulerNumerics, ReferenceNumerics, get_engine
 from morpho.engines import _reference_kernel as kernel
 from morpho.genome import GenomeLayout
 from morpho.scene import build_scene
@@ -56,7 +56,7 @@ def test_the_monitor_inside_the_kernel_gives_the_python_monitors_trial(engine):
     velocities[1, :, 1] = 15.0
     scenes[2] = replace(scenes[2], stiffness=1e-3)  # soft: a flung mass stretches its edges
     velocities[2, 0, 0] = 20.0
-    numerics = Numerics(reference_max_step=1 / 240, substeps=2)
+    numerics = (EulerNumerics if engine == "euler" else ReferenceNumerics)(max_step=1 / 240)
     settings = TrialSettings(engine=engine, numerics=numerics, record=True, stretch_limit=1.5)
     inside = run_batch(scenes, 3.0, settings, velocities)
     python = python_loop(scenes, 3.0, settings, velocities)
@@ -99,13 +99,12 @@ def test_euler_converges_to_the_reference_on_walking_trials():
     truth = run_batch(
         scenes,
         5.0,
-        TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 1920)),
+        TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 1920)),
     )
 
-    def error(substeps: int) -> float:
-        got = run_batch(
-            scenes, 5.0, TrialSettings(engine="euler", numerics=Numerics(substeps=substeps))
-        )
+    def error(n: int) -> float:
+        numerics = EulerNumerics(max_step=1 / 120 / n)
+        got = run_batch(scenes, 5.0, TrialSettings(engine="euler", numerics=numerics))
         return float(
             np.median(
                 [
@@ -115,7 +114,7 @@ def test_euler_converges_to_the_reference_on_walking_trials():
             )
         )
 
-    coarse, fine = error(2), error(8)  # h = dt / (2 substeps): 1/480 and 1/1920 s
+    coarse, fine = error(4), error(16)  # h = dt / n: 1/480 and 1/1920 s
     assert coarse < 0.005, coarse
     assert fine < coarse, (coarse, fine)
 

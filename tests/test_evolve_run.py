@@ -52,19 +52,23 @@ def test_a_run_starts_and_resumes_in_its_folder(tmp_path, quadruped):
 def test_the_reference_step_of_a_run_is_its_engines_or_its_crosschecks():
     assert evolve_run.reference_step_of(TINY) == TINY.crosscheck_step
     on_reference = replace(TINY, trial=TrialSettings(engine="reference"))
-    step = on_reference.trial.numerics.reference_max_step
+    step = on_reference.trial.numerics.max_step
     assert evolve_run.reference_step_of(on_reference) == step
 
 
-def test_settings_of_sets_the_reference_step_its_option_means():
+def test_settings_of_sets_each_step_its_option_means_and_refuses_the_other():
     on_reference = evolve_run.settings_of(None, {"engine": "reference", "reference_step": 0.01})
-    assert on_reference.trial.numerics.reference_max_step == 0.01
+    assert on_reference.trial.numerics.max_step == 0.01
     assert on_reference.crosscheck_step == EvolutionSettings().crosscheck_step
-    crosschecked = evolve_run.settings_of(3, {"reference_step": 0.01, "population": 6})
+    crosschecked = evolve_run.settings_of(3, {"crosscheck_step": 0.01, "population": 6})
     assert crosschecked.crosscheck_step == 0.01 and crosschecked.ga.population == 6
     assert crosschecked.generations == 100  # experiment 3's preset (Table 3)
-    for settings in (on_reference, crosschecked):  # the inverse: what --reference-step set
+    for settings in (on_reference, crosschecked):  # the inverse: the reference's step in the run
         assert evolve_run.reference_step_of(settings) == 0.01
+    with pytest.raises(OptionError, match="^--reference-step: the reference engine's own"):
+        evolve_run.settings_of(3, {"reference_step": 0.01})  # on the default engine
+    with pytest.raises(OptionError, match="^--crosscheck-step: a run on the reference engine"):
+        evolve_run.settings_of(3, {"engine": "reference", "crosscheck_step": 0.01})
     with pytest.raises(OptionError, match="--trial-time 1e-06: shorter than one time step"):
         evolve_run.settings_of(None, {"trial_time": 1e-6})
 

@@ -183,11 +183,7 @@ HOSTILE_EXPLORE = [
 #: The same for settings, with the fingerprint recomputed too: the command line's bounds hold.
 RESEALED_EXPLORE = [
     (("settings", "trial", "numerics", "substeps"), 10**6, "numerics.substeps: must be <= 100"),
-    (
-        ("settings", "trial", "numerics", "reference_max_step"),
-        1e-9,
-        "reference_max_step: must be >= 1e-05 s",
-    ),
+    (("settings", "trial", "numerics", "max_step"), 1e-9, "unknown field 'max_step'"),
     (("settings", "cells"), 10**6, "ExploreSettings.cells: must be in [1, 1,000]"),
     (("settings", "trial", "trial_time"), 1e300, "$.settings: TrialSettings.trial_time"),
 ]
@@ -344,7 +340,8 @@ def test_explore_talks_when_piped_and_reports_its_wall_time(tmp_path, cli):
     assert any(line.startswith("writing archive.csv") for line in lines)
     reported = float(re.search(r"; ([0-9.]+) s; wrote", lines[-1])[1])
     loop = json.loads((out / "run.json").read_text())["wall_time"]
-    assert loop < reported <= wall  # the files, start-up and imports included
+    # The files, start-up and imports included; the line shows 0.1 s (0.96 s prints as 1.0).
+    assert loop < reported <= wall + 0.05
 
 
 @pytest.mark.slow

@@ -348,10 +348,10 @@ RESEALED_SETTINGS = [
         10**6,
         "$.settings: TrialSettings.numerics.substeps: must be <= 100",
     ),
-    (
-        ("settings", "trial", "numerics", "reference_max_step"),
+    (  # a knob of another engine than the run's
+        ("settings", "trial", "numerics", "max_step"),
         1e-9,
-        "$.settings: TrialSettings.numerics.reference_max_step: must be >= 1e-05 s",
+        "$.settings: Box2D3Numerics: unknown field 'max_step'",
     ),
 ]
 

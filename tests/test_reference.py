@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.engines import Numerics, get_engine
+from morpho.engines import Numerics, ReferenceNumerics, get_engine
 from morpho.engines.reference import RESTITUTION_THRESHOLD, ReferenceBatch
 from morpho.genome import GenomeLayout
 from morpho.morphology import from_data
@@ -119,7 +119,7 @@ def test_undamped_free_quadruped_conserves_momentum_and_energy():
 
     drifts = []
     for h in (1 / 480, 1 / 960):
-        world = One(scene, Numerics(dt=1 / 60, reference_max_step=h), np.full((10, 2), 0.1))
+        world = One(scene, ReferenceNumerics(dt=1 / 60, max_step=h), np.full((10, 2), 0.1))
         e0, p0 = energy(world), m @ world.velocities()
         world.advance(600)
         drifts.append(abs(energy(world) - e0) / e0)
@@ -170,7 +170,7 @@ def test_restitution_applies_above_the_threshold_only():
 
 
 def test_internal_step_setting_is_checked():
-    with pytest.raises(ValueError, match="reference_max_step"):
-        Numerics(dt=1 / 60, reference_max_step=0.0)
-    world = One(random_scenes(1)[0], Numerics(dt=1 / 60, reference_max_step=1 / 200)).batch
+    with pytest.raises(ValueError, match="max_step"):
+        ReferenceNumerics(dt=1 / 60, max_step=0.0)
+    world = One(random_scenes(1)[0], ReferenceNumerics(dt=1 / 60, max_step=1 / 200)).batch
     assert world.n_sub == 4 and world.h == pytest.approx(1 / 240)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.engines import Numerics
+from morpho.engines import Numerics, ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
 from morpho.genome import GenomeLayout
 from morpho.morphology import Box
@@ -84,9 +84,8 @@ def golden_scenes(name: str) -> list[Scene]:
 
 def replay(name: str, threads: int = 1):
     """The kernel on a golden case: positions, velocities, contact, slide at every sample."""
-    numerics = Numerics(
-        dt=float(GOLDEN[f"{name}.dt"]),
-        reference_max_step=float(GOLDEN[f"{name}.reference_max_step"]),
+    numerics = ReferenceNumerics(
+        dt=float(GOLDEN[f"{name}.dt"]), max_step=float(GOLDEN[f"{name}.reference_max_step"])
     )
     world = ReferenceBatch(
         golden_scenes(name), numerics, GOLDEN[f"{name}.start_velocities"], threads=threads
@@ -202,9 +201,9 @@ _SCRIPT = """
 import json, sys, numpy as np
 sys.path.insert(0, {tests!r})
 from test_reference_kernel import quadruped_batch
-from morpho.engines import Numerics
+from morpho.engines import ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
-world = ReferenceBatch(quadruped_batch(2), Numerics(dt=1 / 120, reference_max_step=1 / 120))
+world = ReferenceBatch(quadruped_batch(2), ReferenceNumerics(dt=1 / 120, max_step=1 / 120))
 world.advance(12)
 print(json.dumps(world.positions().tolist()))
 """
@@ -220,7 +219,7 @@ def test_runs_as_plain_python_under_numba_disable_jit(disable_jit):
         [sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True
     )
     positions = np.array(json.loads(out.stdout))
-    world = ReferenceBatch(quadruped_batch(2), Numerics(dt=1 / 120, reference_max_step=1 / 120))
+    world = ReferenceBatch(quadruped_batch(2), ReferenceNumerics(dt=1 / 120, max_step=1 / 120))
     world.advance(12)
     np.testing.assert_allclose(positions, world.positions(), rtol=0, atol=1e-12)
 

@@ -58,7 +58,7 @@ def test_bounds_in_the_schema_are_the_checks_bounds():
         (lambda: EvolutionSettings(crosscheck="some"), "EvolutionSettings.crosscheck: must be one"),
         (
             lambda: TrialSettings.from_json({"numerics": {"dt": -1}}),
-            "Numerics.dt: must be > 0, got -1",
+            "Box2D3Numerics.dt: must be > 0, got -1",  # the default engine's settings
         ),
         (
             lambda: EvolutionSettings.from_json({"trial": {"trial_time": 0}}),

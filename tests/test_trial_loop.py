@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import morpho
-from morpho.engines import Numerics
+from morpho.engines import Numerics, ReferenceNumerics
 from morpho.genome import GenomeLayout
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_batch
@@ -34,7 +34,7 @@ def test_a_batch_whose_trials_end_at_different_times_equals_each_trial_alone(eng
     scenes[0] = replace(scenes[0], positions=scenes[0].positions + shift)
     velocities = np.zeros((5, scenes[0].n_masses, 2))
     velocities[1, :, 1] = 15.0
-    numerics = Numerics(reference_max_step=1 / 120) if engine == "reference" else Numerics()
+    numerics = ReferenceNumerics(max_step=1 / 120) if engine == "reference" else Numerics()
     settings = TrialSettings(engine=engine, numerics=numerics, record=True)
     batch = run_batch(scenes, 3.0, settings, velocities)
     assert batch[0].goal_time is not None and batch[0].duration < 0.5

@@ -27,7 +27,7 @@ from typing import TypeVar
 import numpy as np
 
 from .. import analytic
-from ..engines import ENGINES, Numerics, available_engines, get_engine
+from ..engines import ENGINES, ReferenceNumerics, available_engines, get_engine
 from ..fitness import score
 from ..scene import Scene
 from ..trial import TrialResult, TrialSettings, run_scene
@@ -100,12 +100,12 @@ def _robot_rows(
         ref_cfg = Config(
             "reference converged",
             "reference",
-            Numerics(dt=1 / 60, reference_max_step=converged_step),
+            ReferenceNumerics(dt=1 / 60, max_step=converged_step),
         )
         check_cfg = Config(
             "reference converged x2",
             "reference",
-            Numerics(dt=1 / 60, reference_max_step=2 * converged_step),
+            ReferenceNumerics(dt=1 / 60, max_step=2 * converged_step),
         )
         ref = _trial(scene, t_end, ref_cfg)
         check = _trial(scene, t_end, check_cfg)

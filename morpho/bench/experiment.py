@@ -29,7 +29,7 @@ import time
 from pathlib import Path
 
 from .._files import read_text
-from ..engines import DEFAULT_ENGINE, ENGINES
+from ..engines import DEFAULT_ENGINE, ENGINES, check_engine
 from ..errors import MorphoError, SettingsError
 from .common import Progress, load_average, simd_level, write_csv
 from .fitness import default_label
@@ -217,7 +217,8 @@ def run(
 ) -> list[Path]:
     """Time experiment 3 (`generations` x `population`, `trial_time` s trials; `quick`: 2 x 8,
     2 s) on each of `workers` (default 1 and all cores), for this code on each of `engines`
-    (default: the default engine; with `reference_step`, evolve's --reference-step), for each
+    (default: the default engine; with `reference_step`, the reference engine's own internal
+    step, evolve's --reference-step, which only the reference's rows take), for each
     commit of `also` (this checkout's history, with the same options) and for the `previous`
     release at its own defaults (None: skipped), `repeats` times each, the code paths
     alternated. Before its timed runs, each code path runs a tiny untimed experiment that
@@ -233,6 +234,10 @@ def run(
     args = ["quadruped", "-e", "3", "--seed", "0", "--generations", str(generations)]
     args += ["--population", str(population), "--trial-time", f"{trial_time:g}"]
     step = ["--reference-step", repr(reference_step)] if reference_step is not None else []
+    if reference_step is not None and check_engine() not in engines:
+        raise SettingsError(
+            f"--reference-step: the reference engine's own step; add --engine {check_engine()}"
+        )
     accuracy = _accuracy(fitness)
     simd = simd_level()
     rows: list[dict] = []
@@ -240,7 +245,8 @@ def run(
         paths: dict[str, tuple[Path | None, list[str]]] = {}
         for engine in engines or (None,):
             label = f"this code, {engine}" if len(engines) > 1 else "this code"
-            paths[label] = (None, (["--engine", engine] if engine else []) + step)
+            own = step if engine == check_engine() else []
+            paths[label] = (None, (["--engine", engine] if engine else []) + own)
         options = (["--engine", engines[0]] if len(engines) == 1 else []) + step
         notes = []
         for i, commit in enumerate(also):
@@ -279,7 +285,7 @@ def run(
                         {
                             "code": code,
                             "engine": name,
-                            "reference_step": reference_step if extra else "",
+                            "reference_step": reference_step if "--reference-step" in extra else "",
                             "workers": count,
                             "generations": generations,
                             "population": population,

@@ -43,7 +43,18 @@ import numpy as np
 
 from .. import bundled
 from .._files import read_json, read_text
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, available, get_engine
+from ..engines import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    Box2D3Numerics,
+    Box2DNumerics,
+    Numerics,
+    PymunkNumerics,
+    ReferenceNumerics,
+    available,
+    get_engine,
+    numerics_class,
+)
 from ..errors import InputError, SettingsError
 from ..evaluate import evaluate_genome
 from ..experiments import apply_experiment
@@ -427,7 +438,7 @@ def reference_config(h: float) -> Config:
     return Config(
         f"reference h={fraction(h)}",
         "reference",
-        Numerics(dt=max(REFERENCE_DT, h), reference_max_step=h),
+        ReferenceNumerics(dt=max(REFERENCE_DT, h), max_step=h),
     )
 
 
@@ -602,40 +613,31 @@ def _grid(quick: bool, add, out: list[Config]) -> None:  # noqa: ANN001
     (`settings`'s `add` appends to it too)."""
     if quick:
         for dt in (1 / 60, 1 / 120, 1 / 240):
-            add("box2d3", "2 sub", Numerics(dt=dt, substeps=2))
-        add("box2d3", "4 sub", Numerics(dt=1 / 120, substeps=4))  # the default
-        add("box2d", "8/3", Numerics(dt=1 / 120))
+            add("box2d3", "2 sub", Box2D3Numerics(dt=dt, substeps=2))
+        add("box2d3", "4 sub", Box2D3Numerics(dt=1 / 120, substeps=4))  # the default
+        add("box2d", "8/3", Box2DNumerics(dt=1 / 120))
         out.append(reference_config(1 / 120))
         return
     for dt in (1 / 60, 1 / 120, 1 / 240, 1 / 480):
-        add("box2d", "8/3", Numerics(dt=dt, velocity_iterations=8, position_iterations=3))
+        add("box2d", "8/3", Box2DNumerics(dt=dt, velocity_iterations=8, position_iterations=3))
     for dt in (1 / 120, 1 / 240):
-        add("box2d", "4/2", Numerics(dt=dt, velocity_iterations=4, position_iterations=2))
+        add("box2d", "4/2", Box2DNumerics(dt=dt, velocity_iterations=4, position_iterations=2))
     for dt, substeps in BOX2D3_GRID:
-        add("box2d3", f"{substeps} sub", Numerics(dt=dt, substeps=substeps))
+        add("box2d3", f"{substeps} sub", Box2D3Numerics(dt=dt, substeps=substeps))
     for dt in (1 / 60, 1 / 120, 1 / 240):
-        add("pymunk", "10 it", Numerics(dt=dt, velocity_iterations=10))
+        add("pymunk", "10 it", PymunkNumerics(dt=dt, iterations=10))
     out += [reference_config(h) for h in (1 / 120, 1 / 240)]
 
 
 def default_label(engine: str = DEFAULT_ENGINE) -> str:
-    """The label of `engine`'s default setting (`Numerics()`; the default engine's unless
-    named): the label of its knob whose settings are `Numerics()`'s at the default step."""
-    n = Numerics()
-    if engine == "reference":
-        return reference_config(n.reference_max_step).label
+    """The label of `engine`'s default setting (its settings class's defaults; the default
+    engine's unless named): the label of its knob with those settings."""
+    n = numerics_class(engine)()
+    if isinstance(n, ReferenceNumerics):
+        return reference_config(n.max_step).label
     knobs = get_engine(engine).knobs(n.dt) if available(engine) else {}
-    knob = next((k for k, v in knobs.items() if _same_knob(engine, v, n)), "")
+    knob = next((k for k, v in knobs.items() if v == n), "")
     return f"{engine} {knob} @ {fraction(n.dt)}"
-
-
-def _same_knob(engine: str, a: Numerics, b: Numerics) -> bool:
-    """Whether `a` and `b` set the knob the engine reads alike (the fields its `knobs` vary)."""
-    fields = {
-        "box2d": ("velocity_iterations", "position_iterations"),
-        "pymunk": ("velocity_iterations",),
-    }
-    return all(getattr(a, f) == getattr(b, f) for f in fields.get(engine, ("substeps",)))
 
 
 def summarise(gaps: np.ndarray, cpu: np.ndarray, n_chaotic: int) -> dict[str, Any]:

@@ -32,7 +32,14 @@ from typing import Any
 
 import numpy as np
 
-from ..engines import ENGINES, Numerics, available_engines, get_engine
+from ..engines import (
+    ENGINES,
+    Box2DNumerics,
+    Numerics,
+    ReferenceNumerics,
+    available_engines,
+    get_engine,
+)
 from ..evaluate import Evaluator, default_workers
 from ..evolution import EvolutionSettings, evolve
 from ..fitness import score
@@ -342,7 +349,7 @@ def trial_loop_ablation(repeats: int, quick: bool = False) -> list[dict]:
     genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (100, layout.size))
     batch = 10 if quick else 100
     scenes = [build_scene(robot, layout.decode(g)) for g in genomes[:batch]]
-    reference = TrialSettings(engine="reference", numerics=Numerics(reference_max_step=1 / 120))
+    reference = TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 120))
     trial_time = 1.0 if quick else 10.0
     rows = []
 
@@ -469,7 +476,9 @@ def trial_loop_costs(repeats: int, quick: bool = False) -> list[dict]:
             "reference",
             100,
             TrialSettings(
-                engine="reference", numerics=Numerics(reference_max_step=1 / 120), stretch_limit=1e9
+                engine="reference",
+                numerics=ReferenceNumerics(max_step=1 / 120),
+                stretch_limit=1e9,
             ),
         ),
     ]
@@ -602,7 +611,7 @@ def plot(rows: list[dict], path: Path) -> Path:
 PREVIOUS = Config(
     "previous default: box2d 8/3 @ 1/60",
     "box2d",
-    Numerics(dt=DT, velocity_iterations=8, position_iterations=3),
+    Box2DNumerics(dt=DT, velocity_iterations=8, position_iterations=3),
 )
 
 

@@ -29,7 +29,7 @@ from pydantic import ValidationError
 from .. import bundled, one_line_warnings, report
 from .._files import model_lines
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, check_engine_name
+from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
 from ..errors import MorphoError, OptionError, SettingsError
 from ..evolution import EvolutionSettings
 from ..evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes, check_work
@@ -39,7 +39,7 @@ from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..report import ReplaySettings, check_trial_time
 from ..runfolder import StopRequest, check_out_file, prepare_out_folder, slug
-from ..trial import MIN_DT, TrialSettings
+from ..trial import MIN_DT, TrialSettings, numerics_of
 
 __all__ = [
     "BYTES_PER_INDIVIDUAL",
@@ -65,6 +65,7 @@ __all__ = [
     "renamed_option",
     "resumed_text",
     "progress_bar",
+    "run_talking",
     "parse_seconds",
     "read_genome",
     "replay_settings",
@@ -78,6 +79,7 @@ __all__ = [
 EXIT_BAD_INPUT = 2
 
 F = TypeVar("F", bound=Callable[..., Any])
+R = TypeVar("R")
 
 
 #: A problem with the options as given (printed as one line, exit status 2): the library's
@@ -188,7 +190,7 @@ OPTION_OF_FIELD = {
     "EvolutionSettings.scheduler": "--scheduler",
     "EvolutionSettings.crosscheck": "--crosscheck",
     "EvolutionSettings.crosscheck_every": "--crosscheck-every",
-    "EvolutionSettings.crosscheck_step": "--reference-step",
+    "EvolutionSettings.crosscheck_step": "--crosscheck-step",
     "EvolutionSettings.gap_tolerance": "--gap-tolerance",
     "ExploreSettings.iterations": "--iterations",
     "ExploreSettings.batch": "--batch",
@@ -207,7 +209,8 @@ OPTION_OF_FIELD = {
     "TrialSettings.trial_time": "--trial-time",
     "TrialSettings.numerics.dt": "--dt",
     "Numerics.dt": "--dt",
-    "Numerics.reference_max_step": "--reference-step",
+    **{f"{r.numerics.__name__}.dt": "--dt" for r in ENGINES.values()},
+    "ReferenceNumerics.max_step": "--reference-step",
 }
 _FIELD = re.compile(r"^(" + "|".join(map(re.escape, OPTION_OF_FIELD)) + r")(?=:)")
 
@@ -326,11 +329,10 @@ def trial_settings(
     """TrialSettings from the options given (the library's defaults for the others);
     `reference_step` is the reference engine's internal step [s] (used by --engine reference).
     A --trial-time shorter than one step is refused."""
-    numerics = Numerics(**given(dt=dt, reference_max_step=reference_step))
+    name = engine_name(engine)
+    numerics = numerics_of(name, dt, reference_step)
     check_trial_time(trial_time, numerics.dt)
-    return TrialSettings(
-        numerics=numerics, **given(engine=engine_name(engine), trial_time=trial_time), **kw
-    )
+    return TrialSettings(numerics=numerics, **given(engine=name, trial_time=trial_time), **kw)
 
 
 def replay_settings(
@@ -339,13 +341,13 @@ def replay_settings(
     engine: Any = None,
     dt: float | None = None,
     trial_time: float | None = None,
-    reference_step: float | None = None,
+    crosscheck_step: float | None = None,
 ) -> ReplaySettings:
     """`report.replay_settings` for the options as given (`engine` a name or an --engine
     choice), its warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02
     s`)."""
     engine_id = engine_name(engine)
-    replay = report.replay_settings(genome, robot, engine_id, dt, trial_time, reference_step)
+    replay = report.replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
     for line in replay.warnings:
         typer.echo(f"warning: {line}", err=True)
     return replay
@@ -484,19 +486,26 @@ DtOpt = Annotated[
         help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"),
     ),
 ]
-#: The reference integrator's largest internal step, wherever a command runs it.
+#: The reference engine's own largest internal step (with --engine reference).
 ReferenceStepOpt = Annotated[
     float | None,
     typer.Option(
         "--reference-step",
         parser=seconds_parser(MIN_DT),
         metavar="SECONDS",
-        help="Largest internal RK4 step [s] of the reference: of the engine itself with "
-        "--engine reference (ceil(dt / step) per trial step dt), else of the cross-check.  "
-        + default_text(
-            f"1/{1 / default_of(Numerics, 'reference_max_step'):.0f} s with --engine reference, "
-            f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s for the cross-check"
-        ),
+        help="Largest internal RK4 step [s] of --engine reference (ceil(dt / step) per step "
+        "dt).  " + default_text(f"1/{1 / default_of(ReferenceNumerics, 'max_step'):.0f} s"),
+    ),
+]
+#: The largest internal RK4 step of the reference when it cross-checks another engine.
+CrosscheckStepOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--crosscheck-step",
+        parser=seconds_parser(MIN_DT),
+        metavar="SECONDS",
+        help="Largest internal RK4 step [s] of the reference in the cross-check.  "
+        + default_text(f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s"),
     ),
 ]
 WorkersOpt = Annotated[
@@ -521,6 +530,39 @@ GapToleranceOpt = Annotated[
 ]
 #: The old name of --gap-tolerance on `crosscheck` (hidden; warns).
 OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
+
+
+def run_talking(
+    mode: str,
+    run: Callable[[Callable[[Any, Any], None], Callable[[str], None] | None], R],
+    checkpoint: Callable[[Any, Any], None],
+    line: Callable[[Any, Any], str | None],
+    bar: tuple[str, int, int, dict[str, str]],
+    values: Callable[[Any, Any], dict[str, str]],
+) -> R:
+    """`run(on_record, on_stage)` (an evolution or an exploration) in `mode` "quiet" (no
+    output), "lines" (`line(record, state)` after each record's `checkpoint`, when not None) or
+    "bar": `bar` = (unit, total, done, {field: label}), `values(record, state)` the fields."""
+    if mode == "quiet":
+        return run(checkpoint, None)
+    if mode == "lines":
+
+        def log(record: Any, state: Any) -> None:
+            checkpoint(record, state)
+            if (text := line(record, state)) is not None:
+                typer.echo(text)
+
+        return run(log, typer.echo)
+    unit, total, done, labels = bar
+    fields = "  ".join(f"{label} {{task.fields[{name}]}}" for name, label in labels.items())
+    with progress_bar(unit, fields) as progress:
+        task = progress.add_task(unit, total=total, completed=done, **dict.fromkeys(labels, "-"))
+
+        def update(record: Any, state: Any) -> None:
+            checkpoint(record, state)
+            progress.update(task, advance=1, **values(record, state))
+
+        return run(update, progress.console.print)
 
 
 def renamed_option(value: Any, old: Any, name: str, old_name: str, where: str = "") -> Any:

@@ -12,13 +12,13 @@ from ..crosscheck import crosscheck as run_crosscheck
 from ..crosscheck import perturbation_spread
 from ..engines import Numerics
 from ._common import (
+    CrosscheckStepOpt,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
     GapToleranceOpt,
     GenomeOpt,
     OldToleranceOpt,
-    ReferenceStepOpt,
     TrialTimeOpt,
     UserError,
     engine_name,
@@ -68,7 +68,7 @@ def crosscheck(
     engine: EngineOpt = None,
     trial_time: TrialTimeOpt = None,
     dt: DtOpt = None,
-    reference_step: ReferenceStepOpt = None,
+    crosscheck_step: CrosscheckStepOpt = None,
     tolerance: GapToleranceOpt = None,
     old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
@@ -104,9 +104,9 @@ def crosscheck(
         raise UserError("Missing argument 'MORPHOLOGY' (or --analytic for the closed-form cases).")
     robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    replay = replay_settings(genome, robot, engine_id, dt, trial_time, reference_step)
+    replay = replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
     settings = replay.trial
-    steps = given(crosscheck_step=replay.reference_step, tolerance=tolerance)
+    steps = given(crosscheck_step=replay.crosscheck_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)
     spread = perturbation_spread(robot, params, settings)
     engine_used = settings.engine

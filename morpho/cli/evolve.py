@@ -9,7 +9,6 @@ estimate) is `morpho.evolve_run`'s; this module parses the options and prints.
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 from typing import Annotated, Any
@@ -18,7 +17,6 @@ import typer
 
 from .. import bundled
 from .. import evolve_run as runs
-from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from ..engines import check_engine
 from ..errors import MorphoError
 from ..evolution import (
@@ -33,9 +31,10 @@ from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..report import choice
+from ..report import check_lines, choice
 from ..runfolder import stop_message
 from ._common import (
+    CrosscheckStepOpt,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
@@ -56,15 +55,12 @@ from ._common import (
     experiment_number,
     guard,
     load,
-    progress_bar,
     resumed_text,
+    run_talking,
     source_name,
 )
 
 __all__ = ["register"]
-
-#: The reference's internal step [s] in a run (kept here for callers of the old name).
-reference_step_of = runs.reference_step_of
 
 SeedOpt = Annotated[
     int | None,
@@ -135,6 +131,7 @@ def evolve(
     engine: EngineOpt = None,
     dt: DtOpt = None,
     reference_step: ReferenceStepOpt = None,
+    crosscheck_step: CrosscheckStepOpt = None,
     out: OutOpt = None,
     resume: ResumeOpt = None,
     crosscheck: CrosscheckOpt = None,
@@ -165,6 +162,7 @@ def evolve(
         "engine": engine_name(engine),
         "dt": dt,
         "reference_step": reference_step,
+        "crosscheck_step": crosscheck_step,
         "crosscheck": crosscheck,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
@@ -195,9 +193,7 @@ def evolve(
         try:
             if not quiet:
                 typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
-            result = _run_with_progress(
-                run.robot, run.settings, mode, log_every or 1, run.state, run.saved, stop
-            )
+            result = _talking(run.robot, run.settings, mode, log_every or 1, run, stop)
             stop.writing = True
             if mode != "quiet":
                 typer.echo(f"writing the run's files ({runs.final_files(render)}) into {run.out}/")
@@ -235,7 +231,8 @@ def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopR
         result.chosen_genome
     ):
         typer.echo(f"note: result chosen: {choice(result)}", err=True)
-    _report_crosscheck(result, out)
+    for line, warning in check_lines(result, out):
+        typer.echo(line, err=warning)
     if result.complete:
         if render:
             typer.echo(f"next: open {out}/champion.html (the champion in a browser player)")
@@ -271,55 +268,6 @@ def _check_text(state: EvolutionState) -> str:
     flagged = sum(1 for c in state.checks.values() if "fitness_gap" in c["flags"])
     text = f"ref {checked[-1]['reference_fitness']:.3f}"
     return text + (f" [red]{flagged} flagged[/red]" if flagged else "")
-
-
-def _rank_text(rho: float) -> str:
-    """Spearman's rho for a line; undefined (NaN) when one engine's fitnesses are all equal."""
-    return "n/a (constant fitness)" if math.isnan(rho) else f"{rho:.3f}"
-
-
-def _report_crosscheck(result: EvolutionResult, out: Path) -> None:
-    """The champion's perturbation spread and reference cross-check, and flagged champions."""
-    if result.spread:
-        moves = ", ".join(f"{k} {v:.4f}" for k, v in result.spread.fitness.items())
-        typer.echo(f"result under perturbations (spread {result.spread.spread:.4f}): {moves}")
-    last = result.history[-1]
-    if not math.isnan(last.gap_median):
-        typer.echo(
-            f"population cross-check, generation {last.generation}: median |gap| "
-            f"{last.gap_median:.4f}, p90 {last.gap_p90:.4f}, {last.gap_over:.0%} above "
-            f"{result.settings.gap_tolerance}, Spearman {_rank_text(last.rank_correlation)}"
-        )
-    if not result.checks:
-        return
-    check = result.check_of(result.chosen_genome)
-    if is_crosscheck(check):
-        typer.echo(
-            f"cross-check: result's fitness {check['fitness']:.4f} on "
-            f"{result.settings.trial.engine}, {check['reference_fitness']:.4f} on the reference "
-            f"(gap {check['fitness_gap']:.4f}, RMS trajectory gap {check['rms_gap']:.3g} m)"
-        )
-    flagged = result.flagged()
-    if flagged:
-        distinct = sum(1 for c in result.checks.values() if "fitness_gap" in c["flags"])
-        gens = ", ".join(str(r.generation) for r in flagged)
-        typer.echo(
-            f"warning: {distinct} of {sum(map(is_crosscheck, result.checks.values()))} "
-            "distinct champions differ from the "
-            f"reference by more than {result.settings.gap_tolerance} in fitness (champions of "
-            f"generations {gens}): their gait may be a numerical artefact of the engine; see "
-            f"the fitness_gap column of {out}/history.csv and `morpho crosscheck`",
-            err=True,
-        )
-    chaotic = result.chaotic()
-    if chaotic:
-        gens = ", ".join(str(r.generation) for r in chaotic)
-        typer.echo(
-            f"warning: the champions of generations {gens} are chaotic (fitness moves by more "
-            f"than {CHAOS_TOLERANCE} with the start positions moved by {CHAOS_SHIFT:g} m or at "
-            f"half the step): their fitness is not worth quoting to three digits",
-            err=True,
-        )
 
 
 def duration_text(seconds: float) -> str:
@@ -377,46 +325,35 @@ def _generation_line(record: GenerationRecord, st: EvolutionState, total: int) -
     )
 
 
-def _run_with_progress(
-    robot: Morphology,
-    settings: EvolutionSettings,
-    mode: str,
-    log_every: int,
-    state: EvolutionState | None,
-    checkpoint: Any,
-    stop: StopRequest,
+def _talking(
+    robot: Morphology, settings: EvolutionSettings, mode: str, every: int, run: Any, stop: Any
 ) -> EvolutionResult:
-    """Run the evolution with `mode` "quiet" (no output), "lines" (a plain line every
-    `log_every` generations and at the last) or "bar" (a rich progress bar)."""
-    if mode == "quiet":
-        return run_evolution(robot, settings, checkpoint, state, stop)
-    if mode == "lines":
+    """The evolution, a line every `every` generations and at the last (`run_talking`)."""
+    total, state = settings.generations, run.state
 
-        def log(record: GenerationRecord, st: EvolutionState) -> None:
-            checkpoint(record, st)
-            done = st.generations_done
-            if done % log_every == 0 or done == settings.generations:
-                typer.echo(_generation_line(record, st, settings.generations))
+    def line(record: GenerationRecord, st: EvolutionState) -> str | None:
+        done = st.generations_done
+        return _generation_line(record, st, total) if done % every == 0 or done == total else None
 
-        return run_evolution(robot, settings, log, state, stop, on_stage=typer.echo)
-    done = state.generations_done if state else 0
-    fields = "best {task.fields[best]}  mean {task.fields[mean]}  {task.fields[check]}"
-    with progress_bar("generation", fields) as progress:
-        task = progress.add_task(
-            "evolve", total=settings.generations, completed=done, best="-", mean="-", check=""
-        )
+    def values(record: GenerationRecord, st: EvolutionState) -> dict[str, str]:
+        return {
+            "best": f"{record.best:.3f}",
+            "mean": f"{record.mean:.3f}",
+            "check": _check_text(st),
+        }
 
-        def update(record: GenerationRecord, st: EvolutionState) -> None:
-            checkpoint(record, st)
-            progress.update(
-                task,
-                advance=1,
-                best=f"{record.best:.3f}",
-                mean=f"{record.mean:.3f}",
-                check=_check_text(st),
-            )
+    return run_talking(
+        mode,
+        lambda each, stage: run_evolution(robot, settings, each, state, stop, on_stage=stage),
+        run.saved,
+        line,
+        ("generation", total, state.generations_done if state else 0, _BAR),
+        values,
+    )
 
-        return run_evolution(robot, settings, update, state, stop, on_stage=progress.console.print)
+
+#: The progress bar's fields and their labels.
+_BAR = {"best": "best", "mean": "mean", "check": ""}
 
 
 def register(app: typer.Typer) -> None:

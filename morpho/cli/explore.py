@@ -45,8 +45,8 @@ from ._common import (
     experiment_number,
     guard,
     load,
-    progress_bar,
     resumed_text,
+    run_talking,
     source_name,
     trial_settings,
 )
@@ -208,7 +208,7 @@ def explore(
         try:
             if not quiet:
                 typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
-            result = _run_with_progress(run.robot, run.settings, mode, run.state, run.saved, stop)
+            result = _talking(run.robot, run.settings, mode, run, stop)
             stop.writing = True  # a signal now exits once the files are written
             if not quiet:
                 elites = f" and {len(result.state.index)} elite players" if players else ""
@@ -320,45 +320,29 @@ def _iteration_line(record: IterationRecord, total: int, first: int, offset: flo
     )
 
 
-def _run_with_progress(
-    robot: Morphology,
-    settings: ExploreSettings,
-    mode: str,
-    state: ExploreState | None,
-    checkpoint: Any,
-    stop: StopRequest,
+def _talking(
+    robot: Morphology, settings: ExploreSettings, mode: str, run: Any, stop: StopRequest
 ) -> ExploreResult:
-    """Run the exploration with `mode` "quiet" (no output), "lines" (a plain line per
-    iteration) or "bar" (a rich progress bar)."""
-    if mode == "quiet":
-        return run_explore(robot, settings, checkpoint, state, stop)
-    if mode == "lines":
-        first = state.iterations_done if state else 0
-        offset = state.history[-1].elapsed if state else 0.0
+    """The exploration, a line per iteration (`run_talking`)."""
+    state = run.state
+    first = state.iterations_done if state else 0
+    offset = state.history[-1].elapsed if state else 0.0
 
-        def log(record: IterationRecord, st: ExploreState) -> None:
-            checkpoint(record, st)
-            typer.echo(_iteration_line(record, settings.iterations, first, offset))
+    def line(record: IterationRecord, st: ExploreState) -> str:
+        return _iteration_line(record, settings.iterations, first, offset)
 
-        return run_explore(robot, settings, log, state, stop, on_stage=typer.echo)
-    done = state.iterations_done if state else 0
-    fields = "cov {task.fields[cov]}  QD {task.fields[qd]}  best {task.fields[best]}"
-    with progress_bar("iteration", fields) as progress:
-        task = progress.add_task(
-            "explore", total=settings.iterations, completed=done, cov="-", qd="-", best="-"
-        )
+    def values(record: IterationRecord, st: ExploreState) -> dict[str, str]:
+        qd, best = f"{record.qd_score:.2f}", f"{record.best:.3f}"
+        return {"cov": f"{record.coverage:.1%}", "qd": qd, "best": best}
 
-        def update(record: IterationRecord, st: ExploreState) -> None:
-            checkpoint(record, st)
-            progress.update(
-                task,
-                advance=1,
-                cov=f"{record.coverage:.1%}",
-                qd=f"{record.qd_score:.2f}",
-                best=f"{record.best:.3f}",
-            )
-
-        return run_explore(robot, settings, update, state, stop, on_stage=progress.console.print)
+    return run_talking(
+        mode,
+        lambda each, stage: run_explore(robot, settings, each, state, stop, on_stage=stage),
+        run.saved,
+        line,
+        ("iteration", settings.iterations, first, {"cov": "cov", "qd": "QD", "best": "best"}),
+        values,
+    )
 
 
 def register(app: typer.Typer) -> None:

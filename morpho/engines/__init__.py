@@ -1,11 +1,13 @@
 """Physics engines behind one contract (`base.Engine`, `base.World`), looked up by name.
 
-`ENGINES` is the registry: a name, the module that defines `ENGINE`, and the command that
-installs the engine's binding. Modules are imported on first use, so an optional engine's
-binding is needed only when it is used; when it is missing, `get_engine` raises
-`EngineUnavailable` with the install command. A new engine is one module (defining `ENGINE`, an
-object following `base.Engine`) and one line here; the contract test (tests/test_contract.py)
-and the benchmarks pick it up from the registry.
+`ENGINES` is the registry: a name, the module that defines `ENGINE`, the command that
+installs the engine's binding, and the class of the engine's own settings (declared in
+`numerics`, so that a setting is read and checked without the binding). Modules are imported
+on first use, so an optional engine's binding is needed only when it is used; when it is
+missing, `get_engine` raises `EngineUnavailable` with the install command. A new engine is one
+module (defining `ENGINE`, an object following `base.Engine`), its settings class in `numerics`
+and one line here; the contract test (tests/test_contract.py) and the benchmarks pick it up
+from the registry.
 """
 
 from __future__ import annotations
@@ -15,14 +17,26 @@ from dataclasses import dataclass
 
 from ..errors import EngineUnavailable, SettingsError
 from .base import Engine, World
-from .numerics import Numerics
+from .numerics import (
+    Box2D3Numerics,
+    Box2DNumerics,
+    EulerNumerics,
+    Numerics,
+    PymunkNumerics,
+    ReferenceNumerics,
+)
 
 __all__ = [
+    "Box2D3Numerics",
+    "Box2DNumerics",
     "DEFAULT_ENGINE",
     "ENGINES",
     "Engine",
     "EngineUnavailable",
+    "EulerNumerics",
     "Numerics",
+    "PymunkNumerics",
+    "ReferenceNumerics",
     "Registration",
     "World",
     "available",
@@ -30,12 +44,14 @@ __all__ = [
     "check_engine",
     "check_engine_name",
     "get_engine",
+    "numerics_class",
 ]
 
 
 @dataclass(frozen=True)
 class Registration:
-    """Where an engine lives: its module, the command that installs its binding, its role:
+    """Where an engine lives: its module, the command that installs its binding, the class of
+    its settings (`numerics`, a `Numerics` subclass), its role:
     "evolve" (an engine to evolve with), "check" (the yardstick of cross-checks) or "peer" (a
     benchmark-only comparison), and whether it is `compiled` (a numba kernel: compiled on
     first use in a process, a whole batch per call, so benchmarks warm it and time batches),
@@ -44,6 +60,7 @@ class Registration:
 
     module: str
     install: str
+    numerics: type[Numerics]
     role: str = "evolve"
     compiled: bool = False
     periodic: bool = False
@@ -54,13 +71,21 @@ DEFAULT_ENGINE = "box2d3"
 
 #: Engine name -> registration.
 ENGINES: dict[str, Registration] = {
-    "box2d": Registration("morpho.engines.box2d", "pip install Box2D==2.3.10", periodic=True),
-    "reference": Registration("morpho.engines.reference", "pip install numba", "check", True),
-    "box2d3": Registration("morpho.engines.box2d3", "pip install pyb2d3==0.11.1", periodic=True),
-    "euler": Registration(
-        "morpho.engines.euler", "pip install numba", compiled=True, periodic=True
+    "box2d": Registration(
+        "morpho.engines.box2d", "pip install Box2D==2.3.10", Box2DNumerics, periodic=True
     ),
-    "pymunk": Registration("morpho.engines.pymunk", "pip install 'morpho[bench]'", "peer"),
+    "reference": Registration(
+        "morpho.engines.reference", "pip install numba", ReferenceNumerics, "check", True
+    ),
+    "box2d3": Registration(
+        "morpho.engines.box2d3", "pip install pyb2d3==0.11.1", Box2D3Numerics, periodic=True
+    ),
+    "euler": Registration(
+        "morpho.engines.euler", "pip install numba", EulerNumerics, compiled=True, periodic=True
+    ),
+    "pymunk": Registration(
+        "morpho.engines.pymunk", "pip install 'morpho[bench]'", PymunkNumerics, "peer"
+    ),
 }
 
 
@@ -74,6 +99,11 @@ def check_engine_name(name: str, field: str = "engine") -> str:
     if name not in ENGINES:
         raise SettingsError(f"{field}: unknown engine {name!r}; choose one of {', '.join(ENGINES)}")
     return name
+
+
+def numerics_class(name: str) -> type[Numerics]:
+    """The class of engine `name`'s settings; SettingsError if there is no such engine."""
+    return ENGINES[check_engine_name(name)].numerics
 
 
 def get_engine(name: str) -> Engine:

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..scene import Scene, check_batch
 from .base import BatchWorld
-from .numerics import Numerics, fastest_mode, warn_numerical_damping
+from .numerics import Box2DNumerics, Numerics, fastest_mode, warn_numerical_damping
 
 __all__ = ["CONTACT_SKIN", "ENGINE", "Box2D23World", "compensable_share", "soft_joint"]
 
@@ -90,6 +90,7 @@ class Box2D23World(BatchWorld):
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None
     ):
         velocities = check_batch(scenes, velocities)
+        numerics = Box2DNumerics.adopt(numerics)
         self._dt = numerics.dt
         first = scenes[0]
         world = Box2D.b2World(gravity=tuple(first.gravity))
@@ -181,8 +182,8 @@ class _Box2D23:
     def knobs(self, dt: float) -> dict[str, Numerics]:
         """Velocity/position iterations (no effect on accuracy: 8/3 and 4/2 agree to 3 digits)."""
         return {
-            "8/3": Numerics(dt=dt, velocity_iterations=8, position_iterations=3),
-            "4/2": Numerics(dt=dt, velocity_iterations=4, position_iterations=2),
+            "8/3": Box2DNumerics(dt=dt, velocity_iterations=8, position_iterations=3),
+            "4/2": Box2DNumerics(dt=dt, velocity_iterations=4, position_iterations=2),
         }
 
     def build(

@@ -28,8 +28,8 @@ Mapping of the model onto Box2D 3.1 (derivations and measurements in docs/engine
   that its stiffness grows as 1 / h^2 and the contact converges to the rigid one as h -> 0.
   Box2D's default, a fixed 30 Hz (60 Hz against the floor), is a soft floor whatever the step:
   it moved converged fitnesses by 0.06 (docs/engines.md, "The floor: rigid in the limit");
-- `Numerics.substeps` is the number of substeps per step, the engine's accuracy knob; the
-  solver iteration counts of Box2D 2.3 do not exist in 3.1 and are ignored.
+- `Box2D3Numerics.substeps` is the number of substeps per step, the engine's accuracy knob (the
+  solver iteration counts of Box2D 2.3 do not exist in 3.1).
 Positions and velocities are read for all bodies in one call through the batch body API
 (`pyb2d3.Bodies`) and returned as float64 (Box2D computes in float32).
 """
@@ -46,7 +46,7 @@ import pyb2d3 as b2d
 
 from ..scene import Scene, check_batch
 from .base import BatchWorld
-from .numerics import Numerics, fastest_mode, warn_numerical_damping
+from .numerics import Box2D3Numerics, Numerics, fastest_mode, warn_numerical_damping
 
 __all__ = [
     "CONTACT_HERTZ_SHARE",
@@ -158,6 +158,7 @@ class Box2D3World(BatchWorld):
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None
     ):
         velocities = check_batch(scenes, velocities)
+        numerics = Box2D3Numerics.adopt(numerics)
         first = scenes[0]
         world = b2d.World(gravity=tuple(float(g) for g in first.gravity))
         world.sleeping_enabled = False
@@ -287,7 +288,7 @@ class _Box2D3:
 
     def knobs(self, dt: float) -> dict[str, Numerics]:
         """Substeps per step, the engine's accuracy knob."""
-        return {f"{n} sub": Numerics(dt=dt, substeps=n) for n in (1, 2, 4, 8)}
+        return {f"{n} sub": Box2D3Numerics(dt=dt, substeps=n) for n in (1, 2, 4, 8)}
 
     def build(
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None

@@ -1,50 +1,172 @@
-"""Integration settings shared by every engine: the step and each engine's accuracy knobs, and
-the scene's fastest mode, which bounds how far an engine may compensate its numerical damping
-(docs/engines.md)."""
+"""Each engine's integration settings: the step every engine has (`Numerics`) and, in one
+subclass per engine, that engine's own accuracy knobs; and the scene's fastest mode, which
+bounds how far an engine may compensate its numerical damping (docs/engines.md).
+
+The registry (`morpho.engines.ENGINES`) names each engine's class; `morpho.trial.TrialSettings`
+holds the class of its engine. Records written before the engines had their own settings held
+one shared record with every engine's knobs (`LEGACY_FIELDS`); `Numerics.from_record` reads
+them as what they ran.
+"""
 
 from __future__ import annotations
 
 import math
 import warnings
-from typing import Annotated
+from typing import Annotated, Any, Self
 
 import numpy as np
 from pydantic import Field
 
 from .._settings import NUMPY, Positive, Settings, settings
-from ..errors import NumericalDampingWarning
+from ..errors import NumericalDampingWarning, SettingsError
 from ..scene import Scene
 
-__all__ = ["Numerics", "fastest_mode", "warn_numerical_damping"]
+__all__ = [
+    "Box2D3Numerics",
+    "Box2DNumerics",
+    "EulerNumerics",
+    "KernelNumerics",
+    "LEGACY_FIELDS",
+    "Numerics",
+    "PymunkNumerics",
+    "ReferenceNumerics",
+    "fastest_mode",
+    "warn_numerical_damping",
+]
+
+#: The fields of the shared record of morpho <= 0.1.x (before each engine had its own), and
+#: their defaults: a stored record holding them is read by `Numerics.from_record`.
+LEGACY_FIELDS = {
+    "velocity_iterations": 8,
+    "position_iterations": 3,
+    "substeps": 4,
+    "reference_max_step": 1.0 / 480.0,
+}
+
+Rounds = Annotated[int, Field(ge=1), NUMPY]
 
 
 @settings
 class Numerics(Settings):
-    """Integration settings. Each engine reads the knobs it has and ignores the others.
-
-    dt: time step [s]; velocity_iterations, position_iterations: Box2D 2.3 solver iterations
-    (velocity_iterations is also Chipmunk's iteration count); substeps: sub-steps per step
-    (Box2D 3.x; the default 4 at dt = 1/120 s was chosen by `morpho bench fitness`, README
-    "Speed, accuracy and stability"); reference_max_step: largest internal RK4 step [s] of the
-    reference engine (it takes ceil(dt / reference_max_step) per step).
-    """
+    """What every engine's integration settings have: dt, the time step [s]. An engine's own
+    class adds its knobs; this class itself stands for "the engine's defaults at dt" (a
+    `TrialSettings` converts it to its engine's class)."""
 
     dt: Positive = 1.0 / 120.0
-    velocity_iterations: Annotated[int, Field(ge=1), NUMPY] = 8
-    position_iterations: Annotated[int, Field(ge=1), NUMPY] = 3
-    substeps: Annotated[int, Field(ge=1), NUMPY] = 4
-    reference_max_step: Positive = 1.0 / 480.0
 
     json_name = "numerics"
 
     def solver_rounds(self) -> dict[str, int]:
         """The knobs that count solver rounds per step (what bounds a trial's work besides dt),
         by field name."""
+        return {}
+
+    @classmethod
+    def adopt(cls, numerics: Numerics) -> Self:
+        """`numerics` as this class: itself if it is one; the bare `Numerics`, or another
+        engine's settings at that engine's defaults (what `replace(trial, engine=...)` carries
+        over), as this class's defaults at its dt. SettingsError for another engine's settings
+        with a knob set (it would mean nothing here)."""
+        if isinstance(numerics, cls):
+            return numerics
+        if numerics != type(numerics)(dt=numerics.dt):
+            raise SettingsError(
+                f"TrialSettings.numerics: {type(numerics).__name__} is another engine's "
+                f"settings; this engine takes {cls.__name__}"
+            )
+        return cls(dt=numerics.dt)
+
+    @classmethod
+    def from_record(cls, data: Any) -> Self:
+        """The settings of a stored JSON object `data`. A legacy shared record (one holding
+        `LEGACY_FIELDS`) loses the fields this engine did not read and has those it read
+        renamed (`_legacy`); any other unknown field is refused (SettingsError)."""
+        if isinstance(data, dict) and set(data) & (set(LEGACY_FIELDS) - set(cls.fields())):
+            data = cls._legacy({**LEGACY_FIELDS, **data})
+        return cls.from_json(data)
+
+    @classmethod
+    def fields(cls) -> tuple[str, ...]:
+        """The names of this class's fields."""
+        return tuple(cls.__dataclass_fields__)
+
+    @classmethod
+    def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:
+        """This engine's fields from a legacy shared record (every `LEGACY_FIELDS` present)."""
+        return {k: v for k, v in data.items() if k in cls.fields() or k not in LEGACY_FIELDS}
+
+
+@settings
+class Box2DNumerics(Numerics):
+    """Box2D 2.3: velocity_iterations, position_iterations, its solver's iterations per step."""
+
+    velocity_iterations: Rounds = 8
+    position_iterations: Rounds = 3
+
+    def solver_rounds(self) -> dict[str, int]:
         return {
-            "substeps": self.substeps,
             "velocity_iterations": self.velocity_iterations,
             "position_iterations": self.position_iterations,
         }
+
+
+@settings
+class Box2D3Numerics(Numerics):
+    """Box2D 3.x: substeps per step (the default 4 at dt = 1/120 s was chosen by `morpho bench
+    fitness`, README "Speed and accuracy")."""
+
+    substeps: Rounds = 4
+
+    def solver_rounds(self) -> dict[str, int]:
+        return {"substeps": self.substeps}
+
+
+@settings
+class PymunkNumerics(Numerics):
+    """Chipmunk (pymunk): iterations, its solver's iteration count (contacts only)."""
+
+    iterations: Rounds = 8
+
+    def solver_rounds(self) -> dict[str, int]:
+        return {"iterations": self.iterations}
+
+    @classmethod
+    def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:
+        return {"dt": data["dt"], "iterations": data["velocity_iterations"]}
+
+
+@settings
+class KernelNumerics(Numerics):
+    """A compiled kernel's settings: max_step, its largest internal step [s]; it takes
+    `internal_steps()` = ceil(dt / max_step) equal steps of h = dt / internal_steps() per dt."""
+
+    max_step: Positive = 1.0 / 480.0
+
+    def internal_steps(self) -> int:
+        """Internal steps per step dt (at least 1)."""
+        return max(1, math.ceil(self.dt / self.max_step - 1e-9))
+
+
+@settings
+class ReferenceNumerics(KernelNumerics):
+    """The RK4 reference: max_step, the largest internal RK4 step [s] (1/480 s: its fitness
+    error is below the engines' on `bench fitness`, docs/reference.md)."""
+
+    @classmethod
+    def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:
+        return {"dt": data["dt"], "max_step": data["reference_max_step"]}
+
+
+@settings
+class EulerNumerics(KernelNumerics):
+    """The semi-implicit Euler kernel: max_step, its largest internal step [s] (1/480 s: the
+    cheapest step at least as accurate as Box2D's default on `bench fitness`,
+    docs/reference.md, "The euler engine")."""
+
+    @classmethod
+    def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:
+        """The shared record's `substeps` n meant h = dt / (2 n)."""
+        return {"dt": data["dt"], "max_step": data["dt"] / (2 * data["substeps"])}
 
 
 def fastest_mode(scene: Scene) -> float:

@@ -23,8 +23,8 @@ Mapping of the model onto Chipmunk 7 (pymunk 7):
   function, installed only when c > 0);
 - masses collide with the floor only (shape filter), never with another robot of the batch (a
   batch shares one space and one floor); Chipmunk does not sleep by default;
-- `Numerics.velocity_iterations` is Chipmunk's solver iteration count (contacts only: springs
-  are force elements); substeps and position iterations do not exist and are ignored.
+- `PymunkNumerics.iterations` is Chipmunk's solver iteration count (contacts only: springs
+  are force elements).
 Positions and velocities are read for all bodies in one call (`pymunk.batch`).
 """
 
@@ -42,7 +42,7 @@ from pymunk._chipmunk_cffi import lib as chipmunk
 
 from ..scene import Scene, check_batch
 from .base import BatchWorld
-from .numerics import Numerics
+from .numerics import Numerics, PymunkNumerics
 
 __all__ = ["ENGINE", "PymunkWorld"]
 
@@ -63,11 +63,12 @@ class PymunkWorld(BatchWorld):
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None
     ):
         velocities = check_batch(scenes, velocities)
+        numerics = PymunkNumerics.adopt(numerics)
         self._dt = numerics.dt
         first = scenes[0]
         space = pymunk.Space()
         space.gravity = (float(first.gravity[0]), float(first.gravity[1]))
-        space.iterations = numerics.velocity_iterations
+        space.iterations = numerics.iterations
         space.collision_slop = COLLISION_SLOP
         floor_filter = pymunk.ShapeFilter(categories=_FLOOR_CATEGORY, mask=_MASS_CATEGORY)
         if first.floor:
@@ -184,7 +185,7 @@ class _Pymunk:
 
     def knobs(self, dt: float) -> dict[str, Numerics]:
         """Chipmunk's iteration count (contacts only; springs are force elements)."""
-        return {"10 it": Numerics(dt=dt, velocity_iterations=10)}
+        return {"10 it": PymunkNumerics(dt=dt, iterations=10)}
 
     def build(
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None

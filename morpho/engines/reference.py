@@ -8,7 +8,7 @@ springs and muscles, u_e the unit vector from i to j, l_e the length and L_e(t) 
     m_i a_i = sum_e [k (l_e - L_e(t)) + c_e dl_e/dt] u_e  +  m_i g  -  c_drag v_i  +  C_i
 
 C_i is the floor's contact force (floor y = 0, contact when y_i = r_i). Smooth part: classical
-RK4 with a fixed internal step h = dt / ceil(dt / reference_max_step); local error
+RK4 with a fixed internal step h = dt / ceil(dt / max_step) (`ReferenceNumerics`); local error
 O(h^5), global O(h^4). Contact: rigid, unilateral, Coulomb friction, solved exactly per mass
 (springs are force elements, so the contacts of different masses never couple):
 
@@ -30,7 +30,6 @@ first batch built, so `import morpho` stays light); this module sets it up. The 
 from __future__ import annotations
 
 import importlib
-import math
 from collections.abc import Sequence
 from types import ModuleType
 
@@ -39,7 +38,7 @@ import numpy as np
 from ..scene import Scene, check_batch
 from .compile import compiled
 from .monitoring import Watch
-from .numerics import Numerics
+from .numerics import KernelNumerics, Numerics, ReferenceNumerics
 
 __all__ = [
     "ENGINE",
@@ -101,6 +100,8 @@ class ReferenceBatch:
     kernel_module = "morpho.engines._reference_kernel"
     #: Name of the engine in the first-use compile message.
     label = "reference"
+    #: The class of the engine's settings (its `max_step` sets the internal step).
+    numerics_class: type[KernelNumerics] = ReferenceNumerics
 
     def __init__(
         self,
@@ -123,7 +124,7 @@ class ReferenceBatch:
             raise ValueError(f"threads must be >= 1, got {self.threads}")
         B, n, e = len(scenes), s0.n_masses, len(s0.edges)
         self.n_robots = B
-        self.n_sub = self._internal_steps(numerics)
+        self.n_sub = self.numerics_class.adopt(numerics).internal_steps()
         self.h = numerics.dt / self.n_sub  # internal step [s]
         self._steps = 0  # internal steps taken; time = _steps * h
         kernel = self._kernel = self._load_kernel()
@@ -177,10 +178,6 @@ class ReferenceBatch:
         # One group of robots, or one thread: no thread pool at all.
         self._serial = min(self.threads, len(self._state.work)) == 1
         self._advance = kernel.advance_serial if self._serial else kernel.advance_parallel
-
-    def _internal_steps(self, numerics: Numerics) -> int:
-        """Internal steps per step of `numerics.dt`."""
-        return max(1, math.ceil(numerics.dt / numerics.reference_max_step - 1e-9))
 
     def _start_state(self, x, v, contact, slide, lanes: int):  # noqa: ANN001, ANN202
         """The kernel's `State` from the start state (B, n, 2), (B, n) and the lanes."""
@@ -285,7 +282,7 @@ class _Reference:
 
     def knobs(self, dt: float) -> dict[str, Numerics]:
         """The internal RK4 step, here equal to the step."""
-        return {"rk4 h=dt": Numerics(dt=dt, reference_max_step=dt)}
+        return {"rk4 h=dt": ReferenceNumerics(dt=dt, max_step=dt)}
 
     def build(
         self, scenes: Sequence[Scene], numerics: Numerics, velocities: np.ndarray | None = None

@@ -22,7 +22,7 @@ import numpy as np
 
 import morpho
 from morpho.analytic import SAMPLE_INTERVAL, cases
-from morpho.engines import Numerics
+from morpho.engines import Numerics, ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
 from morpho.genome import GenomeLayout, Parameters
 from morpho.morphology import from_data
@@ -78,7 +78,7 @@ def record(
         f"{name}.edges": s0.edges,
         f"{name}.n_springs": np.array(s0.n_springs),
         f"{name}.dt": np.array(numerics.dt),
-        f"{name}.reference_max_step": np.array(numerics.reference_max_step),
+        f"{name}.reference_max_step": np.array(numerics.max_step),
         f"{name}.every": np.array(every),
         f"{name}.start_velocities": (
             np.zeros((len(scenes), n, 2)) if velocities is None else np.asarray(velocities)
@@ -141,7 +141,7 @@ def chain(drag: float, swing: bool) -> Scene:
 def main() -> None:
     quadruped = morpho.load("quadruped")
     exp = {i: morpho.apply_experiment(quadruped, i) for i in (1, 2, 3, 4)}
-    n120 = Numerics(dt=1 / 120, reference_max_step=1 / 120)  # the cross-check's setting
+    n120 = ReferenceNumerics(dt=1 / 120, max_step=1 / 120)  # the cross-check's setting
     data: dict[str, np.ndarray] = {}
     # The closed-form cases exactly as `run_case` runs them (default numerics).
     for case in cases():
