@@ -66,10 +66,10 @@ __all__ = [
 ]
 
 #: Rows (each (2, n, W): x and y components) of a group's workspace.
-N_ROWS = 6
+N_ROWS = 5
 # x, v and x1, v1 (the state at the start and the end of a step, alternately), the forces on
-# the masses, 1.0 where a mass is fixed (else 0.0)
-X, V, X1, V1, F_ROW, FIXED = 0, 1, 2, 3, 4, 5
+# the masses
+X, V, X1, V1, F_ROW = 0, 1, 2, 3, 4
 
 
 def workspace(model: Model, n_robots: int, lanes: int) -> dict:
@@ -79,10 +79,10 @@ def workspace(model: Model, n_robots: int, lanes: int) -> dict:
 
 
 @njit(inline="always", **_JIT)
-def _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1) -> None:
+def _step(h, model, b0, nb, L, contact, slide, F, x, v, x1, v1) -> None:
     """One step of h [s] of the group's lanes from x, v to x1, v1 (2, n, na), F (2, n, na)
-    zero on entry, L the rest lengths (e, na), still (2, n, na) 1.0 where a mass is fixed;
-    `model` the lanes' parameters (`lane_model`, b0 = 0: lane j's in column j)."""
+    zero on entry and on return, L the rest lengths (e, na); `model` the lanes' parameters
+    (`lane_model`, b0 = 0: lane j's in column j)."""
     edge_i, edge_j = model.edge_i, model.edge_j
     k, c, drag, mu, m, weight = (
         model.stiffness,
@@ -109,25 +109,31 @@ def _step(h, model, b0, nb, L, contact, slide, still, F, x, v, x1, v1) -> None:
             F[1, mi, j] += pull_y
             F[0, mj, j] -= pull_x
             F[1, mj, j] -= pull_y
-    # the accelerations a = F / m (in F), then the update: two loops, each with few enough
-    # arrays that the compiler's run-time overlap checks let it vectorise
+    # + weight - drag (+ the floor for a mass on it), a = F / m in F (slide and mu loaded in
+    # every lane: no masked load)
     for i in range(n):
         for j in range(nb):
             b = b0 + j
             Fx = F[0, i, j] + weight[0, i, b] - drag[b] * v[0, i, j]
             Fy = F[1, i, j] + weight[1, i, b] - drag[b] * v[1, i, j]
+            s, friction = slide[i, j], mu[b]
             if contact[i, j]:
-                Fx, Fy = floor_force(Fx, Fy, slide[i, j], mu[b])
+                Fx, Fy = floor_force(Fx, Fy, s, friction)
             F[0, i, j] = Fx / m[i, b]
             F[1, i, j] = Fy / m[i, b]
-    # a fixed mass keeps its x and v (a select: every lane stores, no masked store)
+    # v + h a, x + h (v + h a), F zeroed for the next step; a fixed mass keeps its x and v (a
+    # select: every lane stores, no masked store)
+    fixed = model.fixed
     for d in range(2):
         for i in range(n):
             for j in range(nb):
-                velocity = v[d, i, j] + h * F[d, i, j]
-                fixed = still[d, i, j] != 0.0
-                v1[d, i, j] = v[d, i, j] if fixed else velocity
-                x1[d, i, j] = x[d, i, j] if fixed else x[d, i, j] + h * velocity
+                xq, vq = x[d, i, j], v[d, i, j]
+                velocity = vq + h * F[d, i, j]
+                position = xq + h * velocity
+                still = fixed[i, b0 + j]
+                F[d, i, j] = 0.0
+                v1[d, i, j] = vq if still else velocity
+                x1[d, i, j] = xq if still else position
     contact_events(
         h,
         model.radii,
@@ -156,7 +162,7 @@ def _advance_group(
     n, n_edges = model.masses.shape[0], model.edge_i.shape[0]
     n_muscles = model.muscle_phi.shape[0]
     w = state.work[g, : N_ROWS * 2 * n * na].reshape(N_ROWS, 2, n, na)
-    x, v, x1, v1, F, still = w[X], w[V], w[X1], w[V1], w[F_ROW], w[FIXED]
+    x, v, x1, v1, F = w[X], w[V], w[X1], w[V1], w[F_ROW]
     L = state.lengths[g, : n_edges * na].reshape(n_edges, na)
     contact = state.lane_contact[g, : n * na].reshape(n, na)
     slide = state.lane_slide[g, : n * na].reshape(n, na)
@@ -164,13 +170,9 @@ def _advance_group(
     lane, turn = lane_model(model, state, g, na)
     load_lanes(model, state, g, na, lane, turn, x, v, contact, slide, wave)
     b0, nb = np.uint64(0), np.uint64(na)  # lane j's parameters are in column j
-    ns, fixed = lane.n_springs, lane.fixed
+    ns = lane.n_springs
     L0, RA, phi, T = lane.rest_lengths, lane.muscle_RA, lane.muscle_phi, lane.period
-    wf = w.reshape(N_ROWS, 2 * n * na)
-    size = np.uint64(wf.shape[1])
-    for i in range(n):
-        for j in range(nb):
-            w[FIXED, 0, i, j] = w[FIXED, 1, i, j] = 1.0 if fixed[i, j] else 0.0
+    F[:] = 0.0  # and each step leaves it zero
     for e in range(ns):
         for j in range(nb):
             L[e, j] = L0[e, j]
@@ -179,14 +181,12 @@ def _advance_group(
         if step % ANCHOR == 0:
             anchor(phi, T, step * h, b0, nb, wave)
         muscle_lengths(L0, RA, ns, b0, nb, wave, L)
-        for q in range(size):
-            wf[F_ROW, q] = 0.0
         # the state is in rows X, V at even steps of this call, in X1, V1 at odd ones: each
         # step reads one pair and writes the other (no copy of the step's start)
         if flip:
-            _step(h, lane, b0, nb, L, contact, slide, still, F, x1, v1, x, v)
+            _step(h, lane, b0, nb, L, contact, slide, F, x1, v1, x, v)
         else:
-            _step(h, lane, b0, nb, L, contact, slide, still, F, x, v, x1, v1)
+            _step(h, lane, b0, nb, L, contact, slide, F, x, v, x1, v1)
         flip = not flip
         rotate(turn, b0, nb, wave)
     if flip:
