@@ -19,21 +19,21 @@ def _interrupt_once(signum: int, frame: object) -> None:
 
 
 def main() -> None:
-    """The `morpho` command."""
-    signal.signal(signal.SIGINT, _interrupt_once)
-    from . import _STARTUP_SIGNALS
-
-    if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        print("\ninterrupted", file=sys.stderr)
-        sys.exit(130)
-    # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
-    warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
+    """The `morpho` command. Everything from the handler's installation on is inside the `try`:
+    a SIGINT between the two (the default handler's KeyboardInterrupt, or ours) is one line too."""
     try:
+        signal.signal(signal.SIGINT, _interrupt_once)
+        from . import _STARTUP_SIGNALS
+
+        if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
+            raise KeyboardInterrupt
+        # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
+        warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
         from .cli import main as run
 
         status = run()
     except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         print("\ninterrupted", file=sys.stderr)
         status = 130
     if status == 130:  # a second Ctrl-C while the interpreter shuts down is no traceback either

@@ -117,7 +117,9 @@ def settings_of(
     numerics = numerics_of(engine, options.get("dt"), reference_step)
     trial_time = options.get("trial_time")
     check_trial_time(trial_time, numerics.dt)
-    trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
+    periodic = options.get("periodic")
+    given = _given(engine=engine, trial_time=trial_time, periodic=periodic)
+    trial = TrialSettings(numerics=numerics, **given)
     return EvolutionSettings.of(
         experiment,
         generations=generations,
@@ -317,6 +319,7 @@ def _stored(robot: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
         "dt": settings.trial.numerics.dt,
         "reference_step": reference_step_of(settings),
         "crosscheck_step": settings.crosscheck_step,
+        "periodic": settings.trial.periodic,
     }
 
 

@@ -36,7 +36,7 @@ import hashlib
 import json
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -198,13 +198,19 @@ class Cell:
             return key == self.key()
         if key != self._named():
             return False
+        robot = self.prepared()
         try:
             run = read_json(Path(folder) / "run.json")
-            ran = (TrialSettings.from_json(run["trial"]), GASettings.from_json(run["ga"]))
+            trial = TrialSettings.from_json(run["trial"])
+            ran = (
+                replace(trial, trial_time=trial.time_for(robot)),
+                GASettings.from_json(run["ga"]),
+            )
         except (UnreadableFile, SettingsError, TypeError, KeyError):
             return False
         settings = self.settings()
-        return ran == (settings.trial, settings.ga) and run.get("seed") == self.seed
+        wanted = replace(settings.trial, trial_time=settings.trial.time_for(robot))
+        return ran == (wanted, settings.ga) and run.get("seed") == self.seed
 
     def describe(self) -> str:
         return f"{self.morphology} exp {self.experiment} seed {self.seed} on {self.engine}"

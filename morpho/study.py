@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from . import bundled
 from ._files import atomic_write, read_bytes, save_figure
-from .engines import check_engine_name
+from .engines import check_engine, check_engine_name
 from .errors import MorphoError, SettingsError, UnreadableFile
 from .evolution import EvolutionSettings
 from .experiments import EXPERIMENTS
@@ -133,7 +133,9 @@ class Plan(BaseModel):
     model_config = _STRICT
     name: Name
     description: str = Field("", max_length=10_000)
-    engine: str = Field("reference", description="The engine every cell evolves on.")
+    engine: str = Field(
+        default_factory=check_engine, description="The engine every cell evolves on."
+    )
     experiments: Annotated[list[Literal[1, 2, 3, 4]], Field(min_length=1, max_length=4)]
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
     size: Size = Size()

@@ -474,6 +474,18 @@ def test_each_step_option_sets_its_step(tmp_path, engine, option, expected, cli)
     cli("evolve", "--resume", out, *again, check=True)
 
 
+def test_no_periodic_turns_the_shortcut_off_and_resume_holds_to_it(tmp_path, cli):
+    """--no-periodic: the run's trials are simulated to their end (the checkpoint says so), and
+    --resume refuses the other setting."""
+    out = tmp_path / "run"
+    tiny = ["-e", "3", "--generations", "1", "--population", "4", "--trial-time", "1", "-q"]
+    cli("evolve", "quadruped", *tiny, "--workers", "1", "--no-periodic", "-o", out, check=True)
+    settings = json.loads((out / "checkpoint.json").read_text())["settings"]
+    assert settings["trial"]["engine"] == "box2d3" and settings["trial"]["periodic"] is False
+    proc = cli("evolve", "--resume", out, "--generations", "2", "--periodic")
+    assert_clean_error(proc, "made with --periodic False, not True")
+
+
 @pytest.mark.parametrize("command", ["evolve", "explore"])
 def test_resume_of_a_missing_folder_or_a_file_is_one_line(tmp_path, command, cli):
     """The folder is checked and locked before its checkpoint is read."""

@@ -218,3 +218,25 @@ def test_workers_is_the_deprecated_name_of_parallel_runs(tmp_path):
     assert result.exit_code == 0, result.output
     assert "warning: reproduce --workers is deprecated; use --parallel-runs" in result.output
     assert "--parallel-runs" in runner.invoke(app, ["reproduce", "--help"]).output
+
+
+def test_a_result_cached_before_the_key_held_the_settings_is_its_cells_only_if_it_ran_them():
+    """docs/reproduce's results were cached under keys of names and sizes only. The reference's
+    read as today's cells (their run.json records today's defaults); box2d3's do not (the
+    periodic shortcut is on by default since they ran), so a reproduction into that folder
+    refuses instead of reading them back as today's. A new key holds the settings."""
+    from pathlib import Path
+
+    from morpho import bundled
+    from morpho.reproduce import Cell, read_result
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "reproduce"
+    robot = bundled.load("quadruped")
+    for engine, expected in (("reference", True), ("box2d3", False)):
+        folder = docs / engine / "exp3" / "seed0"
+        held = read_result(folder)
+        assert held is not None and "settings" not in held[0]
+        assert Cell(robot, "quadruped", 3, 0, engine).ran_in(folder, held[0]) is expected
+    cell = Cell(robot, "quadruped", 3, 0, "euler")
+    assert cell.key()["settings"]["trial"]["numerics"]["max_step"] == 1 / 480
+    assert cell.ran_in(docs, cell.key())

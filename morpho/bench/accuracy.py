@@ -27,7 +27,7 @@ from typing import TypeVar
 import numpy as np
 
 from .. import analytic
-from ..engines import ENGINES, ReferenceNumerics, available_engines, get_engine
+from ..engines import ENGINES, ReferenceNumerics, available_engines, check_engine, get_engine
 from ..fitness import score
 from ..scene import Scene
 from ..trial import TrialResult, TrialSettings, run_scene
@@ -99,12 +99,12 @@ def _robot_rows(
     for scene_name, (scene, t_end) in _robot_scenes(horizon).items():
         ref_cfg = Config(
             "reference converged",
-            "reference",
+            check_engine(),
             ReferenceNumerics(dt=1 / 60, max_step=converged_step),
         )
         check_cfg = Config(
             "reference converged x2",
-            "reference",
+            check_engine(),
             ReferenceNumerics(dt=1 / 60, max_step=2 * converged_step),
         )
         ref = _trial(scene, t_end, ref_cfg)

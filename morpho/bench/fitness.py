@@ -52,6 +52,7 @@ from ..engines import (
     PymunkNumerics,
     ReferenceNumerics,
     available,
+    check_engine,
     get_engine,
     numerics_class,
 )
@@ -436,8 +437,8 @@ def _indexed_chunk(item: tuple[int, tuple]) -> tuple[int, tuple]:
 def reference_config(h: float) -> Config:
     """The reference engine at internal step h [s] (outer step `REFERENCE_DT`, or h if larger)."""
     return Config(
-        f"reference h={fraction(h)}",
-        "reference",
+        f"{check_engine()} h={fraction(h)}",
+        check_engine(),
         ReferenceNumerics(dt=max(REFERENCE_DT, h), max_step=h),
     )
 
@@ -678,7 +679,7 @@ def table(
     """(summary rows per set and pool x setting, per-genome rows). The truth steps' reference
     settings are read from `truths`."""
     labels = [(c.label, c.engine, c.numerics) for c in configs] + [
-        (reference_config(h).label, "reference", reference_config(h).numerics) for h in steps
+        (reference_config(h).label, check_engine(), reference_config(h).numerics) for h in steps
     ]
     per_genome: list[dict] = []
     for gset in sets:
@@ -774,7 +775,7 @@ def choose_default(summary: list[dict], pool: str = "all") -> dict[str, Any]:
         best = min(within, key=lambda r: (r["p90_abs_gap"], r["median_abs_gap"]), default=None)
         rule = "none meets the goal within 4x: smallest p90 within 2x"
     reference = min(
-        (r for r in rows if r["engine"] == "reference" and r["meets_goal"]),
+        (r for r in rows if r["engine"] == check_engine() and r["meets_goal"]),
         key=lambda r: r["cpu_s_per_trial"],
         default=None,
     )

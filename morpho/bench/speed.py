@@ -38,6 +38,7 @@ from ..engines import (
     Numerics,
     ReferenceNumerics,
     available_engines,
+    check_engine,
     get_engine,
 )
 from ..evaluate import Evaluator, default_workers
@@ -349,7 +350,7 @@ def trial_loop_ablation(repeats: int, quick: bool = False) -> list[dict]:
     genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (100, layout.size))
     batch = 10 if quick else 100
     scenes = [build_scene(robot, layout.decode(g)) for g in genomes[:batch]]
-    reference = TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 120))
+    reference = TrialSettings(engine=check_engine(), numerics=ReferenceNumerics(max_step=1 / 120))
     trial_time = 1.0 if quick else 10.0
     rows = []
 
@@ -389,7 +390,7 @@ def trial_loop_ablation(repeats: int, quick: bool = False) -> list[dict]:
         t_without, f_without = _thread_seconds(
             lambda v=variant: _loop(scenes, trial_time, reference, v), repeats
         )
-        row("reference", idea, t_with, t_without, f_with, f_without, True, decision)
+        row(check_engine(), idea, t_with, t_without, f_with, f_without, True, decision)
     # Box2D 3.1: the driven joints' lengths; pyb2d3 has no call that sets many joints at once.
     box = TrialSettings()
     scene = scenes[0]
@@ -473,10 +474,10 @@ def trial_loop_costs(repeats: int, quick: bool = False) -> list[dict]:
         ("box2d3", 1, TrialSettings(stretch_limit=1e9)),
         ("box2d3", 10, TrialSettings(stretch_limit=1e9)),
         (
-            "reference",
+            check_engine(),
             100,
             TrialSettings(
-                engine="reference",
+                engine=check_engine(),
                 numerics=ReferenceNumerics(max_step=1 / 120),
                 stretch_limit=1e9,
             ),

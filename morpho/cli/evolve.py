@@ -17,7 +17,7 @@ import typer
 
 from .. import bundled
 from .. import evolve_run as runs
-from ..engines import check_engine
+from ..engines import ENGINES, check_engine
 from ..errors import MorphoError
 from ..evolution import (
     CROSSCHECK_LEVELS,
@@ -107,6 +107,15 @@ LogEveryOpt = Annotated[
         + default_text("1 when stdout is not a terminal; the bar on a terminal"),
     ),
 ]
+PeriodicOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--periodic/--no-periodic",
+        help="The periodic shortcut: a trial whose state repeats after whole periods is "
+        "extrapolated.  "
+        + default_text(f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}"),
+    ),
+]
 ForceOpt = Annotated[
     bool,
     typer.Option(
@@ -132,6 +141,7 @@ def evolve(
     dt: DtOpt = None,
     reference_step: ReferenceStepOpt = None,
     crosscheck_step: CrosscheckStepOpt = None,
+    periodic: PeriodicOpt = None,
     out: OutOpt = None,
     resume: ResumeOpt = None,
     crosscheck: CrosscheckOpt = None,
@@ -163,6 +173,7 @@ def evolve(
         "dt": dt,
         "reference_step": reference_step,
         "crosscheck_step": crosscheck_step,
+        "periodic": periodic,
         "crosscheck": crosscheck,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,

@@ -220,7 +220,10 @@ def _run_group(model, state, watch, g, n_sub, n_steps, every, h) -> None:
     """Group g's trials: n_steps outer steps of n_sub internal steps of h [s] from the start,
     sampled every `every` outer steps and checked at each robot's whole periods (the periodic
     shortcut, `_monitor_kernel.check`), until each of the group's robots has ended. Each call
-    steps only the robots still running (`running_lanes`)."""
+    steps only the robots still running (`running_lanes`). The same loop as
+    `_reference_kernel._run_group` around this module's `_advance_group`: two copies, because
+    numba caches module-level functions only (a factory or a function argument would compile
+    anew in every process)."""
     na = running_lanes(watch, state, g, all_lanes(state, g))
     robots = state.robots[g]
     step = 0
