@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from morpho.bench.common import load_average, simd_level, write_csv
+from morpho.bench.common import load_average, simd_level, source_at, write_csv
 from morpho.bench.fitness import DATA, load_sets
 from morpho.engines import euler as euler_mod
 from morpho.fitness import score
@@ -58,12 +57,7 @@ def base_batch(commit: str) -> type:
     folder = Path("/tmp/morpho-euler-base") / commit / "base_engines"
     folder.mkdir(parents=True, exist_ok=True)
     for f in FILES:
-        source = subprocess.run(
-            ["git", "show", f"{commit}:morpho/engines/{f}"],
-            check=True,
-            capture_output=True,
-            text=True,
-        ).stdout
+        source = source_at(commit, f"morpho/engines/{f}")
         path = folder / f
         if not path.exists() or path.read_text() != source:
             path.write_text(source)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import subprocess
 import sys
 import tempfile
 import time
@@ -31,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morpho.bench.common import load_average, simd_level, write_csv
+from morpho.bench.common import load_average, simd_level, source_at, write_csv
 from morpho.bench.fitness import DATA, load_sets, truth_path
 from morpho.engines import EulerNumerics, ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
@@ -47,12 +46,7 @@ RESULTS = Path("benchmarks/results")
 def old_kernel(commit: str):
     """The reference kernel of `commit` as a module of its own (compiled into a temporary
     cache)."""
-    source = subprocess.run(
-        ["git", "show", f"{commit}:morpho/engines/_reference_kernel.py"],
-        check=True,
-        capture_output=True,
-        text=True,
-    ).stdout
+    source = source_at(commit, "morpho/engines/_reference_kernel.py")
     folder = Path(tempfile.gettempdir()) / f"morpho-old-kernel-{commit}"  # fixed: numba caches
     folder.mkdir(exist_ok=True)
     path = folder / "old_reference_kernel.py"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -13,6 +14,7 @@ from .._files import atomic_write, csv_text, pyplot
 from .._files import save_figure as write_png
 
 __all__ = [
+    "source_at",
     "Progress",
     "load_average",
     "median_spread",
@@ -86,3 +88,11 @@ def save_figure(fig, path: Path) -> Path:
     """Save a matplotlib figure as PNG atomically, creating the folder; returns the path."""
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_png(fig, path)
+
+
+def source_at(commit: str, path: str) -> str:
+    """The text of file `path` (from the repository's root) at `commit` (`git show`; run from
+    the checkout); CalledProcessError if git has no such file there."""
+    return subprocess.run(
+        ["git", "show", f"{commit}:{path}"], check=True, capture_output=True, text=True
+    ).stdout
