@@ -177,6 +177,6 @@ def test_the_command_line_does_not_grow():
     )
 
 
-@pytest.mark.xfail(strict=True, reason="issue 23: cli/ is 2,748 lines, 366 of them cli/explore.py")
+@pytest.mark.xfail(strict=True, reason="issue 23: cli/ is 2,722 lines, mostly option declarations")
 def test_the_command_line_is_thin():
     assert cli_lines() <= MAX_CLI_LINES
