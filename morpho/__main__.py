@@ -26,6 +26,7 @@ def main() -> None:
         from . import _STARTUP_SIGNALS
 
         if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
             raise KeyboardInterrupt
         # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
         warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")

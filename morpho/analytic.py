@@ -335,13 +335,13 @@ class Comparison:
 
 
 def compare(engine: str, numerics: Numerics | None = None) -> list[Comparison]:
-    """Every case on the reference (the registry's engine of role "check") and on `engine`,
-    with the same numerics."""
+    """Every case on the reference (the registry's engine of role "check") at its defaults and
+    on `engine` with `numerics`, both at the same step dt."""
     return [
         Comparison(
             case.name,
             case.description,
-            run_case(case, check_engine(), numerics).error,
+            run_case(case, check_engine(), Numerics(dt=(numerics or Numerics()).dt)).error,
             run_case(case, engine, numerics).error,
         )
         for case in cases()

@@ -322,7 +322,9 @@ def perturbation_spread(
     for _, what, factor in PERTURBATIONS:
         robot, p, s = morphology, params, settings
         if what == "dt":
-            s = replace(s, numerics=replace(s.numerics, dt=s.numerics.dt * factor))
+            n = s.numerics  # a kernel's internal step with it, as the chaos test's half step
+            inner = {"max_step": n.max_step * factor} if isinstance(n, KernelNumerics) else {}
+            s = replace(s, numerics=replace(n, dt=n.dt * factor, **inner))
         elif what == "k":
             p = replace(p, k=p.k * factor)
         else:

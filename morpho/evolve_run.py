@@ -327,10 +327,12 @@ def _check_agrees(out: Path, stored: dict[str, Any], options: dict[str, Any]) ->
     """OptionError for the first option given (not None) that is not the stored value."""
     for name, value in options.items():
         if value is not None and value != stored[name]:
-            raise OptionError(
-                f"--resume {out}: the run was made with --{name.replace('_', '-')} "
-                f"{stored[name]}, not {value}"
-            )
+            flag = name.replace("_", "-")
+            if isinstance(value, bool):  # a flag pair: --periodic / --no-periodic
+                made, given = (f"--{'' if v else 'no-'}{flag}" for v in (stored[name], value))
+            else:
+                made, given = f"--{flag} {stored[name]}", str(value)
+            raise OptionError(f"--resume {out}: the run was made with {made}, not {given}")
 
 
 def _extended(

@@ -133,9 +133,7 @@ class Plan(BaseModel):
     model_config = _STRICT
     name: Name
     description: str = Field("", max_length=10_000)
-    engine: str = Field(
-        default_factory=check_engine, description="The engine every cell evolves on."
-    )
+    engine: str = Field(check_engine(), description="The engine every cell evolves on.")
     experiments: Annotated[list[Literal[1, 2, 3, 4]], Field(min_length=1, max_length=4)]
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
     size: Size = Size()

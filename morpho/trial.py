@@ -31,7 +31,7 @@ from dataclasses import dataclass, field, replace
 from typing import Annotated, Any
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, WithJsonSchema, model_validator
 
 from ._settings import NUMPY, Positive, Settings, is_number, settings
 from .engines import (
@@ -47,7 +47,7 @@ from .engines import (
 )
 from .engines.base import RetiringWorld, WatchedWorld
 from .engines.monitoring import BLOWUPS, KNOT_COLUMNS, Watch
-from .engines.numerics import KernelNumerics
+from .engines.numerics import KernelNumerics, SharedNumerics
 from .errors import SettingsError
 from .genome import Parameters
 from .morphology import MAX_TRIAL_TIME, Morphology
@@ -94,6 +94,17 @@ PERIODIC_TOLERANCE = (1e-3, 1e-2, 1e-3)
 PERIODIC_CHECK_INTERVAL = 1.0
 
 
+def _numerics_schema() -> dict[str, Any]:
+    """The JSON Schema of `TrialSettings.numerics`: any engine's settings class, or the shared
+    record of morpho <= 0.1.x that stored records may hold (`Numerics.from_record`)."""
+    classes: list[type[Settings]] = [*dict.fromkeys(r.numerics for r in ENGINES.values())]
+    classes.append(SharedNumerics)
+    return {
+        "anyOf": [c.schema() for c in classes],
+        "description": "The step and the engine's own knobs (its class in engines.numerics).",
+    }
+
+
 @settings
 class TrialSettings(Settings):
     """How a trial is simulated.
@@ -114,7 +125,9 @@ class TrialSettings(Settings):
     """
 
     engine: str = DEFAULT_ENGINE
-    numerics: Numerics = field(default_factory=Numerics)
+    numerics: Annotated[Numerics, WithJsonSchema(_numerics_schema())] = field(
+        default_factory=Numerics
+    )
     trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME), NUMPY] | None = None
     sample_interval: Positive = 0.1
     stretch_limit: Positive = 10.0
@@ -749,7 +762,7 @@ def check_limits(trial: TrialSettings, trial_time: float, crosscheck_step: float
     for name, step in steps_of.items():
         if step < MIN_DT:
             raise SettingsError(
-                f"{name}: must be >= {MIN_DT:g} s (as --reference-step), got {step!r}"
+                f"{name}: must be >= {MIN_DT:g} s (as the step options), got {step!r}"
             )
         inner = steps * math.ceil(numerics.dt / step - 1e-9)
         if inner > MAX_TRIAL_STEPS:

@@ -483,7 +483,7 @@ def test_no_periodic_turns_the_shortcut_off_and_resume_holds_to_it(tmp_path, cli
     settings = json.loads((out / "checkpoint.json").read_text())["settings"]
     assert settings["trial"]["engine"] == "box2d3" and settings["trial"]["periodic"] is False
     proc = cli("evolve", "--resume", out, "--generations", "2", "--periodic")
-    assert_clean_error(proc, "made with --periodic False, not True")
+    assert_clean_error(proc, "made with --no-periodic, not --periodic")
 
 
 @pytest.mark.parametrize("command", ["evolve", "explore"])

@@ -89,3 +89,20 @@ def test_a_record_from_an_older_morpho_takes_the_defaults_of_its_missing_fields(
     old = TrialSettings(engine="box2d", periodic=False)
     assert TrialSettings.from_json({"engine": "box2d"}) == old
     assert Numerics.from_json({}) == Numerics()
+
+
+def test_the_records_morpho_writes_and_reads_validate_against_the_schema():
+    """A trial's numerics is any engine's class (or the shared record of morpho 0.1), so the
+    run.json of a run of this code and of morpho 0.1 both validate against the schema."""
+    import json
+    from pathlib import Path
+
+    import jsonschema
+
+    schema = TrialSettings.schema()
+    for engine in ("box2d3", "euler", "reference", "box2d"):
+        jsonschema.validate(TrialSettings(engine=engine).to_json(), schema)
+    old = Path(__file__).parent / "data" / "checkpoint_v0.1" / "run.json"
+    jsonschema.validate(json.loads(old.read_text())["trial"], schema)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({"numerics": {"dt": 0.01, "bogus": 1}}, schema)

@@ -247,7 +247,9 @@ def run(
             label = f"this code, {engine}" if len(engines) > 1 else "this code"
             own = step if engine == check_engine() else []
             paths[label] = (None, (["--engine", engine] if engine else []) + own)
-        options = (["--engine", engines[0]] if len(engines) == 1 else []) + step
+        # An --also commit runs one engine with the same options: the step only on the reference.
+        one = engines[0] if len(engines) == 1 else None
+        options = (["--engine", one] if one else []) + (step if one == check_engine() else [])
         notes = []
         for i, commit in enumerate(also):
             tree, why = _previous_release(commit, Path(tmp) / f"commit-{i}")

@@ -30,6 +30,7 @@ __all__ = [
     "Numerics",
     "PymunkNumerics",
     "ReferenceNumerics",
+    "SharedNumerics",
     "fastest_mode",
     "warn_numerical_damping",
 ]
@@ -44,6 +45,20 @@ LEGACY_FIELDS = {
 }
 
 Rounds = Annotated[int, Field(ge=1), NUMPY]
+
+
+@settings
+class SharedNumerics(Settings):
+    """The one shared record of every engine's knobs of morpho <= 0.1.x (`LEGACY_FIELDS`), as
+    it was stored: read back only, to validate a stored record before it is converted."""
+
+    dt: Positive = 1.0 / 120.0
+    velocity_iterations: Rounds = 8
+    position_iterations: Rounds = 3
+    substeps: Rounds = 4
+    reference_max_step: Positive = 1.0 / 480.0
+
+    json_name = "numerics"
 
 
 @settings
@@ -78,11 +93,12 @@ class Numerics(Settings):
 
     @classmethod
     def from_record(cls, data: Any) -> Self:
-        """The settings of a stored JSON object `data`. A legacy shared record (one holding
-        `LEGACY_FIELDS`) loses the fields this engine did not read and has those it read
-        renamed (`_legacy`); any other unknown field is refused (SettingsError)."""
+        """The settings of a stored JSON object `data`. A legacy shared record (one holding a
+        field of `LEGACY_FIELDS` this class lacks) is first validated as one (`SharedNumerics`:
+        any other field, a mixed record included, is refused), then loses the fields this engine
+        did not read and has those it read renamed (`_legacy`). SettingsError otherwise."""
         if isinstance(data, dict) and set(data) & (set(LEGACY_FIELDS) - set(cls.fields())):
-            data = cls._legacy({**LEGACY_FIELDS, **data})
+            data = cls._legacy(SharedNumerics.from_json(data).to_json())
         return cls.from_json(data)
 
     @classmethod
