@@ -18,20 +18,34 @@ def _interrupt_once(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def main() -> None:
-    """The `morpho` command. Everything from the handler's installation on is inside the `try`:
-    a SIGINT between the two (the default handler's KeyboardInterrupt, or ours) is one line too."""
-    try:
+def _rearm_swallowed(unraisable: sys.UnraisableHookArgs) -> None:
+    """sys.unraisablehook: a KeyboardInterrupt raised inside a callback whose exceptions Python
+    swallows (a weakref's, a finaliser) is lost, so the next Ctrl-C raises again (and nothing
+    is printed); any other unraisable exception is reported as by default."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
         signal.signal(signal.SIGINT, _interrupt_once)
-        from . import _STARTUP_SIGNALS
+        return
+    sys.__unraisablehook__(unraisable)
 
-        if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            raise KeyboardInterrupt
+
+def main() -> None:
+    """The `morpho` command. A SIGINT while the commands are imported is recorded, not raised
+    mid-import (a KeyboardInterrupt inside importlib's callbacks is swallowed, and the command
+    would run on): once they are imported, a recorded one exits 130 with one line. Everything
+    from the first handler on is inside the `try`."""
+    try:
+        from . import _STARTUP_SIGNALS, _record_startup_signal
+
+        signal.signal(signal.SIGINT, _record_startup_signal)
+        sys.unraisablehook = _rearm_swallowed
         # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
         warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
         from .cli import main as run
 
+        signal.signal(signal.SIGINT, _interrupt_once)
+        if _STARTUP_SIGNALS:  # Ctrl-C while the package or the commands were imported
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            raise KeyboardInterrupt
         status = run()
     except KeyboardInterrupt:
         signal.signal(signal.SIGINT, signal.SIG_IGN)

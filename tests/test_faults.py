@@ -108,6 +108,43 @@ def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path,
     assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
 
 
+def test_a_ctrl_c_swallowed_by_a_callback_rearms_the_next_one(monkeypatch, capsys):
+    """A KeyboardInterrupt raised inside a weakref callback is swallowed by Python (the failure
+    the start-up test above once saw: raised in importlib's module-lock callback, the command
+    ran on and exited 0 after a traceback): morpho's hook prints nothing and the next Ctrl-C
+    raises again; other unraisable exceptions are still reported."""
+    import weakref
+
+    from morpho.__main__ import _interrupt_once, _rearm_swallowed
+
+    monkeypatch.setattr(sys, "unraisablehook", _rearm_swallowed)
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as after the first Ctrl-C
+    try:
+
+        class Target:
+            pass
+
+        def interrupted(_ref: object) -> None:
+            raise KeyboardInterrupt
+
+        target = Target()
+        ref = weakref.ref(target, interrupted)
+        del target
+        assert ref() is None
+        assert signal.getsignal(signal.SIGINT) is _interrupt_once
+        assert capsys.readouterr().err == ""
+
+        def failed(_ref: object) -> None:
+            raise ValueError("a real failure")
+
+        target = Target()
+        ref = weakref.ref(target, failed)
+        del target
+        assert "ValueError: a real failure" in capsys.readouterr().err
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("delay", [0.0, 0.3, 1.0])
 def test_ctrl_c_while_the_pool_starts_is_exit_130_and_leaves_nothing(tmp_path, delay, cli):
     """SIGINT to the whole process group (what Ctrl-C sends) once the run folder is claimed, so
