@@ -10,8 +10,8 @@ from pathlib import Path
 
 from . import morphology
 from ._files import atomic_write, read_bytes, read_json
-from .errors import MorphoError, OptionError
-from .morphology import Morphology, MorphologyError, Problem
+from .errors import MorphoError, MorphologyError, OptionError, Problem
+from .morphology import Morphology
 
 __all__ = [
     "bundled_morphologies",

@@ -10,10 +10,7 @@ only for what it was asked (bad settings, parameters of the wrong shape, a missi
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from .morphology import Problem
+from dataclasses import dataclass
 
 __all__ = [
     "CheckpointError",
@@ -24,9 +21,25 @@ __all__ = [
     "MorphologyError",
     "NumericalDampingWarning",
     "OptionError",
+    "Problem",
     "SettingsError",
     "UnreadableFile",
 ]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Problem:
+    """One thing wrong with an input file: where (a JSON path, or an XML element for a
+    sodaconstructor file) and what; line and column (1-based) of the offending value if known."""
+
+    path: str
+    message: str
+    line: int | None = None
+    column: int | None = None
+
+    def __str__(self) -> str:
+        text = f"{self.path}: {self.message}" if self.path else self.message
+        return text if self.line is None else f"{text} (line {self.line}, column {self.column})"
 
 
 class MorphoError(Exception):

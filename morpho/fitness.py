@@ -13,40 +13,69 @@ every term are 0.
 
 `TERMS` is the only list of terms: the morphology format (`environment.fitness`) accepts its
 names, so a new term is one function and one entry there. This module needs nothing from a trial
-result but its attributes, and imports nothing from morpho at run time.
+result but the attributes `Outcome` declares, and imports nothing from morpho.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:
-    from .trial import TrialResult
+__all__ = [
+    "TERMS",
+    "Outcome",
+    "altitude",
+    "altitude_strict",
+    "distance",
+    "fitness",
+    "score",
+    "terms",
+    "time",
+]
 
-__all__ = ["TERMS", "altitude", "altitude_strict", "distance", "fitness", "score", "terms", "time"]
+
+class Outcome(Protocol):
+    """What the terms read of a trial (`trial.Outcome` has it): lengths in m, times in s,
+    start_com (x, y) in m."""
+
+    @property
+    def blowup(self) -> str | None: ...
+    @property
+    def reached_goal(self) -> bool: ...
+    @property
+    def min_goal_distance(self) -> float: ...
+    @property
+    def start_goal_distance(self) -> float: ...
+    @property
+    def start_com(self) -> tuple[float, float]: ...
+    @property
+    def max_com_height(self) -> float: ...
+    @property
+    def goal_time(self) -> float | None: ...
+    @property
+    def trial_time(self) -> float: ...
 
 
-def distance(r: TrialResult) -> float:
+def distance(r: Outcome) -> float:
     """How far the centre of mass approached the goal, relative to where it started."""
     if r.reached_goal:
         return 1.0
     return min(max(1.0 - r.min_goal_distance / r.start_goal_distance, 0.0), 1.0)
 
 
-def altitude(r: TrialResult) -> float:
+def altitude(r: Outcome) -> float:
     """1 when the centre of mass never rose above its start height, 0 when it doubled it."""
     h0 = r.start_com[1]
     rise = min(max(r.max_com_height - h0, 0.0), h0)
     return 1.0 - rise / h0
 
 
-def time(r: TrialResult) -> float:
+def time(r: Outcome) -> float:
     """How early the goal was reached: 1 - t_goal / trial_time, 0 if never."""
     return 1.0 - r.goal_time / r.trial_time if r.goal_time is not None else 0.0
 
 
-def altitude_strict(r: TrialResult) -> float:
+def altitude_strict(r: Outcome) -> float:
     """Section 3.4.2's question read literally, as yes (1) or no (0): did the centre of mass
     never rise above its start height? (docs/physics.md, "The strict reading of Altitude")."""
     return 1.0 if r.max_com_height <= r.start_com[1] else 0.0
@@ -54,7 +83,7 @@ def altitude_strict(r: TrialResult) -> float:
 
 #: Term name -> term function, in the order the paper introduces them (then alternative
 #: readings of them).
-TERMS: dict[str, Callable[[TrialResult], float]] = {
+TERMS: dict[str, Callable[[Outcome], float]] = {
     "distance": distance,
     "altitude": altitude,
     "time": time,
@@ -62,7 +91,7 @@ TERMS: dict[str, Callable[[TrialResult], float]] = {
 }
 
 
-def terms(r: TrialResult, names: Sequence[str]) -> dict[str, float]:
+def terms(r: Outcome, names: Sequence[str]) -> dict[str, float]:
     """The named terms of a trial (all 0 for a blow-up)."""
     if r.blowup:
         return {name: 0.0 for name in names}
@@ -77,7 +106,7 @@ def fitness(values: dict[str, float]) -> float:
     return out
 
 
-def score(r: TrialResult, names: Sequence[str]) -> tuple[float, dict[str, float]]:
+def score(r: Outcome, names: Sequence[str]) -> tuple[float, dict[str, float]]:
     """(fitness, terms) of a trial for the named terms."""
     values = terms(r, names)
     return fitness(values), values

@@ -28,7 +28,7 @@ from pydantic.fields import FieldInfo
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from ._files import json_depth, no_duplicate_keys, read_bytes, refuse_constant
-from .errors import MorphologyError, UnreadableFile
+from .errors import MorphologyError, Problem, UnreadableFile
 from .fitness import TERMS
 
 __all__ = [
@@ -40,10 +40,8 @@ __all__ = [
     "Link",
     "Mass",
     "Morphology",
-    "MorphologyError",
     "Muscle",
     "Oscillator",
-    "Problem",
     "SCHEMA_ID",
     "Spring",
     "dumps",
@@ -475,20 +473,6 @@ def _start_problems(m: Morphology) -> Iterator[tuple[Loc, str]]:
 
 
 # ---------------------------------------------------------------------------------------------
-class Problem(BaseModel):
-    """One thing wrong with a morphology file: where (JSON path) and what."""
-
-    model_config = ConfigDict(frozen=True)
-    path: str
-    message: str
-    line: int | None = None  # 1-based line and column of the offending value in the file
-    column: int | None = None
-
-    def __str__(self) -> str:
-        text = f"{self.path}: {self.message}" if self.path else self.message
-        return text if self.line is None else f"{text} (line {self.line}, column {self.column})"
-
-
 def _json_path(loc: Loc) -> str:
     path = "$"
     for part in loc:

@@ -27,15 +27,13 @@ from defusedxml import DefusedXmlException, DTDForbidden
 from defusedxml.ElementTree import DefusedXMLParser, iterparse
 
 from . import morphology as morph
-from .errors import SettingsError
+from .errors import MorphologyError, Problem, SettingsError
 from .morphology import (
     MAX_CONNECTIONS,
     MAX_FILE_BYTES,
     MAX_MASSES,
     MAX_NAME_LENGTH,
     Morphology,
-    MorphologyError,
-    Problem,
 )
 
 __all__ = [

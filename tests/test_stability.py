@@ -21,8 +21,9 @@ from morpho import fitness
 from morpho.bench.scenes import Config
 from morpho.bench.stability import _energy, classify, monitor
 from morpho.engines import Numerics, available_engines, get_engine
+from morpho.errors import MorphologyError
 from morpho.genome import Parameters
-from morpho.morphology import MorphologyError, from_data
+from morpho.morphology import from_data
 from morpho.morphology import load as load_file
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_scene
