@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 import morpho
 from morpho import behaviour, render
+from morpho.apps.compare import ROWS, read_run
 from morpho.cli import app
-from morpho.compare import ROWS, read_run
 from morpho.evolution import EvolutionSettings, evolve
 from morpho.ga import GASettings
 from morpho.render import gait

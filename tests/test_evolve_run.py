@@ -1,5 +1,5 @@
 """The library pieces behind the thin commands (issue 23): an evolve run in its folder
-(morpho.evolve_run), a genome's replay physics (report.replay_settings), `morpho new`'s copy
+(morpho.apps.evolve_run), a genome's replay physics (report.replay_settings), `morpho new`'s copy
 (bundled.write_copy), the default run folder (runfolder.default_folder), each used alone."""
 
 from __future__ import annotations
@@ -11,13 +11,14 @@ from pathlib import Path
 
 import pytest
 
-from morpho import bundled, evolve_run
+from morpho import bundled
+from morpho.apps import evolve_run
+from morpho.apps.reproduce import holds_a_reproduction
 from morpho.errors import OptionError
 from morpho.evolution import EvolutionSettings, evolve
 from morpho.ga import GASettings
 from morpho.morphology import SCHEMA_ID
 from morpho.report import check_step_fits, check_trial_time, replay_settings
-from morpho.reproduce import holds_a_reproduction
 from morpho.runfolder import default_folder
 from morpho.trial import TrialSettings
 

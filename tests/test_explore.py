@@ -21,12 +21,7 @@ import pytest
 
 import morpho
 from morpho import checkpoint as ck
-from morpho.behaviour import classify, describe
-from morpho.cli._common import UserError
-from morpho.crosscheck import crosscheck
-from morpho.errors import CheckpointError
-from morpho.evaluate import evaluate_genome
-from morpho.explore import (
+from morpho.apps.explore import (
     INSTALL,
     MEASURES,
     ExploreSettings,
@@ -36,7 +31,12 @@ from morpho.explore import (
     to_json,
     write_checkpoint,
 )
-from morpho.explore_run import check_work
+from morpho.apps.explore_run import check_work
+from morpho.behaviour import classify, describe
+from morpho.cli._common import UserError
+from morpho.crosscheck import crosscheck
+from morpho.errors import CheckpointError
+from morpho.evaluate import evaluate_genome
 from morpho.genome import GenomeLayout
 from morpho.trial import TrialSettings
 

@@ -1,4 +1,4 @@
-"""The pieces of `morpho.explore` alone, without pyribs and without a run: the tables of a
+"""The pieces of `morpho.apps.explore` alone, without pyribs and without a run: the tables of a
 hand-made state, and its checkpoint written, read and refused when edited."""
 
 from __future__ import annotations
@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from morpho import load
+from morpho.apps.explore.checkpoint import from_json, read_checkpoint, to_json, write_checkpoint
+from morpho.apps.explore.settings import ExploreSettings
+from morpho.apps.explore.state import ExploreResult, ExploreState, IterationRecord
+from morpho.apps.explore.tables import archive_rows, write_tables
 from morpho.errors import CheckpointError
 from morpho.evolution import genome_key
-from morpho.explore.checkpoint import from_json, read_checkpoint, to_json, write_checkpoint
-from morpho.explore.settings import ExploreSettings
-from morpho.explore.state import ExploreResult, ExploreState, IterationRecord
-from morpho.explore.tables import archive_rows, write_tables
 from morpho.genome import GenomeLayout
 from morpho.trial import TrialSettings
 

@@ -44,7 +44,9 @@ def row_of(module: str, rows: list[list[str]]) -> int | None:
     path = module.replace(".", "/")
     for i, row in enumerate(rows):
         for entry in row:
-            if entry == f"{path}.py" or (entry.endswith("/") and (path + "/").startswith(entry)):
+            if entry in (f"{path}.py", f"{path}/__init__.py") or (
+                entry.endswith("/") and (path + "/").startswith(entry)
+            ):
                 return i
     raise AssertionError(f"{module} is not in the README's layout table")
 
@@ -131,8 +133,8 @@ MAX_FUNCTION_LINES = 120
 #: Issue 23: cli/ is argument parsing, messages and calls into the library.
 MAX_CLI_LINES = 1800
 #: Issue 23: functions still over MAX_FUNCTION_LINES, exempt until they are split: none now
-#: (the `explore` command was the last, split into morpho/explore_run.py as evolve's was into
-#: morpho/evolve_run.py).
+#: (the `explore` command was the last, split into morpho/apps/explore_run.py as evolve's was into
+#: morpho/apps/evolve_run.py).
 RESERVED: tuple[str, ...] = ()
 
 

@@ -11,10 +11,11 @@ from PIL import Image
 from typer.testing import CliRunner
 
 import morpho
-from morpho import behaviour, bundled, compare, reproduce
+from morpho import behaviour, bundled
 from morpho._files import pyplot, save_figure
+from morpho.apps import compare, reproduce
+from morpho.apps.compare import RunSummary
 from morpho.cli import app
-from morpho.compare import RunSummary
 from morpho.genome import Parameters
 from morpho.morphology import Morphology, dumps, loads
 from morpho.render import pictures
@@ -170,8 +171,8 @@ def test_reproduce_draws_each_class_in_the_tables_colour(tmp_path):
 
 def test_archive_draws_each_class_in_the_tables_colour(tmp_path, quadruped):
     pytest.importorskip("ribs")
-    from morpho.explore import ExploreSettings, explore
-    from morpho.render import archive
+    from morpho.apps.explore import ExploreSettings, explore
+    from morpho.apps.explore import archive
     from morpho.trial import TrialSettings
 
     robot = morpho.apply_experiment(quadruped, 3)

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from morpho._files import pyplot
+from morpho.apps.reproduce import ReproduceSettings, fitness_figure, size_warning
 from morpho.bench import speed
-from morpho.reproduce import ReproduceSettings, fitness_figure, size_warning
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,8 +8,8 @@ import json
 import pytest
 from typer.testing import CliRunner
 
+from morpho.apps.reproduce import ReproduceSettings, reproduce
 from morpho.cli import app
-from morpho.reproduce import ReproduceSettings, reproduce
 
 runner = CliRunner()
 
@@ -228,7 +228,7 @@ def test_a_result_cached_before_the_key_held_the_settings_is_its_cells_only_if_i
     from pathlib import Path
 
     from morpho import bundled
-    from morpho.reproduce import Cell, read_result
+    from morpho.apps.reproduce import Cell, read_result
 
     docs = Path(__file__).resolve().parents[1] / "docs" / "reproduce"
     robot = bundled.load("quadruped")

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from morpho import EvolutionSettings, GASettings, TrialSettings
+from morpho.apps.explore import ExploreSettings
 from morpho.engines import Numerics
 from morpho.errors import SettingsError
-from morpho.explore import ExploreSettings
 
 RECORDS = (Numerics, TrialSettings, GASettings, EvolutionSettings, ExploreSettings)
 

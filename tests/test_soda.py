@@ -1,4 +1,4 @@
-"""sodaconstructor XML in and out (morpho.soda, `morpho import` / `morpho export`): the unit
+"""sodaconstructor XML in and out (morpho.apps.soda, `morpho import` / `morpho export`): the unit
 mapping, round trips, hostile files, and the three hand-made models in a real trial and a real
 evolve run."""
 
@@ -17,10 +17,7 @@ from typer.testing import CliRunner
 
 from morpho import bundled
 from morpho._files import read_bytes
-from morpho.cli import app
-from morpho.genome import Parameters
-from morpho.morphology import loads
-from morpho.soda import (
+from morpho.apps.soda import (
     EXPORT_DIGITS,
     FIELD_MARGIN,
     Units,
@@ -28,6 +25,9 @@ from morpho.soda import (
     parse_xml,
     to_xml,
 )
+from morpho.cli import app
+from morpho.genome import Parameters
+from morpho.morphology import loads
 from morpho.trial import TrialSettings, run_trial
 
 DATA = Path(__file__).parent / "data" / "soda"
@@ -424,7 +424,7 @@ def test_imported_models_evolve(imported, name, tmp_path):
 # --- one parser per element ------------------------------------------------------------------
 def _read(snippet: str):
     """The root of a small real XML snippet and a reader whose errors name `snippet.xml`."""
-    from morpho.soda import _parse_tree, _Reader
+    from morpho.apps.soda import _parse_tree, _Reader
 
     root, paths = _parse_tree(snippet, "snippet.xml")
     return root, _Reader("snippet.xml", paths)
@@ -432,7 +432,7 @@ def _read(snippet: str):
 
 def _error(call) -> str:
     """The one error line of a parser that refuses its element."""
-    from morpho.soda import SodaError
+    from morpho.apps.soda import SodaError
 
     with pytest.raises(SodaError) as e:
         call()
@@ -440,7 +440,7 @@ def _error(call) -> str:
 
 
 def test_elements_sorts_the_model_and_refuses_what_it_lacks():
-    from morpho.soda import _elements
+    from morpho.apps.soda import _elements
 
     root, r = _read(
         '<model><environment/><wave/><mass id="1"/><links><spring/><hinge/></links></model>'
@@ -463,7 +463,7 @@ def test_elements_sorts_the_model_and_refuses_what_it_lacks():
 
 
 def test_container_reads_the_area_or_takes_the_classic_one():
-    from morpho.soda import DEFAULT_CONTAINER, _container
+    from morpho.apps.soda import DEFAULT_CONTAINER, _container
 
     root, r = _read('<model><container width="600" height="400"/></model>')
     assert _container(root[0], r) == (600.0, 400.0)
@@ -477,7 +477,7 @@ def test_container_reads_the_area_or_takes_the_classic_one():
 
 
 def test_environment_bounds_its_friction_below_one():
-    from morpho.soda import _environment
+    from morpho.apps.soda import _environment
 
     root, r = _read(
         '<model><environment gravity="0.25" friction="0.04" springyness="0.3"/></model>'
@@ -490,7 +490,7 @@ def test_environment_bounds_its_friction_below_one():
 
 
 def test_collisions_clip_the_restitution_with_a_warning():
-    from morpho.soda import _collisions
+    from morpho.apps.soda import _collisions
 
     root, r = _read('<model><collisions surface_friction="0.5" surface_reflection="0.5"/></model>')
     assert _collisions(root[0], r) == (0.5, 0.0)  # a reflection of +0.5: restitution -0.5
@@ -502,7 +502,7 @@ def test_collisions_clip_the_restitution_with_a_warning():
 
 
 def test_wave_and_settings():
-    from morpho.soda import _settings, _wave
+    from morpho.apps.soda import _settings, _wave
 
     root, r = _read('<model><wave amplitude="0.4" phase="0.1" speed="0.01"/></model>')
     wave = _wave(root[0], r)
@@ -521,7 +521,7 @@ def test_wave_and_settings():
 
 
 def test_masses_keep_the_file_order_and_refuse_a_duplicate_id():
-    from morpho.soda import _masses
+    from morpho.apps.soda import _masses
 
     units = Units()
     root, r = _read(
@@ -544,7 +544,7 @@ def test_masses_keep_the_file_order_and_refuse_a_duplicate_id():
 
 
 def test_link_folds_the_wave_into_a_muscles_phase():
-    from morpho.soda import _link
+    from morpho.apps.soda import _link
 
     root, r = _read(
         '<model><spring a="m0" b="m1" restlength="100"/>'

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from morpho.apps.study import load_plan, plan_schema, study
 from morpho.cli import app
-from morpho.study import load_plan, plan_schema, study
 
 runner = CliRunner()
 

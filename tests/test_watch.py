@@ -23,6 +23,7 @@ from test_player_browser import CHROMIUM, Browser, is_colour
 from typer.testing import CliRunner
 
 import morpho
+from morpho.apps.watch import RunView, local_host
 from morpho.behaviour import CLASS_COLOURS
 from morpho.checkpoint import write_checkpoint
 from morpho.cli import app
@@ -30,7 +31,6 @@ from morpho.evolution import EvolutionSettings, evolve
 from morpho.ga import GASettings
 from morpho.render import pictures
 from morpho.trial import TrialSettings
-from morpho.watch import RunView, local_host
 
 runner = CliRunner()
 GENERATIONS = 4

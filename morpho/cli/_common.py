@@ -28,11 +28,11 @@ from pydantic import ValidationError
 
 from .. import bundled, one_line_warnings, report
 from .._files import model_lines
+from ..apps.evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes, check_work
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
 from ..errors import MorphoError, OptionError, SettingsError
 from ..evolution import EvolutionSettings
-from ..evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes, check_work
 from ..experiments import EXPERIMENTS, apply_experiment
 from ..ga import GASettings
 from ..genome import Parameters, load_parameters

@@ -8,8 +8,8 @@ from typing import Annotated
 
 import typer
 
-from ..compare import FILES, read_runs
-from ..compare import compare as compare_runs
+from ..apps.compare import FILES, read_runs
+from ..apps.compare import compare as compare_runs
 from ..runfolder import check_kind, check_output
 from ._common import UserError, guard, prepare_out_folder
 

@@ -4,7 +4,7 @@ It talks: a start line (robot, experiment, genes, engine, workers, folder, estim
 a progress bar on a terminal or one plain line per generation (every `--log-every`) when stdout
 is a pipe or a log file, and a closing line with the next command. What the run does in its
 folder (start or resume, checks, the files after every generation and at the end, the time
-estimate) is `morpho.evolve_run`'s; this module parses the options and prints.
+estimate) is `morpho.apps.evolve_run`'s; this module parses the options and prints.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from typing import Annotated, Any
 import typer
 
 from .. import bundled
-from .. import evolve_run as runs
+from ..apps import evolve_run as runs
 from ..engines import ENGINES, check_engine
 from ..errors import MorphoError
 from ..evolution import (

@@ -1,7 +1,7 @@
 """`morpho explore`: a MAP-Elites archive with progress, checkpoints, clean interruption and
 resume (the run-folder machinery of `morpho evolve`). What the exploration does in its folder
 (start or resume, checks against the checkpoint, the checkpoint after every iteration, the files
-at the end) is `morpho.explore_run`'s; this module parses the options and prints."""
+at the end) is `morpho.apps.explore_run`'s; this module parses the options and prints."""
 
 from __future__ import annotations
 
@@ -13,9 +13,8 @@ from typing import Annotated, Any
 import typer
 
 from .. import bundled
-from .. import explore_run as runs
-from ..crosscheck import DEFAULT_TOLERANCE
-from ..explore import (
+from ..apps import explore_run as runs
+from ..apps.explore import (
     MAX_BATCH,
     MAX_CELLS,
     MAX_ITERATIONS,
@@ -25,7 +24,8 @@ from ..explore import (
     ExploreState,
     IterationRecord,
 )
-from ..explore import explore as run_explore
+from ..apps.explore import explore as run_explore
+from ..crosscheck import DEFAULT_TOLERANCE
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..runfolder import stop_message

@@ -11,10 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from ..engines import Numerics
-from ..evaluate import default_workers
-from ..experiments import EXPERIMENTS
-from ..reproduce import (
+from ..apps.reproduce import (
     MAX_SEEDS,
     Cell,
     OnRunDone,
@@ -22,7 +19,10 @@ from ..reproduce import (
     check_folders,
     holds_a_reproduction,
 )
-from ..reproduce import reproduce as run_reproduce
+from ..apps.reproduce import reproduce as run_reproduce
+from ..engines import Numerics
+from ..evaluate import default_workers
+from ..experiments import EXPERIMENTS
 from ..runfolder import locked
 from ._common import (
     EngineOpt,

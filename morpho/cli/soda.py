@@ -75,8 +75,8 @@ def import_(
     Example: morpho import walker.xml -o walker.json
     """
     from .._files import read_bytes
+    from ..apps.soda import RestLengths, Units, parse_xml, robot_name
     from ..morphology import dumps
-    from ..soda import RestLengths, Units, parse_xml, robot_name
 
     if rest_lengths not in ("relax", "positions"):
         raise UserError(f"--rest-lengths: {rest_lengths!r} is not relax or positions")
@@ -109,8 +109,8 @@ def export(
     Example: morpho export quadruped -o quadruped.xml
     """
     from .. import bundled
+    from ..apps.soda import Units, export_warnings, to_xml
     from ..morphology import load
-    from ..soda import Units, export_warnings, to_xml
 
     _check_out(out, force)
     path = bundled.resolve(morphology)

@@ -8,11 +8,11 @@ from typing import Annotated
 
 import typer
 
+from ..apps.study import check_study_folder, holds_a_study, load_plan, plan_schema, total_runs
+from ..apps.study import finished_runs as count_finished
+from ..apps.study import study as run_study
 from ..evaluate import default_workers
 from ..runfolder import locked
-from ..study import check_study_folder, holds_a_study, load_plan, plan_schema, total_runs
-from ..study import finished_runs as count_finished
-from ..study import study as run_study
 from ._common import (
     QuietOpt,
     SchedulerOpt,

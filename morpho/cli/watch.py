@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from .. import watch as live
+from ..apps import watch as live
 from ..runfolder import check_kind
 from ._common import UserError, guard
 

@@ -37,11 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from . import behaviour
-from .checkpoint import CHECKPOINT, read_checkpoint
-from .errors import MorphoError
-from .genome import GenomeLayout
-from .render import Replay, player
+from .. import behaviour
+from ..checkpoint import CHECKPOINT, read_checkpoint
+from ..errors import MorphoError
+from ..genome import GenomeLayout
+from ..render import Replay, player
 
 __all__ = ["POLL_INTERVAL", "RunView", "WatchServer", "local_host", "serve"]
 
@@ -181,7 +181,7 @@ class WatchServer(ThreadingHTTPServer):
 
     def __init__(self, view: RunView, port: int = 0):
         self.view = view
-        self.page = (resources.files("morpho") / "watch.html").read_text(encoding="utf-8")
+        self.page = (resources.files("morpho.apps") / "watch.html").read_text(encoding="utf-8")
         self.stopped = threading.Event()
         super().__init__(("127.0.0.1", port), _Handler)
 

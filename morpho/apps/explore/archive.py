@@ -1,4 +1,4 @@
-"""Pictures and a page of a MAP-Elites archive (`morpho.explore`): the heatmap (fitness and
+"""Pictures and a page of a MAP-Elites archive (`morpho.apps.explore`): the heatmap (fitness and
 behaviour class per cell), coverage and QD-score per iteration, and `archive.html`, where
 clicking a cell plays that elite in the HTML player (`player`, one file per elite in
 `elites/`).
@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._files import atomic_write, pyplot, save_figure
-from ..behaviour import CLASS_COLOURS
-from ..explore import ExploreResult
-from . import player
-from .replay import Replay
+from ..._files import atomic_write, pyplot, save_figure
+from ...behaviour import CLASS_COLOURS
+from ...render import player
+from ...render.replay import Replay
+from .state import ExploreResult
 
 __all__ = ["ELITES", "heatmap", "page", "player_name", "progress"]
 

@@ -9,11 +9,11 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from .._settings import Fitness, Fraction, NonNegative, Record, record
-from ..crosscheck import ChampionCheck
-from ..evolution import genome_key
-from ..genome import GenomeLayout
-from ..morphology import Morphology
+from ..._settings import Fitness, Fraction, NonNegative, Record, record
+from ...crosscheck import ChampionCheck
+from ...evolution import genome_key
+from ...genome import GenomeLayout
+from ...morphology import Morphology
 from .settings import ExploreSettings
 
 __all__ = ["ExploreResult", "ExploreState", "IterationRecord", "genes"]

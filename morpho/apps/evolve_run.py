@@ -23,22 +23,22 @@ from typing import Any
 
 import numpy as np
 
-from ._files import atomic_write
-from .checkpoint import fingerprint, read_checkpoint, write_checkpoint
-from .engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
-from .errors import OptionError
-from .evaluate import chunks_per_worker, default_workers, evaluate_batch
-from .evolution import (
+from .._files import atomic_write
+from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
+from ..errors import OptionError
+from ..evaluate import chunks_per_worker, default_workers, evaluate_batch
+from ..evolution import (
     EvolutionResult,
     EvolutionSettings,
     EvolutionState,
     GenerationRecord,
     result_of,
 )
-from .genome import GenomeLayout
-from .morphology import Morphology
-from .render import render_run
-from .report import (
+from ..genome import GenomeLayout
+from ..morphology import Morphology
+from ..render import render_run
+from ..report import (
     best_record,
     check_trial_time,
     history_csv,
@@ -46,8 +46,8 @@ from .report import (
     read_run_info,
     write_run,
 )
-from .runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
-from .trial import TrialSettings, numerics_of, trial_steps
+from ..runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
+from ..trial import TrialSettings, numerics_of, trial_steps
 
 __all__ = [
     "BYTES_PER_INDIVIDUAL",

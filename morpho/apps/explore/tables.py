@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .._files import atomic_write, csv_text
+from ..._files import atomic_write, csv_text
 from .state import ExploreResult
 
 __all__ = ["archive_rows", "write_tables"]

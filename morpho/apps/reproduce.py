@@ -5,7 +5,7 @@ run with `morpho.evolve` into its own run folder, whose result.json caches the r
 cell's key (`run_cell`): a cell whose folder holds the result of the same key is read back, not
 run again, so an interrupted reproduction continues where it stopped; a folder holding the
 finished run of another key is refused, never replaced (`check_folders`). `run_cells` runs
-cells in parallel (one process per run). `morpho study` (`morpho.study`) runs its grid of cells
+cells in parallel (one process per run). `morpho study` (`morpho.apps.study`) runs its grid of cells
 through the same functions.
 
 `reproduce` runs every (experiment, seed) pair of the bundled robot on one engine into
@@ -42,21 +42,21 @@ from typing import Any
 
 import numpy as np
 
-from . import behaviour, bundled
-from ._files import atomic_write, pyplot, read_json, save_figure
-from .crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
-from .engines import DEFAULT_ENGINE, check_engine_name
-from .errors import SettingsError, UnreadableFile
-from .evaluate import kill_workers, stop_signals_blocked, worker_pool
-from .evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
-from .experiments import EXPERIMENTS, apply_experiment
-from .ga import GASettings
-from .genome import GenomeLayout
-from .morphology import Morphology
-from .render.pictures import film_strip
-from .report import write_run
-from .runfolder import folder_kind
-from .trial import TrialSettings, record_trial
+from .. import behaviour, bundled
+from .._files import atomic_write, pyplot, read_json, save_figure
+from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
+from ..engines import DEFAULT_ENGINE, check_engine_name
+from ..errors import SettingsError, UnreadableFile
+from ..evaluate import kill_workers, stop_signals_blocked, worker_pool
+from ..evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
+from ..experiments import EXPERIMENTS, apply_experiment
+from ..ga import GASettings
+from ..genome import GenomeLayout
+from ..morphology import Morphology
+from ..render.pictures import film_strip
+from ..report import write_run
+from ..runfolder import folder_kind
+from ..trial import TrialSettings, record_trial
 
 __all__ = [
     "PAPER",

@@ -4,13 +4,13 @@ A plan (TOML, `Plan`) names the experiments, the seeds, the run size, the engine
 each axis a set of named variants, each variant a few overrides of the robot, its environment
 or its fitness (`Variant`). The readings are every combination of one variant per axis
 (`readings`), named by their variants joined with '.'. Every reading × experiment × seed is one
-`morpho.reproduce.Cell`, run (cached, resumable, never silently replaced) by
-`morpho.reproduce.run_cells` into OUT/READING/ENGINE/expN/seedS/; the cache key holds a digest
+`morpho.apps.reproduce.Cell`, run (cached, resumable, never silently replaced) by
+`morpho.apps.reproduce.run_cells` into OUT/READING/ENGINE/expN/seedS/; the cache key holds a digest
 of the reading's robot, so a changed variant is a new run.
 
 The report (OUT/report.md, `write_report`) has every reading of the plan, finished or not: per
 reading the paper's four claims judged with their margins against the seeds' spread
-(`morpho.reproduce.verdicts`), the final average ± sd, the behaviour classes of the final
+(`morpho.apps.reproduce.verdicts`), the final average ± sd, the behaviour classes of the final
 populations, a typical individual's film strip and the champions' robustness (the spread of
 their fitness with the step, k and the floor friction nudged, `crosscheck.perturbation_spread`).
 Variant formulas are in docs/study/README.md.
@@ -28,16 +28,17 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from . import bundled
-from ._files import atomic_write, read_bytes, save_figure
-from .engines import check_engine, check_engine_name
-from .errors import MorphoError, SettingsError, UnreadableFile
-from .evolution import EvolutionSettings
-from .experiments import EXPERIMENTS
-from .fitness import TERMS
-from .morphology import MAX_TRIAL_TIME, Morphology
-from .morphology import load as load_morphology
-from .morphology import loads as parse_morphology
+from .. import bundled
+from .._files import atomic_write, read_bytes, save_figure
+from ..engines import check_engine, check_engine_name
+from ..errors import MorphoError, SettingsError, UnreadableFile
+from ..evolution import EvolutionSettings
+from ..experiments import EXPERIMENTS
+from ..fitness import TERMS
+from ..morphology import MAX_TRIAL_TIME, Morphology
+from ..morphology import load as load_morphology
+from ..morphology import loads as parse_morphology
+from ..trial import trial_steps
 from .reproduce import (
     MAX_SEEDS,
     PAPER,
@@ -56,7 +57,6 @@ from .reproduce import (
     statistics,
     typical_strip,
 )
-from .trial import trial_steps
 
 __all__ = [
     "CLAIMS",

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from ._files import atomic_write, pyplot, read_json, read_text, save_figure
-from .behaviour import CLASS_COLOURS
-from .errors import InputError
+from .._files import atomic_write, pyplot, read_json, read_text, save_figure
+from ..behaviour import CLASS_COLOURS
+from ..errors import InputError
 
 __all__ = [
     "FILES",

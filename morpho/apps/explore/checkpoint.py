@@ -10,8 +10,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field
 
-from .._files import atomic_write
-from ..checkpoint import (
+from ..._files import atomic_write
+from ...checkpoint import (
     STRICT,
     Finite,
     Fitness,
@@ -21,10 +21,10 @@ from ..checkpoint import (
     open_envelope,
     read_data,
 )
-from ..crosscheck import ChampionCheck
-from ..errors import CheckpointError
-from ..genome import GenomeLayout
-from ..morphology import Morphology
+from ...crosscheck import ChampionCheck
+from ...errors import CheckpointError
+from ...genome import GenomeLayout
+from ...morphology import Morphology
 from .settings import MAX_CELLS, MAX_ITERATIONS, ExploreSettings
 from .state import ExploreState, IterationRecord
 

@@ -26,9 +26,9 @@ import numpy as np
 from defusedxml import DefusedXmlException, DTDForbidden
 from defusedxml.ElementTree import DefusedXMLParser, iterparse
 
-from . import morphology as morph
-from .errors import MorphologyError, Problem, SettingsError
-from .morphology import (
+from .. import morphology as morph
+from ..errors import MorphologyError, Problem, SettingsError
+from ..morphology import (
     MAX_CONNECTIONS,
     MAX_FILE_BYTES,
     MAX_MASSES,

@@ -10,13 +10,13 @@ from typing import Annotated, Any
 
 from pydantic import BeforeValidator, Field
 
-from .._settings import NUMPY, NonNegative, Settings, settings
-from ..crosscheck import CROSSCHECK_STEP, DEFAULT_TOLERANCE
-from ..engines import check_engine
-from ..errors import DependencyMissing, SettingsError
-from ..evaluate import DASK_CONNECT_TIMEOUT
-from ..ga import MAX_POPULATION
-from ..trial import TrialSettings
+from ..._settings import NUMPY, NonNegative, Settings, settings
+from ...crosscheck import CROSSCHECK_STEP, DEFAULT_TOLERANCE
+from ...engines import check_engine
+from ...errors import DependencyMissing, SettingsError
+from ...evaluate import DASK_CONNECT_TIMEOUT
+from ...ga import MAX_POPULATION
+from ...trial import TrialSettings
 
 __all__ = [
     "DEFAULT_MEASURES",

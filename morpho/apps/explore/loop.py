@@ -12,13 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from ..behaviour import classify, describe
-from ..crosscheck import ChampionCheck, Mapper, crosscheck_many
-from ..errors import SettingsError
-from ..evaluate import Evaluation, Evaluator, chunked
-from ..evolution import champion_check, genome_key
-from ..genome import GenomeLayout, Parameters
-from ..morphology import Morphology
+from ...behaviour import classify, describe
+from ...crosscheck import ChampionCheck, Mapper, crosscheck_many
+from ...errors import SettingsError
+from ...evaluate import Evaluation, Evaluator, chunked
+from ...evolution import champion_check, genome_key
+from ...genome import GenomeLayout, Parameters
+from ...morphology import Morphology
 from .settings import ExploreSettings, require_ribs
 from .state import ExploreResult, ExploreState, IterationRecord, genes
 

@@ -18,26 +18,26 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from ._files import atomic_write
-from .checkpoint import fingerprint
-from .errors import OptionError
-from .evaluate import default_workers
+from .._files import atomic_write
+from ..checkpoint import fingerprint
+from ..errors import OptionError
+from ..evaluate import default_workers
+from ..morphology import Morphology
+from ..report import read_run_info
+from ..runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
+from ..trial import TrialSettings, trial_steps
 from .evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes
 from .explore import (
     ExploreResult,
     ExploreSettings,
     ExploreState,
     IterationRecord,
+    archive,
     read_checkpoint,
     require_ribs,
     write_checkpoint,
     write_tables,
 )
-from .morphology import Morphology
-from .render import archive
-from .report import read_run_info
-from .runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
-from .trial import TrialSettings, trial_steps
 
 __all__ = [
     "ExploreRun",
