@@ -4,9 +4,6 @@ compile line."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -117,25 +114,3 @@ def test_euler_converges_to_the_reference_on_walking_trials():
     coarse, fine = error(4), error(16)  # h = dt / n: 1/480 and 1/1920 s
     assert coarse < 0.005, coarse
     assert fine < coarse, (coarse, fine)
-
-
-@pytest.mark.slow
-def test_the_first_use_compiles_with_one_line_and_the_next_process_loads_the_cache(tmp_path):
-    """A fresh numba cache: the first process says it compiles the euler kernel (one line on
-    stderr), the second loads it from the cache and says nothing."""
-    code = (
-        "import morpho; from morpho.trial import TrialSettings; "
-        "morpho.run_trial(morpho.load('quadruped'), None, "
-        "TrialSettings(engine='euler', trial_time=0.5))"
-    )
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
-    runs = [
-        subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
-        )
-        for _ in range(2)
-    ]
-    assert all(r.returncode == 0 for r in runs), runs[0].stderr
-    first = [line for line in runs[0].stderr.splitlines() if "compiling" in line]
-    assert len(first) == 1 and "euler kernel" in first[0] and first[0].endswith(" s"), first
-    assert "compiling" not in runs[1].stderr

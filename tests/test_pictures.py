@@ -171,8 +171,7 @@ def test_reproduce_draws_each_class_in_the_tables_colour(tmp_path):
 
 def test_archive_draws_each_class_in_the_tables_colour(tmp_path, quadruped):
     pytest.importorskip("ribs")
-    from morpho.apps.explore import ExploreSettings, explore
-    from morpho.apps.explore import archive
+    from morpho.apps.explore import ExploreSettings, archive, explore
     from morpho.trial import TrialSettings
 
     robot = morpho.apply_experiment(quadruped, 3)

@@ -215,6 +215,18 @@ BAD_PLANS = {
         "plan.toml: axes.more: overrides drag, which axis drag already does",
     ),
     "invalid TOML": (TINY + "[size\n", "plan.toml: invalid TOML: "),
+    "a confirmation on the grid's own engine": (
+        TINY + '[confirm]\nengine = "reference"\n',
+        "plan.toml: confirm: engine 'reference' is the grid's own",
+    ),
+    "an unknown key of the confirmation": (
+        TINY + "[confirm]\nseed = 5\n",
+        "plan.toml: confirm.seed: unknown key",
+    ),
+    "a confirmation on an unknown engine": (
+        TINY + '[confirm]\nengine = "fast"\n',
+        "plan.toml: confirm.engine: ",
+    ),
     "a reading named like the study's own files": (
         TINY + "[axes.format.md]\n",
         "would look like one of the study's own files (*.md)",
@@ -260,6 +272,11 @@ def test_the_first_plan_is_valid_and_full_size():
         "distance",
         "altitude_strict",
     )
+    # The confirmation: the default engine, 5 seeds, on the chosen reading's robot.
+    assert sp.plan.confirm is not None and sp.plan.confirm.engine == "box2d3"
+    jobs = sp.confirmation_jobs(Path("x"), strict)
+    assert len(jobs) == 10 and {c.engine for c, _ in jobs} == {"box2d3"}
+    assert jobs[0][0].key()["robot_sha256"] == strict.cells(sp.plan)[0].key()["robot_sha256"]
 
 
 def test_the_schema_is_derived_and_the_help_has_an_example():
@@ -302,3 +319,70 @@ def test_a_study_into_another_plans_folder_is_refused(tiny, tmp_path):
     assert result.exit_code == 2, result.output
     assert "holds the study 'tiny', not 'other'" in result.output
     assert (out / "report.md").read_bytes() == before
+
+
+#: TINY with a confirmation on box2d3: once both readings have run, the chosen one runs again
+#: on box2d3 (one seed) and its final population's accuracy is measured.
+CONFIRMED = TINY + '\n[confirm]\nengine = "box2d3"\nseeds = 1\n'
+
+
+@pytest.fixture(scope="module")
+def confirmed(tmp_path_factory):
+    root = tmp_path_factory.mktemp("confirmed")
+    plan = _plan(root, CONFIRMED)
+    out = root / "out"
+    result = _invoke(plan, "--out", out, "--parallel-runs", "2")
+    assert result.exit_code == 0, result.output
+    return plan, out, result.output
+
+
+def test_the_confirmation_runs_the_reading_the_rule_chooses(confirmed):
+    """The rule: most claims holding on the grid's engine, ties broken by the fewest variants
+    changed from each axis's first, then the grid's order; checked against the report's own
+    per-reading claims in summary.json."""
+    _, out, output = confirmed
+    summary = json.loads((out / "summary.json").read_text())["readings"]
+    holding = {r["reading"]: sum(c["holds"] is True for c in r["claims"].values()) for r in summary}
+    changed = {"none": 0, "soda": 1}  # drag.none is the axis's first variant
+    expected = min(holding, key=lambda r: (-holding[r], changed[r], r != "none"))
+    report = (out / "report.md").read_text()
+    assert "## Confirmation on box2d3" in report
+    assert f"Chosen: **{expected}**." in report
+    folder = out / expected / "box2d3" / "exp3" / "seed0"
+    assert (folder / "result.json").is_file()
+    assert not (out / ({"none", "soda"} - {expected}).pop() / "box2d3").exists()
+    assert "box2d3: final average" in output  # the confirmation's run talks like the grid's
+    # Both engines side by side: the reading's grid runs and its confirmation.
+    assert "| 3 | reference | 2 |" in report and "| 3 | box2d3 | 1 |" in report
+
+
+def test_every_individual_of_the_confirmed_population_is_measured(confirmed):
+    from morpho.apps.study import gap_summary
+
+    _, out, _ = confirmed
+    report = (out / "report.md").read_text()
+    folder = next((out).glob("*/box2d3/exp3/seed0"))
+    record = json.loads((folder / "accuracy.json").read_text())
+    result = json.loads((folder / "result.json").read_text())
+    individuals = record["individuals"]
+    assert len(individuals) == len(result["result"]["genomes"]) == 4
+    assert [i["fitness"] for i in individuals] == result["result"]["fitness"]
+    for i in individuals:
+        assert 0.0 <= i["reference_fitness"] <= 1.0 and i["chaos_change"] >= 0.0
+        assert i["chaotic"] == (i["chaos_change"] > 0.05)
+    gaps = gap_summary(individuals)
+    assert gaps["chaotic"]["n"] + gaps["non_chaotic"]["n"] == 4
+    assert f"| 3 | 4 | {gaps['chaotic']['n']} | " in report
+    assert record["key"]["fine_step"] == 1 / 1920
+
+
+def test_a_finished_confirmation_is_read_back_not_rerun(confirmed, tmp_path):
+    plan, out, _ = confirmed
+    copy = tmp_path / "out"
+    shutil.copytree(out, copy)
+    folder = next(copy.glob("*/box2d3/exp3/seed0"))
+    before = {p.name: p.stat().st_mtime_ns for p in folder.iterdir()}
+    result = _invoke(plan, "--out", copy)
+    assert result.exit_code == 0, result.output
+    assert "0 to run" in result.output.splitlines()[0]
+    assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before

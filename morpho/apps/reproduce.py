@@ -79,6 +79,7 @@ __all__ = [
     "reproduce",
     "run_cell",
     "run_cells",
+    "run_in_processes",
     "run_folder",
     "size_warning",
     "statistics",
@@ -344,25 +345,37 @@ def run_cells(
         if cached is not None:
             done(cell, (cached[1], True))
         else:
-            todo.append((cell, folder))
-    if workers > 1 and len(todo) > 1:
-        pool = worker_pool(min(workers, len(todo)))  # its workers ignore Ctrl-C and SIGTERM
+            todo.append((cell, str(folder)))
+    run_in_processes(_run_job, todo, workers, lambda item, outcome: done(item[0], outcome))
+
+
+def run_in_processes(
+    job: Callable[..., Any],
+    items: Sequence[tuple[Any, ...]],
+    workers: int,
+    done: Callable[[tuple[Any, ...], Any], None],
+) -> None:
+    """`job(*item)` for every item, `workers` processes at once (one process per item; 1:
+    here, one after another), `done(item, result)` as each ends. `job` must pickle (a
+    module-level function). Ctrl-C, SIGTERM or a failed job abandons the ones in flight at
+    once: their workers are killed, not waited for."""
+    if workers > 1 and len(items) > 1:
+        pool = worker_pool(min(workers, len(items)))  # its workers ignore Ctrl-C and SIGTERM
         try:
             with stop_signals_blocked():  # the workers start as the tasks are submitted
-                futures = {pool.submit(_run_job, c, str(f)): c for c, f in todo}
+                futures = {pool.submit(job, *item): item for item in items}
             for future in as_completed(futures):
                 done(futures[future], future.result())
         except BaseException:
-            # Ctrl-C or SIGTERM here (or a run that failed): the runs in flight are abandoned
-            # at once, not waited for (a finished run's result.json is written last, so an
-            # abandoned one leaves nothing that reads as finished).
+            # (a finished run's result.json is written last, so an abandoned one leaves
+            # nothing that reads as finished)
             kill_workers(pool)
             pool.shutdown(cancel_futures=True)
             raise
         pool.shutdown()
     else:
-        for cell, folder in todo:
-            done(cell, run_cell(cell, folder))
+        for item in items:
+            done(item, job(*item))
 
 
 def population_behaviour(

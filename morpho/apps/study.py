@@ -26,19 +26,29 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+)
 
 from .. import bundled
 from .._files import atomic_write, read_bytes, save_figure
-from ..engines import check_engine, check_engine_name
+from ..crosscheck import chaos_test
+from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine, check_engine_name
 from ..errors import MorphoError, SettingsError, UnreadableFile
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS
-from ..fitness import TERMS
+from ..fitness import TERMS, score
+from ..genome import GenomeLayout
 from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..morphology import load as load_morphology
 from ..morphology import loads as parse_morphology
-from ..trial import trial_steps
+from ..scene import build_scene
+from ..trial import TrialSettings, run_batch, trial_steps
 from .reproduce import (
     MAX_SEEDS,
     PAPER,
@@ -53,6 +63,7 @@ from .reproduce import (
     read_result,
     run_cells,
     run_folder,
+    run_in_processes,
     size_warning,
     statistics,
     typical_strip,
@@ -60,6 +71,7 @@ from .reproduce import (
 
 __all__ = [
     "CLAIMS",
+    "Confirm",
     "Plan",
     "PlanError",
     "Reading",
@@ -69,6 +81,7 @@ __all__ = [
     "finished_runs",
     "holds_a_study",
     "load_plan",
+    "population_accuracy",
     "plan_schema",
     "readings",
     "study",
@@ -127,8 +140,33 @@ class Size(BaseModel):
     trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME)] = 100.0
 
 
+class Confirm(BaseModel):
+    """The confirmation (issue 22, items 3 and 4): once every reading of the grid has run, the
+    one that reproduces the most of the paper's claims (ties: the fewest variants changed from
+    each axis's first, then the grid's order) is run again on `engine`, `seeds` seeds, at the
+    plan's size; its final populations' accuracy is measured individual by individual."""
+
+    model_config = _STRICT
+    engine: str = Field(DEFAULT_ENGINE, description="The engine the chosen reading is run on.")
+    seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
+    fine_step: Annotated[float, Field(strict=True, gt=0, le=1 / 120)] = Field(
+        1 / 1920,
+        description="The reference's internal step [s] the populations' fitness gap is "
+        "measured against (1/1920 s: bench fitness's check step).",
+    )
+
+    @field_validator("engine")
+    @classmethod
+    def _engine(cls, name: str) -> str:
+        try:
+            return check_engine_name(name)
+        except SettingsError as e:
+            raise ValueError(str(e).removeprefix("engine: ")) from None
+
+
 class Plan(BaseModel):
-    """A study plan: experiments × seeds × the readings of its axes, at one size and engine."""
+    """A study plan: experiments × seeds × the readings of its axes, at one size and engine,
+    and optionally the confirmation of its best reading on another engine."""
 
     model_config = _STRICT
     name: Name
@@ -140,6 +178,16 @@ class Plan(BaseModel):
     axes: dict[Name, Annotated[dict[Name, Variant], Field(min_length=1)]] = Field(
         default_factory=dict, description="Axis name -> variant name -> overrides."
     )
+    confirm: Confirm | None = None
+
+    @field_validator("confirm")
+    @classmethod
+    def _other_engine(cls, confirm: Confirm | None, info: ValidationInfo) -> Confirm | None:
+        if confirm is not None and confirm.engine == info.data.get("engine"):
+            raise ValueError(
+                f"engine {confirm.engine!r} is the grid's own: the confirmation runs on another"
+            )
+        return confirm
 
     @field_validator("engine")
     @classmethod
@@ -173,8 +221,9 @@ class Reading:
     altitude: str
     trial_time: float
 
-    def cells(self, plan: Plan) -> list[Cell]:
-        """Its cells: every experiment × seed of the plan, experiments in order."""
+    def cells(self, plan: Plan, engine: str | None = None, seeds: int | None = None) -> list[Cell]:
+        """Its cells: every experiment × seed of the plan (or `seeds` seeds), experiments in
+        order, on the plan's engine (or `engine`)."""
         size = RunSize(plan.size.generations, plan.size.population, self.trial_time)
         return [
             Cell(
@@ -182,14 +231,18 @@ class Reading:
                 self.name,
                 e,
                 seed,
-                plan.engine,
+                engine or plan.engine,
                 size,
                 self._fitness(e),
                 pinned=True,
             )
             for e in plan.experiments
-            for seed in range(plan.seeds)
+            for seed in range(plan.seeds if seeds is None else seeds)
         ]
+
+    def changes(self, plan: Plan) -> int:
+        """How many of its variants are not their axis's first (today's choice)."""
+        return sum(name != next(iter(plan.axes[a])) for a, name in self.variants.items())
 
     def _fitness(self, experiment: int) -> tuple[str, ...] | None:
         terms = EXPERIMENTS[experiment].fitness
@@ -212,6 +265,14 @@ class StudyPlan:
             (c, run_folder(Path(out) / r.name, c.engine, c.experiment, c.seed))
             for r in self.readings
             for c in r.cells(self.plan)
+        ]
+
+    def confirmation_jobs(self, out: Path, reading: Reading) -> list[tuple[Cell, Path]]:
+        """(cell, run folder) of the confirmation of `reading` (the plan has a `confirm`)."""
+        assert self.plan.confirm is not None
+        cells = reading.cells(self.plan, self.plan.confirm.engine, self.plan.confirm.seeds)
+        return [
+            (c, run_folder(Path(out) / reading.name, c.engine, c.experiment, c.seed)) for c in cells
         ]
 
 
@@ -247,6 +308,7 @@ def _plan_lines(path: Path, error: ValidationError) -> list[str]:
     for e in error.errors(include_url=False):
         where = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-"))
         message = "unknown key" if e["type"] == "extra_forbidden" else e["msg"]
+        message = message.removeprefix("Value error, ")  # a validator's own words
         lines.append(f"{path}: {where or '(top level)'}: {message}")
     return lines[:20]
 
@@ -370,8 +432,10 @@ def study(
     run: bool = True,
 ) -> Path:
     """Run every cell of the plan not yet finished in `out` (`parallel_runs` at once, or one
-    after another evaluating on the Dask `scheduler`), then write OUT/report.md from every
-    finished run (`write_report`); with `run` False, only the report. Return its path."""
+    after another evaluating on the Dask `scheduler`); once every reading has run, the plan's
+    confirmation if it has one (`Confirm`: the chosen reading's runs on its engine, then the
+    accuracy of their final populations); then write OUT/report.md from every finished run
+    (`write_report`). With `run` False, only the report. Return its path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = sp.jobs(out)
@@ -380,8 +444,112 @@ def study(
     check_folders(jobs)
     atomic_write(out / "study.json", json.dumps({"morpho": "study", "plan": sp.plan.name}) + "\n")
     if run:
-        run_cells(jobs, 1 if scheduler else parallel_runs, on_done)
+        workers = 1 if scheduler else parallel_runs
+        run_cells(jobs, workers, on_done)
+        chosen, _ = choose(_reading_runs(sp, out), sp.plan)
+        if chosen is not None and sp.plan.confirm is not None:
+            confirmation = sp.confirmation_jobs(out, chosen.reading)
+            if scheduler:
+                confirmation = [(replace(c, scheduler=scheduler), f) for c, f in confirmation]
+            run_cells(confirmation, workers, on_done)
+            items = [(c, str(f), sp.plan.confirm.fine_step) for c, f in confirmation]
+            run_in_processes(_accuracy_job, items, parallel_runs, lambda item, result: None)
     return write_report(sp, out)
+
+
+def choose(
+    found: list[_ReadingRuns], plan: Plan
+) -> tuple[_ReadingRuns | None, list[tuple[_ReadingRuns, int, int]]]:
+    """The confirmation's reading by the rule declared before the runs (docs/study/README.md):
+    the most of the paper's claims holding on the grid's engine; ties broken by the fewest
+    variants changed from each axis's first (the simpler model), then the grid's order. None
+    until every reading has all its runs. Also every reading's (runs, claims holding, changes),
+    in the rule's order."""
+    ranked = sorted(
+        (
+            (rr, sum(h is True for _, _, h in _claims(rr.stats, plan)), rr.reading.changes(plan))
+            for rr in found
+        ),
+        key=lambda t: (-t[1], t[2]),
+    )  # sorted() is stable: the grid's order breaks the remaining ties
+    complete = all(rr.done == rr.total for rr in found)
+    return (ranked[0][0] if complete and ranked else None), ranked
+
+
+#: The file in a confirmation run's folder that holds its final population's accuracy.
+ACCURACY_FILE = "accuracy.json"
+
+
+def population_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str, Any]:
+    """The accuracy of a finished run's final population, individual by individual (issue 22,
+    item 4): the chaos test on the run's engine (`crosscheck.chaos_test`: the start nudged by
+    1e-6 m, and half the step) and the fitness on the reference at internal step `fine_step`
+    [s]; the gap |reference - engine| summarised for the chaotic and the non-chaotic apart.
+    Cached in the folder's accuracy.json under the run's key and `fine_step`."""
+    folder = Path(folder)
+    key = {"run": cell.key(), "fine_step": fine_step}
+    path = folder / ACCURACY_FILE
+    if path.is_file():
+        held = json.loads(read_bytes(path))
+        if held.get("key") == key:
+            return dict(held)
+    result = read_result(folder)
+    if result is None:
+        raise SettingsError(f"{folder}: holds no finished run to measure")
+    robot, trial = cell.prepared(), cell.trial()
+    layout = GenomeLayout.of(robot)
+    params = [layout.decode(np.array(g, dtype=float)) for g in result[1]["genomes"]]
+    fitness = [float(f) for f in result[1]["fitness"]]
+    chaos = [chaos_test(robot, p, trial, f) for p, f in zip(params, fitness, strict=True)]
+    fine = TrialSettings(
+        engine=check_engine(),
+        numerics=ReferenceNumerics(dt=trial.numerics.dt, max_step=fine_step),
+        trial_time=trial.trial_time,
+    )
+    names = robot.environment.fitness
+    runs = run_batch([build_scene(robot, p) for p in params], fine.time_for(robot), fine)
+    reference = [score(r, names)[0] for r in runs]
+    individuals = [
+        {
+            "fitness": f,
+            "reference_fitness": ref,
+            "chaos_change": c.change,
+            "chaotic": c.chaotic,
+        }
+        for f, ref, c in zip(fitness, reference, chaos, strict=True)
+    ]
+    record = {"key": key, "engine": cell.engine, "individuals": individuals}
+    atomic_write(path, json.dumps(record) + "\n")
+    return record
+
+
+def _accuracy_job(cell: Cell, folder: str, fine_step: float) -> dict[str, Any]:
+    return population_accuracy(cell, Path(folder), fine_step)
+
+
+def gap_summary(individuals: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """|reference - engine| fitness gap of individuals: n, median, p90, max and the share
+    above 0.1, for the chaotic and the non-chaotic apart."""
+    out = {}
+    for name, chaotic in (("non_chaotic", False), ("chaotic", True)):
+        gaps = np.array(
+            [
+                abs(i["reference_fitness"] - i["fitness"])
+                for i in individuals
+                if i["chaotic"] is chaotic
+            ]
+        )
+        out[name] = {"n": len(gaps)} | (
+            {
+                "median": float(np.median(gaps)),
+                "p90": float(np.percentile(gaps, 90)),
+                "max": float(gaps.max()),
+                "share_over_0.1": float(np.mean(gaps > 0.1)),
+            }
+            if len(gaps)
+            else {}
+        )
+    return out
 
 
 # The report -------------------------------------------------------------------------------
@@ -422,12 +590,14 @@ CLAIMS = (
 )
 
 
-def _claims(rr: _ReadingRuns, plan: Plan) -> list[tuple[str, str, bool | None]]:
+def _claims(
+    stats: Statistics | None, plan: Plan, engine: str | None = None
+) -> list[tuple[str, str, bool | None]]:
     """(claim, verdict text, holds; None where not judged) of the paper's four claims on one
-    reading. The typical behaviours are judged on the experiments the plan has."""
-    engine = plan.engine
-    stats = rr.stats
-    judged = {} if stats is None else {c: v[engine] for c, v in stats.claims.items()}
+    reading's runs on `engine` (default: the plan's). The typical behaviours are judged on the
+    experiments the plan has."""
+    engine = engine or plan.engine
+    judged = {} if stats is None else {c: v[engine] for c, v in stats.claims.items() if engine in v}
     out: list[tuple[str, str, bool | None]] = []
     for name, verdict, needs in CLAIMS:
         if verdict in judged:
@@ -449,7 +619,7 @@ def _typical_claim(stats: Statistics, engine: str) -> tuple[str, bool]:
     """The typical behaviours of the experiments run against the paper's, with the share of
     the paper's class among the top quarter; holds if every one is the paper's."""
     parts, holds = [], True
-    for e in stats.experiments:
+    for e in (e for e in stats.experiments if (engine, e) in stats.typical):
         label, _, _ = stats.typical[engine, e]
         paper = PAPER[e]["behaviour"]
         share = _top_share(stats.runs[engine][e], paper)
@@ -501,7 +671,7 @@ def _reading_section(rr: _ReadingRuns, sp: StudyPlan, out: Path) -> list[str]:
     if warning:
         lines += [warning, ""]
     lines += ["| claim | judged |", "|---|---|"]
-    lines += [f"| {c} | {v} |" for c, v, _ in _claims(rr, plan)]
+    lines += [f"| {c} | {v} |" for c, v, _ in _claims(rr.stats, plan)]
     lines += [
         "",
         "| exp | runs | final average ± sd | classes (share of final individuals) | typical "
@@ -540,6 +710,123 @@ def _reading_section(rr: _ReadingRuns, sp: StudyPlan, out: Path) -> list[str]:
     return [*lines, "", *pictures, f"![behaviour classes](behaviours_{r.name}.png)", ""]
 
 
+def _confirmed_runs(
+    sp: StudyPlan, out: Path, reading: Reading
+) -> tuple[dict[int, list[dict]], dict[int, list[dict]]]:
+    """The confirmation's finished runs of `reading` (experiment -> result summaries) and their
+    final populations' individuals (experiment -> accuracy.json records), keys checked."""
+    assert sp.plan.confirm is not None
+    runs: dict[int, list[dict]] = {}
+    individuals: dict[int, list[dict]] = {}
+    for c, f in sp.confirmation_jobs(out, reading):
+        held = read_result(f)
+        if held is None or not c.ran_in(f, held[0]):
+            continue
+        runs.setdefault(c.experiment, []).append(held[1])
+        path = f / ACCURACY_FILE
+        if path.is_file():
+            record = json.loads(read_bytes(path))
+            if record.get("key") == {"run": c.key(), "fine_step": sp.plan.confirm.fine_step}:
+                individuals.setdefault(c.experiment, []).extend(record["individuals"])
+    return runs, individuals
+
+
+def _gap_cells(summary: dict[str, float]) -> str:
+    if not summary.get("n"):
+        return "— | — | — | —"
+    return (
+        f"{summary['median']:.4f} | {summary['p90']:.4f} | {summary['max']:.3f} | "
+        f"{summary['share_over_0.1']:.1%}"
+    )
+
+
+def _confirmation_section(sp: StudyPlan, out: Path, found: list[_ReadingRuns]) -> list[str]:
+    """The confirmation: the readings ranked by the rule, the chosen one on both engines side
+    by side (claims, final averages, classes, champions) and its final populations'
+    accuracy on the confirmation's engine."""
+    plan, confirm = sp.plan, sp.plan.confirm
+    if confirm is None:
+        return []
+    chosen, ranked = choose(found, plan)
+    lines = [
+        f"## Confirmation on {confirm.engine}",
+        "",
+        f"The rule, declared before the runs: the reading with the most of the paper's claims "
+        f"holding on {plan.engine}, ties broken by the fewest variants changed from each "
+        f"axis's first (today's), then the grid's order; run again on {confirm.engine} with "
+        f"{confirm.seeds} seed(s) at the same size, every individual cross-checked as that "
+        "engine's runs always are.",
+        "",
+        "| reading | runs | claims holding | variants changed |",
+        "|---|---|---|---|",
+        *(f"| {rr.reading.name} | {rr.done} of {rr.total} | {h} | {c} |" for rr, h, c in ranked),
+        "",
+    ]
+    if chosen is None or chosen.stats is None:
+        done, total = sum(rr.done for rr in found), sum(rr.total for rr in found)
+        return [*lines, f"**Waits for the grid**: {done} of {total} runs finished.", ""]
+    reading = chosen.reading
+    runs, individuals = _confirmed_runs(sp, out, reading)
+    lines += [f"Chosen: **{reading.name}**.", ""]
+    if not runs:
+        return [*lines, f"**Not run yet on {confirm.engine}.**", ""]
+    engines = [plan.engine, confirm.engine]
+    stats = statistics({plan.engine: chosen.stats.runs[plan.engine], confirm.engine: runs})
+    claims = {g: _claims(stats, plan, g) for g in engines}
+    lines += [f"| claim | {' | '.join(engines)} |", "|---|---|---|"]
+    for i, (name, _, _) in enumerate(claims[plan.engine]):
+        lines.append(f"| {name} | " + " | ".join(claims[g][i][1] for g in engines) + " |")
+    lines += [
+        "",
+        "| exp | engine | runs | final average ± sd | typical | champions: result ± sd; "
+        "perturbation spread; chaotic |",
+        "|---|---|---|---|---|---|",
+    ]
+    for e in stats.experiments:
+        for g in (g for g in engines if e in stats.runs[g]):
+            lines.append(
+                f"| {e} | {g} | {len(stats.runs[g][e])} | {mean_sd(stats.final[g][e])} | "
+                f"{stats.typical[g, e][0]} | {_robustness(stats, g, e)} |"
+            )
+        save_figure(
+            fitness_figure(e, {g: stats.runs[g][e] for g in engines if e in stats.runs[g]}),
+            out / f"fitness_confirm_exp{e}.png",
+        )
+        if e in runs:
+            label, i, j = stats.typical[confirm.engine, e]
+            cell = next(c for c, _ in sp.confirmation_jobs(out, reading) if c.experiment == e)
+            title = (
+                f"{reading.name} on {confirm.engine}, exp. {e}, seed {runs[e][i]['seed']}: "
+                f"{label}, fitness {runs[e][i]['fitness'][j]:.3f}"
+            )
+            strip = out / f"typical_confirm_exp{e}.png"
+            typical_strip(cell.prepared(), runs[e][i], j, cell.trial(), strip, title)
+    lines += [
+        "",
+        f"The final populations' accuracy on {confirm.engine}, every individual of every seed "
+        f"(the chaos test on {confirm.engine}: the start nudged by 1e-6 m and half the step, "
+        f"chaotic if the fitness moves by more than 0.05; the gap against the reference at "
+        f"h = 1/{1 / confirm.fine_step:.0f} s):",
+        "",
+        "| exp | individuals | chaotic | non-chaotic: median | p90 | max | share > 0.1 "
+        "| chaotic: median | p90 | max | share > 0.1 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for e in stats.experiments:
+        pool = individuals.get(e, [])
+        if not pool:
+            lines.append(f"| {e} | not measured yet |" + " |" * 9)
+            continue
+        gaps = gap_summary(pool)
+        lines.append(
+            f"| {e} | {len(pool)} | {gaps['chaotic']['n']} | {_gap_cells(gaps['non_chaotic'])} "
+            f"| {_gap_cells(gaps['chaotic'])} |"
+        )
+    pictures = [f"![experiment {e}](fitness_confirm_exp{e}.png)" for e in stats.experiments]
+    pictures += [f"![typical, experiment {e}](typical_confirm_exp{e}.png)" for e in runs]
+    return [*lines, "", *pictures, ""]
+
+
 def write_report(sp: StudyPlan, out: Path) -> Path:
     """OUT/report.md and OUT/summary.json: every reading of the plan, finished or not."""
     out = Path(out)
@@ -568,7 +855,7 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
             s = rr.stats
             has = s is not None and e in s.final[plan.engine]
             finals.append(mean_sd(s.final[plan.engine][e]) if has and s else "not run yet")
-        claims = _claims(rr, plan)
+        claims = _claims(rr.stats, plan)
         holding = sum(h is True for _, _, h in claims)
         judged = sum(h is not None for _, _, h in claims)
         lines.append(
@@ -590,6 +877,7 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
             }
         )
     lines.append("")
+    lines += _confirmation_section(sp, out, found)
     for rr in found:
         lines += _reading_section(rr, sp, out)
     atomic_write(
