@@ -30,7 +30,16 @@ def _record_startup_signal(signum: int, frame: object) -> None:
     _STARTUP_SIGNALS.append(signum)
 
 
-if sys.argv[:1] == ["-m"] or sys.argv[0].rsplit("/", 1)[-1] == "morpho":
+def _starts_the_command() -> bool:
+    """This import is `python -m morpho`'s or the `morpho` script's, not a program's that uses
+    the library (`python -m other` importing morpho also has sys.argv[0] == "-m" meanwhile)."""
+    if sys.argv[:1] == ["-m"]:
+        argv = sys.orig_argv
+        return "-m" in argv[1:] and argv[argv.index("-m", 1) + 1 :][:1] == ["morpho"]
+    return sys.argv[0].rsplit("/", 1)[-1] == "morpho"
+
+
+if _starts_the_command():
     _signal.signal(_signal.SIGINT, _record_startup_signal)
 
 import contextlib  # noqa: E402

@@ -6,8 +6,10 @@ modules load, exits with status 130 and one line, never a traceback.
 
 from __future__ import annotations
 
+import _thread
 import signal
 import sys
+import threading
 import warnings
 
 
@@ -18,12 +20,21 @@ def _interrupt_once(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+#: Seconds after which a swallowed Ctrl-C is delivered again (`_rearm_swallowed`).
+_REDELIVERY_DELAY = 0.05
+
+
 def _rearm_swallowed(unraisable: sys.UnraisableHookArgs) -> None:
     """sys.unraisablehook: a KeyboardInterrupt raised inside a callback whose exceptions Python
-    swallows (a weakref's, a finaliser) is lost, so the next Ctrl-C raises again (and nothing
-    is printed); any other unraisable exception is reported as by default."""
+    swallows (a weakref's, a finaliser; e.g. importlib's module-lock callback during a lazy
+    import) would be lost: nothing is printed, Ctrl-C is re-armed if our handler had disarmed
+    it, and the interrupt is delivered again from a thread, to whatever handles SIGINT now, so
+    it lands outside the callback. Any other unraisable exception is reported as by default."""
     if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
-        signal.signal(signal.SIGINT, _interrupt_once)
+        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # disarmed by _interrupt_once
+            signal.signal(signal.SIGINT, _interrupt_once)
+        # 50 ms later: this hook has long returned (an interrupt inside it would be lost too).
+        threading.Timer(_REDELIVERY_DELAY, _thread.interrupt_main).start()
         return
     sys.__unraisablehook__(unraisable)
 

@@ -35,7 +35,7 @@ __all__ = [
 
 
 class Outcome(Protocol):
-    """What the terms read of a trial (`trial.Outcome` has it): lengths in m, times in s,
+    """What the terms read of a trial (`trial.TrialResult` has it): lengths in m, times in s,
     start_com (x, y) in m."""
 
     @property

@@ -108,17 +108,18 @@ def test_ctrl_c_while_the_modules_load_is_exit_130_without_a_traceback(tmp_path,
     assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
 
 
-def test_a_ctrl_c_swallowed_by_a_callback_rearms_the_next_one(monkeypatch, capsys):
+def test_a_ctrl_c_swallowed_by_a_callback_is_delivered_again(monkeypatch, capsys):
     """A KeyboardInterrupt raised inside a weakref callback is swallowed by Python (the failure
     the start-up test above once saw: raised in importlib's module-lock callback, the command
-    ran on and exited 0 after a traceback): morpho's hook prints nothing and the next Ctrl-C
-    raises again; other unraisable exceptions are still reported."""
+    ran on and exited 0 after a traceback): morpho's hook prints nothing, re-arms Ctrl-C and
+    delivers the interrupt again outside the callback; other unraisable exceptions are still
+    reported."""
     import weakref
 
     from morpho.__main__ import _interrupt_once, _rearm_swallowed
 
     monkeypatch.setattr(sys, "unraisablehook", _rearm_swallowed)
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as after the first Ctrl-C
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as _interrupt_once leaves it
     try:
 
         class Target:
@@ -129,14 +130,19 @@ def test_a_ctrl_c_swallowed_by_a_callback_rearms_the_next_one(monkeypatch, capsy
 
         target = Target()
         ref = weakref.ref(target, interrupted)
-        del target
+        with pytest.raises(KeyboardInterrupt):
+            del target  # swallowed here, raised again below, in this frame
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                time.sleep(0.01)
         assert ref() is None
-        assert signal.getsignal(signal.SIGINT) is _interrupt_once
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # _interrupt_once ran again
         assert capsys.readouterr().err == ""
 
         def failed(_ref: object) -> None:
             raise ValueError("a real failure")
 
+        signal.signal(signal.SIGINT, _interrupt_once)
         target = Target()
         ref = weakref.ref(target, failed)
         del target

@@ -282,7 +282,7 @@ def run(
                     wall = float(measured["wall_s"])
                     stderr = str(measured.pop("stderr"))
                     name = engine or "default"
-                    mine = engine or DEFAULT_ENGINE if tree is None else ""
+                    mine = (engine or DEFAULT_ENGINE) if tree is None else ""  # accuracy: ours only
                     rows.append(
                         {
                             "code": code,

@@ -97,8 +97,21 @@ class Numerics(Settings):
         field of `LEGACY_FIELDS` this class lacks) is first validated as one (`SharedNumerics`:
         any other field, a mixed record included, is refused), then loses the fields this engine
         did not read and has those it read renamed (`_legacy`). SettingsError otherwise."""
-        if isinstance(data, dict) and set(data) & (set(LEGACY_FIELDS) - set(cls.fields())):
-            data = cls._legacy(SharedNumerics.from_json(data).to_json())
+        legacy = (
+            set(data) & (set(LEGACY_FIELDS) - set(cls.fields())) if isinstance(data, dict) else ()
+        )
+        if legacy:
+            own = set(data) & (set(cls.fields()) - set(LEGACY_FIELDS) - set(Numerics.fields()))
+            if own:  # a record of this class with a field of the old shared one
+                raise SettingsError(
+                    f"{cls.__name__}: {', '.join(map(repr, sorted(legacy)))} is not a field of "
+                    f"it ({', '.join(cls.fields())})"
+                )
+            try:
+                data = cls._legacy(SharedNumerics.from_json(data).to_json())
+            except SettingsError as e:  # name the record as the user knows it
+                shared = str(e).replace("SharedNumerics", "numerics")
+                raise SettingsError(f"{shared} (a record of morpho 0.1's shared class)") from None
         return cls.from_json(data)
 
     @classmethod

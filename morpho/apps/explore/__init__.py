@@ -22,7 +22,8 @@ is what a checkpoint stores (`to_json` / `read_checkpoint`).
 
 The package's modules, one job each: `settings` (ExploreSettings, the descriptors), `state`
 (the records), `loop` (`explore`), `checkpoint` (the checkpoint file), `tables` (archive.csv,
-progress.csv).
+progress.csv), `archive` (the archive's heatmap, progress plot and clickable page; imported
+by name, it needs matplotlib).
 """
 
 from .checkpoint import CHECKPOINT, FORMAT, from_json, read_checkpoint, to_json, write_checkpoint
