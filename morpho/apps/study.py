@@ -27,6 +27,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
@@ -103,6 +104,18 @@ MAX_POPULATION = 100_000
 _STRICT = ConfigDict(frozen=True, extra="forbid", strict=True)
 
 
+def _registered(name: str) -> str:
+    """An engine name of the registry (ValueError naming the registered ones otherwise)."""
+    try:
+        return check_engine_name(name)
+    except SettingsError as e:
+        raise ValueError(str(e).removeprefix("engine: ")) from None
+
+
+#: An engine of the registry, by name.
+EngineName = Annotated[str, AfterValidator(_registered)]
+
+
 class Variant(BaseModel):
     """One variant of an axis: the overrides it makes (absent: unchanged). Two axes of a plan
     must not override the same field."""
@@ -147,21 +160,13 @@ class Confirm(BaseModel):
     plan's size; its final populations' accuracy is measured individual by individual."""
 
     model_config = _STRICT
-    engine: str = Field(DEFAULT_ENGINE, description="The engine the chosen reading is run on.")
+    engine: EngineName = Field(DEFAULT_ENGINE, description="The engine the chosen reading runs on.")
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
     fine_step: Annotated[float, Field(strict=True, gt=0, le=1 / 120)] = Field(
         1 / 1920,
         description="The reference's internal step [s] the populations' fitness gap is "
         "measured against (1/1920 s: bench fitness's check step).",
     )
-
-    @field_validator("engine")
-    @classmethod
-    def _engine(cls, name: str) -> str:
-        try:
-            return check_engine_name(name)
-        except SettingsError as e:
-            raise ValueError(str(e).removeprefix("engine: ")) from None
 
 
 class Plan(BaseModel):
@@ -171,7 +176,7 @@ class Plan(BaseModel):
     model_config = _STRICT
     name: Name
     description: str = Field("", max_length=10_000)
-    engine: str = Field(check_engine(), description="The engine every cell evolves on.")
+    engine: EngineName = Field(check_engine(), description="The engine every cell evolves on.")
     experiments: Annotated[list[Literal[1, 2, 3, 4]], Field(min_length=1, max_length=4)]
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
     size: Size = Size()
@@ -188,14 +193,6 @@ class Plan(BaseModel):
                 f"engine {confirm.engine!r} is the grid's own: the confirmation runs on another"
             )
         return confirm
-
-    @field_validator("engine")
-    @classmethod
-    def _engine(cls, name: str) -> str:
-        try:
-            return check_engine_name(name)
-        except SettingsError as e:
-            raise ValueError(str(e).removeprefix("engine: ")) from None
 
     @field_validator("experiments")
     @classmethod
