@@ -15,9 +15,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from pydantic import ValidationError
+
+from . import bundled
+from ._files import model_lines
+from .errors import OptionError
 from .morphology import Morphology
 
-__all__ = ["EXPERIMENTS", "Experiment", "apply_experiment"]
+__all__ = ["EXPERIMENTS", "Experiment", "apply_experiment", "load", "source_name"]
 
 TABLE_4 = {"k": 125.0, "T": 6.0, "A": 0.3}
 
@@ -54,3 +59,20 @@ def apply_experiment(morphology: Morphology, number: int) -> Morphology:
     data["environment"]["fitness"] = list(exp.fitness)
     data["environment"]["trial_time"] = exp.trial_time
     return Morphology.model_validate(data)
+
+
+def source_name(name: str, experiment: int | str | None = None) -> str:
+    """How messages name a morphology as given: `robot.json (--experiment 3)`."""
+    return name if experiment is None else f"{name} (--experiment {experiment})"
+
+
+def load(name: str, experiment: int | str | None = None) -> Morphology:
+    """A morphology file or bundled name, with a paper experiment's preset applied; a file valid
+    alone but invalid with the experiment's values is an OptionError naming both."""
+    morphology = bundled.load(name)
+    if experiment is None:
+        return morphology
+    try:
+        return apply_experiment(morphology, int(experiment))
+    except ValidationError as e:
+        raise OptionError("\n".join(model_lines(source_name(name, experiment), e))) from None

@@ -10,15 +10,18 @@ marker and is locked (flock) until the command ends, so that a second writer is 
 Lifecycle: `RunFolder.claim` (a fresh run; `force` replaces a finished one) or
 `RunFolder.reopen` (`--resume`), then `held` around the checks that read the folder, then
 `running` around the run, calling `checkpoint_saved` after each checkpoint: until the first is
-saved any failure removes what this process made, so no stub folder is left; a folder
-holding only a marker (a run killed before its first checkpoint) is taken again by a fresh
-claim. `StopRequest` is the signal handler around a run (the first signal stops it after the
-generation, a second abandons it) and `stop_message` what a command says when a signal ends
-it; `default_folder` (of a robot's `slug`) is where a run goes without --out. `check_kind` is
-what a command that reads a run folder (render, watch, compare) calls first: a folder of
-another kind is one line saying what it is and what to run instead. `check_output` is the rule
-for a single output file and `check_out_file` for its suffix and folder; `prepare_out_folder`
-the rule for a folder of outputs that is not a run folder (reproduce, study, compare, bench).
+saved any failure removes what this process made, so no stub folder is left; a folder holding
+only a marker (a run killed before its first checkpoint) is taken again by a fresh claim.
+`StopRequest` is the signal handler around a run (the first signal stops it after the
+generation, a second abandons it) and `stop_message` what a command says when a signal ends it;
+`sigterm_interrupts` makes SIGTERM unwind like Ctrl-C for the commands that write many runs into
+one folder (reproduce, study); `check_resume_options` refuses the options that do not go with
+`--resume`; `default_folder` (of a robot's `slug`) is where a run goes without --out.
+`check_kind` is what a command that reads a run folder (render, watch, compare) calls first: a
+folder of another kind is one line saying what it is and what to run instead. `check_output` is
+the rule for a single output file and `check_out_file` for its suffix and folder;
+`prepare_out_folder` the rule for a folder of outputs that is not a run folder (reproduce,
+study, compare, bench).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from ._files import atomic_write, lock_folder, read_json, remove_stale_temps
-from .errors import MorphoError, UnreadableFile
+from .errors import MorphoError, OptionError, UnreadableFile
 
 __all__ = [
     "CHAMPION_FILES",
@@ -49,15 +52,18 @@ __all__ = [
     "RunFolder",
     "RunFolderError",
     "StopRequest",
+    "Terminated",
     "check_kind",
     "check_out_file",
     "check_output",
     "run_header",
+    "check_resume_options",
     "checkpoint_fingerprint",
     "default_folder",
     "folder_kind",
     "prepare_out_folder",
     "read_marker",
+    "sigterm_interrupts",
     "slug",
     "stop_message",
 ]
@@ -255,6 +261,39 @@ class StopRequest:
     @property
     def exit_code(self) -> int:
         return self.EXIT.get(self.signum or signal.SIGINT, 130)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt by `sigterm_interrupts` (exit 143)."""
+
+
+@contextlib.contextmanager
+def sigterm_interrupts() -> Iterator[None]:
+    """SIGTERM raises `Terminated` here, as Ctrl-C raises KeyboardInterrupt, for the commands
+    that stop by unwinding (reproduce, study: the runs finished so far are kept, the one in
+    flight is abandoned); evolve and explore stop after a generation instead (`StopRequest`)."""
+
+    def terminate(signum: int, frame: Any) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def check_resume_options(
+    morphology: str | None, experiment: int | None, out: Path | None, resume: Path, force: bool
+) -> None:
+    """The options that do not go with --resume (evolve's and explore's), refused before the
+    folder is touched (OptionError, one line)."""
+    if out is not None and out != resume:
+        raise OptionError("--out and --resume name different folders; give only --resume")
+    if experiment is not None and morphology is None:
+        raise OptionError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
+    if force:
+        raise OptionError("--force starts a run over; it does not go with --resume")
 
 
 def slug(name: str, limit: int = 64) -> str:

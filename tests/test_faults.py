@@ -20,8 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from morpho.cli._common import prepare_out_folder
-from morpho.runfolder import RUN_MARKER
+from morpho.runfolder import RUN_MARKER, prepare_out_folder
 
 QUADRUPED = Path(__file__).parent.parent / "morpho" / "morphologies" / "quadruped.json"
 TINY = ["--generations", "2", "--population", "4", "--trial-time", "1", "--quiet"]

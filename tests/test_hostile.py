@@ -143,10 +143,12 @@ import re  # noqa: E402
 
 from morpho import checkpoint as ck  # noqa: E402
 from morpho._files import MAX_JSON_DEPTH, json_depth, read_json  # noqa: E402
-from morpho.cli._common import UserError, check_work, slug  # noqa: E402
+from morpho.apps.evolve_run import check_work  # noqa: E402
+from morpho.cli._common import UserError  # noqa: E402
 from morpho.errors import CheckpointError, InputError, UnreadableFile  # noqa: E402
 from morpho.genome import load_parameters  # noqa: E402
 from morpho.render.player import script_safe  # noqa: E402
+from morpho.runfolder import slug  # noqa: E402
 
 V01 = DATA / "checkpoint_v0.1"
 NOTHING_WRITTEN = ["--generations", "1", "--population", "4", "--trial-time", "1", "--quiet"]

@@ -1,5 +1,6 @@
 """An evolve run in its run folder: what `morpho evolve` does besides parsing and talking.
 
+`begin` is the run `morpho evolve` asks for: a fresh one (`start`) or a resumed one (`resume`).
 `settings_of` builds a fresh run's settings from the options as given (the inverse of
 `reference_step_of` and of `_stored`, a checkpoint's settings by option). `start` claims the
 folder of a fresh run and `resume` reopens one (every option the user gave checked against its
@@ -23,18 +24,21 @@ from typing import Any
 
 import numpy as np
 
+from .. import bundled
 from .._files import atomic_write
 from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
 from ..errors import OptionError
 from ..evaluate import chunks_per_worker, default_workers, evaluate_batch
 from ..evolution import (
+    CROSSCHECK_LEVELS,
     EvolutionResult,
     EvolutionSettings,
     EvolutionState,
     GenerationRecord,
     result_of,
 )
+from ..experiments import load, source_name
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render import render_run
@@ -46,7 +50,13 @@ from ..report import (
     read_run_info,
     write_run,
 )
-from ..runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
+from ..runfolder import (
+    RunFolder,
+    check_resume_options,
+    checkpoint_fingerprint,
+    default_folder,
+    run_header,
+)
 from ..trial import TrialSettings, numerics_of, trial_steps
 
 __all__ = [
@@ -54,6 +64,7 @@ __all__ = [
     "EvolveRun",
     "PlotPacer",
     "available_memory",
+    "begin",
     "check_genes",
     "check_work",
     "estimate",
@@ -259,6 +270,42 @@ def start(
     stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
     folder = RunFolder.claim(out, "evolve", stored, force)
     return EvolveRun(robot, settings, None, folder, run_header(command, source, experiment))
+
+
+def begin(
+    morphology: str | None,
+    experiment: int | None,
+    options: dict[str, Any],
+    *,
+    generations: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    out: Path | None,
+    resume_from: Path | None,
+    force: bool,
+    command: list[str],
+) -> EvolveRun:
+    """The run of `morpho evolve`: the one in folder `resume_from` reopened (`resume`; the
+    MORPHOLOGY, when given, must be its checkpoint's) or a fresh one of `morphology` (a file or
+    bundled name) with `experiment`'s preset, claimed in `out` (`start`). `options` by the
+    option's name, None for one not given. OptionError for options that do not go together."""
+    crosscheck = options.get("crosscheck")
+    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
+        raise OptionError(
+            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
+        )
+    if resume_from is not None:
+        check_resume_options(morphology, experiment, out, resume_from, force)
+        expected = None if morphology is None else (lambda: load(morphology, experiment))
+        return resume(
+            resume_from, command, expected, options, experiment, generations, workers, scheduler
+        )
+    if morphology is None:
+        raise OptionError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
+    robot = load(morphology, experiment)
+    settings = settings_of(experiment, options, generations, workers, scheduler)
+    source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
+    return start(robot, settings, command, source, experiment, named, out, force)
 
 
 def resume(

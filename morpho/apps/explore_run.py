@@ -1,13 +1,14 @@
 """An explore run in its run folder: what `morpho explore` does besides parsing and talking.
 
-`settings_of` builds a fresh exploration's settings from the options as given. `start` claims
-the folder of a fresh exploration and `resume` reopens one (every option the user gave checked
-against its checkpoint, `--iterations` extending it, never shortening it); both first refuse an
-exploration that cannot work (`check_work`: no genes, too many steps, too little memory) and
-only then import pyribs (`require_ribs`), before anything is written. The `ExploreRun` they
-return saves a checkpoint after every iteration (`ExploreRun.saved`), and `write_outputs`
-writes the final files. The folder's lifecycle (marker, lock, `--force`, no stub left behind)
-is `runfolder.RunFolder`'s (docs/runs.md), as for `evolve_run`.
+`begin` is the exploration `morpho explore` asks for: a fresh one (`start`) or a resumed one
+(`resume`). `settings_of` builds a fresh exploration's settings from the options as given.
+`start` claims the folder of a fresh exploration and `resume` reopens one (every option the user
+gave checked against its checkpoint, `--iterations` extending it, never shortening it); both
+first refuse an exploration that cannot work (`check_work`: no genes, too many steps, too little
+memory) and only then import pyribs (`require_ribs`), before anything is written. The
+`ExploreRun` they return saves a checkpoint after every iteration (`ExploreRun.saved`), and
+`write_outputs` writes the final files. The folder's lifecycle (marker, lock, `--force`, no stub
+left behind) is `runfolder.RunFolder`'s (docs/runs.md), as for `evolve_run`.
 """
 
 from __future__ import annotations
@@ -18,14 +19,22 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from .. import bundled
 from .._files import atomic_write
 from ..checkpoint import fingerprint
 from ..errors import OptionError
 from ..evaluate import default_workers
+from ..experiments import load, source_name
 from ..morphology import Morphology
-from ..report import read_run_info
-from ..runfolder import RunFolder, checkpoint_fingerprint, default_folder, run_header
-from ..trial import TrialSettings, trial_steps
+from ..report import check_trial_time, read_run_info
+from ..runfolder import (
+    RunFolder,
+    check_resume_options,
+    checkpoint_fingerprint,
+    default_folder,
+    run_header,
+)
+from ..trial import TrialSettings, numerics_of, trial_steps
 from .evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes
 from .explore import (
     ExploreResult,
@@ -41,6 +50,7 @@ from .explore import (
 
 __all__ = [
     "ExploreRun",
+    "begin",
     "check_work",
     "flagged",
     "resume",
@@ -77,15 +87,18 @@ def check_work(
 
 
 def settings_of(
-    trial: TrialSettings,
     options: dict[str, Any],
     iterations: int | None = None,
     workers: int | None = None,
     scheduler: str | None = None,
 ) -> ExploreSettings:
-    """A fresh exploration's settings: `trial` as the options set it, `options` by the option's
-    name as `resume` takes them (None for one not given: the library's default), `workers`
-    defaulting to all cores."""
+    """A fresh exploration's settings from `options` by the option's name as `resume` takes
+    them (None for one not given: the library's default; `engine` a registered name), `workers`
+    defaulting to all cores. OptionError for a trial shorter than one step."""
+    engine, trial_time = options.get("engine"), options.get("trial_time")
+    numerics = numerics_of(engine, options.get("dt"))
+    check_trial_time(trial_time, numerics.dt)
+    trial = TrialSettings(numerics=numerics, **_given(engine=engine, trial_time=trial_time))
     return ExploreSettings(
         trial=trial,
         workers=workers or default_workers(),
@@ -155,6 +168,37 @@ def start(
     require_ribs()  # after the checks (a refusal never waits for it), before any write
     folder = RunFolder.claim(out, "explore", stored, force)  # after every check
     return ExploreRun(robot, settings, None, folder, run_header(command, source, experiment))
+
+
+def begin(
+    morphology: str | None,
+    experiment: int | None,
+    options: dict[str, Any],
+    *,
+    iterations: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    out: Path | None,
+    resume_from: Path | None,
+    force: bool,
+    command: list[str],
+) -> ExploreRun:
+    """The exploration of `morpho explore`: the one in folder `resume_from` reopened (`resume`;
+    the MORPHOLOGY, when given, must be its checkpoint's) or a fresh one of `morphology` (a file
+    or bundled name) with `experiment`'s preset, claimed in `out` (`start`). `options` by the
+    option's name, None for one not given. OptionError for options that do not go together."""
+    if resume_from is not None:
+        check_resume_options(morphology, experiment, out, resume_from, force)
+        expected = None if morphology is None else (lambda: load(morphology, experiment))
+        return resume(
+            resume_from, command, expected, options, experiment, iterations, workers, scheduler
+        )
+    if morphology is None:
+        raise OptionError("give a MORPHOLOGY file (or --resume FOLDER)")
+    robot = load(morphology, experiment)
+    settings = settings_of(options, iterations, workers, scheduler)
+    source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
+    return start(robot, settings, command, source, experiment, named, out, force)
 
 
 def resume(

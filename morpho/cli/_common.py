@@ -11,69 +11,57 @@ and formats are choices (`Enum`s), so that the help lists them and the shell com
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import math
 import re
-import signal
 import sys
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable
 from dataclasses import MISSING, fields
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
 import typer
-from pydantic import ValidationError
 
-from .. import bundled, one_line_warnings, report
-from .._files import model_lines
-from ..apps.evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes, check_work
+from .. import one_line_warnings, report
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
 from ..errors import MorphoError, OptionError, SettingsError
 from ..evolution import EvolutionSettings
-from ..experiments import EXPERIMENTS, apply_experiment
+from ..experiments import EXPERIMENTS
 from ..ga import GASettings
 from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
-from ..report import ReplaySettings, check_trial_time
-from ..runfolder import StopRequest, check_out_file, prepare_out_folder, slug
-from ..trial import MIN_DT, TrialSettings, numerics_of
+from ..report import ReplaySettings
+from ..runfolder import Terminated
+from ..trial import MIN_DT
 
 __all__ = [
-    "BYTES_PER_INDIVIDUAL",
     "EXIT_BAD_INPUT",
-    "StopRequest",
     "UserError",
     "as_typed",
-    "available_memory",
-    "check_genes",
-    "check_out_file",
-    "check_work",
     "default_of",
     "default_text",
     "engine_name",
     "evaluated_on",
     "experiment_number",
-    "gap_tolerance",
     "fail",
+    "gap_tolerance",
     "given",
     "guard",
-    "load",
-    "prepare_out_folder",
-    "renamed_option",
-    "resumed_text",
-    "progress_bar",
-    "run_talking",
+    "out_option",
+    "preset",
+    "seconds",
     "parse_seconds",
+    "progress_bar",
     "read_genome",
+    "renamed_option",
     "replay_settings",
+    "resumed_text",
     "run_app",
+    "run_talking",
     "seconds_parser",
-    "slug",
-    "source_name",
-    "trial_settings",
+    "setting",
 ]
 
 EXIT_BAD_INPUT = 2
@@ -116,26 +104,6 @@ def guard(fn: F) -> F:
             raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
-
-
-class Terminated(KeyboardInterrupt):
-    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt by `sigterm_interrupts` (exit 143)."""
-
-
-@contextlib.contextmanager
-def sigterm_interrupts() -> Iterator[None]:
-    """SIGTERM raises `Terminated` here, as Ctrl-C raises KeyboardInterrupt, for the commands
-    that stop by unwinding (reproduce, study: the runs finished so far are kept, the one in
-    flight is abandoned); evolve and explore stop after a generation instead (`StopRequest`)."""
-
-    def terminate(signum: int, frame: Any) -> None:
-        raise Terminated
-
-    previous = signal.signal(signal.SIGTERM, terminate)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def os_message(e: OSError) -> str:
@@ -182,31 +150,19 @@ def _run(app: Any) -> int:
 #: (`GASettings.elite: must be in [0, population)` -> `--elite: ...`). The one table: every
 #: command's errors go through `as_typed`.
 OPTION_OF_FIELD = {
-    "GASettings.population": "--population",
-    "GASettings.elite": "--elite",
-    "EvolutionSettings.generations": "--generations",
-    "EvolutionSettings.seed": "--seed",
-    "EvolutionSettings.workers": "--workers",
-    "EvolutionSettings.scheduler": "--scheduler",
-    "EvolutionSettings.crosscheck": "--crosscheck",
-    "EvolutionSettings.crosscheck_every": "--crosscheck-every",
-    "EvolutionSettings.crosscheck_step": "--crosscheck-step",
-    "EvolutionSettings.gap_tolerance": "--gap-tolerance",
-    "ExploreSettings.iterations": "--iterations",
-    "ExploreSettings.batch": "--batch",
-    "ExploreSettings.cells": "--cells",
-    "ExploreSettings.seed": "--seed",
-    "ExploreSettings.workers": "--workers",
-    "ExploreSettings.crosscheck_every": "--crosscheck-every",
-    "ExploreSettings.gap_tolerance": "--gap-tolerance",
-    "ReproduceSettings.experiments": "--experiments",
-    "ReproduceSettings.seeds": "--seeds",
-    "ReproduceSettings.generations": "--generations",
-    "ReproduceSettings.population": "--population",
-    "ReproduceSettings.trial_time": "--trial-time",
+    **{
+        f"{cls}.{name}": f"--{name.replace('_', '-')}"
+        for cls, names in {
+            "GASettings": "population elite",
+            "EvolutionSettings": "generations seed workers scheduler crosscheck crosscheck_every "
+            "crosscheck_step gap_tolerance",
+            "ExploreSettings": "iterations batch cells seed workers crosscheck_every gap_tolerance",
+            "ReproduceSettings": "experiments seeds generations population trial_time",
+            "TrialSettings": "engine trial_time",
+        }.items()
+        for name in names.split()
+    },
     "ReproduceSettings.workers": "--parallel-runs",
-    "TrialSettings.engine": "--engine",
-    "TrialSettings.trial_time": "--trial-time",
     "TrialSettings.numerics.dt": "--dt",
     "Numerics.dt": "--dt",
     **{f"{r.numerics.__name__}.dt": "--dt" for r in ENGINES.values()},
@@ -282,22 +238,6 @@ def default_text(value: Any) -> str:
     return f"[default: {value}]"
 
 
-def source_name(name: str, experiment: int | str | None = None) -> str:
-    """How messages name a morphology as given: `robot.json (--experiment 3)`."""
-    return name if experiment is None else f"{name} (--experiment {experiment})"
-
-
-def load(name: str, experiment: int | str | None = None) -> Morphology:
-    """A morphology file or bundled name, with a paper experiment's preset applied."""
-    morphology = bundled.load(name)
-    if experiment is None:
-        return morphology
-    try:
-        return apply_experiment(morphology, int(experiment))
-    except ValidationError as e:  # a file valid alone, invalid with the experiment's values
-        raise UserError("\n".join(model_lines(source_name(name, experiment), e))) from None
-
-
 def experiment_number(choice: Any) -> int | None:
     """The number of an --experiment choice (None stays None)."""
     return None if choice is None else int(choice.value)
@@ -317,22 +257,6 @@ def engine_name(name: Any) -> str | None:
         return check_engine_name(getattr(name, "value", name), "--engine")
     except SettingsError as e:
         raise UserError(str(e)) from None
-
-
-def trial_settings(
-    engine: Any,
-    dt: float | None,
-    trial_time: float | None,
-    reference_step: float | None = None,
-    **kw: Any,
-) -> TrialSettings:
-    """TrialSettings from the options given (the library's defaults for the others);
-    `reference_step` is the reference engine's internal step [s] (used by --engine reference).
-    A --trial-time shorter than one step is refused."""
-    name = engine_name(engine)
-    numerics = numerics_of(name, dt, reference_step)
-    check_trial_time(trial_time, numerics.dt)
-    return TrialSettings(numerics=numerics, **given(engine=name, trial_time=trial_time), **kw)
 
 
 def replay_settings(
@@ -426,13 +350,40 @@ def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
 
 
 # Options shared by several commands -----------------------------------------------------------
+def setting(cls: type, name: str, help: str, *names: str, **kw: Any) -> Any:
+    """A typer.Option of settings field `cls.name`: `help`, then the field's default as click
+    shows one; `names` and `kw` as typer.Option takes them."""
+    return typer.Option(*names, help=f"{help}  {default_text(default_of(cls, name))}", **kw)
+
+
+def preset(cls: type, name: str, help: str, **kw: Any) -> Any:
+    """A typer.Option of a Table 3 setting: the experiment's preset, else `cls.name`'s default."""
+    shown = f"the experiment's, else {default_of(cls, name)} (Table 3)"
+    return typer.Option(help=f"{help}  {default_text(shown)}", **kw)
+
+
+def seconds(help: str, low: float, high: float = math.inf, *names: str) -> Any:
+    """A typer.Option of a duration [s] as typed (`seconds_parser`: `0.02`, `1/240`)."""
+    return typer.Option(*names, parser=seconds_parser(low, high), metavar="SECONDS", help=help)
+
+
+def out_option(what: str, default: str = "") -> Any:
+    """--out/-o, the folder or file `what` says, its `default` as click shows one."""
+    return typer.Option(
+        "--out", "-o", help=what + (f"  {default_text(default)}" if default else "")
+    )
+
+
 #: The choices of --engine (the registry's names) and --experiment (the paper's numbers).
 EngineChoice = Enum("EngineChoice", {name: name for name in ENGINES}, type=str)  # type: ignore[misc]
 ExperimentChoice = Enum(  # type: ignore[misc]
     "ExperimentChoice", {f"e{n}": str(n) for n in EXPERIMENTS}, type=str
 )
 
-MorphologyArg = Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")]
+_MORPHOLOGY = "Morphology file, or a bundled name."
+MorphologyArg = Annotated[str, typer.Argument(help=_MORPHOLOGY)]
+#: evolve's and explore's MORPHOLOGY, which --resume does without.
+MaybeMorphologyArg = Annotated[str | None, typer.Argument(help=_MORPHOLOGY)]
 ExperimentOpt = Annotated[
     ExperimentChoice | None,
     typer.Option(
@@ -444,10 +395,10 @@ ExperimentOpt = Annotated[
 ]
 TrialTimeOpt = Annotated[
     float | None,
-    typer.Option(
-        parser=seconds_parser(1e-9, MAX_TRIAL_TIME),
-        metavar="SECONDS",
-        help="Trial time [s].  " + default_text("the file's environment.trial_time"),
+    seconds(
+        "Trial time [s].  " + default_text("the file's environment.trial_time"),
+        1e-9,
+        MAX_TRIAL_TIME,
     ),
 ]
 GenomeOpt = Annotated[
@@ -457,55 +408,36 @@ GenomeOpt = Annotated[
     ),
 ]
 GenerationsOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=1,
-        help="Generations.  "
-        + default_text(
-            f"the experiment's, else {default_of(EvolutionSettings, 'generations')} (Table 3)"
-        ),
-    ),
+    int | None, preset(EvolutionSettings, "generations", "Generations.", min=1)
 ]
-PopulationOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=2,
-        help="Population size.  "
-        + default_text(f"the experiment's, else {default_of(GASettings, 'population')} (Table 3)"),
-    ),
-]
+PopulationOpt = Annotated[int | None, preset(GASettings, "population", "Population size.", min=2)]
 EngineOpt = Annotated[
-    EngineChoice | None,
-    typer.Option(help="Physics engine.  " + default_text(DEFAULT_ENGINE)),
+    EngineChoice | None, typer.Option(help="Physics engine.  " + default_text(DEFAULT_ENGINE))
 ]
 DtOpt = Annotated[
     float | None,
-    typer.Option(
-        parser=seconds_parser(MIN_DT),
-        metavar="SECONDS",
-        help="Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"),
-    ),
+    seconds("Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"), MIN_DT),
 ]
 #: The reference engine's own largest internal step (with --engine reference).
 ReferenceStepOpt = Annotated[
     float | None,
-    typer.Option(
+    seconds(
+        "Largest internal RK4 step [s] of --engine reference (ceil(dt / step) per step dt).  "
+        + default_text(f"1/{1 / default_of(ReferenceNumerics, 'max_step'):.0f} s"),
+        MIN_DT,
+        math.inf,
         "--reference-step",
-        parser=seconds_parser(MIN_DT),
-        metavar="SECONDS",
-        help="Largest internal RK4 step [s] of --engine reference (ceil(dt / step) per step "
-        "dt).  " + default_text(f"1/{1 / default_of(ReferenceNumerics, 'max_step'):.0f} s"),
     ),
 ]
 #: The largest internal RK4 step of the reference when it cross-checks another engine.
 CrosscheckStepOpt = Annotated[
     float | None,
-    typer.Option(
-        "--crosscheck-step",
-        parser=seconds_parser(MIN_DT),
-        metavar="SECONDS",
-        help="Largest internal RK4 step [s] of the reference in the cross-check.  "
+    seconds(
+        "Largest internal RK4 step [s] of the reference in the cross-check.  "
         + default_text(f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s"),
+        MIN_DT,
+        math.inf,
+        "--crosscheck-step",
     ),
 ]
 WorkersOpt = Annotated[
@@ -530,6 +462,14 @@ GapToleranceOpt = Annotated[
 ]
 #: The old name of --gap-tolerance on `crosscheck` (hidden; warns).
 OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
+#: evolve's and explore's: a fresh run in a folder that holds one.
+ForceOpt = Annotated[
+    bool,
+    typer.Option(
+        help="Start the run in --out even if the folder is not empty (morpho's files "
+        "there are replaced)."
+    ),
+]
 
 
 def run_talking(

@@ -25,6 +25,7 @@ from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
 from ..engines import DEFAULT_ENGINE
+from ..runfolder import prepare_out_folder
 from ._common import (
     EngineChoice,
     EngineOpt,
@@ -35,7 +36,6 @@ from ._common import (
     engine_name,
     given,
     guard,
-    prepare_out_folder,
     progress_bar,
     seconds_parser,
 )

@@ -10,8 +10,8 @@ import typer
 
 from ..apps.compare import FILES, read_runs
 from ..apps.compare import compare as compare_runs
-from ..runfolder import check_kind, check_output
-from ._common import UserError, guard, prepare_out_folder
+from ..runfolder import check_kind, check_output, prepare_out_folder
+from ._common import UserError, guard
 
 __all__ = ["register"]
 

@@ -11,6 +11,7 @@ import typer
 from ..crosscheck import crosscheck as run_crosscheck
 from ..crosscheck import perturbation_spread
 from ..engines import Numerics
+from ..experiments import load
 from ._common import (
     CrosscheckStepOpt,
     DtOpt,
@@ -26,7 +27,6 @@ from ._common import (
     gap_tolerance,
     given,
     guard,
-    load,
     read_genome,
     replay_settings,
 )

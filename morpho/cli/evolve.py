@@ -15,12 +15,10 @@ from typing import Annotated, Any
 
 import typer
 
-from .. import bundled
 from ..apps import evolve_run as runs
 from ..engines import ENGINES, check_engine
 from ..errors import MorphoError
 from ..evolution import (
-    CROSSCHECK_LEVELS,
     EvolutionResult,
     EvolutionSettings,
     EvolutionState,
@@ -32,68 +30,58 @@ from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..report import check_lines, choice
-from ..runfolder import stop_message
+from ..runfolder import StopRequest, stop_message
 from ._common import (
     CrosscheckStepOpt,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
+    ForceOpt,
     GapToleranceOpt,
     GenerationsOpt,
+    MaybeMorphologyArg,
     PopulationOpt,
     QuietOpt,
     ReferenceStepOpt,
     SchedulerOpt,
-    StopRequest,
     TrialTimeOpt,
-    UserError,
     WorkersOpt,
-    default_of,
     default_text,
     engine_name,
     evaluated_on,
     experiment_number,
     guard,
-    load,
+    out_option,
     resumed_text,
     run_talking,
-    source_name,
+    setting,
 )
 
 __all__ = ["register"]
 
-SeedOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=0, help="Random seed.  " + default_text(default_of(EvolutionSettings, "seed"))
-    ),
-]
-EliteOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=0, help="Elites copied unchanged.  " + default_text(default_of(GASettings, "elite"))
-    ),
-]
-OutOpt = Annotated[
-    Path | None,
-    typer.Option("--out", "-o", help="Run folder.  " + default_text("runs/NAME-YYYYmmdd-HHMMSS")),
-]
+SeedOpt = Annotated[int | None, setting(EvolutionSettings, "seed", "Random seed.", min=0)]
+EliteOpt = Annotated[int | None, setting(GASettings, "elite", "Elites copied unchanged.", min=0)]
+OutOpt = Annotated[Path | None, out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
 ResumeOpt = Annotated[
     Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
 ]
 CrosscheckOpt = Annotated[
     str | None,
-    typer.Option(
-        help="What is also scored on the reference engine: all (every individual, and the "
-        "champions), champions, off.  " + default_text(default_of(EvolutionSettings, "crosscheck")),
+    setting(
+        EvolutionSettings,
+        "crosscheck",
+        "What is also scored on the reference engine: all (every individual, and the "
+        "champions), champions, off.",
     ),
 ]
 CrosscheckEveryOpt = Annotated[
     int | None,
-    typer.Option(
+    setting(
+        EvolutionSettings,
+        "crosscheck_every",
+        "Re-run new champions on the reference engine every N generations and at the end "
+        "(0 = never).",
         min=0,
-        help="Re-run new champions on the reference engine every N generations and at the "
-        "end (0 = never).  " + default_text(default_of(EvolutionSettings, "crosscheck_every")),
     ),
 ]
 RenderOpt = Annotated[
@@ -116,19 +104,10 @@ PeriodicOpt = Annotated[
         + default_text(f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}"),
     ),
 ]
-ForceOpt = Annotated[
-    bool,
-    typer.Option(
-        help="Start the run in --out even if the folder is not empty (morpho's files "
-        "there are replaced)."
-    ),
-]
 
 
 def evolve(
-    morphology: Annotated[
-        str | None, typer.Argument(help="Morphology file, or a bundled name.")
-    ] = None,
+    morphology: MaybeMorphologyArg = None,
     experiment_choice: ExperimentOpt = None,
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
@@ -178,26 +157,21 @@ def evolve(
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
-    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
-        raise UserError(
-            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
-        )
-    if resume is not None:
-        _check_resume_options(morphology, experiment, out, resume, force)
-        expected = None if morphology is None else (lambda: load(morphology, experiment))
-        run = runs.resume(
-            resume, sys.argv, expected, options, experiment, generations, workers, scheduler
-        )
-        if run.finished:
-            _nothing_to_do(resume, run.state.generations_done if run.state else 0)
-            return
-    else:
-        if morphology is None:
-            raise UserError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
-        robot = load(morphology, experiment)
-        settings = runs.settings_of(experiment, options, generations, workers, scheduler)
-        source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
-        run = runs.start(robot, settings, sys.argv, source, experiment, named, out, force)
+    run = runs.begin(
+        morphology,
+        experiment,
+        options,
+        generations=generations,
+        workers=workers,
+        scheduler=scheduler,
+        out=out,
+        resume_from=resume,
+        force=force,
+        command=sys.argv,
+    )
+    if run.finished:
+        _nothing_to_do(run.out, run.state.generations_done if run.state else 0)
+        return
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
     stop = StopRequest()
     with stop, run.folder.running():
@@ -213,18 +187,6 @@ def evolve(
             typer.echo(stop_message("evolve", run.out, run.folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     _report_result(result, run.out, render, stop)
-
-
-def _check_resume_options(
-    morphology: str | None, experiment: int | None, out: Path | None, resume: Path, force: bool
-) -> None:
-    """The options that do not go with --resume, refused before the folder is touched."""
-    if out is not None and out != resume:
-        raise UserError("--out and --resume name different folders; give only --resume")
-    if experiment is not None and morphology is None:
-        raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
-    if force:
-        raise UserError("--force starts a run over; it does not go with --resume")
 
 
 def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopRequest) -> None:

@@ -12,7 +12,6 @@ from typing import Annotated, Any
 
 import typer
 
-from .. import bundled
 from ..apps import explore_run as runs
 from ..apps.explore import (
     MAX_BATCH,
@@ -28,27 +27,28 @@ from ..apps.explore import explore as run_explore
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..runfolder import stop_message
+from ..runfolder import StopRequest, stop_message
 from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
+    ForceOpt,
+    MaybeMorphologyArg,
     QuietOpt,
     SchedulerOpt,
-    StopRequest,
     TrialTimeOpt,
     UserError,
     WorkersOpt,
     default_of,
     default_text,
+    engine_name,
     evaluated_on,
     experiment_number,
     guard,
-    load,
+    out_option,
     resumed_text,
     run_talking,
-    source_name,
-    trial_settings,
+    setting,
 )
 from .evolve import duration_text as _duration
 
@@ -69,28 +69,21 @@ def _measures(text: str | None) -> tuple[str, str] | None:
 
 IterationsOpt = Annotated[
     int | None,
-    typer.Option(
-        min=1,
-        max=MAX_ITERATIONS,
-        help="Iterations.  " + default_text(default_of(ExploreSettings, "iterations")),
-    ),
+    setting(ExploreSettings, "iterations", "Iterations.", min=1, max=MAX_ITERATIONS),
 ]
 BatchOpt = Annotated[
     int | None,
-    typer.Option(
+    setting(
+        ExploreSettings,
+        "batch",
+        "Genomes per emitter per iteration; two emitters.",
         min=1,
         max=MAX_BATCH,
-        help="Genomes per emitter per iteration; two emitters.  "
-        + default_text(default_of(ExploreSettings, "batch")),
     ),
 ]
 CellsOpt = Annotated[
     int | None,
-    typer.Option(
-        min=1,
-        max=MAX_CELLS,
-        help="Cells per descriptor axis.  " + default_text(default_of(ExploreSettings, "cells")),
-    ),
+    setting(ExploreSettings, "cells", "Cells per descriptor axis.", min=1, max=MAX_CELLS),
 ]
 DescriptorsOpt = Annotated[
     str | None,
@@ -99,31 +92,16 @@ DescriptorsOpt = Annotated[
         + default_text(",".join(default_of(ExploreSettings, "measures"))),
     ),
 ]
-SeedOpt = Annotated[
-    int | None,
-    typer.Option(min=0, help="Random seed.  " + default_text(default_of(ExploreSettings, "seed"))),
-]
-OutOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--out",
-        "-o",
-        help="Output folder.  " + default_text("runs/NAME-explore-YYYYmmdd-HHMMSS"),
-    ),
-]
-ForceOpt = Annotated[
-    bool,
-    typer.Option(
-        help="Start in --out even if the folder is not empty (morpho's files there are replaced)."
-    ),
-]
+SeedOpt = Annotated[int | None, setting(ExploreSettings, "seed", "Random seed.", min=0)]
+OutOpt = Annotated[Path | None, out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")]
 ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
 CrosscheckEveryOpt = Annotated[
     int | None,
-    typer.Option(
+    setting(
+        ExploreSettings,
+        "crosscheck_every",
+        "Re-run new elites on the reference engine every N iterations and at the end (0 = never).",
         min=0,
-        help="Re-run new elites on the reference engine every N iterations and at the end "
-        "(0 = never).  " + default_text(default_of(ExploreSettings, "crosscheck_every")),
     ),
 ]
 GapToleranceOpt = Annotated[
@@ -138,9 +116,7 @@ PlayersOpt = Annotated[
 
 
 def explore(
-    morphology: Annotated[
-        str | None, typer.Argument(help="Morphology file, or a bundled name.")
-    ] = None,
+    morphology: MaybeMorphologyArg = None,
     experiment: ExperimentOpt = None,
     iterations: IterationsOpt = None,
     batch: BatchOpt = None,
@@ -173,35 +149,32 @@ def explore(
     runs/map
     """
     started = time.perf_counter()
-    experiment_n = experiment_number(experiment)
     options = {
         "batch": batch,
         "cells": cells,
         "descriptors": _measures(descriptors),
         "seed": seed,
         "trial_time": trial_time,
-        "engine": engine,
+        "engine": engine_name(engine),
         "dt": dt,
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
-    if resume is not None:
-        _check_resume_options(morphology, experiment_n, out, resume, force)
-        expected = None if morphology is None else (lambda: load(morphology, experiment_n))
-        run = runs.resume(
-            resume, sys.argv, expected, options, experiment_n, iterations, workers, scheduler
-        )
-        if run.finished:
-            _nothing_to_do(resume, run.state.iterations_done if run.state else 0)
-            return
-    else:
-        if morphology is None:
-            raise UserError("give a MORPHOLOGY file (or --resume FOLDER)")
-        robot = load(morphology, experiment_n)
-        trial = trial_settings(engine, dt, trial_time)
-        settings = runs.settings_of(trial, options, iterations, workers, scheduler)
-        source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment_n)
-        run = runs.start(robot, settings, sys.argv, source, experiment_n, named, out, force)
+    run = runs.begin(
+        morphology,
+        experiment_number(experiment),
+        options,
+        iterations=iterations,
+        workers=workers,
+        scheduler=scheduler,
+        out=out,
+        resume_from=resume,
+        force=force,
+        command=sys.argv,
+    )
+    if run.finished:
+        _nothing_to_do(run.out, run.state.iterations_done if run.state else 0)
+        return
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     stop = StopRequest()
     with stop, run.folder.running():
@@ -221,18 +194,6 @@ def explore(
             typer.echo(stop_message("explore", run.out, run.folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
     _report_result(result, run.out, time.perf_counter() - started, run.state, stop)
-
-
-def _check_resume_options(
-    morphology: str | None, experiment: int | None, out: Path | None, resume: Path, force: bool
-) -> None:
-    """The options that do not go with --resume, refused before the folder is touched."""
-    if out is not None and out != resume:
-        raise UserError("--out and --resume name different folders; give only --resume")
-    if experiment is not None and morphology is None:
-        raise UserError("--experiment on --resume needs the MORPHOLOGY too (to check it)")
-    if force:
-        raise UserError("--force starts a run over; it does not go with --resume")
 
 
 def _nothing_to_do(out: Path, done: int) -> None:

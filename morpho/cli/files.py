@@ -13,6 +13,7 @@ import typer
 
 from .. import bundled
 from ..errors import MorphologyError
+from ..experiments import load
 from ..fitness import score
 from ..trial import run_trial
 from ._common import (
@@ -25,7 +26,6 @@ from ._common import (
     TrialTimeOpt,
     experiment_number,
     guard,
-    load,
     read_genome,
     replay_settings,
 )

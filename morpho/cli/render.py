@@ -11,9 +11,10 @@ from typing import Annotated, Any
 import typer
 
 from .. import render as rendering
+from ..experiments import load
 from ..render import video
 from ..render.replay import run_morphology
-from ..runfolder import check_kind, check_output
+from ..runfolder import check_kind, check_out_file, check_output
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -22,11 +23,9 @@ from ._common import (
     MorphologyArg,
     TrialTimeOpt,
     UserError,
-    check_out_file,
     default_text,
     experiment_number,
     guard,
-    load,
     progress_bar,
     read_genome,
     replay_settings,

@@ -23,7 +23,8 @@ from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
-from ..runfolder import locked
+from ..report import check_trial_time
+from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
 from ._common import (
     EngineOpt,
     GenerationsOpt,
@@ -32,16 +33,13 @@ from ._common import (
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
-    check_trial_time,
     default_of,
     default_text,
     engine_name,
     given,
     guard,
-    prepare_out_folder,
     progress_bar,
     renamed_option,
-    sigterm_interrupts,
 )
 
 __all__ = ["register"]

@@ -12,15 +12,8 @@ from ..apps.study import check_study_folder, holds_a_study, load_plan, plan_sche
 from ..apps.study import finished_runs as count_finished
 from ..apps.study import study as run_study
 from ..evaluate import default_workers
-from ..runfolder import locked
-from ._common import (
-    QuietOpt,
-    SchedulerOpt,
-    UserError,
-    guard,
-    prepare_out_folder,
-    sigterm_interrupts,
-)
+from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
+from ._common import QuietOpt, SchedulerOpt, UserError, guard
 from .reproduce import report_runs
 
 __all__ = ["register"]
