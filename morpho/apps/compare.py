@@ -22,7 +22,8 @@ import numpy as np
 
 from .._files import atomic_write, pyplot, read_json, read_text, save_figure
 from ..behaviour import CLASS_COLOURS
-from ..errors import InputError
+from ..errors import InputError, OptionError
+from ..runfolder import check_kind, check_output, default_folder, prepare_out_folder
 
 __all__ = [
     "FILES",
@@ -32,6 +33,7 @@ __all__ = [
     "compare",
     "fitness_figure",
     "markdown",
+    "prepare",
     "read_run",
     "read_runs",
     "table",
@@ -228,3 +230,20 @@ def compare(runs: list[RunSummary], out: Path) -> list[list[str]]:
     )
     atomic_write(out / "compare.md", text)
     return rows
+
+
+def prepare(run_dirs: list[Path], out: Path | None, force: bool) -> tuple[list[RunSummary], Path]:
+    """The runs' summaries and the comparison's folder `out` (default: runs/compare-DATE), made
+    only once every run is read and every output may be written: bad input writes nothing
+    (one line: OptionError, RunFolderError, InputError)."""
+    missing = [str(r) for r in run_dirs if not r.is_dir()]
+    if missing:
+        raise OptionError(f"not a folder: {', '.join(missing)}")
+    for run in run_dirs:
+        check_kind(run, "evolve", "morpho compare")
+    summaries = read_runs(run_dirs)
+    out = out or default_folder("compare")
+    for name in FILES:
+        check_output(out / name, force)
+    prepare_out_folder(out)
+    return summaries, out

@@ -27,7 +27,8 @@ from defusedxml import DefusedXmlException, DTDForbidden
 from defusedxml.ElementTree import DefusedXMLParser, iterparse
 
 from .. import morphology as morph
-from ..errors import MorphologyError, Problem, SettingsError
+from .._files import atomic_write, read_bytes
+from ..errors import MorphologyError, OptionError, Problem, SettingsError
 from ..morphology import (
     MAX_CONNECTIONS,
     MAX_FILE_BYTES,
@@ -42,10 +43,13 @@ __all__ = [
     "SodaError",
     "SodaWarning",
     "Units",
+    "check_out",
     "export_warnings",
+    "import_file",
     "parse_xml",
     "robot_name",
     "to_xml",
+    "write_out",
 ]
 
 #: The classic sodaconstructor model area [px] (OpenConstructor's index.html), used when a file
@@ -1183,3 +1187,30 @@ def _xml_text(robot: Morphology, units: Units, source: str) -> str:
         )
     lines += ["  </links>", "</model>", ""]
     return "\n".join(lines)
+
+
+def check_out(out: Path, force: bool) -> None:
+    """Refuse --out `out` before anything is read (OptionError, one line): a folder, an
+    existing file without `force`, a file in a missing folder."""
+    if out.is_dir():
+        raise OptionError(f"--out {out}: is a folder")
+    if out.exists() and not force:
+        raise OptionError(f"--out {out}: exists; add --force to replace it")
+    if not out.parent.is_dir():
+        raise OptionError(f"--out {out}: no folder {out.parent}")
+
+
+def write_out(out: Path, text: str) -> None:
+    """`text` written to --out `out` at once (atomically); OptionError, one line, if it cannot
+    be."""
+    try:
+        atomic_write(out, text)
+    except OSError as e:
+        raise OptionError(f"--out {out}: cannot write there ({e.strerror})") from None
+
+
+def import_file(file: Path, units: Units, rest_lengths: RestLengths) -> ImportResult:
+    """The sodaconstructor XML model in `file` (read through the bounded reader) as a morphology
+    named after the file (`robot_name` of its stem)."""
+    name = robot_name(file.stem)
+    return parse_xml(read_bytes(file), str(file), units, name=name, rest_lengths=rest_lengths)

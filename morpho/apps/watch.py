@@ -39,11 +39,12 @@ import numpy as np
 
 from .. import behaviour
 from ..checkpoint import CHECKPOINT, read_checkpoint
-from ..errors import MorphoError
+from ..errors import MorphoError, OptionError
 from ..genome import GenomeLayout
 from ..render import Replay, player
+from ..runfolder import check_kind
 
-__all__ = ["POLL_INTERVAL", "RunView", "WatchServer", "local_host", "serve"]
+__all__ = ["POLL_INTERVAL", "RunView", "WatchServer", "local_host", "serve", "watch_run"]
 
 #: How often the run folder is checked [s].
 POLL_INTERVAL = 0.5
@@ -239,3 +240,16 @@ def serve(run_dir: Path, port: int = 0) -> WatchServer:
     server = WatchServer(RunView(Path(run_dir)), port)
     threading.Thread(target=server.follow, daemon=True, name="morpho-watch").start()
     return server
+
+
+def watch_run(run_dir: Path, port: int = 0) -> WatchServer:
+    """`serve` for `morpho watch`: `run_dir` a folder (or not yet made) and not a run folder of
+    another kind, `port` one to listen on; OptionError/RunFolderError, one line, otherwise."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise OptionError(f"{run_dir}: is not a folder (give the run folder, e.g. runs/try)")
+    if run_dir.is_dir():
+        check_kind(run_dir, "evolve", "morpho watch")
+    try:
+        return serve(run_dir, port)
+    except OSError as e:
+        raise OptionError(f"--port {port}: cannot listen on 127.0.0.1 ({e.strerror})") from None

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from ..apps.compare import FILES, read_runs
 from ..apps.compare import compare as compare_runs
-from ..runfolder import check_kind, check_output, prepare_out_folder
-from ._common import UserError, guard
+from ..apps.compare import prepare
+from ._common import guard
 
 __all__ = ["register"]
 
@@ -32,16 +30,7 @@ def compare(
 
     Example: morpho compare runs/try runs/try-dt60 -o runs/cmp
     """
-    missing = [str(r) for r in runs if not r.is_dir()]
-    if missing:
-        raise UserError(f"not a folder: {', '.join(missing)}")
-    for run in runs:
-        check_kind(run, "evolve", "morpho compare")
-    summaries = read_runs(runs)  # before the output folder: bad input writes nothing
-    out = out or Path("runs") / f"compare-{datetime.now():%Y%m%d-%H%M%S}"
-    for name in FILES:
-        check_output(out / name, force)
-    prepare_out_folder(out)
+    summaries, out = prepare(runs, out, force)
     rows = compare_runs(summaries, out)
     widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
     for row in rows:

@@ -26,6 +26,7 @@ from ._common import (
     default_text,
     experiment_number,
     guard,
+    out_option,
     progress_bar,
     read_genome,
     replay_settings,
@@ -33,7 +34,7 @@ from ._common import (
 
 __all__ = ["register"]
 
-OutOpt = Annotated[Path | None, typer.Option("--out", "-o", help="Output file.")]
+OutOpt = Annotated[Path | None, out_option("Output file.")]
 ForceOpt = Annotated[
     bool,
     typer.Option(help="Replace --out if it exists, or write it inside a run folder."),
@@ -116,15 +117,7 @@ def render(
 
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
-    formats = rendering.FORMATS
-    fmt = None if fmt_choice is None else fmt_choice.value
-    if out is not None:
-        fmt = fmt or rendering.format_of(out)
-        if fmt is None:
-            raise UserError(f"--out {out}: cannot tell the format from the suffix; add --format")
-        check_out_file(out, (formats[fmt],))
-        check_output(out, force)
-    chosen = (fmt,) if fmt else tuple(rendering.RUN_FILES)
+    chosen = rendering.chosen_formats(fmt_choice and fmt_choice.value, out, force)
     run_dir = Path(target)
     is_run = run_dir.is_dir()
     if is_run:

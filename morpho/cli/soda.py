@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from ._common import UserError, guard
+from ._common import UserError, guard, out_option
 
 __all__ = ["register"]
 
@@ -21,26 +21,8 @@ ScaleOpt = Annotated[
 FrameRateOpt = Annotated[
     float, typer.Option(help="sodaconstructor physics steps (frames) per second, 0.001 to 1e6.")
 ]
-OutOpt = Annotated[Path, typer.Option("--out", "-o", help="The file to write.")]
+OutOpt = Annotated[Path, out_option("The file to write.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")]
-
-
-def _check_out(out: Path, force: bool) -> None:
-    if out.is_dir():
-        raise UserError(f"--out {out}: is a folder")
-    if out.exists() and not force:
-        raise UserError(f"--out {out}: exists; add --force to replace it")
-    if not out.parent.is_dir():
-        raise UserError(f"--out {out}: no folder {out.parent}")
-
-
-def _write(out: Path, text: str) -> None:
-    from .._files import atomic_write
-
-    try:
-        atomic_write(out, text)
-    except OSError as e:
-        raise UserError(f"--out {out}: cannot write there ({e.strerror})") from None
 
 
 def _warn(source: str, warnings) -> None:
@@ -74,20 +56,18 @@ def import_(
 
     Example: morpho import walker.xml -o walker.json
     """
-    from .._files import read_bytes
-    from ..apps.soda import RestLengths, Units, parse_xml, robot_name
+    from ..apps.soda import RestLengths, Units, check_out, import_file, write_out
     from ..morphology import dumps
 
     if rest_lengths not in ("relax", "positions"):
         raise UserError(f"--rest-lengths: {rest_lengths!r} is not relax or positions")
     mode: RestLengths = "relax" if rest_lengths == "relax" else "positions"
-    _check_out(out, force)
+    check_out(out, force)
     units = Units(scale=scale, frame_rate=frame_rate, mass=mass, radius=radius)
-    name = robot_name(file.stem)
-    result = parse_xml(read_bytes(file), str(file), units, name=name, rest_lengths=mode)
+    result = import_file(file, units, mode)
     _warn(str(file), result.warnings)
     robot = result.morphology
-    _write(out, dumps(robot))
+    write_out(out, dumps(robot))
     typer.echo(
         f"wrote {out} ({len(robot.masses)} masses, {len(robot.springs)} springs, "
         f"{len(robot.muscles)} muscles; {len(result.warnings)} warnings)"
@@ -109,17 +89,17 @@ def export(
     Example: morpho export quadruped -o quadruped.xml
     """
     from .. import bundled
-    from ..apps.soda import Units, export_warnings, to_xml
+    from ..apps.soda import Units, check_out, export_warnings, to_xml, write_out
     from ..morphology import load
 
-    _check_out(out, force)
+    check_out(out, force)
     path = bundled.resolve(morphology)
     robot = load(path)
     units = Units(scale=scale, frame_rate=frame_rate)
     text = to_xml(robot, units, str(path))  # before any warning: a refusal is its one line
     warnings = export_warnings(robot, units)
     _warn(str(path), warnings)
-    _write(out, text)
+    write_out(out, text)
     typer.echo(f"wrote {out} ({len(robot.masses)} masses; {len(warnings)} warnings)")
 
 

@@ -8,9 +8,8 @@ from typing import Annotated
 
 import typer
 
-from ..apps import watch as live
-from ..runfolder import check_kind
-from ._common import UserError, guard
+from ..apps.watch import watch_run
+from ._common import guard
 
 __all__ = ["register"]
 
@@ -34,14 +33,7 @@ def watch(
 
     Example: morpho evolve quadruped.json --experiment 3 --out runs/try & morpho watch runs/try
     """
-    if run.exists() and not run.is_dir():
-        raise UserError(f"{run}: is not a folder (give the run folder, e.g. runs/try)")
-    if run.is_dir():
-        check_kind(run, "evolve", "morpho watch")
-    try:
-        server = live.serve(run, port)
-    except OSError as e:
-        raise UserError(f"--port {port}: cannot listen on 127.0.0.1 ({e.strerror})") from None
+    server = watch_run(run, port)
     typer.echo(f"watching {run} at {server.url} (Ctrl-C to stop)", err=False)
     if open_browser:
         webbrowser.open(server.url)

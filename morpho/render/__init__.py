@@ -14,8 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .. import behaviour
-from ..errors import SettingsError
-from ..runfolder import CHAMPION_FILES
+from ..errors import OptionError, SettingsError
+from ..runfolder import CHAMPION_FILES, check_out_file, check_output
 from . import gait, pictures, player, video
 from .replay import Replay, View, load_run
 
@@ -24,6 +24,7 @@ __all__ = [
     "RUN_FILES",
     "Replay",
     "View",
+    "chosen_formats",
     "format_of",
     "load_run",
     "output_paths",
@@ -42,6 +43,19 @@ def format_of(path: Path) -> str | None:
     """The format a file named `path` is written in, by its suffix (`.png`: a film strip);
     None for a suffix of no format."""
     return {suffix: fmt for fmt, suffix in FORMATS.items()}.get(Path(path).suffix.lower())
+
+
+def chosen_formats(fmt: str | None, out: Path | None, force: bool) -> tuple[str, ...]:
+    """The formats `morpho render` writes: `fmt` (None: not given), else --out `out`'s by its
+    suffix, else every format (`RUN_FILES`); `out` is checked first (a suffix of `fmt`, an
+    existing folder, `runfolder.check_output`): one line (OptionError, RunFolderError)."""
+    if out is not None:
+        fmt = fmt or format_of(out)
+        if fmt is None:
+            raise OptionError(f"--out {out}: cannot tell the format from the suffix; add --format")
+        check_out_file(out, (FORMATS[fmt],))
+        check_output(out, force)
+    return (fmt,) if fmt else tuple(RUN_FILES)
 
 
 def output_paths(
