@@ -49,6 +49,7 @@ __all__ = [
     "loads",
     "name_problem",
     "schema",
+    "schema_text",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -800,3 +801,11 @@ def schema() -> dict[str, Any]:
         **s["properties"],
     }
     return s
+
+
+def schema_text() -> str:
+    """The shipped JSON Schema file (morpho/morphology.schema.json) as text: `schema()` written
+    out, what `morpho schema` prints."""
+    from importlib import resources
+
+    return (resources.files("morpho") / "morphology.schema.json").read_text()

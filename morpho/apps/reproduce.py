@@ -55,7 +55,7 @@ from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render.pictures import film_strip
 from ..report import write_run
-from ..runfolder import folder_kind
+from ..runfolder import default_folder, folder_kind, prepare_out_folder
 from ..trial import TrialSettings, record_trial
 
 __all__ = [
@@ -69,6 +69,7 @@ __all__ = [
     "Verdict",
     "behaviour_figure",
     "check_folders",
+    "claim_folder",
     "finished_runs",
     "fitness_figure",
     "holds_a_reproduction",
@@ -263,6 +264,16 @@ def holds_a_reproduction(out: Path) -> bool:
     """A folder of morpho's reproductions (`runfolder.folder_kind`), or of the layout before
     runs were grouped by engine (OUT/expN/seedS)."""
     return folder_kind(out) == "reproduce" or any(Path(out).glob("exp*/seed*/result.json"))
+
+
+def claim_folder(settings: ReproduceSettings, out: Path | None) -> Path:
+    """The reproduction's folder `out` (default: runs/reproduce-DATE), made and checked before
+    any run: one holding something else than reproductions, or a finished run of another size
+    in a cell's folder (`check_folders`: it would be replaced), is refused, one line."""
+    out = out or default_folder("reproduce")
+    prepare_out_folder(out, "reproduction", holds_a_reproduction)
+    check_folders(settings.jobs(out))
+    return out
 
 
 def check_folders(jobs: Iterable[tuple[Cell, Path]]) -> None:

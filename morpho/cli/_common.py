@@ -11,11 +11,12 @@ and formats are choices (`Enum`s), so that the help lists them and the shell com
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 import re
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import MISSING, fields
 from enum import Enum
 from pathlib import Path
@@ -33,7 +34,7 @@ from ..ga import GASettings
 from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..report import ReplaySettings
-from ..runfolder import Terminated
+from ..runfolder import StopRequest, Terminated, stop_message
 from ..trial import MIN_DT
 
 __all__ = [
@@ -49,6 +50,7 @@ __all__ = [
     "gap_tolerance",
     "given",
     "guard",
+    "nothing_to_do",
     "out_option",
     "preset",
     "seconds",
@@ -60,6 +62,7 @@ __all__ = [
     "resumed_text",
     "run_app",
     "run_talking",
+    "running",
     "seconds_parser",
     "setting",
 ]
@@ -528,3 +531,26 @@ def resumed_text(done: int, total: int, unit: str, files: str) -> str:
     if done < total:
         return f", {unit}s 0 to {done - 1} done, continuing from {unit} {done}"
     return f", all {done} done (writing {files})"
+
+
+@contextlib.contextmanager
+def running(kind: str, run: Any) -> Iterator[StopRequest]:
+    """Around evolve's or explore's `run` in its folder: the signal handler (`StopRequest`)
+    and the folder's lifecycle; a second signal abandons it with one line (exit 130/143)."""
+    stop = StopRequest()
+    with stop, run.folder.running():
+        try:
+            yield stop
+        except KeyboardInterrupt:
+            typer.echo(stop_message(kind, run.out, run.folder.saved, stop.writing), err=True)
+            raise typer.Exit(stop.exit_code) from None
+
+
+def nothing_to_do(out: Path, what: str, done: int, unit: str) -> None:
+    """Say that a resumed `what` ("run") of `done` `unit`s ("generation") is already complete
+    (exit status 0)."""
+    typer.echo(
+        f"nothing to do: {out} holds a complete {what} of {done} {unit}s (0 to {done - 1}) "
+        f"and its files; give --{unit}s {done + 1} or more to extend it",
+        err=True,
+    )

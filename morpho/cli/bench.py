@@ -13,7 +13,6 @@ from __future__ import annotations
 import inspect
 import sys
 from collections.abc import Callable
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -25,7 +24,7 @@ from ..bench import fitness as fitness_bench
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
 from ..engines import DEFAULT_ENGINE
-from ..runfolder import prepare_out_folder
+from ..runfolder import default_folder, prepare_out_folder
 from ._common import (
     EngineChoice,
     EngineOpt,
@@ -36,6 +35,7 @@ from ._common import (
     engine_name,
     given,
     guard,
+    out_option,
     progress_bar,
     seconds_parser,
 )
@@ -47,21 +47,9 @@ bench_app = typer.Typer(
     no_args_is_help=True,
 )
 
-OutOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--out",
-        "-o",
-        help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
-        + default_text("runs/bench-NAME-YYYYmmdd-HHMMSS"),
-    ),
-]
+_OUT = "Folder for the CSV and PNG files (the committed ones: benchmarks/results)."
+OutOpt = Annotated[Path | None, out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMSS")]
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
-
-
-def default_out(name: str) -> Path:
-    """A new folder for a benchmark's results: runs/bench-NAME-DATE."""
-    return Path("runs") / f"bench-{name}-{datetime.now():%Y%m%d-%H%M%S}"
 
 
 def _default(job: Callable[..., Any], name: str) -> Any:
@@ -71,7 +59,7 @@ def _default(job: Callable[..., Any], name: str) -> Any:
 
 def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
     """Run a benchmark with a progress bar and list the files it wrote."""
-    out = out or default_out(job.__module__.rsplit(".", 1)[-1])
+    out = out or default_folder(f"bench-{job.__module__.rsplit('.', 1)[-1]}")
     prepare_out_folder(out)
     if quiet:
         paths = job(out, progress=None, **kw)
@@ -160,15 +148,7 @@ def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = Fal
 @bench_app.command()
 @guard
 def fitness(
-    out: Annotated[
-        Path | None,
-        typer.Option(
-            "--out",
-            "-o",
-            help="Folder for the CSV and PNG files (the committed ones: benchmarks/results).  "
-            + default_text("runs/bench-fitness-YYYYmmdd"),
-        ),
-    ] = None,
+    out: Annotated[Path | None, out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
     quick: QuickOpt = False,
     sets: Annotated[
         list[str] | None,
@@ -225,7 +205,7 @@ def fitness(
             typer.echo(f"wrote {path}")
         return
     if out is None:
-        out = default_out("fitness")
+        out = default_folder("bench-fitness")
     options = given(sets=sets or None, limit=limit, only=setting or None)
     _run(
         fitness_bench.run,
@@ -299,7 +279,7 @@ def experiment(
     Example: morpho bench experiment --quick
     """
     if out is None:
-        out = default_out("experiment")
+        out = default_folder("bench-experiment")
     counts = None
     if workers is not None:
         try:

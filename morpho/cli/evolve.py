@@ -30,7 +30,7 @@ from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..report import check_lines, choice
-from ..runfolder import StopRequest, stop_message
+from ..runfolder import StopRequest
 from ._common import (
     CrosscheckStepOpt,
     DtOpt,
@@ -51,9 +51,11 @@ from ._common import (
     evaluated_on,
     experiment_number,
     guard,
+    nothing_to_do,
     out_option,
     resumed_text,
     run_talking,
+    running,
     setting,
 )
 
@@ -170,22 +172,17 @@ def evolve(
         command=sys.argv,
     )
     if run.finished:
-        _nothing_to_do(run.out, run.state.generations_done if run.state else 0)
+        nothing_to_do(run.out, "run", run.state.generations_done if run.state else 0, "generation")
         return
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
-    stop = StopRequest()
-    with stop, run.folder.running():
-        try:
-            if not quiet:
-                typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
-            result = _talking(run.robot, run.settings, mode, log_every or 1, run, stop)
-            stop.writing = True
-            if mode != "quiet":
-                typer.echo(f"writing the run's files ({runs.final_files(render)}) into {run.out}/")
-            runs.write_outputs(result, run.out, run.info, render)
-        except KeyboardInterrupt:
-            typer.echo(stop_message("evolve", run.out, run.folder.saved, stop.writing), err=True)
-            raise typer.Exit(stop.exit_code) from None
+    with running("evolve", run) as stop:
+        if not quiet:
+            typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
+        result = _talking(run.robot, run.settings, mode, log_every or 1, run, stop)
+        stop.writing = True
+        if mode != "quiet":
+            typer.echo(f"writing the run's files ({runs.final_files(render)}) into {run.out}/")
+        runs.write_outputs(result, run.out, run.info, render)
     _report_result(result, run.out, render, stop)
 
 
@@ -221,15 +218,6 @@ def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopR
     if stop.signum is not None:
         typer.echo("interrupted while writing the run's files; they are complete", err=True)
         raise typer.Exit(stop.exit_code)
-
-
-def _nothing_to_do(out: Path, done: int) -> None:
-    """Say that a resumed run is already complete (exit status 0)."""
-    typer.echo(
-        f"nothing to do: {out} holds a complete run of {done} generations (0 to {done - 1}) "
-        f"and its files; give --generations {done + 1} or more to extend it",
-        err=True,
-    )
 
 
 def _check_text(state: EvolutionState) -> str:

@@ -27,7 +27,7 @@ from ..apps.explore import explore as run_explore
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..runfolder import StopRequest, stop_message
+from ..runfolder import StopRequest
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -45,9 +45,11 @@ from ._common import (
     evaluated_on,
     experiment_number,
     guard,
+    nothing_to_do,
     out_option,
     resumed_text,
     run_talking,
+    running,
     setting,
 )
 from .evolve import duration_text as _duration
@@ -173,37 +175,24 @@ def explore(
         command=sys.argv,
     )
     if run.finished:
-        _nothing_to_do(run.out, run.state.iterations_done if run.state else 0)
+        nothing_to_do(
+            run.out, "exploration", run.state.iterations_done if run.state else 0, "iteration"
+        )
         return
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
-    stop = StopRequest()
-    with stop, run.folder.running():
-        try:
-            if not quiet:
-                typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
-            result = _talking(run.robot, run.settings, mode, run, stop)
-            stop.writing = True  # a signal now exits once the files are written
-            if not quiet:
-                elites = f" and {len(result.state.index)} elite players" if players else ""
-                typer.echo(
-                    f"writing archive.csv, progress.csv, the pictures, archive.html{elites} "
-                    f"into {run.out}/"
-                )
-            runs.write_outputs(result, run.out, run.info, players)
-        except KeyboardInterrupt:
-            typer.echo(stop_message("explore", run.out, run.folder.saved, stop.writing), err=True)
-            raise typer.Exit(stop.exit_code) from None
+    with running("explore", run) as stop:
+        if not quiet:
+            typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
+        result = _talking(run.robot, run.settings, mode, run, stop)
+        stop.writing = True  # a signal now exits once the files are written
+        if not quiet:
+            elites = f" and {len(result.state.index)} elite players" if players else ""
+            typer.echo(
+                f"writing archive.csv, progress.csv, the pictures, archive.html{elites} "
+                f"into {run.out}/"
+            )
+        runs.write_outputs(result, run.out, run.info, players)
     _report_result(result, run.out, time.perf_counter() - started, run.state, stop)
-
-
-def _nothing_to_do(out: Path, done: int) -> None:
-    """Say that a resumed exploration is already complete (exit status 0)."""
-    typer.echo(
-        f"nothing to do: {out} holds a complete exploration of {done} iterations "
-        f"(0 to {done - 1}) and its files; give --iterations {done + 1} or more to "
-        "extend it",
-        err=True,
-    )
 
 
 def _report_result(

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import textwrap
-from importlib import resources
 from pathlib import Path
 from typing import Annotated
 
@@ -15,6 +14,7 @@ from .. import bundled
 from ..errors import MorphologyError
 from ..experiments import load
 from ..fitness import score
+from ..morphology import schema_text
 from ..trial import run_trial
 from ._common import (
     EXIT_BAD_INPUT,
@@ -101,11 +101,6 @@ def schema() -> None:
     Example: morpho schema > morphology.schema.json
     """
     typer.echo(schema_text(), nl=False)
-
-
-def schema_text() -> str:
-    """The shipped JSON Schema file (morpho/morphology.schema.json)."""
-    return (resources.files("morpho") / "morphology.schema.json").read_text()
 
 
 def list_() -> None:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterator
 from contextlib import AbstractContextManager, contextmanager, nullcontext
-from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -16,15 +15,14 @@ from ..apps.reproduce import (
     Cell,
     OnRunDone,
     ReproduceSettings,
-    check_folders,
-    holds_a_reproduction,
+    claim_folder,
 )
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
 from ..report import check_trial_time
-from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
+from ..runfolder import locked, sigterm_interrupts
 from ._common import (
     EngineOpt,
     GenerationsOpt,
@@ -38,6 +36,7 @@ from ._common import (
     engine_name,
     given,
     guard,
+    out_option,
     progress_bar,
     renamed_option,
 )
@@ -120,10 +119,7 @@ def reproduce(
     ] = None,
     workers: Annotated[int | None, typer.Option(min=1, hidden=True)] = None,
     scheduler: SchedulerOpt = None,
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", "-o", help="Folder.  " + default_text("runs/reproduce-DATE")),
-    ] = None,
+    out: Annotated[Path | None, out_option("Folder.", "runs/reproduce-DATE")] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Run the paper's experiments over several seeds; report them beside the paper's results.
@@ -153,9 +149,7 @@ def reproduce(
             engine=engine_name(engine),
         ),
     )
-    out = out or Path("runs") / f"reproduce-{datetime.now():%Y%m%d-%H%M%S}"
-    prepare_out_folder(out, "reproduction", holds_a_reproduction)
-    check_folders(settings.jobs(out))  # a finished run of another size: refused, not replaced
+    out = claim_folder(settings, out)
     total = len(settings.experiments) * settings.seeds
     if not quiet:
         typer.echo(
