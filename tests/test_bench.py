@@ -270,7 +270,8 @@ def test_bench_experiment_refuses_a_commit_without_the_options(tmp_path) -> None
     if known.returncode != 0:
         pytest.skip("not a git checkout with that commit")
     out = tmp_path / "out"
-    args = ["bench", "experiment", "--quick", "--no-previous", "--reference-step", "0.004"]
+    args = ["bench", "experiment", "--quick", "--no-previous", "--engine", "reference"]
+    args += ["--reference-step", "0.004"]
     result = runner.invoke(app, [*args, "--also", "f3bcde4", "--out", str(out)])
     assert result.exit_code == 2, result.output
     assert "--also f3bcde4: its morpho evolve has no --reference-step" in result.output

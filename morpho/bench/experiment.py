@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from .._files import read_text
@@ -34,7 +35,7 @@ from ..errors import MorphoError, SettingsError
 from .common import Progress, load_average, simd_level, write_csv
 from .fitness import default_label
 
-__all__ = ["PREVIOUS_RELEASE", "check_commits", "run"]
+__all__ = ["PREVIOUS_RELEASE", "check_commits", "commit_options", "run"]
 
 #: Version 0.1, the previous release: the last commit before the engine and speed issues.
 PREVIOUS_RELEASE = "5cd4789"
@@ -57,9 +58,20 @@ def _previous_release(commit: str, into: Path) -> tuple[Path | None, str]:
     return into, ""
 
 
-def check_commits(commits: tuple[str, ...], options: tuple[str, ...]) -> None:
+def commit_options(engines: Sequence[str], reference_step: float | None) -> list[str]:
+    """The `morpho evolve` options an --also commit runs with: with one --engine, that engine
+    and (on the reference) its --reference-step; with several, none (the commit's default
+    engine: one row per commit)."""
+    one = engines[0] if len(engines) == 1 else None
+    step = ["--reference-step", repr(reference_step)] if reference_step is not None else []
+    return (["--engine", one] if one else []) + (step if one == check_engine() else [])
+
+
+def check_commits(commits: tuple[str, ...], options: Sequence[str]) -> None:
     """SettingsError (naming --also) unless every commit exists in this checkout and its
-    `morpho evolve` has every option of `options` (e.g. --reference-step, newer than it)."""
+    `morpho evolve` has every option of `options` (those of `commit_options`: e.g.
+    --reference-step, newer than an old commit)."""
+    options = [o for o in options if o.startswith("--")]
     with tempfile.TemporaryDirectory(prefix="morpho-bench-check-") as tmp:
         for i, commit in enumerate(commits):
             known = subprocess.run(
@@ -247,9 +259,7 @@ def run(
             label = f"this code, {engine}" if len(engines) > 1 else "this code"
             own = step if engine == check_engine() else []
             paths[label] = (None, (["--engine", engine] if engine else []) + own)
-        # An --also commit runs one engine with the same options: the step only on the reference.
-        one = engines[0] if len(engines) == 1 else None
-        options = (["--engine", one] if one else []) + (step if one == check_engine() else [])
+        options = commit_options(engines, reference_step)
         notes = []
         for i, commit in enumerate(also):
             tree, why = _previous_release(commit, Path(tmp) / f"commit-{i}")

@@ -263,7 +263,8 @@ def experiment(
     also: Annotated[
         list[str] | None,
         typer.Option(
-            help="Also time this commit of the checkout (with the same options); repeatable."
+            help="Also time this commit of the checkout; repeatable. With one --engine it runs "
+            "that engine (and its --reference-step), with several its own default engine."
         ),
     ] = None,
     quiet: QuietOpt = False,
@@ -289,9 +290,8 @@ def experiment(
         if not counts or min(counts) < 1:
             raise UserError(f"--workers {workers!r}: expected worker counts like 1,2")
     engines = tuple(dict.fromkeys(n for n in (engine_name(e) for e in engine or []) if n))
-    given_options = {"--engine": engines or None, "--reference-step": reference_step}
-    passed = tuple(name for name, value in given_options.items() if value is not None)
-    experiment_bench.check_commits(tuple(also or ()), passed)  # before --out is made
+    options = experiment_bench.commit_options(engines, reference_step)
+    experiment_bench.check_commits(tuple(also or ()), options)  # before --out is made
     _run(
         experiment_bench.run,
         out,
