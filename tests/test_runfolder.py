@@ -294,7 +294,7 @@ def test_ctrl_c_while_the_package_imports_is_recorded_then_one_line_and_130():
     signals are raised from inside the process at the points the race hit."""
     script = (
         "import os, signal, sys\n"
-        "sys.argv[0] = '-m'\n"
+        "sys.argv[0] = '-m'; sys.orig_argv = [sys.executable, '-m', 'morpho']  # as runpy has\n"
         "import morpho\n"
         "os.kill(os.getpid(), signal.SIGINT); os.kill(os.getpid(), signal.SIGINT)\n"
         "from morpho.__main__ import main\n"
@@ -304,6 +304,21 @@ def test_ctrl_c_while_the_package_imports_is_recorded_then_one_line_and_130():
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
     )
     assert proc.returncode == 130 and proc.stderr.strip() == "interrupted", proc.stderr
+
+
+def test_another_programs_python_m_keeps_its_ctrl_c_when_it_imports_morpho():
+    """`python -m other` has sys.argv[0] == '-m' while it imports too: morpho's start-up
+    recording is for `python -m morpho` (and the `morpho` script) only."""
+    script = (
+        "import signal, sys\n"
+        "sys.argv[0] = '-m'; sys.orig_argv = [sys.executable, '-m', 'other']\n"
+        "import morpho\n"
+        "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=60
+    )
+    assert proc.stdout.strip() == "True", proc.stderr
 
 
 def test_a_second_ctrl_c_while_the_first_is_handled_is_ignored():
