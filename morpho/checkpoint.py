@@ -47,6 +47,7 @@ __all__ = [
     "CHECKPOINT",
     "FORMAT",
     "digest",
+    "envelope",
     "fingerprint",
     "from_json",
     "open_envelope",
@@ -67,14 +68,18 @@ MAX_GENERATIONS = 1_000_000
 
 
 class RunSettings(Protocol):
-    """What `open_envelope` holds a checkpoint's settings to: evolve's and explore's both
-    declare the trial and the cross-check's reference step."""
+    """What `envelope` and `open_envelope` need of a run's settings: evolve's and explore's
+    both declare the trial, the cross-check's reference step and what determines the run."""
 
     @property
     def trial(self) -> TrialSettings: ...
 
     @property
     def crosscheck_step(self) -> float: ...
+
+    def determining(self) -> dict[str, Any]:
+        """The settings that determine the run's result, as stored (the fingerprint's)."""
+        ...
 
 
 S = TypeVar("S", bound=RunSettings)
@@ -86,27 +91,39 @@ def fingerprint(morphology: Any, settings: Any) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def to_json(state: EvolutionState, morphology: Morphology, settings: EvolutionSettings) -> dict:
-    """The checkpoint of `state` as a JSON object."""
+def envelope(format: str, morphology: Morphology, settings: RunSettings, **body: Any) -> dict:
+    """A checkpoint's JSON object, evolve's and explore's alike: its format tag, the
+    fingerprint of the stored morphology and settings (`fingerprint`), those two, `body` in
+    its order, and last the digest of all of it (`digest`)."""
     stored_morphology = morphology.model_dump(mode="json")
     stored_settings = settings.determining()
     content = {
-        "format": FORMAT,
+        "format": format,
         "fingerprint": fingerprint(stored_morphology, stored_settings),
         "morphology": stored_morphology,
         "settings": stored_settings,
-        "generations": settings.generations,
-        "history": [_record_to_json(r) for r in state.history],
-        "population": state.population.tolist(),
-        "evaluated": state.evaluated.tolist(),
-        "fitness": state.fitness.tolist(),
-        "best_genome": state.best_genome.tolist(),
-        "best": _evaluation_to_json(state.best),
-        "best_generation": state.best_generation,
-        "checks": {k: c.to_json() for k, c in state.checks.items()},
-        "behaviours": state.behaviours,
+        **body,
     }
     return {**content, "digest": digest(content)}
+
+
+def to_json(state: EvolutionState, morphology: Morphology, settings: EvolutionSettings) -> dict:
+    """The checkpoint of `state` as a JSON object."""
+    return envelope(
+        FORMAT,
+        morphology,
+        settings,
+        generations=settings.generations,
+        history=[_record_to_json(r) for r in state.history],
+        population=state.population.tolist(),
+        evaluated=state.evaluated.tolist(),
+        fitness=state.fitness.tolist(),
+        best_genome=state.best_genome.tolist(),
+        best=_evaluation_to_json(state.best),
+        best_generation=state.best_generation,
+        checks={k: c.to_json() for k, c in state.checks.items()},
+        behaviours=state.behaviours,
+    )
 
 
 def digest(content: dict[str, Any]) -> str:

@@ -16,8 +16,7 @@ from ...checkpoint import (
     Finite,
     Fitness,
     Key,
-    digest,
-    fingerprint,
+    envelope,
     open_envelope,
     read_data,
 )
@@ -36,18 +35,10 @@ FORMAT = "morpho-explore-checkpoint-1"
 
 
 def to_json(state: ExploreState, morphology: Morphology, settings: ExploreSettings) -> dict:
-    """The checkpoint of `state` as a JSON object (fingerprint as `checkpoint.fingerprint`)."""
-    stored_morphology = morphology.model_dump(mode="json")
-    stored_settings = settings.determining()
-    content = {
-        "format": FORMAT,
-        "fingerprint": fingerprint(stored_morphology, stored_settings),
-        "morphology": stored_morphology,
-        "settings": stored_settings,
-        "iterations": settings.iterations,
-        "state": state.to_json(),
-    }
-    return {**content, "digest": digest(content)}
+    """The checkpoint of `state` as a JSON object (`checkpoint.envelope`, as evolve's)."""
+    return envelope(
+        FORMAT, morphology, settings, iterations=settings.iterations, state=state.to_json()
+    )
 
 
 def write_checkpoint(
