@@ -180,13 +180,14 @@ def as_typed(line: str) -> str:
     return _FIELD.sub(lambda m: OPTION_OF_FIELD[m[1]], line)
 
 
+#: pydantic's bound error types (typer checks min and max with it) -> (ctx key, sign); older
+#: typers use click's ranges (`_CLICK_RANGE`).
 _BOUNDS = {
-    "greater than or equal to": ">=",
-    "less than or equal to": "<=",
-    "greater than": ">",
-    "less than": "<",
+    "greater_than_equal": ("ge", ">="),
+    "greater_than": ("gt", ">"),
+    "less_than_equal": ("le", "<="),
+    "less_than": ("lt", "<"),
 }
-_BOUND = re.compile(r"Input should be (" + "|".join(_BOUNDS) + r") (\S+)")
 _CLICK_RANGE = re.compile(r"(?P<value>.+) is not in the range (?P<range>.+)\.")
 
 
@@ -202,22 +203,23 @@ def usage_message(e: Any) -> str:
     if not isinstance(e, click.BadParameter) or e.param is None:
         return str(e.format_message())
     name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
-    message = str(e.message).removeprefix("Value error, ")  # pydantic's prefix
-    bound, click_range = _BOUND.match(message), _CLICK_RANGE.fullmatch(message)
-    if bound:
-        value = _rejected_value(e)
-        message = f"must be {_BOUNDS[bound[1]]} {bound[2]}" + (f", got {value}" if value else "")
-    elif click_range:
+    message = _bound(e) or str(e.message).removeprefix("Value error, ")  # pydantic's prefix
+    click_range = _CLICK_RANGE.fullmatch(message)
+    if click_range:
         message = f"must be in the range {click_range['range']}, got {click_range['value']}"
     return f"{name}: {message}"
 
 
-def _rejected_value(e: BaseException) -> str:
-    """The value typer's pydantic check refused (the error's cause), or ""."""
+def _bound(e: BaseException) -> str | None:
+    """ "must be >= 1, got 0" from the pydantic error behind a bound typer checked, or None."""
     try:
-        return str(e.__cause__.errors()[0]["input"])  # type: ignore[union-attr]
+        error = e.__cause__.errors()[0]  # type: ignore[union-attr]
+        key, sign = _BOUNDS[error["type"]]
     except (AttributeError, IndexError, KeyError, TypeError):
-        return ""
+        return None
+    bound = error["ctx"][key]
+    shown = int(bound) if isinstance(bound, float) and bound.is_integer() else bound  # pydantic's
+    return f"must be {sign} {shown}, got {error['input']}"
 
 
 def given(**options: Any) -> dict[str, Any]:
