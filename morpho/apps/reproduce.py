@@ -905,10 +905,14 @@ def _claims_table(stats: Statistics, small: Callable[[Iterable[str]], str]) -> l
         ]
         agrees = {g: v.holds for g, v in by_engine.items()}
         paper = next(iter(by_engine.values())).paper
+        ties = [
+            g for g in engines if g in by_engine and abs(by_engine[g].margin) < by_engine[g].spread
+        ]
+        tie = f"; within the seeds' spread on {', '.join(ties)}" if ties else ""
         lines.append(
             f"| {claim} | {paper} | "
             + " | ".join(values)
-            + f" | {_holds(agrees, engines)}{small(agrees)} |"
+            + f" | {_holds(agrees, engines)}{small(agrees)}{tie} |"
         )
     return lines
 
