@@ -221,6 +221,11 @@ def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
     assert "morpho-bench-experiment-" in rows[1]["package"]  # the extracted tree ran
     assert {r["engine"] for r in rows} == {"reference"}
     assert {float(r["reference_step"]) for r in rows} == {1 / 240}
+    # The commit's tree is fresh, so its untimed warm-up is the kernels' first use there: it
+    # compiles them, saying so in a line per kernel with its seconds (parsed into compile_s),
+    # and the timed run after it, another process, loads them from numba's cache, silently.
+    assert float(rows[1]["compile_s"]) > 0
+    assert float(rows[1]["compile_s_in_timed_run"]) == 0
     with (tmp_path / "experiment_summary.csv").open() as f:
         assert {r["parallel_efficiency"] for r in csv.DictReader(f)} == {""}
     result = runner.invoke(app, [*args, "--also", "nosuchcommit", "--out", str(tmp_path)])

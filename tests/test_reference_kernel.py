@@ -229,27 +229,3 @@ def test_importing_morpho_compiles_nothing():
     code = "import sys, morpho; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
-
-
-@pytest.mark.slow
-def test_the_first_use_compiles_with_one_line_and_the_next_process_loads_the_cache(tmp_path):
-    """A fresh numba cache: the first process says it compiles the reference kernel (one line
-    on stderr), the second loads it from the cache and says nothing. (The euler engine compiles
-    through the same `ReferenceBatch` path; its kernel takes 2-10x longer to compile, so the
-    cheaper one is checked here.)"""
-    code = (
-        "import morpho; from morpho.trial import TrialSettings; "
-        "morpho.run_trial(morpho.load('quadruped'), None, "
-        "TrialSettings(engine='reference', trial_time=0.5))"
-    )
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
-    runs = [
-        subprocess.run(
-            [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
-        )
-        for _ in range(2)
-    ]
-    assert all(r.returncode == 0 for r in runs), runs[0].stderr
-    first = [line for line in runs[0].stderr.splitlines() if "compiling" in line]
-    assert len(first) == 1 and "reference kernel" in first[0] and first[0].endswith(" s"), first
-    assert "compiling" not in runs[1].stderr
