@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from morpho.apps.study import load_plan, plan_schema, study
+from morpho.apps.study import BEHAVIOUR_CLAIM, load_plan, plan_schema, study
 from morpho.cli import app
 
 runner = CliRunner()
@@ -337,14 +337,18 @@ def confirmed(tmp_path_factory):
 
 
 def test_the_confirmation_runs_the_reading_the_rule_chooses(confirmed):
-    """The rule: most claims holding on the grid's engine, ties broken by the fewest variants
-    changed from each axis's first, then the grid's order; checked against the report's own
-    per-reading claims in summary.json."""
+    """The rule: of the readings whose typical behaviours are the paper's, the fewest variants
+    changed from each axis's first, then the grid's order (if none: the most claims holding,
+    ties the same way); checked against the report's own per-reading claims in summary.json."""
     _, out, output = confirmed
     summary = json.loads((out / "summary.json").read_text())["readings"]
     holding = {r["reading"]: sum(c["holds"] is True for c in r["claims"].values()) for r in summary}
+    behaves = {r["reading"]: r["claims"][BEHAVIOUR_CLAIM]["holds"] is True for r in summary}
     changed = {"none": 0, "soda": 1}  # drag.none is the axis's first variant
-    expected = min(holding, key=lambda r: (-holding[r], changed[r], r != "none"))
+    if any(behaves.values()):
+        expected = min((r for r in behaves if behaves[r]), key=lambda r: (changed[r], r != "none"))
+    else:
+        expected = min(holding, key=lambda r: (-holding[r], changed[r], r != "none"))
     report = (out / "report.md").read_text()
     assert "## Confirmation on box2d3" in report
     assert f"Chosen: **{expected}**." in report
@@ -371,9 +375,11 @@ def test_every_individual_of_the_confirmed_population_is_measured(confirmed):
         assert 0.0 <= i["reference_fitness"] <= 1.0 and i["chaos_change"] >= 0.0
         assert i["chaotic"] == (i["chaos_change"] > 0.05)
     gaps = gap_summary(individuals)
-    assert gaps["chaotic"]["n"] + gaps["non_chaotic"]["n"] == 4
-    assert f"| 3 | 4 | {gaps['chaotic']['n']} | " in report
-    assert record["key"]["fine_step"] == 1 / 1920
+    assert sum(g["n"] for g in gaps.values()) == 4
+    unconverged, chaotic = gaps["unconverged"]["n"], gaps["chaotic"]["n"]
+    assert unconverged == sum(not i["reference_converged"] for i in individuals)
+    assert f"| 3 | 4 | {unconverged} | {chaotic} | " in report
+    assert record["key"]["fine_step"] == 1 / 1920 and record["key"]["truth_step"] == 1 / 7680
 
 
 def test_a_finished_confirmation_is_read_back_not_rerun(confirmed, tmp_path):
@@ -386,3 +392,33 @@ def test_a_finished_confirmation_is_read_back_not_rerun(confirmed, tmp_path):
     assert result.exit_code == 0, result.output
     assert "0 to run" in result.output.splitlines()[0]
     assert {p.name: p.stat().st_mtime_ns for p in folder.iterdir()} == before
+
+
+def test_the_rule_prefers_the_paper_s_behaviours_then_the_simplest(monkeypatch):
+    """choose() on readings whose claims are given: a walker beats a reading holding more of
+    the other claims; among walkers the fewest changes win; with no walker, the most claims,
+    then the fewest changes, then the grid's order; nothing until every reading has run."""
+    from morpho.apps import study as st
+
+    plan = st.Plan.model_validate(
+        {"name": "p", "experiments": [3, 4], "axes": {"a": {"x": {}, "y": {}, "z": {}}}}
+    )
+
+    def readings(claims: dict[str, tuple[bool, int]], done: int = 10) -> list:
+        out = []
+        for name, (walks, others) in claims.items():
+            reading = st.Reading(name, {"a": name}, None, "altitude", 100.0)  # type: ignore[arg-type]
+            out.append(st._ReadingRuns(reading, done, 10, (walks, others)))  # type: ignore[arg-type]
+        return out
+
+    def claims(stats, plan, engine=None):
+        walks, others = stats
+        return [(BEHAVIOUR_CLAIM, "", walks)] + [("c", "", True)] * others
+
+    monkeypatch.setattr(st, "_claims", claims)
+    chosen, ranked = st.choose(readings({"x": (False, 2), "y": (True, 0), "z": (True, 1)}), plan)
+    assert chosen.reading.name == "y" and [r[0].reading.name for r in ranked] == ["y", "z", "x"]
+    chosen, _ = st.choose(readings({"x": (False, 1), "y": (False, 2), "z": (False, 2)}), plan)
+    assert chosen.reading.name == "y"
+    chosen, _ = st.choose(readings({"x": (True, 0), "y": (True, 0), "z": (False, 0)}, 9), plan)
+    assert chosen is None

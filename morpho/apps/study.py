@@ -38,8 +38,9 @@ from pydantic import (
 
 from .. import bundled
 from .._files import atomic_write, read_bytes, save_figure
-from ..crosscheck import chaos_test
-from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine, check_engine_name
+from ..bench.fitness import AGREE
+from ..crosscheck import chaos_test, reference_numerics
+from ..engines import DEFAULT_ENGINE, check_engine, check_engine_name
 from ..errors import MorphoError, SettingsError, UnreadableFile
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS
@@ -49,7 +50,7 @@ from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..morphology import load as load_morphology
 from ..morphology import loads as parse_morphology
 from ..scene import build_scene
-from ..trial import TrialSettings, run_batch, trial_steps
+from ..trial import run_batch, trial_steps
 from .reproduce import (
     MAX_SEEDS,
     PAPER,
@@ -162,10 +163,10 @@ class Confirm(BaseModel):
     model_config = _STRICT
     engine: EngineName = Field(DEFAULT_ENGINE, description="The engine the chosen reading runs on.")
     seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
-    fine_step: Annotated[float, Field(strict=True, gt=0, le=1 / 120)] = Field(
+    fine_step: Annotated[float, Field(strict=True, ge=1 / 7680, le=1 / 120)] = Field(
         1 / 1920,
-        description="The reference's internal step [s] the populations' fitness gap is "
-        "measured against (1/1920 s: bench fitness's check step).",
+        description="The reference's internal step [s] the populations' fitness is checked at; "
+        "the gap is taken at a quarter of it where the two agree (1/1920 s: bench fitness's).",
     )
 
 
@@ -454,21 +455,37 @@ def study(
     return write_report(sp, out)
 
 
+#: The claim that decides the confirmation first (docs/study/README.md, declared before the grid).
+BEHAVIOUR_CLAIM = "typical behaviours jump, crawl, walk, run"
+
+
 def choose(
     found: list[_ReadingRuns], plan: Plan
-) -> tuple[_ReadingRuns | None, list[tuple[_ReadingRuns, int, int]]]:
-    """The confirmation's reading by the rule declared before the runs (docs/study/README.md):
-    the most of the paper's claims holding on the grid's engine; ties broken by the fewest
-    variants changed from each axis's first (the simpler model), then the grid's order. None
-    until every reading has all its runs. Also every reading's (runs, claims holding, changes),
+) -> tuple[_ReadingRuns | None, list[tuple[_ReadingRuns, bool, int, int]]]:
+    """The confirmation's reading by the rule declared before the grid ran (docs/study/README.md,
+    "What the outcomes would mean"): of the readings whose typical behaviours are the paper's
+    (walking in experiment 3, running in 4), the simplest — the fewest variants that are not
+    their axis's first —, then the grid's order; if none is, the issue's rule: the most of the
+    paper's claims holding, ties broken the same way. None until every reading has all its
+    runs. Also every reading's (runs, typical behaviours the paper's, claims holding, changes),
     in the rule's order."""
-    ranked = sorted(
+
+    def behaves(rr: _ReadingRuns) -> bool:
+        return any(c == BEHAVIOUR_CLAIM and h is True for c, _, h in _claims(rr.stats, plan))
+
+    rows = [
         (
-            (rr, sum(h is True for _, _, h in _claims(rr.stats, plan)), rr.reading.changes(plan))
-            for rr in found
-        ),
-        key=lambda t: (-t[1], t[2]),
-    )  # sorted() is stable: the grid's order breaks the remaining ties
+            rr,
+            behaves(rr),
+            sum(h is True for _, _, h in _claims(rr.stats, plan)),
+            rr.reading.changes(plan),
+        )
+        for rr in found
+    ]
+    # sorted() is stable: the grid's order breaks the remaining ties.
+    ranked = sorted(
+        rows, key=lambda t: (not t[1], t[3]) if any(r[1] for r in rows) else (-t[2], t[3])
+    )
     complete = all(rr.done == rr.total for rr in found)
     return (ranked[0][0] if complete and ranked else None), ranked
 
@@ -480,11 +497,12 @@ ACCURACY_FILE = "accuracy.json"
 def population_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str, Any]:
     """The accuracy of a finished run's final population, individual by individual (issue 22,
     item 4): the chaos test on the run's engine (`crosscheck.chaos_test`: the start nudged by
-    1e-6 m, and half the step) and the fitness on the reference at internal step `fine_step`
-    [s]; the gap |reference - engine| summarised for the chaotic and the non-chaotic apart.
-    Cached in the folder's accuracy.json under the run's key and `fine_step`."""
+    1e-6 m, and half the step) and the fitness on the reference at internal steps `fine_step`
+    and `fine_step` / 4 [s] (`bench fitness`'s truth: converged when the two agree within
+    `AGREE`, and then the gap |f_ref - f| is taken against the finer). Cached in the folder's
+    accuracy.json under the run's key and `fine_step`."""
     folder = Path(folder)
-    key = {"run": cell.key(), "fine_step": fine_step}
+    key = {"run": cell.key(), "fine_step": fine_step, "truth_step": fine_step / 4}
     path = folder / ACCURACY_FILE
     if path.is_file():
         held = json.loads(read_bytes(path))
@@ -498,22 +516,28 @@ def population_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str,
     params = [layout.decode(np.array(g, dtype=float)) for g in result[1]["genomes"]]
     fitness = [float(f) for f in result[1]["fitness"]]
     chaos = [chaos_test(robot, p, trial, f) for p, f in zip(params, fitness, strict=True)]
-    fine = TrialSettings(
-        engine=check_engine(),
-        numerics=ReferenceNumerics(dt=trial.numerics.dt, max_step=fine_step),
-        trial_time=trial.trial_time,
-    )
-    names = robot.environment.fitness
-    runs = run_batch([build_scene(robot, p) for p in params], fine.time_for(robot), fine)
-    reference = [score(r, names)[0] for r in runs]
+    scenes = [build_scene(robot, p) for p in params]
+
+    def on_reference(step: float) -> list[float]:
+        settings = replace(
+            trial,
+            engine=check_engine(),
+            numerics=reference_numerics(trial.numerics, step),
+            periodic=False,
+        )
+        runs = run_batch(scenes, settings.time_for(robot), settings)
+        return [score(r, robot.environment.fitness)[0] for r in runs]
+
+    fine, truth = on_reference(fine_step), on_reference(fine_step / 4)
     individuals = [
         {
             "fitness": f,
-            "reference_fitness": ref,
+            "reference_fitness": t,
+            "reference_converged": abs(t - r) <= AGREE,
             "chaos_change": c.change,
             "chaotic": c.chaotic,
         }
-        for f, ref, c in zip(fitness, reference, chaos, strict=True)
+        for f, r, t, c in zip(fitness, fine, truth, chaos, strict=True)
     ]
     record = {"key": key, "engine": cell.engine, "individuals": individuals}
     atomic_write(path, json.dumps(record) + "\n")
@@ -526,15 +550,18 @@ def _accuracy_job(cell: Cell, folder: str, fine_step: float) -> dict[str, Any]:
 
 def gap_summary(individuals: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
     """|reference - engine| fitness gap of individuals: n, median, p90, max and the share
-    above 0.1, for the chaotic and the non-chaotic apart."""
+    above 0.1, for three groups: the reference converged and the individual not chaotic on the
+    engine; converged and chaotic; the reference itself not converged (its gap against the
+    finer step)."""
+    groups = {
+        "non_chaotic": lambda i: i["reference_converged"] and not i["chaotic"],
+        "chaotic": lambda i: i["reference_converged"] and i["chaotic"],
+        "unconverged": lambda i: not i["reference_converged"],
+    }
     out = {}
-    for name, chaotic in (("non_chaotic", False), ("chaotic", True)):
+    for name, member in groups.items():
         gaps = np.array(
-            [
-                abs(i["reference_fitness"] - i["fitness"])
-                for i in individuals
-                if i["chaotic"] is chaotic
-            ]
+            [abs(i["reference_fitness"] - i["fitness"]) for i in individuals if member(i)]
         )
         out[name] = {"n": len(gaps)} | (
             {
@@ -583,7 +610,7 @@ CLAIMS = (
     ("exp. 2 ends above exp. 1", "exp. 2 ends above exp. 1", (1, 2)),
     ("exp. 3 final average about 0.97", "exp. 3 final average", (3,)),
     ("exp. 4 final average near 0.6", "exp. 4 final average", (4,)),
-    ("typical behaviours jump, crawl, walk, run", None, (1, 2, 3, 4)),
+    (BEHAVIOUR_CLAIM, None, (1, 2, 3, 4)),
 )
 
 
@@ -723,7 +750,8 @@ def _confirmed_runs(
         path = f / ACCURACY_FILE
         if path.is_file():
             record = json.loads(read_bytes(path))
-            if record.get("key") == {"run": c.key(), "fine_step": sp.plan.confirm.fine_step}:
+            step = sp.plan.confirm.fine_step
+            if record.get("key") == {"run": c.key(), "fine_step": step, "truth_step": step / 4}:
                 individuals.setdefault(c.experiment, []).extend(record["individuals"])
     return runs, individuals
 
@@ -748,15 +776,20 @@ def _confirmation_section(sp: StudyPlan, out: Path, found: list[_ReadingRuns]) -
     lines = [
         f"## Confirmation on {confirm.engine}",
         "",
-        f"The rule, declared before the runs: the reading with the most of the paper's claims "
-        f"holding on {plan.engine}, ties broken by the fewest variants changed from each "
-        f"axis's first (today's), then the grid's order; run again on {confirm.engine} with "
+        f"The rule, declared before the runs: of the readings whose typical behaviours are the "
+        f"paper's on {plan.engine} (walking in experiment 3, running in 4), the simplest (the "
+        "fewest variants changed from each axis's first, today's), then the grid's order; if "
+        "none is, the reading with the most of the paper's claims holding, ties broken the same "
+        f"way. It is run again on {confirm.engine} with "
         f"{confirm.seeds} seed(s) at the same size, every individual cross-checked as that "
         "engine's runs always are.",
         "",
-        "| reading | runs | claims holding | variants changed |",
-        "|---|---|---|---|",
-        *(f"| {rr.reading.name} | {rr.done} of {rr.total} | {h} | {c} |" for rr, h, c in ranked),
+        "| reading | runs | typical behaviours the paper's | claims holding | variants changed |",
+        "|---|---|---|---|---|",
+        *(
+            f"| {rr.reading.name} | {rr.done} of {rr.total} | {'yes' if b else 'no'} | {h} | {c} |"
+            for rr, b, h, c in ranked
+        ),
         "",
     ]
     if chosen is None or chosen.stats is None:
@@ -800,24 +833,25 @@ def _confirmation_section(sp: StudyPlan, out: Path, found: list[_ReadingRuns]) -
             typical_strip(cell.prepared(), runs[e][i], j, cell.trial(), strip, title)
     lines += [
         "",
-        f"The final populations' accuracy on {confirm.engine}, every individual of every seed "
-        f"(the chaos test on {confirm.engine}: the start nudged by 1e-6 m and half the step, "
-        f"chaotic if the fitness moves by more than 0.05; the gap against the reference at "
-        f"h = 1/{1 / confirm.fine_step:.0f} s):",
+        f"The final populations' accuracy on {confirm.engine}, every individual of every seed: "
+        f"the chaos test on {confirm.engine} (the start nudged by 1e-6 m, and half the step; "
+        "chaotic if the fitness moves by more than 0.05), and the gap |f_ref - f| against the "
+        f"reference at h = 1/{4 / confirm.fine_step:.0f} s where it agrees with h = "
+        f"1/{1 / confirm.fine_step:.0f} s within {AGREE:g} (converged), else counted apart:",
         "",
-        "| exp | individuals | chaotic | non-chaotic: median | p90 | max | share > 0.1 "
-        "| chaotic: median | p90 | max | share > 0.1 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| exp | individuals | reference unconverged | chaotic | non-chaotic: median | p90 | max "
+        "| share > 0.1 | chaotic: median | p90 | max | share > 0.1 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for e in stats.experiments:
         pool = individuals.get(e, [])
         if not pool:
-            lines.append(f"| {e} | not measured yet |" + " |" * 9)
+            lines.append(f"| {e} | not measured yet |" + " |" * 10)
             continue
         gaps = gap_summary(pool)
         lines.append(
-            f"| {e} | {len(pool)} | {gaps['chaotic']['n']} | {_gap_cells(gaps['non_chaotic'])} "
-            f"| {_gap_cells(gaps['chaotic'])} |"
+            f"| {e} | {len(pool)} | {gaps['unconverged']['n']} | {gaps['chaotic']['n']} | "
+            f"{_gap_cells(gaps['non_chaotic'])} | {_gap_cells(gaps['chaotic'])} |"
         )
     pictures = [f"![experiment {e}](fitness_confirm_exp{e}.png)" for e in stats.experiments]
     pictures += [f"![typical, experiment {e}](typical_confirm_exp{e}.png)" for e in runs]
