@@ -36,7 +36,10 @@ def _starts_the_command() -> bool:
     if sys.argv[:1] == ["-m"]:
         argv = sys.orig_argv
         return "-m" in argv[1:] and argv[argv.index("-m", 1) + 1 :][:1] == ["morpho"]
-    return sys.argv[0].rsplit("/", 1)[-1] == "morpho"
+    # (a worker process spawned by the command has the command's argv too, but not its orig_argv)
+    return (
+        sys.argv[0].rsplit("/", 1)[-1] == "morpho" and "--multiprocessing-fork" not in sys.orig_argv
+    )
 
 
 if _starts_the_command():

@@ -12,31 +12,49 @@ import sys
 import threading
 import warnings
 
+#: Whether `_interrupt_once` has disarmed Ctrl-C (SIG_IGN): only then may a swallowed
+#: interrupt re-arm it (other code sets SIG_IGN for its own reasons).
+_disarmed = False
+
 
 def _interrupt_once(signum: int, frame: object) -> None:
     """SIGINT: KeyboardInterrupt once (one line, exit 130); later ones are ignored, so that a
     second Ctrl-C while the first is being handled is never a traceback."""
+    global _disarmed
+    _disarmed = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt
 
 
-#: Seconds after which a swallowed Ctrl-C is delivered again (`_rearm_swallowed`).
+#: Seconds after which a swallowed interrupt is delivered again (`_rearm_swallowed`).
 _REDELIVERY_DELAY = 0.05
 
 
 def _rearm_swallowed(unraisable: sys.UnraisableHookArgs) -> None:
-    """sys.unraisablehook: a KeyboardInterrupt raised inside a callback whose exceptions Python
-    swallows (a weakref's, a finaliser; e.g. importlib's module-lock callback during a lazy
-    import) would be lost: nothing is printed, Ctrl-C is re-armed if our handler had disarmed
-    it, and the interrupt is delivered again from a thread, to whatever handles SIGINT now, so
-    it lands outside the callback. Any other unraisable exception is reported as by default."""
-    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
-        if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:  # disarmed by _interrupt_once
-            signal.signal(signal.SIGINT, _interrupt_once)
-        # 50 ms later: this hook has long returned (an interrupt inside it would be lost too).
-        threading.Timer(_REDELIVERY_DELAY, _thread.interrupt_main).start()
+    """sys.unraisablehook: a KeyboardInterrupt (or `runfolder.Terminated`, SIGTERM's) raised
+    inside a callback whose exceptions Python swallows (a weakref's, a finaliser; e.g.
+    importlib's module-lock callback during a lazy import) would be lost: nothing is printed,
+    Ctrl-C is re-armed if `_interrupt_once` had disarmed it, and the signal is delivered again
+    from a daemon thread, to whatever handles it now, so that it lands outside the callback.
+    Nothing while the interpreter shuts down. Any other unraisable exception is reported as by
+    default."""
+    global _disarmed
+    kind = unraisable.exc_type
+    if kind is None or not issubclass(kind, KeyboardInterrupt):
+        sys.__unraisablehook__(unraisable)
         return
-    sys.__unraisablehook__(unraisable)
+    if sys.is_finalizing():
+        return
+    from .runfolder import Terminated  # loaded by then: the commands are
+
+    signum = signal.SIGTERM if issubclass(kind, Terminated) else signal.SIGINT
+    if signum == signal.SIGINT and _disarmed and signal.getsignal(signum) is signal.SIG_IGN:
+        _disarmed = False
+        signal.signal(signal.SIGINT, _interrupt_once)
+    # 50 ms later: this hook has long returned (an interrupt inside it would be lost too).
+    again = threading.Timer(_REDELIVERY_DELAY, _thread.interrupt_main, args=(signum,))
+    again.daemon = True
+    again.start()
 
 
 def main() -> None:

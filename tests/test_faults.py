@@ -115,11 +115,15 @@ def test_a_ctrl_c_swallowed_by_a_callback_is_delivered_again(monkeypatch, capsys
     reported."""
     import weakref
 
+    import morpho.__main__ as entry
     from morpho.__main__ import _interrupt_once, _rearm_swallowed
 
     monkeypatch.setattr(sys, "unraisablehook", _rearm_swallowed)
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as _interrupt_once leaves it
+    previous = signal.signal(signal.SIGINT, _interrupt_once)
     try:
+        with pytest.raises(KeyboardInterrupt):  # the first Ctrl-C: handled, Ctrl-C disarmed
+            signal.raise_signal(signal.SIGINT)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
         class Target:
             pass
@@ -137,6 +141,14 @@ def test_a_ctrl_c_swallowed_by_a_callback_is_delivered_again(monkeypatch, capsys
         assert ref() is None
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN  # _interrupt_once ran again
         assert capsys.readouterr().err == ""
+
+        # SIG_IGN set by other code (not _interrupt_once) is left alone: nothing arrives.
+        monkeypatch.setattr(entry, "_disarmed", False)
+        target = Target()
+        ref = weakref.ref(target, interrupted)
+        del target
+        time.sleep(0.5)
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
         def failed(_ref: object) -> None:
             raise ValueError("a real failure")

@@ -356,6 +356,8 @@ def test_the_confirmation_runs_the_reading_the_rule_chooses(confirmed):
     assert (folder / "result.json").is_file()
     assert not (out / ({"none", "soda"} - {expected}).pop() / "box2d3").exists()
     assert "box2d3: final average" in output  # the confirmation's run talks like the grid's
+    assert f"confirmation: {expected} on box2d3, 1 runs" in output
+    assert "measuring every individual of their final populations" in output
     # Both engines side by side: the reading's grid runs and its confirmation.
     assert "| 3 | reference | 2 |" in report and "| 3 | box2d3 | 1 |" in report
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import itertools
 import json
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -428,12 +429,14 @@ def study(
     scheduler: str | None = None,
     on_done: OnRunDone | None = None,
     run: bool = True,
+    on_stage: Callable[[str], None] | None = None,
 ) -> Path:
     """Run every cell of the plan not yet finished in `out` (`parallel_runs` at once, or one
     after another evaluating on the Dask `scheduler`); once every reading has run, the plan's
     confirmation if it has one (`Confirm`: the chosen reading's runs on its engine, then the
-    accuracy of their final populations); then write OUT/report.md from every finished run
-    (`write_report`). With `run` False, only the report. Return its path."""
+    accuracy of their final populations; `on_stage` is told of each in a line); then write
+    OUT/report.md from every finished run (`write_report`). With `run` False, only the report.
+    Return its path."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = sp.jobs(out)
@@ -445,12 +448,22 @@ def study(
         workers = 1 if scheduler else parallel_runs
         run_cells(jobs, workers, on_done)
         chosen, _ = choose(_reading_runs(sp, out), sp.plan)
-        if chosen is not None and sp.plan.confirm is not None:
+        confirm = sp.plan.confirm
+        if chosen is not None and confirm is not None:
+            tell = on_stage or (lambda line: None)
             confirmation = sp.confirmation_jobs(out, chosen.reading)
             if scheduler:
                 confirmation = [(replace(c, scheduler=scheduler), f) for c, f in confirmation]
+            tell(
+                f"confirmation: {chosen.reading.name} on {confirm.engine}, {len(confirmation)} runs"
+            )
             run_cells(confirmation, workers, on_done)
-            items = [(c, str(f), sp.plan.confirm.fine_step) for c, f in confirmation]
+            tell(
+                f"measuring every individual of their final populations (the chaos test on "
+                f"{confirm.engine}, the reference at 1/{1 / confirm.fine_step:.0f} and "
+                f"1/{4 / confirm.fine_step:.0f} s)"
+            )
+            items = [(c, str(f), confirm.fine_step) for c, f in confirmation]
             run_in_processes(_accuracy_job, items, parallel_runs, lambda item, result: None)
     return write_report(sp, out)
 

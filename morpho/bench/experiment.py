@@ -35,7 +35,7 @@ from ..errors import MorphoError, SettingsError
 from .common import Progress, load_average, simd_level, write_csv
 from .fitness import default_label
 
-__all__ = ["PREVIOUS_RELEASE", "check_commits", "commit_options", "run"]
+__all__ = ["PREVIOUS_RELEASE", "check_commits", "check_step", "commit_options", "run"]
 
 #: Version 0.1, the previous release: the last commit before the engine and speed issues.
 PREVIOUS_RELEASE = "5cd4789"
@@ -58,6 +58,14 @@ def _previous_release(commit: str, into: Path) -> tuple[Path | None, str]:
     return into, ""
 
 
+def check_step(engines: Sequence[str], reference_step: float | None) -> None:
+    """SettingsError unless --reference-step, if given, has the reference among `engines`."""
+    if reference_step is not None and check_engine() not in engines:
+        raise SettingsError(
+            f"--reference-step: the reference engine's own step; add --engine {check_engine()}"
+        )
+
+
 def commit_options(engines: Sequence[str], reference_step: float | None) -> list[str]:
     """The `morpho evolve` options an --also commit runs with: with one --engine, that engine
     and (on the reference) its --reference-step; with several, none (the commit's default
@@ -67,11 +75,15 @@ def commit_options(engines: Sequence[str], reference_step: float | None) -> list
     return (["--engine", one] if one else []) + (step if one == check_engine() else [])
 
 
-def check_commits(commits: tuple[str, ...], options: Sequence[str]) -> None:
-    """SettingsError (naming --also) unless every commit exists in this checkout and its
-    `morpho evolve` has every option of `options` (those of `commit_options`: e.g.
-    --reference-step, newer than an old commit)."""
-    options = [o for o in options if o.startswith("--")]
+def check_commits(
+    commits: tuple[str, ...], engines: Sequence[str], reference_step: float | None
+) -> None:
+    """SettingsError naming the option unless --reference-step goes with the reference
+    (`check_step`) and every --also commit exists in this checkout and its `morpho evolve`
+    has every option it would be run with (`commit_options`: e.g. --reference-step, newer
+    than an old commit)."""
+    check_step(engines, reference_step)
+    options = [o for o in commit_options(engines, reference_step) if o.startswith("--")]
     with tempfile.TemporaryDirectory(prefix="morpho-bench-check-") as tmp:
         for i, commit in enumerate(commits):
             known = subprocess.run(
@@ -246,10 +258,7 @@ def run(
     args = ["quadruped", "-e", "3", "--seed", "0", "--generations", str(generations)]
     args += ["--population", str(population), "--trial-time", f"{trial_time:g}"]
     step = ["--reference-step", repr(reference_step)] if reference_step is not None else []
-    if reference_step is not None and check_engine() not in engines:
-        raise SettingsError(
-            f"--reference-step: the reference engine's own step; add --engine {check_engine()}"
-        )
+    check_step(engines, reference_step)
     accuracy = _accuracy(fitness)
     simd = simd_level()
     rows: list[dict] = []

@@ -290,8 +290,7 @@ def experiment(
         if not counts or min(counts) < 1:
             raise UserError(f"--workers {workers!r}: expected worker counts like 1,2")
     engines = tuple(dict.fromkeys(n for n in (engine_name(e) for e in engine or []) if n))
-    options = experiment_bench.commit_options(engines, reference_step)
-    experiment_bench.check_commits(tuple(also or ()), options)  # before --out is made
+    experiment_bench.check_commits(tuple(also or ()), engines, reference_step)  # before --out
     _run(
         experiment_bench.run,
         out,

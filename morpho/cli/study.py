@@ -86,6 +86,7 @@ def study(
             scheduler,
             on_done,
             run=not report_only,
+            on_stage=None if quiet else typer.echo,
         )
     typer.echo(f"wrote {report}")
 
