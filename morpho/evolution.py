@@ -327,7 +327,7 @@ class EvolutionResult:
     complete: bool  # False when stopped early (interrupt); resume to finish
     checks: dict[str, ChampionCheck]
     behaviours: dict[str, dict[str, Any]]  # genome_key -> {"class", "descriptors"}
-    spread: Spread | None  # the held-up champion re-scored with dt, k and friction nudged
+    spread: Spread | None  # the chosen champion re-scored with dt, k and friction nudged
     # The run's chosen result (`chosen_record`): the fittest champion the cross-check did not
     # flag (best.json's "choice" says why it was chosen).
     chosen_genome: np.ndarray

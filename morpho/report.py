@@ -99,7 +99,7 @@ def physics_record(settings: EvolutionSettings, morphology: Morphology) -> dict[
 
 
 def choice(result: EvolutionResult) -> str:
-    """One sentence: why the held-up champion is the result (and what was passed over)."""
+    """One sentence: why the chosen champion is the result (and what was passed over)."""
     g, best = result.chosen_generation, result.best_generation
     if not any(map(is_crosscheck, result.checks.values())):
         return f"the fittest champion (generation {g}); no champion was cross-checked"

@@ -96,7 +96,8 @@ PERIODIC_CHECK_INTERVAL = 1.0
 
 def _numerics_schema() -> dict[str, Any]:
     """The JSON Schema of `TrialSettings.numerics`: any engine's settings class, or the shared
-    record of morpho <= 0.1.x that stored records may hold (`Numerics.from_record`)."""
+    record of morpho 0.1 and early 0.2.0.dev0 that stored records may hold
+    (`Numerics.from_record`)."""
     classes: list[type[Settings]] = [*dict.fromkeys(r.numerics for r in ENGINES.values())]
     classes.append(SharedNumerics)
     return {

@@ -140,8 +140,8 @@ def _no_constants(name: str) -> None:
 
 @pytest.mark.slow
 def test_copies_and_strays_in_the_folder_are_not_counted(report, tmp_path):
-    """A copied seed folder, a stray file and folder, and a folder of morpho <= 0.2's layout
-    change no count; the old layout is named as not read; summary.json is strict JSON."""
+    """A copied seed folder, a stray file and folder, and a folder of the first reproductions'
+    layout change no count; the old layout is named as not read; summary.json is strict JSON."""
     import shutil
 
     out = tmp_path / "r"
@@ -157,7 +157,7 @@ def test_copies_and_strays_in_the_folder_are_not_counted(report, tmp_path):
     text = reproduce(settings, out).read_text()
     summary = json.loads((out / "summary.json").read_text(), parse_constant=_no_constants)
     assert summary["seeds"] == {"box2d3": {"1": 2, "2": 2, "3": 2, "4": 2}}
-    assert "Not read: 2 run folder(s) of morpho <= 0.2's layout" in text
+    assert "Not read: 2 run folder(s) of the first reproductions' layout" in text
 
 
 def _tiny(out, *extra):

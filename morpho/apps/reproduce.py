@@ -405,9 +405,9 @@ def population_behaviour(
 
 
 def champions(result: EvolutionResult) -> dict[str, Any]:
-    """The run's held-up result and what its cross-check and chaos tests said of its
+    """The run's chosen result and what its cross-check and chaos tests said of its
     champions (distinct genomes): checked against the reference, flagged, chaos-tested,
-    chaotic; the held-up result's perturbation spread; the last generation's population
+    chaotic; the chosen result's perturbation spread; the last generation's population
     cross-check (None where not run)."""
     genome = result.chosen_genome
     check = result.check_of(genome)
@@ -830,8 +830,8 @@ def _holds(verdicts: dict[str, bool], engines: list[str]) -> str:
 
 
 def _old_layout(out: Path) -> list[Path]:
-    """Run folders of morpho <= 0.2's layout (OUT/expN/seedS), which the report does not read:
-    they ran on the Box2D mappings before issue 11's fixes."""
+    """Run folders of the first reproductions' layout (OUT/expN/seedS, before the engine level),
+    which the report does not read: they ran on the Box2D mappings before issue 11's fixes."""
     return sorted(p.parent for p in out.glob("exp*/seed*/result.json"))
 
 
@@ -880,7 +880,8 @@ def _header(settings: ReproduceSettings, stats: Statistics, out: Path) -> list[s
     old = _old_layout(out)
     if old:
         lines += [
-            f"Not read: {len(old)} run folder(s) of morpho <= 0.2's layout (`expN/seedS/`), "
+            f"Not read: {len(old)} run folder(s) of the first reproductions' layout "
+            "(`expN/seedS/`), "
             "made with the Box2D mappings before issue 11's fixes.",
             "",
         ]

@@ -35,7 +35,8 @@ __all__ = [
     "warn_numerical_damping",
 ]
 
-#: The fields of the shared record of morpho <= 0.1.x (before each engine had its own), and
+#: The fields of the shared record of morpho 0.1 and early 0.2.0.dev0 (before each engine had
+#: its own settings class, 1140b01), and
 #: their defaults: a stored record holding them is read by `Numerics.from_record`.
 LEGACY_FIELDS = {
     "velocity_iterations": 8,
@@ -49,7 +50,8 @@ Rounds = Annotated[int, Field(ge=1), NUMPY]
 
 @settings
 class SharedNumerics(Settings):
-    """The one shared record of every engine's knobs of morpho <= 0.1.x (`LEGACY_FIELDS`), as
+    """The one shared record of every engine's knobs of morpho 0.1 and early 0.2.0.dev0
+    (`LEGACY_FIELDS`), as
     it was stored: read back only, to validate a stored record before it is converted."""
 
     dt: Positive = 1.0 / 120.0
@@ -111,7 +113,9 @@ class Numerics(Settings):
                 data = cls._legacy(SharedNumerics.from_json(data).to_json())
             except SettingsError as e:  # name the record as the user knows it
                 shared = str(e).replace("SharedNumerics", "numerics")
-                raise SettingsError(f"{shared} (a record of morpho 0.1's shared class)") from None
+                raise SettingsError(
+                    f"{shared} (the shared settings record of morpho 0.1 and early 0.2.0.dev0)"
+                ) from None
         return cls.from_json(data)
 
     @classmethod
