@@ -85,6 +85,14 @@ def test_the_report_has_every_reading_and_judges_the_claims(tiny):
     text = (out / "report.md").read_text()
     summary = json.loads((out / "summary.json").read_text())
     assert [r["reading"] for r in summary["readings"]] == ["none", "soda"]
+    # Which claims depend on which reading: each judged claim's readings, from summary.json.
+    assert "Of the 2 readings with every run finished (of 2):" in text
+    claim = "exp. 3 final average about 0.97"
+    held = [r["reading"] for r in summary["readings"] if r["claims"][claim]["holds"]]
+    failed = [r["reading"] for r in summary["readings"] if r["claims"][claim]["holds"] is False]
+    every = "every one" if not failed else ", ".join(held) or "none"
+    assert f"| {claim} | {every} | {', '.join(failed) or 'none'} |" in text
+    assert "| exp. 2 ends above exp. 1 | not judged | not judged |" in text
     for r in summary["readings"]:
         assert r["runs"] == r["of"] == 2
         claims = r["claims"]

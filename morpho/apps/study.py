@@ -810,6 +810,12 @@ def _confirmation_section(sp: StudyPlan, out: Path, found: list[_ReadingRuns]) -
         return [*lines, f"**Waits for the grid**: {done} of {total} runs finished.", ""]
     reading = chosen.reading
     runs, individuals = _confirmed_runs(sp, out, reading)
+    if not any(b for _, b, _, _ in ranked):
+        lines += [
+            "No reading's typical behaviours are the paper's (walking in experiment 3, running "
+            "in 4): by the amendment, the reading with the most claims holding is confirmed.",
+            "",
+        ]
     lines += [f"Chosen: **{reading.name}**.", ""]
     if not runs:
         return [*lines, f"**Not run yet on {confirm.engine}.**", ""]
@@ -871,6 +877,30 @@ def _confirmation_section(sp: StudyPlan, out: Path, found: list[_ReadingRuns]) -
     return [*lines, "", *pictures, ""]
 
 
+def _dependence_section(found: list[_ReadingRuns], plan: Plan) -> list[str]:
+    """Which of the paper's claims depend on which reading: per claim, the finished readings
+    (every run done) on which it holds, on which it does not, and how many are not judged."""
+    complete = [rr for rr in found if rr.done == rr.total]
+    lines = [
+        "## Which claims depend on which reading",
+        "",
+        f"Of the {len(complete)} readings with every run finished (of {len(found)}):",
+        "",
+        "| claim | holds on | does not hold on |",
+        "|---|---|---|",
+    ]
+    verdicts = [(rr.reading.name, _claims(rr.stats, plan)) for rr in complete]
+    for i, (claim, _, _) in enumerate(_claims(None, plan)):
+        held = [name for name, c in verdicts if c[i][2] is True]
+        failed = [name for name, c in verdicts if c[i][2] is False]
+        if not held and not failed:
+            lines.append(f"| {claim} | not judged | not judged |")
+            continue
+        every = "every one" if not failed else ", ".join(held) or "none"
+        lines.append(f"| {claim} | {every} | {', '.join(failed) or 'none'} |")
+    return [*lines, ""]
+
+
 def write_report(sp: StudyPlan, out: Path) -> Path:
     """OUT/report.md and OUT/summary.json: every reading of the plan, finished or not."""
     out = Path(out)
@@ -921,6 +951,7 @@ def write_report(sp: StudyPlan, out: Path) -> Path:
             }
         )
     lines.append("")
+    lines += _dependence_section(found, plan)
     lines += _confirmation_section(sp, out, found)
     for rr in found:
         lines += _reading_section(rr, sp, out)
