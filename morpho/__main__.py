@@ -21,6 +21,10 @@ def _interrupt_once(signum: int, frame: object) -> None:
     """SIGINT: KeyboardInterrupt once (one line, exit 130); later ones are ignored, so that a
     second Ctrl-C while the first is being handled is never a traceback."""
     global _disarmed
+    from .runfolder import deferred  # loaded by then: the commands are
+
+    if deferred(signum):
+        return
     _disarmed = True
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     raise KeyboardInterrupt

@@ -58,7 +58,8 @@ __all__ = [
 T = TypeVar("T")
 
 #: The one configuration of every settings record: no coercion, no unknown field.
-CONFIG = ConfigDict(strict=True, extra="forbid")
+#: Strict, closed records; a field's docstring (the string after it) is its schema description.
+CONFIG = ConfigDict(strict=True, extra="forbid", use_attribute_docstrings=True)
 
 
 def _plain(value: Any) -> Any:

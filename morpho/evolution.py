@@ -72,30 +72,37 @@ _LEGACY_CROSSCHECK = {"crosscheck": "champions", "crosscheck_step": 1.0 / 120.0}
 class EvolutionSettings(Settings):
     """Everything that determines a run besides the morphology (defaults: Table 3).
 
-    `workers` and `scheduler` (a Dask scheduler address, given up on after `scheduler_timeout`
-    seconds) choose where evaluations run; they do not change the result. `crosscheck` (one of
-    CROSSCHECK_LEVELS) says what is re-run on the reference engine with internal step
-    `crosscheck_step` [s]: at "all", every individual of every generation, in its evaluation
-    batch (history gains the population's gap statistics); at "all" and "champions", every
-    `crosscheck_every` generations (and at the end) the champions not yet checked, recorded,
-    one task per champion on the workers (0 = never), with the chaos test; a fitness gap above
-    `gap_tolerance` flags a champion (see `morpho.crosscheck`). On the reference engine
-    itself there is nothing to cross-check, but the champions still get the chaos test on the
-    same schedule (unless `crosscheck` is "off"): a chaotic gait is a property of the model,
-    not of an engine.
+    `workers` and `scheduler` choose where evaluations run; they do not change the result. On
+    the reference engine itself there is nothing to cross-check, but the champions still get
+    the chaos test on the same schedule (unless `crosscheck` is "off"): a chaotic gait is a
+    property of the model, not of an engine (see `morpho.crosscheck`).
     """
 
     generations: Annotated[int, Field(ge=1), NUMPY] = 100
+    """Generations of the run."""
     ga: GASettings = field(default_factory=GASettings)
+    """The GA's settings (Table 3)."""
     trial: TrialSettings = field(default_factory=TrialSettings)
+    """How each individual's trial is simulated."""
     seed: Annotated[int, Field(ge=0), NUMPY] = 0
+    """The seed of every random stream of the run."""
     workers: Annotated[int, Field(ge=1), NUMPY] = 1
+    """Worker processes evaluating (the result does not depend on it)."""
     scheduler: str | None = None
+    """A Dask scheduler's address to evaluate on instead (the result does not depend on it)."""
     crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
+    """Every this many generations (and at the end) the champions not yet checked are re-run
+    on the reference, one task each on the workers, with the chaos test (0: never)."""
     gap_tolerance: Annotated[float, Field(ge=0), NUMPY] = DEFAULT_TOLERANCE
+    """The largest fitness gap to the reference accepted; a larger one flags the champion."""
     scheduler_timeout: Annotated[float, Field(ge=0), NUMPY] = DASK_CONNECT_TIMEOUT
+    """Seconds to wait for the Dask scheduler before giving up."""
     crosscheck: CrosscheckLevel = "all"
+    """What is re-run on the reference: "all" every individual of every generation in its
+    batch (the history gains the population's gaps) and the champions; "champions" only
+    those; "off" nothing."""
     crosscheck_step: Positive = CROSSCHECK_STEP
+    """The reference's largest internal RK4 step [s] in the cross-check."""
 
     @classmethod
     def of(

@@ -46,10 +46,15 @@ class GASettings(Settings):
     """Table 3: population size, crossover rate, tournament win probability, BLX alpha, elites."""
 
     population: Annotated[int, Field(ge=2, le=MAX_POPULATION), NUMPY] = 100
+    """Individuals per generation."""
     crossover_rate: Fraction = 0.5
+    """Probability that a pair of parents is crossed (BLX-alpha), else copied."""
     p_win: Fraction = 0.75
+    """Probability that the fitter of a tournament pair is selected."""
     alpha: Annotated[float, Field(ge=0), NUMPY] = 0.5
+    """BLX-alpha's extension of the parents' interval, per gene."""
     elite: Annotated[int, Field(ge=0), NUMPY] = 2
+    """The best individuals copied unchanged into the next generation (fewer than population)."""
 
     json_name = "ga"
 

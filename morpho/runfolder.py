@@ -221,6 +221,43 @@ def check_output(path: Path, force: bool, option: str = "--out") -> None:
         )
 
 
+#: Signals recorded while `interrupts_deferred` holds them back (None: it does not).
+_held: list[int] | None = None
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Within, morpho's handlers that would raise (Ctrl-C's KeyboardInterrupt, a run's second
+    signal, reproduce's and study's SIGTERM) record the signal instead (`deferred`); at the end
+    its handler is called for each recorded one, in order, outside the block. For code in
+    which Python must not raise asynchronously: a binding's native initialisation calling back
+    into Python, where an exception aborts the process. Nested blocks are one."""
+    global _held
+    if _held is not None:
+        yield
+        return
+    _held = []
+    try:
+        yield
+    finally:
+        held, _held = _held, None
+        for signum in held:  # each one, in order (raised again, two would arrive as one)
+            handler = signal.getsignal(signum)
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
+def deferred(signum: int) -> bool:
+    """Record `signum` if `interrupts_deferred` holds signals back (the handler then returns at
+    once); False otherwise."""
+    if _held is None:
+        return False
+    _held.append(signum)
+    return True
+
+
 class StopRequest:
     """SIGINT/SIGTERM handler, in place from before the run until its last file is written:
     the first signal asks the run to stop after the current generation (or, once the final
@@ -240,6 +277,8 @@ class StopRequest:
         return self.signum is not None
 
     def _handle(self, signum: int, frame: object) -> None:
+        if deferred(signum):
+            return
         if self.signum is not None:  # abandon; later signals, until __exit__, are ignored
             for sig in self.EXIT:
                 signal.signal(sig, signal.SIG_IGN)
@@ -274,7 +313,8 @@ def sigterm_interrupts() -> Iterator[None]:
     flight is abandoned); evolve and explore stop after a generation instead (`StopRequest`)."""
 
     def terminate(signum: int, frame: Any) -> None:
-        raise Terminated
+        if not deferred(signum):
+            raise Terminated
 
     previous = signal.signal(signal.SIGTERM, terminate)
     try:

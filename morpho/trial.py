@@ -108,16 +108,10 @@ def _numerics_schema() -> dict[str, Any]:
 
 @settings
 class TrialSettings(Settings):
-    """How a trial is simulated.
-
-    engine: engine name; numerics: the step and the engine's own knobs, an instance of the
-    engine's class (`engines.numerics_class`; the bare `Numerics` is converted to it at
-    construction: that engine's defaults at its dt); trial_time: None = the file's;
-    sample_interval [s]: state sampling period; stretch_limit: blow-up stretch ratio;
-    record: keep the sampled trajectory; periodic: the periodic shortcut (extrapolate the rest of
-    a trial whose state repeats after a whole period), None: the engine's default
-    (`engines.Registration.periodic`), resolved at construction (so `replace` with another
-    engine keeps it); a recorded trial is never shortened.
+    """How a trial is simulated (each field's meaning is its docstring, also its schema's
+    description). The bare `Numerics` is converted to the engine's class at construction
+    (that engine's defaults at its dt); `periodic` None is resolved then to the engine's
+    default (`engines.Registration.periodic`), so `replace` with another engine keeps it.
 
     Read from a stored JSON object (a run.json, a checkpoint, nested in another record or not),
     a record without `periodic` predates the shortcut (its trials ran in full: False), and
@@ -126,14 +120,22 @@ class TrialSettings(Settings):
     """
 
     engine: str = DEFAULT_ENGINE
+    """The engine's name in the registry (`morpho.engines.ENGINES`)."""
     numerics: Annotated[Numerics, WithJsonSchema(_numerics_schema())] = field(
         default_factory=Numerics
     )
+    """The step and the engine's own knobs: an instance of its class (`engines.numerics_class`)."""
     trial_time: Annotated[float, Field(gt=0, le=MAX_TRIAL_TIME), NUMPY] | None = None
+    """Trial time [s]; None: the morphology file's environment.trial_time."""
     sample_interval: Positive = 0.1
+    """Seconds between two samples of the state (centre of mass, blow-up tests, frames)."""
     stretch_limit: Positive = 10.0
+    """Blow-up when a spring is stretched beyond this ratio of its rest length."""
     record: bool = False
+    """Keep the sampled trajectory (a recorded trial is never shortened)."""
     periodic: bool | None = None
+    """The periodic shortcut: extrapolate the rest of a trial whose state repeats after whole
+    oscillator periods; None: the engine's default."""
 
     json_name = "trial"
 

@@ -12,6 +12,7 @@ import re
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -364,3 +365,29 @@ def test_two_quick_ctrl_cs_at_start_up_never_give_a_traceback_from_morpho(tmp_pa
         assert f"{PACKAGE}/" not in stderr, (i, stderr)  # no traceback through morpho's code
         if "Traceback" not in stderr:  # else CPython's own start-up (site, runpy) was hit
             assert proc.returncode in (0, 130, -signal.SIGINT), (i, proc.returncode, stderr)
+
+
+def test_signals_held_back_by_a_native_import_are_handled_after_it_each_one():
+    """`interrupts_deferred` (around an engine binding's import: pyb2d3's native init calls
+    back into Python, and a KeyboardInterrupt raised there aborted the process, exit -6, as
+    test_two_quick_ctrl_cs_at_start_up_never_give_a_traceback_from_morpho once saw): morpho's
+    handlers record the signals instead of acting, and each one is handled, in order, once
+    the block ends; two Ctrl-Cs stay two (a run's second one abandons it)."""
+    from morpho.runfolder import deferred, interrupts_deferred
+
+    calls: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        if not deferred(signum):
+            calls.append(signum)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        with interrupts_deferred():
+            for _ in range(2):
+                signal.raise_signal(signal.SIGINT)
+                time.sleep(0.01)  # Python runs the handler here, inside the block
+            assert calls == []
+        assert calls == [signal.SIGINT, signal.SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, previous)

@@ -106,3 +106,25 @@ def test_the_records_morpho_writes_and_reads_validate_against_the_schema():
     jsonschema.validate(json.loads(old.read_text())["trial"], schema)
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate({"numerics": {"dt": 0.01, "bogus": 1}}, schema)
+
+
+def test_every_settings_field_is_described_in_its_schema():
+    """A field's docstring is its schema description (`_settings.CONFIG`): one declaration
+    for the code's readers, `TrialSettings.schema()` and every record's schema."""
+    from morpho.apps.explore import ExploreSettings
+    from morpho.engines import numerics
+
+    classes = [TrialSettings, GASettings, EvolutionSettings, ExploreSettings]
+    classes += [
+        c
+        for c in vars(numerics).values()
+        if isinstance(c, type)
+        and c.__module__ == numerics.__name__
+        and hasattr(c, "schema")
+        and c.__name__ != "Settings"
+    ]
+    for cls in classes:
+        properties = cls.schema()["properties"]
+        assert properties, cls
+        for name, field_schema in properties.items():
+            assert field_schema.get("description"), f"{cls.__name__}.{name} has no description"

@@ -16,6 +16,7 @@ import importlib
 from dataclasses import dataclass
 
 from ..errors import EngineUnavailable, SettingsError
+from ..runfolder import interrupts_deferred
 from .base import Engine, World
 from .numerics import (
     Box2D3Numerics,
@@ -111,7 +112,10 @@ def get_engine(name: str) -> Engine:
     install command) if its binding is not installed."""
     registration = ENGINES[check_engine_name(name)]
     try:
-        module = importlib.import_module(registration.module)
+        # A binding's native initialisation calls back into Python (pyb2d3's nanobind builds
+        # enums); a signal handler raising there aborts the process (std::terminate).
+        with interrupts_deferred():
+            module = importlib.import_module(registration.module)
     except ImportError as e:
         if (e.name or "").startswith("morpho"):
             raise  # a bug in morpho, not a missing binding

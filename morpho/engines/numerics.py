@@ -51,25 +51,31 @@ Rounds = Annotated[int, Field(ge=1), NUMPY]
 @settings
 class SharedNumerics(Settings):
     """The one shared record of every engine's knobs of morpho 0.1 and early 0.2.0.dev0
-    (`LEGACY_FIELDS`), as
-    it was stored: read back only, to validate a stored record before it is converted."""
+    (`LEGACY_FIELDS`), as it was stored: read back only, to validate a stored record before it
+    is converted."""
 
     dt: Positive = 1.0 / 120.0
+    """The time step [s]."""
     velocity_iterations: Rounds = 8
+    """Box2D 2.3's velocity iterations (pymunk's iterations)."""
     position_iterations: Rounds = 3
+    """Box2D 2.3's position iterations."""
     substeps: Rounds = 4
+    """Box2D 3.x's substeps (euler's meant h = dt / (2 substeps))."""
     reference_max_step: Positive = 1.0 / 480.0
+    """The reference's largest internal RK4 step [s]."""
 
     json_name = "numerics"
 
 
 @settings
 class Numerics(Settings):
-    """What every engine's integration settings have: dt, the time step [s]. An engine's own
-    class adds its knobs; this class itself stands for "the engine's defaults at dt" (a
-    `TrialSettings` converts it to its engine's class)."""
+    """What every engine's integration settings have: dt. An engine's own class adds its
+    knobs; this class itself stands for "the engine's defaults at dt" (a `TrialSettings`
+    converts it to its engine's class)."""
 
-    dt: Positive = 1.0 / 120.0
+    #: (described in the annotation, not a docstring: subclasses inherit it with the field)
+    dt: Annotated[Positive, Field(description="The time step [s].")] = 1.0 / 120.0
 
     json_name = "numerics"
 
@@ -131,10 +137,12 @@ class Numerics(Settings):
 
 @settings
 class Box2DNumerics(Numerics):
-    """Box2D 2.3: velocity_iterations, position_iterations, its solver's iterations per step."""
+    """Box2D 2.3's settings: its solver's iterations per step."""
 
     velocity_iterations: Rounds = 8
+    """Velocity iterations of Box2D 2.3's solver per step."""
     position_iterations: Rounds = 3
+    """Position iterations of Box2D 2.3's solver per step."""
 
     def solver_rounds(self) -> dict[str, int]:
         return {
@@ -145,10 +153,11 @@ class Box2DNumerics(Numerics):
 
 @settings
 class Box2D3Numerics(Numerics):
-    """Box2D 3.x: substeps per step (the default 4 at dt = 1/120 s was chosen by `morpho bench
+    """Box2D 3.x's settings (the default 4 substeps at dt = 1/120 s was chosen by `morpho bench
     fitness`, README "Speed and accuracy")."""
 
     substeps: Rounds = 4
+    """Box2D 3.x's substeps per step."""
 
     def solver_rounds(self) -> dict[str, int]:
         return {"substeps": self.substeps}
@@ -156,9 +165,10 @@ class Box2D3Numerics(Numerics):
 
 @settings
 class PymunkNumerics(Numerics):
-    """Chipmunk (pymunk): iterations, its solver's iteration count (contacts only)."""
+    """Chipmunk's (pymunk's) settings."""
 
     iterations: Rounds = 8
+    """Chipmunk's solver iterations per step (contacts only)."""
 
     def solver_rounds(self) -> dict[str, int]:
         return {"iterations": self.iterations}
@@ -170,10 +180,10 @@ class PymunkNumerics(Numerics):
 
 @settings
 class KernelNumerics(Numerics):
-    """A compiled kernel's settings: max_step, its largest internal step [s]; it takes
-    `internal_steps()` = ceil(dt / max_step) equal steps of h = dt / internal_steps() per dt."""
+    """A compiled kernel's settings: it takes `internal_steps()` = ceil(dt / max_step) equal
+    steps of h = dt / internal_steps() per dt."""
 
-    max_step: Positive = 1.0 / 480.0
+    max_step: Annotated[Positive, Field(description="The largest internal step [s].")] = 1 / 480
 
     def internal_steps(self) -> int:
         """Internal steps per step dt (at least 1)."""
@@ -182,8 +192,8 @@ class KernelNumerics(Numerics):
 
 @settings
 class ReferenceNumerics(KernelNumerics):
-    """The RK4 reference: max_step, the largest internal RK4 step [s] (1/480 s: its fitness
-    error is below the engines' on `bench fitness`, docs/reference.md)."""
+    """The RK4 reference's settings: max_step is its largest internal RK4 step (1/480 s: its
+    fitness error is below the engines' on `bench fitness`, docs/reference.md)."""
 
     @classmethod
     def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:
@@ -192,8 +202,8 @@ class ReferenceNumerics(KernelNumerics):
 
 @settings
 class EulerNumerics(KernelNumerics):
-    """The semi-implicit Euler kernel: max_step, its largest internal step [s] (1/480 s: the
-    cheapest step at least as accurate as Box2D's default on `bench fitness`,
+    """The semi-implicit Euler kernel's settings: max_step is its largest internal step (1/480
+    s: the cheapest step at least as accurate as Box2D's default on `bench fitness`,
     docs/reference.md, "The euler engine")."""
 
     @classmethod

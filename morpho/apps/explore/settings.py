@@ -83,30 +83,39 @@ def _as_tuple(value: Any) -> Any:
 
 @settings
 class ExploreSettings(Settings):
-    """Everything that determines an archive besides the morphology.
-
-    iterations: scheduler rounds; batch: genomes per emitter per round (two emitters);
-    cells: cells per descriptor axis; measures: two keys of `MEASURES`; iso_sigma, line_sigma:
-    the iso-line emitter's isotropic and line spreads, sigma: the Gaussian emitter's spread
-    (all in the unit cube of the genes); crosscheck_every, gap_tolerance: as in
-    `EvolutionSettings`. `workers`, `scheduler` and `scheduler_timeout` choose where trials
-    run and do not change the result.
+    """Everything that determines an archive besides the morphology. `workers`, `scheduler`
+    and `scheduler_timeout` choose where trials run and do not change the result.
     """
 
     iterations: Annotated[int, Field(ge=1, le=MAX_ITERATIONS), NUMPY] = 60
+    """Scheduler rounds."""
     batch: Annotated[int, Field(ge=1, le=MAX_BATCH), NUMPY] = 25
+    """Genomes per emitter per round (two emitters)."""
     cells: Annotated[int, Field(ge=1, le=MAX_CELLS), NUMPY] = 20
+    """Cells per descriptor axis."""
     measures: Annotated[tuple[str, ...], BeforeValidator(_as_tuple)] = DEFAULT_MEASURES
+    """The two behaviour descriptors, keys of `MEASURES`."""
     iso_sigma: NonNegative = 0.01
+    """The iso-line emitter's isotropic spread (in the unit cube of the genes)."""
     line_sigma: NonNegative = 0.2
+    """The iso-line emitter's spread along the line between elites (unit cube)."""
     sigma: NonNegative = 0.1
+    """The Gaussian emitter's spread (unit cube)."""
     trial: TrialSettings = field(default_factory=TrialSettings)
+    """How each genome's trial is simulated."""
     seed: Annotated[int, Field(ge=0), NUMPY] = 0
+    """The seed of every random stream of the exploration."""
     crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
+    """Every this many iterations (and at the end) the elites not yet checked are re-run on
+    the reference (0: never)."""
     gap_tolerance: NonNegative = DEFAULT_TOLERANCE
+    """The largest fitness gap to the reference accepted; a larger one flags the elite."""
     workers: Annotated[int, Field(ge=1), NUMPY] = 1
+    """Worker processes evaluating."""
     scheduler: str | None = None
+    """A Dask scheduler's address to evaluate on instead."""
     scheduler_timeout: NonNegative = DASK_CONNECT_TIMEOUT
+    """Seconds to wait for the Dask scheduler before giving up."""
 
     def __post_init__(self) -> None:
         measures = self.measures
