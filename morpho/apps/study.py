@@ -39,7 +39,7 @@ from pydantic import (
 
 from .. import bundled
 from .._files import atomic_write, read_bytes, save_figure
-from ..bench.fitness import AGREE
+from ..bench.fitness import AGREE, gap_statistics
 from ..crosscheck import chaos_test, reference_numerics
 from ..engines import DEFAULT_ENGINE, check_engine, check_engine_name
 from ..errors import MorphoError, SettingsError, UnreadableFile
@@ -85,6 +85,7 @@ __all__ = [
     "holds_a_study",
     "load_plan",
     "population_accuracy",
+    "read_accuracy",
     "plan_schema",
     "readings",
     "study",
@@ -483,18 +484,11 @@ def choose(
     runs. Also every reading's (runs, typical behaviours the paper's, claims holding, changes),
     in the rule's order."""
 
-    def behaves(rr: _ReadingRuns) -> bool:
-        return any(c == BEHAVIOUR_CLAIM and h is True for c, _, h in _claims(rr.stats, plan))
-
-    rows = [
-        (
-            rr,
-            behaves(rr),
-            sum(h is True for _, _, h in _claims(rr.stats, plan)),
-            rr.reading.changes(plan),
-        )
-        for rr in found
-    ]
+    rows = []
+    for rr in found:
+        claims = _claims(rr.stats, plan)
+        behaves = any(c == BEHAVIOUR_CLAIM and h is True for c, _, h in claims)
+        rows.append((rr, behaves, sum(h is True for _, _, h in claims), rr.reading.changes(plan)))
     # sorted() is stable: the grid's order breaks the remaining ties.
     ranked = sorted(
         rows, key=lambda t: (not t[1], t[3]) if any(r[1] for r in rows) else (-t[2], t[3])
@@ -515,12 +509,9 @@ def population_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str,
     `AGREE`, and then the gap |f_ref - f| is taken against the finer). Cached in the folder's
     accuracy.json under the run's key and `fine_step`."""
     folder = Path(folder)
-    key = {"run": cell.key(), "fine_step": fine_step, "truth_step": fine_step / 4}
-    path = folder / ACCURACY_FILE
-    if path.is_file():
-        held = json.loads(read_bytes(path))
-        if held.get("key") == key:
-            return dict(held)
+    held = read_accuracy(cell, folder, fine_step)
+    if held is not None:
+        return held
     result = read_result(folder)
     if result is None:
         raise SettingsError(f"{folder}: holds no finished run to measure")
@@ -552,9 +543,27 @@ def population_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str,
         }
         for f, r, t, c in zip(fitness, fine, truth, chaos, strict=True)
     ]
-    record = {"key": key, "engine": cell.engine, "individuals": individuals}
-    atomic_write(path, json.dumps(record) + "\n")
+    record = {
+        "key": _accuracy_key(cell, fine_step),
+        "engine": cell.engine,
+        "individuals": individuals,
+    }
+    atomic_write(folder / ACCURACY_FILE, json.dumps(record) + "\n")
     return record
+
+
+def _accuracy_key(cell: Cell, fine_step: float) -> dict[str, Any]:
+    """What accuracy.json is cached under: the run's key and the reference's two steps."""
+    return {"run": cell.key(), "fine_step": fine_step, "truth_step": fine_step / 4}
+
+
+def read_accuracy(cell: Cell, folder: Path, fine_step: float) -> dict[str, Any] | None:
+    """The accuracy.json record in `folder` if it was measured for this run at `fine_step`."""
+    path = Path(folder) / ACCURACY_FILE
+    if not path.is_file():
+        return None
+    held = json.loads(read_bytes(path))
+    return dict(held) if held.get("key") == _accuracy_key(cell, fine_step) else None
 
 
 def _accuracy_job(cell: Cell, folder: str, fine_step: float) -> dict[str, Any]:
@@ -562,8 +571,8 @@ def _accuracy_job(cell: Cell, folder: str, fine_step: float) -> dict[str, Any]:
 
 
 def gap_summary(individuals: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """|reference - engine| fitness gap of individuals: n, median, p90, max and the share
-    above 0.1, for three groups: the reference converged and the individual not chaotic on the
+    """The fitness gap engine - reference of individuals (`bench.fitness.gap_statistics`, with
+    n), for three groups: the reference converged and the individual not chaotic on the
     engine; converged and chaotic; the reference itself not converged (its gap against the
     finer step)."""
     groups = {
@@ -573,19 +582,8 @@ def gap_summary(individuals: list[dict[str, Any]]) -> dict[str, dict[str, float]
     }
     out = {}
     for name, member in groups.items():
-        gaps = np.array(
-            [abs(i["reference_fitness"] - i["fitness"]) for i in individuals if member(i)]
-        )
-        out[name] = {"n": len(gaps)} | (
-            {
-                "median": float(np.median(gaps)),
-                "p90": float(np.percentile(gaps, 90)),
-                "max": float(gaps.max()),
-                "share_over_0.1": float(np.mean(gaps > 0.1)),
-            }
-            if len(gaps)
-            else {}
-        )
+        gaps = [i["fitness"] - i["reference_fitness"] for i in individuals if member(i)]
+        out[name] = {"n": len(gaps), **gap_statistics(np.array(gaps))}
     return out
 
 
@@ -760,12 +758,9 @@ def _confirmed_runs(
         if held is None or not c.ran_in(f, held[0]):
             continue
         runs.setdefault(c.experiment, []).append(held[1])
-        path = f / ACCURACY_FILE
-        if path.is_file():
-            record = json.loads(read_bytes(path))
-            step = sp.plan.confirm.fine_step
-            if record.get("key") == {"run": c.key(), "fine_step": step, "truth_step": step / 4}:
-                individuals.setdefault(c.experiment, []).extend(record["individuals"])
+        record = read_accuracy(c, f, sp.plan.confirm.fine_step)
+        if record is not None:
+            individuals.setdefault(c.experiment, []).extend(record["individuals"])
     return runs, individuals
 
 
@@ -773,8 +768,8 @@ def _gap_cells(summary: dict[str, float]) -> str:
     if not summary.get("n"):
         return "— | — | — | —"
     return (
-        f"{summary['median']:.4f} | {summary['p90']:.4f} | {summary['max']:.3f} | "
-        f"{summary['share_over_0.1']:.1%}"
+        f"{summary['median_abs_gap']:.4f} | {summary['p90_abs_gap']:.4f} | "
+        f"{summary['max_abs_gap']:.3f} | {summary['share_gt_0.1']:.1%}"
     )
 
 

@@ -641,21 +641,30 @@ def default_label(engine: str = DEFAULT_ENGINE) -> str:
     return f"{engine} {knob} @ {fraction(n.dt)}"
 
 
-def summarise(gaps: np.ndarray, cpu: np.ndarray, n_chaotic: int) -> dict[str, Any]:
-    """The table's statistics of one (set, setting): `gaps` fitness - truth of the non-chaotic
-    genomes, `cpu` [s] per trial of every genome."""
+def gap_statistics(gaps: np.ndarray) -> dict[str, float]:
+    """The statistics of fitness gaps (engine - truth, shape (n,)): median, p90 and max of
+    |gap|, the shares of |gap| above 0.01 and 0.1, the signed mean; NaN for no gap."""
+    gaps = np.asarray(gaps, dtype=float)
     a = np.abs(gaps)
     has = len(a) > 0
     return {
-        "n_genomes": len(cpu),
-        "n_chaotic": n_chaotic,
-        "n_scored": len(a),
         "median_abs_gap": float(np.median(a)) if has else math.nan,
         "p90_abs_gap": float(np.percentile(a, 90)) if has else math.nan,
         "max_abs_gap": float(a.max()) if has else math.nan,
         "share_gt_0.01": float(np.mean(a > 0.01)) if has else math.nan,
         "share_gt_0.1": float(np.mean(a > 0.1)) if has else math.nan,
         "mean_signed_gap": float(np.mean(gaps)) if has else math.nan,
+    }
+
+
+def summarise(gaps: np.ndarray, cpu: np.ndarray, n_chaotic: int) -> dict[str, Any]:
+    """The table's statistics of one (set, setting): `gaps` fitness - truth of the non-chaotic
+    genomes (`gap_statistics`), `cpu` [s] per trial of every genome."""
+    return {
+        "n_genomes": len(cpu),
+        "n_chaotic": n_chaotic,
+        "n_scored": len(gaps),
+        **gap_statistics(gaps),
         "cpu_s_per_trial": float(np.mean(cpu)) if len(cpu) else math.nan,
     }
 
