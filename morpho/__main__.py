@@ -62,21 +62,22 @@ def _rearm_swallowed(unraisable: sys.UnraisableHookArgs) -> None:
 
 
 def main() -> None:
-    """The `morpho` command. A SIGINT while the commands are imported is recorded, not raised
-    mid-import (a KeyboardInterrupt inside importlib's callbacks is swallowed, and the command
-    would run on): once they are imported, a recorded one exits 130 with one line. Everything
+    """The `morpho` command. A SIGINT while the commands are imported is held back, not raised
+    mid-import (`runfolder.interrupts_deferred`: a KeyboardInterrupt inside importlib's
+    callbacks is swallowed, and the command would run on); once they are imported, it exits
+    130 with one line, as one recorded while the package itself was imported does. Everything
     from the first handler on is inside the `try`."""
     try:
-        from . import _STARTUP_SIGNALS, _record_startup_signal
+        from . import _STARTUP_SIGNALS
+        from .runfolder import interrupts_deferred
 
-        signal.signal(signal.SIGINT, _record_startup_signal)
+        signal.signal(signal.SIGINT, _interrupt_once)
         sys.unraisablehook = _rearm_swallowed
         # A blown-up trial's arithmetic warns (overflow, 0/0); the result flags the blow-up.
         warnings.filterwarnings("ignore", category=RuntimeWarning, module=r"morpho(\.|$)")
-        from .cli import main as run
-
-        signal.signal(signal.SIGINT, _interrupt_once)
-        if _STARTUP_SIGNALS:  # Ctrl-C while the package or the commands were imported
+        with interrupts_deferred():
+            from .cli import main as run
+        if _STARTUP_SIGNALS:  # Ctrl-C while the package was imported
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             raise KeyboardInterrupt
         status = run()
