@@ -13,7 +13,9 @@ Lifecycle: `RunFolder.claim` (a fresh run; `force` replaces a finished one) or
 saved any failure removes what this process made, so no stub folder is left; a folder holding
 only a marker (a run killed before its first checkpoint) is taken again by a fresh claim.
 `StopRequest` is the signal handler around a run (the first signal stops it after the
-generation, a second abandons it) and `stop_message` what a command says when a signal ends it;
+generation, a second abandons it) and `stop_message` what a command says when a signal ends it
+(`nothing_to_do` when a resumed run is complete; `resumed_text`, `evaluated_on` and
+`duration_text` the parts evolve's and explore's start lines share);
 `sigterm_interrupts` makes SIGTERM unwind like Ctrl-C for the commands that write many runs into
 one folder (reproduce, study); `check_resume_options` refuses the options that do not go with
 `--resume`; `default_folder` (of a robot's `slug`) is where a run goes without --out.
@@ -58,6 +60,10 @@ __all__ = [
     "check_output",
     "run_header",
     "check_resume_options",
+    "duration_text",
+    "evaluated_on",
+    "nothing_to_do",
+    "resumed_text",
     "checkpoint_fingerprint",
     "default_folder",
     "folder_kind",
@@ -405,6 +411,39 @@ def stop_message(kind: str, out: Path, saved: bool, writing: bool) -> str:
             "writes them"
         )
     return f"abandoned the current {unit}; the checkpoint in {out}/ is valid. Resume with: {resume}"
+
+
+def duration_text(seconds: float) -> str:
+    """'40 s', '8 min', '2.5 h'."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def evaluated_on(scheduler: str | None, workers: int) -> str:
+    """Where a run evaluates, for its start line: "on tcp://HEAD:8786", "1 worker", "2 workers"."""
+    if scheduler:
+        return f"on {scheduler}"
+    return f"{workers} worker{'' if workers == 1 else 's'}"
+
+
+def resumed_text(done: int, total: int, unit: str, files: str) -> str:
+    """The start line's part for a resumed run of `total` `unit`s ("generation") with `done`
+    of them done, counted from 0; `files` names what a finished one still writes."""
+    if done < total:
+        return f", {unit}s 0 to {done - 1} done, continuing from {unit} {done}"
+    return f", all {done} done (writing {files})"
+
+
+def nothing_to_do(out: Path, what: str, done: int, unit: str) -> str:
+    """What a command says of a resumed `what` ("run") of `done` `unit`s ("generation") that is
+    already complete."""
+    return (
+        f"nothing to do: {out} holds a complete {what} of {done} {unit}s (0 to {done - 1}) "
+        f"and its files; give --{unit}s {done + 1} or more to extend it"
+    )
 
 
 @dataclass

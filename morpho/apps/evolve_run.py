@@ -7,9 +7,10 @@ folder of a fresh run and `resume` reopens one (every option the user gave check
 checkpoint); both first refuse a run that cannot work (`check_work`: no genes, too many steps,
 too little memory). The `EvolveRun` they return saves a checkpoint and refreshes history.csv,
 best.json and fitness.png after every generation (`EvolveRun.saved`, fitness.png paced by
-`PlotPacer`), and `write_outputs` writes the final files. `estimate` is the start line's time
-guess. The folder's lifecycle (marker, lock, `--force`, no stub left behind) is
-`runfolder.RunFolder`'s (docs/runs.md).
+`PlotPacer`), and `write_outputs` writes the final files. What `morpho evolve` says of it is
+built here too: `start_line` (with `estimate`, its time guess), `generation_line` and
+`check_text` per generation, `result_lines` at the end. The folder's lifecycle (marker, lock,
+`--force`, no stub left behind) is `runfolder.RunFolder`'s (docs/runs.md).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from .. import bundled
 from .._files import atomic_write
 from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
 from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
-from ..errors import OptionError
+from ..errors import MorphoError, OptionError
 from ..evaluate import chunks_per_worker, default_workers, evaluate_batch
 from ..evolution import (
     CROSSCHECK_LEVELS,
@@ -36,6 +37,7 @@ from ..evolution import (
     EvolutionSettings,
     EvolutionState,
     GenerationRecord,
+    is_crosscheck,
     result_of,
 )
 from ..experiments import load, source_name
@@ -44,7 +46,9 @@ from ..morphology import Morphology
 from ..render import render_run
 from ..report import (
     best_record,
+    check_lines,
     check_trial_time,
+    choice,
     history_csv,
     plot_fitness,
     read_run_info,
@@ -55,6 +59,9 @@ from ..runfolder import (
     check_resume_options,
     checkpoint_fingerprint,
     default_folder,
+    duration_text,
+    evaluated_on,
+    resumed_text,
     run_header,
 )
 from ..trial import TrialSettings, numerics_of, trial_steps
@@ -66,13 +73,17 @@ __all__ = [
     "available_memory",
     "begin",
     "check_genes",
+    "check_text",
     "check_work",
     "estimate",
     "final_files",
+    "generation_line",
     "reference_step_of",
+    "result_lines",
     "resume",
     "settings_of",
     "start",
+    "start_line",
     "write_outputs",
 ]
 
@@ -461,3 +472,77 @@ def estimate(robot: Morphology, settings: EvolutionSettings, state: EvolutionSta
     per_trial = (time.perf_counter() - t0) / batch * trial_time / probe.time_for(robot)
     # Each generation: its new genomes on the workers, then its champion's behaviour here.
     return (left * (trials / parallel + 1) + FINAL_TRIALS) * per_trial
+
+
+def start_line(run: EvolveRun) -> str:
+    """What the run is, where it writes and about how long it takes."""
+    robot, settings, state = run.robot, run.settings, run.state
+    what = f"experiment {run.experiment}" if run.experiment else "the file's genes and fitness"
+    done = (
+        ""
+        if state is None
+        else resumed_text(
+            state.generations_done, settings.generations, "generation", "the run's files"
+        )
+    )
+    where = evaluated_on(settings.scheduler, settings.workers)
+    on_reference = settings.trial.engine == check_engine()
+    inner = f", internal step {reference_step_of(settings):.3g} s" if on_reference else ""
+    try:
+        about = f"about {duration_text(estimate(robot, settings, state))}"
+    except MorphoError:
+        about = "time unknown"
+    return (
+        f"evolving {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, population "
+        f"{settings.ga.population} x {settings.generations} generations{done}, trial "
+        f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
+        f"{settings.trial.numerics.dt:.3g} s{inner}), {where}; writing {run.out}/; {about}"
+    )
+
+
+def check_text(state: EvolutionState, markup: bool = False) -> str:
+    """'ref 0.91': the latest cross-checked champion's reference fitness, and how many distinct
+    champions the cross-check flagged so far (in red with rich `markup`)."""
+    checked = [c for c in map(state.check_of, state.history) if is_crosscheck(c)]
+    if not checked:
+        return ""
+    flagged = sum(1 for c in state.checks.values() if c.flagged)
+    text = f"ref {checked[-1].reference_fitness:.3f}"
+    if not flagged:
+        return text
+    return text + (f" [red]{flagged} flagged[/red]" if markup else f" {flagged} flagged")
+
+
+def generation_line(record: GenerationRecord, state: EvolutionState, total: int) -> str:
+    """One plain line for a log: generation, best so far, mean, cross-check, time."""
+    done = state.generations_done
+    left = record.elapsed / done * (total - done)
+    check = check_text(state)
+    return (
+        f"generation {record.generation} ({done}/{total})  best {state.best.fitness:.4f} (of "
+        f"generation {state.best_generation})  mean {record.mean:.4f}"
+        + (f"  {check}" if check else "")
+        + f"  {record.elapsed:.1f} s"
+        + (f", about {duration_text(left)} left" if done < total else "")
+    )
+
+
+def result_lines(result: EvolutionResult, out: Path) -> list[tuple[str, bool]]:
+    """A run's closing lines, as (line, is a warning): the result, why it was chosen when it is
+    not simply the fittest, and its checks (`report.check_lines`)."""
+    last = result.history[-1]
+    chaotic = " (chaotic: its fitness is not a property of the model)"
+    lines = [
+        (
+            f"result: fitness {result.chosen.fitness:.4f} (generation {result.chosen_generation})"
+            f"{chaotic if result.is_chaotic(result.chosen_genome) else ''}; "
+            f"generation {last.generation} mean {last.mean:.4f}; {result.wall_time:.1f} s; "
+            f"wrote {out}/",
+            False,
+        )
+    ]
+    if result.chosen_generation != result.best_generation or result.is_flagged(
+        result.chosen_genome
+    ):
+        lines.append((f"note: result chosen: {choice(result)}", True))
+    return lines + check_lines(result, out)

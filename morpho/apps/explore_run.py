@@ -7,8 +7,10 @@ gave checked against its checkpoint, `--iterations` extending it, never shorteni
 first refuse an exploration that cannot work (`check_work`: no genes, too many steps, too little
 memory) and only then import pyribs (`require_ribs`), before anything is written. The
 `ExploreRun` they return saves a checkpoint after every iteration (`ExploreRun.saved`), and
-`write_outputs` writes the final files. The folder's lifecycle (marker, lock, `--force`, no stub
-left behind) is `runfolder.RunFolder`'s (docs/runs.md), as for `evolve_run`.
+`write_outputs` writes the final files. What `morpho explore` says of it is built here too:
+`start_line`, `iteration_line` per iteration, `result_lines` at the end. The folder's
+lifecycle (marker, lock, `--force`, no stub left behind) is `runfolder.RunFolder`'s
+(docs/runs.md), as for `evolve_run`.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from ..checkpoint import fingerprint
 from ..errors import OptionError
 from ..evaluate import default_workers
 from ..experiments import load, source_name
+from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..report import check_trial_time, read_run_info
 from ..runfolder import (
@@ -32,6 +35,9 @@ from ..runfolder import (
     check_resume_options,
     checkpoint_fingerprint,
     default_folder,
+    duration_text,
+    evaluated_on,
+    resumed_text,
     run_header,
 )
 from ..trial import TrialSettings, numerics_of, trial_steps
@@ -53,9 +59,12 @@ __all__ = [
     "begin",
     "check_work",
     "flagged",
+    "iteration_line",
+    "result_lines",
     "resume",
     "settings_of",
     "start",
+    "start_line",
     "write_outputs",
 ]
 
@@ -311,3 +320,62 @@ def write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], player
         "trial": result.settings.trial.to_json(),
     }
     atomic_write(out / "run.json", json.dumps(run, indent=2) + "\n")
+
+
+def start_line(run: ExploreRun) -> str:
+    """What the exploration is and where it writes (as evolve's start line)."""
+    robot, settings, state = run.robot, run.settings, run.state
+    what = f"experiment {run.experiment}" if run.experiment else "the file's genes and fitness"
+    done = (
+        ""
+        if state is None
+        else resumed_text(state.iterations_done, settings.iterations, "iteration", "the files")
+    )
+    where = evaluated_on(settings.scheduler, settings.workers)
+    return (
+        f"exploring {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, 2 x "
+        f"{settings.batch} genomes x {settings.iterations} iterations{done}, "
+        f"{settings.cells}x{settings.cells} cells of {' x '.join(settings.measures)}, trial "
+        f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
+        f"{settings.trial.numerics.dt:.3g} s), {where}; writing {run.out}/"
+    )
+
+
+def iteration_line(run: ExploreRun, record: IterationRecord) -> str:
+    """One plain line for a log: iteration, the archive's figures, time and time left (from
+    this session's iterations: a resumed run's earlier ones are `run.state`'s)."""
+    first = run.state.iterations_done if run.state else 0
+    offset = run.state.history[-1].elapsed if run.state else 0.0
+    total, done = run.settings.iterations, record.iteration + 1
+    per_iteration = (record.elapsed - offset) / max(done - first, 1)
+    left = f", about {duration_text(per_iteration * (total - done))} left" if done < total else ""
+    return (
+        f"iteration {record.iteration} ({done}/{total})  elites {record.elites}  coverage "
+        f"{record.coverage:.1%}  QD {record.qd_score:.2f}  best {record.best:.4f}  "
+        f"{record.elapsed:.1f} s{left}"
+    )
+
+
+def result_lines(run: ExploreRun, result: ExploreResult, seconds: float) -> list[tuple[str, bool]]:
+    """An exploration's closing lines, as (line, is a warning): the archive's figures and this
+    command's wall time `seconds` (start-up and files included), and the flagged elites."""
+    out, last = run.out, result.state.history[-1]
+    wall = f"{seconds:.1f} s" + (" this session" if run.state is not None else "")
+    lines = [
+        (
+            f"{last.elites} elites, coverage {last.coverage:.1%}, QD-score {last.qd_score:.2f}, "
+            f"best {last.best:.4f} after {last.evaluations} trials; {wall}; wrote {out}/",
+            False,
+        )
+    ]
+    if n := flagged(result.state):
+        lines.append(
+            (
+                f"warning: {n} of {len(result.state.checks)} cross-checked elites differ from "
+                f"the reference by more than {result.settings.gap_tolerance} in fitness "
+                f"(gap_flagged in {out}/archive.csv): their gait may be a numerical artefact of "
+                "the engine",
+                True,
+            )
+        )
+    return lines

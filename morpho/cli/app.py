@@ -1,4 +1,4 @@
-"""The `morpho` typer app: one module per command group registers its commands here.
+"""The `morpho` typer app: the commands of one module per command group, listed here.
 
 Commands declare their options and call one library function; bad input (a missing or invalid
 file, an impossible option, a missing optional dependency: any `morpho.errors.MorphoError`)
@@ -7,7 +7,8 @@ prints one line per problem to stderr and exits with status 2, never with a trac
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any
 
 import typer
 
@@ -60,21 +61,28 @@ def _root(
     """Evolve the behaviour of 2-D spring-mass robots in Box2D."""
 
 
-#: The command groups, in the order `morpho --help` lists them.
-for module in (
-    evolve,
-    explore,
-    files,
-    render,
-    watch,
-    compare,
-    reproduce,
-    study,
-    crosscheck,
-    soda,
-    bench,
-):
-    module.register(app)
+#: The commands, in the order `morpho --help` lists them; `bench` is a group of its own.
+COMMANDS: dict[str, Callable[..., Any]] = {
+    "evolve": evolve.evolve,
+    "explore": explore.explore,
+    "simulate": files.simulate,
+    "validate": files.validate,
+    "schema": files.schema,
+    "list": files.list_,
+    "new": files.new,
+    "show": render.show,
+    "render": render.render,
+    "watch": watch.watch,
+    "compare": compare.compare,
+    "reproduce": reproduce.reproduce,
+    "study": study.study,
+    "crosscheck": crosscheck.crosscheck,
+    "import": soda.import_,
+    "export": soda.export,
+}
+for name, command in COMMANDS.items():
+    app.command(name=name)(command)
+app.add_typer(bench.app, name="bench")
 
 
 def main() -> int:

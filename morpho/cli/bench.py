@@ -40,9 +40,9 @@ from ._common import (
     seconds_parser,
 )
 
-__all__ = ["register"]
+__all__ = ["app"]
 
-bench_app = typer.Typer(
+app = typer.Typer(
     help="Benchmarks: run time against error, speed, numerical stability (CSV + PNG).",
     no_args_is_help=True,
 )
@@ -81,7 +81,7 @@ def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: An
         typer.echo(f"wrote {path}")
 
 
-@bench_app.command()
+@app.command()
 @guard
 def accuracy(
     out: OutOpt = None,
@@ -105,7 +105,7 @@ def accuracy(
     _run(accuracy_bench.run, out, quiet, quick=quick, **given(repeats=repeats))
 
 
-@bench_app.command()
+@app.command()
 @guard
 def speed(
     out: OutOpt = None,
@@ -133,7 +133,7 @@ def speed(
     _run(speed_bench.run, out, quiet, quick=quick, **options)
 
 
-@bench_app.command()
+@app.command()
 @guard
 def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
     """Stability sweeps (k, step, R*A, T, mass ratio, Table 2 samples) per engine.
@@ -145,7 +145,7 @@ def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = Fal
     _run(stability_bench.run, out, quiet, quick=quick)
 
 
-@bench_app.command()
+@app.command()
 @guard
 def fitness(
     out: Annotated[Path | None, out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
@@ -221,7 +221,7 @@ def fitness(
     )
 
 
-@bench_app.command()
+@app.command()
 @guard
 def experiment(
     out: OutOpt = None,
@@ -307,8 +307,3 @@ def experiment(
         reference_step=reference_step,
         also=tuple(also or ()),
     )
-
-
-def register(app: typer.Typer) -> None:
-    """Add the `bench` command group to the morpho CLI."""
-    app.add_typer(bench_app, name="bench")

@@ -11,9 +11,10 @@ from ..apps.compare import compare as compare_runs
 from ..apps.compare import prepare
 from ._common import guard
 
-__all__ = ["register"]
+__all__ = ["compare"]
 
 
+@guard
 def compare(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (one or more).")],
     out: Annotated[
@@ -36,8 +37,3 @@ def compare(
     for row in rows:
         typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
     typer.echo(f"wrote {out}/compare.md, compare_fitness.png, compare_classes.png")
-
-
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(compare))

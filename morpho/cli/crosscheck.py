@@ -31,7 +31,7 @@ from ._common import (
     replay_settings,
 )
 
-__all__ = ["register"]
+__all__ = ["crosscheck"]
 
 EXIT_GAP = 1
 
@@ -58,6 +58,7 @@ def _analytic(engine: str | None, dt: float | None, as_json: bool) -> bool:
     return all(r.ok for r in rows)
 
 
+@guard
 def crosscheck(
     morphology: Annotated[
         str | None,
@@ -130,8 +131,3 @@ def crosscheck(
         typer.echo("flags: " + (", ".join(check.flags) if check.flags else "none"))
     if "fitness_gap" in check.flags:
         raise typer.Exit(EXIT_GAP)
-
-
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(crosscheck))

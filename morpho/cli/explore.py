@@ -1,14 +1,12 @@
-"""`morpho explore`: a MAP-Elites archive with progress, checkpoints, clean interruption and
-resume (the run-folder machinery of `morpho evolve`). What the exploration does in its folder
-(start or resume, checks against the checkpoint, the checkpoint after every iteration, the files
-at the end) is `morpho.apps.explore_run`'s; this module parses the options and prints."""
+"""`morpho explore`: the options, then the talking of `morpho evolve` per iteration; the
+exploration in its folder and the lines' content are `morpho.apps.explore_run`'s."""
 
 from __future__ import annotations
 
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
@@ -25,9 +23,7 @@ from ..apps.explore import (
 )
 from ..apps.explore import explore as run_explore
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..genome import GenomeLayout
-from ..morphology import Morphology
-from ..runfolder import StopRequest
+from ..runfolder import StopRequest, nothing_to_do
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -42,19 +38,15 @@ from ._common import (
     default_of,
     default_text,
     engine_name,
-    evaluated_on,
     experiment_number,
     guard,
-    nothing_to_do,
     out_option,
-    resumed_text,
     run_talking,
     running,
     setting,
 )
-from .evolve import duration_text as _duration
 
-__all__ = ["register"]
+__all__ = ["explore"]
 
 
 def _measures(text: str | None) -> tuple[str, str] | None:
@@ -117,6 +109,7 @@ PlayersOpt = Annotated[
 ]
 
 
+@guard
 def explore(
     morphology: MaybeMorphologyArg = None,
     experiment: ExperimentOpt = None,
@@ -175,15 +168,14 @@ def explore(
         command=sys.argv,
     )
     if run.finished:
-        nothing_to_do(
-            run.out, "exploration", run.state.iterations_done if run.state else 0, "iteration"
-        )
+        done = run.state.iterations_done if run.state else 0
+        typer.echo(nothing_to_do(run.out, "exploration", done, "iteration"), err=True)
         return
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     with running("explore", run) as stop:
         if not quiet:
-            typer.echo(_start_line(run.robot, run.settings, run.experiment, run.out, run.state))
-        result = _talking(run.robot, run.settings, mode, run, stop)
+            typer.echo(runs.start_line(run))
+        result = _talking(run, mode, stop)
         stop.writing = True  # a signal now exits once the files are written
         if not quiet:
             elites = f" and {len(result.state.index)} elite players" if players else ""
@@ -192,94 +184,27 @@ def explore(
                 f"into {run.out}/"
             )
         runs.write_outputs(result, run.out, run.info, players)
-    _report_result(result, run.out, time.perf_counter() - started, run.state, stop)
+    _report_result(result, run, time.perf_counter() - started, stop)
 
 
 def _report_result(
-    result: ExploreResult,
-    out: Path,
-    seconds: float,
-    resumed: ExploreState | None,
-    stop: StopRequest,
+    result: ExploreResult, run: runs.ExploreRun, seconds: float, stop: StopRequest
 ) -> None:
-    """The closing lines: the archive's figures, flagged elites, how to resume (exit status
-    130/143 when a signal stopped the exploration)."""
-    last = result.state.history[-1]
-    checked = len(result.state.checks)
-    flagged = runs.flagged(result.state)
-    typer.echo(
-        f"{last.elites} elites, coverage {last.coverage:.1%}, QD-score {last.qd_score:.2f}, "
-        f"best {last.best:.4f} after {last.evaluations} trials; "
-        f"{_wall_text(seconds, resumed)}; wrote {out}/"
-    )
-    if flagged:
-        typer.echo(
-            f"warning: {flagged} of {checked} cross-checked elites differ from the "
-            f"reference by more than {result.settings.gap_tolerance} in fitness (gap_flagged in "
-            f"{out}/archive.csv): their gait may be a numerical artefact of the engine",
-            err=True,
-        )
+    """The closing lines, and how to resume (exit status 130/143 when a signal stopped it)."""
+    for line, warning in runs.result_lines(run, result, seconds):
+        typer.echo(line, err=warning)
     if not result.complete or stop():
         typer.echo(
-            f"interrupted after iteration {last.iteration}. "
-            f"Resume with: morpho explore --resume {out}",
+            f"interrupted after iteration {result.state.history[-1].iteration}. "
+            f"Resume with: morpho explore --resume {run.out}",
             err=True,
         )
         raise typer.Exit(stop.exit_code)
 
 
-def _wall_text(seconds: float, resumed: ExploreState | None) -> str:
-    """This command's wall time [s], start-up and files included."""
-    return f"{seconds:.1f} s" + (" this session" if resumed is not None else "")
-
-
-def _start_line(
-    robot: Morphology,
-    settings: ExploreSettings,
-    experiment: int | None,
-    out: Path,
-    state: ExploreState | None,
-) -> str:
-    """What the exploration is and where it writes (as evolve's start line)."""
-    what = f"experiment {experiment}" if experiment else "the file's genes and fitness"
-    done = (
-        ""
-        if state is None
-        else resumed_text(state.iterations_done, settings.iterations, "iteration", "the files")
-    )
-    where = evaluated_on(settings.scheduler, settings.workers)
-    return (
-        f"exploring {robot.name} ({what}): {GenomeLayout.of(robot).size} genes, 2 x "
-        f"{settings.batch} genomes x {settings.iterations} iterations{done}, "
-        f"{settings.cells}x{settings.cells} cells of {' x '.join(settings.measures)}, trial "
-        f"{settings.trial.time_for(robot):g} s on {settings.trial.engine} (dt "
-        f"{settings.trial.numerics.dt:.3g} s), {where}; writing {out}/"
-    )
-
-
-def _iteration_line(record: IterationRecord, total: int, first: int, offset: float) -> str:
-    """One plain line for a log: iteration, the archive's figures, time and time left
-    (`first`: the first iteration of this session, `offset`: the time of earlier ones [s])."""
-    done = record.iteration + 1
-    per_iteration = (record.elapsed - offset) / max(done - first, 1)
-    left = f", about {_duration(per_iteration * (total - done))} left" if done < total else ""
-    return (
-        f"iteration {record.iteration} ({done}/{total})  elites {record.elites}  coverage "
-        f"{record.coverage:.1%}  QD {record.qd_score:.2f}  best {record.best:.4f}  "
-        f"{record.elapsed:.1f} s{left}"
-    )
-
-
-def _talking(
-    robot: Morphology, settings: ExploreSettings, mode: str, run: Any, stop: StopRequest
-) -> ExploreResult:
+def _talking(run: runs.ExploreRun, mode: str, stop: StopRequest) -> ExploreResult:
     """The exploration, a line per iteration (`run_talking`)."""
-    state = run.state
-    first = state.iterations_done if state else 0
-    offset = state.history[-1].elapsed if state else 0.0
-
-    def line(record: IterationRecord, st: ExploreState) -> str:
-        return _iteration_line(record, settings.iterations, first, offset)
+    robot, settings, state = run.robot, run.settings, run.state
 
     def values(record: IterationRecord, st: ExploreState) -> dict[str, str]:
         qd, best = f"{record.qd_score:.2f}", f"{record.best:.3f}"
@@ -289,12 +214,11 @@ def _talking(
         mode,
         lambda each, stage: run_explore(robot, settings, each, state, stop, on_stage=stage),
         run.saved,
-        line,
-        ("iteration", settings.iterations, first, {"cov": "cov", "qd": "QD", "best": "best"}),
+        lambda record, st: runs.iteration_line(run, record),
+        ("iteration", settings.iterations, state.iterations_done if state else 0, _BAR),
         values,
     )
 
 
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(explore))
+#: The progress bar's fields and their labels.
+_BAR = {"cov": "cov", "qd": "QD", "best": "best"}

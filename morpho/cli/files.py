@@ -30,9 +30,10 @@ from ._common import (
     replay_settings,
 )
 
-__all__ = ["register"]
+__all__ = ["list_", "new", "schema", "simulate", "validate"]
 
 
+@guard
 def simulate(
     morphology: MorphologyArg,
     genome: GenomeOpt = None,
@@ -114,6 +115,7 @@ def list_() -> None:
         typer.echo(f"{name:12s} {len(robot.masses):3d} masses  {about}")
 
 
+@guard
 def new(
     robot: Annotated[str, typer.Argument(help="A bundled robot (see `morpho list`).")],
     file: Annotated[Path, typer.Argument(help="The file to write, e.g. robots/mine.json.")],
@@ -126,12 +128,3 @@ def new(
     """
     bundled.write_copy(robot, file, force)
     typer.echo(f"wrote {file} (a copy of {robot}); check it with: morpho validate {file}")
-
-
-def register(app: typer.Typer) -> None:
-    """Add the commands to the `morpho` app."""
-    app.command()(guard(simulate))
-    app.command()(validate)
-    app.command()(schema)
-    app.command(name="list")(list_)
-    app.command()(guard(new))

@@ -32,7 +32,7 @@ from ._common import (
     replay_settings,
 )
 
-__all__ = ["register"]
+__all__ = ["render", "show"]
 
 OutOpt = Annotated[Path | None, out_option("Output file.")]
 ForceOpt = Annotated[
@@ -43,6 +43,7 @@ ForceOpt = Annotated[
 FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)  # type: ignore[misc]
 
 
+@guard
 def show(
     morphology: MorphologyArg,
     out: OutOpt = None,
@@ -72,6 +73,7 @@ def show(
     typer.echo(f"wrote {out}")
 
 
+@guard
 def render(
     target: Annotated[
         str, typer.Argument(help="A run folder, or a morphology file (or bundled name).")
@@ -156,9 +158,3 @@ def _progress(quiet: bool) -> Iterator[Any]:
         return
     with progress_bar("{task.description}") as progress:
         yield progress
-
-
-def register(app: typer.Typer) -> None:
-    """Add the commands to the `morpho` app."""
-    app.command()(guard(show))
-    app.command()(guard(render))

@@ -41,7 +41,7 @@ from ._common import (
     renamed_option,
 )
 
-__all__ = ["register"]
+__all__ = ["reproduce"]
 
 
 def _experiments(text: str) -> tuple[int, ...]:
@@ -84,6 +84,7 @@ def _bar(total: int) -> Iterator[OnRunDone]:
         yield lambda cell, result, cached, done, total: progress.update(task, completed=done)
 
 
+@guard
 def reproduce(
     experiments: Annotated[
         str | None,
@@ -174,8 +175,3 @@ def parallel_runs_of(parallel_runs: int | None, workers: int | None) -> int | No
         parallel_runs, workers, "--parallel-runs", "--workers", "reproduce "
     )
     return result
-
-
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(reproduce))

@@ -11,7 +11,7 @@ import typer
 
 from ._common import UserError, guard, out_option
 
-__all__ = ["register"]
+__all__ = ["export", "import_"]
 
 # Ranges: soda.UNIT_RANGES, checked (with a one-line error naming the option) by soda.Units.
 ScaleOpt = Annotated[
@@ -30,6 +30,7 @@ def _warn(source: str, warnings) -> None:
         typer.echo(f"warning: {source}: {w}", err=True)
 
 
+@guard
 def import_(
     file: Annotated[Path, typer.Argument(help="A sodaconstructor / Sodarace XML model.")],
     out: OutOpt,
@@ -74,6 +75,7 @@ def import_(
     )
 
 
+@guard
 def export(
     morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
     out: OutOpt,
@@ -101,9 +103,3 @@ def export(
     _warn(str(path), warnings)
     write_out(out, text)
     typer.echo(f"wrote {out} ({len(robot.masses)} masses; {len(warnings)} warnings)")
-
-
-def register(app: typer.Typer) -> None:
-    """Add the commands to the `morpho` app."""
-    app.command(name="import")(guard(import_))
-    app.command()(guard(export))

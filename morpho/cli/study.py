@@ -16,9 +16,10 @@ from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
 from ._common import QuietOpt, SchedulerOpt, UserError, guard
 from .reproduce import report_runs
 
-__all__ = ["register"]
+__all__ = ["study"]
 
 
+@guard
 def study(
     plan: Annotated[
         Path | None, typer.Argument(help="Plan file (TOML), e.g. docs/study/plan.toml.")
@@ -89,8 +90,3 @@ def study(
             on_stage=None if quiet else typer.echo,
         )
     typer.echo(f"wrote {report}")
-
-
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(study))

@@ -11,9 +11,10 @@ import typer
 from ..apps.watch import watch_run
 from ._common import guard
 
-__all__ = ["register"]
+__all__ = ["watch"]
 
 
+@guard
 def watch(
     run: Annotated[Path, typer.Argument(help="The run folder (`morpho evolve --out RUN`).")],
     port: Annotated[
@@ -42,8 +43,3 @@ def watch(
     finally:
         server.stopped.set()
         server.server_close()
-
-
-def register(app: typer.Typer) -> None:
-    """Add the command to the `morpho` app."""
-    app.command()(guard(watch))
