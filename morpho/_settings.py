@@ -12,7 +12,8 @@ refused; numpy scalars are taken as the Python numbers they hold.
 
 A settings record read back (from a checkpoint or a run.json) may come from an older morpho that
 had fewer fields: a missing field takes its default. A field this version does not know means
-the record comes from a newer morpho (or was edited) and is refused.
+the record comes from a newer morpho (or was edited) and is refused. `default_of` reads a
+field's declared default (the command line's help quotes it).
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ __all__ = [
     "Record",
     "Settings",
     "Whole",
+    "default_of",
     "is_number",
     "record",
     "settings",
@@ -117,6 +119,17 @@ class Settings:
         """The record's JSON Schema."""
         out: dict[str, Any] = _adapter(cls).json_schema()
         return out
+
+
+def default_of(cls: type, name: str) -> Any:
+    """The default of field `name` of dataclass `cls` (a settings record's; for help texts)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            if f.default is not dataclasses.MISSING:
+                return f.default
+            if f.default_factory is not dataclasses.MISSING:
+                return f.default_factory()
+    raise KeyError(name)
 
 
 _ADAPTERS: dict[type, TypeAdapter[Any]] = {}

@@ -27,6 +27,8 @@ from .trial import TrialSettings, run_batch
 
 __all__ = [
     "CASES",
+    "comparison_json",
+    "comparison_lines",
     "REFERENCE_TOLERANCE",
     "Case",
     "CaseResult",
@@ -346,3 +348,24 @@ def compare(engine: str, numerics: Numerics | None = None) -> list[Comparison]:
         )
         for case in cases()
     ]
+
+
+def comparison_json(rows: list[Comparison], engine: str) -> list[dict[str, Any]]:
+    """`compare`'s rows as JSON objects (the engine's error under `ENGINE_error`)."""
+    keys = ("case", "description", "reference_error", f"{engine}_error", "ok")
+    values = [(r.case, r.description, r.reference_error, r.engine_error, r.ok) for r in rows]
+    return [dict(zip(keys, v, strict=True)) for v in values]
+
+
+def comparison_lines(rows: list[Comparison], engine: str, dt: float) -> list[str]:
+    """`compare`'s rows as a table: a heading, then a case per line (FAIL past the tolerance)."""
+    lines = [
+        f"relative error max_t |x - x_exact| / scale, dt {dt:.6g} s",
+        f"{'case':16s} {'reference':>11s} {engine:>11s}  description",
+    ]
+    for r in rows:
+        mark = "" if r.ok else f"  FAIL (> {REFERENCE_TOLERANCE:g})"
+        lines.append(
+            f"{r.case:16s} {r.reference_error:11.3e} {r.engine_error:11.3e}  {r.description}{mark}"
+        )
+    return lines

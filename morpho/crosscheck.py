@@ -39,6 +39,7 @@ __all__ = [
     "Spread",
     "average_ranks",
     "chaos_test",
+    "crosscheck_lines",
     "crosscheck",
     "crosscheck_many",
     "perturbation_spread",
@@ -295,6 +296,26 @@ class Spread:
     base: float
     fitness: dict[str, float]
     spread: float
+
+
+def crosscheck_lines(check: CrossCheck, spread: Spread) -> list[str]:
+    """A cross-check and the engine's perturbation `spread` as a table: both engines' fitness,
+    terms and wall time side by side, the gaps, the perturbed fitness and the flags."""
+    engine, reference, wall = check.engine, check.reference, check.wall_time
+    return [
+        f"{'':10s} {engine:>12s} {reference:>12s}",
+        f"{'fitness':10s} {check.fitness:12.6f} {check.reference_fitness:12.6f}",
+        *(
+            f"{name:10s} {value:12.6f} {check.reference_terms[name]:12.6f}"
+            for name, value in check.terms.items()
+        ),
+        f"{'wall [s]':10s} {wall[engine]:12.3f} {wall[reference]:12.3f}",
+        f"fitness gap {check.fitness_gap:.6f} (tolerance {check.tolerance:g}); RMS "
+        f"trajectory gap {check.rms_gap:.4f} m over {check.horizon:.1f} s",
+        f"{engine} fitness under perturbations (spread {spread.spread:.4f}): "
+        + ", ".join(f"{k} {v:.4f}" for k, v in spread.fitness.items()),
+        "flags: " + (", ".join(check.flags) if check.flags else "none"),
+    ]
 
 
 #: How a caller runs independent tasks: mapper(task, items) == [task(x) for x in items], in

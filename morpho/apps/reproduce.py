@@ -82,7 +82,9 @@ __all__ = [
     "run_cells",
     "run_in_processes",
     "run_folder",
+    "run_line",
     "size_warning",
+    "start_line",
     "statistics",
     "summary",
     "typical_strip",
@@ -510,6 +512,31 @@ def reproduce(settings: ReproduceSettings, out: Path, on_done: OnRunDone | None 
     jobs = settings.jobs(out)
     run_cells(jobs, settings.workers if settings.scheduler is None else 1, on_done)
     return write_report(settings, out)
+
+
+def start_line(settings: ReproduceSettings, out: Path) -> str:
+    """What a reproduction runs, how many at once, and where it writes."""
+    total = len(settings.experiments) * settings.seeds
+    at_once = (
+        f"evaluated on {settings.scheduler}"
+        if settings.scheduler
+        else f"{min(settings.workers, total)} at once"
+    )
+    return (
+        f"reproducing experiments {', '.join(map(str, settings.experiments))} × "
+        f"{settings.seeds} seed(s) of {settings.morphology} on {settings.engine} "
+        f"({settings.run_size.describe()}): {total} runs, {at_once}; writing {out}/"
+    )
+
+
+def run_line(cell: Cell, result: dict[str, Any], cached: bool, done: int, total: int) -> str:
+    """One plain line per finished run: which, its final average and result, its time."""
+    ch = result["champions"]["result"]
+    how = "read back" if cached else f"{result['wall_time_s']:.1f} s"
+    return (
+        f"run {done}/{total}: {cell.describe()}: final average {result['mean'][-1]:.3f}, "
+        f"result {ch['fitness']:.3f} ({ch['class']}), {how}"
+    )
 
 
 # Statistics: the numbers of a report, from the runs' result summaries ----------------------

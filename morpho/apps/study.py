@@ -88,6 +88,7 @@ __all__ = [
     "read_accuracy",
     "plan_schema",
     "readings",
+    "start_line",
     "study",
     "total_runs",
     "vary",
@@ -989,4 +990,20 @@ def finished_runs(sp: StudyPlan, out: Path) -> int:
     """How many of the plan's runs `out` holds finished."""
     return sum(
         1 for c, f in sp.jobs(out) if (held := read_result(f)) is not None and c.ran_in(f, held[0])
+    )
+
+
+def start_line(
+    sp: StudyPlan, path: Path, out: Path, parallel_runs: int, scheduler: str | None, report: bool
+) -> str:
+    """What `morpho study` does with plan file `path` in `out`: the grid, the runs finished and
+    those to run (at once, or on `scheduler`), or only the `report`."""
+    total = total_runs(sp)
+    done = finished_runs(sp, out) if out.is_dir() else 0
+    at_once = f" on {scheduler}" if scheduler else f", {parallel_runs} at once"
+    what = "writing the report" if report else f"{total - done} to run{at_once}"
+    return (
+        f"study {sp.plan.name} ({path}): {len(sp.readings)} readings × experiments "
+        f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seed(s) = {total} runs "
+        f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
     )

@@ -17,7 +17,7 @@ import math
 import re
 import sys
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import MISSING, fields
+from contextlib import AbstractContextManager
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -25,6 +25,8 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from .. import one_line_warnings, report
+from .._settings import default_of
+from ..apps.reproduce import OnRunDone, run_line
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
 from ..errors import MorphoError, OptionError, SettingsError
@@ -44,13 +46,11 @@ __all__ = [
     "default_of",
     "default_text",
     "engine_name",
-    "evaluated_on",
     "experiment_number",
     "fail",
     "gap_tolerance",
     "given",
     "guard",
-    "nothing_to_do",
     "out_option",
     "preset",
     "seconds",
@@ -58,8 +58,8 @@ __all__ = [
     "progress_bar",
     "read_genome",
     "renamed_option",
+    "report_runs",
     "replay_settings",
-    "resumed_text",
     "run_app",
     "run_talking",
     "running",
@@ -227,17 +227,6 @@ def given(**options: Any) -> dict[str, Any]:
     return {k: v for k, v in options.items() if v is not None}
 
 
-def default_of(cls: type, name: str) -> Any:
-    """The default of dataclass field `name` of `cls` (for help texts)."""
-    for f in fields(cls):
-        if f.name == name:
-            if f.default is not MISSING:
-                return f.default
-            if f.default_factory is not MISSING:
-                return f.default_factory()
-    raise KeyError(name)
-
-
 def default_text(value: Any) -> str:
     """A default as click prints a real one, for the help of options that default to None."""
     return f"[default: {value}]"
@@ -321,13 +310,6 @@ def seconds_parser(low: float, high: float = math.inf) -> Callable[[str | float]
         return value
 
     return parse
-
-
-def evaluated_on(scheduler: str | None, workers: int) -> str:
-    """Where a run evaluates, for its start line: "on tcp://HEAD:8786", "1 worker", "2 workers"."""
-    if scheduler:
-        return f"on {scheduler}"
-    return f"{workers} worker{'' if workers == 1 else 's'}"
 
 
 def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
@@ -510,6 +492,24 @@ def run_talking(
         return run(update, progress.console.print)
 
 
+def report_runs(total: int, quiet: bool) -> AbstractContextManager[OnRunDone | None]:
+    """The progress of reproduce's or study's `total` runs: a bar on a terminal, a line per
+    finished run when piped (`run_line`), nothing with --quiet. A context manager yielding
+    the on_done callback."""
+    if quiet:
+        return contextlib.nullcontext(None)
+    if not sys.stdout.isatty():
+        return contextlib.nullcontext(lambda *run: typer.echo(run_line(*run)))
+    return _runs_bar(total)
+
+
+@contextlib.contextmanager
+def _runs_bar(total: int) -> Iterator[OnRunDone]:
+    with progress_bar("runs") as progress:
+        task = progress.add_task("runs", total=total)
+        yield lambda cell, result, cached, done, total: progress.update(task, completed=done)
+
+
 def renamed_option(value: Any, old: Any, name: str, old_name: str, where: str = "") -> Any:
     """Option `name`'s `value`, or that of its deprecated old spelling `old_name` (with a warning
     line naming both, `where` the command when the old name means something else elsewhere);
@@ -527,14 +527,6 @@ def gap_tolerance(value: float | None, old: float | None) -> float | None:
     return renamed_option(value, old, "--gap-tolerance", "--tolerance")
 
 
-def resumed_text(done: int, total: int, unit: str, files: str) -> str:
-    """The start line's part for a resumed run of `total` `unit`s ("generation") with `done`
-    of them done, counted from 0; `files` names what a finished one still writes."""
-    if done < total:
-        return f", {unit}s 0 to {done - 1} done, continuing from {unit} {done}"
-    return f", all {done} done (writing {files})"
-
-
 @contextlib.contextmanager
 def running(kind: str, run: Any) -> Iterator[StopRequest]:
     """Around evolve's or explore's `run` in its folder: the signal handler (`StopRequest`)
@@ -546,13 +538,3 @@ def running(kind: str, run: Any) -> Iterator[StopRequest]:
         except KeyboardInterrupt:
             typer.echo(stop_message(kind, run.out, run.folder.saved, stop.writing), err=True)
             raise typer.Exit(stop.exit_code) from None
-
-
-def nothing_to_do(out: Path, what: str, done: int, unit: str) -> None:
-    """Say that a resumed `what` ("run") of `done` `unit`s ("generation") is already complete
-    (exit status 0)."""
-    typer.echo(
-        f"nothing to do: {out} holds a complete {what} of {done} {unit}s (0 to {done - 1}) "
-        f"and its files; give --{unit}s {done + 1} or more to extend it",
-        err=True,
-    )

@@ -9,8 +9,8 @@ from typing import Annotated
 import typer
 
 from ..crosscheck import crosscheck as run_crosscheck
-from ..crosscheck import perturbation_spread
-from ..engines import Numerics
+from ..crosscheck import crosscheck_lines, perturbation_spread
+from ..engines import DEFAULT_ENGINE, Numerics
 from ..experiments import load
 from ._common import (
     CrosscheckStepOpt,
@@ -37,24 +37,16 @@ EXIT_GAP = 1
 
 
 def _analytic(engine: str | None, dt: float | None, as_json: bool) -> bool:
-    from ..analytic import REFERENCE_TOLERANCE, compare
-    from ..engines import DEFAULT_ENGINE
+    """Print the closed-form cases' errors on `engine` (a table, or JSON); whether all pass."""
+    from ..analytic import compare, comparison_json, comparison_lines
 
     numerics = Numerics(**given(dt=dt))
     engine = engine or DEFAULT_ENGINE
     rows = compare(engine, numerics)
     if as_json:
-        keys = ("case", "description", "reference_error", f"{engine}_error", "ok")
-        values = [(r.case, r.description, r.reference_error, r.engine_error, r.ok) for r in rows]
-        typer.echo(json.dumps([dict(zip(keys, v, strict=True)) for v in values]))
-        return all(r.ok for r in rows)
-    typer.echo(f"relative error max_t |x - x_exact| / scale, dt {numerics.dt:.6g} s")
-    typer.echo(f"{'case':16s} {'reference':>11s} {engine:>11s}  description")
-    for r in rows:
-        mark = "" if r.ok else f"  FAIL (> {REFERENCE_TOLERANCE:g})"
-        typer.echo(
-            f"{r.case:16s} {r.reference_error:11.3e} {r.engine_error:11.3e}  {r.description}{mark}"
-        )
+        typer.echo(json.dumps(comparison_json(rows, engine)))
+    else:
+        typer.echo("\n".join(comparison_lines(rows, engine, numerics.dt)))
     return all(r.ok for r in rows)
 
 
@@ -110,24 +102,9 @@ def crosscheck(
     steps = given(crosscheck_step=replay.crosscheck_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)
     spread = perturbation_spread(robot, params, settings)
-    engine_used = settings.engine
     if as_json:
         typer.echo(json.dumps(check.summary() | {"perturbed": spread.fitness}))
     else:
-        typer.echo(f"{'':10s} {engine_used:>12s} {check.reference:>12s}")
-        typer.echo(f"{'fitness':10s} {check.fitness:12.6f} {check.reference_fitness:12.6f}")
-        for name, value in check.terms.items():
-            typer.echo(f"{name:10s} {value:12.6f} {check.reference_terms[name]:12.6f}")
-        wall = check.wall_time
-        typer.echo(f"{'wall [s]':10s} {wall[engine_used]:12.3f} {wall[check.reference]:12.3f}")
-        typer.echo(
-            f"fitness gap {check.fitness_gap:.6f} (tolerance {check.tolerance:g}); RMS "
-            f"trajectory gap {check.rms_gap:.4f} m over {check.horizon:.1f} s"
-        )
-        typer.echo(
-            f"{engine_used} fitness under perturbations (spread {spread.spread:.4f}): "
-            + ", ".join(f"{k} {v:.4f}" for k, v in spread.fitness.items())
-        )
-        typer.echo("flags: " + (", ".join(check.flags) if check.flags else "none"))
+        typer.echo("\n".join(crosscheck_lines(check, spread)))
     if "fitness_gap" in check.flags:
         raise typer.Exit(EXIT_GAP)

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import nullcontext
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from .. import render as rendering
 from ..experiments import load
 from ..render import video
-from ..render.replay import run_morphology
-from ..runfolder import check_kind, check_out_file, check_output
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -22,7 +19,6 @@ from ._common import (
     GenomeOpt,
     MorphologyArg,
     TrialTimeOpt,
-    UserError,
     default_text,
     experiment_number,
     guard,
@@ -61,15 +57,7 @@ def show(
     """
     robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    out_given = out is not None
-    out = out or Path(f"{Path(morphology).name.removesuffix('.json')}.png")
-    check_out_file(out, (".png",))
-    if out_given:
-        check_output(out, force)
-    if params is None:
-        rendering.pictures.show(robot, out, params)
-    else:
-        rendering.pictures.show_genome(robot, params, out)
+    out = rendering.picture(morphology, robot, params, out, force)
     typer.echo(f"wrote {out}")
 
 
@@ -120,22 +108,12 @@ def render(
     Example: morpho render runs/try; morpho render quadruped --genome runs/try/best.json -o a.gif
     """
     chosen = rendering.chosen_formats(fmt_choice and fmt_choice.value, out, force)
-    run_dir = Path(target)
-    is_run = run_dir.is_dir()
-    if is_run:
-        check_kind(run_dir, "evolve", "morpho render")
-        if genome or experiment:
-            raise UserError("--genome and --experiment apply to a morphology, not a run folder")
-        robot = run_morphology(run_dir)
-        scoring = replay_settings(run_dir / "best.json", robot, engine, dt, trial_time).trial
-        replay = rendering.load_run(run_dir, scoring)
-    else:
-        robot = load(target, experiment_number(experiment))
-        params = read_genome(genome, robot)
-        scoring = replay_settings(genome, robot, engine, dt, trial_time).trial
-        replay = rendering.Replay.run(robot, params, scoring=scoring)
-    paths = rendering.output_paths(run_dir, chosen, out, run=is_run)
-    with _progress(quiet) as progress:
+    what = rendering.target(target, genome, experiment_number(experiment))
+    scoring = replay_settings(what.genome, what.robot, engine, dt, trial_time).trial
+    replay = what.replay(scoring)
+    paths = rendering.output_paths(what.path, chosen, out, run=what.run)
+    bars = nullcontext(None) if quiet else progress_bar("{task.description}")  # per file
+    with bars as progress:
         for f, path in paths.items():
             task = progress.add_task(path.name, total=None) if progress else None
 
@@ -148,13 +126,3 @@ def render(
                 progress.update(task, total=1, completed=1)
     for f, path in paths.items():
         typer.echo(f"wrote {path} ({f})")
-
-
-@contextmanager
-def _progress(quiet: bool) -> Iterator[Any]:
-    """A progress bar of frames per output file (None when quiet)."""
-    if quiet:
-        yield None
-        return
-    with progress_bar("{task.description}") as progress:
-        yield progress

@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Iterator
-from contextlib import AbstractContextManager, contextmanager, nullcontext
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from ..apps.reproduce import (
     MAX_SEEDS,
-    Cell,
-    OnRunDone,
     ReproduceSettings,
     claim_folder,
+    start_line,
 )
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
@@ -37,8 +33,8 @@ from ._common import (
     given,
     guard,
     out_option,
-    progress_bar,
     renamed_option,
+    report_runs,
 )
 
 __all__ = ["reproduce"]
@@ -55,33 +51,6 @@ def _experiments(text: str) -> tuple[int, ...]:
     if len(set(out)) < len(out):
         raise UserError(f"--experiments {text!r}: an experiment is named twice")
     return out
-
-
-def run_line(cell: Cell, result: dict[str, Any], cached: bool, done: int, total: int) -> str:
-    """One plain line per finished run: which, its final average and result, its time."""
-    ch = result["champions"]["result"]
-    how = "read back" if cached else f"{result['wall_time_s']:.1f} s"
-    return (
-        f"run {done}/{total}: {cell.describe()}: final average {result['mean'][-1]:.3f}, "
-        f"result {ch['fitness']:.3f} ({ch['class']}), {how}"
-    )
-
-
-def report_runs(total: int, quiet: bool) -> AbstractContextManager[OnRunDone | None]:
-    """The progress of `total` runs: a bar on a terminal, a line per finished run when piped,
-    nothing with --quiet. A context manager yielding the on_done callback."""
-    if quiet:
-        return nullcontext(None)
-    if not sys.stdout.isatty():
-        return nullcontext(lambda *run: typer.echo(run_line(*run)))
-    return _bar(total)
-
-
-@contextmanager
-def _bar(total: int) -> Iterator[OnRunDone]:
-    with progress_bar("runs") as progress:
-        task = progress.add_task("runs", total=total)
-        yield lambda cell, result, cached, done, total: progress.update(task, completed=done)
 
 
 @guard
@@ -142,7 +111,8 @@ def reproduce(
         generations=generations,
         population=population,
         trial_time=trial_time,
-        workers=parallel_runs_of(parallel_runs, workers) or default_workers(),
+        workers=renamed_option(parallel_runs, workers, "--parallel-runs", "--workers", "reproduce ")
+        or default_workers(),
         scheduler=scheduler,
         **given(
             experiments=None if experiments is None else _experiments(experiments),
@@ -151,27 +121,9 @@ def reproduce(
         ),
     )
     out = claim_folder(settings, out)
-    total = len(settings.experiments) * settings.seeds
     if not quiet:
-        typer.echo(
-            f"reproducing experiments {', '.join(map(str, settings.experiments))} × "
-            f"{settings.seeds} seed(s) of {settings.morphology} on {settings.engine} "
-            f"({settings.run_size.describe()}): {total} runs, "
-            + (
-                f"evaluated on {settings.scheduler}"
-                if settings.scheduler
-                else f"{min(settings.workers, total)} at once"
-            )
-            + f"; writing {out}/"
-        )
+        typer.echo(start_line(settings, out))
+    total = len(settings.experiments) * settings.seeds
     with locked(out), sigterm_interrupts(), report_runs(total, quiet) as on_done:
         report = run_reproduce(settings, out, on_done)
     typer.echo(f"wrote {report}")
-
-
-def parallel_runs_of(parallel_runs: int | None, workers: int | None) -> int | None:
-    """--parallel-runs, or the deprecated --workers (with a warning line)."""
-    result: int | None = renamed_option(
-        parallel_runs, workers, "--parallel-runs", "--workers", "reproduce "
-    )
-    return result

@@ -8,13 +8,18 @@ from typing import Annotated
 
 import typer
 
-from ..apps.study import check_study_folder, holds_a_study, load_plan, plan_schema, total_runs
-from ..apps.study import finished_runs as count_finished
+from ..apps.study import (
+    check_study_folder,
+    holds_a_study,
+    load_plan,
+    plan_schema,
+    start_line,
+    total_runs,
+)
 from ..apps.study import study as run_study
 from ..evaluate import default_workers
 from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
-from ._common import QuietOpt, SchedulerOpt, UserError, guard
-from .reproduce import report_runs
+from ._common import QuietOpt, SchedulerOpt, UserError, guard, report_runs
 
 __all__ = ["study"]
 
@@ -59,34 +64,13 @@ def study(
     out = out or Path("runs") / f"study-{sp.plan.name}"
     prepare_out_folder(out, "study", holds_a_study)
     check_study_folder(out, sp.plan.name)
-    total = total_runs(sp)
+    parallel = parallel_runs or default_workers()
     if not quiet:
-        done = count_finished(sp, out) if out.is_dir() else 0
-        what = (
-            "writing the report"
-            if report_only
-            else (
-                f"{total - done} to run"
-                + (
-                    f" on {scheduler}"
-                    if scheduler
-                    else f", {parallel_runs or default_workers()} at once"
-                )
-            )
-        )
-        typer.echo(
-            f"study {sp.plan.name} ({plan}): {len(sp.readings)} readings × experiments "
-            f"{', '.join(map(str, sp.plan.experiments))} × {sp.plan.seeds} seed(s) = {total} runs "
-            f"on {sp.plan.engine}, {done} finished, {what}; writing {out}/"
-        )
-    with locked(out), sigterm_interrupts(), report_runs(total, quiet or report_only) as on_done:
+        typer.echo(start_line(sp, plan, out, parallel, scheduler, report_only))
+    runs = report_runs(total_runs(sp), quiet or report_only)
+    with locked(out), sigterm_interrupts(), runs as on_done:
+        on_stage = None if quiet else typer.echo
         report = run_study(
-            sp,
-            out,
-            parallel_runs or default_workers(),
-            scheduler,
-            on_done,
-            run=not report_only,
-            on_stage=None if quiet else typer.echo,
+            sp, out, parallel, scheduler, on_done, run=not report_only, on_stage=on_stage
         )
     typer.echo(f"wrote {report}")

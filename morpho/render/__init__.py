@@ -1,5 +1,6 @@
 """Rendering a trial: pictures (morphology drawings, film strips), animations (GIF, MP4) and the
-offline HTML player, and `render_run`, which renders a run folder's champion.
+offline HTML player, and `render_run`, which renders a run folder's champion; `target`,
+`chosen_formats`, `output_paths` and `picture` are what `morpho render` and `morpho show` ask.
 
 Modules: `replay` (a recorded trial with what every renderer needs, the run-folder reader and
 the world-to-pixel `View`), `pictures` (matplotlib drawings; the colour conventions),
@@ -15,21 +16,26 @@ from pathlib import Path
 
 from .. import behaviour
 from ..errors import OptionError, SettingsError
+from ..genome import Parameters
+from ..morphology import Morphology
 from ..runfolder import CHAMPION_FILES, check_out_file, check_output
 from . import gait, pictures, player, video
-from .replay import Replay, View, load_run
+from .replay import Replay, Target, View, load_run, target
 
 __all__ = [
     "FORMATS",
     "RUN_FILES",
     "Replay",
+    "Target",
     "View",
     "chosen_formats",
     "format_of",
     "load_run",
     "output_paths",
+    "picture",
     "render",
     "render_run",
+    "target",
 ]
 
 #: Output formats of `render`, with their file suffix ("gait" before "strip": an output file
@@ -71,6 +77,23 @@ def output_paths(
         f: out or Path(f"{stem}{'_' + f if f in ('strip', 'gait') else ''}{FORMATS[f]}")
         for f in formats
     }
+
+
+def picture(
+    name: str, robot: Morphology, params: Parameters | None, out: Path | None, force: bool
+) -> Path:
+    """`morpho show`'s drawing of `robot` (with `params`: of that genome) into `out`, a PNG
+    (default: NAME.png in the working folder, for the file `name`; a given one is checked by
+    `runfolder.check_output`); its path."""
+    path = out or Path(f"{Path(name).name.removesuffix('.json')}.png")
+    check_out_file(path, (".png",))
+    if out is not None:
+        check_output(path, force)
+    if params is None:
+        pictures.show(robot, path, params)
+    else:
+        pictures.show_genome(robot, params, path)
+    return path
 
 
 def render(

@@ -1,6 +1,6 @@
 """What every renderer needs: a `Replay` (a recorded trial with its robot and fitness), the
-run-folder reader `load_run`, and `View`, the world-to-pixel transform of the animations and the
-HTML player.
+run-folder reader `load_run`, `target` (what `morpho render TARGET` renders: a run folder or a
+morphology), and `View`, the world-to-pixel transform of the animations and the HTML player.
 """
 
 from __future__ import annotations
@@ -11,21 +11,25 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import experiments
 from .._files import read_json
-from ..errors import InputError
+from ..errors import InputError, OptionError
 from ..fitness import fitness, score
 from ..genome import Parameters, load_parameters
 from ..morphology import Box, Morphology, from_data
 from ..report import read_run_info, run_physics
+from ..runfolder import check_kind
 from ..scene import Scene, build_scene
 from ..trial import RECORD_INTERVAL, TrialResult, TrialSettings, record_trial, run_scene, run_trial
 
 __all__ = [
     "Replay",
+    "Target",
     "View",
     "load_run",
     "record_scored",
     "run_morphology",
+    "target",
 ]
 
 
@@ -135,6 +139,40 @@ def load_run(run_dir: Path, scoring: TrialSettings | None = None) -> Replay:
         title=title,
         recorded_fitness=float(recorded) if recorded is not None else None,
     )
+
+
+@dataclass(frozen=True)
+class Target:
+    """What `morpho render TARGET` renders: a run folder's champion (`run`) or morphology
+    `robot` with `params` (None: the file's own); `genome` is the best.json whose run's physics
+    replay it (`report.replay_settings`), None for a morphology's own."""
+
+    path: Path
+    robot: Morphology
+    params: Parameters | None
+    genome: Path | None
+    run: bool
+
+    def replay(self, scoring: TrialSettings) -> Replay:
+        """The target's trial, re-simulated with `scoring`."""
+        if self.run:
+            return load_run(self.path, scoring)
+        return Replay.run(self.robot, self.params, scoring=scoring)
+
+
+def target(name: str, genome: Path | None = None, experiment: int | None = None) -> Target:
+    """The run folder `name` (an evolve run's: `runfolder.check_kind`; OptionError with a
+    `genome` or an `experiment`, which apply to a morphology) or the morphology file (or bundled
+    name) `name` with `experiment`'s preset and `genome`'s parameters."""
+    path = Path(name)
+    if path.is_dir():
+        check_kind(path, "evolve", "morpho render")
+        if genome or experiment:
+            raise OptionError("--genome and --experiment apply to a morphology, not a run folder")
+        return Target(path, run_morphology(path), None, path / "best.json", True)
+    robot = experiments.load(name, experiment)
+    params = None if genome is None else load_parameters(genome, robot)
+    return Target(path, robot, params, genome, False)
 
 
 @dataclass(frozen=True)
