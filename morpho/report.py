@@ -25,7 +25,7 @@ from .errors import InputError, OptionError, SettingsError
 from .evolution import EvolutionResult, EvolutionSettings, is_crosscheck
 from .genome import apply, parameters_record
 from .morphology import MAX_TRIAL_TIME, Morphology
-from .trial import TrialSettings, check_limits, numerics_of, trial_steps
+from .trial import TrialResult, TrialSettings, check_limits, numerics_of, trial_steps
 
 __all__ = [
     "RunPhysics",
@@ -37,6 +37,7 @@ __all__ = [
     "physics_record",
     "read_run_info",
     "run_physics",
+    "trial_lines",
     "versions",
     "write_run",
 ]
@@ -401,6 +402,19 @@ def _physics_from(
 def _json_or_none(record: Any) -> Any:
     """A record's JSON object, or None."""
     return None if record is None else record.to_json()
+
+
+def trial_lines(result: TrialResult, fitness: float, terms: dict[str, float]) -> list[str]:
+    """One trial's lines (`morpho simulate`): its `fitness` as the product of its `terms`, the
+    goal, the steps and the centre of mass's path, and the trial's flags if any."""
+    goal = f"reached at {result.goal_time:.2f} s" if result.reached_goal else "not reached"
+    lines = [
+        f"fitness {fitness:.6f} = " + " × ".join(f"{k} {v:.6f}" for k, v in terms.items()),
+        f"goal {goal}; simulated {result.duration:.2f} s in {result.steps} steps; "
+        f"centre of mass ({result.start_com[0]:.3f}, {result.start_com[1]:.3f}) -> "
+        f"({result.final_com[0]:.3f}, {result.final_com[1]:.3f}) m",
+    ]
+    return lines + (["flags: " + ", ".join(result.flags)] if result.flags else [])
 
 
 def check_lines(result: EvolutionResult, out: Path) -> list[tuple[str, bool]]:

@@ -33,6 +33,7 @@ __all__ = [
     "compare",
     "fitness_figure",
     "markdown",
+    "plain",
     "prepare",
     "read_run",
     "read_runs",
@@ -188,6 +189,15 @@ def class_figure(runs: list[RunSummary]) -> Any:
         fontsize=7,
     )
     return fig
+
+
+def plain(rows: list[list[str]]) -> str:
+    """The table as plain text, each column as wide as its widest cell (for a terminal)."""
+    widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
+    return "\n".join(
+        "  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip()
+        for row in rows
+    )
 
 
 def markdown(rows: list[list[str]]) -> str:

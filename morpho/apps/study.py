@@ -50,6 +50,7 @@ from ..genome import GenomeLayout
 from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..morphology import load as load_morphology
 from ..morphology import loads as parse_morphology
+from ..runfolder import prepare_out_folder
 from ..scene import build_scene
 from ..trial import run_batch, trial_steps
 from .reproduce import (
@@ -81,6 +82,8 @@ __all__ = [
     "Size",
     "StudyPlan",
     "Variant",
+    "check_study_folder",
+    "claim_folder",
     "finished_runs",
     "holds_a_study",
     "load_plan",
@@ -980,6 +983,16 @@ def check_study_folder(out: Path, plan: str) -> None:
         raise SettingsError(
             f"--out {out}: holds the study {held!r}, not {plan!r}; give another --out"
         )
+
+
+def claim_folder(sp: StudyPlan, out: Path | None) -> Path:
+    """The study's folder `out` (default: runs/study-PLAN_NAME), made and checked before any
+    run: one holding something else than a study, or the study of another plan, is refused,
+    one line."""
+    out = out or Path("runs") / f"study-{sp.plan.name}"
+    prepare_out_folder(out, "study", holds_a_study)
+    check_study_folder(out, sp.plan.name)
+    return out
 
 
 def total_runs(sp: StudyPlan) -> int:

@@ -1,10 +1,5 @@
-"""The `morpho` command line: thin typer commands over the library API.
-
-`app` (`cli.app`) registers the commands of one module per group: `evolve`, `files` (simulate,
-validate, schema, list), `render` (show, render), `reproduce`, `crosscheck` and `bench`;
-`_common` holds the error guard, the shared options and their parsing; what a run does in its
-folder is the library's (`evolve_run`, `runfolder`, `report.replay_settings`).
-"""
+"""The `morpho` command line: thin typer commands over the library API (`app.py` lists them,
+`_common.py` holds what they share)."""
 
 from .app import app, main
 

@@ -1,6 +1,5 @@
-"""What the command modules share: the error guard, the shared options, loading, the
-settings as given and the progress bar (the output rules are `runfolder`'s, re-exported here,
-and the replay physics `report.replay_settings`).
+"""What the command modules share: the error guard and usage errors, the shared options and
+their parsing, and the talking (progress bars, a line per generation, iteration or run).
 
 Options default to None and only what the user gave is passed on (`given`), so that every
 default is the library's; the help texts quote the library's values, always as click shows a
@@ -38,34 +37,6 @@ from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..report import ReplaySettings
 from ..runfolder import StopRequest, Terminated, stop_message
 from ..trial import MIN_DT
-
-__all__ = [
-    "EXIT_BAD_INPUT",
-    "UserError",
-    "as_typed",
-    "default_of",
-    "default_text",
-    "engine_name",
-    "experiment_number",
-    "fail",
-    "gap_tolerance",
-    "given",
-    "guard",
-    "out_option",
-    "preset",
-    "seconds",
-    "parse_seconds",
-    "progress_bar",
-    "read_genome",
-    "renamed_option",
-    "report_runs",
-    "replay_settings",
-    "run_app",
-    "run_talking",
-    "running",
-    "seconds_parser",
-    "setting",
-]
 
 EXIT_BAD_INPUT = 2
 
@@ -434,6 +405,16 @@ SchedulerOpt = Annotated[
     str | None,
     typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
 ]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
+#: reproduce's and study's: how many runs at once.
+ParallelRunsOpt = Annotated[
+    int | None,
+    typer.Option(
+        min=1,
+        help="Runs at once, one process each (each run evaluates in its own process).  "
+        + default_text("all cores"),
+    ),
+]
 QuietOpt = Annotated[
     bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")
 ]
@@ -520,11 +501,6 @@ def renamed_option(value: Any, old: Any, name: str, old_name: str, where: str = 
     if value is not None and value != old:
         raise UserError(f"{old_name} and {name} disagree; give only {name}")
     return old
-
-
-def gap_tolerance(value: float | None, old: float | None) -> float | None:
-    """--gap-tolerance, or the deprecated --tolerance (with a warning on stderr)."""
-    return renamed_option(value, old, "--gap-tolerance", "--tolerance")
 
 
 @contextlib.contextmanager

@@ -1,12 +1,6 @@
-"""`morpho bench accuracy|speed|stability|fitness|experiment`: the benchmarks as commands.
-
-Each writes its CSV files and PNG plots into `--out` (default: a new runs/bench-NAME-DATE/, so
-that a run never overwrites the committed results; regenerate those on purpose with
-`--out benchmarks/results`); `--quick` runs a small smoke version in seconds. Figures depend
-on the machine and its load: each CSV row carries the 1-minute load average at the time it was
-measured. The help texts quote the benchmarks' own keyword defaults (read from their
-signatures).
-"""
+"""`morpho bench accuracy|speed|stability|fitness|experiment`: the benchmarks of `morpho.bench`
+as commands, each writing its CSV and PNG files into a new folder (never over the committed
+results unless `--out benchmarks/results` says so); help quotes the benchmarks' own defaults."""
 
 from __future__ import annotations
 
@@ -21,10 +15,10 @@ import typer
 from ..bench import accuracy as accuracy_bench
 from ..bench import experiment as experiment_bench
 from ..bench import fitness as fitness_bench
+from ..bench import out_folder
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
 from ..engines import DEFAULT_ENGINE
-from ..runfolder import default_folder, prepare_out_folder
 from ._common import (
     EngineChoice,
     EngineOpt,
@@ -52,15 +46,16 @@ OutOpt = Annotated[Path | None, out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMS
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
 
 
-def _default(job: Callable[..., Any], name: str) -> Any:
-    """The default of a benchmark's keyword `name` (for help texts)."""
-    return inspect.signature(job).parameters[name].default
+def _keyword(job: Callable[..., Any], name: str, help: str, **kw: Any) -> Any:
+    """A typer.Option of benchmark `job`'s keyword `name`: `help`, then the keyword's default
+    (read from the signature) as click shows one."""
+    default = inspect.signature(job).parameters[name].default
+    return typer.Option(help=f"{help}  {default_text(default)}", **kw)
 
 
 def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
     """Run a benchmark with a progress bar and list the files it wrote."""
-    out = out or default_folder(f"bench-{job.__module__.rsplit('.', 1)[-1]}")
-    prepare_out_folder(out)
+    out = out_folder(job.__module__.rsplit(".", 1)[-1], out)
     if quiet:
         paths = job(out, progress=None, **kw)
     elif not sys.stderr.isatty():  # piped or logged: one plain line per finished cell
@@ -87,12 +82,7 @@ def accuracy(
     out: OutOpt = None,
     quick: QuickOpt = False,
     repeats: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Timing repeats (median).  "
-            + default_text(_default(accuracy_bench.run, "repeats")),
-        ),
+        int | None, _keyword(accuracy_bench.run, "repeats", "Timing repeats (median).", min=1)
     ] = None,
     quiet: QuietOpt = False,
 ) -> None:
@@ -112,11 +102,12 @@ def speed(
     quick: QuickOpt = False,
     exp3_generations: Annotated[
         int | None,
-        typer.Option(
+        _keyword(
+            speed_bench.run,
+            "exp3_generations",
+            "Generations of paper experiment 3 to time (0 = skip, 100 = the full run, minutes); "
+            "fewer are extrapolated to 100.",
             min=0,
-            help="Generations of paper experiment 3 to time (0 = skip, 100 = the full run, "
-            "minutes); fewer are extrapolated to 100.  "
-            + default_text(_default(speed_bench.run, "exp3_generations")),
         ),
     ] = None,
     engine: EngineOpt = None,
@@ -204,8 +195,6 @@ def fitness(
         for path in fitness_bench.make_sets(data, run or []):
             typer.echo(f"wrote {path}")
         return
-    if out is None:
-        out = default_folder("bench-fitness")
     options = given(sets=sets or None, limit=limit, only=setting or None)
     _run(
         fitness_bench.run,
@@ -279,8 +268,6 @@ def experiment(
 
     Example: morpho bench experiment --quick
     """
-    if out is None:
-        out = default_folder("bench-experiment")
     counts = None
     if workers is not None:
         try:

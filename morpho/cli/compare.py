@@ -8,8 +8,8 @@ from typing import Annotated
 import typer
 
 from ..apps.compare import compare as compare_runs
-from ..apps.compare import prepare
-from ._common import guard
+from ..apps.compare import plain, prepare
+from ._common import guard, out_option
 
 __all__ = ["compare"]
 
@@ -17,10 +17,7 @@ __all__ = ["compare"]
 @guard
 def compare(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (one or more).")],
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", "-o", help="Folder for the pictures (default: runs/compare-DATE)."),
-    ] = None,
+    out: Annotated[Path | None, out_option("Folder for the pictures.", "runs/compare-DATE")] = None,
     force: Annotated[
         bool,
         typer.Option(help="Replace the comparison in --out, or write it inside a run folder."),
@@ -33,7 +30,5 @@ def compare(
     """
     summaries, out = prepare(runs, out, force)
     rows = compare_runs(summaries, out)
-    widths = [max(len(row[k]) for row in rows) for k in range(len(rows[0]))]
-    for row in rows:
-        typer.echo("  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip())
+    typer.echo(plain(rows))
     typer.echo(f"wrote {out}/compare.md, compare_fitness.png, compare_classes.png")

@@ -19,15 +19,16 @@ from ._common import (
     ExperimentOpt,
     GapToleranceOpt,
     GenomeOpt,
+    JsonOpt,
     OldToleranceOpt,
     TrialTimeOpt,
     UserError,
     engine_name,
     experiment_number,
-    gap_tolerance,
     given,
     guard,
     read_genome,
+    renamed_option,
     replay_settings,
 )
 
@@ -67,7 +68,7 @@ def crosscheck(
     analytic: Annotated[
         bool, typer.Option("--analytic", help="Run the closed-form cases instead.")
     ] = False,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Re-run a result on the reference engine and print both engines' fitness side by side,
     the trajectory gap, and the engine's fitness with dt, k and friction nudged.
@@ -81,7 +82,7 @@ def crosscheck(
     Example: morpho crosscheck quadruped --experiment 3 --genome runs/try/best.json
     """
     engine_id = engine_name(engine)
-    tolerance = gap_tolerance(tolerance, old_tolerance)
+    tolerance = renamed_option(tolerance, old_tolerance, "--gap-tolerance", "--tolerance")
     if analytic:
         ignored = [str(x) for x in (morphology, genome) if x is not None]
         if ignored or experiment is not None:

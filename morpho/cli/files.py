@@ -15,6 +15,7 @@ from ..errors import MorphologyError
 from ..experiments import load
 from ..fitness import score
 from ..morphology import schema_text
+from ..report import trial_lines
 from ..trial import run_trial
 from ._common import (
     EXIT_BAD_INPUT,
@@ -22,6 +23,7 @@ from ._common import (
     EngineOpt,
     ExperimentOpt,
     GenomeOpt,
+    JsonOpt,
     MorphologyArg,
     TrialTimeOpt,
     experiment_number,
@@ -41,7 +43,7 @@ def simulate(
     trial_time: TrialTimeOpt = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Run one trial and print its fitness terms.
 
@@ -58,15 +60,7 @@ def simulate(
     if as_json:
         typer.echo(json.dumps({"fitness": total, "terms": values, "trial": result.summary()}))
         return
-    typer.echo(f"fitness {total:.6f} = " + " × ".join(f"{k} {v:.6f}" for k, v in values.items()))
-    goal = f"reached at {result.goal_time:.2f} s" if result.reached_goal else "not reached"
-    typer.echo(
-        f"goal {goal}; simulated {result.duration:.2f} s in {result.steps} steps; "
-        f"centre of mass ({result.start_com[0]:.3f}, {result.start_com[1]:.3f}) -> "
-        f"({result.final_com[0]:.3f}, {result.final_com[1]:.3f}) m"
-    )
-    if result.flags:
-        typer.echo("flags: " + ", ".join(result.flags))
+    typer.echo("\n".join(trial_lines(result, total, values)))
 
 
 def validate(

@@ -22,6 +22,7 @@ from ..runfolder import locked, sigterm_interrupts
 from ._common import (
     EngineOpt,
     GenerationsOpt,
+    ParallelRunsOpt,
     PopulationOpt,
     QuietOpt,
     SchedulerOpt,
@@ -79,14 +80,7 @@ def reproduce(
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
     engine: EngineOpt = None,
-    parallel_runs: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            help="Runs at once, one process each (each run evaluates in its own process).  "
-            + default_text("all cores"),
-        ),
-    ] = None,
+    parallel_runs: ParallelRunsOpt = None,
     workers: Annotated[int | None, typer.Option(min=1, hidden=True)] = None,
     scheduler: SchedulerOpt = None,
     out: Annotated[Path | None, out_option("Folder.", "runs/reproduce-DATE")] = None,

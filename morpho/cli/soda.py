@@ -1,6 +1,5 @@
-"""The `import` and `export` commands: sodaconstructor / Sodarace XML models to morphology
-files and back. Warnings (what the other format cannot carry) go to
-stderr, one line each; bad input exits 2. The mapping: docs/sodaconstructor.md."""
+"""`morpho import` and `morpho export`: sodaconstructor / Sodarace XML models to morphology files
+and back (`morpho.apps.soda`), a warning line for each thing the other format cannot carry."""
 
 from __future__ import annotations
 

@@ -9,8 +9,7 @@ from typing import Annotated
 import typer
 
 from ..apps.study import (
-    check_study_folder,
-    holds_a_study,
+    claim_folder,
     load_plan,
     plan_schema,
     start_line,
@@ -18,8 +17,16 @@ from ..apps.study import (
 )
 from ..apps.study import study as run_study
 from ..evaluate import default_workers
-from ..runfolder import locked, prepare_out_folder, sigterm_interrupts
-from ._common import QuietOpt, SchedulerOpt, UserError, guard, report_runs
+from ..runfolder import locked, sigterm_interrupts
+from ._common import (
+    ParallelRunsOpt,
+    QuietOpt,
+    SchedulerOpt,
+    UserError,
+    guard,
+    out_option,
+    report_runs,
+)
 
 __all__ = ["study"]
 
@@ -29,14 +36,8 @@ def study(
     plan: Annotated[
         Path | None, typer.Argument(help="Plan file (TOML), e.g. docs/study/plan.toml.")
     ] = None,
-    out: Annotated[
-        Path | None,
-        typer.Option("--out", "-o", help="Folder.  [default: runs/study-PLAN_NAME]"),
-    ] = None,
-    parallel_runs: Annotated[
-        int | None,
-        typer.Option(min=1, help="Runs at once, one process each.  [default: all cores]"),
-    ] = None,
+    out: Annotated[Path | None, out_option("Folder.", "runs/study-PLAN_NAME")] = None,
+    parallel_runs: ParallelRunsOpt = None,
     scheduler: SchedulerOpt = None,
     report_only: Annotated[
         bool, typer.Option("--report-only", help="Write the report from the finished runs only.")
@@ -61,9 +62,7 @@ def study(
     if plan is None:
         raise UserError("Missing argument 'PLAN' (a plan file; --schema for its format).")
     sp = load_plan(plan)
-    out = out or Path("runs") / f"study-{sp.plan.name}"
-    prepare_out_folder(out, "study", holds_a_study)
-    check_study_folder(out, sp.plan.name)
+    out = claim_folder(sp, out)
     parallel = parallel_runs or default_workers()
     if not quiet:
         typer.echo(start_line(sp, plan, out, parallel, scheduler, report_only))
