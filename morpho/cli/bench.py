@@ -149,8 +149,7 @@ def fitness(
         int | None, typer.Option(min=1, help="Only the first N genomes of each set.")
     ] = None,
     recompute_truth: Annotated[
-        bool,
-        typer.Option(help="Recompute the reference truth even where it is cached."),
+        bool, typer.Option(help="Recompute the reference truth even where it is cached.")
     ] = False,
     workers: Annotated[int, typer.Option(min=1, max=2, help="Worker processes (1-2).")] = 2,
     label: Annotated[
@@ -160,8 +159,7 @@ def fitness(
         Path, typer.Option(help="Folder of the genome sets (sets/) and cached truth (truth/).")
     ] = fitness_bench.DATA,
     cache: Annotated[
-        Path,
-        typer.Option(help="Folder of per-set scores: a stopped run continues from them."),
+        Path, typer.Option(help="Folder of per-set scores: a stopped run continues from them.")
     ] = fitness_bench.CACHE,
     make_sets: Annotated[
         bool,

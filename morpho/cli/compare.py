@@ -19,8 +19,7 @@ def compare(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (one or more).")],
     out: Annotated[Path | None, out_option("Folder for the pictures.", "runs/compare-DATE")] = None,
     force: Annotated[
-        bool,
-        typer.Option(help="Replace the comparison in --out, or write it inside a run folder."),
+        bool, typer.Option(help="Replace the comparison in --out, or write it inside a run folder.")
     ] = False,
 ) -> None:
     """Compare runs: fitness curves overlaid, the champion's behaviour class per generation,

@@ -6,21 +6,15 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
 from ..apps import evolve_run as runs
 from ..engines import ENGINES
-from ..evolution import (
-    EvolutionResult,
-    EvolutionSettings,
-    EvolutionState,
-    GenerationRecord,
-)
+from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
-from ..morphology import Morphology
 from ..runfolder import StopRequest, nothing_to_do
 from ._common import (
     CrosscheckStepOpt,
@@ -168,7 +162,7 @@ def evolve(
     with running("evolve", run) as stop:
         if not quiet:
             typer.echo(runs.start_line(run))
-        result = _talking(run.robot, run.settings, mode, log_every or 1, run, stop)
+        result = _talking(run, mode, log_every or 1, stop)
         stop.writing = True
         if mode != "quiet":
             typer.echo(f"writing the run's files ({runs.final_files(render)}) into {run.out}/")
@@ -198,11 +192,10 @@ def _report_result(result: EvolutionResult, out: Path, render: bool, stop: StopR
         raise typer.Exit(stop.exit_code)
 
 
-def _talking(
-    robot: Morphology, settings: EvolutionSettings, mode: str, every: int, run: Any, stop: Any
-) -> EvolutionResult:
+def _talking(run: runs.EvolveRun, mode: str, every: int, stop: StopRequest) -> EvolutionResult:
     """The evolution, a line every `every` generations and at the last (`run_talking`)."""
-    total, state = settings.generations, run.state
+    robot, settings, state = run.robot, run.settings, run.state
+    total = settings.generations
 
     def line(record: GenerationRecord, st: EvolutionState) -> str | None:
         done = st.generations_done

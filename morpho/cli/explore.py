@@ -62,8 +62,7 @@ def _measures(text: str | None) -> tuple[str, str] | None:
 
 
 IterationsOpt = Annotated[
-    int | None,
-    setting(ExploreSettings, "iterations", "Iterations.", min=1, max=MAX_ITERATIONS),
+    int | None, setting(ExploreSettings, "iterations", "Iterations.", min=1, max=MAX_ITERATIONS)
 ]
 BatchOpt = Annotated[
     int | None,
@@ -83,7 +82,7 @@ DescriptorsOpt = Annotated[
     str | None,
     typer.Option(
         help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
-        + default_text(",".join(default_of(ExploreSettings, "measures"))),
+        + default_text(",".join(default_of(ExploreSettings, "measures")))
     ),
 ]
 SeedOpt = Annotated[int | None, setting(ExploreSettings, "seed", "Random seed.", min=0)]

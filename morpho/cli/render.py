@@ -32,8 +32,7 @@ __all__ = ["render", "show"]
 
 OutOpt = Annotated[Path | None, out_option("Output file.")]
 ForceOpt = Annotated[
-    bool,
-    typer.Option(help="Replace --out if it exists, or write it inside a run folder."),
+    bool, typer.Option(help="Replace --out if it exists, or write it inside a run folder.")
 ]
 #: The choices of --format.
 FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)  # type: ignore[misc]

@@ -7,12 +7,7 @@ from typing import Annotated
 
 import typer
 
-from ..apps.reproduce import (
-    MAX_SEEDS,
-    ReproduceSettings,
-    claim_folder,
-    start_line,
-)
+from ..apps.reproduce import MAX_SEEDS, ReproduceSettings, claim_folder, start_line
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
 from ..evaluate import default_workers

@@ -14,8 +14,7 @@ __all__ = ["export", "import_"]
 
 # Ranges: soda.UNIT_RANGES, checked (with a one-line error naming the option) by soda.Units.
 ScaleOpt = Annotated[
-    float,
-    typer.Option(help="Pixels per metre, 0.001 to 1e6 (120: OpenConstructor's model area)."),
+    float, typer.Option(help="Pixels per metre, 0.001 to 1e6 (120: OpenConstructor's model area).")
 ]
 FrameRateOpt = Annotated[
     float, typer.Option(help="sodaconstructor physics steps (frames) per second, 0.001 to 1e6.")

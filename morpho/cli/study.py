@@ -8,13 +8,7 @@ from typing import Annotated
 
 import typer
 
-from ..apps.study import (
-    claim_folder,
-    load_plan,
-    plan_schema,
-    start_line,
-    total_runs,
-)
+from ..apps.study import claim_folder, load_plan, plan_schema, start_line, total_runs
 from ..apps.study import study as run_study
 from ..evaluate import default_workers
 from ..runfolder import locked, sigterm_interrupts
