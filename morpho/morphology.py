@@ -281,6 +281,12 @@ class Morphology(_Frozen):
         """Map from mass id to its position in `masses`."""
         return {m.id: i for i, m in enumerate(self.masses)}
 
+    def parts(self) -> str:
+        """'10 masses, 14 springs, 8 muscles' (for messages)."""
+        return (
+            f"{len(self.masses)} masses, {len(self.springs)} springs, {len(self.muscles)} muscles"
+        )
+
     def start_com(self) -> Vec2:
         """Centre of mass [m] of the start positions."""
         total = sum(m.mass for m in self.masses)

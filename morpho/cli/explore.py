@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from .._settings import default_of
 from ..apps import explore_run as runs
 from ..apps.explore import (
     MAX_BATCH,
@@ -35,7 +36,6 @@ from ._common import (
     TrialTimeOpt,
     UserError,
     WorkersOpt,
-    default_of,
     default_text,
     engine_name,
     experiment_number,

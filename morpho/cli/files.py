@@ -79,10 +79,7 @@ def validate(
             for line in str(e).splitlines():
                 typer.echo(f"error: {line}", err=True)
             continue
-        typer.echo(
-            f"{name}: ok ({len(robot.masses)} masses, {len(robot.springs)} springs, "
-            f"{len(robot.muscles)} muscles)"
-        )
+        typer.echo(f"{name}: ok ({robot.parts()})")
     if bad:
         raise typer.Exit(EXIT_BAD_INPUT)
 

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from .._settings import default_of
 from ..apps.reproduce import MAX_SEEDS, ReproduceSettings, claim_folder, start_line
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
@@ -23,7 +24,6 @@ from ._common import (
     SchedulerOpt,
     TrialTimeOpt,
     UserError,
-    default_of,
     default_text,
     engine_name,
     given,

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from ._common import UserError, guard, out_option
+from ._common import MorphologyArg, UserError, guard, out_option
 
 __all__ = ["export", "import_"]
 
@@ -67,15 +67,12 @@ def import_(
     _warn(str(file), result.warnings)
     robot = result.morphology
     write_out(out, dumps(robot))
-    typer.echo(
-        f"wrote {out} ({len(robot.masses)} masses, {len(robot.springs)} springs, "
-        f"{len(robot.muscles)} muscles; {len(result.warnings)} warnings)"
-    )
+    typer.echo(f"wrote {out} ({robot.parts()}; {len(result.warnings)} warnings)")
 
 
 @guard
 def export(
-    morphology: Annotated[str, typer.Argument(help="Morphology file, or a bundled name.")],
+    morphology: MorphologyArg,
     out: OutOpt,
     scale: ScaleOpt = 120.0,
     frame_rate: FrameRateOpt = 60.0,
