@@ -16,7 +16,6 @@ import math
 import re
 import sys
 from collections.abc import Callable, Iterable, Iterator
-from contextlib import AbstractContextManager
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -473,7 +472,7 @@ def run_talking(
         return run(update, progress.console.print)
 
 
-def report_runs(total: int, quiet: bool) -> AbstractContextManager[OnRunDone | None]:
+def report_runs(total: int, quiet: bool) -> contextlib.AbstractContextManager[OnRunDone | None]:
     """The progress of reproduce's or study's `total` runs: a bar on a terminal, a line per
     finished run when piped (`run_line`), nothing with --quiet. A context manager yielding
     the on_done callback."""
