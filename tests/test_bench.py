@@ -185,20 +185,44 @@ def test_bench_fitness_bad_set_is_one_line(tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_bench_experiment_quick_times_real_runs(tmp_path) -> None:
-    """Two real `morpho evolve` runs (1 worker, all cores), measured from outside."""
-    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--out", str(tmp_path)]
-    result = runner.invoke(app, args)
+def test_bench_experiment_times_engines_side_by_side_on_one_and_all_workers(tmp_path) -> None:
+    """Real `morpho evolve` runs measured from outside, --engine twice: one row per engine and
+    worker count (1 and all cores) in one run, each with its compile seconds apart (measured
+    in an untimed warm-up; 0 when numba's cache held the kernels), the SIMD level, and the
+    accuracy of its default setting from a --fitness table."""
+    table = tmp_path / "fitness.csv"
+    rows = [
+        {
+            "set": "all",
+            "setting": "euler h=dt/4 @ 1/120",
+            "p90_abs_gap": 0.01,
+            "share_gt_0.1": 0.02,
+        },
+        {"set": "all", "setting": "box2d3 4 sub @ 1/120", "p90_abs_gap": 0.1, "share_gt_0.1": 0.1},
+    ]
+    with table.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet"]
+    args += ["--engine", "euler", "--engine", "box2d3", "--fitness", str(table)]
+    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
     assert result.exit_code == 0, result.output
-    with (tmp_path / "experiment.csv").open() as f:
-        rows = list(csv.DictReader(f))
-    assert sorted({int(r["workers"]) for r in rows}) == sorted({1, os.cpu_count() or 1})
-    for r in rows:
+    with (tmp_path / "out" / "experiment.csv").open() as f:
+        got = list(csv.DictReader(f))
+    cores = sorted({1, os.cpu_count() or 1})
+    assert sorted((r["code"], r["engine"], int(r["workers"])) for r in got) == sorted(
+        (f"this code, {engine}", engine, w) for engine in ("euler", "box2d3") for w in cores
+    )
+    for r in got:
         assert float(r["wall_s"]) > 0 and float(r["cpu_s"]) > 0
         assert float(r["peak_rss_per_worker_MiB"]) > 10  # a Python process with numpy
         assert 0 < float(r["last_best_fitness"]) <= 1
         assert r["package"].endswith("__init__.py")  # the morpho that ran is named
-    with (tmp_path / "experiment_summary.csv").open() as f:
+        assert float(r["compile_s"]) >= 0 and r["simd"]
+    accuracy = {r["engine"]: float(r["fitness_p90_abs_gap"]) for r in got}
+    assert accuracy == {"euler": 0.01, "box2d3": 0.1}
+    with (tmp_path / "out" / "experiment_summary.csv").open() as f:
         summary = list(csv.DictReader(f))
     assert {"wall_s_median", "parallel_efficiency", "rss_growth_per_worker_MiB_max"} <= set(
         summary[0]
@@ -232,39 +256,6 @@ def test_bench_experiment_times_a_commit_beside_this_code(tmp_path) -> None:
     assert result.exit_code == 2 and "--also nosuchcommit" in result.output
     result = runner.invoke(app, [*args[:-4], "--workers", "0,x", "--out", str(tmp_path)])
     assert result.exit_code == 2 and "--workers '0,x'" in result.output
-
-
-@pytest.mark.slow
-def test_bench_experiment_times_engines_side_by_side(tmp_path) -> None:
-    """--engine twice: one row per engine in one run, each with its compile seconds apart
-    (measured in an untimed warm-up; 0 when numba's cache held the kernels), the SIMD level,
-    and the accuracy of its default setting from a --fitness table."""
-    table = tmp_path / "fitness.csv"
-    rows = [
-        {
-            "set": "all",
-            "setting": "euler h=dt/4 @ 1/120",
-            "p90_abs_gap": 0.01,
-            "share_gt_0.1": 0.02,
-        },
-        {"set": "all", "setting": "box2d3 4 sub @ 1/120", "p90_abs_gap": 0.1, "share_gt_0.1": 0.1},
-    ]
-    with table.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    args = ["bench", "experiment", "--quick", "--no-previous", "--quiet", "--workers", "1"]
-    args += ["--engine", "euler", "--engine", "box2d3", "--fitness", str(table)]
-    result = runner.invoke(app, [*args, "--out", str(tmp_path / "out")])
-    assert result.exit_code == 0, result.output
-    with (tmp_path / "out" / "experiment.csv").open() as f:
-        got = list(csv.DictReader(f))
-    assert [(r["code"], r["engine"]) for r in got] == [
-        ("this code, euler", "euler"),
-        ("this code, box2d3", "box2d3"),
-    ]
-    assert all(float(r["compile_s"]) >= 0 and r["simd"] for r in got)
-    assert [float(r["fitness_p90_abs_gap"]) for r in got] == [0.01, 0.1]
 
 
 def test_bench_experiment_refuses_a_commit_without_the_options(tmp_path) -> None:
