@@ -335,10 +335,13 @@ CONFIRMED = TINY + '\n[confirm]\nengine = "box2d3"\nseeds = 1\n'
 
 
 @pytest.fixture(scope="module")
-def confirmed(tmp_path_factory):
+def confirmed(tiny, tmp_path_factory):
+    """The tiny plan's finished grid (a copy of `tiny`'s folder, read back) with a
+    confirmation added to its plan, as a user adds one once the grid has run."""
     root = tmp_path_factory.mktemp("confirmed")
     plan = _plan(root, CONFIRMED)
     out = root / "out"
+    shutil.copytree(tiny[1], out)
     result = _invoke(plan, "--out", out, "--parallel-runs", "2")
     assert result.exit_code == 0, result.output
     return plan, out, result.output
