@@ -21,8 +21,9 @@ monitor's samples), the cross-check of every individual, the parent's own work (
 plots, the champions' checks) and the workers' idle tail. Writes `box2d_floor.csv` (one row:
 figures, load, SIMD level) into --out.
 
-    python benchmarks/box2d_floor.py                      # 10 generations, all cores
-    python benchmarks/box2d_floor.py --generations 100    # the paper's size
+    python -m morpho.bench.box2d_floor                      # 10 generations, all cores
+    python -m morpho.bench.box2d_floor --generations 100    # the paper's size
+    python -m morpho.bench.box2d_floor --generations 1 --population 4 --trial-time 2 --out /tmp/f
 """
 
 from __future__ import annotations
@@ -36,10 +37,10 @@ import time
 from pathlib import Path
 
 import morpho
-from morpho.bench.common import load_average, simd_level, write_csv
+from morpho.bench.common import RESULTS, load_average, simd_level, write_csv
 from morpho.engines import box2d3, reference
 
-OUT = Path(__file__).parent / "results"
+OUT = RESULTS
 
 
 class Clock:
@@ -56,11 +57,11 @@ def instrument(clock: Clock) -> None:
     """Time every native step of every `Box2D3World` and every reference batch's run."""
     build = box2d3.Box2D3World.__init__
 
-    def timed_build(self, scenes, numerics, velocities=None):  # type: ignore[no-untyped-def]
+    def timed_build(self, scenes, numerics, velocities=None):  # noqa: ANN001, ANN202
         build(self, scenes, numerics, velocities)
         step, robots = self._step_call, len(scenes)
 
-        def timed_step(*args):  # type: ignore[no-untyped-def]
+        def timed_step(*args):  # noqa: ANN002, ANN202
             t0 = time.process_time()
             step(*args)
             clock.box2d_s += time.process_time() - t0
@@ -72,7 +73,7 @@ def instrument(clock: Clock) -> None:
     box2d3.Box2D3World.__init__ = timed_build  # type: ignore[method-assign]
     run = reference.ReferenceBatch.run_watched
 
-    def timed_run(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+    def timed_run(self, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
         t0 = time.process_time()
         try:
             return run(self, *args, **kwargs)
@@ -82,19 +83,28 @@ def instrument(clock: Clock) -> None:
     reference.ReferenceBatch.run_watched = timed_run  # type: ignore[method-assign]
 
 
-def in_process(generations: int, clock: Clock) -> tuple[float, float, list[float]]:
+def in_process(
+    generations: int, population: int, trial_time: float | None, clock: Clock
+) -> tuple[float, float, list[float]]:
     """Wall and CPU seconds of experiment 3 (seed 0) with 1 worker here, and its best column."""
     robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
-    settings = morpho.EvolutionSettings.of(3, generations=generations, seed=0, workers=1)
+    trial = morpho.TrialSettings(trial_time=trial_time) if trial_time else None
+    settings = morpho.EvolutionSettings.of(
+        3, generations=generations, population=population, trial=trial, seed=0, workers=1
+    )
     t0, c0 = time.perf_counter(), time.process_time()
     run = morpho.evolve(robot, settings)
     return time.perf_counter() - t0, time.process_time() - c0, [r.best for r in run.history]
 
 
-def as_typed(generations: int, workers: int, folder: Path) -> tuple[float, list[float]]:
+def as_typed(
+    generations: int, population: int, trial_time: float | None, workers: int, folder: Path
+) -> tuple[float, list[float]]:
     """Wall seconds of `morpho evolve quadruped -e 3` in a fresh process, and its best column."""
     command = [sys.executable, "-m", "morpho", "evolve", "quadruped", "-e", "3", "--seed", "0"]
     command += ["--generations", str(generations), "--workers", str(workers)]
+    command += ["--population", str(population)]
+    command += ["--trial-time", str(trial_time)] if trial_time else []
     command += ["-o", str(folder), "--quiet"]
     t0 = time.perf_counter()
     subprocess.run(command, check=True, cwd=folder.parent, stdout=subprocess.DEVNULL)
@@ -108,6 +118,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--generations", type=int, default=10)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--population", type=int, default=100)
+    parser.add_argument("--trial-time", type=float, help="[s] (default: the experiment's)")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args()
     load_start = load_average()
@@ -116,16 +128,17 @@ def main() -> None:
         command = [sys.executable, "-m", "morpho", "evolve", "quadruped", "-e", "3"]
         command += ["--generations", "1", "--population", "4", "--trial-time", "0.2"]
         subprocess.run([*command, "-o", str(warm), "-q"], check=True, cwd=tmp)
-        wall_typed, best_typed = as_typed(args.generations, args.workers, Path(tmp) / "typed")
+        sizes = (args.generations, args.population, args.trial_time)
+        wall_typed, best_typed = as_typed(*sizes, args.workers, Path(tmp) / "typed")
     clock = Clock()
     instrument(clock)
-    wall_1, cpu_1, best_1 = in_process(args.generations, clock)
+    wall_1, cpu_1, best_1 = in_process(*sizes, clock)
     if best_1 != best_typed:
         raise SystemExit("the two runs differ: the floor would not be of the same trials")
     floor = clock.box2d_s / args.workers
     row = {
         "generations": args.generations,
-        "population": 100,
+        "population": args.population,
         "workers": args.workers,
         "wall_s_as_typed": round(wall_typed, 2),
         "native_step_s": round(clock.box2d_s, 2),

@@ -10,7 +10,7 @@ step, with the cross-check of every individual and without, the settings interle
 `--repeats` times; CPU seconds of this process per trial (the machine is shared: CPU time does
 not grow with other jobs' load as wall time does).
 
-    python benchmarks/chunk_size.py            # writes benchmarks/results/chunk_size.csv
+    python -m morpho.bench.chunk_size          # writes benchmarks/results/chunk_size.csv
 """
 
 from __future__ import annotations
@@ -24,11 +24,12 @@ from pathlib import Path
 import numpy as np
 
 import morpho
-from morpho.bench.common import load_average, write_csv
+from morpho.bench.common import RESULTS, load_average, write_csv
+from morpho.bench.fitness import DATA
 from morpho.evaluate import evaluate_batch
 
-SETS = Path(__file__).parent / "data" / "fitness" / "sets"
-OUT = Path(__file__).parent / "results" / "chunk_size.csv"
+SETS = DATA / "sets"
+OUT = RESULTS / "chunk_size.csv"
 
 
 def genomes() -> np.ndarray:

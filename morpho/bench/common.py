@@ -14,6 +14,7 @@ from .._files import atomic_write, csv_text, pyplot
 from .._files import save_figure as write_png
 
 __all__ = [
+    "RESULTS",
     "source_at",
     "Progress",
     "load_average",
@@ -26,6 +27,11 @@ __all__ = [
 ]
 
 T = TypeVar("T")
+
+#: The committed results (CSV, PNG, text), from the repository's root: the default output of the
+#: benchmark programs run as `python -m morpho.bench.NAME` (the `morpho bench` commands write to
+#: a new run folder unless `--out benchmarks/results`).
+RESULTS = Path("benchmarks/results")
 
 #: progress(done, total, what): called by a benchmark as it goes (None: silent).
 Progress = Callable[[int, int, str], None] | None

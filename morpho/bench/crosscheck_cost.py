@@ -10,27 +10,28 @@ at the measured parallel efficiency, so the share is the same). Generation 0 pay
 load and is timed after a warm-up. Per setting: median, min and max CPU seconds per generation
 and the extra over "off" as a share of an "off" generation.
 
-    python benchmarks/crosscheck_cost.py         # writes benchmarks/results/crosscheck_cost.csv
-    python benchmarks/crosscheck_cost.py --generations 2 --rounds 1 --steps 120,240
-    python benchmarks/crosscheck_cost.py --trials 20 --repeats 3   # crosscheck_cost_trials.csv
+    python -m morpho.bench.crosscheck_cost     # writes benchmarks/results/crosscheck_cost.csv
+    python -m morpho.bench.crosscheck_cost --generations 2 --rounds 1 --steps 120,240
+    python -m morpho.bench.crosscheck_cost --trials 20 --repeats 3   # crosscheck_cost_trials.csv
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 import morpho
+from morpho.bench.common import RESULTS, write_csv
 from morpho.evaluate import evaluate_batch
 
-OUT = Path(__file__).parent / "results" / "crosscheck_cost.csv"
-TRIALS_OUT = Path(__file__).parent / "results" / "crosscheck_cost_trials.csv"
+OUT = RESULTS / "crosscheck_cost.csv"
+TRIALS_OUT = RESULTS / "crosscheck_cost_trials.csv"
 
 
 def generation_cpu(robot, generations: int, population: int, **kw) -> list[float]:
@@ -87,21 +88,15 @@ def warm_up(robot) -> None:
     evaluate_batch(robot, layout, layout.low[None], warm, robot.environment.fitness, warm)
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--generations", type=int, default=3)
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--steps", default="120,240,480", help="reference steps 1/N s")
-    parser.add_argument("--out", type=Path, default=OUT)
+    parser.add_argument(
+        "--out", type=Path, help=f"the CSV to write (default {OUT}; with --trials {TRIALS_OUT})"
+    )
     parser.add_argument(
         "--trials", type=int, default=0, help="instead: CPU per trial of one batch of N genomes"
     )
@@ -111,10 +106,13 @@ def main() -> None:
     steps = [int(n) for n in args.steps.split(",") if n]
     if args.trials:
         warm_up(robot)
-        trial_cpu(robot, args.trials, args.repeats, steps, TRIALS_OUT)
+        trial_cpu(robot, args.trials, args.repeats, steps, args.out or TRIALS_OUT)
         return
     warm_up(robot)
-    configs = {"off": {"crosscheck": "off"}, "champions": {"crosscheck": "champions"}}
+    configs: dict[str, dict[str, Any]] = {
+        "off": {"crosscheck": "off"},
+        "champions": {"crosscheck": "champions"},
+    }
     for n in steps:
         configs[f"all h=1/{n}"] = {"crosscheck": "all", "crosscheck_step": 1.0 / n}
     # The whole GA on the batched reference at its default internal step (1/480 s).
@@ -144,7 +142,7 @@ def main() -> None:
             }
         )
         print(rows[-1], flush=True)
-    write_csv(args.out, rows)
+    write_csv(args.out or OUT, rows)
 
 
 if __name__ == "__main__":

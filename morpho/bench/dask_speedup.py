@@ -3,11 +3,12 @@
 Evaluates the same 100 random experiment-3 genomes (100 s trials) through `Evaluator` on a
 real `distributed.LocalCluster`, median of 3 repeats, and checks the results are identical.
 
-    python benchmarks/dask_speedup.py    # writes benchmarks/results/dask_speedup.csv
+    python -m morpho.bench.dask_speedup    # writes benchmarks/results/dask_speedup.csv
 """
 
 from __future__ import annotations
 
+import argparse
 import csv
 import os
 import statistics
@@ -15,18 +16,26 @@ import time
 from pathlib import Path
 
 import numpy as np
-from distributed import LocalCluster
 
 import morpho
+from morpho.bench.common import RESULTS
 from morpho.evaluate import Evaluator
 
-OUT = Path(__file__).parent / "results" / "dask_speedup.csv"
+OUT = RESULTS / "dask_speedup.csv"
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--genomes", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args()
+    from distributed import LocalCluster  # the dask extra
+
     robot = morpho.apply_experiment(morpho.load("quadruped"), 3)
     layout = morpho.GenomeLayout.of(robot)
-    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, (100, layout.size))
+    shape = (args.genomes, layout.size)
+    genomes = np.random.default_rng(0).uniform(layout.low, layout.high, shape)
     rows, reference = [], None
     for n in (1, 2):
         with (
@@ -42,7 +51,7 @@ def main() -> None:
         ):
             evaluate(genomes[:4])  # warm the workers
             times = []
-            for _ in range(3):
+            for _ in range(args.repeats):
                 t0 = time.perf_counter()
                 out = [e.fitness for e in evaluate(genomes)]
                 times.append(time.perf_counter() - t0)
@@ -59,8 +68,8 @@ def main() -> None:
         )
     for r in rows:
         r["speedup"] = rows[0]["seconds_median"] / r["seconds_median"]
-    OUT.parent.mkdir(exist_ok=True)
-    with OUT.open("w", newline="") as f:
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with args.out.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)

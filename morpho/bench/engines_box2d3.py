@@ -1,11 +1,11 @@
 """Box2D 2.3 vs Box2D 3.1: speed, accuracy and stability of morpho's two Box2D engines.
 
-A benchmark script, not a test: it prints tables and writes CSV files to benchmarks/results/.
+A benchmark, not a test: it prints tables and writes CSV files to benchmarks/results/ (--out).
 
-    python benchmarks/engines_box2d3.py speed       # us per simulated 1/60 s, driven quadruped
-    python benchmarks/engines_box2d3.py accuracy    # error at the default step vs converged runs
-    python benchmarks/engines_box2d3.py stability   # k and mass-ratio sweep at dt = 1/60 s
-    python benchmarks/engines_box2d3.py all
+    python -m morpho.bench.engines_box2d3 speed      # us per simulated 1/60 s, driven quadruped
+    python -m morpho.bench.engines_box2d3 accuracy   # error at the default step vs converged runs
+    python -m morpho.bench.engines_box2d3 stability  # k and mass-ratio sweep at dt = 1/60 s
+    python -m morpho.bench.engines_box2d3 all
 
 Configurations: Box2D 2.3 with 8/3 and 4/2 velocity/position iterations (and 8/3 at dt/2, dt/4
 for cost at equal error), Box2D 3.1 with 1, 2, 4 and 8 substeps. Speed is given in us per
@@ -17,7 +17,6 @@ the median of `--repeats` runs (one core, no threads).
 from __future__ import annotations
 
 import argparse
-import csv
 import math
 import statistics
 import time
@@ -25,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from morpho.bench.common import RESULTS, write_csv
 from morpho.bench.scenes import (
     chain_morphology,
     hanging_morphology,
@@ -43,7 +43,6 @@ from morpho.engines import (
 from morpho.scene import Scene, build_scene, muscle_table
 from morpho.trial import TrialSettings, run_scene
 
-RESULTS = Path(__file__).parent / "results"
 DT = 1.0 / 60.0
 G = 9.81
 
@@ -112,6 +111,7 @@ def _trajectory(scene: Scene, engine: str, numerics: Numerics, trial_time: float
     )
     result = run_scene(scene, trial_time, settings)
     assert result.blowup is None, (engine, numerics, result.blowup)
+    assert result.trajectory is not None  # record=True
     return result.trajectory
 
 
@@ -256,14 +256,8 @@ def stability_summary(rows: list[dict]) -> list[dict]:
 
 
 # Output -----------------------------------------------------------------------------------------
-def write(name: str, rows: list[dict]) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"engines_box2d3_{name}.csv"
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
+def write(out: Path, name: str, rows: list[dict]) -> Path:
+    return write_csv(out / f"engines_box2d3_{name}.csv", rows)
 
 
 def show(rows: list[dict]) -> None:
@@ -281,6 +275,7 @@ def main() -> None:
     parser.add_argument(
         "--sim-time", type=float, default=50.0, help="speed: simulated seconds per repeat"
     )
+    parser.add_argument("--out", type=Path, default=RESULTS, help="folder of the CSV files")
     args = parser.parse_args()
     jobs = {
         "speed": lambda: speed(args.repeats, args.sim_time),
@@ -290,11 +285,12 @@ def main() -> None:
     for name, job in jobs.items():
         if args.what in (name, "all"):
             rows = job()
-            print(f"\n# {name} -> {write(name, rows)}")
+            print(f"\n# {name} -> {write(args.out, name, rows)}")
             show(rows)
             if name == "stability":
                 summary = stability_summary(rows)
-                print(f"\n# stability summary -> {write('stability_summary', summary)}")
+                path = write(args.out, "stability_summary", summary)
+                print(f"\n# stability summary -> {path}")
                 show(summary)
 
 

@@ -6,7 +6,7 @@ Starts `morpho watch RUN` and, beside it, a client that does what the page does 
 the watch process's CPU time (user + system, /proc/PID/stat) and subtracts what the same server
 spent idle before the run started. CPU time, not wall time: the machine is shared.
 
-    python benchmarks/watch_cpu.py --label after   # appends to benchmarks/results/watch_cpu.csv
+    python -m morpho.bench.watch_cpu --label after   # appends to benchmarks/results/watch_cpu.csv
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ import time
 import urllib.request
 from pathlib import Path
 
-from morpho.bench.common import load_average
+from morpho.bench.common import RESULTS, load_average
 
-OUT = Path(__file__).parent / "results" / "watch_cpu.csv"
+OUT = RESULTS / "watch_cpu.csv"
 
 
 def cpu_seconds(pid: int) -> float:
@@ -90,6 +90,7 @@ def main() -> None:
     }
     print(row)
     new = not args.out.exists()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     with args.out.open("a") as f:
         if new:
             f.write(",".join(row) + "\n")
