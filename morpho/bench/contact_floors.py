@@ -30,10 +30,10 @@ Sub-commands:
 
 Run from the repository root, one process (at most one core): the machine is shared. As run for
 issue 21 (the search in two processes sharing the cache, at load 10-14 on 2 cores):
-    python benchmarks/contact_floors.py search --label before            # Box2D's 30 Hz contact
-    python benchmarks/contact_floors.py search --label before --backwards
-    python benchmarks/contact_floors.py write-set; ... ablate; ... after; ... trace; ... default
-    python benchmarks/contact_floors.py search --label after-search --sets quadruped-exp3-random \
+    python -m morpho.bench.contact_floors search --label before          # Box2D's 30 Hz contact
+    python -m morpho.bench.contact_floors search --label before --backwards
+    python -m morpho.bench.contact_floors write-set; ... ablate; ... after; ... trace; ... default
+    python -m morpho.bench.contact_floors search --label after-search --sets quadruped-exp3-random \
         quadruped-exp3-s1-g100p100-champions quadruped-exp3-s1-g100p100-final \
         quadruped-exp3-s1-g40p40-champions                               # the stiff floor
 The cache (runs/contact-floors-cache/) is keyed by the genome set's fingerprint, the setting and a
@@ -301,7 +301,7 @@ def floor_cases(label: str) -> tuple[GenomeSet, list[dict]]:
         base.gene_names,
         genomes,
         {
-            "made by": "python benchmarks/contact_floors.py search; write-set",
+            "made by": "python -m morpho.bench.contact_floors search; write-set",
             "rule": f"both engines within {STABLE} under step refinement, |gap| > {GAP}",
             "from": [f"{r['set']}[{r['index']}]" for r in picked],
         },
@@ -420,9 +420,7 @@ class VariantBatch:
         self.x, self.v = ref.x.copy(), ref.v.copy()
         self._F = np.zeros((self.x.shape[1], 2))
         self._switches = tuple(float(a) for a in switches)
-        self._advance = (
-            _VARIANT[0] if _VARIANT else _VARIANT.append(_variant_kernel()) or _VARIANT[0]
-        )
+        self._advance = _variant_advance()
         self._steps = 0
         self.n_robots = len(scenes)
 
@@ -441,6 +439,13 @@ class VariantBatch:
 
 
 _VARIANT: list = []
+
+
+def _variant_advance():  # noqa: ANN202
+    """The compiled experimental step, compiled once per process."""
+    if not _VARIANT:
+        _VARIANT.append(_variant_kernel())
+    return _VARIANT[0]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -509,7 +514,7 @@ def _use_variant(engine: _VariantEngine) -> str:
     module = types.ModuleType("contact_floors_variant")
     module.ENGINE = engine  # type: ignore[attr-defined]
     sys.modules[module.__name__] = module
-    ENGINES[engine.name] = Registration(module.__name__, "", "peer")
+    ENGINES[engine.name] = Registration(module.__name__, "", Numerics, "peer")
     return engine.name
 
 

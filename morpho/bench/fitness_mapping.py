@@ -9,19 +9,19 @@ The ground truth is cached in benchmarks/results/mapping_reference_truth.json.
 For each Box2D setting: median, p90 and max |gap|, the share above 0.01 and 0.1, the mean signed
 bias (engine - reference) over the non-chaotic genomes, and CPU seconds per trial.
 
-    python benchmarks/fitness_mapping.py                      # this tree's mappings
-    python benchmarks/fitness_mapping.py --tree OLD=/path     # also another tree, side by side
-    python benchmarks/fitness_mapping.py --tree x=.:b3-length # this tree with one fix undone
-    python benchmarks/fitness_mapping.py --sets fb-quadruped-exp1-random,...  # the sets of
+    python -m morpho.bench.fitness_mapping                      # this tree's mappings
+    python -m morpho.bench.fitness_mapping --tree OLD=/path     # also another tree, side by side
+    python -m morpho.bench.fitness_mapping --tree x=.:b3-length # this tree with one fix undone
+    python -m morpho.bench.fitness_mapping --sets fb-quadruped-exp1-random,...  # the sets of
         # `morpho bench fitness` (benchmarks/data/fitness) with that benchmark's cached truth
 
 Results: benchmarks/results/mapping_fitness.csv (before/after at 1/120 s, 2 substeps),
 mapping_ablation.csv (each fix undone), mapping_fitbench_sets.csv (the 379
 non-chaotic genomes of `morpho bench fitness` at the candidate defaults; set "all" pooled).
 
-Each extra tree runs in a subprocess with PYTHONPATH set to it, interleaved setting by setting
-with this tree, so that both see the same machine load. Writes
-benchmarks/results/mapping_fitness.csv.
+Every tree, this one too, runs in a subprocess (this file run by its path, morpho imported from
+that tree), interleaved setting by setting with this tree, so that both see the same machine
+load. Writes benchmarks/results/mapping_fitness.csv. Run from the checkout's root.
 """
 
 from __future__ import annotations
@@ -34,14 +34,19 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-RESULTS = Path(__file__).parent / "results"
+#: bench.common.RESULTS and bench.fitness.DATA, not imported: this module imports morpho only
+#: inside its functions, after `_use_tree` has chosen which tree's morpho that is.
+RESULTS = Path("benchmarks/results")
 CACHE = RESULTS / "mapping_reference_truth.json"
+#: This checkout (morpho/bench/fitness_mapping.py is three levels down).
+THIS_TREE = Path(__file__).resolve().parents[2]
 #: Sets of `morpho bench fitness` (benchmarks/data/fitness) used with that benchmark's cached
 #: truth (reference at 1/480, 1/1920, 1/7680 s): name -> its set file's stem.
-FITBENCH_DATA = Path(__file__).parent / "data" / "fitness"
+FITBENCH_DATA = Path("benchmarks/data/fitness")
 FITBENCH = {f"fb-{p.stem}": p.stem for p in sorted((FITBENCH_DATA / "truth").glob("*.csv"))}
 SETS = {
     "quadruped-e1": ("quadruped", 1),
@@ -49,7 +54,7 @@ SETS = {
     "caterpillar": ("caterpillar", None),
 }
 #: label -> (engine, dt, the engine's other settings fields)
-SETTINGS = {
+SETTINGS: dict[str, tuple[str, float, dict[str, Any]]] = {
     "box2d3 1/120 2sub": ("box2d3", 1 / 120, {"substeps": 2}),
     "box2d3 1/120 4sub": ("box2d3", 1 / 120, {"substeps": 4}),
     "box2d3 1/240 2sub": ("box2d3", 1 / 240, {"substeps": 2}),
@@ -68,10 +73,11 @@ SETTINGS = {
 }
 
 
-def genome_sets(n: int, seed: int) -> dict[str, tuple[object, np.ndarray]]:
+def genome_sets(n: int, seed: int) -> dict[str, tuple[Any, np.ndarray]]:
+    """Set name -> (its morphology, its genomes)."""
     import morpho
 
-    out = {}
+    out: dict[str, tuple[Any, np.ndarray]] = {}
     for name, (robot, exp) in SETS.items():
         m = morpho.load(robot)
         if exp is not None:
@@ -178,7 +184,13 @@ def _ablate(names: str) -> None:
 
     for name in filter(None, names.split(",")):
         if name == "b3-nocomp":  # 3.1: the file's damping ratio as it is
-            box2d3.soft_damping_ratio = lambda z, o, h, a=1.0: (z, z)
+
+            def as_given(
+                zeta: float, omega: float, h: float, alpha: float = 1.0
+            ) -> tuple[float, float]:
+                return zeta, zeta
+
+            box2d3.soft_damping_ratio = as_given
         elif name == "b3-length":  # 3.1: muscles driven by setting the joint length
 
             def advance(self, n_steps, rest_lengths=None):
@@ -188,7 +200,7 @@ def _ablate(names: str) -> None:
                         joint.length = length
                     self._step_call(*self._step_args)
 
-            box2d3.Box2D3World.advance = advance
+            box2d3.Box2D3World.advance = advance  # type: ignore[method-assign]
         elif name == "b23-clip":  # 2.3: compensation clipped at c' >= 0 (version 0.1)
 
             def clipped(k, c, m, dt, alpha=1.0, old=box2d.soft_joint):
@@ -244,8 +256,22 @@ def stats(f: np.ndarray, ref: np.ndarray, ok: np.ndarray) -> dict[str, float]:
     }
 
 
+def _named_tree(given: str) -> tuple[str, str]:
+    """NAME=PATH -> (NAME, PATH)."""
+    name, _, path = given.partition("=")
+    if not path:
+        raise SystemExit(f"--tree {given!r}: expected NAME=PATH")
+    return name, path
+
+
+def _path_ablation(given: str) -> tuple[str, str]:
+    """PATH[:ablation,...] -> (PATH, ablations)."""
+    path, _, ablate = given.partition(":")
+    return path, ablate
+
+
 def main() -> None:
-    p = argparse.ArgumentParser()
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=50)
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--tree", action="append", default=[], help="NAME=PATH of another morpho tree")
@@ -262,10 +288,9 @@ def main() -> None:
         _use_tree(os.environ.get("MORPHO_TREE"))
         return worker(a.n, a.seed, a.worker, a.sets.split(","))
     truth = ground_truth(a.n, a.seed)
-    trees = [("this", str(Path(__file__).resolve().parent.parent))]
-    trees += [tuple(t.split("=", 1)) for t in a.tree]
+    named = [("this", str(THIS_TREE))] + [_named_tree(t) for t in a.tree]
     # NAME=PATH:ablation,... runs that tree with some fixes undone
-    trees = [(t, *p.split(":", 1)) if ":" in p else (t, p, "") for t, p in trees]
+    trees = [(t, *_path_ablation(p)) for t, p in named]
     rows = []
     for label in a.settings.split(","):
         for tree, path, ablate in trees:

@@ -19,9 +19,9 @@ and their ratio; the pools are `all` (every set but the contact-floor picks), `r
 tolerance variants (`VARIANTS`) on the first engine named, to show where the default tolerance
 sits.
 
-    python benchmarks/periodic.py                                   # the committed table
-    python benchmarks/periodic.py --engines euler --sweep --limit 40 --label sweep
-    python benchmarks/periodic.py --engines euler --limit 4 --sets caterpillar-random  # a look
+    python -m morpho.bench.periodic                                 # the committed table
+    python -m morpho.bench.periodic --engines euler --sweep --limit 40 --label sweep
+    python -m morpho.bench.periodic --engines euler --limit 4 --sets caterpillar-random  # a look
 """
 
 from __future__ import annotations
@@ -35,14 +35,14 @@ from pathlib import Path
 import numpy as np
 
 from morpho import trial
-from morpho.bench.common import load_average, write_csv
+from morpho.bench.common import RESULTS, load_average, write_csv
 from morpho.bench.fitness import DATA, load_sets
 from morpho.fitness import score
 from morpho.genome import GenomeLayout
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_batch
 
-OUT = Path(__file__).parent / "results"
+OUT = RESULTS
 #: Tolerance variants of `--sweep` (position [m], velocity [m/s], translation drift [m]), the
 #: default first.
 VARIANTS = {

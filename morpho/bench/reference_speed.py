@@ -1,6 +1,6 @@
 """Speed of the compiled reference engine against version 0.1's numpy reference, side by side.
 
-    python benchmarks/reference_speed.py [--before COMMIT] [--only speed|compile|threads]
+    python -m morpho.bench.reference_speed [--before COMMIT] [--only speed|compile|threads]
     (~5-10 min on 2 cores) writes benchmarks/results/
         reference_speed.csv    CPU us per robot-step, numpy v0.1 vs numba (and the kernel of
                                COMMIT, side by side), batch 1/10/100, 1 thread
@@ -14,13 +14,13 @@ step of one robot. The numpy implementation is v0.1's `morpho/engines/reference.
 git (commit NUMPY_COMMIT). Each implementation (numpy, the kernel of --before's commit
 extracted from git, this tree's kernel) runs in its own fresh process, the processes alternated
 round after round, timed in CPU seconds of the thread; the CSV gives the median and minimum over
-the timings (the machine is shared: the load average range is in every row).
+the timings (the machine is shared: the load average range is in every row). Run from the
+checkout's root (git reads the older code).
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import statistics
@@ -41,10 +41,14 @@ from morpho.engines.reference import ReferenceBatch
 from morpho.genome import GenomeLayout
 from morpho.scene import Scene, build_scene
 
-RESULTS = Path(__file__).parent / "results"
+#: bench.common.RESULTS, not imported: a `--worker` process may import another commit's morpho
+#: (all this module imports at its top exists in older commits too).
+RESULTS = Path("benchmarks/results")
 NUMPY_COMMIT = "5cd4789"  # v0.1: the last commit with the numpy reference engine
 NUMERICS = ReferenceNumerics(dt=1 / 120, max_step=1 / 120)
 CALL = 12  # steps per advance call (0.1 s)
+#: NUMERICS as v0.1's numpy reference reads it (v0.1's one settings record for every engine).
+V01_NUMERICS = types.SimpleNamespace(dt=NUMERICS.dt, reference_max_step=NUMERICS.max_step)
 
 
 def scenes(n: int, seed: int = 0) -> list[Scene]:
@@ -56,14 +60,9 @@ def scenes(n: int, seed: int = 0) -> list[Scene]:
 
 def numpy_reference() -> types.ModuleType:
     """v0.1's reference module, loaded from git into the morpho.engines package."""
-    root = Path(__file__).resolve().parents[1]
-    source = subprocess.run(
-        ["git", "show", f"{NUMPY_COMMIT}:morpho/engines/reference.py"],
-        cwd=root,
-        capture_output=True,
-        text=True,
-        check=True,
-    ).stdout
+    from morpho.bench.common import source_at  # this tree's (a worker of this tree only)
+
+    source = source_at(NUMPY_COMMIT, "morpho/engines/reference.py")
     module = types.ModuleType("morpho.engines._reference_numpy_v01")
     module.__package__ = "morpho.engines"
     exec(compile(source, f"{NUMPY_COMMIT}:morpho/engines/reference.py", "exec"), module.__dict__)
@@ -95,7 +94,7 @@ def _time_worlds(implementation: str, repeats: int) -> dict[int, list[float]]:
         if implementation != "numpy v0.1":
             steps *= 20
         world = (
-            batch_class(pool[:batch], NUMERICS)
+            batch_class(pool[:batch], V01_NUMERICS)
             if implementation == "numpy v0.1"
             else batch_class(pool[:batch], NUMERICS, threads=1)
         )
@@ -106,11 +105,8 @@ def _time_worlds(implementation: str, repeats: int) -> dict[int, list[float]]:
 
 def _tree_of(commit: str, into: Path) -> Path:
     """The morpho package of `commit`, extracted from git into `into`."""
-    root = Path(__file__).resolve().parents[1]
-    archive = subprocess.run(
-        ["git", "archive", commit, "morpho"], cwd=root, capture_output=True, check=True
-    ).stdout
-    subprocess.run(["tar", "-x", "-C", str(into)], input=archive, check=True)
+    git = subprocess.run(["git", "archive", commit, "morpho"], capture_output=True, check=True)
+    subprocess.run(["tar", "-x", "-C", str(into)], input=git.stdout, check=True)
     return into
 
 
@@ -120,7 +116,7 @@ def speed_rows(before: str | None, rounds: int = 5, repeats: int = 3) -> list[di
     machine's load hits all alike); median and minimum over rounds x repeats."""
     implementations = ["numpy v0.1", "numba"]
     with tempfile.TemporaryDirectory() as tmp:
-        paths = {"numpy v0.1": None, "numba": None}
+        paths: dict[str, Path | None] = {"numpy v0.1": None, "numba": None}
         if before:
             implementations.insert(1, f"numba {before}")
             paths[f"numba {before}"] = _tree_of(before, Path(tmp))
@@ -132,9 +128,9 @@ def speed_rows(before: str | None, rounds: int = 5, repeats: int = 3) -> list[di
             for name in implementations:
                 env = dict(os.environ)
                 if paths[name] is not None:  # ahead of this tree's (editable) install
-                    env["PYTHONPATH"] = os.pathsep.join(
-                        [str(paths[name]), str(Path(__file__).parent)]
-                    )
+                    env["PYTHONPATH"] = str(paths[name])
+                # this file run by its path, so that its `import morpho` finds PYTHONPATH's
+                # (`-m morpho.bench...` would look for this module in the older tree)
                 out = subprocess.run(
                     [sys.executable, __file__, "--worker", name, "--repeats", str(repeats)],
                     env=env,
@@ -173,9 +169,7 @@ import time
 t0 = time.perf_counter()
 import numba
 t1 = time.perf_counter()
-import sys
-sys.path.insert(0, {here!r})
-from reference_speed import NUMERICS, scenes
+from morpho.bench.reference_speed import NUMERICS, scenes
 from morpho.engines.reference import ReferenceBatch
 batch = scenes(2)
 for threads in (1, 2):
@@ -192,10 +186,13 @@ def compile_rows() -> list[dict]:
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         for start in ("cold", "warm"):
-            code = _FIRST_USE.format(here=str(Path(__file__).parent))
             c0 = os.times()
             out = subprocess.run(
-                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+                [sys.executable, "-c", _FIRST_USE],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
             ).stdout
             c1 = os.times()
             for line in out.split("\n"):
@@ -264,12 +261,10 @@ def thread_rows(batch: int = 100, steps: int = 2400, repeats: int = 3) -> list[d
     return rows
 
 
-def write(name: str, rows: list[dict]) -> None:
-    RESULTS.mkdir(exist_ok=True)
-    with (RESULTS / name).open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+def write(path: Path, rows: list[dict]) -> None:
+    from morpho.bench.common import write_csv  # this tree's (not imported by a worker)
+
+    write_csv(path, rows)
 
 
 def main() -> None:
@@ -277,7 +272,9 @@ def main() -> None:
     parser.add_argument("--before", help="also time the kernel of this git commit, side by side")
     parser.add_argument("--only", choices=["speed", "compile", "threads"], action="append")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
-    parser.add_argument("--repeats", type=int, default=3, help=argparse.SUPPRESS)
+    parser.add_argument("--repeats", type=int, default=3, help="speed: timings per process")
+    parser.add_argument("--rounds", type=int, default=5, help="speed: processes per implementation")
+    parser.add_argument("--out", type=Path, default=RESULTS, help="folder of the CSV files")
     args = parser.parse_args()
     if args.worker:  # one implementation's timings, as JSON on the last line
         import morpho.engines.reference as used
@@ -287,11 +284,11 @@ def main() -> None:
         return
     only = args.only or ["compile", "speed", "threads"]
     if "compile" in only:
-        write("reference_compile.csv", compile_rows())
+        write(args.out / "reference_compile.csv", compile_rows())
     if "speed" in only:
-        write("reference_speed.csv", speed_rows(args.before))
+        write(args.out / "reference_speed.csv", speed_rows(args.before, args.rounds, args.repeats))
     if "threads" in only:
-        write("reference_threads.csv", thread_rows())
+        write(args.out / "reference_threads.csv", thread_rows())
 
 
 if __name__ == "__main__":
