@@ -1,7 +1,7 @@
 """The euler kernel of this checkout against that of commit --base (its four kernel files
 loaded from git as a package of their own), in one process: bit-identity and speed.
 
-    python benchmarks/euler_kernel.py [--base HEAD] [--rounds 7] [--skip-identity]
+    python -m morpho.bench.euler_kernel [--base HEAD] [--rounds 7] [--skip-identity]
     writes benchmarks/results/
         euler_kernel_speed.csv     thread CPU s of 100 quadruped-exp3-random robots, one batch,
                                    1 thread, the engine's defaults (h = 1/480 s; the CSVs
@@ -16,7 +16,8 @@ loaded from git as a package of their own), in one process: bit-identity and spe
 
 The sets: the fitness benchmark's random genomes over the whole gene box (quadruped
 experiments 1-4, caterpillar) and its evolved final populations (quadruped experiments 1 and
-3, caterpillar), the first 100 genomes of each, in batches of 1, 7, 25 and 100.
+3, caterpillar), the first 100 genomes of each (--robots), in batches of 1, 7, 25 and 100. Run
+from the checkout's root (git reads the base's kernel).
 """
 
 from __future__ import annotations
@@ -29,15 +30,15 @@ from pathlib import Path
 
 import numpy as np
 
-from morpho.bench.common import load_average, simd_level, source_at, write_csv
+from morpho.bench.common import RESULTS, load_average, simd_level, source_at, write_csv
 from morpho.bench.fitness import DATA, load_sets
 from morpho.engines import euler as euler_mod
 from morpho.fitness import score
 from morpho.genome import GenomeLayout
-from morpho.scene import build_scene
+from morpho.morphology import Morphology
+from morpho.scene import Scene, build_scene
 from morpho.trial import TrialSettings, run_batch
 
-RESULTS = Path("benchmarks/results")
 FILES = ("_reference_kernel.py", "_euler_kernel.py", "_monitor_kernel.py", "compile.py")
 RANDOM = [f"quadruped-exp{k}-random" for k in (1, 2, 3, 4)] + ["caterpillar-random"]
 EVOLVED = [
@@ -51,7 +52,7 @@ BARE_STEPS = 1200
 FIELDS = ("steps", "final_com", "max_com_height", "min_goal_distance", "goal_time", "blowup")
 
 
-def base_batch(commit: str) -> type:
+def base_batch(commit: str) -> type[euler_mod.EulerBatch]:
     """An EulerBatch on the kernel of `commit` (package base_engines in a fixed folder, so that
     numba's cache is reused)."""
     folder = Path("/tmp/morpho-euler-base") / commit / "base_engines"
@@ -63,28 +64,32 @@ def base_batch(commit: str) -> type:
             path.write_text(source)
     (folder / "__init__.py").touch()
     sys.path.insert(0, str(folder.parent))
-    return type(
-        "BaseBatch",
-        (euler_mod.EulerBatch,),
-        {"kernel_module": "base_engines._euler_kernel", "label": f"euler {commit}"},
-    )
+
+    class BaseBatch(euler_mod.EulerBatch):
+        kernel_module = "base_engines._euler_kernel"
+        label = f"euler {commit}"
+
+    return BaseBatch
 
 
-def scenes_of(name: str, limit: int = 100) -> tuple[list, object]:
+def scenes_of(name: str, limit: int = 100) -> tuple[list[Scene], Morphology]:
     gset = next(iter(load_sets(DATA, [name])))
     robot = gset.robot()
     layout = GenomeLayout.of(robot)
     return [build_scene(robot, layout.decode(g)) for g in gset.genomes[:limit]], robot
 
 
-def trials(batch: type, scenes: list, robot, settings: TrialSettings) -> list:  # noqa: ANN001
-    """run_batch on `batch`'s kernel (the euler engine builds `euler_mod.EulerBatch`)."""
+def trials(
+    batch: type[euler_mod.EulerBatch], scenes: list, robot: Morphology, settings: TrialSettings
+) -> list:
+    """run_batch on `batch`'s kernel (the euler engine builds `euler_mod.EulerBatch`, looked up
+    in its module at each build: replaced there for the call)."""
     saved = euler_mod.EulerBatch
-    euler_mod.EulerBatch = batch
+    euler_mod.EulerBatch = batch  # type: ignore[misc]  # a subclass, for this call only
     try:
         return run_batch(scenes, settings.time_for(robot), settings)
     finally:
-        euler_mod.EulerBatch = saved
+        euler_mod.EulerBatch = saved  # type: ignore[misc]
 
 
 def final_state(batch: type, scenes: list, settings: TrialSettings) -> tuple:
@@ -93,11 +98,11 @@ def final_state(batch: type, scenes: list, settings: TrialSettings) -> tuple:
     return world.x, world.v, world.contact, world.slide
 
 
-def identity(base: type, settings: TrialSettings) -> list[dict]:
+def identity(base: type, settings: TrialSettings, robots: int) -> list[dict]:
     new = euler_mod.EulerBatch
     rows = []
     for name in RANDOM + EVOLVED:
-        scenes, robot = scenes_of(name)
+        scenes, robot = scenes_of(name, robots)
         terms = tuple(robot.environment.fitness)
         for size in SIZES:
             chunks = [scenes[k : k + size] for k in range(0, len(scenes), size)]
@@ -123,9 +128,9 @@ def identity(base: type, settings: TrialSettings) -> list[dict]:
     return rows
 
 
-def speed(base: type, settings: TrialSettings, rounds: int) -> list[dict]:
+def speed(base: type, settings: TrialSettings, rounds: int, robots: int) -> list[dict]:
     new = euler_mod.EulerBatch
-    scenes, robot = scenes_of("quadruped-exp3-random")
+    scenes, robot = scenes_of("quadruped-exp3-random", robots)
     kernels = {"base": base, "this": new}
     for k in kernels.values():  # compile / load from the cache, untimed
         trials(k, scenes[:2], robot, settings)
@@ -169,17 +174,18 @@ def speed(base: type, settings: TrialSettings, rounds: int) -> list[dict]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--base", default="HEAD")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--base", default="HEAD", help="the commit whose euler kernel to compare")
     ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--robots", type=int, default=100, help="genomes per set")
     ap.add_argument("--skip-identity", action="store_true")
     ap.add_argument("--out", type=Path, default=RESULTS)
     a = ap.parse_args()
     base = base_batch(a.base)
     settings = TrialSettings(engine="euler")
     if not a.skip_identity:
-        write_csv(a.out / "euler_kernel_identity.csv", identity(base, settings))
-    write_csv(a.out / "euler_kernel_speed.csv", speed(base, settings, a.rounds))
+        write_csv(a.out / "euler_kernel_identity.csv", identity(base, settings, a.robots))
+    write_csv(a.out / "euler_kernel_speed.csv", speed(base, settings, a.rounds, a.robots))
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """The compiled kernels side by side: the RK4 reference before its trim (commit BEFORE, read from
 git), the trimmed RK4 reference, and the euler engine, in one process on the same genomes.
 
-    python benchmarks/kernel_speed.py [--robots 100] [--rounds 3] [--skip-fitness]
+    python -m morpho.bench.kernel_speed [--robots 100] [--rounds 3] [--skip-fitness]
     writes benchmarks/results/
         kernel_speed.csv     CPU us per robot-step and per robot-simulated-second of whole
                              trials (the trimmed kernels with the monitor inside, the old one
@@ -16,21 +16,23 @@ RK4 at h = 1/240 s (dt 1/120 s, 2 internal steps), euler at h = 1/480 s (dt 1/12
 substeps). A robot-step is one internal step of one robot. Rounds alternate the
 implementations; the CSV gives the median and minimum CPU time of the thread over the rounds, the
 load average and the SIMD level detected at run time in every row (the machine is shared: use
-the ratios).
+the ratios). Run from the checkout's root (git reads the old kernel).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import importlib.util
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from morpho.bench.common import load_average, simd_level, source_at, write_csv
+from morpho.bench.common import RESULTS, load_average, simd_level, source_at, write_csv
 from morpho.bench.fitness import DATA, load_sets, truth_path
 from morpho.engines import EulerNumerics, ReferenceNumerics
 from morpho.engines.reference import ReferenceBatch
@@ -40,7 +42,6 @@ from morpho.scene import build_scene
 from morpho.trial import TrialMonitor, TrialSettings, _BatchSampler, run_batch, sampled_steps
 
 BEFORE = "1802e8c"
-RESULTS = Path("benchmarks/results")
 
 
 def old_kernel(commit: str):
@@ -162,9 +163,9 @@ def speed(robots: int, rounds: int) -> list[dict]:
 BARE_STEPS = 1200
 
 
-def fitness_change() -> list[dict]:
+def fitness_change() -> list[dict[str, Any]]:
     """Old vs trimmed RK4 at h = 1/480 s on every genome of the fitness benchmark."""
-    rows = []
+    rows: list[dict[str, Any]] = []
     settings = TrialSettings(engine="reference", numerics=ReferenceNumerics(max_step=1 / 480))
     for gset in load_sets(DATA):
         robot = gset.robot()
@@ -193,8 +194,6 @@ def fitness_change() -> list[dict]:
 
 def _chaotic(gset) -> list[str]:  # noqa: ANN001
     """Per genome of the set: "True"/"False" from its cached truth, "" where it has none."""
-    import csv
-
     with truth_path(DATA, gset).open() as f:
         known = {int(r["index"]): r["chaotic"] for r in csv.DictReader(f)}
     return [known.get(i, "") for i in range(len(gset.genomes))]
