@@ -57,7 +57,7 @@ __all__ = [
 DASK_CONNECT_TIMEOUT = 10.0
 #: Chunks (one world and one reference batch each) per worker and generation: more balance
 #: uneven trials (early goal, blow-ups) better, fewer are larger batches, which cost less per
-#: trial. Measured on paper experiment 3 (`benchmarks/chunk_size.py`: box2d3 default, every
+#: trial. Measured on paper experiment 3 (`morpho/bench/chunk_size.py`: box2d3 default, every
 #: individual cross-checked, idle 2-core machine): 116 CPU ms per trial in batches of 48, 121
 #: in 12, 134 in 6; a 2-worker run of 10 generations (about 45 new genomes per bred
 #: generation, so batches of about 11 at 2 chunks per worker, 6 at 4) kept its workers busy

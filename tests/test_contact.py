@@ -1,7 +1,7 @@
 """The floor contact is the same model in every engine (docs/physics.md, "The floor"): rigid in the
 limit. Box2D 3.1's soft contact is tuned to the substep (`box2d3.contact_hertz`), so that its
 stiffness grows as 1/h^2; with Box2D's own fixed 30 Hz the floor stays soft whatever the step and
-converged fitnesses differ from the reference's (benchmarks/contact_floors.py).
+converged fitnesses differ from the reference's (morpho/bench/contact_floors.py).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from morpho.scene import Scene, build_scene
 from morpho.trial import TrialMonitor, TrialSettings, sampled_steps, trial_steps
 
 G = 9.81  # [m/s^2]
-#: The floor cases of benchmarks/contact_floors.py, as `morpho bench fitness` reads them.
+#: The floor cases of morpho/bench/contact_floors.py, as `morpho bench fitness` reads them.
 FLOOR_CASES = Path(__file__).parents[1] / "benchmarks/data/fitness/sets"
 FLOOR_SET = FLOOR_CASES / "quadruped-exp3-contact-floors.json"
 #: Box2D 3.1's default contact tuning (b2DefaultWorldDef): hertz, damping ratio, push speed.

@@ -4,7 +4,7 @@ Genome sets (JSON under `benchmarks/data/fitness/sets/`): genomes drawn uniforml
 whole gene box of the bundled quadruped's experiments 1-4 and of the caterpillar, and the
 champions (one per generation, distinct) and final populations of evolved runs, and
 `quadruped-exp3-contact-floors`, the experiment-3 genomes on which box2d3 and the reference were
-each converged yet differed by more than 0.05 (benchmarks/contact_floors.py; a set of its own,
+each converged yet differed by more than 0.05 (morpho/bench/contact_floors.py; a set of its own,
 kept out of the pooled statistics: `PICKED_KINDS`). Each genome is scored as `morpho evolve`
 scores it (one trial of the morphology's trial time, fitness terms of the experiment, state
 sampled every 0.1 s).
@@ -104,7 +104,7 @@ CACHE = Path("runs/bench-fitness-cache")
 CHUNK = 10
 #: Kinds of hand-picked sets, reported on their own and kept out of the pools ("all", "evolved"),
 #: whose statistics stand for the genomes a run meets: "floor", the genomes on which box2d3 and
-#: the reference were each converged yet differed (benchmarks/contact_floors.py, issue 21).
+#: the reference were each converged yet differed (morpho/bench/contact_floors.py, issue 21).
 PICKED_KINDS = ("floor",)
 
 
