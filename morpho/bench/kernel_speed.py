@@ -12,7 +12,7 @@ git), the trimmed RK4 reference, and the euler engine, in one process on the sam
 
 Workload: the first --robots genomes of the fitness benchmark's quadruped-exp3-random set (10
 masses, 22 edges, floor), one batch, 1 thread, the morphology's 100 s trial sampled every 0.1 s;
-RK4 at h = 1/240 s (dt 1/120 s, 2 internal steps), euler at h = 1/480 s (dt 1/120 s, 2
+RK4 at h = 1/240 s (dt 1/120 s, 2 internal steps), euler at h = 1/480 s (dt 1/120 s, 4
 substeps). A robot-step is one internal step of one robot. Rounds alternate the
 implementations; the CSV gives the median and minimum CPU time of the thread over the rounds, the
 load average and the SIMD level detected at run time in every row (the machine is shared: use
