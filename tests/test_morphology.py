@@ -5,7 +5,9 @@ from __future__ import annotations
 import copy
 import json
 import math
+from pathlib import Path
 
+import numpy as np
 import pydantic
 import pytest
 
@@ -373,3 +375,32 @@ def test_genome_fingerprint_is_the_body(quadruped):
     assert body_fingerprint(quadruped) != body_fingerprint(caterpillar)
     moved = mm.from_data(mutated(_set(("masses", 4, "position"), [0.36, 0.95])))
     assert body_fingerprint(moved) != body_fingerprint(quadruped)
+
+
+@pytest.mark.parametrize("engine", ["reference", "box2d3"])
+@pytest.mark.parametrize("name", ["quadruped", "quadruped_low"])
+def test_each_bundled_quadruped_stands_still_with_its_muscles_still(name, engine):
+    """Experiment 3 with every muscle's R = 0, 20 s: the centre of mass stays where it was in x
+    and settles, never rising (measured: quadruped 0.5115 -> 0.5027 m, quadruped_low 0.2808 ->
+    0.2691 m on the reference, box2d3 within 0.12 mm of these, |dx| <= 1.3e-5 m)."""
+    from morpho.genome import GenomeLayout
+    from morpho.trial import TrialSettings, run_trial
+
+    robot = morpho.apply_experiment(morpho.load(name), 3)
+    layout = GenomeLayout.of(robot)
+    still = np.where([n.startswith("R") for n in layout.names], 0.0, layout.low)
+    result = run_trial(robot, layout.decode(still), TrialSettings(engine=engine, trial_time=20.0))
+    (x0, y0), (x1, y1) = result.start_com, result.final_com
+    assert abs(x1 - x0) < 1e-4
+    assert result.max_com_height == y0 and 0.005 < y0 - y1 < 0.015
+
+
+def test_quadruped_low_is_the_study_s_reading_low_long_soda():
+    """The bundled quadruped_low is the study's robot low_long with the drag variant "soda"
+    (docs/study/plan.toml): only its name, description and drag differ from the plan's file."""
+    bundled = morpho.load("quadruped_low").model_dump()
+    study = morpho.load(Path(__file__).parents[1] / "docs/study/robots/low_long.json").model_dump()
+    assert bundled["environment"].pop("drag") == 0.158 and study["environment"].pop("drag") == 0
+    for key in ("name", "description"):
+        bundled.pop(key), study.pop(key)
+    assert bundled == study
