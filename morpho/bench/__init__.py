@@ -1,6 +1,10 @@
 """morpho benchmarks: run time against error (`accuracy`), speed (`speed`) and numerical
-stability (`stability`), behind `morpho bench`. Results are CSV files and PNG plots, written
-into `out_folder`."""
+stability (`stability`), fitness against the converged reference (`fitness`) and paper
+experiment 3 end to end (`experiment`), behind `morpho bench`; and the measurements behind
+particular figures of the docs, one program each, run as `python -m morpho.bench.NAME --help`
+(benchmarks/README.md says what each measures). Results are CSV files and PNG plots, by default
+in benchmarks/results/ (run from the repository's root); a `morpho bench` command writes into
+`out_folder`."""
 
 from __future__ import annotations
 
