@@ -240,3 +240,32 @@ def test_a_result_cached_before_the_key_held_the_settings_is_its_cells_only_if_i
     cell = Cell(robot, "quadruped", 3, 0, "euler")
     assert cell.key()["settings"]["trial"]["numerics"]["max_step"] == 1 / 480
     assert cell.ran_in(docs, cell.key())
+
+
+def test_a_named_robot_is_reproduced_and_an_edited_file_is_another_run(tmp_path):
+    """ROBOT: the runs are of that robot (named in the lines and the report); a file's runs are
+    cached under its digest too, so the file edited and run again into the same folder is
+    refused as another run (never read back as the old one), and the same file again is read
+    back."""
+    robot = tmp_path / "low.json"
+    robot.write_text(_bundled_text("quadruped_low"))
+    out = tmp_path / "r"
+    first = _tiny(out, str(robot))
+    assert first.exit_code == 0, first.output
+    assert f"of {robot} on reference" in first.output.splitlines()[0]
+    assert f"Morphology `{robot}`" in (out / "report.md").read_text()
+    key = json.loads((out / "reference" / "exp3" / "seed0" / "result.json").read_text())["key"]
+    assert len(key["robot_sha256"]) == 64
+    again = _tiny(out, str(robot))
+    assert again.exit_code == 0 and "read back" in again.output, again.output
+    robot.write_text(robot.read_text().replace('"drag": 0.158', '"drag": 0.2'))
+    edited = _tiny(out, str(robot))
+    assert edited.exit_code == 2, edited.output
+    assert "holds a finished run of other settings" in edited.output
+    assert "robot_sha256" in edited.output
+
+
+def _bundled_text(name: str) -> str:
+    from morpho.bundled import bundled_morphologies
+
+    return bundled_morphologies()[name].read_text()

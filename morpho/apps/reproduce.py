@@ -450,7 +450,9 @@ def champions(result: EvolutionResult) -> dict[str, Any]:
 class ReproduceSettings:
     """Which runs to make; None means the paper's value (Table 3). `engine`: what the runs
     evolve on (with its default step and, but on the reference itself, the default
-    cross-check of every individual). `workers`: runs in parallel."""
+    cross-check of every individual). `workers`: runs in parallel. `morphology`: a bundled
+    name or a file; runs of any robot but the bundled quadruped are cached under its digest
+    too (`Cell.pinned`), so that an edited file is a new run, not a stale cache hit."""
 
     experiments: tuple[int, ...] = (1, 2, 3, 4)
     seeds: int = 5
@@ -494,8 +496,19 @@ class ReproduceSettings:
     def jobs(self, out: Path) -> list[tuple[Cell, Path]]:
         """(cell, run folder) of every (experiment, seed), experiments in order."""
         robot = bundled.load(self.morphology)
+        pinned = self.morphology != ReproduceSettings.morphology  # docs/reproduce's key: the name
         cells = [
-            Cell(robot, self.morphology, e, seed, self.engine, self.run_size, None, self.scheduler)
+            Cell(
+                robot,
+                self.morphology,
+                e,
+                seed,
+                self.engine,
+                self.run_size,
+                None,
+                self.scheduler,
+                pinned,
+            )
             for e in self.experiments
             for seed in range(self.seeds)
         ]

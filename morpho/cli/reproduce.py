@@ -18,6 +18,7 @@ from ..runfolder import locked, sigterm_interrupts
 from ._common import (
     EngineOpt,
     GenerationsOpt,
+    MaybeMorphologyArg,
     ParallelRunsOpt,
     PopulationOpt,
     QuietOpt,
@@ -51,6 +52,7 @@ def _experiments(text: str) -> tuple[int, ...]:
 
 @guard
 def reproduce(
+    robot: MaybeMorphologyArg = None,
     experiments: Annotated[
         str | None,
         typer.Option(
@@ -92,6 +94,9 @@ def reproduce(
     A folder holding a finished run of another size is refused (one line), never replaced.
     Piped, it prints a start line and one line per finished run.
 
+    ROBOT is the bundled quadruped unless named: `morpho reproduce quadruped_low` reproduces the
+    paper on the study's low, long quadruped (docs/study/).
+
     Example (a quick look, not the paper's size): morpho reproduce --seeds 2 --generations 10
     --population 20 --trial-time 30 --out runs/repro
     """
@@ -107,6 +112,7 @@ def reproduce(
             experiments=None if experiments is None else _experiments(experiments),
             seeds=seeds,
             engine=engine_name(engine),
+            morphology=robot,
         ),
     )
     out = claim_folder(settings, out)
