@@ -269,3 +269,31 @@ def _bundled_text(name: str) -> str:
     from morpho.bundled import bundled_morphologies
 
     return bundled_morphologies()[name].read_text()
+
+
+def test_a_robot_that_cannot_run_is_refused_before_any_folder_is_made(tmp_path):
+    """An unknown name, and a file valid alone that leaves experiment 3 no gene (no muscles
+    for phi and R): one line naming it (and the experiment), exit 2, no folder."""
+    data = json.loads(_bundled_text("quadruped"))
+    data["muscles"] = []
+    still = tmp_path / "still.json"
+    still.write_text(json.dumps(data))
+    for robot, message in (
+        ("nosuch", "no bundled morphology named 'nosuch'"),
+        (str(still), f"{still} (--experiment 3): $.genes: leaves nothing to evolve"),
+    ):
+        result = _tiny(tmp_path / "r", robot)
+        assert result.exit_code == 2 and message in result.output, result.output
+        assert len(result.output.strip().splitlines()) == 1, result.output
+        assert not (tmp_path / "r").exists()
+
+
+def test_only_the_bundled_quadruped_is_keyed_by_its_name(tmp_path, monkeypatch):
+    """A file named `quadruped` in the working folder is what `quadruped` loads there
+    (docs/cli.md): it is not the bundled robot, so its runs are keyed by its digest too."""
+    assert ReproduceSettings().is_the_quadruped()
+    assert not ReproduceSettings(morphology="quadruped_low").is_the_quadruped()
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "quadruped").write_text(_bundled_text("quadruped_low"))
+    assert not ReproduceSettings().is_the_quadruped()
+    assert all(cell.pinned for cell, _ in ReproduceSettings(experiments=(3,)).jobs(tmp_path))

@@ -49,7 +49,8 @@ from ..engines import DEFAULT_ENGINE, check_engine_name
 from ..errors import SettingsError, UnreadableFile
 from ..evaluate import kill_workers, stop_signals_blocked, worker_pool
 from ..evolution import EvolutionResult, EvolutionSettings, evolve, genome_key, is_crosscheck
-from ..experiments import EXPERIMENTS, apply_experiment
+from ..experiments import EXPERIMENTS, apply_experiment, source_name
+from ..experiments import load as load_with_preset
 from ..ga import GASettings
 from ..genome import GenomeLayout
 from ..morphology import Morphology
@@ -57,6 +58,7 @@ from ..render.pictures import film_strip
 from ..report import write_run
 from ..runfolder import default_folder, folder_kind, prepare_out_folder
 from ..trial import TrialSettings, record_trial
+from .evolve_run import check_work
 
 __all__ = [
     "PAPER",
@@ -270,8 +272,10 @@ def holds_a_reproduction(out: Path) -> bool:
 
 def claim_folder(settings: ReproduceSettings, out: Path | None) -> Path:
     """The reproduction's folder `out` (default: runs/reproduce-DATE), made and checked before
-    any run: one holding something else than reproductions, or a finished run of another size
-    in a cell's folder (`check_folders`: it would be replaced), is refused, one line."""
+    any run: a robot that cannot run (`check_robot`, before the folder is made), a folder
+    holding something else than reproductions, or a finished run of another size in a cell's
+    folder (`check_folders`: it would be replaced), is refused, one line."""
+    settings.check_robot()
     out = out or default_folder("reproduce")
     prepare_out_folder(out, "reproduction", holds_a_reproduction)
     check_folders(settings.jobs(out))
@@ -493,10 +497,26 @@ class ReproduceSettings:
         """What makes runs comparable in one report: the robot and the run size."""
         return {"morphology": self.morphology, **self.run_size.as_key()}
 
+    def is_the_quadruped(self) -> bool:
+        """Whether `morphology` resolves to the bundled quadruped's file, whose runs are keyed
+        by its name alone (docs/reproduce's are cached so); a file of the same name in the
+        working folder is not it."""
+        here = bundled.resolve(self.morphology).resolve()
+        return here == bundled.bundled_morphologies()["quadruped"].resolve()
+
+    def check_robot(self) -> None:
+        """Refuse, before any folder is made, a robot that does not load or cannot run one of
+        the experiments, as `morpho evolve` would (one line naming the robot and the
+        experiment: MorphologyError, OptionError, SettingsError)."""
+        for e in self.experiments:
+            robot = load_with_preset(self.morphology, e)
+            run = Cell(robot, self.morphology, e, 0, self.engine, self.run_size).settings()
+            check_work(robot, run, source=source_name(self.morphology, e))
+
     def jobs(self, out: Path) -> list[tuple[Cell, Path]]:
         """(cell, run folder) of every (experiment, seed), experiments in order."""
         robot = bundled.load(self.morphology)
-        pinned = self.morphology != ReproduceSettings.morphology  # docs/reproduce's key: the name
+        pinned = not self.is_the_quadruped()
         cells = [
             Cell(
                 robot,

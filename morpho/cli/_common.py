@@ -339,7 +339,7 @@ ExperimentChoice = Enum(  # type: ignore[misc]
 
 _MORPHOLOGY = "Morphology file, or a bundled name."
 MorphologyArg = Annotated[str, typer.Argument(help=_MORPHOLOGY)]
-#: evolve's and explore's MORPHOLOGY, which --resume does without.
+#: evolve's and explore's MORPHOLOGY, which --resume does without; reproduce's ROBOT.
 MaybeMorphologyArg = Annotated[str | None, typer.Argument(help=_MORPHOLOGY)]
 ExperimentOpt = Annotated[
     ExperimentChoice | None,
