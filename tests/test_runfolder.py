@@ -309,9 +309,13 @@ def test_ctrl_c_while_the_package_imports_is_recorded_then_one_line_and_130():
 
 def test_another_programs_python_m_keeps_its_ctrl_c_when_it_imports_morpho():
     """`python -m other` has sys.argv[0] == '-m' while it imports too: morpho's start-up
-    recording is for `python -m morpho` (and the `morpho` script) only."""
+    recording is for `python -m morpho` (and the `morpho` script) only. The child sets Python's
+    own handler first: a process started with SIGINT ignored (a shell's background job, and
+    then every process it starts) keeps it ignored, which is not morpho's doing (seen in CI
+    started with `&`)."""
     script = (
         "import signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "sys.argv[0] = '-m'; sys.orig_argv = [sys.executable, '-m', 'other']\n"
         "import morpho\n"
         "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler)\n"
