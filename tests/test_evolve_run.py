@@ -1,6 +1,7 @@
 """The library pieces behind the thin commands (issue 23): an evolve run in its folder
-(morpho.apps.evolve_run), a genome's replay physics (report.replay_settings), `morpho new`'s copy
-(bundled.write_copy), the default run folder (runfolder.default_folder), each used alone."""
+(morpho.apps.evolve_run through morpho.apps.folder_run), a genome's replay physics
+(report.replay_settings), `morpho new`'s copy (bundled.write_copy), the default run folder
+(runfolder.default_folder), each used alone."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from morpho import bundled
-from morpho.apps import evolve_run
+from morpho.apps import evolve_run, folder_run
 from morpho.apps.reproduce import holds_a_reproduction
 from morpho.errors import OptionError
 from morpho.evolution import EvolutionSettings, evolve
@@ -28,7 +29,9 @@ TINY = EvolutionSettings(
 
 
 def test_a_run_starts_and_resumes_in_its_folder(tmp_path, quadruped):
-    run = evolve_run.start(quadruped, TINY, ["morpho"], "q.json", None, "q.json", tmp_path / "r")
+    run = folder_run.start(
+        evolve_run.KIND, quadruped, TINY, ["morpho"], "q.json", None, "q.json", tmp_path / "r"
+    )
     assert run.state is None and run.out == tmp_path / "r" and run.info["command"] == ["morpho"]
     with run.folder.running():
         result = evolve(run.robot, run.settings, run.saved)
@@ -38,16 +41,20 @@ def test_a_run_starts_and_resumes_in_its_folder(tmp_path, quadruped):
     }
     # every option given must agree with the checkpoint; generations extend, never shorten
     with pytest.raises(OptionError, match="the run was made with --population 4, not 5"):
-        evolve_run.resume(run.out, ["morpho"], None, {"population": 5})
+        folder_run.resume(evolve_run.KIND, run.out, ["morpho"], None, {"population": 5})
     with pytest.raises(OptionError, match="--generations 1 is fewer than the 2 generations"):
-        evolve_run.resume(run.out, ["morpho"], None, {"seed": None}, generations=1)
-    again = evolve_run.resume(run.out, ["morpho"], lambda: quadruped, {"population": 4})
+        folder_run.resume(evolve_run.KIND, run.out, ["morpho"], None, {"seed": None}, count=1)
+    again = folder_run.resume(
+        evolve_run.KIND, run.out, ["morpho"], lambda: quadruped, {"population": 4}
+    )
     assert again.finished and again.state is not None and again.state.generations_done == 2
-    more = evolve_run.resume(run.out, ["morpho"], None, {}, generations=3)
+    more = folder_run.resume(evolve_run.KIND, run.out, ["morpho"], None, {}, count=3)
     assert not more.finished and more.settings.generations == 3
     more.folder.release()
     with pytest.raises(OptionError, match="the checkpoint is of another morphology"):
-        evolve_run.resume(run.out, ["morpho"], lambda: bundled.load("caterpillar"), {})
+        folder_run.resume(
+            evolve_run.KIND, run.out, ["morpho"], lambda: bundled.load("caterpillar"), {}
+        )
 
 
 def test_the_reference_step_of_a_run_is_its_engines_or_its_crosschecks():

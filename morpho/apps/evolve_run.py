@@ -1,16 +1,15 @@
 """An evolve run in its run folder: what `morpho evolve` does besides parsing and talking.
 
-`begin` is the run `morpho evolve` asks for: a fresh one (`start`) or a resumed one (`resume`).
+`KIND` declares evolve's runs for the life cycle `folder_run` shares with explore (`begin`:
+a fresh run claimed in its folder, or a resumed one checked against its checkpoint):
 `settings_of` builds a fresh run's settings from the options as given (the inverse of
-`reference_step_of` and of `_stored`, a checkpoint's settings by option). `start` claims the
-folder of a fresh run and `resume` reopens one (every option the user gave checked against its
-checkpoint); both first refuse a run that cannot work (`check_work`: no genes, too many steps,
-too little memory). The `EvolveRun` they return saves a checkpoint and refreshes history.csv,
+`reference_step_of` and of `_stored`, a checkpoint's settings by option), `check_work` refuses a
+run that cannot work (no genes, too many steps, too little memory), `check_given` options that
+do not go together. The `EvolveRun` it makes saves a checkpoint and refreshes history.csv,
 best.json and fitness.png after every generation (`EvolveRun.saved`, fitness.png paced by
 `PlotPacer`), and `write_outputs` writes the final files. What `morpho evolve` says of it is
 built here too: `start_line` (with `estimate`, its time guess), `generation_line` and
-`check_text` per generation, `result_lines` at the end. The folder's lifecycle (marker, lock,
-`--force`, no stub left behind) is `runfolder.RunFolder`'s (docs/runs.md).
+`check_text` per generation, `result_lines` at the end.
 """
 
 from __future__ import annotations
@@ -18,16 +17,14 @@ from __future__ import annotations
 import json
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .. import bundled
 from .._files import atomic_write
-from ..checkpoint import fingerprint, read_checkpoint, write_checkpoint
+from ..checkpoint import read_checkpoint, write_checkpoint
 from ..engines import DEFAULT_ENGINE, ReferenceNumerics, check_engine
 from ..errors import MorphoError, OptionError
 from ..evaluate import chunks_per_worker, default_workers, evaluate_batch
@@ -40,7 +37,6 @@ from ..evolution import (
     is_crosscheck,
     result_of,
 )
-from ..experiments import load, source_name
 from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..render import render_run
@@ -51,28 +47,20 @@ from ..report import (
     choice,
     history_csv,
     plot_fitness,
-    read_run_info,
     write_run,
 )
-from ..runfolder import (
-    RunFolder,
-    check_resume_options,
-    checkpoint_fingerprint,
-    default_folder,
-    duration_text,
-    evaluated_on,
-    resumed_text,
-    run_header,
-)
+from ..runfolder import duration_text, evaluated_on, resumed_text
 from ..trial import TrialSettings, numerics_of, trial_steps
+from .folder_run import FolderRun, RunKind
 
 __all__ = [
     "BYTES_PER_INDIVIDUAL",
+    "KIND",
     "EvolveRun",
     "PlotPacer",
     "available_memory",
-    "begin",
     "check_genes",
+    "check_given",
     "check_text",
     "check_work",
     "estimate",
@@ -80,9 +68,7 @@ __all__ = [
     "generation_line",
     "reference_step_of",
     "result_lines",
-    "resume",
     "settings_of",
-    "start",
     "start_line",
     "write_outputs",
 ]
@@ -178,9 +164,9 @@ def check_genes(robot: Morphology, source: str, field: str = "$.genes") -> Genom
 def check_work(
     robot: Morphology,
     settings: EvolutionSettings,
-    available: int | None = None,
     source: str = "the morphology",
     field: str = "$.genes",
+    available: int | None = None,
 ) -> None:
     """Refuse, before anything is written, a run that cannot work: no genes to evolve (named
     as in `source`, e.g. `robot.json (--experiment 3)`), a trial of too many steps, a
@@ -233,28 +219,11 @@ class PlotPacer:
 
 
 @dataclass
-class EvolveRun:
-    """A run claimed in its folder and ready to evolve: `state` None for a fresh run, else the
-    checkpoint's; `info` run.json's header (command, morphology_source, experiment, started);
-    `finished` a resumed run that already holds all its generations and files (its folder is
-    released: there is nothing to do)."""
+class EvolveRun(FolderRun[EvolutionSettings, EvolutionState]):
+    """An evolve run claimed in its folder and ready to evolve (`folder_run.FolderRun`), with
+    the pacer of its fitness.png."""
 
-    robot: Morphology
-    settings: EvolutionSettings
-    state: EvolutionState | None
-    folder: RunFolder
-    info: dict[str, Any]
-    finished: bool = False
     pacer: PlotPacer = field(default_factory=PlotPacer)
-
-    @property
-    def out(self) -> Path:
-        return self.folder.path
-
-    @property
-    def experiment(self) -> int | None:
-        experiment: int | None = self.info["experiment"]
-        return experiment
 
     def saved(self, record: GenerationRecord, state: EvolutionState) -> None:
         """After each generation: the checkpoint (and run.json the first time), history.csv and
@@ -262,105 +231,6 @@ class EvolveRun:
         write_checkpoint(self.out, state, self.robot, self.settings)
         self.folder.checkpoint_saved(self.info)
         refresh_outputs(self.robot, self.settings, state, self.out, self.pacer)
-
-
-def start(
-    robot: Morphology,
-    settings: EvolutionSettings,
-    command: list[str],
-    source: str,
-    experiment: int | None,
-    named: str,
-    out: Path | None = None,
-    force: bool = False,
-) -> EvolveRun:
-    """A fresh run of `robot` (from file `source`, named in messages as `named`) claimed in
-    `out` (default: runs/NAME-DATE), after every check (`check_work`)."""
-    check_work(robot, settings, source=named)
-    out = out or default_folder(robot.name)
-    stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-    folder = RunFolder.claim(out, "evolve", stored, force)
-    return EvolveRun(robot, settings, None, folder, run_header(command, source, experiment))
-
-
-def begin(
-    morphology: str | None,
-    experiment: int | None,
-    options: dict[str, Any],
-    *,
-    generations: int | None,
-    workers: int | None,
-    scheduler: str | None,
-    out: Path | None,
-    resume_from: Path | None,
-    force: bool,
-    command: list[str],
-) -> EvolveRun:
-    """The run of `morpho evolve`: the one in folder `resume_from` reopened (`resume`; the
-    MORPHOLOGY, when given, must be its checkpoint's) or a fresh one of `morphology` (a file or
-    bundled name) with `experiment`'s preset, claimed in `out` (`start`). `options` by the
-    option's name, None for one not given. OptionError for options that do not go together."""
-    crosscheck = options.get("crosscheck")
-    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
-        raise OptionError(
-            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
-        )
-    if resume_from is not None:
-        check_resume_options(morphology, experiment, out, resume_from, force)
-        expected = None if morphology is None else (lambda: load(morphology, experiment))
-        return resume(
-            resume_from, command, expected, options, experiment, generations, workers, scheduler
-        )
-    if morphology is None:
-        raise OptionError("give a MORPHOLOGY file (or --resume RUN_FOLDER)")
-    robot = load(morphology, experiment)
-    settings = settings_of(experiment, options, generations, workers, scheduler)
-    source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
-    return start(robot, settings, command, source, experiment, named, out, force)
-
-
-def resume(
-    out: Path,
-    command: list[str],
-    expected: Callable[[], Morphology] | None,
-    options: dict[str, Any],
-    experiment: int | None = None,
-    generations: int | None = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-) -> EvolveRun:
-    """The run in folder `out`, reopened (locked) with its checkpoint read under the lock.
-    `expected` loads the morphology the user named (None: none), which must be the
-    checkpoint's; every option in `options` (by `_stored` name, as given) must agree with the
-    checkpoint; `experiment` is the one given, kept when run.json does not say; `generations`
-    may extend the run, never shorten it; `workers` (default: all cores) and `scheduler` are
-    this session's. OptionError naming the option otherwise."""
-    folder = RunFolder.reopen(out, "evolve")
-    with folder.held():  # the checkpoint is read under the lock: no writer is saving it
-        state, robot, settings = read_checkpoint(out)
-        if expected is not None and expected() != robot:
-            raise OptionError(
-                f"--resume {out}: the checkpoint is of another morphology or experiment"
-            )
-        check_steps(
-            settings.trial.engine, options.get("reference_step"), options.get("crosscheck_step")
-        )
-        _check_agrees(out, _stored(robot, settings), options)
-        settings = _extended(out, settings, state.generations_done, generations)
-        settings = replace(settings, workers=workers or default_workers(), scheduler=scheduler)
-        check_work(robot, settings, source=f"{out}/checkpoint.json", field="$.morphology.genes")
-        folder.mark(
-            fingerprint(robot.model_dump(mode="json"), settings.determining()),
-            resumed=checkpoint_fingerprint(out),
-        )
-        previous = read_run_info(out)
-        finished = bool(previous.get("complete")) and state.generations_done >= settings.generations
-        if finished:
-            folder.release()
-    info = run_header(
-        command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
-    )
-    return EvolveRun(robot, settings, state, folder, info, finished)
 
 
 def _stored(robot: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
@@ -381,32 +251,35 @@ def _stored(robot: Morphology, settings: EvolutionSettings) -> dict[str, Any]:
     }
 
 
-def _check_agrees(out: Path, stored: dict[str, Any], options: dict[str, Any]) -> None:
-    """OptionError for the first option given (not None) that is not the stored value."""
-    for name, value in options.items():
-        if value is not None and value != stored[name]:
-            flag = name.replace("_", "-")
-            if isinstance(value, bool):  # a flag pair: --periodic / --no-periodic
-                made, given = (f"--{'' if v else 'no-'}{flag}" for v in (stored[name], value))
-            else:
-                made, given = f"--{flag} {stored[name]}", str(value)
-            raise OptionError(f"--resume {out}: the run was made with {made}, not {given}")
-
-
-def _extended(
-    out: Path, settings: EvolutionSettings, done: int, generations: int | None
-) -> EvolutionSettings:
-    """`settings` with `generations` (None: as they are), which must not be fewer than the
-    `done` generations the run has evolved."""
-    if generations is None:
-        return settings
-    if generations < done:
+def check_given(options: dict[str, Any], made: EvolutionSettings | None) -> None:
+    """OptionError for a --crosscheck that is no level and, on a resume (`made`: the
+    checkpoint's settings), for a step option of another engine than the run's."""
+    crosscheck = options.get("crosscheck")
+    if crosscheck is not None and crosscheck not in CROSSCHECK_LEVELS:
         raise OptionError(
-            f"--resume {out}: --generations {generations} is fewer than the {done} "
-            f"generations the run has evolved (0 to {done - 1}); give --generations "
-            f"{done + 1} or more to extend it"
+            f"--crosscheck: must be one of {', '.join(CROSSCHECK_LEVELS)}, not {crosscheck!r}"
         )
-    return replace(settings, generations=generations)
+    if made is not None:
+        check_steps(
+            made.trial.engine, options.get("reference_step"), options.get("crosscheck_step")
+        )
+
+
+#: `morpho evolve`'s runs, for `folder_run.begin`, `start` and `resume`.
+KIND: RunKind[EvolutionSettings, EvolutionState, EvolveRun] = RunKind(
+    command="evolve",
+    noun="run",
+    count="generations",
+    evolved="evolved",
+    suffix="",
+    run=EvolveRun,
+    done=lambda state: state.generations_done,
+    settings_of=settings_of,
+    check_work=check_work,
+    read_checkpoint=read_checkpoint,
+    stored=_stored,
+    check_given=check_given,
+)
 
 
 def refresh_outputs(

@@ -1,45 +1,29 @@
 """An explore run in its run folder: what `morpho explore` does besides parsing and talking.
 
-`begin` is the exploration `morpho explore` asks for: a fresh one (`start`) or a resumed one
-(`resume`). `settings_of` builds a fresh exploration's settings from the options as given.
-`start` claims the folder of a fresh exploration and `resume` reopens one (every option the user
-gave checked against its checkpoint, `--iterations` extending it, never shortening it); both
-first refuse an exploration that cannot work (`check_work`: no genes, too many steps, too little
-memory) and only then import pyribs (`require_ribs`), before anything is written. The
-`ExploreRun` they return saves a checkpoint after every iteration (`ExploreRun.saved`), and
-`write_outputs` writes the final files. What `morpho explore` says of it is built here too:
-`start_line`, `iteration_line` per iteration, `result_lines` at the end. The folder's
-lifecycle (marker, lock, `--force`, no stub left behind) is `runfolder.RunFolder`'s
-(docs/runs.md), as for `evolve_run`.
+`KIND` declares explore's runs for the life cycle `folder_run` shares with evolve (`begin`: a
+fresh exploration claimed in its folder, or a resumed one checked against its checkpoint,
+`--iterations` extending it, never shortening it): `settings_of` builds a fresh exploration's
+settings from the options as given, `check_work` refuses one that cannot work (no genes, too
+many steps, too little memory), and only then is pyribs imported (`require_ribs`), before
+anything is written. The `ExploreRun` it makes saves a checkpoint after every iteration
+(`ExploreRun.saved`), and `write_outputs` writes the final files. What `morpho explore` says of
+it is built here too: `start_line`, `iteration_line` per iteration, `result_lines` at the end.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .. import bundled
 from .._files import atomic_write
-from ..checkpoint import fingerprint
 from ..errors import OptionError
 from ..evaluate import default_workers
-from ..experiments import load, source_name
 from ..genome import GenomeLayout
 from ..morphology import Morphology
-from ..report import check_trial_time, read_run_info
-from ..runfolder import (
-    RunFolder,
-    check_resume_options,
-    checkpoint_fingerprint,
-    default_folder,
-    duration_text,
-    evaluated_on,
-    resumed_text,
-    run_header,
-)
+from ..report import check_trial_time
+from ..runfolder import duration_text, evaluated_on, resumed_text
 from ..trial import TrialSettings, numerics_of, trial_steps
 from .evolve_run import BYTES_PER_INDIVIDUAL, available_memory, check_genes
 from .explore import (
@@ -53,30 +37,33 @@ from .explore import (
     write_checkpoint,
     write_tables,
 )
+from .folder_run import FolderRun, RunKind
 
 __all__ = [
+    "KIND",
     "ExploreRun",
-    "begin",
     "check_work",
     "flagged",
     "iteration_line",
     "result_lines",
-    "resume",
     "settings_of",
-    "start",
     "start_line",
     "write_outputs",
 ]
 
 
 def check_work(
-    robot: Morphology, settings: ExploreSettings, source: str, available: int | None = None
+    robot: Morphology,
+    settings: ExploreSettings,
+    source: str,
+    field: str = "$.genes",
+    available: int | None = None,
 ) -> None:
-    """Refuse, before anything is written, an exploration that cannot work: no genes (named
-    as in `source`), a trial of too many steps, an iteration's genomes and recorded trials or
+    """Refuse, before anything is written, an exploration that cannot work: no genes (`field`
+    of `source`), a trial of too many steps, an iteration's genomes and recorded trials or
     the archive's grid needing more than half the `available` memory [bytes] (default: what
     the system says). OptionError/SettingsError, one line."""
-    layout = check_genes(robot, source)
+    layout = check_genes(robot, source, field)
     trial_time = settings.trial.time_for(robot)
     trial_steps(trial_time, settings.trial.numerics.dt)
     samples = trial_time / settings.trial.sample_interval + 2
@@ -130,137 +117,13 @@ def _given(**options: Any) -> dict[str, Any]:
 
 
 @dataclass
-class ExploreRun:
-    """An exploration claimed in its folder and ready to run: `state` None for a fresh one,
-    else the checkpoint's; `info` run.json's header (command, morphology_source, experiment,
-    started); `finished` a resumed exploration that already holds all its iterations and files
-    (its folder is released: there is nothing to do)."""
-
-    robot: Morphology
-    settings: ExploreSettings
-    state: ExploreState | None
-    folder: RunFolder
-    info: dict[str, Any]
-    finished: bool = False
-
-    @property
-    def out(self) -> Path:
-        return self.folder.path
-
-    @property
-    def experiment(self) -> int | None:
-        experiment: int | None = self.info["experiment"]
-        return experiment
+class ExploreRun(FolderRun[ExploreSettings, ExploreState]):
+    """An exploration claimed in its folder and ready to run (`folder_run.FolderRun`)."""
 
     def saved(self, record: IterationRecord, state: ExploreState) -> None:
         """After each iteration: the checkpoint (and run.json the first time)."""
         write_checkpoint(self.out, state, self.robot, self.settings)
         self.folder.checkpoint_saved(self.info)
-
-
-def start(
-    robot: Morphology,
-    settings: ExploreSettings,
-    command: list[str],
-    source: str,
-    experiment: int | None,
-    named: str,
-    out: Path | None = None,
-    force: bool = False,
-) -> ExploreRun:
-    """A fresh exploration of `robot` (from file `source`, named in messages as `named`)
-    claimed in `out` (default: runs/NAME-explore-DATE), after every check (`check_work`) and
-    pyribs' import."""
-    check_work(robot, settings, named)
-    out = out or default_folder(robot.name, "-explore")
-    stored = fingerprint(robot.model_dump(mode="json"), settings.determining())
-    require_ribs()  # after the checks (a refusal never waits for it), before any write
-    folder = RunFolder.claim(out, "explore", stored, force)  # after every check
-    return ExploreRun(robot, settings, None, folder, run_header(command, source, experiment))
-
-
-def begin(
-    morphology: str | None,
-    experiment: int | None,
-    options: dict[str, Any],
-    *,
-    iterations: int | None,
-    workers: int | None,
-    scheduler: str | None,
-    out: Path | None,
-    resume_from: Path | None,
-    force: bool,
-    command: list[str],
-) -> ExploreRun:
-    """The exploration of `morpho explore`: the one in folder `resume_from` reopened (`resume`;
-    the MORPHOLOGY, when given, must be its checkpoint's) or a fresh one of `morphology` (a file
-    or bundled name) with `experiment`'s preset, claimed in `out` (`start`). `options` by the
-    option's name, None for one not given. OptionError for options that do not go together."""
-    if resume_from is not None:
-        check_resume_options(morphology, experiment, out, resume_from, force)
-        expected = None if morphology is None else (lambda: load(morphology, experiment))
-        return resume(
-            resume_from, command, expected, options, experiment, iterations, workers, scheduler
-        )
-    if morphology is None:
-        raise OptionError("give a MORPHOLOGY file (or --resume FOLDER)")
-    robot = load(morphology, experiment)
-    settings = settings_of(options, iterations, workers, scheduler)
-    source, named = str(bundled.resolve(morphology)), source_name(morphology, experiment)
-    return start(robot, settings, command, source, experiment, named, out, force)
-
-
-def resume(
-    out: Path,
-    command: list[str],
-    expected: Callable[[], Morphology] | None,
-    options: dict[str, Any],
-    experiment: int | None = None,
-    iterations: int | None = None,
-    workers: int | None = None,
-    scheduler: str | None = None,
-) -> ExploreRun:
-    """The exploration in folder `out`, reopened (locked) with its checkpoint read under the
-    lock. `expected` loads the morphology the user named (None: none), which must be the
-    checkpoint's; every option in `options` (by `_stored` name, as given) must agree with the
-    checkpoint; `experiment` is the one given, kept when run.json does not say; `iterations`
-    may extend the exploration, never shorten it; `workers` (default: all cores) and
-    `scheduler` are this session's. OptionError naming the option otherwise."""
-    folder = RunFolder.reopen(out, "explore")
-    with folder.held():  # the checkpoint is read under the lock: no writer is saving it
-        state, robot, settings = read_checkpoint(out)
-        if expected is not None and expected() != robot:
-            raise OptionError(
-                f"--resume {out}: the checkpoint is of another morphology or experiment"
-            )
-        _check_agrees(out, robot, settings, options)
-        done = state.iterations_done
-        if iterations is not None and iterations < done:
-            raise OptionError(
-                f"--resume {out}: --iterations {iterations} is fewer than the {done} "
-                f"iterations the exploration has run (0 to {done - 1}); give --iterations "
-                f"{done + 1} or more to extend it"
-            )
-        settings = replace(
-            settings,
-            workers=workers or default_workers(),
-            scheduler=scheduler,
-            iterations=settings.iterations if iterations is None else iterations,
-        )
-        check_work(robot, settings, f"{out}/checkpoint.json")
-        require_ribs()  # after the checks (a refusal never waits for it), before any write
-        folder.mark(
-            fingerprint(robot.model_dump(mode="json"), settings.determining()),
-            resumed=checkpoint_fingerprint(out),
-        )
-        previous = read_run_info(out)
-        finished = bool(previous.get("complete")) and done >= settings.iterations
-        if finished:
-            folder.release()
-    info = run_header(
-        command, previous.get("morphology_source", ""), previous.get("experiment", experiment)
-    )
-    return ExploreRun(robot, settings, state, folder, info, finished)
 
 
 def _stored(robot: Morphology, settings: ExploreSettings) -> dict[str, Any]:
@@ -278,17 +141,24 @@ def _stored(robot: Morphology, settings: ExploreSettings) -> dict[str, Any]:
     }
 
 
-def _check_agrees(
-    out: Path, robot: Morphology, settings: ExploreSettings, options: dict[str, Any]
-) -> None:
-    """OptionError for the first option given (not None) that is not the stored value."""
-    stored = _stored(robot, settings)
-    for name, value in _given(**options).items():
-        if value != stored[name]:
-            shown = ",".join(settings.measures) if name == "descriptors" else stored[name]
-            raise OptionError(
-                f"--resume {out}: the run was made with --{name.replace('_', '-')} {shown}"
-            )
+#: `morpho explore`'s runs, for `folder_run.begin`, `start` and `resume`; pyribs is imported
+#: after every check, before anything is written.
+KIND: RunKind[ExploreSettings, ExploreState, ExploreRun] = RunKind(
+    command="explore",
+    noun="exploration",
+    count="iterations",
+    evolved="run",
+    suffix="-explore",
+    run=ExploreRun,
+    done=lambda state: state.iterations_done,
+    settings_of=lambda experiment, options, count, workers, scheduler: settings_of(
+        options, count, workers, scheduler
+    ),
+    check_work=check_work,
+    read_checkpoint=read_checkpoint,
+    stored=_stored,
+    before_writing=require_ribs,
+)
 
 
 def flagged(state: ExploreState) -> int:

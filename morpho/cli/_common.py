@@ -24,6 +24,7 @@ import typer
 
 from .. import one_line_warnings, report
 from .._settings import default_of
+from ..apps import folder_run
 from ..apps.reproduce import OnRunDone, run_line
 from ..crosscheck import DEFAULT_TOLERANCE
 from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
@@ -34,13 +35,14 @@ from ..ga import GASettings
 from ..genome import Parameters, load_parameters
 from ..morphology import MAX_TRIAL_TIME, Morphology
 from ..report import ReplaySettings
-from ..runfolder import StopRequest, Terminated, stop_message
+from ..runfolder import StopRequest, Terminated, nothing_to_do, stop_message
 from ..trial import MIN_DT
 
 EXIT_BAD_INPUT = 2
 
 F = TypeVar("F", bound=Callable[..., Any])
 R = TypeVar("R")
+Run = TypeVar("Run", bound=folder_run.FolderRun[Any, Any])
 
 
 #: A problem with the options as given (printed as one line, exit status 2): the library's
@@ -500,6 +502,30 @@ def renamed_option(value: Any, old: Any, name: str, old_name: str, where: str = 
     if value is not None and value != old:
         raise UserError(f"{old_name} and {name} disagree; give only {name}")
     return old
+
+
+def open_run(
+    kind: folder_run.RunKind[Any, Any, Run],
+    morphology: str | None,
+    experiment: Any,
+    options: dict[str, Any],
+    count: int | None,
+    workers: int | None,
+    scheduler: str | None,
+    out: Path | None,
+    resume: Path | None,
+    force: bool,
+) -> Run | None:
+    """The evolve or explore run (`kind`) of the options as given (`experiment` an
+    --experiment choice), fresh or resumed (`folder_run.begin`); None, after saying so, when a
+    resumed run already holds its whole count and its files."""
+    where = (workers, scheduler, out, resume, force, sys.argv)
+    run = folder_run.begin(kind, morphology, experiment_number(experiment), options, count, *where)
+    if not run.finished:
+        return run
+    done = kind.done(run.state) if run.state is not None else 0
+    typer.echo(nothing_to_do(run.out, kind.noun, done, kind.count.removesuffix("s")), err=True)
+    return None
 
 
 @contextlib.contextmanager

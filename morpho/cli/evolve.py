@@ -15,7 +15,7 @@ from ..engines import ENGINES
 from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, GenerationRecord
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
-from ..runfolder import StopRequest, nothing_to_do
+from ..runfolder import StopRequest
 from ._common import (
     CrosscheckStepOpt,
     DtOpt,
@@ -33,8 +33,8 @@ from ._common import (
     WorkersOpt,
     default_text,
     engine_name,
-    experiment_number,
     guard,
+    open_run,
     out_option,
     run_talking,
     running,
@@ -127,7 +127,6 @@ def evolve(
     Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20 --seed 1
     -o runs/try
     """
-    experiment = experiment_number(experiment_choice)
     options = {
         "population": population,
         "elite": elite,
@@ -142,21 +141,9 @@ def evolve(
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
-    run = runs.begin(
-        morphology,
-        experiment,
-        options,
-        generations=generations,
-        workers=workers,
-        scheduler=scheduler,
-        out=out,
-        resume_from=resume,
-        force=force,
-        command=sys.argv,
-    )
-    if run.finished:
-        done = run.state.generations_done if run.state else 0
-        typer.echo(nothing_to_do(run.out, "run", done, "generation"), err=True)
+    where = (workers, scheduler, out, resume, force)
+    run = open_run(runs.KIND, morphology, experiment_choice, options, generations, *where)
+    if run is None:
         return
     mode = "quiet" if quiet else "lines" if log_every or not sys.stdout.isatty() else "bar"
     with running("evolve", run) as stop:

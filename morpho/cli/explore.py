@@ -24,7 +24,7 @@ from ..apps.explore import (
 )
 from ..apps.explore import explore as run_explore
 from ..crosscheck import DEFAULT_TOLERANCE
-from ..runfolder import StopRequest, nothing_to_do
+from ..runfolder import StopRequest
 from ._common import (
     DtOpt,
     EngineOpt,
@@ -38,8 +38,8 @@ from ._common import (
     WorkersOpt,
     default_text,
     engine_name,
-    experiment_number,
     guard,
+    open_run,
     out_option,
     run_talking,
     running,
@@ -154,21 +154,9 @@ def explore(
         "crosscheck_every": crosscheck_every,
         "gap_tolerance": gap_tolerance,
     }
-    run = runs.begin(
-        morphology,
-        experiment_number(experiment),
-        options,
-        iterations=iterations,
-        workers=workers,
-        scheduler=scheduler,
-        out=out,
-        resume_from=resume,
-        force=force,
-        command=sys.argv,
-    )
-    if run.finished:
-        done = run.state.iterations_done if run.state else 0
-        typer.echo(nothing_to_do(run.out, "exploration", done, "iteration"), err=True)
+    where = (workers, scheduler, out, resume, force)
+    run = open_run(runs.KIND, morphology, experiment, options, iterations, *where)
+    if run is None:
         return
     mode = "quiet" if quiet else "lines" if not sys.stdout.isatty() else "bar"
     with running("explore", run) as stop:
