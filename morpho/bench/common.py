@@ -14,6 +14,7 @@ from .._files import atomic_write, csv_text, pyplot
 from .._files import save_figure as write_png
 
 __all__ = [
+    "BENCHMARKS",
     "RESULTS",
     "source_at",
     "Progress",
@@ -28,10 +29,13 @@ __all__ = [
 
 T = TypeVar("T")
 
-#: The committed results (CSV, PNG, text), from the repository's root: the default output of the
-#: benchmark programs run as `python -m morpho.bench.NAME` (the `morpho bench` commands write to
-#: a new run folder unless `--out benchmarks/results`).
-RESULTS = Path("benchmarks/results")
+#: The checkout's benchmarks/ folder (morpho/bench/common.py is two levels below the checkout),
+#: whatever the working folder: the committed genome sets (data/) and results (results/).
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+#: The committed results (CSV, PNG, text): the default output of the benchmark programs run as
+#: `python -m morpho.bench.NAME` (the `morpho bench` commands write to a new run folder unless
+#: `--out benchmarks/results`).
+RESULTS = BENCHMARKS / "results"
 
 #: progress(done, total, what): called by a benchmark as it goes (None: silent).
 Progress = Callable[[int, int, str], None] | None

@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from morpho.bench.common import load_average, write_csv
+from morpho.bench.common import RESULTS, load_average, write_csv
 from morpho.bench.fitness import DATA, GenomeSet, _write_gzip_csv, load_sets, random_set, write_set
 from morpho.engines import Box2D3Numerics, Numerics, ReferenceNumerics
 from morpho.fitness import score
@@ -64,7 +64,6 @@ from morpho.genome import GenomeLayout
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_batch
 
-RESULTS = Path("benchmarks/results")
 CACHE = Path("runs/contact-floors-cache")
 #: box2d3 steps [s] (4 substeps each) and reference internal steps [s] (outer step 1/120 s).
 BOX2D3_STEPS = (1 / 240, 1 / 480, 1 / 960)

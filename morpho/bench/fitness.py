@@ -64,7 +64,7 @@ from ..genome import GenomeLayout
 from ..morphology import Morphology
 from ..scene import build_scene
 from ..trial import TrialSettings, run_batch
-from .common import Progress, load_average, pyplot, save_figure, write_csv
+from .common import BENCHMARKS, Progress, load_average, pyplot, save_figure, write_csv
 from .scenes import Config, fraction
 
 __all__ = [
@@ -88,8 +88,8 @@ __all__ = [
     "write_set",
 ]
 
-#: Where the genome sets (`sets/`) and the cached truth (`truth/`) live, from the repository root.
-DATA = Path("benchmarks/data/fitness")
+#: Where the genome sets (`sets/`) and the cached truth (`truth/`) live: the checkout's.
+DATA = BENCHMARKS / "data" / "fitness"
 #: Internal steps [s] of the reference runs that define the truth, coarse to fine (each 1/4).
 TRUTH_STEPS = (1 / 480, 1 / 1920, 1 / 7680)
 #: Largest fitness difference between h and h/4 for the reference to count as converged.

@@ -38,15 +38,15 @@ from typing import Any
 
 import numpy as np
 
-#: bench.common.RESULTS and bench.fitness.DATA, not imported: this module imports morpho only
-#: inside its functions, after `_use_tree` has chosen which tree's morpho that is.
-RESULTS = Path("benchmarks/results")
-CACHE = RESULTS / "mapping_reference_truth.json"
-#: This checkout (morpho/bench/fitness_mapping.py is three levels down).
+#: bench.common.RESULTS and bench.fitness.DATA (this checkout's, morpho/bench/ is two levels below
+#: it), not imported: this module imports morpho only inside its functions, after `_use_tree`
+#: has chosen which tree's morpho that is.
 THIS_TREE = Path(__file__).resolve().parents[2]
+RESULTS = THIS_TREE / "benchmarks" / "results"
+CACHE = RESULTS / "mapping_reference_truth.json"
 #: Sets of `morpho bench fitness` (benchmarks/data/fitness) used with that benchmark's cached
 #: truth (reference at 1/480, 1/1920, 1/7680 s): name -> its set file's stem.
-FITBENCH_DATA = Path("benchmarks/data/fitness")
+FITBENCH_DATA = THIS_TREE / "benchmarks" / "data" / "fitness"
 FITBENCH = {f"fb-{p.stem}": p.stem for p in sorted((FITBENCH_DATA / "truth").glob("*.csv"))}
 SETS = {
     "quadruped-e1": ("quadruped", 1),

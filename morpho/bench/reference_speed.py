@@ -41,9 +41,10 @@ from morpho.engines.reference import ReferenceBatch
 from morpho.genome import GenomeLayout
 from morpho.scene import Scene, build_scene
 
-#: bench.common.RESULTS, not imported: a `--worker` process may import another commit's morpho
-#: (all this module imports at its top exists in older commits too).
-RESULTS = Path("benchmarks/results")
+#: bench.common.RESULTS (the checkout's, morpho/bench/ is two levels below it), not imported: a
+#: `--worker` process may import another commit's morpho (all this module imports at its top
+#: exists in older commits too).
+RESULTS = Path(__file__).resolve().parents[2] / "benchmarks" / "results"
 NUMPY_COMMIT = "5cd4789"  # v0.1: the last commit with the numpy reference engine
 NUMERICS = ReferenceNumerics(dt=1 / 120, max_step=1 / 120)
 CALL = 12  # steps per advance call (0.1 s)
