@@ -163,7 +163,7 @@ KIND: RunKind[ExploreSettings, ExploreState, ExploreRun] = RunKind(
 
 def flagged(state: ExploreState) -> int:
     """How many cross-checked elites differ from the reference by more than the tolerance."""
-    return sum(1 for c in state.checks.values() if "fitness_gap" in c["flags"])
+    return sum(1 for c in state.checks.values() if c.flagged)
 
 
 def write_outputs(result: ExploreResult, out: Path, info: dict[str, Any], players: bool) -> None:

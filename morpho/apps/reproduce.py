@@ -435,7 +435,7 @@ def champions(result: EvolutionResult) -> dict[str, Any]:
         "result": {
             "fitness": result.chosen.fitness,
             "generation": result.chosen_generation,
-            "reference_fitness": check["reference_fitness"] if is_crosscheck(check) else None,
+            "reference_fitness": check.reference_fitness if is_crosscheck(check) else None,
             "flagged": result.is_flagged(genome),
             "chaotic": result.is_chaotic(genome),
             "class": result.behaviour_of(genome)["class"],
@@ -443,9 +443,9 @@ def champions(result: EvolutionResult) -> dict[str, Any]:
         },
         "distinct": len(distinct),
         "crosschecked": sum(map(is_crosscheck, records)),
-        "flagged": sum("fitness_gap" in c["flags"] for c in records),
-        "chaos_tested": sum("chaos" in c for c in records),
-        "chaotic": sum(bool(c.get("chaos", {}).get("chaotic")) for c in records),
+        "flagged": sum(c.flagged for c in records),
+        "chaos_tested": sum(c.chaos is not None for c in records),
+        "chaotic": sum(bool(c.chaotic) for c in records),
         "population_gap": population,
     }
 

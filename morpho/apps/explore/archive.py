@@ -61,7 +61,7 @@ def heatmap(result: ExploreResult, path: Path) -> Path:
     for (i, j), key in zip(_cells(result), keys, strict=True):
         classes[i, j] = names.index(result.state.info[key]["class"])
         check = result.state.checks.get(key)
-        if check and "fitness_gap" in check["flags"]:
+        if check and check.flagged:
             flagged.append((i, j))
     axes[1].imshow(
         classes.T, origin="lower", extent=extent, aspect="auto", vmin=-0.5,
@@ -123,8 +123,8 @@ def _title(result: ExploreResult, i: int, cell: tuple[int, int]) -> str:
     text = f"cell {cell}: {s.info[key]['class']}, fitness {s.fitness[i]:.3f}; {values}"
     check = s.checks.get(key)
     if check:
-        flag = " — flagged" if "fitness_gap" in check["flags"] else ""
-        text += f"; reference fitness {check['reference_fitness']:.3f}{flag}"
+        flag = " — flagged" if check.flagged else ""
+        text += f"; reference fitness {check.reference_fitness:.3f}{flag}"
     return text
 
 
