@@ -190,14 +190,7 @@ def morphology_figure(morphology: Morphology, params: Parameters | None = None) 
     ax_f.set_xlabel(_unit_label("x", unit))
     ax_f.set_ylabel(_unit_label("y", unit))
 
-    unit = drawing_unit(*pos.ravel(), scene.radii.max())
-    lo, hi = pos.min(axis=0) / unit, pos.max(axis=0) / unit
-    pad = 0.15 * max(hi - lo) + scene.radii.max() / unit
-    y_lo = min(lo[1] - pad, -0.1 / unit) if scene.floor else lo[1] - pad
-    _draw_floor_goal(
-        ax_r, scene, (lo[0] - pad) * unit, (hi[0] + pad) * unit, y_lo * unit, np.inf, unit
-    )
-    segs = _draw_body(ax_r, scene, pos, lw=1.5, unit=unit)
+    segs, unit = _draw_robot(ax_r, scene, pos, 0.15)
     for mass, (x, y), r in zip(morphology.masses, pos / unit, scene.radii / unit, strict=True):
         ax_r.annotate(
             str(mass.id),
@@ -208,8 +201,6 @@ def morphology_figure(morphology: Morphology, params: Parameters | None = None) 
             color="black",
             zorder=5,
         )
-    _set_view(ax_r, (lo[0] - pad, hi[0] + pad), (y_lo, hi[1] + pad))
-    ax_r.set_xlabel(_unit_label("x", unit))
     ax_r.grid(alpha=0.2)
     ax_r.set_title(
         f"{morphology.name}: {len(morphology.masses)} masses, {len(morphology.springs)} springs, "
@@ -232,6 +223,22 @@ def morphology_figure(morphology: Morphology, params: Parameters | None = None) 
     muscles = segs[scene.n_springs :]
     _label_muscles(ax_r, muscles, [f"m{i + 1}" for i in range(len(muscles))], 8)
     return fig
+
+
+def _draw_robot(ax: Any, scene: Scene, pos: np.ndarray, pad: float) -> tuple[list[Any], float]:
+    """The robot at positions `pos` (shape (n_masses, 2), [m]) on `ax` with the floor and goal,
+    framed with `pad` of its size (and a mass's radius) around it, the x axis labelled; (its
+    drawn segments, springs then muscles; the drawing unit [m])."""
+    unit = drawing_unit(*pos.ravel(), scene.radii.max())
+    lo, hi = pos.min(axis=0) / unit, pos.max(axis=0) / unit
+    margin = pad * max(hi - lo) + scene.radii.max() / unit
+    y_lo = min(lo[1] - margin, -0.1 / unit) if scene.floor else lo[1] - margin
+    x_lo, x_hi = lo[0] - margin, hi[0] + margin
+    _draw_floor_goal(ax, scene, x_lo * unit, x_hi * unit, y_lo * unit, np.inf, unit)
+    segs = _draw_body(ax, scene, pos, lw=1.5, unit=unit)
+    _set_view(ax, (x_lo, x_hi), (y_lo, hi[1] + margin))
+    ax.set_xlabel(_unit_label("x", unit))
+    return segs, unit
 
 
 def strip_times(trial: TrialResult, frames: int) -> np.ndarray:
@@ -447,16 +454,7 @@ def genome_figure(morphology: Morphology, params: Parameters) -> Any:
     fig = plt.figure(figsize=(11, 5), dpi=110)
     ax_r = fig.add_subplot(1, 2, 1)
     ax_p = fig.add_subplot(1, 2, 2, projection="polar")
-    unit = drawing_unit(*pos.ravel(), scene.radii.max())
-    lo, hi = pos.min(axis=0) / unit, pos.max(axis=0) / unit
-    pad = 0.2 * max(hi - lo) + scene.radii.max() / unit
-    y_lo = min(lo[1] - pad, -0.1 / unit) if scene.floor else lo[1] - pad
-    _draw_floor_goal(
-        ax_r, scene, (lo[0] - pad) * unit, (hi[0] + pad) * unit, y_lo * unit, np.inf, unit
-    )
-    segs = _draw_body(ax_r, scene, pos, lw=1.5, unit=unit)
-    _set_view(ax_r, (lo[0] - pad, hi[0] + pad), (y_lo, hi[1] + pad))
-    ax_r.set_xlabel(_unit_label("x", unit))
+    segs, unit = _draw_robot(ax_r, scene, pos, 0.2)
     ax_r.set_ylabel(_unit_label("y", unit))
     ax_r.set_title("muscles: phase φ [rad], relative amplitude R", fontsize=10)
     phase = np.mod(params.phase, 2 * np.pi)
