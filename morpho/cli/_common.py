@@ -86,8 +86,7 @@ def os_message(e: OSError) -> str:
 
 
 def _click_exceptions() -> Any:
-    """The module of the click exceptions typer raises (click's, or the copy of click that
-    recent typers carry)."""
+    """The module of the click exceptions typer raises (the copy of click typer carries)."""
     return sys.modules[typer.BadParameter.__module__]
 
 
@@ -150,15 +149,13 @@ def as_typed(line: str) -> str:
     return _FIELD.sub(lambda m: OPTION_OF_FIELD[m[1]], line)
 
 
-#: pydantic's bound error types (typer checks min and max with it) -> (ctx key, sign); older
-#: typers use click's ranges (`_CLICK_RANGE`).
+#: pydantic's bound error types (typer >= 0.29 checks min and max with it) -> (ctx key, sign).
 _BOUNDS = {
     "greater_than_equal": ("ge", ">="),
     "greater_than": ("gt", ">"),
     "less_than_equal": ("le", "<="),
     "less_than": ("lt", "<"),
 }
-_CLICK_RANGE = re.compile(r"(?P<value>.+) is not in the range (?P<range>.+)\.")
 
 
 def usage_message(e: Any) -> str:
@@ -174,9 +171,6 @@ def usage_message(e: Any) -> str:
         return str(e.format_message())
     name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
     message = _bound(e) or str(e.message).removeprefix("Value error, ")  # pydantic's prefix
-    click_range = _CLICK_RANGE.fullmatch(message)
-    if click_range:
-        message = f"must be in the range {click_range['range']}, got {click_range['value']}"
     return f"{name}: {message}"
 
 
