@@ -12,8 +12,9 @@ refused; numpy scalars are taken as the Python numbers they hold.
 
 A settings record read back (from a checkpoint or a run.json) may come from an older morpho that
 had fewer fields: a missing field takes its default. A field this version does not know means
-the record comes from a newer morpho (or was edited) and is refused. `default_of` reads a
-field's declared default (the command line's help quotes it).
+the record comes from a newer morpho (or was edited) and is refused. `default_of`,
+`description_of` and `bounds_of` read a field's declared default, docstring and bounds (the
+command line's options are declared from them).
 """
 
 from __future__ import annotations
@@ -50,7 +51,9 @@ __all__ = [
     "Record",
     "Settings",
     "Whole",
+    "bounds_of",
     "default_of",
+    "description_of",
     "is_number",
     "record",
     "settings",
@@ -130,6 +133,17 @@ def default_of(cls: type, name: str) -> Any:
             if f.default_factory is not dataclasses.MISSING:
                 return f.default_factory()
     raise KeyError(name)
+
+
+def description_of(cls: type, name: str) -> str:
+    """The description of field `name` of settings record `cls`: its docstring."""
+    return str(cls.__pydantic_fields__[name].description)  # type: ignore[attr-defined]
+
+
+def bounds_of(cls: type, name: str) -> dict[str, Any]:
+    """The bounds declared on field `name` of settings record `cls`, by pydantic's names:
+    `{"ge": 2, "le": 1000000}` for `Annotated[int, Field(ge=2, le=1_000_000)]`."""
+    return _bounds(cls.__pydantic_fields__[name])  # type: ignore[attr-defined]
 
 
 _ADAPTERS: dict[type, TypeAdapter[Any]] = {}
@@ -261,10 +275,8 @@ def _shown(bound: Any) -> str:
     return f"{bound:,}" if isinstance(bound, int) and abs(bound) >= 1000 else f"{bound:g}"
 
 
-def _range(info: Any) -> str:
-    """A field's declared range as `[2, 1,000,000]` or `(0, 100,000]`, when it has both ends."""
-    if info is None:
-        return ""
+def _bounds(info: Any) -> dict[str, Any]:
+    """The bounds (`ge`, `gt`, `le`, `lt`) declared on a field (its pydantic FieldInfo)."""
     found: dict[str, Any] = {}
 
     def collect(items: Any) -> None:
@@ -277,6 +289,14 @@ def _range(info: Any) -> str:
     collect(info.metadata)
     for arg in get_args(info.annotation):  # an optional bounded number: `Annotated[...] | None`
         collect(getattr(arg, "__metadata__", ()))
+    return found
+
+
+def _range(info: Any) -> str:
+    """A field's declared range as `[2, 1,000,000]` or `(0, 100,000]`, when it has both ends."""
+    if info is None:
+        return ""
+    found = _bounds(info)
     low = ("[", found["ge"]) if "ge" in found else ("(", found["gt"]) if "gt" in found else None
     high = ("]", found["le"]) if "le" in found else (")", found["lt"]) if "lt" in found else None
     if low is None or high is None:

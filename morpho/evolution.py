@@ -89,18 +89,20 @@ class EvolutionSettings(Settings):
     workers: Annotated[int, Field(ge=1), NUMPY] = 1
     """Worker processes evaluating (the result does not depend on it)."""
     scheduler: str | None = None
-    """A Dask scheduler's address to evaluate on instead (the result does not depend on it)."""
+    """A Dask scheduler's address to evaluate on instead of local processes, e.g.
+    tcp://HOST:8786 (needs morpho[dask]; the result does not depend on it)."""
     crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
-    """Every this many generations (and at the end) the champions not yet checked are re-run
-    on the reference, one task each on the workers, with the chaos test (0: never)."""
+    """Re-run the champions not yet checked on the reference engine every this many
+    generations and at the end, with the chaos test, one task each on the workers (0: never)."""
     gap_tolerance: Annotated[float, Field(ge=0), NUMPY] = DEFAULT_TOLERANCE
-    """The largest fitness gap to the reference accepted; a larger one flags the champion."""
+    """The largest fitness gap to the reference engine accepted; a larger one flags the
+    champion."""
     scheduler_timeout: Annotated[float, Field(ge=0), NUMPY] = DASK_CONNECT_TIMEOUT
     """Seconds to wait for the Dask scheduler before giving up."""
     crosscheck: CrosscheckLevel = "all"
-    """What is re-run on the reference: "all" every individual of every generation in its
-    batch (the history gains the population's gaps) and the champions; "champions" only
-    those; "off" nothing."""
+    """What is also scored on the reference engine: "all" every individual of every
+    generation, in its batch (the history gains the population's gaps), and the champions;
+    "champions" only those; "off" nothing."""
     crosscheck_step: Positive = CROSSCHECK_STEP
     """The reference's largest internal RK4 step [s] in the cross-check."""
 

@@ -46,7 +46,7 @@ class GASettings(Settings):
     """Table 3: population size, crossover rate, tournament win probability, BLX alpha, elites."""
 
     population: Annotated[int, Field(ge=2, le=MAX_POPULATION), NUMPY] = 100
-    """Individuals per generation."""
+    """Population size: individuals per generation."""
     crossover_rate: Fraction = 0.5
     """Probability that a pair of parents is crossed (BLX-alpha), else copied."""
     p_win: Fraction = 0.75

@@ -120,7 +120,7 @@ class TrialSettings(Settings):
     """
 
     engine: str = DEFAULT_ENGINE
-    """The engine's name in the registry (`morpho.engines.ENGINES`)."""
+    """The physics engine (a name in the registry, morpho.engines.ENGINES)."""
     numerics: Annotated[Numerics, WithJsonSchema(_numerics_schema())] = field(
         default_factory=Numerics
     )

@@ -251,12 +251,12 @@ def test_help_keeps_units_and_shows_defaults_one_way():
     evolve = helps["evolve"]
     for needle in (
         "Trial time [s].",
-        "Time step [s].",
+        "The time step [s].",
         "morpho[dask]",
         "-o, --out",
         "-q, --quiet",
         "--gap-tolerance",
-        "[default: 0.00833333]",
+        "[default: 1/120 s]",
         "[default: the experiment's, else 100 (Table 3)]",
         f"<{'|'.join(ENGINES)}>",  # every registered engine, in registry order
         "-e, --experiment <1|2|3|4>",

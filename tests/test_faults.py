@@ -313,7 +313,7 @@ def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path, cli)
     [
         (["--scheduler", "not-an-address"], "scheduler"),
         (["--scheduler", "tcp://127.0.0.1:1"], "scheduler"),
-        (["--population", "1000000000"], "--population: must be in [2, 1,000,000]"),
+        (["--population", "1000000000"], "--population: must be <= 1000000, got 1000000000"),
     ],
 )
 def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message, cli):

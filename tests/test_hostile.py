@@ -482,7 +482,7 @@ def test_a_name_with_mathtext_is_drawn_as_plain_text(tmp_path, cli):
         (["--workers", "0"], "error: --workers: must be >= 1, got 0"),
         (["--dt", "1e-9"], "error: --dt: must be >= 0.00001, got 1e-9"),
         (["--experiment", "9"], "'9' is not one of '1', '2', '3', '4'"),
-        (["--population", "1000000000"], "error: --population: must be in [2, 1,000,000]"),
+        (["--population", "1000000000"], "error: --population: must be <= 1000000"),
         (["--trial-time", "1000000"], "takes 1.2e+08 steps, more than the 1e+08 allowed"),
         (["--bogus"], "error: No such option: --bogus"),
     ],

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import operator
 import re
 import sys
 from collections.abc import Callable, Iterable, Iterator
@@ -23,19 +24,18 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from .. import one_line_warnings, report
-from .._settings import default_of
+from .._settings import bounds_of, default_of, description_of
 from ..apps.reproduce import OnRunDone, run_line
-from ..crosscheck import DEFAULT_TOLERANCE
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
+from ..engines import ENGINES, Numerics, ReferenceNumerics, check_engine_name
 from ..errors import MorphoError, OptionError, SettingsError
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS
 from ..ga import GASettings
 from ..genome import Parameters, load_parameters
-from ..morphology import MAX_TRIAL_TIME, Morphology
+from ..morphology import Morphology
 from ..report import ReplaySettings
 from ..runfolder import StopRequest, Terminated, stop_message
-from ..trial import MIN_DT
+from ..trial import MIN_DT, TrialSettings
 
 EXIT_BAD_INPUT = 2
 
@@ -140,13 +140,16 @@ OPTION_OF_FIELD = {
     **{f"{r.numerics.__name__}.dt": "--dt" for r in ENGINES.values()},
     "ReferenceNumerics.max_step": "--reference-step",
 }
-_FIELD = re.compile(r"^(" + "|".join(map(re.escape, OPTION_OF_FIELD)) + r")(?=:)")
+_FIELD = re.compile(r"[\w.]+(?=:)")
 
 
 def as_typed(line: str) -> str:
     """An error line about a settings field (`GASettings.elite: ...`) naming the option as
     typed (`--elite: ...`); any other line unchanged."""
-    return _FIELD.sub(lambda m: OPTION_OF_FIELD[m[1]], line)
+    field = _FIELD.match(line)
+    if field is None or field[0] not in OPTION_OF_FIELD:
+        return line
+    return OPTION_OF_FIELD[field[0]] + line[field.end() :]
 
 
 #: pydantic's bound error types (typer >= 0.29 checks min and max with it) -> (ctx key, sign).
@@ -262,15 +265,25 @@ def _decimal(value: float) -> str:
     return f"{value:.12f}".rstrip("0").rstrip(".") if 1e-12 <= abs(value) < 1e15 else f"{value:g}"
 
 
-def seconds_parser(low: float, high: float = math.inf) -> Callable[[str | float], float]:
-    """`parse_seconds` refusing a value outside [low, high] (`must be >= 0.00001, got 1e-9`)."""
+#: A bound by pydantic's name -> its sign and its check.
+_CHECKS: dict[str, tuple[str, Callable[[float, float], bool]]] = {
+    "ge": (">=", operator.ge),
+    "gt": (">", operator.gt),
+    "le": ("<=", operator.le),
+    "lt": ("<", operator.lt),
+}
+
+
+def seconds_parser(**bounds: float) -> Callable[[str | float], float]:
+    """`parse_seconds` refusing a value outside `bounds`, named as pydantic names them
+    (`ge=1e-5`: `must be >= 0.00001, got 1e-9`)."""
 
     def parse(text: str | float) -> float:
         value = parse_seconds(text)
-        if value < low:
-            raise ValueError(f"must be >= {_decimal(low)}, got {text}")
-        if value > high:
-            raise ValueError(f"must be <= {_decimal(high)}, got {text}")
+        for key, bound in bounds.items():
+            sign, holds = _CHECKS[key]
+            if not holds(value, bound):
+                raise ValueError(f"must be {sign} {_decimal(bound)}, got {text}")
         return value
 
     return parse
@@ -301,21 +314,51 @@ def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
 
 
 # Options shared by several commands -----------------------------------------------------------
-def setting(cls: type, name: str, help: str, *names: str, **kw: Any) -> Any:
-    """A typer.Option of settings field `cls.name`: `help`, then the field's default as click
-    shows one; `names` and `kw` as typer.Option takes them."""
-    return typer.Option(*names, help=f"{help}  {default_text(default_of(cls, name))}", **kw)
+def setting(cls: type, name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
+    """A typer.Option of settings field `cls.name`, declared by the field (`_help`; `shown`:
+    the default to show where the command's is not the field's), its `ge` and `le` bounds as
+    typer's min and max (a `gt` or `lt` bound is the settings class's to refuse); `names` and
+    `kw` as typer.Option takes them."""
+    bounds = bounds_of(cls, name)
+    help = _help(cls, name, shown)
+    return typer.Option(*names, help=help, min=bounds.get("ge"), max=bounds.get("le"), **kw)
 
 
-def preset(cls: type, name: str, help: str, **kw: Any) -> Any:
-    """A typer.Option of a Table 3 setting: the experiment's preset, else `cls.name`'s default."""
+def preset(cls: type, name: str, **kw: Any) -> Any:
+    """`setting` of a Table 3 field: the experiment's preset, else `cls.name`'s default."""
     shown = f"the experiment's, else {default_of(cls, name)} (Table 3)"
-    return typer.Option(help=f"{help}  {default_text(shown)}", **kw)
+    return setting(cls, name, shown=shown, **kw)
 
 
-def seconds(help: str, low: float, high: float = math.inf, *names: str) -> Any:
-    """A typer.Option of a duration [s] as typed (`seconds_parser`: `0.02`, `1/240`)."""
-    return typer.Option(*names, parser=seconds_parser(low, high), metavar="SECONDS", help=help)
+def seconds(cls: type, name: str, *names: str, low: float | None = None) -> Any:
+    """A typer.Option of duration [s] setting `cls.name` as typed (`0.02`, `1/240`:
+    `seconds_parser`), declared by the field as `setting` declares one, its default as `1/120
+    s`; `low`, where a rule beyond the field's bounds holds (`MIN_DT`), is the least taken."""
+    default = default_of(cls, name)
+    help = _help(cls, name, None if default is None else _seconds_text(default))
+    bounds = bounds_of(cls, name)
+    if low is not None:
+        bounds = {k: v for k, v in bounds.items() if k not in ("ge", "gt")} | {"ge": low}
+    return typer.Option(*names, parser=seconds_parser(**bounds), metavar="SECONDS", help=help)
+
+
+def _help(cls: type, name: str, shown: Any = None) -> str:
+    """The help of settings field `cls.name`: its docstring, then `shown` or the field's
+    default as click shows one; a None default is what the docstring's last "; None: ..."
+    says (`Trial time [s]; None: the file's.` -> `Trial time [s].  [default: the file's]`)."""
+    text = " ".join(description_of(cls, name).split())
+    default = default_of(cls, name)
+    if default is None:
+        text, _, unset = text.partition("; None: ")
+        text, default = text.rstrip(".") + ".", unset.rstrip(".")
+    shown = default if shown is None else shown
+    return f"{text}  {default_text(shown)}" if shown != "" else text
+
+
+def _seconds_text(value: float) -> str:
+    """A duration as help shows it: `1/120 s` when it is one over a whole number, else `0.5 s`."""
+    per = 1 / value
+    return f"1/{per:.0f} s" if value < 1 and abs(per - round(per)) < 1e-6 else f"{value:g} s"
 
 
 def out_option(what: str, default: str = "") -> Any:
@@ -344,60 +387,26 @@ ExperimentOpt = Annotated[
         + default_text("the morphology file's own genes and fitness"),
     ),
 ]
-TrialTimeOpt = Annotated[
-    float | None,
-    seconds(
-        "Trial time [s].  " + default_text("the file's environment.trial_time"),
-        1e-9,
-        MAX_TRIAL_TIME,
-    ),
-]
 GenomeOpt = Annotated[
     Path | None,
     typer.Option(
         "--genome", "-g", help="A best.json from a run.  " + default_text("the file's parameters")
     ),
 ]
-GenerationsOpt = Annotated[
-    int | None, preset(EvolutionSettings, "generations", "Generations.", min=1)
-]
-PopulationOpt = Annotated[int | None, preset(GASettings, "population", "Population size.", min=2)]
-EngineOpt = Annotated[
-    EngineChoice | None, typer.Option(help="Physics engine.  " + default_text(DEFAULT_ENGINE))
-]
-DtOpt = Annotated[
-    float | None,
-    seconds("Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"), MIN_DT),
-]
+TrialTimeOpt = Annotated[float | None, seconds(TrialSettings, "trial_time")]
+GenerationsOpt = Annotated[int | None, preset(EvolutionSettings, "generations")]
+PopulationOpt = Annotated[int | None, preset(GASettings, "population")]
+EngineOpt = Annotated[EngineChoice | None, setting(TrialSettings, "engine")]
+DtOpt = Annotated[float | None, seconds(Numerics, "dt", low=MIN_DT)]
 #: The reference engine's own largest internal step (with --engine reference).
 ReferenceStepOpt = Annotated[
-    float | None,
-    seconds(
-        "Largest internal RK4 step [s] of --engine reference (ceil(dt / step) per step dt).  "
-        + default_text(f"1/{1 / default_of(ReferenceNumerics, 'max_step'):.0f} s"),
-        MIN_DT,
-        math.inf,
-        "--reference-step",
-    ),
+    float | None, seconds(ReferenceNumerics, "max_step", "--reference-step", low=MIN_DT)
 ]
 #: The largest internal RK4 step of the reference when it cross-checks another engine.
 CrosscheckStepOpt = Annotated[
-    float | None,
-    seconds(
-        "Largest internal RK4 step [s] of the reference in the cross-check.  "
-        + default_text(f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s"),
-        MIN_DT,
-        math.inf,
-        "--crosscheck-step",
-    ),
+    float | None, seconds(EvolutionSettings, "crosscheck_step", low=MIN_DT)
 ]
-WorkersOpt = Annotated[
-    int | None, typer.Option(min=1, help="Worker processes.  " + default_text("all cores"))
-]
-SchedulerOpt = Annotated[
-    str | None,
-    typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
-]
+SchedulerOpt = Annotated[str | None, setting(EvolutionSettings, "scheduler")]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
 #: reproduce's and study's: how many runs at once.
 ParallelRunsOpt = Annotated[
@@ -411,18 +420,6 @@ ParallelRunsOpt = Annotated[
 QuietOpt = Annotated[
     bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")
 ]
-#: The fitness-gap tolerance of the reference cross-check, under one name everywhere.
-GapToleranceOpt = Annotated[
-    float | None,
-    typer.Option(
-        "--gap-tolerance",
-        min=0.0,
-        help="Largest fitness gap to the reference engine accepted; a larger one flags the "
-        "result.  " + default_text(DEFAULT_TOLERANCE),
-    ),
-]
-#: The old name of --gap-tolerance on `crosscheck` (hidden; warns).
-OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
 #: evolve's and explore's: a fresh run in a folder that holds one.
 ForceOpt = Annotated[
     bool,

@@ -218,7 +218,7 @@ def experiment(
     trial_time: Annotated[
         float,
         typer.Option(
-            parser=seconds_parser(0.01, 1000.0),
+            parser=seconds_parser(ge=0.01, le=1000.0),
             metavar="SECONDS",
             help="Trial time [s] (paper: 100).",
         ),

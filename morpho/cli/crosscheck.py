@@ -8,8 +8,8 @@ from typing import Annotated
 
 import typer
 
+from ..crosscheck import DEFAULT_TOLERANCE, crosscheck_lines, perturbation_spread
 from ..crosscheck import crosscheck as run_crosscheck
-from ..crosscheck import crosscheck_lines, perturbation_spread
 from ..engines import DEFAULT_ENGINE, Numerics
 from ..experiments import load
 from ._common import (
@@ -17,12 +17,11 @@ from ._common import (
     DtOpt,
     EngineOpt,
     ExperimentOpt,
-    GapToleranceOpt,
     GenomeOpt,
     JsonOpt,
-    OldToleranceOpt,
     TrialTimeOpt,
     UserError,
+    default_text,
     engine_name,
     experiment_number,
     given,
@@ -35,6 +34,17 @@ from ._common import (
 __all__ = ["crosscheck"]
 
 EXIT_GAP = 1
+GapToleranceOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--gap-tolerance",
+        min=0.0,
+        help="Largest fitness gap to the reference engine accepted; a larger one flags the "
+        "result.  " + default_text(DEFAULT_TOLERANCE),
+    ),
+]
+#: The old name of --gap-tolerance (hidden; warns).
+OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
 
 
 def _analytic(engine: str | None, dt: float | None, as_json: bool) -> bool:

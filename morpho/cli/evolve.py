@@ -16,13 +16,13 @@ from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, Gene
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..runfolder import StopRequest, nothing_to_do
+from ..trial import TrialSettings
 from ._common import (
     CrosscheckStepOpt,
     DtOpt,
     EngineOpt,
     ExperimentOpt,
     ForceOpt,
-    GapToleranceOpt,
     GenerationsOpt,
     MaybeMorphologyArg,
     PopulationOpt,
@@ -30,7 +30,6 @@ from ._common import (
     ReferenceStepOpt,
     SchedulerOpt,
     TrialTimeOpt,
-    WorkersOpt,
     default_text,
     engine_name,
     experiment_number,
@@ -43,30 +42,9 @@ from ._common import (
 
 __all__ = ["evolve"]
 
-SeedOpt = Annotated[int | None, setting(EvolutionSettings, "seed", "Random seed.", min=0)]
-EliteOpt = Annotated[int | None, setting(GASettings, "elite", "Elites copied unchanged.", min=0)]
 OutOpt = Annotated[Path | None, out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
 ResumeOpt = Annotated[
     Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
-]
-CrosscheckOpt = Annotated[
-    str | None,
-    setting(
-        EvolutionSettings,
-        "crosscheck",
-        "What is also scored on the reference engine: all (every individual, and the "
-        "champions), champions, off.",
-    ),
-]
-CrosscheckEveryOpt = Annotated[
-    int | None,
-    setting(
-        EvolutionSettings,
-        "crosscheck_every",
-        "Re-run new champions on the reference engine every N generations and at the end "
-        "(0 = never).",
-        min=0,
-    ),
 ]
 RenderOpt = Annotated[
     bool, typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4.")
@@ -81,11 +59,11 @@ LogEveryOpt = Annotated[
 ]
 PeriodicOpt = Annotated[
     bool | None,
-    typer.Option(
+    setting(
+        TrialSettings,
+        "periodic",
         "--periodic/--no-periodic",
-        help="The periodic shortcut: a trial whose state repeats after whole periods is "
-        "extrapolated.  "
-        + default_text(f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}"),
+        shown=f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}",
     ),
 ]
 
@@ -97,10 +75,10 @@ def evolve(
     generations: GenerationsOpt = None,
     population: PopulationOpt = None,
     trial_time: TrialTimeOpt = None,
-    seed: SeedOpt = None,
-    workers: WorkersOpt = None,
+    seed: Annotated[int | None, setting(EvolutionSettings, "seed")] = None,
+    workers: Annotated[int | None, setting(EvolutionSettings, "workers", shown="all cores")] = None,
     scheduler: SchedulerOpt = None,
-    elite: EliteOpt = None,
+    elite: Annotated[int | None, setting(GASettings, "elite")] = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
     reference_step: ReferenceStepOpt = None,
@@ -108,9 +86,9 @@ def evolve(
     periodic: PeriodicOpt = None,
     out: OutOpt = None,
     resume: ResumeOpt = None,
-    crosscheck: CrosscheckOpt = None,
-    crosscheck_every: CrosscheckEveryOpt = None,
-    gap_tolerance: GapToleranceOpt = None,
+    crosscheck: Annotated[str | None, setting(EvolutionSettings, "crosscheck")] = None,
+    crosscheck_every: Annotated[int | None, setting(EvolutionSettings, "crosscheck_every")] = None,
+    gap_tolerance: Annotated[float | None, setting(EvolutionSettings, "gap_tolerance")] = None,
     render: RenderOpt = False,
     quiet: QuietOpt = False,
     log_every: LogEveryOpt = None,

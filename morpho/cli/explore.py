@@ -13,9 +13,6 @@ import typer
 from .._settings import default_of
 from ..apps import explore_run as runs
 from ..apps.explore import (
-    MAX_BATCH,
-    MAX_CELLS,
-    MAX_ITERATIONS,
     MEASURES,
     ExploreResult,
     ExploreSettings,
@@ -23,7 +20,6 @@ from ..apps.explore import (
     IterationRecord,
 )
 from ..apps.explore import explore as run_explore
-from ..crosscheck import DEFAULT_TOLERANCE
 from ..runfolder import StopRequest, nothing_to_do
 from ._common import (
     DtOpt,
@@ -32,10 +28,8 @@ from ._common import (
     ForceOpt,
     MaybeMorphologyArg,
     QuietOpt,
-    SchedulerOpt,
     TrialTimeOpt,
     UserError,
-    WorkersOpt,
     default_text,
     engine_name,
     experiment_number,
@@ -61,23 +55,6 @@ def _measures(text: str | None) -> tuple[str, str] | None:
     return names[0], names[1]
 
 
-IterationsOpt = Annotated[
-    int | None, setting(ExploreSettings, "iterations", "Iterations.", min=1, max=MAX_ITERATIONS)
-]
-BatchOpt = Annotated[
-    int | None,
-    setting(
-        ExploreSettings,
-        "batch",
-        "Genomes per emitter per iteration; two emitters.",
-        min=1,
-        max=MAX_BATCH,
-    ),
-]
-CellsOpt = Annotated[
-    int | None,
-    setting(ExploreSettings, "cells", "Cells per descriptor axis.", min=1, max=MAX_CELLS),
-]
 DescriptorsOpt = Annotated[
     str | None,
     typer.Option(
@@ -85,24 +62,8 @@ DescriptorsOpt = Annotated[
         + default_text(",".join(default_of(ExploreSettings, "measures")))
     ),
 ]
-SeedOpt = Annotated[int | None, setting(ExploreSettings, "seed", "Random seed.", min=0)]
 OutOpt = Annotated[Path | None, out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")]
 ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
-CrosscheckEveryOpt = Annotated[
-    int | None,
-    setting(
-        ExploreSettings,
-        "crosscheck_every",
-        "Re-run new elites on the reference engine every N iterations and at the end (0 = never).",
-        min=0,
-    ),
-]
-GapToleranceOpt = Annotated[
-    float | None,
-    typer.Option(
-        min=0.0, help="Fitness gap that flags an elite.  " + default_text(DEFAULT_TOLERANCE)
-    ),
-]
 PlayersOpt = Annotated[
     bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
 ]
@@ -112,21 +73,21 @@ PlayersOpt = Annotated[
 def explore(
     morphology: MaybeMorphologyArg = None,
     experiment: ExperimentOpt = None,
-    iterations: IterationsOpt = None,
-    batch: BatchOpt = None,
-    cells: CellsOpt = None,
+    iterations: Annotated[int | None, setting(ExploreSettings, "iterations")] = None,
+    batch: Annotated[int | None, setting(ExploreSettings, "batch")] = None,
+    cells: Annotated[int | None, setting(ExploreSettings, "cells")] = None,
     descriptors: DescriptorsOpt = None,
     trial_time: TrialTimeOpt = None,
-    seed: SeedOpt = None,
-    workers: WorkersOpt = None,
-    scheduler: SchedulerOpt = None,
+    seed: Annotated[int | None, setting(ExploreSettings, "seed")] = None,
+    workers: Annotated[int | None, setting(ExploreSettings, "workers", shown="all cores")] = None,
+    scheduler: Annotated[str | None, setting(ExploreSettings, "scheduler")] = None,
     engine: EngineOpt = None,
     dt: DtOpt = None,
     out: OutOpt = None,
     force: ForceOpt = False,
     resume: ResumeOpt = None,
-    crosscheck_every: CrosscheckEveryOpt = None,
-    gap_tolerance: GapToleranceOpt = None,
+    crosscheck_every: Annotated[int | None, setting(ExploreSettings, "crosscheck_every")] = None,
+    gap_tolerance: Annotated[float | None, setting(ExploreSettings, "gap_tolerance")] = None,
     players: PlayersOpt = True,
     quiet: QuietOpt = False,
 ) -> None:

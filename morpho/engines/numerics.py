@@ -192,8 +192,16 @@ class KernelNumerics(Numerics):
 
 @settings
 class ReferenceNumerics(KernelNumerics):
-    """The RK4 reference's settings: max_step is its largest internal RK4 step (1/480 s: its
-    fitness error is below the engines' on `bench fitness`, docs/reference.md)."""
+    """The RK4 reference's settings (max_step 1/480 s: its fitness error is below the engines'
+    on `bench fitness`, docs/reference.md)."""
+
+    max_step: Annotated[
+        Positive,
+        Field(
+            description="The reference engine's largest internal RK4 step [s]: ceil(dt / "
+            "step) equal steps per step dt."
+        ),
+    ] = 1 / 480
 
     @classmethod
     def _legacy(cls, data: dict[str, Any]) -> dict[str, Any]:

@@ -88,9 +88,9 @@ class ExploreSettings(Settings):
     """
 
     iterations: Annotated[int, Field(ge=1, le=MAX_ITERATIONS), NUMPY] = 60
-    """Scheduler rounds."""
+    """Iterations: rounds of the MAP-Elites scheduler (each evaluates a batch per emitter)."""
     batch: Annotated[int, Field(ge=1, le=MAX_BATCH), NUMPY] = 25
-    """Genomes per emitter per round (two emitters)."""
+    """Genomes per emitter per iteration (two emitters)."""
     cells: Annotated[int, Field(ge=1, le=MAX_CELLS), NUMPY] = 20
     """Cells per descriptor axis."""
     measures: Annotated[tuple[str, ...], BeforeValidator(_as_tuple)] = DEFAULT_MEASURES
@@ -106,14 +106,16 @@ class ExploreSettings(Settings):
     seed: Annotated[int, Field(ge=0), NUMPY] = 0
     """The seed of every random stream of the exploration."""
     crosscheck_every: Annotated[int, Field(ge=0), NUMPY] = 10
-    """Every this many iterations (and at the end) the elites not yet checked are re-run on
-    the reference (0: never)."""
+    """Re-run the elites not yet checked on the reference engine every this many iterations
+    and at the end (0: never)."""
     gap_tolerance: NonNegative = DEFAULT_TOLERANCE
-    """The largest fitness gap to the reference accepted; a larger one flags the elite."""
+    """The largest fitness gap to the reference engine accepted; a larger one flags the
+    elite."""
     workers: Annotated[int, Field(ge=1), NUMPY] = 1
-    """Worker processes evaluating."""
+    """Worker processes evaluating (the result does not depend on it)."""
     scheduler: str | None = None
-    """A Dask scheduler's address to evaluate on instead."""
+    """A Dask scheduler's address to evaluate on instead of local processes, e.g.
+    tcp://HOST:8786 (needs morpho[dask]; the result does not depend on it)."""
     scheduler_timeout: NonNegative = DASK_CONNECT_TIMEOUT
     """Seconds to wait for the Dask scheduler before giving up."""
 
