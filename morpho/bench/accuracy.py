@@ -284,7 +284,9 @@ def plot(rows: list[dict], path: Path, metric: str = "rms_position_error") -> Pa
 
 def run(out: Path, quick: bool = False, repeats: int = 5, progress: Progress = None) -> list[Path]:
     """Run the study; write accuracy.csv, accuracy.png (RMS position error) and
-    accuracy_fitness.png (fitness error) into `out`."""
+    accuracy_fitness.png (fitness error) into `out`.
+
+    repeats: Timing repeats of each cell (their median is kept)."""
     if quick:
         cfgs, horizon, repeats, step = configs((1 / 30, 1 / 60), quick=True), 1.0, 1, 1 / 960
     else:

@@ -250,7 +250,17 @@ def run(
     the rows' `compile_s`, never in `wall_s`. With `fitness` (a `bench fitness` table), each
     row carries its engine's default setting's accuracy (p90 |gap|, share above 0.1, pool
     "all"). Writes experiment.csv (one row per run) and experiment_summary.csv (medians; the
-    efficiencies when 1 worker is timed)."""
+    efficiencies when 1 worker is timed).
+
+    generations: Generations (paper: 100).
+    population: Population (paper: 100).
+    trial_time: Trial time [s] (paper: 100).
+    repeats: Runs of each code path (medians).
+    engines: Physics engines, one or more: one row per engine, side by side; none: the default
+        engine.
+    fitness: A `bench fitness` table (fitness.csv): each engine's accuracy beside its time.
+    also: Commits of this checkout also timed, one or more; with one engine each runs that
+        engine (and the reference step given), with several its own default engine."""
     if quick:
         generations, population, trial_time = 2, 8, 2.0
     cores = os.cpu_count() or 1

@@ -960,10 +960,18 @@ def run(
     fitness<label>_default.csv (`choose_default` on the pools "all", "random", "evolved"),
     fitness<label>_genomes.csv.gz (every genome x setting) and fitness<label>.png into `out`;
     per-set scores are kept in cache/<code fingerprint>/ (a stopped run continues from them).
-
     `quick`: the first `QUICK_GENOMES` genomes of `QUICK_SETS`, `QUICK_TRIAL_TIME` s trials,
-    four settings, truth computed afresh (never cached). `limit`: genomes per set. `only`:
-    the settings whose label starts with one of these (`settings`)."""
+    four settings, truth computed afresh (never cached).
+
+    data: Folder of the genome sets (sets/) and cached truth (truth/).
+    sets: Genome sets by name, one or more; None: all.
+    limit: Only the first N genomes of each set.
+    recompute_truth: Recompute the reference truth even where it is cached.
+    workers: Worker processes (1-2).
+    label: Suffix of the file names: fitness_LABEL.csv (e.g. before).
+    cache: Folder of per-set scores: a stopped run continues from them.
+    only: Only the settings whose label starts with one of these, one or more, e.g. 'euler' or
+        'box2d3 4 sub @ 1/120'; none: all."""
     if not 1 <= workers <= 2:
         raise SettingsError(f"--workers: 1 or 2 (the machine's cores), got {workers}")
     chosen = load_sets(data, list(sets) if sets else (QUICK_SETS if quick else None))

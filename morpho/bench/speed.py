@@ -625,8 +625,10 @@ def run(
 ) -> list[Path]:
     """Run every speed benchmark, write the CSVs and the PNG into `out`; returns the paths.
 
-    engine: the GA figures' engine (default: morpho's default engine and settings, and the
-    previous default `PREVIOUS`)."""
+    exp3_generations: Generations of paper experiment 3 to time (0: skip, 100: the full run,
+        minutes); fewer are extrapolated to 100.
+    engine: The GA figures' engine; None: morpho's default engine and settings, and the
+        previous default, box2d 8/3 @ 1/60 (PREVIOUS)."""
     if engine is None:
         ga_configs = [default_config(), PREVIOUS]
     else:

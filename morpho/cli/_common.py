@@ -343,16 +343,25 @@ def seconds(cls: type, name: str, *names: str, low: float | None = None) -> Any:
 
 
 def _help(cls: type, name: str, shown: Any = None) -> str:
-    """The help of settings field `cls.name`: its docstring, then `shown` or the field's
-    default as click shows one; a None default is what the docstring's last "; None: ..."
-    says (`Trial time [s]; None: the file's.` -> `Trial time [s].  [default: the file's]`)."""
-    text = " ".join(description_of(cls, name).split())
-    default = default_of(cls, name)
-    if default is None:
-        text, _, unset = text.partition("; None: ")
-        text, default = text.rstrip(".") + ".", unset.rstrip(".")
+    """The help of settings field `cls.name`: `described` by its docstring and default."""
+    return described(description_of(cls, name), default_of(cls, name), shown)
+
+
+#: What an unset default (None, an empty list) means, closing a description: "; None: ...".
+_UNSET = re.compile(r";\s+[Nn]one:\s+(.*?)\.?$", re.DOTALL)
+
+
+def described(description: str, default: Any, shown: Any = None) -> str:
+    """An option's help from a declaration's `description` and `default`: the description,
+    then `shown` or the default as click shows one. An unset default (None, (), "") is what
+    the description's closing "; None: ..." says (`Trial time [s]; None: the file's.` ->
+    `Trial time [s].  [default: the file's]`), a flag's is typer's to show."""
+    text = " ".join(description.split())
+    if default is None or default in ((), ""):
+        unset = _UNSET.search(text)
+        text, default = (text[: unset.start()] + ".", unset[1]) if unset else (text, "")
     shown = default if shown is None else shown
-    return f"{text}  {default_text(shown)}" if shown != "" else text
+    return text if shown == "" or isinstance(shown, bool) else f"{text}  {default_text(shown)}"
 
 
 def _seconds_text(value: float) -> str:

@@ -5,6 +5,7 @@ results unless `--out benchmarks/results` says so); help quotes the benchmarks' 
 from __future__ import annotations
 
 import inspect
+import itertools
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -21,11 +22,11 @@ from ..bench import stability as stability_bench
 from ..engines import DEFAULT_ENGINE
 from ._common import (
     EngineChoice,
-    EngineOpt,
     QuietOpt,
     ReferenceStepOpt,
     UserError,
     default_text,
+    described,
     engine_name,
     given,
     guard,
@@ -46,11 +47,16 @@ OutOpt = Annotated[Path | None, out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMS
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
 
 
-def _keyword(job: Callable[..., Any], name: str, help: str, **kw: Any) -> Any:
-    """A typer.Option of benchmark `job`'s keyword `name`: `help`, then the keyword's default
-    (read from the signature) as click shows one."""
+def _keyword(job: Callable[..., Any], name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
+    """A typer.Option of benchmark `job`'s keyword `name`, declared by `job`: `described` by
+    its docstring's line `name: ...` (and the more indented lines after it) and its default in
+    the signature; `names` and `kw` as typer.Option takes them."""
+    lines = (inspect.getdoc(job) or "").splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith(f"{name}: "))
+    more = itertools.takewhile(lambda line: line.startswith(" "), lines[first + 1 :])
+    text = " ".join([lines[first].removeprefix(f"{name}: "), *more])
     default = inspect.signature(job).parameters[name].default
-    return typer.Option(help=f"{help}  {default_text(default)}", **kw)
+    return typer.Option(*names, help=described(text, default, shown), **kw)
 
 
 def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
@@ -81,9 +87,7 @@ def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: An
 def accuracy(
     out: OutOpt = None,
     quick: QuickOpt = False,
-    repeats: Annotated[
-        int | None, _keyword(accuracy_bench.run, "repeats", "Timing repeats (median).", min=1)
-    ] = None,
+    repeats: Annotated[int | None, _keyword(accuracy_bench.run, "repeats", min=1)] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Work-precision study: error against cost for every engine, knob and step.
@@ -101,16 +105,9 @@ def speed(
     out: OutOpt = None,
     quick: QuickOpt = False,
     exp3_generations: Annotated[
-        int | None,
-        _keyword(
-            speed_bench.run,
-            "exp3_generations",
-            "Generations of paper experiment 3 to time (0 = skip, 100 = the full run, minutes); "
-            "fewer are extrapolated to 100.",
-            min=0,
-        ),
+        int | None, _keyword(speed_bench.run, "exp3_generations", min=0)
     ] = None,
-    engine: EngineOpt = None,
+    engine: Annotated[EngineChoice | None, _keyword(speed_bench.run, "engine")] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
@@ -141,26 +138,13 @@ def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = Fal
 def fitness(
     out: Annotated[Path | None, out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
     quick: QuickOpt = False,
-    sets: Annotated[
-        list[str] | None,
-        typer.Option("--set", help="A genome set by name (repeatable).  " + default_text("all")),
-    ] = None,
-    limit: Annotated[
-        int | None, typer.Option(min=1, help="Only the first N genomes of each set.")
-    ] = None,
-    recompute_truth: Annotated[
-        bool, typer.Option(help="Recompute the reference truth even where it is cached.")
-    ] = False,
-    workers: Annotated[int, typer.Option(min=1, max=2, help="Worker processes (1-2).")] = 2,
-    label: Annotated[
-        str, typer.Option(help="Suffix of the file names: fitness_LABEL.csv (e.g. before).")
-    ] = "",
-    data: Annotated[
-        Path, typer.Option(help="Folder of the genome sets (sets/) and cached truth (truth/).")
-    ] = fitness_bench.DATA,
-    cache: Annotated[
-        Path, typer.Option(help="Folder of per-set scores: a stopped run continues from them.")
-    ] = fitness_bench.CACHE,
+    sets: Annotated[list[str] | None, _keyword(fitness_bench.run, "sets", "--set")] = None,
+    limit: Annotated[int | None, _keyword(fitness_bench.run, "limit", min=1)] = None,
+    recompute_truth: Annotated[bool, _keyword(fitness_bench.run, "recompute_truth")] = False,
+    workers: Annotated[int | None, _keyword(fitness_bench.run, "workers", min=1, max=2)] = None,
+    label: Annotated[str | None, _keyword(fitness_bench.run, "label")] = None,
+    data: Annotated[Path | None, _keyword(fitness_bench.run, "data")] = None,
+    cache: Annotated[Path | None, _keyword(fitness_bench.run, "cache")] = None,
     make_sets: Annotated[
         bool,
         typer.Option(
@@ -171,13 +155,7 @@ def fitness(
         list[Path] | None,
         typer.Option(help="A finished `morpho evolve` run folder for --make-sets (repeatable)."),
     ] = None,
-    setting: Annotated[
-        list[str] | None,
-        typer.Option(
-            help="Only the settings whose label starts with this, e.g. 'euler' or "
-            "'box2d3 4 sub @ 1/120' (repeatable).  " + default_text("all")
-        ),
-    ] = None,
+    setting: Annotated[list[str] | None, _keyword(fitness_bench.run, "only", "--setting")] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Fitness work-precision on the real task: every engine setting against the converged
@@ -190,22 +168,12 @@ def fitness(
     Example: morpho bench fitness --quick --out /tmp/bench
     """
     if make_sets:
-        for path in fitness_bench.make_sets(data, run or []):
+        for path in fitness_bench.make_sets(data or fitness_bench.DATA, run or []):
             typer.echo(f"wrote {path}")
         return
-    options = given(sets=sets or None, limit=limit, only=setting or None)
-    _run(
-        fitness_bench.run,
-        out,
-        quiet,
-        data=data,
-        quick=quick,
-        recompute_truth=recompute_truth,
-        workers=workers,
-        label=label,
-        cache=cache,
-        **options,
-    )
+    chosen = given(sets=sets or None, limit=limit, workers=workers, label=label, data=data)
+    chosen |= given(cache=cache, only=setting or None)
+    _run(fitness_bench.run, out, quiet, quick=quick, recompute_truth=recompute_truth, **chosen)
 
 
 @app.command()
@@ -213,30 +181,23 @@ def fitness(
 def experiment(
     out: OutOpt = None,
     quick: QuickOpt = False,
-    generations: Annotated[int, typer.Option(min=1, help="Generations (paper: 100).")] = 100,
-    population: Annotated[int, typer.Option(min=2, help="Population (paper: 100).")] = 100,
+    generations: Annotated[int | None, _keyword(experiment_bench.run, "generations", min=1)] = None,
+    population: Annotated[int | None, _keyword(experiment_bench.run, "population", min=2)] = None,
     trial_time: Annotated[
-        float,
-        typer.Option(
+        float | None,
+        _keyword(
+            experiment_bench.run,
+            "trial_time",
             parser=seconds_parser(ge=0.01, le=1000.0),
             metavar="SECONDS",
-            help="Trial time [s] (paper: 100).",
         ),
-    ] = 100.0,
-    repeats: Annotated[int, typer.Option(min=1, help="Runs of each code path (medians).")] = 1,
+    ] = None,
+    repeats: Annotated[int | None, _keyword(experiment_bench.run, "repeats", min=1)] = None,
     engine: Annotated[
         list[EngineChoice] | None,
-        typer.Option(
-            help="Physics engine, repeatable: one row per engine, side by side.  "
-            + default_text(DEFAULT_ENGINE)
-        ),
+        _keyword(experiment_bench.run, "engines", "--engine", shown=DEFAULT_ENGINE),
     ] = None,
-    fitness: Annotated[
-        Path | None,
-        typer.Option(
-            help="A `bench fitness` table (fitness.csv): each engine's accuracy beside its time."
-        ),
-    ] = None,
+    fitness: Annotated[Path | None, _keyword(experiment_bench.run, "fitness")] = None,
     previous: Annotated[
         bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
     ] = True,
@@ -247,13 +208,7 @@ def experiment(
         ),
     ] = None,
     reference_step: ReferenceStepOpt = None,
-    also: Annotated[
-        list[str] | None,
-        typer.Option(
-            help="Also time this commit of the checkout; repeatable. With one --engine it runs "
-            "that engine (and its --reference-step), with several its own default engine."
-        ),
-    ] = None,
+    also: Annotated[list[str] | None, _keyword(experiment_bench.run, "also")] = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code on each
@@ -281,14 +236,11 @@ def experiment(
         out,
         quiet,
         quick=quick,
-        generations=generations,
-        population=population,
-        trial_time=trial_time,
-        repeats=repeats,
         engines=engines,
-        fitness=fitness,
         previous=experiment_bench.PREVIOUS_RELEASE if previous else None,
         workers=counts,
         reference_step=reference_step,
         also=tuple(also or ()),
+        **given(generations=generations, population=population, trial_time=trial_time),
+        **given(repeats=repeats, fitness=fitness),
     )
