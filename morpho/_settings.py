@@ -42,6 +42,7 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 from .errors import SettingsError
 
 __all__ = [
+    "BOUND_SIGNS",
     "NUMPY",
     "Fitness",
     "Fraction",
@@ -258,7 +259,8 @@ def _settings_class(annotation: Any) -> type | None:
     return None
 
 
-_BOUNDS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}
+#: A bound by pydantic's name (also `operator`'s) -> its sign.
+BOUND_SIGNS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}
 _KINDS = {
     "int_type": "a whole number",
     "int_from_float": "a whole number",
@@ -281,7 +283,7 @@ def _bounds(info: Any) -> dict[str, Any]:
 
     def collect(items: Any) -> None:
         for item in items:
-            for key in _BOUNDS:
+            for key in BOUND_SIGNS:
                 if getattr(item, key, None) is not None:
                     found[key] = getattr(item, key)
             collect(getattr(item, "metadata", ()))
@@ -308,7 +310,7 @@ def _message(error: Any, cause: Any, declared: str = "") -> str:
     """`must be ...` for a bound, a kind or a choice; the cause's own words for a check."""
     kind, ctx, value = error["type"], error.get("ctx") or {}, error.get("input")
     got = f", got {value!r}" if not isinstance(value, dict | tuple) else ""
-    for key, sign in _BOUNDS.items():
+    for key, sign in BOUND_SIGNS.items():
         if key in ctx:
             if declared:
                 return f"must be in {declared}{got}"

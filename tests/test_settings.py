@@ -112,9 +112,10 @@ def test_every_settings_field_is_described_in_its_schema():
     """A field's docstring is its schema description (`_settings.CONFIG`): one declaration
     for the code's readers, `TrialSettings.schema()` and every record's schema."""
     from morpho.apps.explore import ExploreSettings
+    from morpho.apps.reproduce import ReproduceSettings
     from morpho.engines import numerics
 
-    classes = [TrialSettings, GASettings, EvolutionSettings, ExploreSettings]
+    classes = [TrialSettings, GASettings, EvolutionSettings, ExploreSettings, ReproduceSettings]
     classes += [
         c
         for c in vars(numerics).values()

@@ -38,12 +38,14 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import as_completed
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import Field
 
 from .. import behaviour, bundled
 from .._files import atomic_write, pyplot, read_json, save_figure
+from .._settings import Settings, settings
 from ..crosscheck import CHAOS_SHIFT, CHAOS_TOLERANCE
 from ..engines import DEFAULT_ENGINE, check_engine_name
 from ..errors import SettingsError, UnreadableFile
@@ -450,23 +452,31 @@ def champions(result: EvolutionResult) -> dict[str, Any]:
     }
 
 
-@dataclass(frozen=True)
-class ReproduceSettings:
-    """Which runs to make; None means the paper's value (Table 3). `engine`: what the runs
-    evolve on (with its default step and, but on the reference itself, the default
-    cross-check of every individual). `workers`: runs in parallel. `morphology`: a bundled
-    name or a file; runs of any robot but the bundled quadruped are cached under its digest
-    too (`Cell.pinned`), so that an edited file is a new run, not a stale cache hit."""
+@settings
+class ReproduceSettings(Settings):
+    """Which runs to make (a size of None is the paper's, Table 3)."""
 
     experiments: tuple[int, ...] = (1, 2, 3, 4)
-    seeds: int = 5
+    """The paper's experiments to run, by number."""
+    seeds: Annotated[int, Field(ge=1, le=MAX_SEEDS)] = 5
+    """Runs (seeds 0..N-1) per experiment."""
     generations: int | None = None
+    """Generations of every run; None: the paper's."""
     population: int | None = None
+    """Population of every run; None: the paper's."""
     trial_time: float | None = None
-    workers: int = 1
+    """Trial time [s] of every run; None: the paper's."""
+    workers: Annotated[int, Field(ge=1)] = 1
+    """Runs at once, one process each."""
     morphology: str = "quadruped"
-    scheduler: str | None = None  # evaluate on this Dask cluster (runs go one after another)
+    """The robot, a bundled name or a file; runs of any robot but the bundled quadruped are
+    cached under its digest too (`Cell.pinned`), so that an edited file is a new run, not a
+    stale cache hit."""
+    scheduler: str | None = None
+    """A Dask scheduler's address to evaluate on (the runs then go one after another)."""
     engine: str = DEFAULT_ENGINE
+    """The engine the runs evolve on, with its default step and, but on the reference itself,
+    the default cross-check of every individual."""
 
     def __post_init__(self) -> None:
         bad = [e for e in self.experiments if e not in EXPERIMENTS]
@@ -474,8 +484,6 @@ class ReproduceSettings:
             raise SettingsError(
                 f"experiments: must be among {sorted(EXPERIMENTS)}, got {bad or '[]'}"
             )
-        if self.seeds < 1 or self.workers < 1:
-            raise SettingsError("seeds and workers: must be >= 1")
         check_engine_name(self.engine, "engine")
         try:  # the runs' own settings, refused here rather than in the first run
             EvolutionSettings.of(

@@ -1,12 +1,6 @@
-"""What the command modules share: the error guard and usage errors, the shared options and
-their parsing, and the talking (progress bars, a line per generation, iteration or run).
-
-Options default to None and only what the user gave is passed on (`given`), so that every
-default is the library's; the help texts quote the library's values, always as click shows a
-real default: `[default: ...]` at the end (`default_text`). Help is plain text (no rich markup),
-so units such as `[s]` and extras such as `morpho[dask]` print as written. Engines, experiments
-and formats are choices (`Enum`s), so that the help lists them and the shell completes them.
-"""
+"""What the command modules share: the error guard and usage errors, the parsing of values,
+and the talking (progress bars, a line per generation, iteration or run); how options are
+declared is `options`'s."""
 
 from __future__ import annotations
 
@@ -17,25 +11,20 @@ import operator
 import re
 import sys
 from collections.abc import Callable, Iterable, Iterator
-from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Any, TypeVar
 
 import typer
 
 from .. import one_line_warnings, report
-from .._settings import bounds_of, default_of, description_of
+from .._settings import BOUND_SIGNS
 from ..apps.reproduce import OnRunDone, run_line
-from ..engines import ENGINES, Numerics, ReferenceNumerics, check_engine_name
-from ..errors import MorphoError, OptionError, SettingsError
-from ..evolution import EvolutionSettings
-from ..experiments import EXPERIMENTS
-from ..ga import GASettings
+from ..engines import ENGINES
+from ..errors import MorphoError, OptionError
 from ..genome import Parameters, load_parameters
 from ..morphology import Morphology
 from ..report import ReplaySettings
 from ..runfolder import StopRequest, Terminated, stop_message
-from ..trial import MIN_DT, TrialSettings
 
 EXIT_BAD_INPUT = 2
 
@@ -152,15 +141,6 @@ def as_typed(line: str) -> str:
     return OPTION_OF_FIELD[field[0]] + line[field.end() :]
 
 
-#: pydantic's bound error types (typer >= 0.29 checks min and max with it) -> (ctx key, sign).
-_BOUNDS = {
-    "greater_than_equal": ("ge", ">="),
-    "greater_than": ("gt", ">"),
-    "less_than_equal": ("le", "<="),
-    "less_than": ("lt", "<"),
-}
-
-
 def usage_message(e: Any) -> str:
     """A usage error as one line, the parameter first: "--workers: must be >= 1, got 0"."""
     click = _click_exceptions()
@@ -178,25 +158,21 @@ def usage_message(e: Any) -> str:
 
 
 def _bound(e: BaseException) -> str | None:
-    """ "must be >= 1, got 0" from the pydantic error behind a bound typer checked, or None."""
+    """ "must be >= 1, got 0" from the pydantic error behind a bound typer checked (typer >=
+    0.29 checks min and max with pydantic), or None."""
     try:
         error = e.__cause__.errors()[0]  # type: ignore[union-attr]
-        key, sign = _BOUNDS[error["type"]]
-    except (AttributeError, IndexError, KeyError, TypeError):
+        key = next(key for key in BOUND_SIGNS if key in error["ctx"])
+    except (AttributeError, IndexError, KeyError, TypeError, StopIteration):
         return None
     bound = error["ctx"][key]
     shown = int(bound) if isinstance(bound, float) and bound.is_integer() else bound  # pydantic's
-    return f"must be {sign} {shown}, got {error['input']}"
+    return f"must be {BOUND_SIGNS[key]} {shown}, got {error['input']}"
 
 
 def given(**options: Any) -> dict[str, Any]:
     """The options the user gave (not None)."""
     return {k: v for k, v in options.items() if v is not None}
-
-
-def default_text(value: Any) -> str:
-    """A default as click prints a real one, for the help of options that default to None."""
-    return f"[default: {value}]"
 
 
 def experiment_number(choice: Any) -> int | None:
@@ -209,15 +185,9 @@ def read_genome(path: Path | None, robot: Morphology) -> Parameters | None:
     return None if path is None else load_parameters(path, robot)
 
 
-def engine_name(name: Any) -> str | None:
-    """`name` (a string or an --engine choice) if it is a registered engine (or None); an
-    --engine error otherwise."""
-    if name is None:
-        return None
-    try:
-        return check_engine_name(getattr(name, "value", name), "--engine")
-    except SettingsError as e:
-        raise UserError(str(e)) from None
+def engine_name(choice: Any) -> str | None:
+    """The engine an --engine choice names (None stays None)."""
+    return None if choice is None else str(choice.value)
 
 
 def replay_settings(
@@ -228,9 +198,8 @@ def replay_settings(
     trial_time: float | None = None,
     crosscheck_step: float | None = None,
 ) -> ReplaySettings:
-    """`report.replay_settings` for the options as given (`engine` a name or an --engine
-    choice), its warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02
-    s`)."""
+    """`report.replay_settings` for the options as given (`engine` an --engine choice), its
+    warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02 s`)."""
     engine_id = engine_name(engine)
     replay = report.replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
     for line in replay.warnings:
@@ -265,25 +234,15 @@ def _decimal(value: float) -> str:
     return f"{value:.12f}".rstrip("0").rstrip(".") if 1e-12 <= abs(value) < 1e15 else f"{value:g}"
 
 
-#: A bound by pydantic's name -> its sign and its check.
-_CHECKS: dict[str, tuple[str, Callable[[float, float], bool]]] = {
-    "ge": (">=", operator.ge),
-    "gt": (">", operator.gt),
-    "le": ("<=", operator.le),
-    "lt": ("<", operator.lt),
-}
-
-
 def seconds_parser(**bounds: float) -> Callable[[str | float], float]:
-    """`parse_seconds` refusing a value outside `bounds`, named as pydantic names them
-    (`ge=1e-5`: `must be >= 0.00001, got 1e-9`)."""
+    """`parse_seconds` refusing a value outside `bounds`, named as pydantic (and `operator`)
+    name them (`ge=1e-5`: `must be >= 0.00001, got 1e-9`)."""
 
     def parse(text: str | float) -> float:
         value = parse_seconds(text)
         for key, bound in bounds.items():
-            sign, holds = _CHECKS[key]
-            if not holds(value, bound):
-                raise ValueError(f"must be {sign} {_decimal(bound)}, got {text}")
+            if not getattr(operator, key)(value, bound):
+                raise ValueError(f"must be {BOUND_SIGNS[key]} {_decimal(bound)}, got {text}")
         return value
 
     return parse
@@ -311,132 +270,6 @@ def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
     columns.append(TextColumn(fields) if fields else TimeElapsedColumn())
     columns += [TextColumn("left"), TimeRemainingColumn()]
     return Progress(*columns, transient=transient)
-
-
-# Options shared by several commands -----------------------------------------------------------
-def setting(cls: type, name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
-    """A typer.Option of settings field `cls.name`, declared by the field (`_help`; `shown`:
-    the default to show where the command's is not the field's), its `ge` and `le` bounds as
-    typer's min and max (a `gt` or `lt` bound is the settings class's to refuse); `names` and
-    `kw` as typer.Option takes them."""
-    bounds = bounds_of(cls, name)
-    help = _help(cls, name, shown)
-    return typer.Option(*names, help=help, min=bounds.get("ge"), max=bounds.get("le"), **kw)
-
-
-def preset(cls: type, name: str, **kw: Any) -> Any:
-    """`setting` of a Table 3 field: the experiment's preset, else `cls.name`'s default."""
-    shown = f"the experiment's, else {default_of(cls, name)} (Table 3)"
-    return setting(cls, name, shown=shown, **kw)
-
-
-def seconds(cls: type, name: str, *names: str, low: float | None = None) -> Any:
-    """A typer.Option of duration [s] setting `cls.name` as typed (`0.02`, `1/240`:
-    `seconds_parser`), declared by the field as `setting` declares one, its default as `1/120
-    s`; `low`, where a rule beyond the field's bounds holds (`MIN_DT`), is the least taken."""
-    default = default_of(cls, name)
-    help = _help(cls, name, None if default is None else _seconds_text(default))
-    bounds = bounds_of(cls, name)
-    if low is not None:
-        bounds = {k: v for k, v in bounds.items() if k not in ("ge", "gt")} | {"ge": low}
-    return typer.Option(*names, parser=seconds_parser(**bounds), metavar="SECONDS", help=help)
-
-
-def _help(cls: type, name: str, shown: Any = None) -> str:
-    """The help of settings field `cls.name`: `described` by its docstring and default."""
-    return described(description_of(cls, name), default_of(cls, name), shown)
-
-
-#: What an unset default (None, an empty list) means, closing a description: "; None: ...".
-_UNSET = re.compile(r";\s+[Nn]one:\s+(.*?)\.?$", re.DOTALL)
-
-
-def described(description: str, default: Any, shown: Any = None) -> str:
-    """An option's help from a declaration's `description` and `default`: the description,
-    then `shown` or the default as click shows one. An unset default (None, (), "") is what
-    the description's closing "; None: ..." says (`Trial time [s]; None: the file's.` ->
-    `Trial time [s].  [default: the file's]`), a flag's is typer's to show."""
-    text = " ".join(description.split())
-    if default is None or default in ((), ""):
-        unset = _UNSET.search(text)
-        text, default = (text[: unset.start()] + ".", unset[1]) if unset else (text, "")
-    shown = default if shown is None else shown
-    return text if shown == "" or isinstance(shown, bool) else f"{text}  {default_text(shown)}"
-
-
-def _seconds_text(value: float) -> str:
-    """A duration as help shows it: `1/120 s` when it is one over a whole number, else `0.5 s`."""
-    per = 1 / value
-    return f"1/{per:.0f} s" if value < 1 and abs(per - round(per)) < 1e-6 else f"{value:g} s"
-
-
-def out_option(what: str, default: str = "") -> Any:
-    """--out/-o, the folder or file `what` says, its `default` as click shows one."""
-    return typer.Option(
-        "--out", "-o", help=what + (f"  {default_text(default)}" if default else "")
-    )
-
-
-#: The choices of --engine (the registry's names) and --experiment (the paper's numbers).
-EngineChoice = Enum("EngineChoice", {name: name for name in ENGINES}, type=str)  # type: ignore[misc]
-ExperimentChoice = Enum(  # type: ignore[misc]
-    "ExperimentChoice", {f"e{n}": str(n) for n in EXPERIMENTS}, type=str
-)
-
-_MORPHOLOGY = "Morphology file, or a bundled name."
-MorphologyArg = Annotated[str, typer.Argument(help=_MORPHOLOGY)]
-#: evolve's and explore's MORPHOLOGY, which --resume does without; reproduce's ROBOT.
-MaybeMorphologyArg = Annotated[str | None, typer.Argument(help=_MORPHOLOGY)]
-ExperimentOpt = Annotated[
-    ExperimentChoice | None,
-    typer.Option(
-        "--experiment",
-        "-e",
-        help="Paper experiment preset (genes and fitness of Tables 2-4).  "
-        + default_text("the morphology file's own genes and fitness"),
-    ),
-]
-GenomeOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--genome", "-g", help="A best.json from a run.  " + default_text("the file's parameters")
-    ),
-]
-TrialTimeOpt = Annotated[float | None, seconds(TrialSettings, "trial_time")]
-GenerationsOpt = Annotated[int | None, preset(EvolutionSettings, "generations")]
-PopulationOpt = Annotated[int | None, preset(GASettings, "population")]
-EngineOpt = Annotated[EngineChoice | None, setting(TrialSettings, "engine")]
-DtOpt = Annotated[float | None, seconds(Numerics, "dt", low=MIN_DT)]
-#: The reference engine's own largest internal step (with --engine reference).
-ReferenceStepOpt = Annotated[
-    float | None, seconds(ReferenceNumerics, "max_step", "--reference-step", low=MIN_DT)
-]
-#: The largest internal RK4 step of the reference when it cross-checks another engine.
-CrosscheckStepOpt = Annotated[
-    float | None, seconds(EvolutionSettings, "crosscheck_step", low=MIN_DT)
-]
-SchedulerOpt = Annotated[str | None, setting(EvolutionSettings, "scheduler")]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
-#: reproduce's and study's: how many runs at once.
-ParallelRunsOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=1,
-        help="Runs at once, one process each (each run evaluates in its own process).  "
-        + default_text("all cores"),
-    ),
-]
-QuietOpt = Annotated[
-    bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")
-]
-#: evolve's and explore's: a fresh run in a folder that holds one.
-ForceOpt = Annotated[
-    bool,
-    typer.Option(
-        help="Start the run in --out even if the folder is not empty (morpho's files "
-        "there are replaced)."
-    ),
-]
 
 
 def run_talking(

@@ -20,20 +20,8 @@ from ..bench import out_folder
 from ..bench import speed as speed_bench
 from ..bench import stability as stability_bench
 from ..engines import DEFAULT_ENGINE
-from ._common import (
-    EngineChoice,
-    QuietOpt,
-    ReferenceStepOpt,
-    UserError,
-    default_text,
-    described,
-    engine_name,
-    given,
-    guard,
-    out_option,
-    progress_bar,
-    seconds_parser,
-)
+from . import options as opt
+from ._common import UserError, engine_name, given, guard, progress_bar, seconds_parser
 
 __all__ = ["app"]
 
@@ -43,12 +31,12 @@ app = typer.Typer(
 )
 
 _OUT = "Folder for the CSV and PNG files (the committed ones: benchmarks/results)."
-OutOpt = Annotated[Path | None, out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMSS")]
+OutOpt = Annotated[Path | None, opt.out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMSS")]
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
 
 
 def _keyword(job: Callable[..., Any], name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
-    """A typer.Option of benchmark `job`'s keyword `name`, declared by `job`: `described` by
+    """A typer.Option of benchmark `job`'s keyword `name`, declared by `job`: `opt.described` by
     its docstring's line `name: ...` (and the more indented lines after it) and its default in
     the signature; `names` and `kw` as typer.Option takes them."""
     lines = (inspect.getdoc(job) or "").splitlines()
@@ -56,7 +44,7 @@ def _keyword(job: Callable[..., Any], name: str, *names: str, shown: Any = None,
     more = itertools.takewhile(lambda line: line.startswith(" "), lines[first + 1 :])
     text = " ".join([lines[first].removeprefix(f"{name}: "), *more])
     default = inspect.signature(job).parameters[name].default
-    return typer.Option(*names, help=described(text, default, shown), **kw)
+    return typer.Option(*names, help=opt.described(text, default, shown), **kw)
 
 
 def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
@@ -88,7 +76,7 @@ def accuracy(
     out: OutOpt = None,
     quick: QuickOpt = False,
     repeats: Annotated[int | None, _keyword(accuracy_bench.run, "repeats", min=1)] = None,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Work-precision study: error against cost for every engine, knob and step.
 
@@ -107,8 +95,8 @@ def speed(
     exp3_generations: Annotated[
         int | None, _keyword(speed_bench.run, "exp3_generations", min=0)
     ] = None,
-    engine: Annotated[EngineChoice | None, _keyword(speed_bench.run, "engine")] = None,
-    quiet: QuietOpt = False,
+    engine: Annotated[opt.EngineChoice | None, _keyword(speed_bench.run, "engine")] = None,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
 
@@ -123,7 +111,7 @@ def speed(
 
 @app.command()
 @guard
-def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = False) -> None:
+def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: opt.Quiet = False) -> None:
     """Stability sweeps (k, step, R*A, T, mass ratio, Table 2 samples) per engine.
 
     Writes stability.csv, stability_summary.csv, stability_maps.png, stability_sweeps.png.
@@ -136,7 +124,7 @@ def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: QuietOpt = Fal
 @app.command()
 @guard
 def fitness(
-    out: Annotated[Path | None, out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
+    out: Annotated[Path | None, opt.out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
     quick: QuickOpt = False,
     sets: Annotated[list[str] | None, _keyword(fitness_bench.run, "sets", "--set")] = None,
     limit: Annotated[int | None, _keyword(fitness_bench.run, "limit", min=1)] = None,
@@ -156,7 +144,7 @@ def fitness(
         typer.Option(help="A finished `morpho evolve` run folder for --make-sets (repeatable)."),
     ] = None,
     setting: Annotated[list[str] | None, _keyword(fitness_bench.run, "only", "--setting")] = None,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Fitness work-precision on the real task: every engine setting against the converged
     reference, over random and evolved genomes (chaotic genomes counted apart).
@@ -194,7 +182,7 @@ def experiment(
     ] = None,
     repeats: Annotated[int | None, _keyword(experiment_bench.run, "repeats", min=1)] = None,
     engine: Annotated[
-        list[EngineChoice] | None,
+        list[opt.EngineChoice] | None,
         _keyword(experiment_bench.run, "engines", "--engine", shown=DEFAULT_ENGINE),
     ] = None,
     fitness: Annotated[Path | None, _keyword(experiment_bench.run, "fitness")] = None,
@@ -204,12 +192,12 @@ def experiment(
     workers: Annotated[
         str | None,
         typer.Option(
-            help="Comma-separated worker counts to time.  " + default_text("1 and all cores")
+            help="Comma-separated worker counts to time.  " + opt.default_text("1 and all cores")
         ),
     ] = None,
-    reference_step: ReferenceStepOpt = None,
+    reference_step: opt.ReferenceStep = None,
     also: Annotated[list[str] | None, _keyword(experiment_bench.run, "also")] = None,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code on each
     --engine beside v0.1 and any --also commit.

@@ -9,7 +9,8 @@ import typer
 
 from ..apps.compare import compare as compare_runs
 from ..apps.compare import plain, prepare
-from ._common import guard, out_option
+from . import options as opt
+from ._common import guard
 
 __all__ = ["compare"]
 
@@ -17,7 +18,9 @@ __all__ = ["compare"]
 @guard
 def compare(
     runs: Annotated[list[Path], typer.Argument(help="Run folders (one or more).")],
-    out: Annotated[Path | None, out_option("Folder for the pictures.", "runs/compare-DATE")] = None,
+    out: Annotated[
+        Path | None, opt.out_option("Folder for the pictures.", "runs/compare-DATE")
+    ] = None,
     force: Annotated[
         bool, typer.Option(help="Replace the comparison in --out, or write it inside a run folder.")
     ] = False,

@@ -12,16 +12,9 @@ from ..crosscheck import DEFAULT_TOLERANCE, crosscheck_lines, perturbation_sprea
 from ..crosscheck import crosscheck as run_crosscheck
 from ..engines import DEFAULT_ENGINE, Numerics
 from ..experiments import load
+from . import options as opt
 from ._common import (
-    CrosscheckStepOpt,
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    GenomeOpt,
-    JsonOpt,
-    TrialTimeOpt,
     UserError,
-    default_text,
     engine_name,
     experiment_number,
     given,
@@ -40,7 +33,7 @@ GapToleranceOpt = Annotated[
         "--gap-tolerance",
         min=0.0,
         help="Largest fitness gap to the reference engine accepted; a larger one flags the "
-        "result.  " + default_text(DEFAULT_TOLERANCE),
+        "result.  " + opt.default_text(DEFAULT_TOLERANCE),
     ),
 ]
 #: The old name of --gap-tolerance (hidden; warns).
@@ -67,18 +60,18 @@ def crosscheck(
         str | None,
         typer.Argument(help="Morphology file, or a bundled name (none with --analytic)."),
     ] = None,
-    genome: GenomeOpt = None,
-    experiment: ExperimentOpt = None,
-    engine: EngineOpt = None,
-    trial_time: TrialTimeOpt = None,
-    dt: DtOpt = None,
-    crosscheck_step: CrosscheckStepOpt = None,
+    genome: opt.Genome = None,
+    experiment: opt.Experiment = None,
+    engine: opt.Engine = None,
+    trial_time: opt.TrialTime = None,
+    dt: opt.Dt = None,
+    crosscheck_step: opt.CrosscheckStep = None,
     tolerance: GapToleranceOpt = None,
     old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
         bool, typer.Option("--analytic", help="Run the closed-form cases instead.")
     ] = False,
-    as_json: JsonOpt = False,
+    as_json: opt.Json = False,
 ) -> None:
     """Re-run a result on the reference engine and print both engines' fitness side by side,
     the trajectory gap, and the engine's fitness with dt, k and friction nudged.
@@ -108,7 +101,7 @@ def crosscheck(
         raise UserError("Missing argument 'MORPHOLOGY' (or --analytic for the closed-form cases).")
     robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    replay = replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
+    replay = replay_settings(genome, robot, engine, dt, trial_time, crosscheck_step)
     settings = replay.trial
     steps = given(crosscheck_step=replay.crosscheck_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)

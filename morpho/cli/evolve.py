@@ -17,32 +17,12 @@ from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..runfolder import StopRequest, nothing_to_do
 from ..trial import TrialSettings
-from ._common import (
-    CrosscheckStepOpt,
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    ForceOpt,
-    GenerationsOpt,
-    MaybeMorphologyArg,
-    PopulationOpt,
-    QuietOpt,
-    ReferenceStepOpt,
-    SchedulerOpt,
-    TrialTimeOpt,
-    default_text,
-    engine_name,
-    experiment_number,
-    guard,
-    out_option,
-    run_talking,
-    running,
-    setting,
-)
+from . import options as opt
+from ._common import engine_name, experiment_number, guard, run_talking, running
 
 __all__ = ["evolve"]
 
-OutOpt = Annotated[Path | None, out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
+OutOpt = Annotated[Path | None, opt.out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
 ResumeOpt = Annotated[
     Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
 ]
@@ -54,12 +34,12 @@ LogEveryOpt = Annotated[
     typer.Option(
         min=1,
         help="Print a plain line every N generations (instead of the progress bar).  "
-        + default_text("1 when stdout is not a terminal; the bar on a terminal"),
+        + opt.default_text("1 when stdout is not a terminal; the bar on a terminal"),
     ),
 ]
 PeriodicOpt = Annotated[
     bool | None,
-    setting(
+    opt.setting(
         TrialSettings,
         "periodic",
         "--periodic/--no-periodic",
@@ -70,29 +50,33 @@ PeriodicOpt = Annotated[
 
 @guard
 def evolve(
-    morphology: MaybeMorphologyArg = None,
-    experiment_choice: ExperimentOpt = None,
-    generations: GenerationsOpt = None,
-    population: PopulationOpt = None,
-    trial_time: TrialTimeOpt = None,
-    seed: Annotated[int | None, setting(EvolutionSettings, "seed")] = None,
-    workers: Annotated[int | None, setting(EvolutionSettings, "workers", shown="all cores")] = None,
-    scheduler: SchedulerOpt = None,
-    elite: Annotated[int | None, setting(GASettings, "elite")] = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
-    reference_step: ReferenceStepOpt = None,
-    crosscheck_step: CrosscheckStepOpt = None,
+    morphology: opt.MaybeMorphologyArg = None,
+    experiment_choice: opt.Experiment = None,
+    generations: opt.Generations = None,
+    population: opt.Population = None,
+    trial_time: opt.TrialTime = None,
+    seed: Annotated[int | None, opt.setting(EvolutionSettings, "seed")] = None,
+    workers: Annotated[
+        int | None, opt.setting(EvolutionSettings, "workers", shown="all cores")
+    ] = None,
+    scheduler: opt.Scheduler = None,
+    elite: Annotated[int | None, opt.setting(GASettings, "elite")] = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
+    reference_step: opt.ReferenceStep = None,
+    crosscheck_step: opt.CrosscheckStep = None,
     periodic: PeriodicOpt = None,
     out: OutOpt = None,
     resume: ResumeOpt = None,
-    crosscheck: Annotated[str | None, setting(EvolutionSettings, "crosscheck")] = None,
-    crosscheck_every: Annotated[int | None, setting(EvolutionSettings, "crosscheck_every")] = None,
-    gap_tolerance: Annotated[float | None, setting(EvolutionSettings, "gap_tolerance")] = None,
+    crosscheck: Annotated[str | None, opt.setting(EvolutionSettings, "crosscheck")] = None,
+    crosscheck_every: Annotated[
+        int | None, opt.setting(EvolutionSettings, "crosscheck_every")
+    ] = None,
+    gap_tolerance: Annotated[float | None, opt.setting(EvolutionSettings, "gap_tolerance")] = None,
     render: RenderOpt = False,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
     log_every: LogEveryOpt = None,
-    force: ForceOpt = False,
+    force: opt.Force = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 

@@ -21,24 +21,8 @@ from ..apps.explore import (
 )
 from ..apps.explore import explore as run_explore
 from ..runfolder import StopRequest, nothing_to_do
-from ._common import (
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    ForceOpt,
-    MaybeMorphologyArg,
-    QuietOpt,
-    TrialTimeOpt,
-    UserError,
-    default_text,
-    engine_name,
-    experiment_number,
-    guard,
-    out_option,
-    run_talking,
-    running,
-    setting,
-)
+from . import options as opt
+from ._common import UserError, engine_name, experiment_number, guard, run_talking, running
 
 __all__ = ["explore"]
 
@@ -59,10 +43,12 @@ DescriptorsOpt = Annotated[
     str | None,
     typer.Option(
         help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
-        + default_text(",".join(default_of(ExploreSettings, "measures")))
+        + opt.default_text(",".join(default_of(ExploreSettings, "measures")))
     ),
 ]
-OutOpt = Annotated[Path | None, out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")]
+OutOpt = Annotated[
+    Path | None, opt.out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")
+]
 ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
 PlayersOpt = Annotated[
     bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
@@ -71,25 +57,29 @@ PlayersOpt = Annotated[
 
 @guard
 def explore(
-    morphology: MaybeMorphologyArg = None,
-    experiment: ExperimentOpt = None,
-    iterations: Annotated[int | None, setting(ExploreSettings, "iterations")] = None,
-    batch: Annotated[int | None, setting(ExploreSettings, "batch")] = None,
-    cells: Annotated[int | None, setting(ExploreSettings, "cells")] = None,
+    morphology: opt.MaybeMorphologyArg = None,
+    experiment: opt.Experiment = None,
+    iterations: Annotated[int | None, opt.setting(ExploreSettings, "iterations")] = None,
+    batch: Annotated[int | None, opt.setting(ExploreSettings, "batch")] = None,
+    cells: Annotated[int | None, opt.setting(ExploreSettings, "cells")] = None,
     descriptors: DescriptorsOpt = None,
-    trial_time: TrialTimeOpt = None,
-    seed: Annotated[int | None, setting(ExploreSettings, "seed")] = None,
-    workers: Annotated[int | None, setting(ExploreSettings, "workers", shown="all cores")] = None,
-    scheduler: Annotated[str | None, setting(ExploreSettings, "scheduler")] = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
+    trial_time: opt.TrialTime = None,
+    seed: Annotated[int | None, opt.setting(ExploreSettings, "seed")] = None,
+    workers: Annotated[
+        int | None, opt.setting(ExploreSettings, "workers", shown="all cores")
+    ] = None,
+    scheduler: Annotated[str | None, opt.setting(ExploreSettings, "scheduler")] = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
     out: OutOpt = None,
-    force: ForceOpt = False,
+    force: opt.Force = False,
     resume: ResumeOpt = None,
-    crosscheck_every: Annotated[int | None, setting(ExploreSettings, "crosscheck_every")] = None,
-    gap_tolerance: Annotated[float | None, setting(ExploreSettings, "gap_tolerance")] = None,
+    crosscheck_every: Annotated[
+        int | None, opt.setting(ExploreSettings, "crosscheck_every")
+    ] = None,
+    gap_tolerance: Annotated[float | None, opt.setting(ExploreSettings, "gap_tolerance")] = None,
     players: PlayersOpt = True,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
     behaviour descriptors, each cell holding the fittest genome found with that behaviour.

@@ -17,33 +17,21 @@ from ..fitness import score
 from ..morphology import schema_text
 from ..report import trial_lines
 from ..trial import run_trial
-from ._common import (
-    EXIT_BAD_INPUT,
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    GenomeOpt,
-    JsonOpt,
-    MorphologyArg,
-    TrialTimeOpt,
-    experiment_number,
-    guard,
-    read_genome,
-    replay_settings,
-)
+from . import options as opt
+from ._common import EXIT_BAD_INPUT, experiment_number, guard, read_genome, replay_settings
 
 __all__ = ["list_", "new", "schema", "simulate", "validate"]
 
 
 @guard
 def simulate(
-    morphology: MorphologyArg,
-    genome: GenomeOpt = None,
-    experiment: ExperimentOpt = None,
-    trial_time: TrialTimeOpt = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
-    as_json: JsonOpt = False,
+    morphology: opt.MorphologyArg,
+    genome: opt.Genome = None,
+    experiment: opt.Experiment = None,
+    trial_time: opt.TrialTime = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
+    as_json: opt.Json = False,
 ) -> None:
     """Run one trial and print its fitness terms.
 

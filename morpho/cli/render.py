@@ -12,25 +12,12 @@ import typer
 from .. import render as rendering
 from ..experiments import load
 from ..render import video
-from ._common import (
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    GenomeOpt,
-    MorphologyArg,
-    TrialTimeOpt,
-    default_text,
-    experiment_number,
-    guard,
-    out_option,
-    progress_bar,
-    read_genome,
-    replay_settings,
-)
+from . import options as opt
+from ._common import experiment_number, guard, progress_bar, read_genome, replay_settings
 
 __all__ = ["render", "show"]
 
-OutOpt = Annotated[Path | None, out_option("Output file.")]
+OutOpt = Annotated[Path | None, opt.out_option("Output file.")]
 ForceOpt = Annotated[
     bool, typer.Option(help="Replace --out if it exists, or write it inside a run folder.")
 ]
@@ -40,10 +27,10 @@ FormatChoice = Enum("FormatChoice", {f: f for f in rendering.FORMATS}, type=str)
 
 @guard
 def show(
-    morphology: MorphologyArg,
+    morphology: opt.MorphologyArg,
     out: OutOpt = None,
-    genome: GenomeOpt = None,
-    experiment: ExperimentOpt = None,
+    genome: opt.Genome = None,
+    experiment: opt.Experiment = None,
     force: ForceOpt = False,
 ) -> None:
     """Draw a morphology: numbered masses, springs, muscles, floor, field and goal.
@@ -65,11 +52,11 @@ def render(
     target: Annotated[
         str, typer.Argument(help="A run folder, or a morphology file (or bundled name).")
     ],
-    genome: GenomeOpt = None,
-    experiment: ExperimentOpt = None,
-    trial_time: TrialTimeOpt = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
+    genome: opt.Genome = None,
+    experiment: opt.Experiment = None,
+    trial_time: opt.TrialTime = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
     out: OutOpt = None,
     fmt_choice: Annotated[
         FormatChoice | None,
@@ -78,7 +65,7 @@ def render(
             "-f",
             help="gif, mp4, html (player), strip (film-strip PNG) or gait (footfall diagram and "
             "centre-of-mass curves, PNG).  "
-            + default_text(
+            + opt.default_text(
                 "from --out's suffix (.png: strip), or every format when --out is not given"
             ),
         ),
@@ -88,7 +75,7 @@ def render(
         typer.Option(
             min=0.01,
             help="Playback speed of GIF/MP4.  "
-            + default_text(
+            + opt.default_text(
                 f"real time up to {video.TARGET_DURATION:g} s, else the smallest whole "
                 f"speed-up that fits the trial into {video.TARGET_DURATION:g} s"
             ),

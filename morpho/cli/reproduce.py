@@ -8,31 +8,15 @@ from typing import Annotated
 import typer
 
 from .._settings import default_of
-from ..apps.reproduce import MAX_SEEDS, ReproduceSettings, claim_folder, start_line
+from ..apps.reproduce import ReproduceSettings, claim_folder, start_line
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
 from ..evaluate import default_workers
 from ..experiments import EXPERIMENTS
 from ..report import check_trial_time
 from ..runfolder import locked, sigterm_interrupts
-from ._common import (
-    EngineOpt,
-    GenerationsOpt,
-    MaybeMorphologyArg,
-    ParallelRunsOpt,
-    PopulationOpt,
-    QuietOpt,
-    SchedulerOpt,
-    TrialTimeOpt,
-    UserError,
-    default_text,
-    engine_name,
-    given,
-    guard,
-    out_option,
-    renamed_option,
-    report_runs,
-)
+from . import options as opt
+from ._common import UserError, engine_name, given, guard, renamed_option, report_runs
 
 __all__ = ["reproduce"]
 
@@ -52,7 +36,7 @@ def _experiments(text: str) -> tuple[int, ...]:
 
 @guard
 def reproduce(
-    robot: MaybeMorphologyArg = None,
+    robot: opt.MaybeMorphologyArg = None,
     experiments: Annotated[
         str | None,
         typer.Option(
@@ -61,27 +45,19 @@ def reproduce(
             "-e",
             help="Comma-separated experiments (also -e/--experiment, as evolve spells it: "
             "-e 3 or -e 3,4).  "
-            + default_text(",".join(map(str, default_of(ReproduceSettings, "experiments")))),
+            + opt.default_text(",".join(map(str, default_of(ReproduceSettings, "experiments")))),
         ),
     ] = None,
-    seeds: Annotated[
-        int | None,
-        typer.Option(
-            min=1,
-            max=MAX_SEEDS,
-            help="Runs (seeds 0..N-1) per experiment.  "
-            + default_text(default_of(ReproduceSettings, "seeds")),
-        ),
-    ] = None,
-    generations: GenerationsOpt = None,
-    population: PopulationOpt = None,
-    trial_time: TrialTimeOpt = None,
-    engine: EngineOpt = None,
-    parallel_runs: ParallelRunsOpt = None,
+    seeds: Annotated[int | None, opt.setting(ReproduceSettings, "seeds")] = None,
+    generations: opt.Generations = None,
+    population: opt.Population = None,
+    trial_time: opt.TrialTime = None,
+    engine: opt.Engine = None,
+    parallel_runs: opt.ParallelRuns = None,
     workers: Annotated[int | None, typer.Option(min=1, hidden=True)] = None,
-    scheduler: SchedulerOpt = None,
-    out: Annotated[Path | None, out_option("Folder.", "runs/reproduce-DATE")] = None,
-    quiet: QuietOpt = False,
+    scheduler: opt.Scheduler = None,
+    out: Annotated[Path | None, opt.out_option("Folder.", "runs/reproduce-DATE")] = None,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Run the paper's experiments over several seeds; report them beside the paper's results.
 

@@ -8,7 +8,8 @@ from typing import Annotated
 
 import typer
 
-from ._common import MorphologyArg, UserError, guard, out_option
+from . import options as opt
+from ._common import UserError, guard
 
 __all__ = ["export", "import_"]
 
@@ -19,7 +20,7 @@ ScaleOpt = Annotated[
 FrameRateOpt = Annotated[
     float, typer.Option(help="sodaconstructor physics steps (frames) per second, 0.001 to 1e6.")
 ]
-OutOpt = Annotated[Path, out_option("The file to write.")]
+OutOpt = Annotated[Path, opt.out_option("The file to write.")]
 ForceOpt = Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")]
 
 
@@ -72,7 +73,7 @@ def import_(
 
 @guard
 def export(
-    morphology: MorphologyArg,
+    morphology: opt.MorphologyArg,
     out: OutOpt,
     scale: ScaleOpt = 120.0,
     frame_rate: FrameRateOpt = 60.0,

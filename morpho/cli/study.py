@@ -12,15 +12,8 @@ from ..apps.study import claim_folder, load_plan, plan_schema, start_line, total
 from ..apps.study import study as run_study
 from ..evaluate import default_workers
 from ..runfolder import locked, sigterm_interrupts
-from ._common import (
-    ParallelRunsOpt,
-    QuietOpt,
-    SchedulerOpt,
-    UserError,
-    guard,
-    out_option,
-    report_runs,
-)
+from . import options as opt
+from ._common import UserError, guard, report_runs
 
 __all__ = ["study"]
 
@@ -30,16 +23,16 @@ def study(
     plan: Annotated[
         Path | None, typer.Argument(help="Plan file (TOML), e.g. docs/study/plan.toml.")
     ] = None,
-    out: Annotated[Path | None, out_option("Folder.", "runs/study-PLAN_NAME")] = None,
-    parallel_runs: ParallelRunsOpt = None,
-    scheduler: SchedulerOpt = None,
+    out: Annotated[Path | None, opt.out_option("Folder.", "runs/study-PLAN_NAME")] = None,
+    parallel_runs: opt.ParallelRuns = None,
+    scheduler: opt.Scheduler = None,
     report_only: Annotated[
         bool, typer.Option("--report-only", help="Write the report from the finished runs only.")
     ] = False,
     schema: Annotated[
         bool, typer.Option("--schema", help="Print the plan's JSON Schema and exit.")
     ] = False,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Run every reading × experiment × seed of a study plan, cached and resumable, and write
     OUT/report.md: per reading the paper's four claims judged, final average ± sd, behaviour
