@@ -225,7 +225,10 @@ def crosscheck(
 ) -> CrossCheck:
     """Run `morphology` with `params` on `settings.engine` and on `reference` (None: the
     registry's engine of role "check"; same step, trial time and sampling; the reference with
-    internal step `crosscheck_step` [s])."""
+    internal step `crosscheck_step` [s]).
+
+    tolerance: The largest fitness gap to the reference engine accepted; a larger one flags
+        the result."""
     reference = reference or check_engine()
     settings = replace(settings or TrialSettings(), record=True)
     trial_time = settings.time_for(morphology)

@@ -467,7 +467,7 @@ class ReproduceSettings(Settings):
     trial_time: float | None = None
     """Trial time [s] of every run; None: the paper's."""
     workers: Annotated[int, Field(ge=1)] = 1
-    """Runs at once, one process each."""
+    """Runs at once, one process each (each run evaluates in its own process)."""
     morphology: str = "quadruped"
     """The robot, a bundled name or a file; runs of any robot but the bundled quadruped are
     cached under its digest too (`Cell.pinned`), so that an edited file is a new run, not a

@@ -4,8 +4,6 @@ results unless `--out benchmarks/results` says so); help quotes the benchmarks' 
 
 from __future__ import annotations
 
-import inspect
-import itertools
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -33,18 +31,6 @@ app = typer.Typer(
 _OUT = "Folder for the CSV and PNG files (the committed ones: benchmarks/results)."
 OutOpt = Annotated[Path | None, opt.out_option(_OUT, "runs/bench-NAME-YYYYmmdd-HHMMSS")]
 QuickOpt = Annotated[bool, typer.Option(help="A small, fast smoke version.")]
-
-
-def _keyword(job: Callable[..., Any], name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
-    """A typer.Option of benchmark `job`'s keyword `name`, declared by `job`: `opt.described` by
-    its docstring's line `name: ...` (and the more indented lines after it) and its default in
-    the signature; `names` and `kw` as typer.Option takes them."""
-    lines = (inspect.getdoc(job) or "").splitlines()
-    first = next(i for i, line in enumerate(lines) if line.startswith(f"{name}: "))
-    more = itertools.takewhile(lambda line: line.startswith(" "), lines[first + 1 :])
-    text = " ".join([lines[first].removeprefix(f"{name}: "), *more])
-    default = inspect.signature(job).parameters[name].default
-    return typer.Option(*names, help=opt.described(text, default, shown), **kw)
 
 
 def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: Any) -> None:
@@ -75,7 +61,7 @@ def _run(job: Callable[..., list[Path]], out: Path | None, quiet: bool, **kw: An
 def accuracy(
     out: OutOpt = None,
     quick: QuickOpt = False,
-    repeats: Annotated[int | None, _keyword(accuracy_bench.run, "repeats", min=1)] = None,
+    repeats: Annotated[int | None, opt.keyword(accuracy_bench.run, "repeats", min=1)] = None,
     quiet: opt.Quiet = False,
 ) -> None:
     """Work-precision study: error against cost for every engine, knob and step.
@@ -93,9 +79,9 @@ def speed(
     out: OutOpt = None,
     quick: QuickOpt = False,
     exp3_generations: Annotated[
-        int | None, _keyword(speed_bench.run, "exp3_generations", min=0)
+        int | None, opt.keyword(speed_bench.run, "exp3_generations", min=0)
     ] = None,
-    engine: Annotated[opt.EngineChoice | None, _keyword(speed_bench.run, "engine")] = None,
+    engine: Annotated[opt.EngineChoice | None, opt.keyword(speed_bench.run, "engine")] = None,
     quiet: opt.Quiet = False,
 ) -> None:
     """Speed: us per step, Python overhead, trials/s, GA generation, experiment 3, savings.
@@ -126,13 +112,13 @@ def stability(out: OutOpt = None, quick: QuickOpt = False, quiet: opt.Quiet = Fa
 def fitness(
     out: Annotated[Path | None, opt.out_option(_OUT, "runs/bench-fitness-YYYYmmdd")] = None,
     quick: QuickOpt = False,
-    sets: Annotated[list[str] | None, _keyword(fitness_bench.run, "sets", "--set")] = None,
-    limit: Annotated[int | None, _keyword(fitness_bench.run, "limit", min=1)] = None,
-    recompute_truth: Annotated[bool, _keyword(fitness_bench.run, "recompute_truth")] = False,
-    workers: Annotated[int | None, _keyword(fitness_bench.run, "workers", min=1, max=2)] = None,
-    label: Annotated[str | None, _keyword(fitness_bench.run, "label")] = None,
-    data: Annotated[Path | None, _keyword(fitness_bench.run, "data")] = None,
-    cache: Annotated[Path | None, _keyword(fitness_bench.run, "cache")] = None,
+    sets: Annotated[list[str] | None, opt.keyword(fitness_bench.run, "sets", "--set")] = None,
+    limit: Annotated[int | None, opt.keyword(fitness_bench.run, "limit", min=1)] = None,
+    recompute_truth: Annotated[bool, opt.keyword(fitness_bench.run, "recompute_truth")] = False,
+    workers: Annotated[int | None, opt.keyword(fitness_bench.run, "workers", min=1, max=2)] = None,
+    label: Annotated[str | None, opt.keyword(fitness_bench.run, "label")] = None,
+    data: Annotated[Path | None, opt.keyword(fitness_bench.run, "data")] = None,
+    cache: Annotated[Path | None, opt.keyword(fitness_bench.run, "cache")] = None,
     make_sets: Annotated[
         bool,
         typer.Option(
@@ -143,7 +129,9 @@ def fitness(
         list[Path] | None,
         typer.Option(help="A finished `morpho evolve` run folder for --make-sets (repeatable)."),
     ] = None,
-    setting: Annotated[list[str] | None, _keyword(fitness_bench.run, "only", "--setting")] = None,
+    setting: Annotated[
+        list[str] | None, opt.keyword(fitness_bench.run, "only", "--setting")
+    ] = None,
     quiet: opt.Quiet = False,
 ) -> None:
     """Fitness work-precision on the real task: every engine setting against the converged
@@ -169,23 +157,27 @@ def fitness(
 def experiment(
     out: OutOpt = None,
     quick: QuickOpt = False,
-    generations: Annotated[int | None, _keyword(experiment_bench.run, "generations", min=1)] = None,
-    population: Annotated[int | None, _keyword(experiment_bench.run, "population", min=2)] = None,
+    generations: Annotated[
+        int | None, opt.keyword(experiment_bench.run, "generations", min=1)
+    ] = None,
+    population: Annotated[
+        int | None, opt.keyword(experiment_bench.run, "population", min=2)
+    ] = None,
     trial_time: Annotated[
         float | None,
-        _keyword(
+        opt.keyword(
             experiment_bench.run,
             "trial_time",
             parser=seconds_parser(ge=0.01, le=1000.0),
             metavar="SECONDS",
         ),
     ] = None,
-    repeats: Annotated[int | None, _keyword(experiment_bench.run, "repeats", min=1)] = None,
+    repeats: Annotated[int | None, opt.keyword(experiment_bench.run, "repeats", min=1)] = None,
     engine: Annotated[
         list[opt.EngineChoice] | None,
-        _keyword(experiment_bench.run, "engines", "--engine", shown=DEFAULT_ENGINE),
+        opt.keyword(experiment_bench.run, "engines", "--engine", shown=DEFAULT_ENGINE),
     ] = None,
-    fitness: Annotated[Path | None, _keyword(experiment_bench.run, "fitness")] = None,
+    fitness: Annotated[Path | None, opt.keyword(experiment_bench.run, "fitness")] = None,
     previous: Annotated[
         bool, typer.Option(help="Also time v0.1 (the previous release), side by side.")
     ] = True,
@@ -196,7 +188,7 @@ def experiment(
         ),
     ] = None,
     reference_step: opt.ReferenceStep = None,
-    also: Annotated[list[str] | None, _keyword(experiment_bench.run, "also")] = None,
+    also: Annotated[list[str] | None, opt.keyword(experiment_bench.run, "also")] = None,
     quiet: opt.Quiet = False,
 ) -> None:
     """Paper experiment 3 end to end on 1 worker and all cores (--workers), this code on each

@@ -8,8 +8,8 @@ from typing import Annotated
 
 import typer
 
-from ..crosscheck import DEFAULT_TOLERANCE, crosscheck_lines, perturbation_spread
 from ..crosscheck import crosscheck as run_crosscheck
+from ..crosscheck import crosscheck_lines, perturbation_spread
 from ..engines import DEFAULT_ENGINE, Numerics
 from ..experiments import load
 from . import options as opt
@@ -27,15 +27,6 @@ from ._common import (
 __all__ = ["crosscheck"]
 
 EXIT_GAP = 1
-GapToleranceOpt = Annotated[
-    float | None,
-    typer.Option(
-        "--gap-tolerance",
-        min=0.0,
-        help="Largest fitness gap to the reference engine accepted; a larger one flags the "
-        "result.  " + opt.default_text(DEFAULT_TOLERANCE),
-    ),
-]
 #: The old name of --gap-tolerance (hidden; warns).
 OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
 
@@ -66,7 +57,9 @@ def crosscheck(
     trial_time: opt.TrialTime = None,
     dt: opt.Dt = None,
     crosscheck_step: opt.CrosscheckStep = None,
-    tolerance: GapToleranceOpt = None,
+    tolerance: Annotated[
+        float | None, opt.keyword(run_crosscheck, "tolerance", "--gap-tolerance", min=0.0)
+    ] = None,
     old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
         bool, typer.Option("--analytic", help="Run the closed-form cases instead.")

@@ -12,7 +12,10 @@ completes them.
 
 from __future__ import annotations
 
+import inspect
+import itertools
 import re
+from collections.abc import Callable
 from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
@@ -20,6 +23,7 @@ from typing import Annotated, Any
 import typer
 
 from .._settings import bounds_of, default_of, description_of
+from ..apps.reproduce import ReproduceSettings
 from ..engines import ENGINES, Numerics, ReferenceNumerics
 from ..evolution import EvolutionSettings
 from ..experiments import EXPERIMENTS
@@ -34,12 +38,12 @@ def default_text(value: Any) -> str:
 
 
 def setting(cls: type, name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
-    """A typer.Option of settings field `cls.name`, declared by the field (`_help`; `shown`:
-    the default to show where the command's is not the field's), its `ge` and `le` bounds as
-    typer's min and max (a `gt` or `lt` bound is the settings class's to refuse); `names` and
-    `kw` as typer.Option takes them."""
+    """A typer.Option of settings field `cls.name`, declared by the field: `described` by its
+    docstring and default (`shown` where the command's default is not the field's), its `ge`
+    and `le` bounds typer's min and max (a `gt` or `lt` bound is the settings class's to
+    refuse); `names` and `kw` as typer.Option takes them."""
     bounds = bounds_of(cls, name)
-    help = _help(cls, name, shown)
+    help = described(description_of(cls, name), default_of(cls, name), shown)
     return typer.Option(*names, help=help, min=bounds.get("ge"), max=bounds.get("le"), **kw)
 
 
@@ -54,16 +58,11 @@ def seconds(cls: type, name: str, *names: str, low: float | None = None) -> Any:
     `seconds_parser`), declared by the field as `setting` declares one, its default as `1/120
     s`; `low`, where a rule beyond the field's bounds holds (`MIN_DT`), is the least taken."""
     default = default_of(cls, name)
-    help = _help(cls, name, None if default is None else _seconds_text(default))
-    bounds = bounds_of(cls, name)
+    shown = None if default is None else _seconds_text(default)
+    help, bounds = described(description_of(cls, name), default, shown), bounds_of(cls, name)
     if low is not None:
         bounds = {k: v for k, v in bounds.items() if k not in ("ge", "gt")} | {"ge": low}
     return typer.Option(*names, parser=seconds_parser(**bounds), metavar="SECONDS", help=help)
-
-
-def _help(cls: type, name: str, shown: Any = None) -> str:
-    """The help of settings field `cls.name`: `described` by its docstring and default."""
-    return described(description_of(cls, name), default_of(cls, name), shown)
 
 
 #: What an unset default (None, an empty list) means, closing a description: "; None: ...".
@@ -81,6 +80,18 @@ def described(description: str, default: Any, shown: Any = None) -> str:
         text, default = (text[: unset.start()] + ".", unset[1]) if unset else (text, "")
     shown = default if shown is None else shown
     return text if shown == "" or isinstance(shown, bool) else f"{text}  {default_text(shown)}"
+
+
+def keyword(fn: Callable[..., Any], name: str, *names: str, shown: Any = None, **kw: Any) -> Any:
+    """A typer.Option of function `fn`'s keyword `name`, declared by `fn`: `described` by its
+    docstring's line `name: ...` (and the more indented lines after it) and its default in the
+    signature; `names` and `kw` as typer.Option takes them."""
+    lines = (inspect.getdoc(fn) or "").splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith(f"{name}: "))
+    more = itertools.takewhile(lambda line: line.startswith(" "), lines[first + 1 :])
+    text = " ".join([lines[first].removeprefix(f"{name}: "), *more])
+    default = inspect.signature(fn).parameters[name].default
+    return typer.Option(*names, help=described(text, default, shown), **kw)
 
 
 def _seconds_text(value: float) -> str:
@@ -126,23 +137,14 @@ Generations = Annotated[int | None, preset(EvolutionSettings, "generations")]
 Population = Annotated[int | None, preset(GASettings, "population")]
 Engine = Annotated[EngineChoice | None, setting(TrialSettings, "engine")]
 Dt = Annotated[float | None, seconds(Numerics, "dt", low=MIN_DT)]
-#: The reference engine's own largest internal step (with --engine reference).
 ReferenceStep = Annotated[
     float | None, seconds(ReferenceNumerics, "max_step", "--reference-step", low=MIN_DT)
 ]
-#: The largest internal RK4 step of the reference when it cross-checks another engine.
 CrosscheckStep = Annotated[float | None, seconds(EvolutionSettings, "crosscheck_step", low=MIN_DT)]
 Scheduler = Annotated[str | None, setting(EvolutionSettings, "scheduler")]
 Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
 #: reproduce's and study's: how many runs at once.
-ParallelRuns = Annotated[
-    int | None,
-    typer.Option(
-        min=1,
-        help="Runs at once, one process each (each run evaluates in its own process).  "
-        + default_text("all cores"),
-    ),
-]
+ParallelRuns = Annotated[int | None, setting(ReproduceSettings, "workers", shown="all cores")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")]
 #: evolve's and explore's: a fresh run in a folder that holds one.
 Force = Annotated[
