@@ -31,8 +31,6 @@ from ._common import run_app
 __all__ = ["app", "main"]
 
 app = typer.Typer(
-    help="Evolve the behaviour of 2-D spring-mass robots in Box2D.\n\n"
-    "Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20",
     no_args_is_help=True,
     rich_markup_mode=None,  # help is plain text: "[s]" and "morpho[dask]" print as written
     pretty_exceptions_enable=False,
@@ -58,7 +56,10 @@ def _root(
         ),
     ] = False,
 ) -> None:
-    """Evolve the behaviour of 2-D spring-mass robots in Box2D."""
+    """Evolve the behaviour of 2-D spring-mass robots in Box2D.
+
+    Example: morpho evolve quadruped --experiment 3 --generations 5 --population 20
+    """
 
 
 #: The commands, in the order `morpho --help` lists them; `bench` is a group of its own.

@@ -23,9 +23,6 @@ from ._common import engine_name, experiment_number, guard, run_talking, running
 __all__ = ["evolve"]
 
 OutOpt = Annotated[Path | None, opt.out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
-ResumeOpt = Annotated[
-    Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
-]
 RenderOpt = Annotated[
     bool, typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4.")
 ]
@@ -67,7 +64,7 @@ def evolve(
     crosscheck_step: opt.CrosscheckStep = None,
     periodic: PeriodicOpt = None,
     out: OutOpt = None,
-    resume: ResumeOpt = None,
+    resume: opt.Resume = None,
     crosscheck: Annotated[str | None, opt.setting(EvolutionSettings, "crosscheck")] = None,
     crosscheck_every: Annotated[
         int | None, opt.setting(EvolutionSettings, "crosscheck_every")

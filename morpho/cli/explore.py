@@ -12,13 +12,7 @@ import typer
 
 from .._settings import default_of
 from ..apps import explore_run as runs
-from ..apps.explore import (
-    MEASURES,
-    ExploreResult,
-    ExploreSettings,
-    ExploreState,
-    IterationRecord,
-)
+from ..apps.explore import MEASURES, ExploreResult, ExploreSettings, ExploreState, IterationRecord
 from ..apps.explore import explore as run_explore
 from ..runfolder import StopRequest, nothing_to_do
 from . import options as opt
@@ -49,7 +43,6 @@ DescriptorsOpt = Annotated[
 OutOpt = Annotated[
     Path | None, opt.out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")
 ]
-ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
 PlayersOpt = Annotated[
     bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
 ]
@@ -73,7 +66,7 @@ def explore(
     dt: opt.Dt = None,
     out: OutOpt = None,
     force: opt.Force = False,
-    resume: ResumeOpt = None,
+    resume: opt.Resume = None,
     crosscheck_every: Annotated[
         int | None, opt.setting(ExploreSettings, "crosscheck_every")
     ] = None,

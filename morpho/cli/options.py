@@ -146,7 +146,10 @@ Json = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
 #: reproduce's and study's: how many runs at once.
 ParallelRuns = Annotated[int | None, setting(ReproduceSettings, "workers", shown="all cores")]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")]
-#: evolve's and explore's: a fresh run in a folder that holds one.
+#: evolve's and explore's: a run in a folder that holds one, continued or fresh.
+Resume = Annotated[
+    Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
+]
 Force = Annotated[
     bool,
     typer.Option(
