@@ -256,11 +256,11 @@ def run(
     population: Population (paper: 100).
     trial_time: Trial time [s] (paper: 100).
     repeats: Runs of each code path (medians).
-    engines: Physics engines, one or more: one row per engine, side by side; none: the default
-        engine.
+    engines: Physics engines, one or more (repeatable): one row per engine, side by side;
+        none: the default engine.
     fitness: A `bench fitness` table (fitness.csv): each engine's accuracy beside its time.
-    also: Commits of this checkout also timed, one or more; with one engine each runs that
-        engine (and the reference step given), with several its own default engine."""
+    also: Commits of this checkout also timed, one or more (repeatable); with one engine each
+        runs that engine (and the reference step given), with several its own default engine."""
     if quick:
         generations, population, trial_time = 2, 8, 2.0
     cores = os.cpu_count() or 1

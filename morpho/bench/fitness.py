@@ -964,14 +964,14 @@ def run(
     four settings, truth computed afresh (never cached).
 
     data: Folder of the genome sets (sets/) and cached truth (truth/).
-    sets: Genome sets by name, one or more; None: all.
+    sets: Genome sets by name, one or more (repeatable); None: all.
     limit: Only the first N genomes of each set.
     recompute_truth: Recompute the reference truth even where it is cached.
     workers: Worker processes (1-2).
     label: Suffix of the file names: fitness_LABEL.csv (e.g. before).
     cache: Folder of per-set scores: a stopped run continues from them.
-    only: Only the settings whose label starts with one of these, one or more, e.g. 'euler' or
-        'box2d3 4 sub @ 1/120'; none: all."""
+    only: Only the settings whose label starts with one of these, one or more (repeatable),
+        e.g. 'euler' or 'box2d3 4 sub @ 1/120'; none: all."""
     if not 1 <= workers <= 2:
         raise SettingsError(f"--workers: 1 or 2 (the machine's cores), got {workers}")
     chosen = load_sets(data, list(sets) if sets else (QUICK_SETS if quick else None))
