@@ -12,8 +12,9 @@ refused; numpy scalars are taken as the Python numbers they hold.
 
 A settings record read back (from a checkpoint or a run.json) may come from an older morpho that
 had fewer fields: a missing field takes its default. A field this version does not know means
-the record comes from a newer morpho (or was edited) and is refused. `default_of` reads a
-field's declared default (the command line's help quotes it).
+the record comes from a newer morpho (or was edited) and is refused. `default_of`,
+`description_of` and `bounds_of` read a field's declared default, docstring and bounds (the
+command line's options are declared from them).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 from .errors import SettingsError
 
 __all__ = [
+    "BOUND_SIGNS",
     "NUMPY",
     "Fitness",
     "Fraction",
@@ -50,7 +52,9 @@ __all__ = [
     "Record",
     "Settings",
     "Whole",
+    "bounds_of",
     "default_of",
+    "description_of",
     "is_number",
     "record",
     "settings",
@@ -130,6 +134,17 @@ def default_of(cls: type, name: str) -> Any:
             if f.default_factory is not dataclasses.MISSING:
                 return f.default_factory()
     raise KeyError(name)
+
+
+def description_of(cls: type, name: str) -> str:
+    """The description of field `name` of settings record `cls`: its docstring."""
+    return str(cls.__pydantic_fields__[name].description)  # type: ignore[attr-defined]
+
+
+def bounds_of(cls: type, name: str) -> dict[str, Any]:
+    """The bounds declared on field `name` of settings record `cls`, by pydantic's names:
+    `{"ge": 2, "le": 1000000}` for `Annotated[int, Field(ge=2, le=1_000_000)]`."""
+    return _bounds(cls.__pydantic_fields__[name])  # type: ignore[attr-defined]
 
 
 _ADAPTERS: dict[type, TypeAdapter[Any]] = {}
@@ -244,7 +259,8 @@ def _settings_class(annotation: Any) -> type | None:
     return None
 
 
-_BOUNDS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}
+#: A bound by pydantic's name (also `operator`'s) -> its sign.
+BOUND_SIGNS = {"ge": ">=", "gt": ">", "le": "<=", "lt": "<"}
 _KINDS = {
     "int_type": "a whole number",
     "int_from_float": "a whole number",
@@ -261,15 +277,13 @@ def _shown(bound: Any) -> str:
     return f"{bound:,}" if isinstance(bound, int) and abs(bound) >= 1000 else f"{bound:g}"
 
 
-def _range(info: Any) -> str:
-    """A field's declared range as `[2, 1,000,000]` or `(0, 100,000]`, when it has both ends."""
-    if info is None:
-        return ""
+def _bounds(info: Any) -> dict[str, Any]:
+    """The bounds (`ge`, `gt`, `le`, `lt`) declared on a field (its pydantic FieldInfo)."""
     found: dict[str, Any] = {}
 
     def collect(items: Any) -> None:
         for item in items:
-            for key in _BOUNDS:
+            for key in BOUND_SIGNS:
                 if getattr(item, key, None) is not None:
                     found[key] = getattr(item, key)
             collect(getattr(item, "metadata", ()))
@@ -277,6 +291,14 @@ def _range(info: Any) -> str:
     collect(info.metadata)
     for arg in get_args(info.annotation):  # an optional bounded number: `Annotated[...] | None`
         collect(getattr(arg, "__metadata__", ()))
+    return found
+
+
+def _range(info: Any) -> str:
+    """A field's declared range as `[2, 1,000,000]` or `(0, 100,000]`, when it has both ends."""
+    if info is None:
+        return ""
+    found = _bounds(info)
     low = ("[", found["ge"]) if "ge" in found else ("(", found["gt"]) if "gt" in found else None
     high = ("]", found["le"]) if "le" in found else (")", found["lt"]) if "lt" in found else None
     if low is None or high is None:
@@ -288,7 +310,7 @@ def _message(error: Any, cause: Any, declared: str = "") -> str:
     """`must be ...` for a bound, a kind or a choice; the cause's own words for a check."""
     kind, ctx, value = error["type"], error.get("ctx") or {}, error.get("input")
     got = f", got {value!r}" if not isinstance(value, dict | tuple) else ""
-    for key, sign in _BOUNDS.items():
+    for key, sign in BOUND_SIGNS.items():
         if key in ctx:
             if declared:
                 return f"must be in {declared}{got}"

@@ -1,42 +1,31 @@
-"""What the command modules share: the error guard and usage errors, the shared options and
-their parsing, and the talking (progress bars, a line per generation, iteration or run).
-
-Options default to None and only what the user gave is passed on (`given`), so that every
-default is the library's; the help texts quote the library's values, always as click shows a
-real default: `[default: ...]` at the end (`default_text`). Help is plain text (no rich markup),
-so units such as `[s]` and extras such as `morpho[dask]` print as written. Engines, experiments
-and formats are choices (`Enum`s), so that the help lists them and the shell completes them.
-"""
+"""What the command modules share: the error guard and usage errors, the parsing of values,
+and the talking (progress bars, a line per generation, iteration or run); how options are
+declared is `options`'s."""
 
 from __future__ import annotations
 
 import contextlib
 import functools
 import math
+import operator
 import re
 import sys
 from collections.abc import Callable, Iterable, Iterator
-from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Any, TypeVar
 
 import typer
 
 from .. import one_line_warnings, report
-from .._settings import default_of
+from .._settings import BOUND_SIGNS
 from ..apps import folder_run
 from ..apps.reproduce import OnRunDone, run_line
-from ..crosscheck import DEFAULT_TOLERANCE
-from ..engines import DEFAULT_ENGINE, ENGINES, Numerics, ReferenceNumerics, check_engine_name
-from ..errors import MorphoError, OptionError, SettingsError
-from ..evolution import EvolutionSettings
-from ..experiments import EXPERIMENTS
-from ..ga import GASettings
+from ..engines import ENGINES
+from ..errors import MorphoError, OptionError
 from ..genome import Parameters, load_parameters
-from ..morphology import MAX_TRIAL_TIME, Morphology
+from ..morphology import Morphology
 from ..report import ReplaySettings
 from ..runfolder import StopRequest, Terminated, nothing_to_do, stop_message
-from ..trial import MIN_DT
 
 EXIT_BAD_INPUT = 2
 
@@ -88,8 +77,7 @@ def os_message(e: OSError) -> str:
 
 
 def _click_exceptions() -> Any:
-    """The module of the click exceptions typer raises (click's, or the copy of click that
-    recent typers carry)."""
+    """The module of the click exceptions typer raises (the copy of click typer carries)."""
     return sys.modules[typer.BadParameter.__module__]
 
 
@@ -143,24 +131,16 @@ OPTION_OF_FIELD = {
     **{f"{r.numerics.__name__}.dt": "--dt" for r in ENGINES.values()},
     "ReferenceNumerics.max_step": "--reference-step",
 }
-_FIELD = re.compile(r"^(" + "|".join(map(re.escape, OPTION_OF_FIELD)) + r")(?=:)")
+_FIELD = re.compile(r"[\w.]+(?=:)")
 
 
 def as_typed(line: str) -> str:
     """An error line about a settings field (`GASettings.elite: ...`) naming the option as
     typed (`--elite: ...`); any other line unchanged."""
-    return _FIELD.sub(lambda m: OPTION_OF_FIELD[m[1]], line)
-
-
-#: pydantic's bound error types (typer checks min and max with it) -> (ctx key, sign); older
-#: typers use click's ranges (`_CLICK_RANGE`).
-_BOUNDS = {
-    "greater_than_equal": ("ge", ">="),
-    "greater_than": ("gt", ">"),
-    "less_than_equal": ("le", "<="),
-    "less_than": ("lt", "<"),
-}
-_CLICK_RANGE = re.compile(r"(?P<value>.+) is not in the range (?P<range>.+)\.")
+    field = _FIELD.match(line)
+    if field is None or field[0] not in OPTION_OF_FIELD:
+        return line
+    return OPTION_OF_FIELD[field[0]] + line[field.end() :]
 
 
 def usage_message(e: Any) -> str:
@@ -176,32 +156,25 @@ def usage_message(e: Any) -> str:
         return str(e.format_message())
     name = e.param.opts[0] if e.param.opts else e.param.human_readable_name
     message = _bound(e) or str(e.message).removeprefix("Value error, ")  # pydantic's prefix
-    click_range = _CLICK_RANGE.fullmatch(message)
-    if click_range:
-        message = f"must be in the range {click_range['range']}, got {click_range['value']}"
     return f"{name}: {message}"
 
 
 def _bound(e: BaseException) -> str | None:
-    """ "must be >= 1, got 0" from the pydantic error behind a bound typer checked, or None."""
+    """ "must be >= 1, got 0" from the pydantic error behind a bound typer checked (typer >=
+    0.29 checks min and max with pydantic), or None."""
     try:
         error = e.__cause__.errors()[0]  # type: ignore[union-attr]
-        key, sign = _BOUNDS[error["type"]]
-    except (AttributeError, IndexError, KeyError, TypeError):
+        key = next(key for key in BOUND_SIGNS if key in error["ctx"])
+    except (AttributeError, IndexError, KeyError, TypeError, StopIteration):
         return None
     bound = error["ctx"][key]
     shown = int(bound) if isinstance(bound, float) and bound.is_integer() else bound  # pydantic's
-    return f"must be {sign} {shown}, got {error['input']}"
+    return f"must be {BOUND_SIGNS[key]} {shown}, got {error['input']}"
 
 
 def given(**options: Any) -> dict[str, Any]:
     """The options the user gave (not None)."""
     return {k: v for k, v in options.items() if v is not None}
-
-
-def default_text(value: Any) -> str:
-    """A default as click prints a real one, for the help of options that default to None."""
-    return f"[default: {value}]"
 
 
 def experiment_number(choice: Any) -> int | None:
@@ -214,15 +187,9 @@ def read_genome(path: Path | None, robot: Morphology) -> Parameters | None:
     return None if path is None else load_parameters(path, robot)
 
 
-def engine_name(name: Any) -> str | None:
-    """`name` (a string or an --engine choice) if it is a registered engine (or None); an
-    --engine error otherwise."""
-    if name is None:
-        return None
-    try:
-        return check_engine_name(getattr(name, "value", name), "--engine")
-    except SettingsError as e:
-        raise UserError(str(e)) from None
+def engine_name(choice: Any) -> str | None:
+    """The engine an --engine choice names (None stays None)."""
+    return None if choice is None else str(choice.value)
 
 
 def replay_settings(
@@ -233,9 +200,8 @@ def replay_settings(
     trial_time: float | None = None,
     crosscheck_step: float | None = None,
 ) -> ReplaySettings:
-    """`report.replay_settings` for the options as given (`engine` a name or an --engine
-    choice), its warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02
-    s`)."""
+    """`report.replay_settings` for the options as given (`engine` an --engine choice), its
+    warnings printed one line each (`warning: --dt 0.01 overrides the run's 0.02 s`)."""
     engine_id = engine_name(engine)
     replay = report.replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
     for line in replay.warnings:
@@ -270,15 +236,15 @@ def _decimal(value: float) -> str:
     return f"{value:.12f}".rstrip("0").rstrip(".") if 1e-12 <= abs(value) < 1e15 else f"{value:g}"
 
 
-def seconds_parser(low: float, high: float = math.inf) -> Callable[[str | float], float]:
-    """`parse_seconds` refusing a value outside [low, high] (`must be >= 0.00001, got 1e-9`)."""
+def seconds_parser(**bounds: float) -> Callable[[str | float], float]:
+    """`parse_seconds` refusing a value outside `bounds`, named as pydantic (and `operator`)
+    name them (`ge=1e-5`: `must be >= 0.00001, got 1e-9`)."""
 
     def parse(text: str | float) -> float:
         value = parse_seconds(text)
-        if value < low:
-            raise ValueError(f"must be >= {_decimal(low)}, got {text}")
-        if value > high:
-            raise ValueError(f"must be <= {_decimal(high)}, got {text}")
+        for key, bound in bounds.items():
+            if not getattr(operator, key)(value, bound):
+                raise ValueError(f"must be {BOUND_SIGNS[key]} {_decimal(bound)}, got {text}")
         return value
 
     return parse
@@ -306,139 +272,6 @@ def progress_bar(label: str, fields: str = "", transient: bool = False) -> Any:
     columns.append(TextColumn(fields) if fields else TimeElapsedColumn())
     columns += [TextColumn("left"), TimeRemainingColumn()]
     return Progress(*columns, transient=transient)
-
-
-# Options shared by several commands -----------------------------------------------------------
-def setting(cls: type, name: str, help: str, *names: str, **kw: Any) -> Any:
-    """A typer.Option of settings field `cls.name`: `help`, then the field's default as click
-    shows one; `names` and `kw` as typer.Option takes them."""
-    return typer.Option(*names, help=f"{help}  {default_text(default_of(cls, name))}", **kw)
-
-
-def preset(cls: type, name: str, help: str, **kw: Any) -> Any:
-    """A typer.Option of a Table 3 setting: the experiment's preset, else `cls.name`'s default."""
-    shown = f"the experiment's, else {default_of(cls, name)} (Table 3)"
-    return typer.Option(help=f"{help}  {default_text(shown)}", **kw)
-
-
-def seconds(help: str, low: float, high: float = math.inf, *names: str) -> Any:
-    """A typer.Option of a duration [s] as typed (`seconds_parser`: `0.02`, `1/240`)."""
-    return typer.Option(*names, parser=seconds_parser(low, high), metavar="SECONDS", help=help)
-
-
-def out_option(what: str, default: str = "") -> Any:
-    """--out/-o, the folder or file `what` says, its `default` as click shows one."""
-    return typer.Option(
-        "--out", "-o", help=what + (f"  {default_text(default)}" if default else "")
-    )
-
-
-#: The choices of --engine (the registry's names) and --experiment (the paper's numbers).
-EngineChoice = Enum("EngineChoice", {name: name for name in ENGINES}, type=str)  # type: ignore[misc]
-ExperimentChoice = Enum(  # type: ignore[misc]
-    "ExperimentChoice", {f"e{n}": str(n) for n in EXPERIMENTS}, type=str
-)
-
-_MORPHOLOGY = "Morphology file, or a bundled name."
-MorphologyArg = Annotated[str, typer.Argument(help=_MORPHOLOGY)]
-#: evolve's and explore's MORPHOLOGY, which --resume does without; reproduce's ROBOT.
-MaybeMorphologyArg = Annotated[str | None, typer.Argument(help=_MORPHOLOGY)]
-ExperimentOpt = Annotated[
-    ExperimentChoice | None,
-    typer.Option(
-        "--experiment",
-        "-e",
-        help="Paper experiment preset (genes and fitness of Tables 2-4).  "
-        + default_text("the morphology file's own genes and fitness"),
-    ),
-]
-TrialTimeOpt = Annotated[
-    float | None,
-    seconds(
-        "Trial time [s].  " + default_text("the file's environment.trial_time"),
-        1e-9,
-        MAX_TRIAL_TIME,
-    ),
-]
-GenomeOpt = Annotated[
-    Path | None,
-    typer.Option(
-        "--genome", "-g", help="A best.json from a run.  " + default_text("the file's parameters")
-    ),
-]
-GenerationsOpt = Annotated[
-    int | None, preset(EvolutionSettings, "generations", "Generations.", min=1)
-]
-PopulationOpt = Annotated[int | None, preset(GASettings, "population", "Population size.", min=2)]
-EngineOpt = Annotated[
-    EngineChoice | None, typer.Option(help="Physics engine.  " + default_text(DEFAULT_ENGINE))
-]
-DtOpt = Annotated[
-    float | None,
-    seconds("Time step [s].  " + default_text(f"{default_of(Numerics, 'dt'):.6g}"), MIN_DT),
-]
-#: The reference engine's own largest internal step (with --engine reference).
-ReferenceStepOpt = Annotated[
-    float | None,
-    seconds(
-        "Largest internal RK4 step [s] of --engine reference (ceil(dt / step) per step dt).  "
-        + default_text(f"1/{1 / default_of(ReferenceNumerics, 'max_step'):.0f} s"),
-        MIN_DT,
-        math.inf,
-        "--reference-step",
-    ),
-]
-#: The largest internal RK4 step of the reference when it cross-checks another engine.
-CrosscheckStepOpt = Annotated[
-    float | None,
-    seconds(
-        "Largest internal RK4 step [s] of the reference in the cross-check.  "
-        + default_text(f"1/{1 / default_of(EvolutionSettings, 'crosscheck_step'):.0f} s"),
-        MIN_DT,
-        math.inf,
-        "--crosscheck-step",
-    ),
-]
-WorkersOpt = Annotated[
-    int | None, typer.Option(min=1, help="Worker processes.  " + default_text("all cores"))
-]
-SchedulerOpt = Annotated[
-    str | None,
-    typer.Option(help="Evaluate on a Dask cluster, e.g. tcp://HOST:8786 (needs morpho[dask])."),
-]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as JSON.")]
-#: reproduce's and study's: how many runs at once.
-ParallelRunsOpt = Annotated[
-    int | None,
-    typer.Option(
-        min=1,
-        help="Runs at once, one process each (each run evaluates in its own process).  "
-        + default_text("all cores"),
-    ),
-]
-QuietOpt = Annotated[
-    bool, typer.Option("--quiet", "-q", help="Print no progress, only the results.")
-]
-#: The fitness-gap tolerance of the reference cross-check, under one name everywhere.
-GapToleranceOpt = Annotated[
-    float | None,
-    typer.Option(
-        "--gap-tolerance",
-        min=0.0,
-        help="Largest fitness gap to the reference engine accepted; a larger one flags the "
-        "result.  " + default_text(DEFAULT_TOLERANCE),
-    ),
-]
-#: The old name of --gap-tolerance on `crosscheck` (hidden; warns).
-OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
-#: evolve's and explore's: a fresh run in a folder that holds one.
-ForceOpt = Annotated[
-    bool,
-    typer.Option(
-        help="Start the run in --out even if the folder is not empty (morpho's files "
-        "there are replaced)."
-    ),
-]
 
 
 def run_talking(

@@ -12,16 +12,8 @@ from ..crosscheck import crosscheck as run_crosscheck
 from ..crosscheck import crosscheck_lines, perturbation_spread
 from ..engines import DEFAULT_ENGINE, Numerics
 from ..experiments import load
+from . import options as opt
 from ._common import (
-    CrosscheckStepOpt,
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    GapToleranceOpt,
-    GenomeOpt,
-    JsonOpt,
-    OldToleranceOpt,
-    TrialTimeOpt,
     UserError,
     engine_name,
     experiment_number,
@@ -35,6 +27,8 @@ from ._common import (
 __all__ = ["crosscheck"]
 
 EXIT_GAP = 1
+#: The old name of --gap-tolerance (hidden; warns).
+OldToleranceOpt = Annotated[float | None, typer.Option("--tolerance", min=0.0, hidden=True)]
 
 
 def _analytic(engine: str | None, dt: float | None, as_json: bool) -> bool:
@@ -57,18 +51,20 @@ def crosscheck(
         str | None,
         typer.Argument(help="Morphology file, or a bundled name (none with --analytic)."),
     ] = None,
-    genome: GenomeOpt = None,
-    experiment: ExperimentOpt = None,
-    engine: EngineOpt = None,
-    trial_time: TrialTimeOpt = None,
-    dt: DtOpt = None,
-    crosscheck_step: CrosscheckStepOpt = None,
-    tolerance: GapToleranceOpt = None,
+    genome: opt.Genome = None,
+    experiment: opt.Experiment = None,
+    engine: opt.Engine = None,
+    trial_time: opt.TrialTime = None,
+    dt: opt.Dt = None,
+    crosscheck_step: opt.CrosscheckStep = None,
+    tolerance: Annotated[
+        float | None, opt.keyword(run_crosscheck, "tolerance", "--gap-tolerance", min=0.0)
+    ] = None,
     old_tolerance: OldToleranceOpt = None,
     analytic: Annotated[
         bool, typer.Option("--analytic", help="Run the closed-form cases instead.")
     ] = False,
-    as_json: JsonOpt = False,
+    as_json: opt.Json = False,
 ) -> None:
     """Re-run a result on the reference engine and print both engines' fitness side by side,
     the trajectory gap, and the engine's fitness with dt, k and friction nudged.
@@ -98,7 +94,7 @@ def crosscheck(
         raise UserError("Missing argument 'MORPHOLOGY' (or --analytic for the closed-form cases).")
     robot = load(morphology, experiment_number(experiment))
     params = read_genome(genome, robot)
-    replay = replay_settings(genome, robot, engine_id, dt, trial_time, crosscheck_step)
+    replay = replay_settings(genome, robot, engine, dt, trial_time, crosscheck_step)
     settings = replay.trial
     steps = given(crosscheck_step=replay.crosscheck_step, tolerance=tolerance)
     check = run_crosscheck(robot, params, settings, **steps)

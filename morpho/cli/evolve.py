@@ -16,58 +16,13 @@ from ..evolution import EvolutionResult, EvolutionSettings, EvolutionState, Gene
 from ..evolution import evolve as run_evolution
 from ..ga import GASettings
 from ..runfolder import StopRequest
-from ._common import (
-    CrosscheckStepOpt,
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    ForceOpt,
-    GapToleranceOpt,
-    GenerationsOpt,
-    MaybeMorphologyArg,
-    PopulationOpt,
-    QuietOpt,
-    ReferenceStepOpt,
-    SchedulerOpt,
-    TrialTimeOpt,
-    WorkersOpt,
-    default_text,
-    engine_name,
-    guard,
-    open_run,
-    out_option,
-    run_talking,
-    running,
-    setting,
-)
+from ..trial import TrialSettings
+from . import options as opt
+from ._common import engine_name, guard, open_run, run_talking, running
 
 __all__ = ["evolve"]
 
-SeedOpt = Annotated[int | None, setting(EvolutionSettings, "seed", "Random seed.", min=0)]
-EliteOpt = Annotated[int | None, setting(GASettings, "elite", "Elites copied unchanged.", min=0)]
-OutOpt = Annotated[Path | None, out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
-ResumeOpt = Annotated[
-    Path | None, typer.Option(help="Continue the run in this folder from its checkpoint.")
-]
-CrosscheckOpt = Annotated[
-    str | None,
-    setting(
-        EvolutionSettings,
-        "crosscheck",
-        "What is also scored on the reference engine: all (every individual, and the "
-        "champions), champions, off.",
-    ),
-]
-CrosscheckEveryOpt = Annotated[
-    int | None,
-    setting(
-        EvolutionSettings,
-        "crosscheck_every",
-        "Re-run new champions on the reference engine every N generations and at the end "
-        "(0 = never).",
-        min=0,
-    ),
-]
+OutOpt = Annotated[Path | None, opt.out_option("Run folder.", "runs/NAME-YYYYmmdd-HHMMSS")]
 RenderOpt = Annotated[
     bool, typer.Option(help="Also render the champion: champion.gif, champion.html, champion.mp4.")
 ]
@@ -76,45 +31,49 @@ LogEveryOpt = Annotated[
     typer.Option(
         min=1,
         help="Print a plain line every N generations (instead of the progress bar).  "
-        + default_text("1 when stdout is not a terminal; the bar on a terminal"),
+        + opt.default_text("1 when stdout is not a terminal; the bar on a terminal"),
     ),
 ]
 PeriodicOpt = Annotated[
     bool | None,
-    typer.Option(
+    opt.setting(
+        TrialSettings,
+        "periodic",
         "--periodic/--no-periodic",
-        help="The periodic shortcut: a trial whose state repeats after whole periods is "
-        "extrapolated.  "
-        + default_text(f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}"),
+        shown=f"on for {', '.join(n for n, r in ENGINES.items() if r.periodic)}",
     ),
 ]
 
 
 @guard
 def evolve(
-    morphology: MaybeMorphologyArg = None,
-    experiment_choice: ExperimentOpt = None,
-    generations: GenerationsOpt = None,
-    population: PopulationOpt = None,
-    trial_time: TrialTimeOpt = None,
-    seed: SeedOpt = None,
-    workers: WorkersOpt = None,
-    scheduler: SchedulerOpt = None,
-    elite: EliteOpt = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
-    reference_step: ReferenceStepOpt = None,
-    crosscheck_step: CrosscheckStepOpt = None,
+    morphology: opt.MaybeMorphologyArg = None,
+    experiment_choice: opt.Experiment = None,
+    generations: opt.Generations = None,
+    population: opt.Population = None,
+    trial_time: opt.TrialTime = None,
+    seed: Annotated[int | None, opt.setting(EvolutionSettings, "seed")] = None,
+    workers: Annotated[
+        int | None, opt.setting(EvolutionSettings, "workers", shown="all cores")
+    ] = None,
+    scheduler: opt.Scheduler = None,
+    elite: Annotated[int | None, opt.setting(GASettings, "elite")] = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
+    reference_step: opt.ReferenceStep = None,
+    crosscheck_step: opt.CrosscheckStep = None,
     periodic: PeriodicOpt = None,
     out: OutOpt = None,
-    resume: ResumeOpt = None,
-    crosscheck: CrosscheckOpt = None,
-    crosscheck_every: CrosscheckEveryOpt = None,
-    gap_tolerance: GapToleranceOpt = None,
+    resume: opt.Resume = None,
+    crosscheck: Annotated[str | None, opt.setting(EvolutionSettings, "crosscheck")] = None,
+    crosscheck_every: Annotated[
+        int | None, opt.setting(EvolutionSettings, "crosscheck_every")
+    ] = None,
+    gap_tolerance: Annotated[float | None, opt.setting(EvolutionSettings, "gap_tolerance")] = None,
     render: RenderOpt = False,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
     log_every: LogEveryOpt = None,
-    force: ForceOpt = False,
+    force: opt.Force = False,
 ) -> None:
     """Evolve a morphology's behaviour with the paper's real-coded GA.
 

@@ -12,39 +12,11 @@ import typer
 
 from .._settings import default_of
 from ..apps import explore_run as runs
-from ..apps.explore import (
-    MAX_BATCH,
-    MAX_CELLS,
-    MAX_ITERATIONS,
-    MEASURES,
-    ExploreResult,
-    ExploreSettings,
-    ExploreState,
-    IterationRecord,
-)
+from ..apps.explore import MEASURES, ExploreResult, ExploreSettings, ExploreState, IterationRecord
 from ..apps.explore import explore as run_explore
-from ..crosscheck import DEFAULT_TOLERANCE
 from ..runfolder import StopRequest
-from ._common import (
-    DtOpt,
-    EngineOpt,
-    ExperimentOpt,
-    ForceOpt,
-    MaybeMorphologyArg,
-    QuietOpt,
-    SchedulerOpt,
-    TrialTimeOpt,
-    UserError,
-    WorkersOpt,
-    default_text,
-    engine_name,
-    guard,
-    open_run,
-    out_option,
-    run_talking,
-    running,
-    setting,
-)
+from . import options as opt
+from ._common import UserError, engine_name, guard, open_run, run_talking, running
 
 __all__ = ["explore"]
 
@@ -61,47 +33,15 @@ def _measures(text: str | None) -> tuple[str, str] | None:
     return names[0], names[1]
 
 
-IterationsOpt = Annotated[
-    int | None, setting(ExploreSettings, "iterations", "Iterations.", min=1, max=MAX_ITERATIONS)
-]
-BatchOpt = Annotated[
-    int | None,
-    setting(
-        ExploreSettings,
-        "batch",
-        "Genomes per emitter per iteration; two emitters.",
-        min=1,
-        max=MAX_BATCH,
-    ),
-]
-CellsOpt = Annotated[
-    int | None,
-    setting(ExploreSettings, "cells", "Cells per descriptor axis.", min=1, max=MAX_CELLS),
-]
 DescriptorsOpt = Annotated[
     str | None,
     typer.Option(
         help=f"Two archive axes, comma-separated, of: {', '.join(MEASURES)}.  "
-        + default_text(",".join(default_of(ExploreSettings, "measures")))
+        + opt.default_text(",".join(default_of(ExploreSettings, "measures")))
     ),
 ]
-SeedOpt = Annotated[int | None, setting(ExploreSettings, "seed", "Random seed.", min=0)]
-OutOpt = Annotated[Path | None, out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")]
-ResumeOpt = Annotated[Path | None, typer.Option(help="Continue the exploration in this folder.")]
-CrosscheckEveryOpt = Annotated[
-    int | None,
-    setting(
-        ExploreSettings,
-        "crosscheck_every",
-        "Re-run new elites on the reference engine every N iterations and at the end (0 = never).",
-        min=0,
-    ),
-]
-GapToleranceOpt = Annotated[
-    float | None,
-    typer.Option(
-        min=0.0, help="Fitness gap that flags an elite.  " + default_text(DEFAULT_TOLERANCE)
-    ),
+OutOpt = Annotated[
+    Path | None, opt.out_option("Output folder.", "runs/NAME-explore-YYYYmmdd-HHMMSS")
 ]
 PlayersOpt = Annotated[
     bool, typer.Option(help="Write a player per elite for archive.html (elites/).")
@@ -110,25 +50,29 @@ PlayersOpt = Annotated[
 
 @guard
 def explore(
-    morphology: MaybeMorphologyArg = None,
-    experiment: ExperimentOpt = None,
-    iterations: IterationsOpt = None,
-    batch: BatchOpt = None,
-    cells: CellsOpt = None,
+    morphology: opt.MaybeMorphologyArg = None,
+    experiment: opt.Experiment = None,
+    iterations: Annotated[int | None, opt.setting(ExploreSettings, "iterations")] = None,
+    batch: Annotated[int | None, opt.setting(ExploreSettings, "batch")] = None,
+    cells: Annotated[int | None, opt.setting(ExploreSettings, "cells")] = None,
     descriptors: DescriptorsOpt = None,
-    trial_time: TrialTimeOpt = None,
-    seed: SeedOpt = None,
-    workers: WorkersOpt = None,
-    scheduler: SchedulerOpt = None,
-    engine: EngineOpt = None,
-    dt: DtOpt = None,
+    trial_time: opt.TrialTime = None,
+    seed: Annotated[int | None, opt.setting(ExploreSettings, "seed")] = None,
+    workers: Annotated[
+        int | None, opt.setting(ExploreSettings, "workers", shown="all cores")
+    ] = None,
+    scheduler: Annotated[str | None, opt.setting(ExploreSettings, "scheduler")] = None,
+    engine: opt.Engine = None,
+    dt: opt.Dt = None,
     out: OutOpt = None,
-    force: ForceOpt = False,
-    resume: ResumeOpt = None,
-    crosscheck_every: CrosscheckEveryOpt = None,
-    gap_tolerance: GapToleranceOpt = None,
+    force: opt.Force = False,
+    resume: opt.Resume = None,
+    crosscheck_every: Annotated[
+        int | None, opt.setting(ExploreSettings, "crosscheck_every")
+    ] = None,
+    gap_tolerance: Annotated[float | None, opt.setting(ExploreSettings, "gap_tolerance")] = None,
     players: PlayersOpt = True,
-    quiet: QuietOpt = False,
+    quiet: opt.Quiet = False,
 ) -> None:
     """Map which behaviours a morphology can do: a MAP-Elites archive (pyribs) over two
     behaviour descriptors, each cell holding the fittest genome found with that behaviour.
