@@ -371,7 +371,8 @@ def test_resume_after_sigint_gives_the_uninterrupted_archive(folder, tmp_path, c
 def test_bad_input_is_one_line_and_exit_2(folder, tmp_path, cli):
     """In process: each refusal comes before pyribs is imported or anything is written."""
     checks = [
-        (("explore", "quadruped", "--descriptors", "duty"), "--descriptors duty"),
+        (("explore", "quadruped", "--descriptors", "duty"), "--descriptors: expected two"),
+        (("explore", "quadruped", "--descriptors", "duty, duty"), "--descriptors: expected two"),
         (("explore", "--resume", folder, "--seed", "9"), "the run was made with --seed 2"),
         (
             ("explore", "--resume", folder, "--descriptors", "pitch_mean,phase_lag"),

@@ -126,6 +126,7 @@ OPTION_OF_FIELD = {
         for name in names.split()
     },
     "ReproduceSettings.workers": "--parallel-runs",
+    "ExploreSettings.measures": "--descriptors",
     "TrialSettings.numerics.dt": "--dt",
     "Numerics.dt": "--dt",
     **{f"{r.numerics.__name__}.dt": "--dt" for r in ENGINES.values()},

@@ -16,21 +16,9 @@ from ..apps.explore import MEASURES, ExploreResult, ExploreSettings, ExploreStat
 from ..apps.explore import explore as run_explore
 from ..runfolder import StopRequest
 from . import options as opt
-from ._common import UserError, engine_name, guard, open_run, run_talking, running
+from ._common import engine_name, guard, open_run, run_talking, running
 
 __all__ = ["explore"]
-
-
-def _measures(text: str | None) -> tuple[str, str] | None:
-    if text is None:
-        return None
-    names = tuple(n.strip() for n in text.split(","))
-    if len(names) != 2 or len(set(names)) != 2 or not set(names) <= set(MEASURES):
-        raise UserError(
-            f"--descriptors {text}: expected two different names of {', '.join(MEASURES)}, "
-            "separated by a comma"
-        )
-    return names[0], names[1]
 
 
 DescriptorsOpt = Annotated[
@@ -87,10 +75,11 @@ def explore(
     runs/map
     """
     started = time.perf_counter()
+    measures = None if descriptors is None else tuple(map(str.strip, descriptors.split(",")))
     options = {
         "batch": batch,
         "cells": cells,
-        "descriptors": _measures(descriptors),
+        "descriptors": measures,
         "seed": seed,
         "trial_time": trial_time,
         "engine": engine_name(engine),
