@@ -170,7 +170,7 @@ def cli_lines() -> int:
 
 
 #: What cli/ has today, so that it cannot grow while it is above MAX_CLI_LINES.
-CLI_LINES_TODAY = 1845  # 2,082 - the options declared by what they set (cli/options.py), etc.
+CLI_LINES_TODAY = 1840  # 2,082 - the options declared by what they set (cli/options.py), etc.
 
 
 def test_the_command_line_does_not_grow():
@@ -181,7 +181,7 @@ def test_the_command_line_does_not_grow():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 23: cli/ is 1,845 lines of option declarations, help, parsing and printing",
+    reason="issue 23: cli/ is 1,840 lines of option declarations, help, parsing and printing",
 )
 def test_the_command_line_is_thin():
     assert cli_lines() <= MAX_CLI_LINES

@@ -482,7 +482,13 @@ class ReproduceSettings(Settings):
         bad = [e for e in self.experiments if e not in EXPERIMENTS]
         if bad or not self.experiments:
             raise SettingsError(
-                f"experiments: must be among {sorted(EXPERIMENTS)}, got {bad or '[]'}"
+                f"ReproduceSettings.experiments: must be among {sorted(EXPERIMENTS)}, got "
+                f"{bad or '[]'}"
+            )
+        if len(set(self.experiments)) < len(self.experiments):
+            raise SettingsError(
+                f"ReproduceSettings.experiments: an experiment is named twice, got "
+                f"{list(self.experiments)}"
             )
         check_engine_name(self.engine, "engine")
         try:  # the runs' own settings, refused here rather than in the first run

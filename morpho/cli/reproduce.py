@@ -12,7 +12,6 @@ from ..apps.reproduce import ReproduceSettings, claim_folder, start_line
 from ..apps.reproduce import reproduce as run_reproduce
 from ..engines import Numerics
 from ..evaluate import default_workers
-from ..experiments import EXPERIMENTS
 from ..report import check_trial_time
 from ..runfolder import locked, sigterm_interrupts
 from . import options as opt
@@ -22,16 +21,12 @@ __all__ = ["reproduce"]
 
 
 def _experiments(text: str) -> tuple[int, ...]:
-    """1,3 -> (1, 3); an empty part (1,,2), a repeat, or a number not an experiment: refused."""
+    """1,3 -> (1, 3); an empty part (1,,2) or one not a number refused (which numbers are
+    experiments is `ReproduceSettings`' to check)."""
     parts = [part.strip() for part in text.split(",")]
     if not all(part.isdecimal() and part.isascii() for part in parts):
         raise UserError(f"--experiments {text!r}: expected numbers like 1,2,3,4")
-    out = tuple(int(part) for part in parts)
-    if any(e not in EXPERIMENTS for e in out):
-        raise UserError(f"--experiments {text!r}: choose among {', '.join(map(str, EXPERIMENTS))}")
-    if len(set(out)) < len(out):
-        raise UserError(f"--experiments {text!r}: an experiment is named twice")
-    return out
+    return tuple(map(int, parts))
 
 
 @guard
