@@ -26,30 +26,44 @@ settings.register_profile("dev", print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "dev"))
 
 
-#: Every compiled kernel's first use, in a fresh interpreter (`pytest_sessionstart`): advance
-#: and whole trials, on one robot (the serial kernels) and on four (the parallel ones).
+#: Every compiled kernel's first use of one engine (`sys.argv[1]`), in a fresh interpreter
+#: (`pytest_sessionstart`): advance and whole trials, on one robot and on four (the serial
+#: kernels: one thread by default); on the reference also the parallel kernel (`threads=2`, what
+#: tests/test_reference_kernel.py's threads test runs; it compiled there, 45 s on one worker).
 _COMPILE_KERNELS = """
+import sys
 import morpho
 from morpho.engines import Numerics, get_engine
+from morpho.engines.reference import ReferenceBatch
 from morpho.scene import build_scene
 from morpho.trial import TrialSettings, run_batch
 
+engine = sys.argv[1]
 robot = morpho.load("quadruped")
-for engine in ("euler", "reference"):
-    for scenes in ([build_scene(robot)], [build_scene(robot)] * 4):
-        get_engine(engine).build(scenes, Numerics()).advance(1)
-        run_batch(scenes, 0.05, TrialSettings(engine=engine))
+for scenes in ([build_scene(robot)], [build_scene(robot)] * 4):
+    get_engine(engine).build(scenes, Numerics()).advance(1)
+    run_batch(scenes, 0.05, TrialSettings(engine=engine))
+if engine == "reference":
+    ReferenceBatch([build_scene(robot)] * 4, Numerics(), threads=2).advance(1)
 """
+#: The compiled engines, one process each (kernels of one engine share their callees).
+_COMPILED = ("euler", "reference")
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
     """Under pytest-xdist, compile the numba kernels once in the controller before the workers
     start (a fresh clone has no cache): they and every process a test starts load them from
-    numba's cache, instead of two workers compiling the same kernels at once."""
+    numba's cache, instead of two workers compiling the same kernels at once. One process per
+    engine, at once (the two cores; each engine's kernels have their own cache files)."""
     config = session.config
     if hasattr(config, "workerinput") or not getattr(config.option, "numprocesses", None):
         return  # a worker, or no xdist: the first test to use a kernel compiles it
-    subprocess.run([sys.executable, "-c", _COMPILE_KERNELS], check=True, timeout=1800)
+    compiles = [
+        subprocess.Popen([sys.executable, "-c", _COMPILE_KERNELS, engine]) for engine in _COMPILED
+    ]
+    for engine, process in zip(_COMPILED, compiles, strict=True):
+        if process.wait(timeout=1800) != 0:
+            raise RuntimeError(f"compiling the {engine} kernels failed (exit {process.returncode})")
 
 
 @pytest.fixture(params=list(ENGINES))
@@ -189,10 +203,13 @@ def cli() -> Morpho:
     return Morpho()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def dask_scheduler() -> Iterator[str]:
-    """The address of a Dask LocalCluster of two worker processes (a thread each), started
-    once and shared by the tests that evaluate on Dask (skipped without distributed)."""
+    """The address of a Dask LocalCluster of two worker processes (a thread each), for one test
+    (skipped without distributed). Not shared: an idle cluster is not free (heartbeats, ticks,
+    the workers' profilers: measured 0.1 CPU-s per second, 43 CPU-s over a suite when it lived
+    from the first test that used it to the end), and three tests use one (about 2 CPU-s and
+    1.5 s to start)."""
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
