@@ -56,9 +56,12 @@ def test_same_seed_same_history_with_one_and_two_workers(exp3, engine):
     assert parallel.spread == serial.spread
 
 
+#: The improvement tests evolve in this process: where the trials run does not change the
+#: history (test_same_seed_same_history_with_one_and_two_workers), and a pool of two would only
+#: add two interpreters' start-up (2.5 CPU-s each measured) on cores the suite already fills.
 @pytest.mark.slow
 def test_short_evolution_raises_mean_fitness(exp3):
-    result = morpho.evolve(exp3, settings(workers=2, seed=1, generations=5, population=20))
+    result = morpho.evolve(exp3, settings(workers=1, seed=1, generations=5, population=20))
     means = [r.mean for r in result.history]
     assert means[-1] > means[0] + 0.05, means
     bests = [r.best for r in result.history]
@@ -69,7 +72,7 @@ def test_short_evolution_raises_mean_fitness(exp3):
 @pytest.mark.slow
 def test_the_caterpillar_evolves_a_gait():
     robot = morpho.load("caterpillar")
-    result = morpho.evolve(robot, settings(workers=2, seed=2, generations=5, population=20))
+    result = morpho.evolve(robot, settings(workers=1, seed=2, generations=5, population=20))
     means = [r.mean for r in result.history]
     assert means[-1] > means[0]
     best = result.best.trial
@@ -96,6 +99,14 @@ def test_engine_error_is_a_flagged_blowup():
     result = morpho.run_trial(robot, None, morpho.TrialSettings(engine="box2d", trial_time=1.0))
     assert result.blowup == "engine_error"
     assert morpho.fitness.terms(result, ["distance"]) == {"distance": 0.0}
+
+
+@pytest.fixture(scope="module")
+def two_generations(exp3):
+    """Seed 4, two generations of 8, the defaults' cross-check (all) on one worker: the run
+    that the cross-check and chaos-test checks below read."""
+    base = settings(workers=1, seed=4, generations=2, population=8)
+    return base, morpho.evolve(exp3, base)
 
 
 def test_every_champion_is_crosschecked_against_the_reference(exp3):
@@ -179,14 +190,14 @@ def test_the_reference_fitness_of_a_batch_is_the_crosschecks(exp3):
         assert c.reference_fitness == single.reference_fitness
 
 
-def test_every_individual_is_crosschecked_in_its_batch(exp3):
+def test_every_individual_is_crosschecked_in_its_batch(exp3, two_generations):
     """At --crosscheck all (the default) each generation's gap statistics are those of its
     individuals re-run one by one on the reference; the GA's own columns are the same at every
     level, and "off" checks nothing."""
     from morpho.crosscheck import crosscheck_many, population_gaps
 
-    base = settings(workers=1, seed=4, generations=2, population=8)
-    full = morpho.evolve(exp3, base)
+    base, full = two_generations
+    assert base.crosscheck == "all"
     last = full.history[-1]
     params = [full.layout.decode(g) for g in full.final_population]
     checks = crosscheck_many(exp3, params, SHORT, crosscheck_step=base.crosscheck_step)
@@ -207,8 +218,8 @@ def test_every_individual_is_crosschecked_in_its_batch(exp3):
     assert champions.checks == full.checks and off.checks == {}
 
 
-def test_each_champion_check_carries_its_chaos_test(exp3):
-    result = morpho.evolve(exp3, settings(workers=1, seed=4, generations=2, population=8))
+def test_each_champion_check_carries_its_chaos_test(two_generations):
+    _, result = two_generations
     for check in result.checks.values():
         chaos = check["chaos"]
         assert set(chaos) == {
