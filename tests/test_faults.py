@@ -35,8 +35,9 @@ def wait_for(condition, timeout: float = 120.0) -> None:
         time.sleep(0.02)
 
 
-def alive_in_session(sid: int) -> list[str]:
-    """The processes of session `sid` that still run (zombies, already dead, are left out)."""
+def running_in_session(sid: int) -> list[Path]:
+    """/proc/PID of each process of session `sid` that still runs (zombies, already dead, are
+    left out)."""
     out = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -47,8 +48,27 @@ def alive_in_session(sid: int) -> list[str]:
             continue
         state, session = fields[0], int(fields[3])
         if session == sid and state != "Z":
-            out.append(f"{entry.name} {(entry / 'cmdline').read_bytes()[:80]!r}")
+            out.append(entry)
     return out
+
+
+def alive_in_session(sid: int) -> list[str]:
+    """The processes of session `sid` that still run, with the start of their command line."""
+    out = []
+    for entry in running_in_session(sid):
+        try:
+            out.append(f"{entry.name} {(entry / 'cmdline').read_bytes()[:80]!r}")
+        except OSError:
+            continue  # it ended meanwhile
+    return out
+
+
+def maps(process: Path) -> str:
+    """The files mapped by a process (/proc/PID), empty once it is gone."""
+    try:
+        return (process / "maps").read_text()
+    except OSError:
+        return ""
 
 
 def assert_no_traceback(stderr: str) -> None:
@@ -318,10 +338,11 @@ def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path, cli)
 )
 def test_a_check_that_fails_at_the_start_leaves_no_stub_folder(tmp_path, args, message, cli):
     out = tmp_path / "run"
-    # A scheduler in a real process: exit 2 after Dask's 10-s connect timeout. In process the
-    # tcp:// refusal never returned (over 10 minutes, the main thread waiting on a lock, with
-    # Dask's threads running; cause not found), so this case stays a real process.
-    run = cli.process if "--scheduler" in args else cli
+    # An unreachable scheduler in a real process: exit 2 after Dask's 10-s connect timeout. In
+    # process the tcp:// refusal never returned (over 10 minutes, the main thread waiting on a
+    # lock, with Dask's threads running; cause not found), so this case stays a real process;
+    # an address that is not one is refused before Dask connects, in process.
+    run = cli.process if "tcp://" in " ".join(args) else cli
     proc = run("evolve", "quadruped", *TINY, "--out", out, *args)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
@@ -445,9 +466,9 @@ def test_a_signal_stops_reproduce_at_once_keeping_what_finished(tmp_path, sig, c
         "reproduce", "-e", "3", "--seeds", "2", "--generations", "100", "--population", "40",
         "--trial-time", "30", "--parallel-runs", "2", "--out", out, "-q", start_new_session=True,
     )  # fmt: skip
-    # Both runs are under way once their processes run (a run writes its files at its end).
-    wait_for(lambda: len(alive_in_session(proc.pid)) >= 3)
-    time.sleep(3.0)
+    # Both runs are under way once two processes have loaded the engine's binding (box2d3's
+    # native module: they are building and stepping worlds; a run writes its files at its end).
+    wait_for(lambda: sum("_pyb2d3" in maps(p) for p in running_in_session(proc.pid)) >= 2)
     os.killpg(proc.pid, sig)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
