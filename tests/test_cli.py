@@ -25,6 +25,9 @@ def assert_clean_error(proc, *needles):
 #: The run's trial [s]: short (what the tests read does not depend on it), and what the
 #: replay of its champion must be given.
 TRIAL_TIME = "5"
+#: In process, on one worker: where the trials run does not change what the tests read (the
+#: same history on any number of workers: tests/test_evolution.py); the pool's processes and
+#: signals are tests/test_faults.py's and tests/test_resume.py's.
 EVOLVE = [
     "--experiment",
     "3",
@@ -37,7 +40,7 @@ EVOLVE = [
     "--seed",
     "1",
     "--workers",
-    "2",
+    "1",
     "--quiet",
 ]
 
