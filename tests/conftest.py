@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import warnings
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -64,6 +65,24 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     for engine, process in zip(_COMPILED, compiles, strict=True):
         if process.wait(timeout=1800) != 0:
             raise RuntimeError(f"compiling the {engine} kernels failed (exit {process.returncode})")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files with more slow tests first, then those with more tests; a file's tests keep
+    their order. Under `--dist loadfile` (with `--no-loadscope-reorder`: pyproject's addopts)
+    a file runs on one worker and the workers take the files in this order: the long files
+    start early and the two workers finish together (xdist's own order, by number of tests,
+    started the benchmarks' files after 275 s of 600 and left the other worker idle for the
+    last 50)."""
+
+    def path(item: pytest.Item) -> str:
+        return item.nodeid.split("::", 1)[0]
+
+    slow, count = Counter[str](), Counter[str]()
+    for item in items:
+        count[path(item)] += 1
+        slow[path(item)] += item.get_closest_marker("slow") is not None
+    items.sort(key=lambda item: (-slow[path(item)], -count[path(item)], path(item)))
 
 
 @pytest.fixture(params=list(ENGINES))

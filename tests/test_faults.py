@@ -332,7 +332,8 @@ def test_a_folder_that_only_looks_like_a_run_is_refused_untouched(tmp_path, cli)
     "args, message",
     [
         (["--scheduler", "not-an-address"], "scheduler"),
-        (["--scheduler", "tcp://127.0.0.1:1"], "scheduler"),
+        # Dask's 10-s connect timeout, in a fresh interpreter (below)
+        pytest.param(["--scheduler", "tcp://127.0.0.1:1"], "scheduler", marks=pytest.mark.slow),
         (["--population", "1000000000"], "--population: must be in [2, 1,000,000]"),
     ],
 )
