@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import copy
 import csv
+import importlib.util
 import json
 import math
 import os
@@ -40,7 +41,10 @@ from morpho.evaluate import evaluate_genome
 from morpho.genome import GenomeLayout
 from morpho.trial import TrialSettings
 
-pytest.importorskip("ribs")
+# Skipped without pyribs, which is imported by the tests that explore, not here: every worker
+# collects this file, one runs it, and `import ribs` costs 3-4 CPU-s (scikit-learn, scipy).
+if importlib.util.find_spec("ribs") is None:
+    pytest.skip("pyribs (the explore extra) is not installed", allow_module_level=True)
 
 SMALL = ExploreSettings(
     iterations=3,
