@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from morpho.engines import DEFAULT_ENGINE
 from morpho.runfolder import RUN_MARKER, prepare_out_folder
 
 QUADRUPED = Path(__file__).parent.parent / "morpho" / "morphologies" / "quadruped.json"
@@ -469,6 +470,7 @@ def test_a_signal_stops_reproduce_at_once_keeping_what_finished(tmp_path, sig, c
     )  # fmt: skip
     # Both runs are under way once two processes have loaded the engine's binding (box2d3's
     # native module: they are building and stepping worlds; a run writes its files at its end).
+    assert DEFAULT_ENGINE == "box2d3", "the wait below looks for box2d3's native module"
     wait_for(lambda: sum("_pyb2d3" in maps(p) for p in running_in_session(proc.pid)) >= 2)
     os.killpg(proc.pid, sig)
     _, stderr = proc.communicate(timeout=60)
